@@ -50,8 +50,21 @@ ZERO_FORCE = 1e-12
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (a + math.pi) % TWO_PI - math.pi
+    """Wrap angles to [-pi, pi): (a + pi) mod 2 pi - pi.
+
+    Headings change little per step, so nearly every a + pi is already in [0, 2 pi), where
+    the remainder is a + pi itself: for large arrays only the others take the (slow) float
+    remainder. The
+    result is the same to the bit as ``(a + pi) % (2 pi) - pi``.
+    """
+    y = np.add(a, math.pi, dtype=np.float64)
+    if y.size < 128:  # too few for the mask to pay for its own calls
+        return y % TWO_PI - math.pi
+    inside = (y >= 0.0) & (y < TWO_PI)
+    if not inside.all():
+        outside = ~inside
+        y[outside] = y[outside] % TWO_PI
+    return y - math.pi
 
 
 def to_complex(xy: np.ndarray) -> np.ndarray:
@@ -172,6 +185,11 @@ class Topology:
         object.__setattr__(self, "_scatter", scatter)
         count = np.bincount(self.owner, minlength=self.n_swarms)
         object.__setattr__(self, "links_per_swarm", count)
+        equal = count.size > 0 and count[0] > 0 and bool((count == count[0]).all())
+        equal = equal and bool((np.diff(self.owner) >= 0).all())
+        object.__setattr__(self, "equal_blocks", equal)  # swarm b owns links b*m .. (b+1)*m-1
+        object.__setattr__(self, "first", np.ascontiguousarray(self.links[:, 0]))
+        object.__setattr__(self, "second", np.ascontiguousarray(self.links[:, 1]))
 
     @property
     def n_total(self) -> int:
@@ -211,7 +229,7 @@ def springs(z: np.ndarray, topology: Topology) -> Springs:
     direction; their link contributes nothing until they separate.
     """
     links, rest = topology.links, topology.rest_lengths
-    r = z[links[:, 0]] - z[links[:, 1]]
+    r = np.take(z, topology.first) - np.take(z, topology.second)  # take: 2x fancy indexing
     length = np.abs(r)
     c = np.divide(rest - length, rest * length, out=np.zeros_like(length), where=length > 0.0)
     push = c * r
@@ -298,6 +316,9 @@ def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:
     strain = np.abs(lengths - topology.rest_lengths) / topology.rest_lengths
     if topology.n_swarms == 1:
         return np.array([strain.sum() / max(len(strain), 1)])
+    if topology.equal_blocks:  # lattices: summed per row, as one swarm alone sums its
+        # links, so that a batch gives each swarm a lone swarm's value to the bit
+        return strain.reshape(topology.n_swarms, -1).sum(axis=1) / topology.links_per_swarm[0]
     total = np.bincount(topology.owner, weights=strain, minlength=topology.n_swarms)
     return total / np.maximum(topology.links_per_swarm, 1)
 

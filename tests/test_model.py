@@ -164,3 +164,34 @@ def test_batch_equals_single_swarms():
             ms = s.step(s.robot_gains(s.check_action(act[b], (48,))), [srng[b]])
             assert abs(mb.reward[b] - ms.reward[0]) < 1e-12
             assert np.abs(batch.positions[16 * b : 16 * (b + 1)] - s.positions).max() < 1e-12
+
+
+@pytest.mark.parametrize("size", [1, 50, 5000])
+def test_wrap_angle_is_the_remainder_to_the_bit(size):
+    # the fast path (large arrays) must give exactly (a + pi) % 2 pi - pi, signed zeros,
+    # out-of-range values, inf and NaN included, so that trajectories never change
+    rng = np.random.default_rng(size)
+    a = np.concatenate([
+        rng.uniform(-math.pi, math.pi, size), rng.uniform(-1e3, 1e3, size),
+        [0.0, -0.0, math.pi, -math.pi, np.nextafter(math.pi, 0.0), -math.pi - 1e-15,
+         1e300, -5e-324, np.inf, -np.inf, np.nan],
+    ])
+    with np.errstate(invalid="ignore"):
+        want = (a + math.pi) % (2 * math.pi) - math.pi
+        before = a.copy()
+        got = m.wrap_angle(a)
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    finite = np.isfinite(got)
+    assert ((got[finite] >= -math.pi) & (got[finite] < math.pi)).all()
+    assert np.array_equal(a, before, equal_nan=True)  # the input is left as it was
+
+
+def test_mean_strain_of_a_batch_equals_each_swarm_alone_to_the_bit():
+    rng = np.random.default_rng(3)
+    links, rest = m.lattice_links(5, 5, 0.2)
+    batch = m.Topology.stack([(links, rest)] * 7, 25)
+    alone = m.Topology.stack([(links, rest)], 25)
+    lengths = rest[None, :] * rng.uniform(0.5, 1.5, (7, len(rest)))
+    got = m.mean_strain(lengths.ravel(), batch)
+    want = [m.mean_strain(row, alone)[0] for row in lengths]
+    assert batch.equal_blocks and got.tolist() == want

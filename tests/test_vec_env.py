@@ -37,13 +37,16 @@ def random_actions(rng: np.random.Generator, venv: Any) -> np.ndarray:
     return (rng.uniform(-0.2, 1.2, shape) * venv.action_space.high).astype(np.float32)
 
 
-def assert_same_info(got: dict, want: dict) -> None:
-    """Equal keys and values. Floats to 1e-12: the single env may reduce a metric in another
-    summation order than a batch (e.g. mean strain); arrays (terminal_observation) exactly."""
+def assert_same_info(got: dict, want: dict, exact: bool = True) -> None:
+    """Equal keys and values, to the bit. ``exact=False`` (radius links, whose swarms own
+    different numbers of links) allows floats 1e-12: the batch then sums the mean strain in
+    another order than a lone swarm."""
     assert got.keys() == want.keys()
     for key, value in want.items():
-        if isinstance(value, float):
+        if isinstance(value, float) and not exact:
             assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
+        elif isinstance(value, float):
+            assert got[key] == value, key
         else:
             assert type(got[key]) is type(value), key
             assert np.array_equal(got[key], value), key
@@ -52,9 +55,10 @@ def assert_same_info(got: dict, want: dict) -> None:
 def run_both(venv: Any, ref: Any, steps: int, seed: int = 0) -> dict[str, int]:
     """Step both with the same actions; everything they return must agree. Counts episode ends."""
     rng = np.random.default_rng(seed)
+    exact = venv.config.neighbours != "radius"
     assert np.array_equal(venv.reset(), ref.reset())
     for got, want in zip(venv.reset_infos, ref.reset_infos):
-        assert_same_info(got, want)
+        assert_same_info(got, want, exact)
     ends = {"terminated": 0, "truncated": 0}
     for _ in range(steps):
         actions = random_actions(rng, venv)
@@ -64,11 +68,11 @@ def run_both(venv: Any, ref: Any, steps: int, seed: int = 0) -> dict[str, int]:
         assert rew.dtype == r_rew.dtype and np.array_equal(rew, r_rew)
         assert done.dtype == r_done.dtype == bool and np.array_equal(done, r_done)
         for got, want in zip(infos, r_infos):
-            assert_same_info(got, want)
+            assert_same_info(got, want, exact)
             if "terminal_observation" in want:
                 ends["truncated" if want["TimeLimit.truncated"] else "terminated"] += 1
         for got, want in zip(venv.reset_infos, ref.reset_infos):
-            assert_same_info(got, want)
+            assert_same_info(got, want, exact)
     return ends
 
 

@@ -16,6 +16,7 @@ from .config import ACTION_HIGH, FlockConfig
 DIVERGED_FORCE = 100.0
 DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+TWO_PI = 2.0 * math.pi
 
 
 class Gains(NamedTuple):
@@ -140,14 +141,14 @@ class SwarmBatch:
         n = self.n
         if self._springs is None:
             self._springs = model.springs(self.z, self.topology)
-        if len(rngs) == 1:
-            angle = rngs[0].uniform(-math.pi, math.pi, size=n)
-            xi = rngs[0].standard_normal(n)
-        else:
-            angle, xi = np.empty(self.n_swarms * n), np.empty(self.n_swarms * n)
-            for b, rng in enumerate(rngs):
-                angle[b * n : (b + 1) * n] = rng.uniform(-math.pi, math.pi, size=n)
-                xi[b * n : (b + 1) * n] = rng.standard_normal(n)
+        # Per swarm: e_i angles uniform in [-pi, pi), then xi_i. random(out=) into the batch's
+        # rows, then -pi + 2 pi u, are the very draws of uniform(-pi, pi), without the copies.
+        u, xi = np.empty((self.n_swarms, n)), np.empty((self.n_swarms, n))
+        for b, rng in enumerate(rngs):
+            rng.random(out=u[b])
+            rng.standard_normal(out=xi[b])
+        angle = (u.reshape(-1) * TWO_PI) - math.pi
+        xi = xi.reshape(-1)
         k = gains.k
         with np.errstate(all="ignore"):  # a diverging swarm is detected below, not warned about
             self.z, self.headings = model.euler_step(

@@ -28,17 +28,27 @@ def action_space(config: FlockConfig) -> spaces.Box:
     return spaces.Box(low=np.zeros_like(high), high=high, dtype=np.float32)
 
 
-def step_info(m: StepMetrics, b: int, time_to_flock: int) -> dict[str, Any]:
-    """The ``info`` of swarm b after a step: plain Python scalars, always finite."""
-    return {
-        "global_force": float(m.global_force[b]),
-        "alignment": float(m.alignment[b]),
-        "polarisation": float(m.polarisation[b]),
-        "mean_strain": float(m.mean_strain[b]),
-        "flocked": bool(m.flocked[b]),
-        "diverged": bool(m.diverged[b]),
-        "time_to_flock": time_to_flock,
-    }
+def step_infos(m: StepMetrics, times_to_flock: list[int]) -> list[dict[str, Any]]:
+    """The ``info`` of each swarm after a step: plain Python scalars, always finite.
+
+    :param times_to_flock: each swarm's time to flock so far (-1 for "not yet").
+    """
+    columns = zip(
+        m.global_force.tolist(), m.alignment.tolist(), m.polarisation.tolist(),
+        m.mean_strain.tolist(), m.flocked.tolist(), m.diverged.tolist(), times_to_flock,
+    )
+    return [
+        {
+            "global_force": f_g,
+            "alignment": psi,
+            "polarisation": phi,
+            "mean_strain": strain,
+            "flocked": flocked,
+            "diverged": diverged,
+            "time_to_flock": ttf,
+        }
+        for f_g, psi, phi, strain, flocked, diverged, ttf in columns
+    ]
 
 
 def reset_info(polarisation: np.ndarray, mean_strain: np.ndarray, b: int) -> dict[str, Any]:
@@ -213,7 +223,7 @@ class AESFlockEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         actions = self._swarm.check_action(action, self.action_space.shape)
         m = self._swarm.step(self._swarm.robot_gains(actions), [self.np_random])
-        info = step_info(m, 0, self._swarm.time_to_flock(0))
+        info = step_infos(m, [self._swarm.time_to_flock(0)])[0]
         if self.render_mode == "human":
             self.render()
         return m.observation[0], float(m.reward[0]), bool(m.diverged[0]), False, info

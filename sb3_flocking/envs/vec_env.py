@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from .core import SwarmBatch
-from .flock_env import AESFlockEnv, _state_options, reset_info, step_info
+from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
 
 
 class FlockSubEnv(gym.Env):
@@ -206,7 +206,7 @@ class AESFlockVecEnv(VecEnv):
         else:
             truncated = self._elapsed >= self.max_episode_steps
         dones = terminated | truncated
-        infos = [step_info(m, b, batch.time_to_flock(b)) for b in range(self.num_envs)]
+        infos = step_infos(m, [batch.time_to_flock(b) for b in range(self.num_envs)])
         for info, time_limit in zip(infos, (truncated & ~terminated).tolist()):
             info["TimeLimit.truncated"] = time_limit
         if dones.any():
