@@ -274,31 +274,44 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
 # ---------------------------------------------------------------------------- time to flock
 
 
-def evaluate(model: Any, seeds: list[int], steps: int = 1000) -> tuple[bool, list[int]]:
+def evaluate(model: Any, seeds: list[int], steps: int = 1000) -> tuple[bool, list[int], float]:
     """One deterministic episode per held-out seed, all in one AESFlockVecEnv.
 
-    :return: whether every swarm flocked, and each one's time to flock (-1 for never).
+    :return: whether every swarm flocked, each one's time to flock (-1 for never), and the
+        mean episode return (eq. 6 without its action term, as the env rewards).
     """
     venv = AESFlockVecEnv(len(seeds), max_episode_steps=steps, n_robots=25)
     venv.seed(seeds[0])  # sub-env i gets seeds[0] + i: the seeds must be consecutive
     obs = venv.reset()
     ttf = [-1] * len(seeds)
+    returns = np.zeros(len(seeds))
     running = [True] * len(seeds)  # an episode that ended (diverged) does not count again
     while any(running):
         action, _ = model.predict(obs, deterministic=True)
-        obs, _, done, infos = venv.step(action)
+        obs, reward, done, infos = venv.step(action)
         for i, info in enumerate(infos):
             if running[i]:
                 ttf[i] = info["time_to_flock"]
+                returns[i] += float(reward[i])
                 running[i] = not done[i]
-    return all(t >= 0 for t in ttf), ttf
+    return all(t >= 0 for t in ttf), ttf, float(returns.mean())
+
+
+LOG_FIELDS = (
+    "n_envs", "seed", "train_s", "train_cpu_s", "transitions", "gradient_steps",
+    "flocked", "eval_seeds", "mean_return",
+)
 
 
 def time_to_flock(
-    n_envs: int, budget: float, eval_every: int, eval_seeds: int, seed: int, **overrides: Any
+    n_envs: int, budget: float, eval_every: int, eval_seeds: int, seed: int,
+    log: str | None = None, **overrides: Any,
 ) -> dict[str, Any]:
     """Train ``paper_ddpg`` with ``n_envs`` until every held-out swarm flocks or ``budget``
-    seconds of training pass; returns the first success (or the last evaluation)."""
+    seconds of training pass; returns the first success (or the last evaluation). Every
+    evaluation is appended to the CSV file ``log`` when given."""
+    import csv
+
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_flocking import paper_ddpg
@@ -309,27 +322,44 @@ def time_to_flock(
         device="cpu", verbose=0, **overrides,
     )
     result: dict[str, Any] = {"n_envs": n_envs, "flocked": False}
+    if log is not None:
+        new = not os.path.exists(log) or os.path.getsize(log) == 0
+        with open(log, "a", newline="") as f:
+            if new:
+                csv.writer(f).writerow(LOG_FIELDS)
 
     class Check(BaseCallback):
         def _on_training_start(self) -> None:
-            self.paused = 0.0
+            self.paused = self.paused_cpu = 0.0
             self.last = -eval_every
-            self.start = time.perf_counter()
+            self.start, self.start_cpu = time.perf_counter(), time.process_time()
 
         def _on_step(self) -> bool:
             train_s = time.perf_counter() - self.start - self.paused
             if self.num_timesteps - self.last >= eval_every or train_s >= budget:
                 self.last = self.num_timesteps
-                t0 = time.perf_counter()
-                ok, ttf = evaluate(self.model, seeds)
+                train_cpu = time.process_time() - self.start_cpu - self.paused_cpu
+                t0, c0 = time.perf_counter(), time.process_time()
+                ok, ttf, mean_return = evaluate(self.model, seeds)
                 self.paused += time.perf_counter() - t0
-                result.setdefault("initial", sum(t >= 0 for t in ttf))  # the untrained actor
+                self.paused_cpu += time.process_time() - c0
+                n_flocked = sum(t >= 0 for t in ttf)
+                result.setdefault("initial", n_flocked)  # the untrained actor
                 result.update(
-                    flocked=ok, train_s=train_s, transitions=self.num_timesteps,
-                    updates=self.model._n_updates, time_to_flock=ttf, eval_s=self.paused,
+                    flocked=ok, train_s=train_s, train_cpu_s=train_cpu,
+                    transitions=self.num_timesteps, updates=self.model._n_updates,
+                    time_to_flock=ttf, eval_s=self.paused, mean_return=mean_return,
                 )
+                if log is not None:
+                    with open(log, "a", newline="") as f:
+                        csv.writer(f).writerow([
+                            n_envs, seed, f"{train_s:.1f}", f"{train_cpu:.1f}",
+                            self.num_timesteps, self.model._n_updates, n_flocked, len(ttf),
+                            f"{mean_return:.1f}",
+                        ])
                 print(f"  n_envs={n_envs:2d} {train_s:7.1f} s {self.num_timesteps:7d} "
-                      f"transitions: flocked {sum(t >= 0 for t in ttf)}/{len(ttf)}", flush=True)
+                      f"transitions: flocked {n_flocked}/{len(ttf)}, return {mean_return:.0f}",
+                      flush=True)
                 return not ok and train_s < budget
             return True
 
@@ -341,21 +371,21 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
     rows = []
     for n in args.n_envs:
         r = time_to_flock(
-            n, args.budget, args.eval_every, args.eval_seeds, args.seed,
+            n, args.budget, args.eval_every, args.eval_seeds, args.seed, log=args.log,
             **({"learning_starts": args.learning_starts} if args.learning_starts is not None else {}),
         )
         flocked = sum(t >= 0 for t in r["time_to_flock"])
         rows.append(
             f"| {n} | {r['initial']}/{args.eval_seeds} | {'yes' if r['flocked'] else 'no'} | "
-            f"{r['train_s']:.0f} | {r['transitions']} | {r['updates']} | "
-            f"{flocked}/{args.eval_seeds} | {r['eval_s']:.0f} |"
+            f"{r['train_s']:.0f} | {r['train_cpu_s']:.0f} | {r['transitions']} | {r['updates']} | "
+            f"{flocked}/{args.eval_seeds} | {r['mean_return']:.0f} | {r['eval_s']:.0f} |"
         )
     head = (
         f"DDPG (paper_ddpg), N=25 collective, budget {args.budget:.0f} s of training each, "
         f"{args.eval_seeds} held-out seeds, evaluation every {args.eval_every} transitions\n\n"
-        "| n_envs | flocked untrained | all flocked | training s | transitions | "
-        "gradient steps | flocked at the end | evaluation s |\n"
-        "|---:|---:|:---:|---:|---:|---:|---:|---:|"
+        "| n_envs | flocked untrained | all flocked | training s | training CPU s | "
+        "transitions | gradient steps | flocked at the end | return at the end | evaluation s |\n"
+        "|---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     return "\n".join([head, *rows])
 
@@ -372,6 +402,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--eval-seeds", type=int, default=20, help="held-out seeds 10000, ...")
     p.add_argument("--learning-starts", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log", default=None, help="append every evaluation to this CSV file")
     p.add_argument("--numba-probe", action="store_true", help="time a numba kernel (needs numba)")
     args = p.parse_args(argv)
     try:
