@@ -209,12 +209,12 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
                 for r in range(lo, hi):
                     obs[b, ch, r - lo] = (v[r] - mean) / std
 
-    def noise(rngs: list, n: int) -> tuple[np.ndarray, np.ndarray]:
-        angle, xi = np.empty(len(rngs) * n), np.empty(len(rngs) * n)
+    def noise(rngs: list, n: int) -> tuple[np.ndarray, np.ndarray]:  # as SwarmBatch.step
+        u, xi = np.empty((len(rngs), n)), np.empty((len(rngs), n))
         for b, rng in enumerate(rngs):
-            angle[b * n : (b + 1) * n] = rng.uniform(-math.pi, math.pi, size=n)
-            xi[b * n : (b + 1) * n] = rng.standard_normal(n)
-        return angle, xi
+            rng.random(out=u[b])
+            rng.standard_normal(out=xi[b])
+        return u.reshape(-1) * (2.0 * math.pi) - math.pi, xi.reshape(-1)
 
     rows = []
     n = N_ROBOTS

@@ -128,7 +128,7 @@ class AESFlockVecEnv(VecEnv):
     """``num_envs`` :class:`AESFlockEnv` swarms stepped in one numpy call per step.
 
     A drop-in for ``DummyVecEnv([lambda: gym.make("AESFlock-v0", **env_kwargs)] * num_envs)``
-    that gives the same observations, rewards (float32), dones and infos, about 5x faster
+    that gives the same observations, rewards (float32), dones and infos, 5 to 7x faster
     from B = 16 on (``benchmarks/bench_vec.py``, ``docs/performance.md``):
 
     * ``seed(s)`` then ``reset()``: sub-env i starts as ``AESFlockEnv(**env_kwargs)`` reset
