@@ -1,0 +1,48 @@
+"""The benchmark scripts' own logic (not their timings): tiny runs must produce their tables
+and logs, so that the commands docs/performance.md shows keep working."""
+
+import csv
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_time_to_flock_logs_every_evaluation(tmp_path, capsys):
+    bench = load("bench_vec")
+    log = tmp_path / "ttf.csv"
+    bench.main(["--no-throughput", "--time-to-flock", "--n-envs", "2", "--budget", "3",
+                "--eval-every", "100", "--eval-seeds", "2", "--learning-starts", "50",
+                "--log", str(log)])
+    rows = list(csv.DictReader(log.open()))
+    assert rows and list(rows[0]) == list(bench.LOG_FIELDS)
+    assert int(rows[0]["transitions"]) == 2 and int(rows[0]["gradient_steps"]) == 0  # untrained
+    steps = [int(r["transitions"]) for r in rows]
+    assert steps == sorted(steps) and all(r["n_envs"] == "2" and r["eval_seeds"] == "2" for r in rows)
+    # gradient_steps=-1: one update per transition once learning starts
+    last = rows[-1]
+    assert int(last["gradient_steps"]) <= int(last["transitions"])
+    assert all(0 <= int(r["flocked"]) <= 2 for r in rows)
+    table = capsys.readouterr().out
+    assert "| n_envs | flocked untrained |" in table and "\n| 2 | " in table
+
+
+def test_throughput_backends_agree_on_shape():
+    bench = load("bench_vec")
+    for name in ("AESFlockVecEnv", "DummyVecEnv"):
+        venv = bench.make_backend(name, 2)
+        assert venv.num_envs == 2 and venv.observation_space.shape == (3, 10, 10)
+        venv.close()
+    with pytest.raises(ValueError, match="does not split evenly"):
+        bench.make_backend("SubprocVecEnv", 3)
