@@ -229,9 +229,9 @@ def springs(z: np.ndarray, topology: Topology) -> Springs:
     direction; their link contributes nothing until they separate.
     """
     links, rest = topology.links, topology.rest_lengths
-    r = np.take(z, topology.first) - np.take(z, topology.second)  # take: 2x fancy indexing
+    r = z.take(topology.first) - z.take(topology.second)  # take: 2x fancy indexing
     length = np.abs(r)
-    c = np.divide(rest - length, rest * length, out=np.zeros_like(length), where=length > 0.0)
+    c = np.divide(rest - length, rest * length, out=np.zeros(length.shape), where=length > 0.0)
     push = c * r
     both_ends = np.concatenate((push, -push)).view(np.float64)  # (x, y) pairs, i's then j's
     total = np.bincount(topology._scatter, weights=both_ends, minlength=2 * topology.n_total)
@@ -272,7 +272,7 @@ def euler_step(
 def per_swarm_mean(values: np.ndarray, n_swarms: int) -> np.ndarray:
     """Mean over the robots of each swarm: (B * n,) -> (B,)."""
     v = values.reshape(n_swarms, -1)
-    return v.sum(axis=1) / v.shape[1]
+    return np.add.reduce(v, axis=1) / v.shape[1]  # = v.sum(axis=1), without its wrapper
 
 
 def global_force(
@@ -301,7 +301,7 @@ def alignment(
     """
     norm = np.abs(forces) if norm is None else norm
     dot = np.abs((forces * n.conj()).real)
-    psi_i = np.divide(dot, norm, out=np.ones_like(norm), where=norm >= ZERO_FORCE)
+    psi_i = np.divide(dot, norm, out=np.ones(norm.shape), where=norm >= ZERO_FORCE)
     return per_swarm_mean(np.minimum(psi_i, 1.0), n_swarms)
 
 
@@ -315,7 +315,7 @@ def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:
     """Mean over each swarm's links of | |r_ij| - l_ij | / l_ij (0 for a swarm with no link)."""
     strain = np.abs(lengths - topology.rest_lengths) / topology.rest_lengths
     if topology.n_swarms == 1:
-        return np.array([strain.sum() / max(len(strain), 1)])
+        return np.array([np.add.reduce(strain) / max(len(strain), 1)])
     if topology.equal_blocks:  # lattices: summed per row, as one swarm alone sums its
         # links, so that a batch gives each swarm a lone swarm's value to the bit
         return strain.reshape(topology.n_swarms, -1).sum(axis=1) / topology.links_per_swarm[0]
@@ -377,7 +377,7 @@ def grid_observation(
     ch[:, 0] = z.real.reshape(n_swarms, -1)
     ch[:, 1] = z.imag.reshape(n_swarms, -1)
     ch[:, 2] = theta.reshape(n_swarms, -1)
-    ch -= ch.sum(axis=2, keepdims=True) / ch.shape[2]
-    std = np.sqrt((ch * ch).sum(axis=2, keepdims=True) / ch.shape[2])
+    ch -= np.add.reduce(ch, axis=2, keepdims=True) / ch.shape[2]
+    std = np.sqrt(np.add.reduce(ch * ch, axis=2, keepdims=True) / ch.shape[2])
     ch /= np.maximum(std, 1e-8)
     return ch.reshape(n_swarms, 3, rows, cols)
