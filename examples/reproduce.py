@@ -6,7 +6,9 @@
     python examples/reproduce.py --quick         # a tiny version of everything, in a temp folder
 
 Runs live in ``results/runs/<case>_s<seed>/`` (what ``sb3-flocking train`` writes:
-``episodes.csv``, ``config.json``, ``model.zip``). From them this script draws
+``episodes.csv``, ``config.json``, ``model.zip``; this script adds ``evaluation.json``, the
+final policy on the held-out seeds, which stands in for a model file too large to commit).
+From them this script draws
 
 - ``results/figure3.png``: (a) episode return, (b) mean global force, (c) Q-value per
   episode for the four paper cases (mean over seeds, band = min..max), and (d) the global
@@ -204,26 +206,53 @@ def summary(returns, ttf, final_force, final_alignment, final_polarisation) -> d
     }
 
 
-def evaluate_policies(results: Path, plan: Plan, cases: tuple[Case, ...], seeds: list[int]) -> dict:
+EPISODE_FIELDS = ("return", "time_to_flock", "final_global_force", "final_alignment",
+                  "final_polarisation")
+
+
+def policy_episodes(run: Path, seeds: list[int], episode_steps: int) -> dict | None:
+    """The run's final policy on the held-out ``seeds``: evaluated when its model file is
+    here, and then cached in ``evaluation.json`` beside it, so that a run whose model file is
+    too large to commit (N=100: 12 to 14 MB) still has its row in a fresh clone."""
     from sb3_flocking.evaluation import load_flock_model, run_episodes
     from sb3_flocking.training import FlockModelSpec
 
+    cache = run / "evaluation.json"
+    path = final_model(run)
+    if path is None:
+        if not cache.exists():
+            return None
+        data = json.loads(cache.read_text())
+        if data["seeds"] != seeds or data["episode_steps"] != episode_steps:
+            raise SystemExit(f"{cache} was made on other seeds or episode lengths; "
+                             f"retrain {run.name} with --train to evaluate it again")
+        return data
+    model = load_flock_model(path)
+    spec = FlockModelSpec.from_model(model)
+    eps = run_episodes(lambda o: model.predict(o, deterministic=True)[0], spec, seeds, episode_steps)
+    data = {"model": path.name, "env_steps": int(model.num_timesteps), "seeds": seeds,
+            "episode_steps": episode_steps,
+            "return": [e.episode_return for e in eps], "time_to_flock": [e.time_to_flock for e in eps],
+            "final_global_force": [e.final_global_force for e in eps],
+            "final_alignment": [e.final_alignment for e in eps],
+            "final_polarisation": [e.final_polarisation for e in eps]}
+    tmp = cache.with_suffix(".json.tmp")  # a crash never leaves a half-written cache
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(cache)
+    return data
+
+
+def evaluate_policies(results: Path, plan: Plan, cases: tuple[Case, ...], seeds: list[int]) -> dict:
     rows = {}
     for case in cases:
-        eps, steps = [], []
-        runs = [p for s in plan.seeds if (p := final_model(run_dir(results, case, s)))]
-        for path in runs:
-            model = load_flock_model(path)
-            spec = FlockModelSpec.from_model(model)
-            steps.append(int(model.num_timesteps))
-            eps += run_episodes(lambda o: model.predict(o, deterministic=True)[0], spec, seeds,
-                                plan.episode_steps)
-        if not eps:
+        runs = [d for s in plan.seeds
+                if (d := policy_episodes(run_dir(results, case, s), seeds, plan.episode_steps))]
+        if not runs:
             continue
-        s = summary([e.episode_return for e in eps], [e.time_to_flock for e in eps],
-                    [e.final_global_force for e in eps], [e.final_alignment for e in eps],
-                    [e.final_polarisation for e in eps])
-        s.update(env_steps=min(steps), runs=len(runs), episodes=len(eps))
+        pooled = {k: [x for d in runs for x in d[k]] for k in EPISODE_FIELDS}
+        s = summary(*(pooled[k] for k in EPISODE_FIELDS))
+        steps = [d["env_steps"] for d in runs]
+        s.update(env_steps=min(steps), runs=len(runs), episodes=len(pooled["return"]))
         partial = "" if min(steps) >= plan.steps else f", stopped at {min(steps):,} steps"
         rows[(case.robots, f"DDPG, {case.mode} ({len(runs)} run{'s' * (len(runs) > 1)}{partial})")] = s
     return rows
