@@ -2,6 +2,7 @@
 
     python examples/reproduce.py                 # figures + table from the committed results/
     python examples/reproduce.py --train         # first train the runs that are missing
+    python examples/reproduce.py --train --out DIR   # everything from scratch, in a new folder
     python examples/reproduce.py --baselines     # (re)run the baseline searches
     python examples/reproduce.py --quick         # a tiny version of everything, in a temp folder
 
@@ -49,10 +50,12 @@ class Case:
     robots: int
     mode: str
     w_action: float = 1.0
+    lr: float | None = None  # None: the paper's 1e-4
 
     @property
     def label(self) -> str:
-        return f"N={self.robots} {self.mode}" + (f", w_a={self.w_action:g}" if self.w_action != 1 else "")
+        return (f"N={self.robots} {self.mode}" + (f", w_a={self.w_action:g}" if self.w_action != 1 else "")
+                + (f", lr {self.lr:g}" if self.lr is not None else ""))
 
 
 PAPER_CASES = (
@@ -66,6 +69,8 @@ ACTION_WEIGHT_CASES = (
     PAPER_CASES[0],
     Case("n25_collective_wa3", 25, "collective", 3.0),
 )
+#: Not the paper's settings: the individual mode diverged in every run at lr 1e-4.
+DEVIATION_CASES = (Case("n25_individual_lr3e-05", 25, "individual", lr=3e-5),)
 
 
 @dataclass(frozen=True)
@@ -94,8 +99,15 @@ def run_dir(results: Path, case: Case, seed: int) -> Path:
 
 
 def train_missing(results: Path, plan: Plan, cases: tuple[Case, ...], workers: int = 2) -> None:
-    """Train every (case, seed) without a model.zip, ``workers`` at a time, one thread each."""
-    todo = [(c, s) for c in cases for s in plan.seeds if not (run_dir(results, c, s) / "model.zip").exists()]
+    """Train every (case, seed) that has no result yet, ``workers`` at a time, one thread each.
+
+    A run has a result when it has a final model, an early-stopped ``model_step*.zip`` or an
+    ``evaluation.json``. A run that stops early (the individual mode's NaN weights) keeps its
+    last checkpoint's model as ``model_step<N>.zip``, as the committed runs do."""
+    def done(run: Path) -> bool:
+        return final_model(run) is not None or (run / "evaluation.json").exists()
+
+    todo = [(c, s) for c in cases for s in plan.seeds if not done(run_dir(results, c, s))]
     running: list[tuple[subprocess.Popen, Path]] = []
     while todo or running:
         while todo and len(running) < workers:
@@ -105,7 +117,8 @@ def train_missing(results: Path, plan: Plan, cases: tuple[Case, ...], workers: i
             cmd = [sys.executable, "-m", "sb3_flocking.cli", "train", "--robots", str(case.robots),
                    "--mode", case.mode, "--seed", str(seed), "--steps", str(plan.steps),
                    "--w-action", str(case.w_action), "--episode-steps", str(plan.episode_steps),
-                   "--no-progress", *plan.train_extra, *resume]
+                   "--no-progress", *(["--lr", str(case.lr)] if case.lr is not None else []),
+                   *plan.train_extra, *resume]
             print("train:", " ".join(cmd[3:]), flush=True)
             out.parent.mkdir(parents=True, exist_ok=True)
             running.append((subprocess.Popen(cmd), out))
@@ -113,8 +126,19 @@ def train_missing(results: Path, plan: Plan, cases: tuple[Case, ...], workers: i
         for proc, out in list(running):
             if proc.poll() is not None:
                 running.remove((proc, out))
-                if proc.returncode != 0:
+                if proc.returncode != 0 and not keep_last_checkpoint(out):
                     raise SystemExit(f"training {out} failed with exit code {proc.returncode}")
+
+
+def keep_last_checkpoint(run: Path) -> bool:
+    """Copy the newest checkpoint's model of a run that stopped early to ``model_step<N>.zip``."""
+    found = sorted((run / "checkpoints").glob("step-*/model.zip"))
+    if not found:
+        return False
+    steps = int(found[-1].parent.name.split("-")[1])
+    shutil.copy(found[-1], run / f"model_step{steps}.zip")
+    print(f"{run.name} stopped early: its row uses the checkpoint at {steps:,} steps", flush=True)
+    return True
 
 
 # ------------------------------------------------------------------------------ figure 3
@@ -254,7 +278,8 @@ def evaluate_policies(results: Path, plan: Plan, cases: tuple[Case, ...], seeds:
         steps = [d["env_steps"] for d in runs]
         s.update(env_steps=min(steps), runs=len(runs), episodes=len(pooled["return"]))
         partial = "" if min(steps) >= plan.steps else f", stopped at {min(steps):,} steps"
-        rows[(case.robots, f"DDPG, {case.mode} ({len(runs)} run{'s' * (len(runs) > 1)}{partial})")] = s
+        lr = "" if case.lr is None else f", lr {case.lr:g} (not the paper's)"
+        rows[(case.robots, f"DDPG, {case.mode}{lr} ({len(runs)} run{'s' * (len(runs) > 1)}{partial})")] = s
     return rows
 
 
@@ -314,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         results = args.out
     results.mkdir(parents=True, exist_ok=True)
-    cases = PAPER_CASES if args.quick else PAPER_CASES + ACTION_WEIGHT_CASES[::2]
+    cases = PAPER_CASES if args.quick else PAPER_CASES + ACTION_WEIGHT_CASES[::2] + DEVIATION_CASES
     if args.quick:
         cases = PAPER_CASES[:2]
     if args.train or args.quick:
