@@ -4,6 +4,8 @@
     python benchmarks/bench_vec.py --quick         # shorter timings, B up to 256
     python benchmarks/bench_vec.py --no-throughput --time-to-flock --budget 1800
                                                    # DDPG, n_envs in {1, 4, 16}, hours of CPU
+    python benchmarks/bench_vec.py --summarise results/time_to_flock/*.csv
+                                                   # the table of those runs' --log files
     python benchmarks/bench_vec.py --no-throughput --numba-probe
                                                    # a numba step kernel against numpy (needs numba)
 
@@ -390,6 +392,41 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
     return "\n".join([head, *rows])
 
 
+def summarise_logs(paths: list[str]) -> str:
+    """A table of ``--log`` files: what each run (n_envs, seed) reached and when."""
+    import csv
+
+    runs: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for path in paths:
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                runs.setdefault((r["n_envs"], r["seed"]), []).append(r)
+    rows = []
+    for log in runs.values():
+        first, last = log[0], log[-1]
+        seeds = int(first["eval_seeds"])
+        flocked = [int(r["flocked"]) for r in log]
+        best = max(range(len(log)), key=lambda i: (flocked[i], -i))
+        all_flocked = next((r for r in log if int(r["flocked"]) == seeds), None)
+        top = max(log, key=lambda r: float(r["mean_return"]))
+        rows.append(
+            f"| {first['n_envs']} | {flocked[0]}/{seeds} | "
+            + ("never" if all_flocked is None else f"{float(all_flocked['train_s']):.0f} s") + " | "
+            f"{flocked[best]}/{seeds} at {float(log[best]['train_s']):.0f} s | {flocked[-1]}/{seeds} | "
+            f"{float(first['mean_return']):.0f} | {float(top['mean_return']):.0f} at "
+            f"{float(top['train_s']):.0f} s | {float(last['mean_return']):.0f} | "
+            f"{int(last['transitions']):,} | {int(last['gradient_steps']):,} | "
+            f"{float(last['train_s']):.0f} | {float(last['train_cpu_s']):.0f} | {len(log)} |"
+        )
+    head = (
+        "| n_envs | flocked untrained | all flocked at | most flocked | flocked at the end | "
+        "return untrained | best return | return at the end | transitions | gradient steps | "
+        "training s | training CPU s | evaluations |\n"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )
+    return "\n".join([head, *rows])
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short timings, B up to 256")
@@ -403,8 +440,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--learning-starts", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", default=None, help="append every evaluation to this CSV file")
+    p.add_argument("--summarise", nargs="+", metavar="LOG", default=None,
+                   help="print the table of these --log files and exit")
     p.add_argument("--numba-probe", action="store_true", help="time a numba kernel (needs numba)")
     args = p.parse_args(argv)
+    if args.summarise:
+        print(summarise_logs(args.summarise))
+        return
     try:
         import torch
 

@@ -36,6 +36,10 @@ def test_time_to_flock_logs_every_evaluation(tmp_path, capsys):
     assert all(0 <= int(r["flocked"]) <= 2 for r in rows)
     table = capsys.readouterr().out
     assert "| n_envs | flocked untrained |" in table and "\n| 2 | " in table
+    bench.main(["--summarise", str(log)])
+    summary = capsys.readouterr().out.strip().splitlines()
+    assert len(summary) == 3 and summary[2].startswith("| 2 | ")  # header, rule, one run
+    assert f"| {len(rows)} |" in summary[2]  # its evaluations
 
 
 def test_throughput_backends_agree_on_shape():
