@@ -12,8 +12,8 @@ final policy on the held-out seeds, which stands in for a model file too large t
 From them this script draws
 
 - ``results/figure3.png``: (a) episode return, (b) mean global force, (c) Q-value per
-  episode for the four paper cases (mean over seeds, band = min..max), and (d) the global
-  force for w_a in {0, 1, 3} (N=25, collective);
+  episode for the four paper cases (mean over the seeds that reached an episode, band =
+  min..max), and (d) the global force for w_a in {0, 1, 3} (N=25, collective);
 - ``results/table.md`` and ``results/table.json``: every trained policy and every baseline on
   the same 20 held-out seeds.
 
@@ -77,7 +77,7 @@ DEVIATION_CASES = (Case("n25_individual_lr3e-05", 25, "individual", lr=3e-5),)
 class Plan:
     """Budgets of the full experiment, or of ``--quick``."""
 
-    seeds: tuple[int, ...] = (0, 1)
+    seeds: tuple[int, ...] = (0, 1, 2)  # at least two per case, three where time allowed
     steps: int = 100_000
     episode_steps: int = 1000
     eval_episodes: int = 20
@@ -151,13 +151,16 @@ def read_episodes(path: Path) -> dict[str, np.ndarray]:
 
 
 def curves(results: Path, case: Case, seeds: tuple[int, ...], key: str) -> np.ndarray | None:
-    """(seeds, episodes) of ``key``, cut to the shortest run; None if no run has data."""
+    """(seeds, episodes) of ``key``, NaN after a run's end (a run that stopped early); None if
+    no run has data."""
     runs = [read_episodes(p) for s in seeds if (p := run_dir(results, case, s) / "episodes.csv").exists()]
     runs = [r[key] for r in runs if r]
     if not runs:
         return None
-    n = min(len(r) for r in runs)
-    return np.stack([r[:n] for r in runs])
+    out = np.full((len(runs), max(len(r) for r in runs)), np.nan)
+    for row, r in zip(out, runs):
+        row[: len(r)] = r
+    return out
 
 
 def figure3(results: Path, plan: Plan, out: Path) -> Path:
@@ -173,9 +176,22 @@ def figure3(results: Path, plan: Plan, out: Path) -> Path:
         for case in PAPER_CASES:
             _band(ax, curves(results, case, plan.seeds, key), case.label)
         ax.set_title(title)
+    # a diverging run falls to returns of -7000 and forces of 0.8: clip the axes so that the
+    # others stay readable, and say in the title how far the clipped ones go
+    for ax, (key, title), (low, high) in zip(axes, panels, ((-1500, 1800), (0.0, 0.2))):
+        ax.set_ylim(low, high)
+        beyond = []
+        for c in PAPER_CASES:
+            d = curves(results, c, plan.seeds, key)
+            if d is not None and np.nanmin(d) < low:
+                beyond.append(f"{c.label} to {np.nanmin(d):.0f}")
+            elif d is not None and np.nanmax(d) > high:
+                beyond.append(f"{c.label} to {np.nanmax(d):.2f}")
+        if beyond:
+            ax.set_title(f"{title}\n(clipped: {'; '.join(beyond)})", fontsize=10)
     for case in ACTION_WEIGHT_CASES:
-        _band(axes[3], curves(results, case, plan.seeds[:1], "mean_global_force"), f"w_a={case.w_action:g}")
-    axes[3].set_title("(d) global force vs action weight (N=25 collective)")
+        _band(axes[3], curves(results, case, plan.seeds, "mean_global_force"), f"w_a={case.w_action:g}")
+    axes[3].set_title("(d) global force vs w_a (N=25 collective)")
     for ax in axes:
         ax.set_xlabel("episode")
         if ax.lines:
@@ -188,12 +204,13 @@ def figure3(results: Path, plan: Plan, out: Path) -> Path:
 
 
 def _band(ax, data: np.ndarray | None, label: str) -> None:
+    """Mean over the seeds that reached each episode; band = their min..max."""
     if data is None:
         return
     x = np.arange(1, data.shape[1] + 1)
-    ax.plot(x, data.mean(axis=0), label=f"{label} ({len(data)} seed{'s' * (len(data) > 1)})")
+    ax.plot(x, np.nanmean(data, axis=0), label=f"{label} ({len(data)} seed{'s' * (len(data) > 1)})")
     if len(data) > 1:
-        ax.fill_between(x, data.min(axis=0), data.max(axis=0), alpha=0.2)
+        ax.fill_between(x, np.nanmin(data, axis=0), np.nanmax(data, axis=0), alpha=0.2)
 
 
 # ------------------------------------------------------------------------------ table
