@@ -392,8 +392,9 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
     return "\n".join([head, *rows])
 
 
-def summarise_logs(paths: list[str]) -> str:
-    """A table of ``--log`` files: what each run (n_envs, seed) reached and when."""
+def summarise_logs(paths: list[str], return_level: float = 400.0) -> str:
+    """A table of ``--log`` files: what each run (n_envs, seed) reached and when, with the
+    training time at which the held-out mean return first reached ``return_level``."""
     import csv
 
     runs: dict[tuple[str, str], list[dict[str, str]]] = {}
@@ -402,27 +403,30 @@ def summarise_logs(paths: list[str]) -> str:
             for r in csv.DictReader(f):
                 runs.setdefault((r["n_envs"], r["seed"]), []).append(r)
     rows = []
-    for log in runs.values():
+    for _, log in sorted(runs.items(), key=lambda kv: (int(kv[0][0]), int(kv[0][1]))):
         first, last = log[0], log[-1]
         seeds = int(first["eval_seeds"])
         flocked = [int(r["flocked"]) for r in log]
         best = max(range(len(log)), key=lambda i: (flocked[i], -i))
         all_flocked = next((r for r in log if int(r["flocked"]) == seeds), None)
         top = max(log, key=lambda r: float(r["mean_return"]))
+        level = next((r for r in log if float(r["mean_return"]) >= return_level), None)
         rows.append(
             f"| {first['n_envs']} | {flocked[0]}/{seeds} | "
             + ("never" if all_flocked is None else f"{float(all_flocked['train_s']):.0f} s") + " | "
             f"{flocked[best]}/{seeds} at {float(log[best]['train_s']):.0f} s | {flocked[-1]}/{seeds} | "
             f"{float(first['mean_return']):.0f} | {float(top['mean_return']):.0f} at "
             f"{float(top['train_s']):.0f} s | {float(last['mean_return']):.0f} | "
+            + ("never" if level is None else
+               f"{float(level['train_s']):.0f} s ({int(level['transitions']):,})") + " | "
             f"{int(last['transitions']):,} | {int(last['gradient_steps']):,} | "
             f"{float(last['train_s']):.0f} | {float(last['train_cpu_s']):.0f} | {len(log)} |"
         )
     head = (
         "| n_envs | flocked untrained | all flocked at | most flocked | flocked at the end | "
-        "return untrained | best return | return at the end | transitions | gradient steps | "
-        "training s | training CPU s | evaluations |\n"
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        f"return untrained | best return | return at the end | return >= {return_level:g} at "
+        "(transitions) | transitions | gradient steps | training s | training CPU s | "
+        "evaluations |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     return "\n".join([head, *rows])
 
@@ -442,10 +446,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--log", default=None, help="append every evaluation to this CSV file")
     p.add_argument("--summarise", nargs="+", metavar="LOG", default=None,
                    help="print the table of these --log files and exit")
+    p.add_argument("--return-level", type=float, default=400.0,
+                   help="with --summarise: report when the held-out return first reached this")
     p.add_argument("--numba-probe", action="store_true", help="time a numba kernel (needs numba)")
     args = p.parse_args(argv)
     if args.summarise:
-        print(summarise_logs(args.summarise))
+        print(summarise_logs(args.summarise, args.return_level))
         return
     try:
         import torch
