@@ -6,8 +6,9 @@ B = 1, so the physics, the metrics and the ``info`` are the same code. Each sub-
 own random generator, seeded as Gymnasium's ``Env.reset(seed=...)`` seeds one, so that after
 ``seed(s)`` sub-env i follows ``gym.make("AESFlock-v0", ...)`` reset with seed ``s + i``, step
 for step, as SB3's ``DummyVecEnv`` of such envs would: the same observations, rewards and
-dones to the last bit, and the same infos (a metric that a lone swarm reduces in another
-summation order, such as the mean strain, may differ in its last bit: tests allow 1e-12).
+dones to the last bit, and the same infos (to the last bit with lattice links; with radius
+links, whose swarms own different numbers of links, the batch sums the mean strain in another
+order than a lone swarm: tests allow 1e-12 there).
 """
 
 from __future__ import annotations
