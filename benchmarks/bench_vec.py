@@ -157,7 +157,7 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
     import numba
 
     from sb3_flocking.envs import FlockConfig
-    from sb3_flocking.envs.core import SwarmBatch
+    from sb3_flocking.envs.core import SwarmBatch, step_noise
 
     @numba.njit(cache=False)
     def springs(x, y, li, lj, rest, fx, fy, length):  # noqa: ANN001
@@ -211,13 +211,6 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
                 for r in range(lo, hi):
                     obs[b, ch, r - lo] = (v[r] - mean) / std
 
-    def noise(rngs: list, n: int) -> tuple[np.ndarray, np.ndarray]:  # as SwarmBatch.step
-        u, xi = np.empty((len(rngs), n)), np.empty((len(rngs), n))
-        for b, rng in enumerate(rngs):
-            rng.random(out=u[b])
-            rng.standard_normal(out=xi[b])
-        return u.reshape(-1) * (2.0 * math.pi) - math.pi, xi.reshape(-1)
-
     rows = []
     n = N_ROBOTS
     for batch in batches:
@@ -243,7 +236,7 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
         args = (li, lj, topo.rest_lengths, topo.owner, k, beta, alpha, params)
 
         def kernel_step() -> None:
-            a, xi = noise(krngs, n)
+            a, xi = step_noise(krngs, n)
             step(x, y, th, *args, a, xi, fx, fy, length, n, out, obs)
 
         for _ in range(10):  # also compiles
@@ -255,7 +248,7 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
         for name, fn in (
             ("numpy", lambda: core.step(gains, rngs)),
             ("numba", kernel_step),
-            ("noise", lambda: noise(krngs, n)),
+            ("noise", lambda: step_noise(krngs, n)),
         ):
             start = time.perf_counter()
             for _ in range(steps):

@@ -172,23 +172,26 @@ def figure3(results: Path, plan: Plan, out: Path) -> Path:
     fig, axes = plt.subplots(1, 4, figsize=(18, 4))
     panels = (("return", "(a) episode return"), ("mean_global_force", "(b) mean global force"),
               ("q_value", "(c) Q-value (critic on visited states)"))
-    for ax, (key, title) in zip(axes, panels):
-        for case in PAPER_CASES:
-            _band(ax, curves(results, case, plan.seeds, key), case.label)
-        ax.set_title(title)
-    # a diverging run falls to returns of -7000 and forces of 0.8: clip the axes so that the
-    # others stay readable, and say in the title how far the clipped ones go
-    for ax, (key, title), (low, high) in zip(axes, panels, ((-1500, 1800), (0.0, 0.2))):
-        ax.set_ylim(low, high)
+    # a diverging run falls to returns of -7000 and forces of 0.8: panels (a) and (b) are
+    # clipped so that the others stay readable, and their titles say how far the clipped go
+    limits = ((-1500, 1800), (0.0, 0.2), None)
+    for ax, (key, title), lim in zip(axes, panels, limits):
         beyond = []
-        for c in PAPER_CASES:
-            d = curves(results, c, plan.seeds, key)
-            if d is not None and np.nanmin(d) < low:
-                beyond.append(f"{c.label} to {np.nanmin(d):.0f}")
-            elif d is not None and np.nanmax(d) > high:
-                beyond.append(f"{c.label} to {np.nanmax(d):.2f}")
+        for case in PAPER_CASES:
+            data = curves(results, case, plan.seeds, key)
+            _band(ax, data, case.label)
+            if data is None or lim is None:
+                continue
+            if np.nanmin(data) < lim[0]:
+                beyond.append(f"{case.label} to {np.nanmin(data):.0f}")
+            elif np.nanmax(data) > lim[1]:
+                beyond.append(f"{case.label} to {np.nanmax(data):.2f}")
+        if lim is not None:
+            ax.set_ylim(*lim)
         if beyond:
             ax.set_title(f"{title}\n(clipped: {'; '.join(beyond)})", fontsize=10)
+        else:
+            ax.set_title(title)
     for case in ACTION_WEIGHT_CASES:
         _band(axes[3], curves(results, case, plan.seeds, "mean_global_force"), f"w_a={case.w_action:g}")
     axes[3].set_title("(d) global force vs w_a (N=25 collective)")

@@ -54,8 +54,7 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
     Headings change little per step, so nearly every a + pi is already in [0, 2 pi), where
     the remainder is a + pi itself: for large arrays only the others take the (slow) float
-    remainder. The
-    result is the same to the bit as ``(a + pi) % (2 pi) - pi``.
+    remainder. The result is the same to the bit as ``(a + pi) % (2 pi) - pi``.
     """
     y = np.add(a, math.pi, dtype=np.float64)
     if y.size < 128:  # too few for the mask to pay for its own calls
@@ -314,11 +313,9 @@ def polarisation(n: np.ndarray, n_swarms: int = 1) -> np.ndarray:
 def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:
     """Mean over each swarm's links of | |r_ij| - l_ij | / l_ij (0 for a swarm with no link)."""
     strain = np.abs(lengths - topology.rest_lengths) / topology.rest_lengths
-    if topology.n_swarms == 1:
-        return np.array([np.add.reduce(strain) / max(len(strain), 1)])
-    if topology.equal_blocks:  # lattices: summed per row, as one swarm alone sums its
-        # links, so that a batch gives each swarm a lone swarm's value to the bit
-        return strain.reshape(topology.n_swarms, -1).sum(axis=1) / topology.links_per_swarm[0]
+    if topology.equal_blocks:  # one swarm, or lattices: each swarm's links summed as one row,
+        # so that a batch gives each swarm a lone swarm's value to the bit
+        return np.add.reduce(strain.reshape(topology.n_swarms, -1), axis=1) / topology.links_per_swarm[0]
     total = np.bincount(topology.owner, weights=strain, minlength=topology.n_swarms)
     return total / np.maximum(topology.links_per_swarm, 1)
 

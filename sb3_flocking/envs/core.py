@@ -16,7 +16,6 @@ from .config import ACTION_HIGH, FlockConfig
 DIVERGED_FORCE = 100.0
 DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
-TWO_PI = 2.0 * math.pi
 
 
 class Gains(NamedTuple):
@@ -38,6 +37,20 @@ class StepMetrics(NamedTuple):
     diverged: np.ndarray
     reward: np.ndarray
     observation: np.ndarray  # (B, 3, rows, cols) float32
+
+
+def step_noise(rngs: list[np.random.Generator], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One step's noise of len(rngs) swarms of n robots, each from its own generator: the
+    e_i angles uniform in [-pi, pi), then xi_i standard normal, each (len(rngs) * n,).
+
+    ``random(out=)`` into the batch's rows, then -pi + 2 pi u, are the very draws of
+    ``uniform(-pi, pi)``, without the copies.
+    """
+    u, xi = np.empty((len(rngs), n)), np.empty((len(rngs), n))
+    for b, rng in enumerate(rngs):
+        rng.random(out=u[b])
+        rng.standard_normal(out=xi[b])
+    return u.reshape(-1) * model.TWO_PI - math.pi, xi.reshape(-1)
 
 
 class SwarmBatch:
@@ -141,14 +154,7 @@ class SwarmBatch:
         n = self.n
         if self._springs is None:
             self._springs = model.springs(self.z, self.topology)
-        # Per swarm: e_i angles uniform in [-pi, pi), then xi_i. random(out=) into the batch's
-        # rows, then -pi + 2 pi u, are the very draws of uniform(-pi, pi), without the copies.
-        u, xi = np.empty((self.n_swarms, n)), np.empty((self.n_swarms, n))
-        for b, rng in enumerate(rngs):
-            rng.random(out=u[b])
-            rng.standard_normal(out=xi[b])
-        angle = (u.reshape(-1) * TWO_PI) - math.pi
-        xi = xi.reshape(-1)
+        angle, xi = step_noise(rngs, n)
         k = gains.k
         with np.errstate(all="ignore"):  # a diverging swarm is detected below, not warned about
             self.z, self.headings = model.euler_step(
