@@ -100,7 +100,7 @@ _TRAIN_FIELDS = {
     "noise_sigma": "noise_sigma", "n_envs": "n_envs", "episode_steps": "episode_steps",
     "learning_starts": "learning_starts", "lr": "learning_rate", "batch_size": "batch_size",
     "buffer_size": "buffer_size", "checkpoint_every": "checkpoint_every", "device": "device",
-    "threads": "threads",
+    "threads": "threads", "reward": "reward",
 }
 #: Options that may change when a run is resumed.
 _RESUMABLE = {"steps", "checkpoint_every", "device", "threads"}
@@ -383,7 +383,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
     t.add_argument("--w-force", type=_finite_float, help="w_F of eq. 6 (default 10)")
     t.add_argument("--w-align", type=_finite_float, help="w_psi of eq. 6 (default 1)")
-    t.add_argument("--w-action", type=_finite_float, help="w_a of eq. 6 (default 1)")
+    t.add_argument("--reward", choices=("paper", "flocking"),
+                   help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
+    t.add_argument("--w-action", type=_finite_float,
+                   help="w_a of eq. 6 (default 1 with --reward paper, 0 with flocking)")
     t.add_argument("--noise", choices=("ou", "normal", "none"), help="default ou")
     t.add_argument("--noise-sigma", type=_finite_float,
                    help="noise scale in the normalised action space [-1, 1] (default 0.2)")

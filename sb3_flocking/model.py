@@ -321,8 +321,30 @@ def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:
 
 
 def is_flocked(polarisation_: np.ndarray, mean_strain_: np.ndarray) -> np.ndarray:
-    """The flocked criterion of SPEC section 2."""
+    """The flocked criterion (docs/environment.md, "Flocked"): aligned and intact."""
     return (polarisation_ >= FLOCK_POLARISATION) & (mean_strain_ <= FLOCK_STRAIN)
+
+
+def flock_progress(polarisation_: np.ndarray, mean_strain_: np.ndarray) -> np.ndarray:
+    """How far a state is from the flocked criterion, in [0, 1]; exactly 1 when flocked.
+
+    min(1, phi / 0.95, 0.05 / strain): the worse of the two criteria, each as the fraction of
+    its threshold reached, so the score rises with alignment and with an intact lattice and
+    cannot be bought by one at the cost of the other (docs/environment.md, "Reward").
+    """
+    with np.errstate(divide="ignore"):
+        intact = np.divide(FLOCK_STRAIN, mean_strain_)  # strain 0 gives inf: clipped to 1
+    return np.minimum(np.minimum(polarisation_ / FLOCK_POLARISATION, intact), 1.0)
+
+
+def flocking_reward(
+    polarisation_: np.ndarray, mean_strain_: np.ndarray, bonus: float = 1.0
+) -> np.ndarray:
+    """The ``reward="flocking"`` score of a state: flock_progress + bonus * flocked, in
+    [0, 1 + bonus]. The bonus steps the reward up where the criterion is met, so that the
+    episode return ranks constant gains by their time to flock (docs/environment.md)."""
+    flocked = is_flocked(polarisation_, mean_strain_)
+    return flock_progress(polarisation_, mean_strain_) + bonus * flocked
 
 
 class FlockClock:

@@ -46,7 +46,7 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from .envs import AESFlockEnv, FlockConfig
-from .envs.config import ACTION_MODES
+from .envs.config import ACTION_MODES, REWARDS
 from .envs.flock_env import action_space, observation_space
 from .policies import FlockPolicy
 from .validation import finite as _finite
@@ -76,6 +76,15 @@ OU_THETA = 0.15
 OU_DT = 1e-2
 #: Action weight w_a of eq. 6 (paper: best in [1, 3]).
 DEFAULT_ACTION_WEIGHT = 1.0
+#: w_a with ``reward="flocking"``: off. The term pays up to 1 per step for large gains, which
+#: outweighs the flocking score and drives every gain to the top of the box
+#: (docs/environment.md, "Reward").
+FLOCKING_ACTION_WEIGHT = 0.0
+
+
+def default_action_weight(reward: str) -> float:
+    """w_a when none is given: the paper's 1.0 with its reward, 0 with ``"flocking"``."""
+    return DEFAULT_ACTION_WEIGHT if reward == "paper" else FLOCKING_ACTION_WEIGHT
 
 NoiseType = Literal["ou", "normal", "none"]
 NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
@@ -463,7 +472,9 @@ class TrainConfig:
     :param seed: seed of everything; sub-env i uses ``seed + i``.
     :param w_force: w_F of eq. 6 (paper: 10 to 20).
     :param w_align: w_psi of eq. 6 (paper: 1).
-    :param w_action: w_a of eq. 6 (paper: 1 to 3).
+    :param w_action: w_a of eq. 6 (paper: 1 to 3); default 1 with ``reward="paper"``, 0 with
+        ``"flocking"``.
+    :param reward: ``"paper"`` (eq. 6) or ``"flocking"`` (docs/environment.md).
     :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
     :param noise_sigma: noise scale in the normalised action space (default 0.2).
     :param n_envs: parallel swarms.
@@ -483,7 +494,8 @@ class TrainConfig:
     seed: int = 0
     w_force: float = 10.0
     w_align: float = 1.0
-    w_action: float = DEFAULT_ACTION_WEIGHT
+    w_action: float | None = None
+    reward: str = "paper"
     noise: str = "ou"
     noise_sigma: float = DEFAULT_NOISE_SIGMA
     n_envs: int = 1
@@ -511,6 +523,10 @@ class TrainConfig:
             set_(name, _positive_int(name, getattr(self, name)))
         for name in ("seed", "learning_starts", "checkpoint_every"):
             set_(name, _non_negative_int(name, getattr(self, name)))
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.w_action is None:
+            set_("w_action", default_action_weight(self.reward))
         for name in ("w_force", "w_align", "w_action"):
             set_(name, _finite(name, getattr(self, name)))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
@@ -522,7 +538,7 @@ class TrainConfig:
     def env_kwargs(self) -> dict[str, Any]:
         return dict(
             n_robots=self.robots, action_mode=self.mode,
-            reward_weights=(self.w_force, self.w_align),
+            reward_weights=(self.w_force, self.w_align), reward=self.reward,
         )
 
     def to_dict(self) -> dict[str, Any]:

@@ -17,6 +17,9 @@ from ..validation import finite as _finite
 from ..validation import only_fields
 
 ACTION_MODES = ("collective", "individual")
+#: ``reward="paper"``: eq. 6, -w_F F_g + w_psi psi; ``"flocking"``: the flocked criterion as a
+#: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
+REWARDS = ("paper", "flocking")
 MAX_REWARD_WEIGHT = 1e6
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
@@ -57,6 +60,7 @@ class FlockConfig:
     action_mode: str = "collective"
     reward_weights: tuple[float, float] = (10.0, 1.0)
     force_metric: str = "mean_norm"
+    reward: str = "paper"
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -93,6 +97,7 @@ class FlockConfig:
         _choice("neighbours", self.neighbours, NEIGHBOURS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("force_metric", self.force_metric, FORCE_METRICS)
+        _choice("reward", self.reward, REWARDS)
         set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE))
         radius = self.sensing_radius
         set_(

@@ -18,6 +18,12 @@ DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
+def diverged_reward(config: FlockConfig) -> float:
+    """The reward of a step whose state stopped being finite: the paper's for a force of
+    100, or the lowest flocking score, 0."""
+    return -config.reward_weights[0] * DIVERGED_FORCE if config.reward == "paper" else 0.0
+
+
 class Gains(NamedTuple):
     """Per-robot gains, each (B * n,)."""
 
@@ -175,7 +181,10 @@ class SwarmBatch:
         strain = model.mean_strain(self._springs.lengths, self.topology)
         obs = self._observation()
         w_f, w_psi = c.reward_weights
-        reward = -w_f * f_g + w_psi * psi
+        if c.reward == "paper":
+            reward = -w_f * f_g + w_psi * psi
+        else:
+            reward = model.flocking_reward(phi, strain)
         # Usable while the metrics, the reward and the observation are finite, the reward
         # even in float32 (SB3's buffers): lengths, z-scores and w_F * F_g overflow long
         # before the positions do.
@@ -187,7 +196,7 @@ class SwarmBatch:
             psi = np.where(ok, psi, 0.0)
             phi = np.where(ok, phi, 0.0)
             strain = np.where(ok, strain, DIVERGED_STRAIN)
-            reward = np.where(ok, reward, -w_f * DIVERGED_FORCE)
+            reward = np.where(ok, reward, diverged_reward(c))
         flocked = model.is_flocked(phi, strain) & ok
         for clock, f in zip(self.clocks, flocked):
             clock.update(bool(f))

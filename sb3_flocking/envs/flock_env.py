@@ -87,10 +87,16 @@ class AESFlockEnv(gym.Env):
 
     ## Reward
 
-    ``-w_F * F_g + w_psi * psi`` (paper eq. 6 without its action term, which the
-    :class:`~sb3_flocking.ActionMeanReward` wrapper adds), with ``reward_weights=(w_F, w_psi)``,
-    F_g the global force (``force_metric``) and psi the alignment (eq. 4, 5), both of the
-    state after the step.
+    ``reward="paper"`` (the default): ``-w_F * F_g + w_psi * psi`` (paper eq. 6 without its
+    action term, which the :class:`~sb3_flocking.ActionMeanReward` wrapper adds), with
+    ``reward_weights=(w_F, w_psi)``, F_g the global force (``force_metric``) and psi the
+    alignment (eq. 4, 5), both of the state after the step. Its optimum switches the springs
+    off, a swarm that never flocks (docs/results.md).
+
+    ``reward="flocking"``: ``min(1, phi / 0.95, 0.05 / strain) + flocked``, in [0, 2]: the
+    flocked criterion (polarisation phi >= 0.95 and mean strain <= 0.05) as a dense score,
+    plus 1 on each flocked step (docs/environment.md has the study that chose it).
+    ``reward_weights`` and ``force_metric`` then only affect ``info``.
 
     ## Starting state
 
@@ -102,8 +108,8 @@ class AESFlockEnv(gym.Env):
     ## Episode end
 
     Truncated after ``max_episode_steps=1000`` (set at registration). Terminated, with
-    ``info["diverged"] = True``, a finite reward of ``-w_F * 100`` and a zero observation, if
-    the state stops being finite.
+    ``info["diverged"] = True``, a finite reward (``-w_F * 100``, or 0 with
+    ``reward="flocking"``) and a zero observation, if the state stops being finite.
 
     ## Info
 
@@ -133,6 +139,7 @@ class AESFlockEnv(gym.Env):
         range); each within +-1e6, so that every reward fits in float32.
     :param force_metric: ``"mean_norm"`` (default) or ``"norm_of_sum"`` (eq. 7 read literally;
         identically zero with shared gains, see ``docs/physics.md``).
+    :param reward: ``"paper"`` (eq. 6, the default) or ``"flocking"`` (scores flocking).
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a window).
     :param render_size: frame width and height in pixels.
     """
@@ -154,6 +161,7 @@ class AESFlockEnv(gym.Env):
         action_mode: str = "collective",
         reward_weights: tuple[float, float] = (10.0, 1.0),
         force_metric: str = "mean_norm",
+        reward: str = "paper",
         render_mode: str | None = None,
         render_size: int = 400,
     ) -> None:
@@ -163,7 +171,7 @@ class AESFlockEnv(gym.Env):
         self.config = FlockConfig(
             n_robots=n_robots, grid_shape=grid_shape, neighbours=neighbours, spacing=spacing,
             sensing_radius=sensing_radius, action_mode=action_mode,
-            reward_weights=reward_weights, force_metric=force_metric,
+            reward_weights=reward_weights, force_metric=force_metric, reward=reward,
             **{k: v for k, v in given.items() if v is not None},
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
