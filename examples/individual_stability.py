@@ -110,7 +110,7 @@ def main() -> None:
     args = ap.parse_args()
     th.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    extra = {} if args.max_grad_norm is None else {"max_grad_norm": args.max_grad_norm}
+    extra: dict = {} if args.max_grad_norm is None else {"max_grad_norm": args.max_grad_norm}
     if args.reward != "paper":
         extra["reward"] = args.reward
     cfg = TrainConfig(robots=args.robots, mode="individual", steps=args.steps, seed=args.seed, **extra)

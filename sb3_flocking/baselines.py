@@ -6,7 +6,8 @@ episode and are scored by the very return DDPG maximises (eq. 6, action term inc
 
 - :func:`constant` : a fixed triple (the middle or the top of the action box);
 - :func:`cma_es` : CMA-ES (the ``cma`` package) on the episode return;
-- :func:`random_search` : uniform random triples in the box, the best one kept.
+- :func:`random_search` : uniform random triples in the box, the best one kept;
+- :func:`cma_es_schedule` : CMA-ES over open-loop schedules of piecewise-constant gains.
 
 Budgets count environment steps, as DDPG's do: one candidate is scored on one episode of up
 to 1000 steps, so DDPG's 100,000 steps are a budget of 100 episodes. Candidates of one
@@ -50,8 +51,13 @@ class SearchResult:
 def with_action_term(
     r: RolloutResult, gains: np.ndarray, w_action: float
 ) -> np.ndarray:
-    """Eq. 6 returns: the env's return plus the ``ActionMeanReward`` term of constant gains."""
+    """Eq. 6 returns: the env's return plus the ``ActionMeanReward`` term of constant gains.
+
+    For a schedule (G, P, 3) the term is averaged over its phases (exact for full episodes).
+    """
     gains = np.clip(np.atleast_2d(gains), 0.0, HIGH)
+    if gains.ndim == 3:
+        gains = gains.mean(axis=1)
     per_step = w_action * (gains / HIGH).mean(axis=1)  # as ActionMeanReward adds each step
     per_step = per_step.reshape(per_step.shape + (1,) * (r.steps.ndim - 1))
     return r.episode_return + per_step * r.steps
@@ -114,6 +120,41 @@ def cma_es(
         ret, _ = _score(config, g, res, seed, w_action, max_steps)
         if len(xs) == es.popsize:
             es.tell(xs, list(-ret))  # cma minimises
+        if ret.max() > best:
+            best, res.gains = float(ret.max()), g[int(ret.argmax())]
+        res.history.append((res.episodes, best))
+    return res
+
+
+def cma_es_schedule(
+    config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
+    w_action: float = 1.0, max_steps: int = 1000, popsize: int | None = None,
+    sigma0: float = 0.3,
+) -> SearchResult:
+    """CMA-ES over open-loop schedules: ``phases`` constant triples of equal length.
+
+    The honest non-learning rival of a closed-loop policy: it may change the gains during
+    the episode, but only at fixed times, whatever the swarm does. The search space is the
+    normalised box [0, 1]^(3 * phases), started at its centre; each candidate is scored on
+    one episode of a fresh search seed, as :func:`cma_es` does. ``gains`` of the result has
+    shape (phases, 3).
+    """
+    import cma  # the ``results`` extra
+
+    if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= max_steps:
+        raise ValueError(f"phases must be an int in [1, max_steps={max_steps}], got {phases!r}")
+    opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
+    if popsize:
+        opts["popsize"] = popsize
+    es = cma.CMAEvolutionStrategy([0.5] * (3 * phases), sigma0, opts)
+    res = SearchResult(f"CMA-ES schedule ({phases} phases)", np.tile(HIGH / 2, (phases, 1)))
+    best = -np.inf
+    while res.episodes < budget_episodes and not es.stop():
+        xs = es.ask()[: budget_episodes - res.episodes]
+        g = np.clip(np.asarray(xs), 0.0, 1.0).reshape(len(xs), phases, 3) * HIGH
+        ret, _ = _score(config, g, res, seed, w_action, max_steps)
+        if len(xs) == es.popsize:
+            es.tell(xs, list(-ret))
         if ret.max() > best:
             best, res.gains = float(ret.max()), g[int(ret.argmax())]
         res.history.append((res.episodes, best))

@@ -100,7 +100,8 @@ _TRAIN_FIELDS = {
     "noise_sigma": "noise_sigma", "n_envs": "n_envs", "episode_steps": "episode_steps",
     "learning_starts": "learning_starts", "lr": "learning_rate", "batch_size": "batch_size",
     "buffer_size": "buffer_size", "checkpoint_every": "checkpoint_every", "device": "device",
-    "threads": "threads", "reward": "reward",
+    "threads": "threads", "reward": "reward", "optimizer": "optimizer",
+    "max_grad_norm": "max_grad_norm",
 }
 #: Options that may change when a run is resumed.
 _RESUMABLE = {"steps", "checkpoint_every", "device", "threads"}
@@ -399,6 +400,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=_NONNEG, help="steps (default 10000; 0: end only)")
     t.add_argument("--device", help="torch device (default cpu)")
     t.add_argument("--threads", type=_POS, help="torch CPU threads (default 1)")
+    t.add_argument("--optimizer", choices=("sgd", "adam"),
+                   help="sgd: the paper's, momentum 0.3 (default); adam: torch's Adam")
+    t.add_argument("--max-grad-norm", type=_finite_float,
+                   help="clip each network's gradient norm (default: none, as the paper)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 

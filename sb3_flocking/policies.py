@@ -81,6 +81,20 @@ def _paper_init_mlp(layers: nn.Module, final_bound: float) -> None:
         uniform_init_(linears[-1], final_bound)
 
 
+def clip_gradients(optimizer: th.optim.Optimizer, max_norm: float) -> None:
+    """Make every ``optimizer.step()`` first clip the global norm of its parameters'
+    gradients to ``max_norm``. It patches this one optimiser, whatever its class, so that
+    its state dict, learning-rate updates and saving are those of the optimiser itself."""
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    step = optimizer.step
+
+    def clipped_step(*args: Any, **kwargs: Any) -> Any:
+        th.nn.utils.clip_grad_norm_(params, max_norm)
+        return step(*args, **kwargs)
+
+    optimizer.step = clipped_step  # type: ignore[method-assign]
+
+
 class FlockCNN(BaseFeaturesExtractor):
     """The paper's convolutional feature extractor for the ``(C, rows, cols)`` swarm image.
 
@@ -192,6 +206,9 @@ class FlockPolicy(TD3Policy):
         no, each network has its own).
     :param actor_final_init: half-width of the uniform init of the actor's last layer.
     :param critic_final_init: half-width of the uniform init of the critic's last layer.
+    :param max_grad_norm: clip the gradient of each network to this global norm before every
+        optimiser step (``torch.nn.utils.clip_grad_norm_``); ``None`` (the paper) clips
+        nothing. The individual mode needs it: docs/training.md, "A stable individual mode".
     """
 
     def __init__(
@@ -210,7 +227,14 @@ class FlockPolicy(TD3Policy):
         share_features_extractor: bool = False,
         actor_final_init: float = PAPER_ACTOR_FINAL_INIT,
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
+        max_grad_norm: float | None = None,
     ) -> None:
+        if max_grad_norm is not None and not (
+            isinstance(max_grad_norm, (int, float)) and not isinstance(max_grad_norm, bool)
+            and math.isfinite(max_grad_norm) and max_grad_norm > 0
+        ):
+            raise ValueError(f"max_grad_norm must be None or a finite number > 0, got {max_grad_norm!r}")
+        self.max_grad_norm = None if max_grad_norm is None else float(max_grad_norm)
         for name, value in (("actor_final_init", actor_final_init),
                             ("critic_final_init", critic_final_init)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -236,6 +260,12 @@ class FlockPolicy(TD3Policy):
             share_features_extractor=share_features_extractor,
         )
 
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        if self.max_grad_norm is not None:
+            clip_gradients(self.actor.optimizer, self.max_grad_norm)
+            clip_gradients(self.critic.optimizer, self.max_grad_norm)
+
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         actor = super().make_actor(features_extractor)
         _paper_init_mlp(actor.mu, self.actor_final_init)
@@ -254,6 +284,7 @@ class FlockPolicy(TD3Policy):
         data.update(
             actor_final_init=self.actor_final_init,
             critic_final_init=self.critic_final_init,
+            max_grad_norm=self.max_grad_norm,
             normalize_images=self.normalize_images,
         )
         return data

@@ -86,6 +86,9 @@ def default_action_weight(reward: str) -> float:
     """w_a when none is given: the paper's 1.0 with its reward, 0 with ``"flocking"``."""
     return DEFAULT_ACTION_WEIGHT if reward == "paper" else FLOCKING_ACTION_WEIGHT
 
+#: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (momentum 0.3) or Adam.
+OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
+
 NoiseType = Literal["ou", "normal", "none"]
 NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 
@@ -486,6 +489,10 @@ class TrainConfig:
     :param checkpoint_every: env steps between checkpoints (0: only at the end and on a signal).
     :param device: torch device (``"cpu"``, ``"cuda"``, ``"auto"``).
     :param threads: torch CPU threads (small networks train fastest on 1).
+    :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
+        defaults).
+    :param max_grad_norm: clip each network's gradient to this norm (None: the paper, no
+        clipping); see :class:`~sb3_flocking.FlockPolicy`.
     """
 
     robots: int = 25
@@ -507,6 +514,8 @@ class TrainConfig:
     checkpoint_every: int = 10_000
     device: str = "cpu"
     threads: int = 1
+    optimizer: str = "sgd"
+    max_grad_norm: float | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -531,6 +540,12 @@ class TrainConfig:
             set_(name, _finite(name, getattr(self, name)))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(
+                f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"
+            )
+        if self.max_grad_norm is not None:
+            set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, positive=True))
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"device must be a torch device name, got {self.device!r}")
 
@@ -564,7 +579,18 @@ class TrainConfig:
             buffer_size=self.buffer_size,
             learning_starts=self.learning_starts,
             device=self.device,
+            policy_kwargs=self.policy_kwargs,
         )
+
+    @property
+    def policy_kwargs(self) -> dict[str, Any]:
+        """:class:`~sb3_flocking.FlockPolicy` arguments that differ from the paper's."""
+        kwargs: dict[str, Any] = {}
+        if self.optimizer == "adam":
+            kwargs["optimizer_class"] = th.optim.Adam
+        if self.max_grad_norm is not None:
+            kwargs["max_grad_norm"] = self.max_grad_norm
+        return kwargs
 
 
 def _positive_int(name: str, value: Any) -> int:

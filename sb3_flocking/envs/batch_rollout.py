@@ -62,25 +62,30 @@ def run_paired(
     seeds: list[int] | np.ndarray,
     max_steps: int = 1000,
 ) -> RolloutResult:
-    """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,)."""
-    gains = _check_gains(gains)
+    """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,).
+
+    ``gains`` of shape (G, 3) holds each triple for the whole episode; (G, P, 3) is an
+    open-loop schedule of P phases of equal length: phase p covers steps
+    ``[p * max_steps // P, (p + 1) * max_steps // P)``.
+    """
+    schedule = _check_schedule(gains)
     seeds = [int(s) for s in seeds]
-    if len(seeds) != len(gains):
-        raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(gains)}")
-    B = len(gains)
+    if len(seeds) != len(schedule):
+        raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(schedule)}")
+    B, P = schedule.shape[:2]
     batch = SwarmBatch(replace(config, action_mode="collective"), n_swarms=B)
     rngs = []
     for b, seed in enumerate(seeds):
         rng, _ = np_random(seed)
         batch.reset_swarm(b, rng)
         rngs.append(rng)
-    robot_gains = batch.robot_gains(batch.check_action(gains, (B, 3)))
+    phases = [batch.robot_gains(batch.check_action(schedule[:, p], (B, 3))) for p in range(P)]
     total = np.zeros(B)
     steps = np.zeros(B, np.int64)
     alive = np.ones(B, bool)
     last: dict[str, np.ndarray] = {}
-    for _ in range(max_steps):
-        m = batch.step(robot_gains, rngs)
+    for t in range(max_steps):
+        m = batch.step(phases[t * P // max_steps], rngs)
         total += np.where(alive, m.reward, 0.0)
         steps += alive
         for key in ("global_force", "alignment", "polarisation", "mean_strain", "diverged"):
@@ -102,8 +107,16 @@ def run_paired(
     )
 
 
+def _check_schedule(gains: np.ndarray) -> np.ndarray:
+    """(G, 3) or (G, P, 3) -> (G, P, 3) float64."""
+    g = np.asarray(gains, dtype=np.float64)
+    if g.ndim == 3 and g.shape[2] == 3 and g.shape[1] >= 1:
+        return g
+    return _check_gains(g)[:, None, :]
+
+
 def _check_gains(gains: np.ndarray) -> np.ndarray:
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     if gains.ndim != 2 or gains.shape[1] != 3:
-        raise ValueError(f"gains must have shape (G, 3), got {gains.shape}")
+        raise ValueError(f"gains must have shape (G, 3) or (G, phases, 3), got {gains.shape}")
     return gains
