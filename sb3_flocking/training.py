@@ -196,11 +196,16 @@ def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -
 
 
 def _vec_action_weight(venv: VecEnv) -> float:
+    """w_a of a VecEnv: its VecActionMeanReward, else the ActionMeanReward inside its first
+    sub-env, asked through the VecEnv API so that it works in any VecEnv (a SubprocVecEnv's
+    sub-envs live in other processes); 0 without either."""
     v: Any = venv
     while v is not None:
         if type(v).__name__ == "VecActionMeanReward":
             return float(v.weight)
         v = getattr(v, "venv", None)
+    if venv.env_is_wrapped(ActionMeanReward, indices=[0])[0]:
+        return float(venv.get_attr("weight", indices=[0])[0])
     return 0.0
 
 
@@ -271,8 +276,11 @@ def make_flock_env(
     :param env: a registered ID (``"AESFlock-v0"``, ...), a :class:`FlockConfig`, or an env
         instance. An instance is wrapped in ``TimeLimit`` (if it has none), ``ActionMeanReward``
         (if it has none) and ``Monitor`` (if it has none); a VecEnv in ``VecActionMeanReward``
-        and ``VecMonitor``.
-    :param n_envs: number of parallel swarms (only with an ID or a config).
+        and ``VecMonitor`` (each if it has none, in its sub-envs or around it). An env or
+        VecEnv that has a monitor but no action term inside it is refused: the monitor's
+        returns would leave the term out.
+    :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
+        must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
     :param max_episode_steps: episode length (default: the ID's, else 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
@@ -304,11 +312,32 @@ def make_flock_env(
     if env_kwargs:
         raise ValueError("env_kwargs can only be used with an env ID or a FlockConfig")
     if isinstance(env, VecEnv):
-        if not _vec_has(env, "VecActionMeanReward"):
+        if n_envs not in (1, env.num_envs):
+            raise ValueError(
+                f"n_envs={n_envs}, but the given VecEnv has {env.num_envs} envs: n_envs "
+                "applies to an env ID or a FlockConfig; leave it out with a VecEnv"
+            )
+        has_term = _vec_has(env, "VecActionMeanReward") or any(
+            env.env_is_wrapped(ActionMeanReward))
+        has_monitor = _vec_has(env, "VecMonitor") or any(env.env_is_wrapped(Monitor))
+        chain = _vec_chain(env)
+        if {"VecActionMeanReward", "VecMonitor"} <= set(chain) and chain.index(
+                "VecActionMeanReward") < chain.index("VecMonitor"):
+            raise ValueError(
+                "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
+                "miss the action term; wrap it as VecMonitor(VecActionMeanReward(venv, w_a))"
+            )
+        if has_monitor and not has_term:
+            raise ValueError(
+                "the VecEnv is wrapped in VecMonitor (or its envs in Monitor) without the "
+                "action term inside: its logged returns would miss w_a * mean(a_norm); pass "
+                "it without the monitor, or as VecMonitor(VecActionMeanReward(venv, w_a))"
+            )
+        if not has_term:
             from .vec_wrappers import VecActionMeanReward
 
             env = VecActionMeanReward(env, action_weight)
-        if not _vec_has(env, "VecMonitor"):
+        if not has_monitor:
             env = VecMonitor(env)
         return env, spec_from_env(env, max_episode_steps)
     if n_envs != 1:
@@ -326,6 +355,15 @@ def make_flock_env(
     if not _has_wrapper(env, Monitor):
         env = Monitor(env)
     return env, spec_from_env(env, max_episode_steps)
+
+
+def _vec_chain(venv: VecEnv) -> list[str]:
+    """Class names of a VecEnv's wrappers, outermost first, then the base VecEnv's."""
+    names, v = [], venv
+    while v is not None:
+        names.append(type(v).__name__)
+        v = getattr(v, "venv", None)
+    return names
 
 
 def _vec_has(venv: VecEnv, name: str) -> bool:
@@ -377,6 +415,7 @@ def paper_ddpg(
     n_envs: int = 1,
     max_episode_steps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    threads: int | None = 1,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
@@ -398,10 +437,17 @@ def paper_ddpg(
     :param max_episode_steps: episode length (default: the ID's, 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
         ``{"reward_weights": (20.0, 1.0)}``.
+    :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this
+        many; ``None`` leaves them alone. The default, 1, is the fastest for these small
+        networks: with torch's default of one thread per core, the threads spend longer
+        coordinating than computing (the README's 300-step one-liner takes about 40 s on two
+        cores instead of 2 s).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
         ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
+    if threads is not None:
+        th.set_num_threads(_positive_int("threads", threads))
     wrapped, spec = make_flock_env(
         env, n_envs=n_envs, action_weight=action_weight,
         max_episode_steps=max_episode_steps, env_kwargs=env_kwargs,
@@ -580,6 +626,7 @@ class TrainConfig:
             learning_starts=self.learning_starts,
             device=self.device,
             policy_kwargs=self.policy_kwargs,
+            threads=self.threads,
         )
 
     @property

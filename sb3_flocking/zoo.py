@@ -17,11 +17,10 @@ This module imports Stable-Baselines3 (and so torch); ``import sb3_flocking`` do
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+
 import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from .hyperparams import DDPG_FILE
 from .training import DEFAULT_ACTION_WEIGHT, spec_from_env
@@ -68,31 +67,13 @@ class FlockSpecCallback(BaseCallback):
         from dataclasses import replace
 
         venv = self.training_env
-        spec = spec_from_env(venv)
-        weight = _action_weight(venv)
+        spec = spec_from_env(venv)  # w_a found in any VecEnv, SubprocVecEnv included
         seed = getattr(self.model, "seed", None)
         seeds = () if seed is None else tuple(range(int(seed), int(seed) + venv.num_envs))
-        spec = replace(spec, train_seeds=seeds)
-        if weight is not None:
-            spec = replace(spec, action_weight=weight)
-        spec.attach(self.model)
+        replace(spec, train_seeds=seeds).attach(self.model)
 
     def _on_step(self) -> bool:
         return True
-
-
-def _action_weight(venv: VecEnv) -> float | None:
-    """``w_a`` of the ActionMeanReward inside the first sub-env of a VecEnv, if any."""
-    base = venv.unwrapped if isinstance(venv, VecEnvWrapper) else venv
-    envs = getattr(base, "envs", None)  # DummyVecEnv: the gym envs themselves
-    if envs:
-        e: Any = envs[0]
-        while isinstance(e, gym.Wrapper):
-            if isinstance(e, ActionMeanReward):
-                return float(e.weight)
-            e = e.env
-        return 0.0
-    return None  # SubprocVecEnv and others: what spec_from_env found
 
 
 def zoo_train_command(env_id: str = "AESFlock-v0", *extra: str) -> list[str]:

@@ -335,3 +335,71 @@ def test_load_flock_model_reads_the_algorithm_from_the_file(tmp_path: Path) -> N
         assert type(loaded) is type(model)
         ev = evaluate_model(loaded, episodes=1, baseline=False)
         assert ev.episode_steps == 20 and ev.policy[0].length == 20
+
+
+# ---------------------------------------------------------------------------- issue 13
+
+
+def test_paper_ddpg_sets_one_torch_thread() -> None:
+    """Item 4: the README one-liner runs on one torch thread (torch's default of one per
+    core makes these small networks many times slower)."""
+    before = th.get_num_threads()
+    try:
+        th.set_num_threads(2)
+        paper_ddpg("AESFlock-v0", buffer_size=10)
+        assert th.get_num_threads() == 1
+        th.set_num_threads(2)
+        paper_ddpg("AESFlock-v0", buffer_size=10, threads=None)
+        assert th.get_num_threads() == 2
+        paper_ddpg("AESFlock-v0", buffer_size=10, threads=3)
+        assert th.get_num_threads() == 3
+        with pytest.raises(ValueError, match="threads must be an int >= 1, got 0"):
+            paper_ddpg("AESFlock-v0", buffer_size=10, threads=0)
+    finally:
+        th.set_num_threads(before)
+
+
+def test_make_flock_env_puts_the_action_term_inside_a_given_vec_monitor() -> None:
+    """Item 13: a monitored VecEnv without the term inside is refused, not wrapped wrongly;
+    n_envs that contradicts the VecEnv is refused; a correct stack is kept as it is."""
+    from sb3_flocking import AESFlockVecEnv
+    from sb3_flocking.vec_wrappers import VecActionMeanReward
+
+    with pytest.raises(ValueError, match="VecMonitor .* without the action term inside"):
+        make_flock_env(VecMonitor(AESFlockVecEnv(2, n_robots=25)))
+    with pytest.raises(ValueError, match="outside its VecMonitor"):
+        make_flock_env(VecActionMeanReward(VecMonitor(AESFlockVecEnv(2, n_robots=25)), 2.0))
+    with pytest.raises(ValueError, match="n_envs=4, but the given VecEnv has 2 envs"):
+        make_flock_env(AESFlockVecEnv(2, n_robots=25), n_envs=4)
+    good = VecMonitor(VecActionMeanReward(AESFlockVecEnv(2, n_robots=25), 2.0))
+    env, spec = make_flock_env(good, n_envs=2)
+    assert env is good and spec.action_weight == 2.0
+    bare, spec = make_flock_env(AESFlockVecEnv(2, n_robots=25), action_weight=1.5)
+    assert [type(v).__name__ for v in (bare, bare.venv, bare.venv.venv)] == [
+        "VecMonitor", "VecActionMeanReward", "AESFlockVecEnv"]
+    assert spec.action_weight == 1.5
+    # A VecEnv of envs that already add the term gets no second one.
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    dummy = DummyVecEnv([lambda: Monitor(ActionMeanReward(AESFlockEnv(), 2.5))])
+    env, spec = make_flock_env(dummy)
+    assert env is dummy and spec.action_weight == 2.5
+
+
+def test_spec_finds_the_action_weight_in_a_subproc_vec_env() -> None:
+    """Item 12: rl-zoo3's --vec-env subproc keeps each env in another process."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from sb3_flocking.training import spec_from_env
+
+    venv = SubprocVecEnv([_zoo_like_env] * 2)  # each env: Monitor(ActionMeanReward(...))
+    try:
+        assert spec_from_env(venv).action_weight == 2.5
+    finally:
+        venv.close()
+
+
+def _zoo_like_env() -> gym.Env:
+    from sb3_flocking.zoo import action_mean_reward
+
+    return action_mean_reward(Monitor(gym.make("AESFlock-v0")), weight=2.5)
