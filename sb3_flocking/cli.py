@@ -101,7 +101,7 @@ _TRAIN_FIELDS = {
     "learning_starts": "learning_starts", "lr": "learning_rate", "batch_size": "batch_size",
     "buffer_size": "buffer_size", "checkpoint_every": "checkpoint_every", "device": "device",
     "threads": "threads", "reward": "reward", "optimizer": "optimizer",
-    "max_grad_norm": "max_grad_norm",
+    "max_grad_norm": "max_grad_norm", "observation": "observation",
 }
 #: Options that may change when a run is resumed.
 _RESUMABLE = {"steps", "checkpoint_every", "device", "threads"}
@@ -400,6 +400,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=_NONNEG, help="steps (default 10000; 0: end only)")
     t.add_argument("--device", help="torch device (default cpu)")
     t.add_argument("--threads", type=_POS, help="torch CPU threads (default 1)")
+    t.add_argument("--observation", choices=("paper", "relative"),
+                   help="paper: z-scored grid (default); relative: the grid with its scale kept")
     t.add_argument("--optimizer", choices=("sgd", "adam"),
                    help="sgd: the paper's, momentum 0.3 (default); adam: torch's Adam")
     t.add_argument("--max-grad-norm", type=_finite_float,

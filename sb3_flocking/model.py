@@ -400,3 +400,26 @@ def grid_observation(
     std = np.sqrt(np.add.reduce(ch * ch, axis=2, keepdims=True) / ch.shape[2])
     ch /= np.maximum(std, 1e-8)
     return ch.reshape(n_swarms, 3, rows, cols)
+
+
+def relative_observation(
+    z: np.ndarray, theta: np.ndarray, n_swarms: int, rows: int, cols: int, spacing: float,
+    bound: float,
+) -> np.ndarray:
+    """(B, 3, rows, cols): the grid of :func:`grid_observation` with the scale kept.
+
+    Channels: x and y relative to the swarm's centroid in units of ``spacing``, and each
+    heading relative to the swarm's mean heading arg(mean_i n_i), divided by pi (in [-1, 1)).
+    The z-scores of :func:`grid_observation` divide each channel by its spread, so they show
+    a swarm aligned to 0.01 rad exactly as one whose headings are uniform, and a lattice
+    stretched twice as one at rest: neither polarisation nor strain can be read from them.
+    Positions are clipped to [-bound, bound] so that every observation lies in the box.
+    """
+    zs = z.reshape(n_swarms, -1)
+    rel = (zs - np.add.reduce(zs, axis=1, keepdims=True) / zs.shape[1]) / spacing
+    mean_heading = np.angle(np.add.reduce(np.exp(1j * theta).reshape(n_swarms, -1), axis=1))
+    ch = np.empty((n_swarms, 3, rows * cols))
+    ch[:, 0] = np.clip(rel.real, -bound, bound)
+    ch[:, 1] = np.clip(rel.imag, -bound, bound)
+    ch[:, 2] = wrap_angle(theta.reshape(n_swarms, -1) - mean_heading[:, None]) / math.pi
+    return ch.reshape(n_swarms, 3, rows, cols)

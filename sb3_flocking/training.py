@@ -14,9 +14,11 @@ model at ``DIR/model.zip``. The model file carries its env configuration
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
+import random
 import shutil
 import signal
 import sys
@@ -43,10 +45,10 @@ from stable_baselines3.common.noise import (
     OrnsteinUhlenbeckActionNoise,
     VectorizedActionNoise,
 )
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from .envs import AESFlockEnv, FlockConfig
-from .envs.config import ACTION_MODES, REWARDS
+from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS
 from .envs.flock_env import action_space, observation_space
 from .policies import FlockPolicy
 from .validation import finite as _finite
@@ -524,6 +526,7 @@ class TrainConfig:
     :param w_action: w_a of eq. 6 (paper: 1 to 3); default 1 with ``reward="paper"``, 0 with
         ``"flocking"``.
     :param reward: ``"paper"`` (eq. 6) or ``"flocking"`` (docs/environment.md).
+    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (scale kept).
     :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
     :param noise_sigma: noise scale in the normalised action space (default 0.2).
     :param n_envs: parallel swarms.
@@ -549,6 +552,7 @@ class TrainConfig:
     w_align: float = 1.0
     w_action: float | None = None
     reward: str = "paper"
+    observation: str = "paper"
     noise: str = "ou"
     noise_sigma: float = DEFAULT_NOISE_SIGMA
     n_envs: int = 1
@@ -580,6 +584,10 @@ class TrainConfig:
             set_(name, _non_negative_int(name, getattr(self, name)))
         if self.reward not in REWARDS:
             raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(
+                f"observation must be one of {', '.join(OBSERVATIONS)}, got {self.observation!r}"
+            )
         if self.w_action is None:
             set_("w_action", default_action_weight(self.reward))
         for name in ("w_force", "w_align", "w_action"):
@@ -600,6 +608,7 @@ class TrainConfig:
         return dict(
             n_robots=self.robots, action_mode=self.mode,
             reward_weights=(self.w_force, self.w_align), reward=self.reward,
+            observation=self.observation,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -667,14 +676,90 @@ CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
 EPISODES_FILE = "episodes.csv"
 TENSORBOARD_DIR = "tensorboard"
+#: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).
+REPLAY_BUFFER_FILE = "replay_buffer.npz"
+#: What else an exact resume needs: the training env and every random generator.
+RESUME_STATE_FILE = "resume_state.pkl"
+#: The whole preallocated buffer, as SB3 pickles it (checkpoints of sb3-flocking <= 0.x).
+OLD_REPLAY_BUFFER_FILE = "replay_buffer.pkl"
 
 
-def write_checkpoint(model: BaseAlgorithm, run_dir: Path, keep: int = 2) -> Path:
-    """Model and replay buffer in ``run_dir/checkpoints/step-<t>/``, written atomically.
+def save_replay_buffer(buffer: Any, path: str | os.PathLike[str]) -> Path:
+    """Write the transitions that an SB3 ``ReplayBuffer`` holds, not its capacity.
 
-    Both files go to a temporary folder that is renamed into place, so a checkpoint folder is
-    complete or absent; older checkpoints beyond the ``keep`` newest are removed.
+    SB3's ``save_replay_buffer`` pickles the whole preallocated buffer: 100,000 transitions
+    (about 60 MB at N = 25) however few are filled. This writes an uncompressed ``.npz`` of
+    the filled rows of each array (all of them once the buffer has wrapped around) and its
+    write position; :func:`load_replay_buffer` puts them back, so the buffer's contents are
+    the same to the last bit.
     """
+    size = int(buffer.buffer_size)
+    n = size if buffer.full else int(buffer.pos)
+    arrays = {name: a[:n] for name, a in vars(buffer).items()
+              if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] == size}
+    meta = {"buffer_size": size, "pos": int(buffer.pos), "full": bool(buffer.full),
+            "n_envs": int(buffer.n_envs), "class": type(buffer).__name__}
+    path = Path(path)
+    with open(path, "wb") as f:
+        np.savez(f, __meta__=np.array(json.dumps(meta)), **arrays)
+    return path
+
+
+def load_replay_buffer(model: BaseAlgorithm, path: str | os.PathLike[str]) -> None:
+    """Fill ``model.replay_buffer`` from :func:`save_replay_buffer`'s file.
+
+    :raises ValueError: if the file's buffer does not fit the model's (size, shapes, dtypes).
+    """
+    buffer = model.replay_buffer
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["__meta__"]))
+        if meta["buffer_size"] != buffer.buffer_size or meta["n_envs"] != buffer.n_envs:
+            raise ValueError(
+                f"{path}: a replay buffer of {meta['buffer_size']} x {meta['n_envs']} envs, but "
+                f"the model's holds {buffer.buffer_size} x {buffer.n_envs}"
+            )
+        for name in data.files:
+            if name == "__meta__":
+                continue
+            target, saved = getattr(buffer, name, None), data[name]
+            if (not isinstance(target, np.ndarray) or target.shape[1:] != saved.shape[1:]
+                    or target.dtype != saved.dtype):
+                raise ValueError(f"{path}: its {name!r} does not fit the model's replay buffer")
+            target[: len(saved)] = saved
+    buffer.pos, buffer.full = int(meta["pos"]), bool(meta["full"])
+
+
+def resume_state(model: BaseAlgorithm, episodes_in_progress: Any = None) -> dict[str, Any]:
+    """What a checkpoint needs beside the model and the buffer to continue exactly.
+
+    The training env as it is (swarm states, step counts, monitors, each env's generator) and
+    the generators of numpy, torch, Python and the model's action space, which draw the
+    minibatches, the exploration noise, the random actions of the first steps and TD3's
+    target noise; ``episodes_in_progress`` is :class:`~sb3_flocking.FlockMetricsCallback`'s
+    running sums, so that ``episodes.csv`` continues as if uninterrupted.
+    """
+    return {
+        "env": model.get_env(),
+        "numpy": np.random.get_state(),
+        "torch": th.get_rng_state(),
+        "random": random.getstate(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+        "episodes_in_progress": episodes_in_progress,
+    }
+
+
+def write_checkpoint(
+    model: BaseAlgorithm, run_dir: Path, keep: int = 2, state: dict[str, Any] | None = None,
+) -> Path:
+    """Model, replay buffer (its filled part) and ``state`` in ``run_dir/checkpoints/step-<t>/``.
+
+    The files go to a temporary folder that is renamed into place, so a checkpoint folder is
+    complete or absent; older checkpoints beyond the ``keep`` newest are removed.
+
+    :param state: :func:`resume_state` (written to ``resume_state.pkl``), for an exact resume.
+    """
+    import cloudpickle
+
     root = run_dir / CHECKPOINT_DIR
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step-{model.num_timesteps:012d}"
@@ -682,7 +767,9 @@ def write_checkpoint(model: BaseAlgorithm, run_dir: Path, keep: int = 2) -> Path
     try:
         model.save(tmp / MODEL_FILE)
         if getattr(model, "replay_buffer", None) is not None:
-            model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            save_replay_buffer(model.replay_buffer, tmp / REPLAY_BUFFER_FILE)
+        if state is not None:
+            (tmp / RESUME_STATE_FILE).write_bytes(cloudpickle.dumps(state))
         (tmp / "state.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
         for p in tmp.iterdir():
             with open(p, "rb") as f:
@@ -706,6 +793,11 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
     return sorted(p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file())
 
 
+# Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped
+# but before it stores that step's transition, while at the start of a rollout the previous
+# step is stored and trained on, so a checkpoint taken there is an exact point to resume from.
+
+
 class _CheckpointEvery(BaseCallback):
     def __init__(self, every: int, save: Callable[[], Path]) -> None:
         super().__init__()
@@ -714,27 +806,36 @@ class _CheckpointEvery(BaseCallback):
     def _on_training_start(self) -> None:
         self._next = (self.model.num_timesteps // self.every + 1) * self.every
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
         if self.model.num_timesteps >= self._next:
             self.save()
             self._next = (self.model.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
         return True
 
 
 class _StopOnSignal(BaseCallback):
-    """Stops ``learn`` at the next step once SIGINT or SIGTERM has arrived."""
+    """Once SIGINT or SIGTERM has arrived: a checkpoint at the next rollout start, then stop."""
 
-    def __init__(self) -> None:
+    def __init__(self, save: Callable[[], Path]) -> None:
         super().__init__()
+        self.save = save
         self.signum: int | None = None
+        self.stopped_at: int | None = None  # the step of the checkpoint that the stop wrote
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:  # a second signal: stop now
             raise KeyboardInterrupt
         self.signum = signum
 
+    def _on_rollout_start(self) -> None:
+        if self.signum is not None and self.stopped_at is None:
+            self.save()
+            self.stopped_at = int(self.model.num_timesteps)
+
     def _on_step(self) -> bool:
-        return self.signum is None
+        return self.stopped_at is None
 
 
 # ---------------------------------------------------------------------------- the run
@@ -780,24 +881,30 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
     return out
 
 
-def check_free_space(run_dir: Path, model: BaseAlgorithm, keep: int = 2) -> None:
+def check_free_space(
+    run_dir: Path, model: BaseAlgorithm, keep: int = 2, steps: int | None = None,
+) -> None:
     """Refuse to start when ``run_dir`` cannot hold the run's checkpoints.
 
-    A checkpoint holds the replay buffer; ``keep`` of them are kept and one more is written
-    before the oldest goes, so ``keep + 1`` buffers must fit, with the model files.
+    A checkpoint holds the filled part of the replay buffer, at most ``steps`` transitions;
+    ``keep`` checkpoints are kept and one more is written before the oldest goes, so
+    ``keep + 1`` buffers must fit, with the model files.
 
     :raises RunError: naming the folder, the free space and the need.
     """
     buffer = getattr(model, "replay_buffer", None)
     arrays = [v for v in vars(buffer).values() if isinstance(v, np.ndarray)] if buffer else []
+    size = int(getattr(buffer, "buffer_size", 0) or 0)
+    filled = size if steps is None else min(size, int(steps))
+    data = sum(a.nbytes for a in arrays) * filled // max(size, 1)
     params = sum(p.numel() * p.element_size() for p in model.policy.parameters())
-    need = (keep + 1) * (sum(a.nbytes for a in arrays) + 4 * params)  # model.zip: weights,
-    free = shutil.disk_usage(run_dir).free  # targets and optimiser state
+    need = (keep + 1) * (data + 4 * params)  # model.zip: weights, targets and optimiser state
+    free = shutil.disk_usage(run_dir).free
     if free < need:
         raise RunError(
             f"--out {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
             f"about {need / 2**20:.0f} MiB ({keep + 1} copies of a replay buffer of "
-            f"{getattr(buffer, 'buffer_size', 0):,} transitions); free space or lower --buffer-size"
+            f"{filled:,} transitions); free space or lower --buffer-size"
         )
 
 
@@ -844,10 +951,11 @@ def run_training(
         )
     result = RunResult(run_dir=run_dir, num_timesteps=0)
     model: DDPG | None = None
+    episodes_in_progress = None
     if resume:
         ckpts = list_checkpoints(run_dir)
         if ckpts:
-            model = _load_checkpoint(config, ckpts[-1])
+            model, episodes_in_progress = _load_checkpoint(config, ckpts[-1])
             log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of {config.steps}")
         else:
             log(f"no checkpoint in {run_dir}: starting the run from step 0")
@@ -860,7 +968,7 @@ def run_training(
                 )
     if model is None:
         model = config.build_model()
-    check_free_space(run_dir, model)
+    check_free_space(run_dir, model, steps=config.steps)
     env_config = FlockModelSpec.from_model(model).config.to_dict()
     atomic_write_text(
         run_dir / CONFIG_FILE,
@@ -880,11 +988,15 @@ def run_training(
     # Rows of episodes after the checkpoint (a run killed without one) are dropped.
     start_episode = truncate_csv_after(csv_path, model.num_timesteps)
     metrics = FlockMetricsCallback(csv_path=csv_path, start_episode=start_episode)
-    stop = _StopOnSignal()
+    if episodes_in_progress is not None:
+        metrics._running = episodes_in_progress
 
     def save() -> Path:
-        result.checkpoint = write_checkpoint(model, run_dir)
+        state = resume_state(model, copy.deepcopy(metrics._running))
+        result.checkpoint = write_checkpoint(model, run_dir, state=state)
         return result.checkpoint
+
+    stop = _StopOnSignal(save)
 
     callbacks: list[BaseCallback] = [metrics, stop]
     if config.checkpoint_every > 0:
@@ -914,8 +1026,11 @@ def run_training(
                 f"{last[-1] if last else 'none'} (try a lower --lr)"
             ) from None
         with _signals_ignored(handle_signals):
-            save()
-            result.num_timesteps = model.num_timesteps
+            if stop.stopped_at is not None:  # stopped by a signal, with its checkpoint
+                result.num_timesteps = stop.stopped_at
+            else:
+                save()
+                result.num_timesteps = model.num_timesteps
             if stop.signum is None:
                 result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
     finally:
@@ -939,21 +1054,47 @@ def _signals_ignored(enabled: bool) -> Iterator[None]:
             signal.signal(s, h)
 
 
-def _load_checkpoint(config: TrainConfig, ckpt: Path) -> DDPG:
+def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
+    """The model of a checkpoint, ready to continue, and the episodes in progress (if saved).
+
+    With ``resume_state.pkl`` the run continues exactly: the same env, generators and buffer
+    as at the checkpoint. An older checkpoint (without it) resets the env with seeds
+    ``seed + t + i`` (t: the checkpoint's step, i: the sub-env), added to the model's
+    ``train_seeds``.
+    """
+    import cloudpickle
+
     fresh = config.build_model()  # the env, wrappers and noise of this run
-    env = fresh.get_env()
     try:
-        model = DDPG.load(ckpt / MODEL_FILE, env=env, device=config.device)
-        buffer = ckpt / "replay_buffer.pkl"
-        if buffer.is_file():
-            model.load_replay_buffer(buffer)
+        state_file = ckpt / RESUME_STATE_FILE
+        state = cloudpickle.loads(state_file.read_bytes()) if state_file.is_file() else None
+        env = state["env"] if state is not None else fresh.get_env()
+        model = DDPG.load(ckpt / MODEL_FILE, env=env, device=config.device,
+                          force_reset=state is None)
+        if (ckpt / REPLAY_BUFFER_FILE).is_file():
+            load_replay_buffer(model, ckpt / REPLAY_BUFFER_FILE)
+        elif (ckpt / OLD_REPLAY_BUFFER_FILE).is_file():
+            model.load_replay_buffer(ckpt / OLD_REPLAY_BUFFER_FILE)
     except Exception as e:  # a checkpoint is written atomically; this is a foreign one
         raise RunError(f"cannot load checkpoint {ckpt}: {e}") from None
-    # Continue the env and noise streams deterministically from where the run stopped.
-    model.set_random_seed(config.seed + model.num_timesteps)
+    seeds = tuple(int(s) for s in getattr(model, "train_seeds", ()) or ())
+    if state is None:
+        # Continue the env and noise streams deterministically from where the run stopped.
+        seed = config.seed + model.num_timesteps
+        model.set_random_seed(seed)
+        seeds += tuple(range(seed, seed + model.get_env().num_envs))
     spec = FlockModelSpec.from_model(fresh)
-    spec.attach(model)
-    return model
+    replace(spec, train_seeds=tuple(dict.fromkeys(spec.train_seeds + seeds))).attach(model)
+    if state is not None:
+        base = model.get_env()
+        while isinstance(base, VecEnvWrapper):
+            base = base.venv
+        base._reset_seeds()  # DDPG.load seeded it for a reset that will not happen
+        np.random.set_state(state["numpy"])
+        th.set_rng_state(state["torch"])
+        random.setstate(state["random"])
+        model.action_space.np_random.bit_generator.state = state["action_space"]
+    return model, (state or {}).get("episodes_in_progress")
 
 
 def _paper_defaults() -> dict[str, Any]:

@@ -20,6 +20,9 @@ ACTION_MODES = ("collective", "individual")
 #: ``reward="paper"``: eq. 6, -w_F F_g + w_psi psi; ``"flocking"``: the flocked criterion as a
 #: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
 REWARDS = ("paper", "flocking")
+#: ``observation="paper"``: the z-scored x, y, theta grid; ``"relative"``: the same grid with
+#: the scale kept (model.relative_observation), so that alignment and strain are visible.
+OBSERVATIONS = ("paper", "relative")
 MAX_REWARD_WEIGHT = 1e6
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
@@ -61,6 +64,7 @@ class FlockConfig:
     reward_weights: tuple[float, float] = (10.0, 1.0)
     force_metric: str = "mean_norm"
     reward: str = "paper"
+    observation: str = "paper"
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -98,6 +102,7 @@ class FlockConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("force_metric", self.force_metric, FORCE_METRICS)
         _choice("reward", self.reward, REWARDS)
+        _choice("observation", self.observation, OBSERVATIONS)
         set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE))
         radius = self.sensing_radius
         set_(

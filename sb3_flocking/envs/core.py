@@ -215,8 +215,14 @@ class SwarmBatch:
     # ------------------------------------------------------------------ observation
 
     def _observation(self) -> np.ndarray:
+        c = self.config
+        if c.observation == "relative":
+            return model.relative_observation(
+                self.z, self.headings, self.n_swarms, c.rows, c.cols, c.spacing,
+                bound=math.sqrt(c.n_robots),
+            ).astype(np.float32)
         return model.grid_observation(
-            self.z, self.headings, self.n_swarms, self.config.rows, self.config.cols
+            self.z, self.headings, self.n_swarms, c.rows, c.cols
         ).astype(np.float32)
 
     def observation(self) -> np.ndarray:

@@ -84,6 +84,10 @@ class AESFlockEnv(gym.Env):
     ``Box(-sqrt(N), sqrt(N), (3, rows, cols), float32)``: channels x, y and theta of robot i
     at its grid cell ``(i // cols, i % cols)``, each channel normalised over the robots to
     zero mean and unit population variance (std floored at 1e-8), as in the paper.
+    ``observation="relative"``: the same box and grid, but x and y are measured from the
+    swarm's centroid in units of ``spacing`` (clipped to +-sqrt(N)) and theta from the mean
+    heading, divided by pi; unlike z-scores these show how aligned and how stretched the
+    swarm is (docs/environment.md).
 
     ## Reward
 
@@ -140,6 +144,9 @@ class AESFlockEnv(gym.Env):
     :param force_metric: ``"mean_norm"`` (default) or ``"norm_of_sum"`` (eq. 7 read literally;
         identically zero with shared gains, see ``docs/physics.md``).
     :param reward: ``"paper"`` (eq. 6, the default) or ``"flocking"`` (scores flocking).
+    :param observation: ``"paper"`` (z-scored grid, the default) or ``"relative"`` (the
+        grid with its scale kept: positions from the centroid in spacings, headings from the
+        mean heading over pi; see the observation space above).
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a window).
     :param render_size: frame width and height in pixels.
     """
@@ -162,6 +169,7 @@ class AESFlockEnv(gym.Env):
         reward_weights: tuple[float, float] = (10.0, 1.0),
         force_metric: str = "mean_norm",
         reward: str = "paper",
+        observation: str = "paper",
         render_mode: str | None = None,
         render_size: int = 400,
     ) -> None:
@@ -172,6 +180,7 @@ class AESFlockEnv(gym.Env):
             n_robots=n_robots, grid_shape=grid_shape, neighbours=neighbours, spacing=spacing,
             sensing_radius=sensing_radius, action_mode=action_mode,
             reward_weights=reward_weights, force_metric=force_metric, reward=reward,
+            observation=observation,
             **{k: v for k, v in given.items() if v is not None},
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
