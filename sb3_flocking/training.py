@@ -51,6 +51,7 @@ from .envs import AESFlockEnv, FlockConfig
 from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS
 from .envs.flock_env import action_space, observation_space
 from .policies import FlockPolicy
+from .validation import choice as _choice
 from .validation import finite as _finite
 from .validation import only_fields
 from .version import __version__
@@ -582,22 +583,15 @@ class TrainConfig:
             set_(name, _positive_int(name, getattr(self, name)))
         for name in ("seed", "learning_starts", "checkpoint_every"):
             set_(name, _non_negative_int(name, getattr(self, name)))
-        if self.reward not in REWARDS:
-            raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
-        if self.observation not in OBSERVATIONS:
-            raise ValueError(
-                f"observation must be one of {', '.join(OBSERVATIONS)}, got {self.observation!r}"
-            )
+        _choice("reward", self.reward, REWARDS)
+        _choice("observation", self.observation, OBSERVATIONS)
         if self.w_action is None:
             set_("w_action", default_action_weight(self.reward))
         for name in ("w_force", "w_align", "w_action"):
             set_(name, _finite(name, getattr(self, name)))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
-        if self.optimizer not in OPTIMIZERS:
-            raise ValueError(
-                f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"
-            )
+        _choice("optimizer", self.optimizer, OPTIMIZERS)
         if self.max_grad_norm is not None:
             set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, positive=True))
         if not isinstance(self.device, str) or not self.device:
@@ -1094,7 +1088,19 @@ def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
         th.set_rng_state(state["torch"])
         random.setstate(state["random"])
         model.action_space.np_random.bit_generator.state = state["action_space"]
+        if model.action_noise is not None:
+            _keep_through_next_reset(model.action_noise)
     return model, (state or {}).get("episodes_in_progress")
+
+
+def _keep_through_next_reset(noise: ActionNoise) -> None:
+    """Make the noise's next ``reset()`` do nothing: ``learn`` resets the action noise when
+    it starts, which would cut an OU process in the middle of an episode on resume."""
+
+    def skip(*args: Any, **kwargs: Any) -> None:
+        del noise.reset  # back to the class's reset from the next call on
+
+    noise.reset = skip  # type: ignore[method-assign]
 
 
 def _paper_defaults() -> dict[str, Any]:
