@@ -16,6 +16,7 @@ import pytest
 import torch as th
 
 from sb3_flocking.cli import main
+from sb3_flocking.training import load_replay_buffer
 
 th.set_num_threads(1)
 
@@ -184,10 +185,13 @@ def test_errors_in_a_real_process(tmp_path: Path) -> None:
         assert_one_line_error(p.returncode, p.stderr, model)
 
 
+_START_ARGS = ["--episode-steps", "25", "--learning-starts", "25", "--checkpoint-every", "0",
+               "--buffer-size", "2000", "--steps"]
+
+
 def _start_training(out: Path, steps: int) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "sb3_flocking.cli", "train", "--out", str(out), "--steps",
-           str(steps), "--episode-steps", "25", "--learning-starts", "25",
-           "--checkpoint-every", "0", "--buffer-size", "2000"]
+    cmd = [sys.executable, "-m", "sb3_flocking.cli", "train", "--out", str(out),
+           *_START_ARGS, str(steps)]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
@@ -220,9 +224,10 @@ def test_sigint_writes_a_checkpoint_and_resume_reaches_the_total(tmp_path: Path,
     assert "interrupted (SIGINT)" in err and "--resume" in err
     (ckpt,) = sorted((out / "checkpoints").iterdir())
     model = DDPG.load(ckpt / "model.zip")
-    model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    load_replay_buffer(model, ckpt / "replay_buffer.npz")
     assert 25 <= model.num_timesteps < 400
-    assert model.replay_buffer.size() >= model.num_timesteps - 1
+    # The checkpoint is taken where every step so far is stored and trained on.
+    assert model.replay_buffer.size() == model.num_timesteps
     assert not (out / "model.zip").exists()
 
     rc, _, err = run_cli(["train", "--resume", str(out), "--no-progress"], capsys)
@@ -235,6 +240,15 @@ def test_sigint_writes_a_checkpoint_and_resume_reaches_the_total(tmp_path: Path,
     assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1))
     steps = [int(r["timesteps"]) for r in rows]
     assert steps == sorted(steps) and steps[-1] <= 400
+    # Interrupted wherever the signal fell and resumed, it is the run that went straight on.
+    straight = tmp_path / "straight"
+    rc, _, err = run_cli(["train", "--out", str(straight), *_START_ARGS, "400",
+                          "--no-progress"], capsys)
+    assert rc == 0, err
+    a, b = DDPG.load(straight / "model.zip").policy, final.policy
+    assert all(th.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    assert (straight / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
+    assert final.train_seeds == [0]
     # Resuming a finished run does nothing.
     rc, _, err = run_cli(["train", "--resume", str(out), "--no-progress"], capsys)
     assert rc == 0 and "nothing to do" in err

@@ -34,6 +34,7 @@ from sb3_flocking.evaluation import evaluate_model, load_flock_model
 from sb3_flocking.training import (
     FlockModelSpec,
     list_checkpoints,
+    load_replay_buffer,
     make_flock_env,
     write_checkpoint,
 )
@@ -295,7 +296,7 @@ def test_checkpoints_are_complete_and_pruned(tmp_path: Path) -> None:
     assert [p.name for p in ckpts] == ["step-000000000050", "step-000000000060"]
     assert not [p for p in (tmp_path / "checkpoints").iterdir() if p.name.startswith(".")]
     loaded = DDPG.load(ckpts[-1] / "model.zip")
-    loaded.load_replay_buffer(ckpts[-1] / "replay_buffer.pkl")
+    load_replay_buffer(loaded, ckpts[-1] / "replay_buffer.npz")
     assert loaded.replay_buffer.size() == model.replay_buffer.size() > 0
 
 
@@ -403,3 +404,84 @@ def _zoo_like_env() -> gym.Env:
     from sb3_flocking.zoo import action_mean_reward
 
     return action_mean_reward(Monitor(gym.make("AESFlock-v0")), weight=2.5)
+
+
+def _tiny_run(steps: int, **kw) -> "TrainConfig":
+    from sb3_flocking.training import TrainConfig
+
+    return TrainConfig(steps=steps, episode_steps=40, learning_starts=40, buffer_size=2000,
+                       checkpoint_every=0, seed=3, **kw)
+
+
+def _run(config, out: Path, resume: bool = False):
+    from sb3_flocking.training import run_training
+
+    return run_training(config, out, resume=resume, progress_bar=False, log=lambda m: None,
+                        handle_signals=False)
+
+
+def _weights(path: Path) -> dict[str, th.Tensor]:
+    return DDPG.load(path).policy.state_dict()
+
+
+def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
+    """Item 16: a checkpoint's buffer costs what it holds, and loads back the same contents."""
+    from sb3_flocking.training import REPLAY_BUFFER_FILE, save_replay_buffer
+
+    model = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30, learning_starts=30,
+                       buffer_size=5000)
+    model.learn(70)
+    buf = model.replay_buffer
+    assert buf.pos == 70 and not buf.full
+    (ckpt,) = [write_checkpoint(model, tmp_path)]
+    assert not (ckpt / "replay_buffer.pkl").exists()
+    per_transition = sum(a.nbytes for a in vars(buf).values()
+                         if isinstance(a, np.ndarray) and a.shape[:1] == (5000,)) // 5000
+    size = (ckpt / REPLAY_BUFFER_FILE).stat().st_size
+    assert 70 * per_transition <= size < 70 * per_transition + 4096
+    fresh = paper_ddpg("AESFlock-v0", seed=1, max_episode_steps=30, buffer_size=5000)
+    load_replay_buffer(fresh, ckpt / REPLAY_BUFFER_FILE)
+    for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+        assert np.array_equal(getattr(fresh.replay_buffer, name), getattr(buf, name)), name
+    assert (fresh.replay_buffer.pos, fresh.replay_buffer.full) == (70, False)
+    # A buffer that has wrapped around is stored whole, with its write position.
+    buf.pos, buf.full = 7, True
+    save_replay_buffer(buf, tmp_path / "full.npz")
+    load_replay_buffer(fresh, tmp_path / "full.npz")
+    assert (fresh.replay_buffer.pos, fresh.replay_buffer.full) == (7, True)
+    small = paper_ddpg("AESFlock-v0", buffer_size=100)
+    with pytest.raises(ValueError, match="5000 x 1 envs, but the model's holds 100 x 1"):
+        load_replay_buffer(small, tmp_path / "full.npz")
+
+
+@pytest.mark.parametrize("stop", [80, 110])  # an episode boundary, and the middle of one
+def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, tmp_path: Path) -> None:
+    """Item 17: stopping at ``stop`` and resuming to 200 steps gives the run that went
+    straight to 200: the same weights, buffer, episodes.csv and training seeds."""
+    _run(_tiny_run(200), tmp_path / "straight")
+    _run(_tiny_run(stop), tmp_path / "resumed")
+    _run(_tiny_run(200), tmp_path / "resumed", resume=True)
+    a, b = _weights(tmp_path / "straight" / "model.zip"), _weights(tmp_path / "resumed" / "model.zip")
+    assert a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
+    assert (tmp_path / "straight" / "episodes.csv").read_text() == (
+        tmp_path / "resumed" / "episodes.csv").read_text()
+    for run in ("straight", "resumed"):
+        assert DDPG.load(tmp_path / run / "model.zip").train_seeds == [3]
+
+
+def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path) -> None:
+    """Item 17: a checkpoint of an older version (no resume state, a pickled buffer) resumes
+    with the env reset on seed + step, and that seed joins the model's training seeds."""
+    from sb3_flocking.training import REPLAY_BUFFER_FILE, RESUME_STATE_FILE
+
+    out = tmp_path / "old"
+    _run(_tiny_run(80), out)
+    (ckpt,) = list_checkpoints(out)
+    (ckpt / RESUME_STATE_FILE).unlink()
+    model = DDPG.load(ckpt / "model.zip")
+    load_replay_buffer(model, ckpt / REPLAY_BUFFER_FILE)
+    model.save_replay_buffer(ckpt / "replay_buffer.pkl")  # SB3's own format
+    (ckpt / REPLAY_BUFFER_FILE).unlink()
+    _run(_tiny_run(120), out, resume=True)
+    final = DDPG.load(out / "model.zip")
+    assert final.train_seeds == [3, 83] and final.num_timesteps == 120
