@@ -12,7 +12,8 @@ import numpy as np
 from .. import model
 from .config import ACTION_HIGH, FlockConfig
 
-#: Values reported for a swarm whose state stopped being finite (its episode then ends).
+#: Values reported for a swarm whose state stopped being finite, or whose mean spring force
+#: |f_i| passed DIVERGED_FORCE (its episode then ends).
 DIVERGED_FORCE = 100.0
 DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -187,8 +188,16 @@ class SwarmBatch:
             reward = model.flocking_reward(phi, strain)
         # Usable while the metrics, the reward and the observation are finite, the reward
         # even in float32 (SB3's buffers): lengths, z-scores and w_F * F_g overflow long
-        # before the positions do.
-        ok = np.isfinite(strain + psi + phi) & (np.abs(reward) < FLOAT32_MAX)
+        # before the positions do. A swarm whose mean spring force passes DIVERGED_FORCE has
+        # blown up (unequal per-robot k break Newton's third law and can feed themselves):
+        # it ends there too, so that no reward is ever below the diverged one and a learner
+        # never sees the astronomically large finite forces on the way to overflow
+        # (docs/training.md, "A stable individual mode").
+        mean_norm = f_g if c.force_metric == "mean_norm" else model.per_swarm_mean(norm, B)
+        ok = (
+            np.isfinite(strain + psi + phi) & (mean_norm <= DIVERGED_FORCE)
+            & (np.abs(reward) < FLOAT32_MAX)
+        )
         if not ok.all() or not np.isfinite(obs).all():
             ok &= np.isfinite(obs).reshape(B, -1).all(axis=1)
             obs[~ok] = 0.0
