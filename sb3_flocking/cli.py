@@ -1,4 +1,4 @@
-"""The ``sb3-flocking`` command line: simulate, train, evaluate, demo.
+"""The ``sb3-flocking`` command line: simulate, train, evaluate, demo, sweep.
 
 Errors print one line on stderr (``sb3-flocking <command>: error: ...``) and exit non-zero,
 without a traceback (set ``SB3_FLOCKING_DEBUG=1`` to see one). torch and SB3 load only inside
@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import signal
 import sys
 import time
@@ -24,6 +26,8 @@ DEMO_STEPS = 6000
 DEMO_EPISODE_STEPS = 250
 DEMO_EVAL_EPISODES = 3
 DEMO_EVAL_EPISODE_STEPS = 1000
+#: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
+DEMO_REWARD = "flocking"
 
 
 class CLIError(Exception):
@@ -64,12 +68,68 @@ def _finite_float(text: str) -> float:
 _POS, _NONNEG = _int_at_least(1), _int_at_least(0)
 
 
+def _robots(text: str) -> int:
+    """A swarm size on a square lattice, the one rule of every subcommand's ``--robots``."""
+    from .validation import SQUARE_SWARM_RULE, is_square_swarm
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {text!r}") from None
+    if not is_square_swarm(value):
+        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {value}")
+    return value
+
+
+_robots.__name__ = "swarm size"
+
+
+def _option_names(msg: str, fields: dict[str, str] | None = None) -> str:
+    """A library message in the CLI's words: each field it names (``"n_envs must be ..."``,
+    ``"steps=40"``) becomes the option (``"--n-envs must be ..."``, ``"--steps 40"``).
+
+    :param fields: option -> field of the library (default: ``train``'s).
+    """
+    for opt, f in (_TRAIN_FIELDS if fields is None else fields).items():
+        flag = "--" + opt.replace("_", "-")
+        if msg.startswith(f + " "):
+            msg = flag + msg[len(f):]
+        msg = re.sub(rf"(?<![\w.-]){re.escape(f)}=", flag + " ", msg)
+    return msg
+
+
+def _program(name: str) -> str:
+    """How to call ``name``, an executable of this Python environment, as printed advice: the
+    path relative to the working directory when it lies under it (``.venv/bin/sb3-flocking``
+    after ``make``), the bare name when that is what the shell finds, else the full path."""
+    import shutil
+
+    path = Path(sys.executable).parent / name
+    if not path.is_file():
+        return name
+    found = shutil.which(name)
+    if found is not None and Path(found).resolve() == path.resolve():
+        return name
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 # ---------------------------------------------------------------------------- simulate
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from .envs import MID_GAINS, AESFlockEnv
 
+    from .envs import ACTION_HIGH
+
+    if args.gains is not None:
+        outside = [f"{name} {g:g} is outside [0, {high:g}]" for name, g, high in
+                   zip(("k", "beta", "alpha"), args.gains, ACTION_HIGH) if not 0 <= g <= high]
+        if outside:
+            raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
+                           f"{'; '.join(outside)} (the action box)")
     env = AESFlockEnv(n_robots=args.robots, action_mode="collective")
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
@@ -125,28 +185,39 @@ def _train_config(args: argparse.Namespace) -> tuple[Any, Path, bool]:
                     "and --threads may change on --resume"
                 )
         changes = {f: v for f, v in given.items() if f in _RESUMABLE}
-        return TrainConfig.from_dict({**saved.to_dict(), **changes}), run_dir, True
+        config = TrainConfig.from_dict({**saved.to_dict(), **changes})
+        _check_device(config.device)
+        return config, run_dir, True
     if args.out is None:
         raise CLIError("--out DIR is required (or --resume DIR to continue a run)")
     try:
-        return TrainConfig(**given), Path(args.out), False
+        config = TrainConfig(**given)
+    except ValueError as e:
+        raise CLIError(_option_names(str(e))) from None
+    _check_device(config.device)
+    return config, Path(args.out), False
+
+
+def _check_device(device: str) -> None:
+    from .training import check_device
+
+    try:
+        check_device(device)
     except ValueError as e:
         raise CLIError(_option_names(str(e))) from None
 
 
-def _option_names(msg: str) -> str:
-    """``"n_envs must be ..."`` -> ``"--n-envs must be ..."``: errors name the CLI option."""
-    for opt, f in _TRAIN_FIELDS.items():
-        if msg.startswith(f + " "):
-            return f"--{opt.replace('_', '-')}" + msg[len(f):]
-    return msg
+def _say(msg: str) -> None:
+    """A note of the library on stderr, in the CLI's words (see :func:`_option_names`)."""
+    print(_option_names(msg), file=sys.stderr)
 
 
 def _train(args: argparse.Namespace) -> int:
     config, run_dir, resume = _train_config(args)
     from .training import run_training
 
-    result = run_training(config, run_dir, resume=resume, progress_bar=not args.no_progress)
+    result = run_training(config, run_dir, resume=resume, progress_bar=not args.no_progress,
+                          log=_say)
     return _report_run(result, config)
 
 
@@ -156,7 +227,7 @@ def _report_run(result: Any, config: Any) -> int:
         print(
             f"sb3-flocking train: interrupted ({name}) at step {result.num_timesteps} of "
             f"{config.steps}; checkpoint written to {result.checkpoint}; continue with: "
-            f"sb3-flocking train --resume {result.run_dir}",
+            f"{_program('sb3-flocking')} train --resume {result.run_dir}",
             file=sys.stderr,
         )
         return 128 + int(result.signal)
@@ -176,11 +247,14 @@ def _evaluate(args: argparse.Namespace) -> int:
         format_table,
         load_flock_model,
         save_gif,
+        versus_baseline,
     )
     from .training import FlockModelSpec
 
     torch.set_num_threads(1)
     if args.gif is not None:
+        if Path(args.gif).suffix.lower() != ".gif":
+            raise CLIError(f"--gif {args.gif}: the file must end in .gif (it is written as a GIF)")
         _check_writable_file(args.gif, "--gif")
     model = load_flock_model(args.model, device=args.device)
     spec = FlockModelSpec.from_model(model)
@@ -199,11 +273,17 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
-        print(format_table(ev))
+        print(_report(ev, format_table, versus_baseline))
     if frames is not None:
         save_gif(frames, args.gif)
         print(f"gif: {args.gif} ({len(frames)} frames)", file=sys.stderr)
     return 0
+
+
+def _report(ev: Any, format_table: Any, versus_baseline: Any) -> str:
+    """The table of an evaluation, with the verdict line under it when there is a baseline."""
+    table = format_table(ev)
+    return f"{table}\n\n{versus_baseline(ev)}" if ev.baseline else table
 
 
 def _check_writable_file(path: str, option: str) -> None:
@@ -217,19 +297,21 @@ def _check_writable_file(path: str, option: str) -> None:
 
 def _demo(args: argparse.Namespace) -> int:
     from .evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
-    from .evaluation import save_gif
+    from .evaluation import save_gif, versus_baseline
     from .training import EPISODES_FILE, MODEL_FILE, TrainConfig, run_training
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
     config = TrainConfig(
         robots=25, mode="collective", steps=args.steps, seed=args.seed,
         episode_steps=args.episode_steps, learning_starts=min(args.episode_steps, args.steps),
-        checkpoint_every=0,
+        checkpoint_every=0, reward=DEMO_REWARD,
     )
     say = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     say(
         f"demo: DDPG with the paper's network and hyper-parameters on N=25 robots, collective "
-        f"gains, {config.steps} env steps (the paper trains 100,000)"
+        f"gains, {config.steps} env steps (the paper trains 100,000), with the reward that "
+        f"scores flocking (reward='{DEMO_REWARD}'; the paper's eq. 6 is best served by "
+        "switching the springs off: docs/environment.md)"
     )
     t0 = time.perf_counter()
     result = run_training(config, out, progress_bar=not args.no_progress, log=say)
@@ -251,7 +333,7 @@ def _demo(args: argparse.Namespace) -> int:
     frames: list[np.ndarray] = []
     ev = evaluate_model(model, episodes=args.eval_episodes,
                         episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=10)
-    table = format_table(ev)
+    table = _report(ev, format_table, versus_baseline)
     (out / "evaluation.md").write_text(table + "\n")
     (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
     save_gif(frames, out / "episode.gif")
@@ -259,8 +341,10 @@ def _demo(args: argparse.Namespace) -> int:
     say(
         f"\ndemo: done in {time.perf_counter() - t0:.0f} s. Everything is in {out}/:\n"
         f"  {'  '.join(sorted(p.name for p in out.iterdir() if not p.name.startswith('.')))}\n"
-        f"  evaluate again: sb3-flocking evaluate {out / MODEL_FILE} --episodes 10\n"
-        f"  TensorBoard:    tensorboard --logdir {out / 'tensorboard'}"
+        f"  evaluate again (the table above): {_program('sb3-flocking')} evaluate "
+        f"{out / MODEL_FILE} --episodes {args.eval_episodes} "
+        f"--episode-steps {DEMO_EVAL_EPISODE_STEPS}\n"
+        f"  TensorBoard: {_program('tensorboard')} --logdir {out / 'tensorboard'}"
     )
     print(out)
     return 0
@@ -324,28 +408,39 @@ def _add_sweep_parser(sub: Any) -> None:
                    "0 prints the table)")
     w.add_argument("--timeout", type=_finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
-    w.add_argument("--robots", type=_POS, default=25)
-    w.add_argument("--mode", choices=("collective", "individual"), default="collective")
-    w.add_argument("--steps", type=_POS, default=20_000, help="training steps per trial")
-    w.add_argument("--episode-steps", type=_POS, default=1000)
-    w.add_argument("--learning-starts", type=_NONNEG, default=1000)
-    w.add_argument("--buffer-size", type=_POS, default=100_000)
-    w.add_argument("--noise", choices=("ou", "normal", "none"), default="ou")
+    w.add_argument("--robots", type=_robots, default=25,
+                   help="swarm size N, a perfect square (default 25)")
+    w.add_argument("--mode", choices=("collective", "individual"), default="collective",
+                   help="action mode (default collective)")
+    w.add_argument("--steps", type=_POS, default=20_000,
+                   help="training steps per trial (default 20000)")
+    w.add_argument("--episode-steps", type=_POS, default=1000,
+                   help="training episode length (default 1000)")
+    w.add_argument("--learning-starts", type=_NONNEG, default=1000,
+                   help="random steps first (default 1000)")
+    w.add_argument("--buffer-size", type=_POS, default=100_000,
+                   help="replay buffer (default 100000)")
+    w.add_argument("--noise", choices=("ou", "normal", "none"), default="ou",
+                   help="exploration noise (default ou)")
     w.add_argument("--noise-sigma", type=_finite_float, default=0.2,
                    help="noise scale when not tuned (default 0.2)")
     w.add_argument("--lr", type=_finite_float, default=1e-4,
                    help="learning rate when not tuned (default 1e-4)")
     w.add_argument("--tune-noise", action="store_true", help="also search sigma in [0.05, 0.5]")
     w.add_argument("--tune-lr", action="store_true", help="also search lr in [1e-5, 1e-3]")
-    w.add_argument("--seed", type=_NONNEG, default=0, help="training seed of every trial")
+    w.add_argument("--seed", type=_NONNEG, default=0,
+                   help="training seed of every trial (default 0)")
     w.add_argument("--evals", type=_POS, default=4,
                    help="evaluations per trial; all but the last feed the pruner (default 4)")
     w.add_argument("--prune-episodes", type=_POS, default=2,
                    help="episodes of each intermediate evaluation (default 2)")
     w.add_argument("--eval-episodes", type=_POS, default=5,
                    help="episodes of the final evaluation (default 5)")
-    w.add_argument("--eval-episode-steps", type=_POS, default=1000)
-    w.add_argument("--pruner", choices=("median", "none"), default="median")
+    w.add_argument("--eval-episode-steps", type=_POS, default=1000,
+                   help="length of evaluation episodes (default 1000)")
+    w.add_argument("--pruner", choices=("median", "none"), default="median",
+                   help="median: stop trials below the median of earlier ones at the same "
+                   "step (default median)")
     w.add_argument("--sampler-seed", type=_NONNEG, default=None,
                    help="TPE sampler seed (one worker: a reproducible sweep)")
     w.add_argument("--heartbeat", type=_POS, default=_SWEEP_HEARTBEAT,
@@ -359,15 +454,28 @@ def _add_sweep_parser(sub: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="sb3-flocking", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from .version import __version__
+
+    p = _Parser(
+        prog="sb3-flocking",
+        description="Swarm flocking by the Active Elastic Sheet model, with the DDPG agent of "
+        "Bezcioglu et al. (2021): simulate constant gains, train, evaluate, a demo, and "
+        "reward-weight sweeps. 'sb3-flocking COMMAND --help' describes each command.",
+    )
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                           metavar="{simulate,train,evaluate,demo,sweep}")
 
     s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
-    s.add_argument("--robots", type=int, default=25)
-    s.add_argument("--steps", type=int, default=1000)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--every", type=int, default=100, help="print every this many steps")
-    s.add_argument("--gains", type=float, nargs=3, metavar=("K", "BETA", "ALPHA"))
+    s.add_argument("--robots", type=_robots, default=25,
+                   help="swarm size N, a perfect square (default 25)")
+    s.add_argument("--steps", type=_POS, default=1000, help="episode length (default 1000)")
+    s.add_argument("--seed", type=_NONNEG, default=0, help="env seed (default 0)")
+    s.add_argument("--every", type=_POS, default=100,
+                   help="print every this many steps (default 100)")
+    s.add_argument("--gains", type=_finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
+                   help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
+                   "(default: its middle, 1.0 1.5 0.035)")
     s.set_defaults(func=_simulate)
 
     t = sub.add_parser(
@@ -376,11 +484,11 @@ def build_parser() -> argparse.ArgumentParser:
         "model.zip, DIR/config.json, DIR/episodes.csv, TensorBoard logs in DIR/tensorboard "
         "and checkpoints in DIR/checkpoints. Ctrl-C or SIGTERM writes a checkpoint first.",
     )
-    t.add_argument("--robots", type=_POS, help="swarm size N, a perfect square (default 25)")
+    t.add_argument("--robots", type=_robots, help="swarm size N, a perfect square (default 25)")
     t.add_argument("--mode", choices=("collective", "individual"), help="default collective")
     t.add_argument("--steps", type=_POS, help="total env steps (default 100000, the paper's)")
     t.add_argument("--seed", type=_NONNEG, help="default 0")
-    t.add_argument("--out", help="run folder")
+    t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
     t.add_argument("--w-force", type=_finite_float, help="w_F of eq. 6 (default 10)")
     t.add_argument("--w-align", type=_finite_float, help="w_psi of eq. 6 (default 1)")
@@ -414,18 +522,22 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evaluate MODEL.zip (its env is read from the file) with deterministic "
         "actions on seeds never used in training, beside the middle-of-the-box gains.",
     )
-    e.add_argument("model", metavar="MODEL.zip")
-    e.add_argument("--episodes", type=_POS, default=10)
+    e.add_argument("model", metavar="MODEL.zip", help="a model file (sb3-flocking train's, "
+                   "rl-zoo3's, or any SB3 DDPG, TD3 or SAC model of a flocking env)")
+    e.add_argument("--episodes", type=_POS, default=10,
+                   help="episodes, one per seed (default 10)")
     e.add_argument("--seed", type=_NONNEG, default=None, help="first seed (default 1000000)")
     e.add_argument("--episode-steps", type=_POS, default=None,
                    help="episode length (default: the model's training episodes)")
     e.add_argument("--robots", type=_POS, help="check that the model is for this N")
     e.add_argument("--mode", choices=("collective", "individual"), help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    e.add_argument("--gif", metavar="OUT.gif", help="render the first episode")
-    e.add_argument("--frame-every", type=_POS, default=5, help="GIF: one frame every K steps")
-    e.add_argument("--no-baseline", action="store_true")
-    e.add_argument("--device", default="cpu")
+    e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
+    e.add_argument("--frame-every", type=_POS, default=5,
+                   help="GIF: one frame every this many steps (default 5)")
+    e.add_argument("--no-baseline", action="store_true",
+                   help="leave out the constant mid-gain baseline")
+    e.add_argument("--device", default="cpu", help="torch device (default cpu)")
     e.set_defaults(func=_evaluate)
 
     d = sub.add_parser(
@@ -434,12 +546,16 @@ def build_parser() -> argparse.ArgumentParser:
         f"episodes (shorter than the paper's 1000, said in the output), evaluate on "
         f"{DEMO_EVAL_EPISODES} unseen seeds of {DEMO_EVAL_EPISODE_STEPS} steps, plot and render.",
     )
-    d.add_argument("--out", help="folder (default runs/demo-<date>-<time>)")
-    d.add_argument("--steps", type=_POS, default=DEMO_STEPS)
-    d.add_argument("--episode-steps", type=_POS, default=DEMO_EPISODE_STEPS)
-    d.add_argument("--eval-episodes", type=_POS, default=DEMO_EVAL_EPISODES)
-    d.add_argument("--seed", type=_NONNEG, default=0)
-    d.add_argument("--no-progress", action="store_true")
+    d.add_argument("--out", metavar="DIR", help="folder (default runs/demo-<date>-<time>)")
+    d.add_argument("--steps", type=_POS, default=DEMO_STEPS,
+                   help=f"training env steps (default {DEMO_STEPS})")
+    d.add_argument("--episode-steps", type=_POS, default=DEMO_EPISODE_STEPS,
+                   help=f"training episode length (default {DEMO_EPISODE_STEPS})")
+    d.add_argument("--eval-episodes", type=_POS, default=DEMO_EVAL_EPISODES,
+                   help=f"evaluation episodes, of {DEMO_EVAL_EPISODE_STEPS} steps each "
+                   f"(default {DEMO_EVAL_EPISODES})")
+    d.add_argument("--seed", type=_NONNEG, default=0, help="training seed (default 0)")
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo)
     _add_sweep_parser(sub)
     return p
@@ -461,10 +577,28 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         if isinstance(e, OSError) and e.filename is not None:
             msg = f"{e.filename}: {e.strerror or msg}"
+        if not isinstance(e, CLIError):  # the library names its fields; say the options
+            msg = _option_names(msg, _COMMAND_FIELDS.get(args.command, {}))
         if not isinstance(e, known):
             msg = f"{type(e).__name__}: {msg} (SB3_FLOCKING_DEBUG=1 shows the traceback)"
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return 2 if isinstance(e, (CLIError, ValueError, TypeError)) else 1
+
+
+#: Each command's option -> the library field that its errors name.
+_COMMAND_FIELDS: dict[str, dict[str, str]] = {
+    "train": _TRAIN_FIELDS,
+    "simulate": {"robots": "n_robots", "steps": "steps", "seed": "seed"},
+    "evaluate": {"episodes": "episodes", "seed": "seed", "episode_steps": "episode_steps",
+                 "device": "device", "frame_every": "frame_every"},
+    "demo": {"steps": "steps", "episode_steps": "episode_steps", "seed": "seed",
+             "eval_episodes": "episodes"},
+    "sweep": {opt: opt for opt in (
+        "robots", "mode", "steps", "episode_steps", "learning_starts", "buffer_size", "noise",
+        "noise_sigma", "tune_noise", "tune_lr", "seed", "evals", "prune_episodes",
+        "eval_episodes", "eval_episode_steps", "n_trials", "timeout", "pruner")}
+    | {"lr": "learning_rate"},
+}
 
 
 def _known_error_types() -> tuple[type[BaseException], ...]:

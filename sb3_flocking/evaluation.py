@@ -24,7 +24,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
 from .envs.vec_env import AESFlockVecEnv
-from .training import FlockModelSpec
+from .training import FlockModelSpec, check_device
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
@@ -89,7 +89,11 @@ class Evaluation:
     baseline: tuple[EpisodeResult, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: summaries (mean, std; NaN as None) and every episode."""
+        """JSON-ready: summaries (mean, std; NaN as None) and every episode.
+
+        "Never" is ``None`` throughout: an episode's ``time_to_flock`` when it did not flock,
+        and the summary's when no episode flocked.
+        """
         out: dict[str, Any] = {
             "seeds": list(self.seeds),
             "episode_steps": self.episode_steps,
@@ -109,6 +113,8 @@ def _episode_dict(e: EpisodeResult) -> dict[str, Any]:
     d = asdict(e)
     d["return"] = d.pop("episode_return")
     d["flocked"] = e.flocked
+    if not e.flocked:
+        d["time_to_flock"] = None  # "never", as in the summaries (-1 is the env's info)
     return d
 
 
@@ -156,7 +162,10 @@ def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseA
     DDPG), then loaded with plain ``<Algorithm>.load`` and no custom objects.
 
     :raises ModelFileError: if the file is missing, not an SB3 model, or not a flocking model.
+    :raises ValueError: if ``device`` is not one this machine has (SB3 would quietly use the
+        CPU instead).
     """
+    check_device(device)
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"model file not found: {path}")
@@ -367,6 +376,34 @@ def format_table(ev: Evaluation) -> str:
     return head + "\n\n" + "\n".join(lines)
 
 
+def versus_baseline(ev: Evaluation) -> str:
+    """One line: whether the policy beats the baseline, on the flocked fraction, then (when
+    equal) the mean time to flock of the flocked episodes, lower being better.
+
+    :raises ValueError: if ``ev`` has no baseline episodes.
+    """
+    if not ev.baseline:
+        raise ValueError("the evaluation has no baseline episodes (baseline=False)")
+    n = len(ev.policy)
+    pol = [e.time_to_flock for e in ev.policy if e.flocked]
+    base = [e.time_to_flock for e in ev.baseline if e.flocked]
+    if len(pol) != len(base):
+        beats = len(pol) > len(base)
+        why = f"it flocked in {len(pol)} of {n} episodes, the baseline in {len(base)}"
+    elif not pol:
+        beats = False
+        why = f"a tie: neither flocked in any of the {n} episodes"
+    else:
+        tp, tb = sum(pol) / len(pol), sum(base) / len(base)
+        beats = tp < tb
+        why = (f"both flocked in {len(pol)} of {n} episodes, the policy after {tp:.0f} steps "
+               f"on average, the baseline after {tb:.0f}")
+        if tp == tb:
+            why = f"a tie: both flocked in {len(pol)} of {n} episodes, after {tp:.0f} steps on average"
+    verdict = "beats" if beats else "does not beat"
+    return f"verdict: the policy {verdict} the mid-gain baseline ({why})"
+
+
 def _fmt(s: dict[str, float]) -> str:
     if not math.isfinite(s["mean"]):
         return "n/a"
@@ -374,16 +411,22 @@ def _fmt(s: dict[str, float]) -> str:
 
 
 def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: int = 20) -> Path:
-    """Write frames (HxWx3 uint8) as a looping GIF."""
+    """Write frames (HxWx3 uint8) as a looping GIF.
+
+    :raises ValueError: if there are no frames, or ``path`` does not end in ``.gif`` (Pillow
+        would pick the format from the name and write, say, an animated PNG).
+    """
     from PIL import Image
 
     if not frames:
         raise ValueError("no frames to write")
     path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"a GIF's file name must end in .gif, got {str(path)!r}")
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
     images[0].save(
-        path, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)), loop=0,
-        optimize=False,
+        path, format="GIF", save_all=True, append_images=images[1:],
+        duration=max(1, round(1000 / fps)), loop=0, optimize=False,
     )
     return path
 

@@ -142,7 +142,7 @@ class SweepSettings:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise SweepError(f"{name} must be an int >= 1, got {v!r}")
         if self.evals > self.steps:
-            raise SweepError(f"evals ({self.evals}) cannot exceed steps ({self.steps})")
+            raise SweepError(f"evals={self.evals} cannot exceed steps={self.steps}")
         if self.noise not in NOISE_TYPES:
             raise SweepError(f"noise must be one of {', '.join(NOISE_TYPES)}, got {self.noise!r}")
         if self.tune_noise and self.noise == "none":

@@ -28,6 +28,18 @@ def finite(
     return x
 
 
+#: Swarm sizes of a square lattice (``FlockConfig`` without ``grid_shape``): what the
+#: training config and every ``--robots`` of the command line accept.
+SQUARE_SWARM_RULE = "a perfect square >= 4 (e.g. 25, 100)"
+
+
+def is_square_swarm(n: Any) -> bool:
+    """Whether ``n`` is an int of :data:`SQUARE_SWARM_RULE`."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 4:
+        return False
+    return math.isqrt(n) ** 2 == n
+
+
 def choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     """``value`` if it is one of ``allowed``, else ``ValueError`` listing them."""
     if value not in allowed:

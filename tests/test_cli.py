@@ -281,3 +281,29 @@ def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
         assert (out / name).is_file(), name
     assert json.loads((out / "evaluation.json").read_text())["episode_steps"] == 1000
     assert str(out) in err
+
+
+# ---------------------------------------------------------------------------- issue 13
+
+
+def test_train_warns_when_it_would_never_learn(tmp_path: Path, capsys) -> None:
+    """Item 5: steps <= learning_starts takes only random actions."""
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "40",
+                          "--checkpoint-every", "0", *TINY_TRAIN], capsys)
+    assert rc == 0
+    assert ("warning: --steps 40 is not more than --learning-starts 40, so this run takes "
+            "only random actions and never trains the networks") in err
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r2"), "--steps", "41",
+                          "--checkpoint-every", "0", *TINY_TRAIN], capsys)
+    assert rc == 0 and "warning" not in err
+
+
+@pytest.mark.skipif(th.cuda.is_available(), reason="this machine has CUDA")
+def test_train_on_a_missing_device_is_one_error(tmp_path: Path, capsys) -> None:
+    """Item 7: no silent CPU run that records "device": "cuda"."""
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--device", "cuda",
+                          "--steps", "50"], capsys)
+    assert_one_line_error(rc, err, "--device", "'cuda'", "no CUDA device")
+    assert not (tmp_path / "r").exists()
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--device", "gpu"], capsys)
+    assert_one_line_error(rc, err, "--device must be a torch device")

@@ -454,19 +454,21 @@ def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
         load_replay_buffer(small, tmp_path / "full.npz")
 
 
-@pytest.mark.parametrize("stop", [80, 110])  # an episode boundary, and the middle of one
-def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, tmp_path: Path) -> None:
-    """Item 17: stopping at ``stop`` and resuming to 200 steps gives the run that went
-    straight to 200: the same weights, buffer, episodes.csv and training seeds."""
-    _run(_tiny_run(200), tmp_path / "straight")
-    _run(_tiny_run(stop), tmp_path / "resumed")
-    _run(_tiny_run(200), tmp_path / "resumed", resume=True)
+@pytest.mark.parametrize(("stop", "n_envs"), [(80, 1), (110, 1), (110, 2)])
+def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, n_envs: int, tmp_path: Path) -> None:
+    """Item 17: stopping at ``stop`` (an episode boundary, or the middle of one) and resuming
+    to 200 steps gives the run that went straight to 200: the same weights, episodes.csv and
+    training seeds."""
+    kw = {"n_envs": n_envs, "mode": "individual"} if n_envs > 1 else {}
+    _run(_tiny_run(200, **kw), tmp_path / "straight")
+    _run(_tiny_run(stop, **kw), tmp_path / "resumed")
+    _run(_tiny_run(200, **kw), tmp_path / "resumed", resume=True)
     a, b = _weights(tmp_path / "straight" / "model.zip"), _weights(tmp_path / "resumed" / "model.zip")
     assert a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
     assert (tmp_path / "straight" / "episodes.csv").read_text() == (
         tmp_path / "resumed" / "episodes.csv").read_text()
     for run in ("straight", "resumed"):
-        assert DDPG.load(tmp_path / run / "model.zip").train_seeds == [3]
+        assert DDPG.load(tmp_path / run / "model.zip").train_seeds == list(range(3, 3 + n_envs))
 
 
 def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path) -> None:
@@ -485,3 +487,54 @@ def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path
     _run(_tiny_run(120), out, resume=True)
     final = DDPG.load(out / "model.zip")
     assert final.train_seeds == [3, 83] and final.num_timesteps == 120
+
+
+def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None:
+    """Item 20: save_small_model drops the optimiser state and the targets' own copies; the
+    file loads with plain DDPG.load, load_flock_model and sb3-flocking evaluate, and acts
+    exactly as the full model."""
+    from sb3_flocking.cli import main
+    from sb3_flocking.training import atomic_save_model, save_small_model
+
+    model = paper_ddpg("AESFlock100-v0", seed=2, learning_starts=20, buffer_size=100,
+                       max_episode_steps=30)
+    model.learn(40)
+    atomic_save_model(model, tmp_path / "full.zip")
+    save_small_model(model, tmp_path / "small.zip")
+    assert "get_parameters" not in vars(model)
+    # What is left out: the momentum buffers and the targets' weights.
+    momentum = sum(t.numel() * t.element_size() for opt in (model.actor.optimizer,
+                   model.critic.optimizer) for st in opt.state.values() for t in st.values()
+                   if isinstance(t, th.Tensor))
+    targets = sum(p.numel() * p.element_size() for net in (model.actor_target,
+                  model.critic_target) for p in net.parameters())
+    full, small = (tmp_path / "full.zip").stat().st_size, (tmp_path / "small.zip").stat().st_size
+    assert momentum > 0 and full - small > 0.95 * (momentum + targets)
+    loaded = load_flock_model(tmp_path / "small.zip")
+    assert FlockModelSpec.from_model(loaded) == FlockModelSpec.from_model(model)
+    for name, value in model.actor.state_dict().items():
+        assert th.equal(loaded.actor.state_dict()[name], value), name
+    for name, value in model.critic.state_dict().items():
+        assert th.equal(loaded.critic.state_dict()[name], value), name
+    DDPG.load(tmp_path / "small.zip", env=model.get_env()).learn(5)  # it trains on
+    tables = []
+    for name in ("full", "small"):
+        assert main(["evaluate", str(tmp_path / f"{name}.zip"), "--episodes", "2",
+                     "--episode-steps", "30"]) == 0
+        tables.append(capsys.readouterr().out)
+    assert tables[0] == tables[1]
+
+
+def test_a_device_the_machine_lacks_is_refused() -> None:
+    """Item 7: SB3 would quietly train on the CPU."""
+    from sb3_flocking.training import check_device
+
+    assert check_device("cpu") == th.device("cpu")
+    assert check_device("auto").type in ("cpu", "cuda")
+    with pytest.raises(ValueError, match="device must be a torch device .* got 'gpu'"):
+        check_device("gpu")
+    if not th.cuda.is_available():
+        with pytest.raises(ValueError, match="finds no CUDA device here"):
+            check_device("cuda")
+        with pytest.raises(ValueError, match="finds no CUDA device here"):
+            load_flock_model("any.zip", device="cuda")
