@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import os
@@ -12,6 +13,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch as th
 
@@ -307,3 +309,181 @@ def test_train_on_a_missing_device_is_one_error(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "r").exists()
     rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--device", "gpu"], capsys)
     assert_one_line_error(rc, err, "--device must be a torch device")
+
+
+@pytest.mark.parametrize(
+    "args,needles",
+    [
+        (["simulate", "--steps", "-3"], ["argument --steps", ">= 1, got -3"]),
+        (["simulate", "--every", "0"], ["argument --every", ">= 1, got 0"]),
+        (["simulate", "--seed", "-1"], ["argument --seed", ">= 0"]),
+        (["simulate", "--gains", "5", "5", "5"],
+         ["--gains 5 5 5", "k 5 is outside [0, 2]", "beta 5 is outside [0, 3]",
+          "alpha 5 is outside [0, 0.07]"]),
+        (["simulate", "--gains", "nan", "1", "0.01"], ["argument --gains", "finite"]),
+    ],
+)
+def test_simulate_checks_its_numbers(args, needles, capsys) -> None:
+    """Item 6: no UnboundLocalError, ZeroDivisionError or gains silently outside the box."""
+    rc, out, err = run_cli(args, capsys)
+    assert_one_line_error(rc, err, *needles)
+    assert out == ""
+
+
+@pytest.mark.parametrize("command", ["simulate", "train", "sweep"])
+@pytest.mark.parametrize("robots", ["0", "1", "24"])
+def test_every_robots_option_says_the_same(command: str, robots: str, tmp_path: Path,
+                                           capsys) -> None:
+    """Item 8: one rule in one wording, and no hint at a Python argument the CLI lacks."""
+    extra = ["--out", str(tmp_path / "r")] if command == "train" else []
+    rc, _, err = run_cli([command, "--robots", robots, *extra], capsys)
+    assert_one_line_error(
+        rc, err, f"argument --robots: must be a perfect square >= 4 (e.g. 25, 100), got {robots}")
+    assert "grid_shape" not in err
+
+
+def test_library_messages_are_translated_into_options() -> None:
+    """Item 8: the library names its fields; the CLI says its options."""
+    from sb3_flocking.cli import _COMMAND_FIELDS, _option_names
+
+    assert _option_names("n_envs must be an int >= 1, got 0") == "--n-envs must be an int >= 1, got 0"
+    assert _option_names("learning_rate must be > 0, got -1") == "--lr must be > 0, got -1"
+    assert (_option_names("warning: steps=40 is not more than learning_starts=40")
+            == "warning: --steps 40 is not more than --learning-starts 40")
+    # Other fields that end in a field's name are left alone.
+    assert _option_names("max_episode_steps=3, episode_steps=4") == (
+        "max_episode_steps=3, --episode-steps 4")
+    assert _option_names("n_robots=24 is not a perfect square",
+                         _COMMAND_FIELDS["simulate"]) == "--robots 24 is not a perfect square"
+    from sb3_flocking.training import TrainConfig
+
+    with pytest.raises(ValueError) as e:
+        TrainConfig(robots=0)
+    assert _option_names(str(e.value)) == (
+        "--robots must be a perfect square >= 4 (e.g. 25, 100), got 0")
+
+
+def test_version_and_help(capsys) -> None:
+    """Item 9: --version; a top-level help without markup that lists every command; help
+    text, and the default where there is one, for every option of every command."""
+    from sb3_flocking import __version__
+    from sb3_flocking.cli import build_parser
+
+    rc, out, _ = run_cli(["--version"], capsys)
+    assert rc == 0 and out.strip() == f"sb3-flocking {__version__}"
+    parser = build_parser()
+    text = parser.format_help()
+    assert "``" not in text and ":class:" not in text
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == {"simulate", "train", "evaluate", "demo", "sweep"}
+    for name in sub.choices:
+        assert f"    {name} " in text, name
+    missing = []
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            label = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            if not action.help:
+                missing.append(f"{label}: no help")
+                continue
+            d = action.default
+            if d is None or d is False:
+                continue
+            shown = {str(d)}
+            if isinstance(d, float):
+                shown |= {f"{d:g}", f"{d:.0e}".replace("e-0", "e-")}  # 1e-4
+            if not any(f"default {v}" in action.help for v in shown):
+                missing.append(f"{label}: default {d} not in its help")
+    assert not missing, missing
+
+
+def test_gifs_are_gifs(trained: Path, tmp_path: Path, capsys) -> None:
+    """Item 10: --gif x.png was written as an animated PNG and reported as a GIF."""
+    from sb3_flocking.evaluation import save_gif
+
+    rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--gif",
+                          str(tmp_path / "x.png")], capsys)
+    assert_one_line_error(rc, err, "--gif", "x.png", "must end in .gif")
+    assert not (tmp_path / "x.png").exists()
+    frame = np.zeros((16, 16, 3), np.uint8)
+    with pytest.raises(ValueError, match="must end in .gif, got '.*x.png'"):
+        save_gif([frame], tmp_path / "x.png")
+    save_gif([frame, frame + 50], tmp_path / "X.GIF")
+    assert (tmp_path / "X.GIF").read_bytes()[:6] == b"GIF89a"
+
+
+def test_json_says_never_one_way(trained: Path, capsys) -> None:
+    """Item 10: "never flocked" was null in the summary and -1 per episode."""
+    rc, out, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "2",
+                            "--episode-steps", "20", "--json"], capsys)
+    assert rc == 0, err
+    data = json.loads(out)
+    for side in ("policy", "baseline"):
+        assert data[side]["time_to_flock"] == {"mean": None, "std": None}
+        assert [e["time_to_flock"] for e in data["episodes"][side]] == [None, None]
+        assert [e["flocked"] for e in data["episodes"][side]] == [False, False]
+
+
+def _episode(ttf: int):
+    from sb3_flocking.evaluation import EpisodeResult
+
+    return EpisodeResult(seed=0, episode_return=0.0, length=10, final_global_force=0.0,
+                         final_alignment=0.0, final_polarisation=0.0, time_to_flock=ttf)
+
+
+@pytest.mark.parametrize(
+    "policy,baseline,line",
+    [
+        ([5, -1, -1], [-1, -1, -1],
+         "beats the mid-gain baseline (it flocked in 1 of 3 episodes, the baseline in 0)"),
+        ([-1, -1], [100, -1],
+         "does not beat the mid-gain baseline (it flocked in 0 of 2 episodes, the baseline in 1)"),
+        ([-1, -1], [-1, -1],
+         "does not beat the mid-gain baseline (a tie: neither flocked in any of the 2 episodes)"),
+        ([300, 500], [600, 400],
+         "beats the mid-gain baseline (both flocked in 2 of 2 episodes, the policy after 400 "
+         "steps on average, the baseline after 500)"),
+        ([700], [600],
+         "does not beat the mid-gain baseline (both flocked in 1 of 1 episodes, the policy "
+         "after 700 steps on average, the baseline after 600)"),
+        ([600], [600],
+         "does not beat the mid-gain baseline (a tie: both flocked in 1 of 1 episodes, after "
+         "600 steps on average)"),
+    ],
+)
+def test_verdict_on_flocked_fraction_then_time_to_flock(policy, baseline, line) -> None:
+    from sb3_flocking.envs import FlockConfig
+    from sb3_flocking.evaluation import Evaluation, versus_baseline
+    from sb3_flocking.training import FlockModelSpec
+
+    ev = Evaluation(seeds=tuple(range(len(policy))), episode_steps=1000,
+                    spec=FlockModelSpec(config=FlockConfig()),
+                    policy=tuple(map(_episode, policy)), baseline=tuple(map(_episode, baseline)))
+    assert versus_baseline(ev) == f"verdict: the policy {line}"
+
+
+def test_demo_prints_commands_that_run_and_reproduce_its_table(tmp_path: Path, capsys) -> None:
+    """Items 1 and 2: the printed programs exist where they are said to be, and "evaluate
+    again" prints the demo's table, verdict included, to the last digit."""
+    import shlex
+    import shutil
+
+    out = tmp_path / "demo"
+    rc, stdout, err = run_cli(["demo", "--out", str(out), "--steps", "60", "--episode-steps",
+                               "20", "--eval-episodes", "2", "--no-progress"], capsys)
+    assert rc == 0, err
+    report = stdout.rsplit(str(out), 1)[0].strip()
+    assert report == (out / "evaluation.md").read_text().strip()
+    assert report.splitlines()[-1].startswith("verdict: the policy ")
+    assert json.loads((out / "config.json").read_text())["train"]["reward"] == "flocking"
+    (again,) = [line for line in err.splitlines() if "evaluate again" in line]
+    (board,) = [line for line in err.splitlines() if "TensorBoard:" in line]
+    words = shlex.split(again.split(": ", 1)[1])
+    for program in (words[0], shlex.split(board.split(": ", 1)[1])[0]):
+        assert Path(program).is_file() or shutil.which(program), program
+    assert Path(words[0]).name == "sb3-flocking" and words[1] == "evaluate"
+    assert words[words.index("--episodes") + 1] == "2"
+    rc, again_out, err = run_cli(words[1:], capsys)
+    assert rc == 0, err
+    assert again_out.strip() == report
