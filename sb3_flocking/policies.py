@@ -228,7 +228,16 @@ class FlockPolicy(TD3Policy):
         actor_final_init: float = PAPER_ACTOR_FINAL_INIT,
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
         max_grad_norm: float | None = None,
+        **unsupported: Any,
     ) -> None:
+        if unsupported:  # e.g. SAC's and PPO's use_sde
+            raise TypeError(
+                f"FlockPolicy is a TD3Policy, for DDPG and TD3; it does not take "
+                f"{', '.join(sorted(unsupported))}, which this algorithm passes. For SAC, PPO "
+                "and the others use their own policy with the paper's extractor: \"MlpPolicy\", "
+                "policy_kwargs=dict(features_extractor_class=FlockCNN, net_arch=[200], "
+                "normalize_images=False)"
+            )
         if max_grad_norm is not None and not (
             isinstance(max_grad_norm, (int, float)) and not isinstance(max_grad_norm, bool)
             and math.isfinite(max_grad_norm) and max_grad_norm > 0

@@ -283,3 +283,22 @@ def test_truncation_at_1000_steps():
     for t in range(1, 1001):
         _, _, term, trunc, _ = env.step(np.array(sb3_flocking.MID_GAINS, np.float32))
         assert trunc == (t == 1000) and not term
+
+
+def test_human_render_without_a_display_warns() -> None:
+    """Issue 13 item 15: render_mode="human" on a machine without a display used to show
+    nothing, silently."""
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    env = AESFlockEnv(render_mode="human", render_size=32)
+    with pytest.warns(UserWarning, match="backend is 'agg', which opens no window"):
+        env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.step(np.asarray(sb3_flocking.MID_GAINS, np.float32))
+    assert np.array_equal(env._window[1].get_array(), env._renderer.draw(
+        env.positions, env.headings, env.links))
+    env.close()

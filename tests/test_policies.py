@@ -199,3 +199,14 @@ def test_lazy_imports_load_torch_on_first_use() -> None:
         "assert issubclass(FlockCNN, t.BaseFeaturesExtractor)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+@pytest.mark.parametrize("algo", ["SAC", "PPO"])
+def test_flock_policy_with_other_algorithms_says_what_to_use(algo: str) -> None:
+    """Issue 13 item 15: a bare "unexpected keyword argument 'use_sde'" before."""
+    import stable_baselines3
+
+    cls = getattr(stable_baselines3, algo)
+    with pytest.raises(TypeError, match=r"FlockPolicy is a TD3Policy, for DDPG and TD3; it does "
+                       r"not take use_sde.*features_extractor_class=FlockCNN"):
+        cls(FlockPolicy, "AESFlock-v0")

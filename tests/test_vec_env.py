@@ -315,3 +315,24 @@ def test_ddpg_trains_with_8_envs_and_vectorized_noise():
     assert model._n_updates > 0
     assert any(not torch.equal(a, b) for a, b in zip(actor_before, model.actor.parameters()))
     assert len(model.ep_info_buffer) == 400 // 25  # 8 envs x 2 episodes of 25 steps
+
+
+def test_render_human_shows_the_tiled_frame_without_opencv() -> None:
+    """Issue 13 item 14: SB3's VecEnv.render(mode="human") needs cv2; this one uses
+    matplotlib, as the single env does, and warns once where no window can open."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    venv = AESFlockVecEnv(2, n_robots=9, render_mode="rgb_array", render_size=32)
+    venv.seed(0)
+    venv.reset()
+    with pytest.warns(UserWarning, match="render_mode='human' shows nothing here"):
+        assert venv.render(mode="human") is None
+    assert np.array_equal(venv._window[1].get_array(), venv.render())
+    venv.step(np.tile(np.asarray(sb3_flocking.MID_GAINS, np.float32), (2, 1)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the warning came once, with the window
+        venv.render(mode="human")
+    assert np.array_equal(venv._window[1].get_array(), venv.render())
+    venv.close()
+    assert venv._window is None

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from .config import ACTION_HIGH, FlockConfig
 from .core import SwarmBatch, StepMetrics
-from .rendering import FrameRenderer
+from .rendering import FrameRenderer, show_frame
 
 
 def observation_space(config: FlockConfig) -> spaces.Box:
@@ -147,7 +147,8 @@ class AESFlockEnv(gym.Env):
     :param observation: ``"paper"`` (z-scored grid, the default) or ``"relative"`` (the
         grid with its scale kept: positions from the centroid in spacings, headings from the
         mean heading over pi; see the observation space above).
-    :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a window).
+    :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a matplotlib
+        window; without a display it warns that nothing is shown).
     :param render_size: frame width and height in pixels.
     """
 
@@ -262,17 +263,7 @@ class AESFlockEnv(gym.Env):
         return None
 
     def _show(self, frame: np.ndarray) -> None:
-        import matplotlib.pyplot as plt  # only for a window: keeps gym.make light
-
-        if self._window is None:
-            plt.ion()
-            fig, ax = plt.subplots(figsize=(5, 5))
-            ax.set_axis_off()
-            self._window = (fig, ax.imshow(frame))
-        else:
-            self._window[1].set_data(frame)
-        self._window[0].canvas.draw_idle()
-        plt.pause(1.0 / self.metadata["render_fps"])
+        self._window = show_frame(self._window, frame, self.metadata["render_fps"])
 
     def close(self) -> None:
         if self._window is not None:

@@ -6,6 +6,9 @@ two, which is what lets a GIF or a "human" window keep up with the simulation.
 
 from __future__ import annotations
 
+import warnings
+from typing import Any
+
 import numpy as np
 
 from .config import FlockConfig
@@ -85,3 +88,43 @@ class FrameRenderer:
         keep = (ij[:, 0] >= 0) & (ij[:, 0] < self.size) & (ij[:, 1] >= 0) & (ij[:, 1] < self.size)
         ij = ij[keep]
         img[ij[:, 1], ij[:, 0]] = colour
+
+
+#: matplotlib's backends that draw into files or memory and never open a window.
+NON_INTERACTIVE_BACKENDS = ("agg", "cairo", "pdf", "pgf", "ps", "svg", "template")
+
+
+def show_frame(window: Any, frame: np.ndarray, fps: float) -> Any:
+    """Show ``frame`` in a matplotlib window: ``render_mode="human"`` of the envs.
+
+    :param window: what the previous call returned (``None`` the first time: a new window).
+    :return: the window, for the next call.
+
+    Where matplotlib cannot open a window (a non-interactive backend such as Agg, which it
+    picks on a machine without a display), the first call warns that nothing will be shown.
+    """
+    import matplotlib
+    import matplotlib.pyplot as plt  # only for a window: keeps gym.make light
+
+    backend = str(matplotlib.get_backend()).lower()
+    interactive = backend not in NON_INTERACTIVE_BACKENDS
+    if window is None:
+        if not interactive:
+            warnings.warn(
+                f"render_mode='human' shows nothing here: matplotlib's backend is {backend!r}, "
+                "which opens no window (is there a display?); set MPLBACKEND to an interactive "
+                "backend such as TkAgg or QtAgg, or use render_mode='rgb_array' and save the "
+                "frames (sb3_flocking.evaluation.save_gif)",
+                UserWarning,
+                stacklevel=4,
+            )
+        plt.ion()
+        fig, ax = plt.subplots(figsize=(5, 5 * frame.shape[0] / frame.shape[1]))
+        ax.set_axis_off()
+        window = (fig, ax.imshow(frame))
+    else:
+        window[1].set_data(frame)
+    if interactive:
+        window[0].canvas.draw_idle()
+        plt.pause(1.0 / fps)
+    return window

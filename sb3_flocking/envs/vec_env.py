@@ -28,6 +28,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from .core import SwarmBatch
 from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
+from .rendering import show_frame
 
 
 class FlockSubEnv(gym.Env):
@@ -149,7 +150,7 @@ class AESFlockVecEnv(VecEnv):
         ``None`` never truncates.
     :param env_kwargs: the arguments of :class:`AESFlockEnv` (``n_robots``, ``action_mode``,
         ``reward_weights``, ...); ``render_mode`` may be ``None`` or ``"rgb_array"``
-        (``render(mode="human")`` then shows the tiled frames).
+        (``render(mode="human")`` then shows the tiled frames in a matplotlib window).
     """
 
     def __init__(
@@ -170,6 +171,7 @@ class AESFlockVecEnv(VecEnv):
         self.observation_space = template.observation_space
         self.action_space = template.action_space
         self._renderer = template._renderer
+        self._window: Any = None
         self._batch = SwarmBatch(self.config, n_swarms=num_envs)
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._action_shape = (num_envs, *self.action_space.shape)
@@ -225,8 +227,23 @@ class AESFlockVecEnv(VecEnv):
         for b in swarms:
             self.reset_infos[b] = reset_info(phi, strain, b)
 
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The sub-envs' frames tiled into one (``render_mode="rgb_array"``); with
+        ``mode="human"``, shown in a matplotlib window as :class:`AESFlockEnv` shows its own
+        (SB3's VecEnv would need OpenCV for that)."""
+        if mode != "human" or self.render_mode != "rgb_array":
+            return super().render(mode)
+        frame = super().render("rgb_array")
+        self._window = show_frame(self._window, frame, self.metadata["render_fps"])
+        return None
+
     def close(self) -> None:
-        """Nothing to release: no window, no process."""
+        """Close the ``render(mode="human")`` window, if one is open; nothing else to release."""
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window[0])
+            self._window = None
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
