@@ -374,7 +374,7 @@ def _sweep(args: argparse.Namespace) -> int:
     print()
     print(trials_table(study))
     print()
-    print(best_summary(study))
+    print(best_summary(study, program=_program("sb3-flocking")))
     base = baseline_score(settings)
     ttf = "never" if base.time_to_flock is None else f"{base.time_to_flock:.0f}"
     print(f"baseline (constant mid gains, the same seeds): score {base.value:.6g} (flocked "

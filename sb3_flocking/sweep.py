@@ -50,6 +50,7 @@ from .training import (
     NOISE_TYPES,
     PAPER_EPISODE_STEPS,
     PAPER_LEARNING_RATE,
+    PAPER_TOTAL_STEPS,
     FlockModelSpec,
     TrainConfig,
     atomic_save_model,
@@ -633,8 +634,15 @@ def _fmt_score(t: optuna.trial.FrozenTrial) -> str:
     return "" if t.value is None else f"{t.value:.6g}"
 
 
-def best_summary(study: optuna.Study) -> str:
-    """The best trial's parameters and the ``sb3-flocking train`` line that uses them."""
+def best_summary(study: optuna.Study, program: str = "sb3-flocking") -> str:
+    """The best trial's parameters and the ``train`` command that repeats its settings.
+
+    The command gives every option that a trial sets (:meth:`SweepSettings.train_config`),
+    the drawn parameters to full precision, so that ``config.json`` of the run it starts
+    holds the trial's settings exactly.
+
+    :param program: how to call ``sb3-flocking`` in the printed command.
+    """
     from optuna.trial import TrialState
 
     done = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
@@ -642,15 +650,14 @@ def best_summary(study: optuna.Study) -> str:
         return "best: no trial has completed yet"
     best = study.best_trial
     settings = SweepSettings.from_dict(study.user_attrs.get(SETTINGS_ATTR, {}))
-    p = best.params
-    opts = [f"--w-force {p['w_force']:.4g}", f"--w-align {p['w_align']:.4g}",
-            f"--w-action {p['w_action']:.4g}"]
-    if "noise_sigma" in p:
-        opts.append(f"--noise-sigma {p['noise_sigma']:.4g}")
-    if "learning_rate" in p:
-        opts.append(f"--lr {p['learning_rate']:.4g}")
+    c = settings.train_config(best.params)
+    opts = [f"--robots {c.robots}", f"--mode {c.mode}", f"--steps {c.steps}", f"--seed {c.seed}",
+            f"--w-force {c.w_force!r}", f"--w-align {c.w_align!r}", f"--w-action {c.w_action!r}",
+            f"--noise {c.noise}", f"--noise-sigma {c.noise_sigma!r}", f"--lr {c.learning_rate!r}",
+            f"--episode-steps {c.episode_steps}", f"--learning-starts {c.learning_starts}",
+            f"--buffer-size {c.buffer_size}"]
     return (
-        f"best: trial {best.number}, score {best.value:.6g}: {json.dumps(p)}\n"
-        f"train it in full: sb3-flocking train --robots {settings.robots} --mode "
-        f"{settings.mode} {' '.join(opts)} --steps 100000 --out runs/best-trial-{best.number}"
+        f"best: trial {best.number}, score {best.value:.6g}: {json.dumps(best.params)}\n"
+        f"its settings: {program} train {' '.join(opts)} --out runs/best-trial-{best.number}\n"
+        f"(the same with --steps {PAPER_TOTAL_STEPS} trains it with the paper's budget)"
     )

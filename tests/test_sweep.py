@@ -188,6 +188,44 @@ def test_a_trial_trains_scores_and_saves(tmp_path: Path, capsys: pytest.CaptureF
     assert "| trial | state" in out and "COMPLETE" in out
     assert "best: trial 0" in out and "sb3-flocking train --robots 25" in out
     assert "--noise-sigma" in out and "--lr" in out
+    _run_the_printed_command(out, settings, t.params, tmp_path, capsys)
+
+
+def _run_the_printed_command(out: str, settings: SweepSettings, params: dict, tmp_path: Path,
+                             capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 13 item 18: the best trial's command, run as printed, trains with every setting
+    of the trial (it used to drop the noise, sigma, lr, episode steps, learning starts,
+    buffer size and seed)."""
+    import json
+    import shlex
+    import shutil
+
+    (line,) = [x for x in out.splitlines() if x.startswith("its settings: ")]
+    words = shlex.split(line[len("its settings: "):])
+    assert Path(words[0]).name == "sb3-flocking"
+    assert Path(words[0]).is_file() or shutil.which(words[0])
+    words[words.index("--out") + 1] = str(tmp_path / "best")
+    assert cli.main([*words[1:], "--no-progress"]) == 0
+    capsys.readouterr()
+    ran = json.loads((tmp_path / "best" / "config.json").read_text())["train"]
+    want = settings.train_config(params).to_dict()
+    for key in ("checkpoint_every", "threads"):  # how a run is kept, not what it trains
+        ran.pop(key), want.pop(key)
+    assert ran == want
+
+
+def test_the_best_trial_of_a_normal_noise_sweep(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    settings = SweepSettings.from_dict({**TINY.to_dict(), "noise": "normal", "seed": 4,
+                                        "noise_sigma": 0.3, "learning_rate": 3e-4})
+    rc = cli.main(["sweep", "--storage", str(tmp_path / "n.db"), "--study-name", "n",
+                   "--n-trials", "1", "--heartbeat", "1", "--noise", "normal", "--seed", "4",
+                   "--noise-sigma", "0.3", "--lr", "3e-4", *tiny_args(settings)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "--noise normal --noise-sigma 0.3 --lr 0.0003" in out
+    (t,) = optuna.load_study(study_name="n", storage=storage_url(str(tmp_path / "n.db"))).trials
+    _run_the_printed_command(out, settings, t.params, tmp_path, capsys)
 
 
 def test_n_trials_0_prints_the_table_and_env_storage(
