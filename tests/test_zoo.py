@@ -153,3 +153,72 @@ def test_rl_zoo3_trains_and_enjoys(tmp_path: Path) -> None:
     )
     assert enjoy.returncode == 0, enjoy.stdout[-3000:] + enjoy.stderr[-3000:]
     assert enjoy.stdout.count("Episode Reward:") == 2, enjoy.stdout[-3000:]
+
+
+def _requirements(extra: str | None) -> list:
+    import configparser
+
+    from packaging.requirements import Requirement
+
+    cfg = configparser.ConfigParser()
+    cfg.read(Path(__file__).resolve().parents[1] / "setup.cfg")
+    text = (cfg["options"]["install_requires"] if extra is None
+            else cfg["options.extras_require"][extra])
+    return [Requirement(line) for line in text.splitlines() if line.strip()]
+
+
+def _closure(requirements: list) -> set[str]:
+    """Every distribution that pip installs for ``requirements`` (read from what is
+    installed here: each one's declared requirements, markers and extras applied)."""
+    import importlib.metadata as md
+
+    from packaging.requirements import Requirement
+
+    norm = lambda name: name.lower().replace("_", "-").replace(".", "-")  # noqa: E731
+    seen: set[str] = set()
+    todo = list(requirements)
+    while todo:
+        req = todo.pop()
+        if req.marker is not None and not req.marker.evaluate({"extra": ""}):
+            continue
+        name = norm(req.name)
+        if name in seen:
+            continue
+        seen.add(name)
+        try:
+            dist = md.distribution(req.name)
+        except md.PackageNotFoundError:
+            continue
+        for line in dist.requires or []:
+            sub = Requirement(line)
+            if sub.marker is None or any(sub.marker.evaluate({"extra": e})
+                                         for e in [""] + sorted(req.extras)):
+                sub.marker = None
+                todo.append(sub)
+    return seen
+
+
+def test_the_zoo_extra_alone_installs_what_rl_zoo3_imports() -> None:
+    """Issue 13 item 11: ``pip install -e '.[zoo]'`` then ``python -m rl_zoo3.enjoy`` failed
+    with "No module named 'requests'" (the docs extra brought it in for ``make``)."""
+    import ast
+    import importlib.metadata as md
+
+    import rl_zoo3
+
+    closure = _closure(_requirements(None) + _requirements("zoo"))
+    providers = md.packages_distributions()
+    missing = set()
+    for path in Path(rl_zoo3.__file__).parent.glob("*.py"):
+        for node in ast.parse(path.read_text()).body:  # top-level imports, not optional ones
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) and node.module
+                     and not node.level else [])
+            for name in names:
+                top = name.split(".")[0]
+                if top in sys.stdlib_module_names or top == "rl_zoo3":
+                    continue
+                dists = {d.lower().replace("_", "-") for d in providers.get(top, [])}
+                if dists and not dists & closure:
+                    missing.add(f"{path.name}: {top} ({', '.join(sorted(dists))})")
+    assert not missing, missing
