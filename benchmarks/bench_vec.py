@@ -21,7 +21,7 @@ Time to a flocking policy: ``paper_ddpg`` on the N=25 collective case with n_env
 steps as transitions collected, so every n_envs trains on the same number of updates per
 transition as one env). Every ``--eval-every`` transitions the clock stops and the
 deterministic policy runs one 1000-step episode on each held-out seed; the first time every
-held-out swarm flocks (SPEC section 2) ends that run. Training wall-clock excludes evaluation.
+held-out swarm flocks (docs/physics.md, "Metrics") ends that run. Training wall-clock excludes evaluation.
 """
 
 from __future__ import annotations

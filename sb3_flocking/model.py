@@ -1,7 +1,8 @@
 """The Active Elastic Sheet (AES) model: the paper's equations 1 to 7 in plain numpy.
 
-Read this next to section III of Bezcioglu et al. (2021) and ``SPEC.md``. Nothing here knows
-about Gymnasium or torch.
+Read this next to section III of Bezcioglu et al. (2021) and ``docs/physics.md``, which maps
+the paper's symbols to this code and records what we decided where the paper is ambiguous.
+Nothing here knows about Gymnasium or torch.
 
 One array layout serves one swarm and many: a batch of ``B`` independent swarms of ``n``
 robots each is a single graph of ``B * n`` robots whose links never cross swarms (robot ``i``
@@ -41,7 +42,7 @@ FORCE_METRICS = ("mean_norm", "norm_of_sum")
 
 #: A swarm is flocked when polarisation >= this ...
 FLOCK_POLARISATION = 0.95
-#: ... and mean strain <= this (SPEC section 2).
+#: ... and mean strain <= this (docs/physics.md, "Metrics").
 FLOCK_STRAIN = 0.05
 #: Steps a swarm must stay flocked for the first of them to count as its time to flock.
 FLOCK_HOLD = 100
@@ -277,7 +278,8 @@ def per_swarm_mean(values: np.ndarray, n_swarms: int) -> np.ndarray:
 def global_force(
     forces: np.ndarray, n_swarms: int = 1, kind: str = "mean_norm", norm: np.ndarray | None = None
 ) -> np.ndarray:
-    """F_g per swarm. ``"mean_norm"``: (1/N) sum_i |f_i| (the default, SPEC section 2).
+    """F_g per swarm. ``"mean_norm"``: (1/N) sum_i |f_i| (the default: docs/physics.md,
+    "Eq. 7 read literally measures nothing").
 
     ``"norm_of_sum"`` is eq. 7 read literally, (1/N) |sum_i f_i|. With a shared k the link
     forces cancel in pairs, so it is zero up to rounding in every state: it cannot measure

@@ -16,7 +16,7 @@ The score (maximised)
 ---------------------
 For ``E`` evaluation episodes of ``T`` steps, on seeds from :data:`SWEEP_SEED_BASE`:
 
-* ``F``: the flocked fraction (episodes whose swarm flocked, SPEC section 2);
+* ``F``: the flocked fraction (episodes whose swarm flocked, docs/physics.md, "Metrics");
 * ``S``: mean over the flocked episodes of ``1 - time_to_flock / T`` (0 if none flocked);
 * ``q = 1/2 + atan(r) / pi`` with ``r`` the mean reward per step under the *reference*
   weights :data:`REFERENCE_REWARD_WEIGHTS` and no action term.

@@ -484,3 +484,23 @@ if __name__ == "__main__":  # list the blocks and what their shell lines become
         if b.kind == "shell":
             print(textwrap.indent(shell_script(b, Path("<workdir>")), "    "))
     sys.exit(0)
+
+
+def test_the_repository_stands_alone() -> None:
+    """Issue 13 item 19: no citation of a specification that the repository does not hold
+    (the decisions are in docs/physics.md and docs/environment.md), and no stray empty files
+    at the top."""
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout.split()
+    cited = []
+    for name in files:
+        path = ROOT / name
+        if path.suffix not in (".py", ".md", ".yml", ".cfg", ".toml", ".txt") or not path.is_file():
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if re.search(r"\bSPEC\b", line) and name != "tests/test_docs.py":
+                cited.append(f"{name}:{n}")
+    assert not cited, f"cites SPEC, which is not in the repository: {cited}"
+    empty = [n for n in files if "/" not in n and (ROOT / n).is_file()
+             and (ROOT / n).stat().st_size == 0]
+    assert not empty, empty

@@ -30,7 +30,7 @@ SB3_IMAGE_WARNINGS = (
     "minimal resolution for an image",
     "does not seem to be an image",
 )
-# SPEC section 4 fixes the action box to the paper's gains, Box(0, [2, 3, 0.07]); SB3's DDPG
+# docs/physics.md fixes the action box to the paper's gains, Box(0, [2, 3, 0.07]); SB3's DDPG
 # maps its tanh output onto that box itself, so its advice to use [-1, 1] is expected too.
 SB3_ACTION_BOX_WARNING = "symmetric and normalized Box action space"
 

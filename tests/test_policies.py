@@ -1,4 +1,4 @@
-"""FlockCNN and FlockPolicy: the paper's architecture, initialisation and optimiser (SPEC 6)."""
+"""FlockCNN and FlockPolicy: the paper's architecture, initialisation and optimiser (paper IV)."""
 
 from __future__ import annotations
 

@@ -130,7 +130,8 @@ class AESFlockEnv(gym.Env):
 
     :param n_robots: swarm size N (paper: 25 or 100).
     :param grid_shape: ``(rows, cols)`` of the lattice and the observation; square by default.
-    :param neighbours: ``"lattice4"``, ``"lattice8"`` or ``"radius"`` (see SPEC section 1).
+    :param neighbours: ``"lattice4"``, ``"lattice8"`` or ``"radius"`` (their links and rest
+        lengths: docs/physics.md, "Links").
     :param spacing: lattice spacing and spring rest length l_ij (paper: 0.2).
     :param sensing_radius: link radius for ``neighbours="radius"`` (default 1.5 * spacing).
     :param position_noise: std of the initial jitter.
@@ -197,7 +198,7 @@ class AESFlockEnv(gym.Env):
         self._renderer = FrameRenderer(render_size, self.config)
         self._window = None
 
-    # ------------------------------------------------------------------ state (SPEC section 5)
+    # ------------------------------------------------------------------ state (docs/environment.md)
 
     @property
     def positions(self) -> np.ndarray:

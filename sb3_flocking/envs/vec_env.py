@@ -36,7 +36,7 @@ class FlockSubEnv(gym.Env):
     ``env_method`` see it (SB3's ``DummyVecEnv`` calls these on its envs).
 
     It reads and resets its own swarm of the batch and has the state attributes of
-    :class:`AESFlockEnv` (SPEC section 5) and its own ``np_random``. It cannot step alone:
+    :class:`AESFlockEnv` (docs/environment.md, "Options and state") and its own ``np_random``. It cannot step alone:
     the swarms of a batch step together, through the VecEnv's ``step``.
 
     :param owner: the vectorised env it belongs to.
@@ -56,7 +56,7 @@ class FlockSubEnv(gym.Env):
         n = self.config.n_robots
         self._robots = slice(index * n, (index + 1) * n)
 
-    # ------------------------------------------------------------------ state (SPEC section 5)
+    # ------------------------------------------------------------------ state (docs/environment.md)
 
     @property
     def positions(self) -> np.ndarray:
