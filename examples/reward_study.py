@@ -10,8 +10,8 @@ it over each episode and reports:
 - rho: the Spearman correlation, over the grid, between the mean episode return of a
   triple and minus its mean time to flock (an episode that never flocks counts as
   ``steps + 1``), so 1 means the return orders the gains exactly as their time to flock;
-- off/best: the best return of a springs-off triple (k = 0) over the return of the
-  fastest-flocking triple: below 1, switching the springs off scores below flocking;
+- springs off, fastest: the best mean return of a springs-off triple (k = 0) and the mean
+  return of the fastest-flocking triple, per step: the first must be the lower;
 - argmax: the triple the return rates best, its time to flock and flocked fraction.
 
 At N = 100 almost no constant triple flocks within 1000 steps, so every time is censored
@@ -108,15 +108,15 @@ def study(n: int, grid: np.ndarray, seeds: list[int], steps: int) -> list[str]:
         f"fastest triple {tuple(float(g) for g in grid[fastest])}: mean time {censored[fastest]:.0f} "
         f"(never = {steps + 1}), flocked {frac[fastest]:.0%}",
         "",
-        "| candidate | rho | off/best | argmax (k, beta, alpha) | its time | its flocked |",
-        "|---|---|---|---|---|---|",
+        "| candidate | rho | springs off | fastest | argmax (k, beta, alpha) | its time | its flocked |",
+        "|---|---|---|---|---|---|---|",
     ]
     for c, name in enumerate(CANDIDATES):
         mean = returns[c].mean(axis=1)
         best = int(np.argmax(mean))
-        ratio = mean[off].max() / mean[fastest] if mean[fastest] else float("nan")
         lines.append(
-            f"| {name} | {spearman(mean, -censored):.3f} | {ratio:.3g} | "
+            f"| {name} | {spearman(mean, -censored):.3f} | {mean[off].max() / steps:.3g} | "
+            f"{mean[fastest] / steps:.3g} | "
             f"({grid[best, 0]:g}, {grid[best, 1]:g}, {grid[best, 2]:g}) | {censored[best]:.0f} | "
             f"{frac[best]:.0%} |"
         )

@@ -1,0 +1,252 @@
+"""Agents trained on reward="flocking" against constant and open-loop baselines.
+
+    python examples/flocking_results.py                # table and figure from results/flocking/
+    python examples/flocking_results.py --baselines    # run the baseline searches again first
+    python examples/flocking_results.py --quick        # a tiny version, in a temp folder
+
+The runs are ``sb3-flocking train --reward flocking --observation relative --max-grad-norm
+10 --n-envs 4 --robots N --mode M --seed S`` (100,000 steps), each with ``sb3-flocking
+evaluate DIR/model.zip --episodes 20 --json > DIR/evaluation.json`` (held-out seeds
+1,000,000 to 1,000,019). Their folders are ``results/flocking/<n25|n100>_<mode>_s<seed>/``.
+
+Every baseline is scored on the same held-out seeds by the same episode runner
+(:func:`sb3_flocking.evaluation.run_episodes`):
+
+- the middle of the box;
+- the fastest constant triple of the reward study's grid, picked on these very seeds (so it
+  is an optimistic, not an honest, baseline: the best constant gains there are);
+- CMA-ES over constant gains at DDPG's budget (100 episodes = 100,000 env steps) and at 100x;
+- random search at DDPG's budget;
+- CMA-ES over open-loop schedules of 4 phases of 250 steps, at DDPG's budget and at 100x.
+
+A search scores each candidate on one episode of a fresh search seed (never a held-out one),
+by the flocking return. The table lists time to flock (mean over the episodes that flocked)
+and the flocked fraction first. Output: ``results/flocking/table.md``, ``table.json``,
+``baselines.json`` and ``docs/figures/flocking_gains.png`` (learned against constant gains
+over one held-out episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sb3_flocking.envs import MID_GAINS, FlockConfig
+from sb3_flocking.evaluation import EVAL_SEED_BASE, EpisodeResult, run_episodes
+from sb3_flocking.training import FlockModelSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results" / "flocking"
+#: The fastest constant triples of examples/reward_study.py (docs/environment.md).
+GRID_BEST = {25: (0.5, 1.0, 0.035), 100: (0.5, 1.0, 0.0525)}
+DDPG_BUDGET = 100  # episodes of 1000 steps: DDPG's 100,000 env steps
+PHASES = 4
+MODES = ("collective", "individual")
+
+
+def task(n: int, mode: str = "collective") -> FlockModelSpec:
+    return FlockModelSpec(
+        config=FlockConfig(n_robots=n, action_mode=mode, reward="flocking", observation="relative"),
+        action_weight=0.0,
+    )
+
+
+def schedule_policy(schedule: np.ndarray, spec: FlockModelSpec, steps: int):
+    """An ``act`` for run_episodes that plays a (P, 3) schedule of equal phases."""
+    schedule = np.atleast_2d(np.asarray(schedule, dtype=np.float32))
+    t = [0]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        g = schedule[min(t[0] * len(schedule) // steps, len(schedule) - 1)]
+        t[0] += 1
+        if spec.config.action_mode == "individual":
+            g = np.tile(g, spec.config.n_robots)
+        return np.tile(g, (len(obs), 1))
+
+    return act
+
+
+def run_searches(n: int, budget: int, steps: int, popsize: int | None = None) -> dict:
+    from sb3_flocking import baselines
+
+    config = task(n).config
+    found = {}
+    for name, search in (
+        ("CMA-ES, DDPG's budget", lambda: baselines.cma_es(config, budget, w_action=0.0, max_steps=steps)),
+        ("CMA-ES, 100x budget", lambda: baselines.cma_es(
+            config, 100 * budget, w_action=0.0, max_steps=steps, popsize=popsize)),
+        ("random search, DDPG's budget", lambda: baselines.random_search(
+            config, budget, w_action=0.0, max_steps=steps)),
+        (f"CMA-ES schedule ({PHASES} phases), DDPG's budget", lambda: baselines.cma_es_schedule(
+            config, budget, phases=PHASES, w_action=0.0, max_steps=steps)),
+        (f"CMA-ES schedule ({PHASES} phases), 100x budget", lambda: baselines.cma_es_schedule(
+            config, 100 * budget, phases=PHASES, w_action=0.0, max_steps=steps, popsize=popsize)),
+    ):
+        r = search()
+        found[name] = {"gains": np.asarray(r.gains).round(6).tolist(), "env_steps": r.env_steps}
+        print(f"  N={n} {name}: {np.asarray(r.gains).round(3).tolist()} ({r.env_steps:,} steps)",
+              file=sys.stderr, flush=True)
+    return found
+
+
+def summary(episodes: list[EpisodeResult] | list[dict]) -> dict:
+    ttf = [_ttf(e) for e in episodes]
+    ret = [e.episode_return if isinstance(e, EpisodeResult) else e["return"] for e in episodes]
+    pol = [e.final_polarisation if isinstance(e, EpisodeResult) else e["final_polarisation"]
+           for e in episodes]
+    flocked = [t for t in ttf if t is not None]
+    return {
+        "time_to_flock": float(np.mean(flocked)) if flocked else None,
+        "flocked": len(flocked) / len(ttf),
+        "episodes": len(ttf),
+        "return_mean": float(np.mean(ret)), "return_std": float(np.std(ret)),
+        "final_polarisation": float(np.mean(pol)),
+    }
+
+
+def _ttf(e: EpisodeResult | dict) -> int | None:
+    t = e.time_to_flock if isinstance(e, EpisodeResult) else e["time_to_flock"]
+    return None if t is None or t < 0 else int(t)
+
+
+def agent_rows(results: Path, n: int, mode: str) -> tuple[list[dict], list[str]]:
+    """Every committed run of a case: its held-out episodes (pooled) and run names."""
+    episodes, names = [], []
+    for run in sorted(results.glob(f"n{n}_{mode}_s*")):
+        ev = run / "evaluation.json"
+        if ev.is_file():
+            episodes += json.loads(ev.read_text())["episodes"]["policy"]
+            names.append(run.name)
+    return episodes, names
+
+
+def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int], steps: int) -> tuple[str, dict]:
+    lines, data = [], {}
+    for n in sizes:
+        spec = task(n)
+        rows: dict[str, dict] = {}
+        for mode in MODES:
+            eps, names = agent_rows(results, n, mode)
+            if eps:
+                rows[f"DDPG, {mode} ({len(names)} run{'s' if len(names) > 1 else ''})"] = dict(
+                    summary(eps), env_steps=100_000, runs=names)
+        consts = {"middle of the box": (MID_GAINS, 0),
+                  "fastest grid triple (picked on these seeds)": (GRID_BEST[n], 0)}
+        for name, found in searches.get(str(n), {}).items():
+            consts[name] = (found["gains"], found["env_steps"])
+        for name, (gains, spent) in consts.items():
+            eps = run_episodes(schedule_policy(np.asarray(gains), spec, steps), spec, seeds, steps)
+            rows[name] = dict(summary(list(eps)), env_steps=spent,
+                              gains=np.asarray(gains).round(4).tolist())
+        data[str(n)] = rows
+        lines += [f"\n**N = {n}** ({len(seeds)} held-out seeds, {steps}-step episodes; DDPG rows "
+                  "pool their runs)\n",
+                  "| policy | time to flock | flocked | return | final polarisation | env steps spent |",
+                  "|---|---|---|---|---|---|"]
+        for name, r in rows.items():
+            ttf = "never" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+            lines.append(f"| {name} | {ttf} | {r['flocked']:.0%} | {r['return_mean']:.1f} ± "
+                         f"{r['return_std']:.1f} | {r['final_polarisation']:.3f} | {r['env_steps']:,} |")
+    return "\n".join(lines) + "\n", data
+
+
+def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None:
+    """Learned gains (N=25, both modes, seed 0) against constant ones over one episode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from sb3_flocking import AESFlockEnv
+    from sb3_flocking.evaluation import load_flock_model
+
+    torch.set_num_threads(1)
+    models = [(m, results / f"n25_{m}_s0" / "model.zip") for m in MODES]
+    models = [(m, p) for m, p in models if p.is_file()]
+    if not models:
+        return None
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), sharex=True)
+    names = ("k", "β", "α")
+
+    def episode(act, config):
+        env = AESFlockEnv(**config.to_dict())
+        obs, _ = env.reset(seed=seed)
+        g, pol, strain = [], [], []
+        for _ in range(steps):
+            obs, _, term, _, info = env.step(act(obs))
+            g.append(env.gains.mean(axis=0))
+            pol.append(info["polarisation"])
+            strain.append(info["mean_strain"])
+            if term:
+                break
+        return np.array(g), pol, strain, info["time_to_flock"]
+
+    runs = []
+    for mode, path in models:
+        model = load_flock_model(path)
+        spec = FlockModelSpec.from_model(model)
+        runs.append((f"DDPG {mode}", *episode(lambda o: model.predict(o, deterministic=True)[0], spec.config)))
+    for label, gains in (("middle of the box", MID_GAINS), ("fastest grid triple", GRID_BEST[25])):
+        runs.append((label, *episode(lambda o, g=gains: np.asarray(g, np.float32), task(25).config)))
+    for label, g, pol, strain, ttf in runs:
+        tag = f"{label} (flocks at {ttf})" if ttf >= 0 else f"{label} (never flocks)"
+        for i in range(3):
+            axes[0, i].plot(g[:, i], label=tag)
+            axes[0, i].set_title(f"{names[i]} (mean over robots)")
+        axes[1, 0].plot(pol, label=tag)
+        axes[1, 1].plot(strain, label=tag)
+    axes[1, 0].axhline(0.95, color="k", lw=0.6, ls=":")
+    axes[1, 0].set_title("polarisation (flocked: ≥ 0.95)")
+    axes[1, 1].axhline(0.05, color="k", lw=0.6, ls=":")
+    axes[1, 1].set_title("mean strain (flocked: ≤ 0.05)")
+    axes[1, 1].set_ylim(0, 0.2)
+    axes[1, 2].axis("off")
+    h, lab = axes[1, 0].get_legend_handles_labels()
+    axes[1, 2].legend(h, lab, loc="center", fontsize=9)
+    for ax in axes[1]:
+        ax.set_xlabel("step")
+    fig.suptitle(f"N = 25, held-out seed {seed}: learned against constant gains")
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baselines", action="store_true", help="run the baseline searches again")
+    ap.add_argument("--quick", action="store_true", help="tiny searches and evaluations, in a temp folder")
+    ap.add_argument("--results", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    results = args.results
+    sizes, steps, n_seeds, budget, popsize = (25, 100), 1000, 20, DDPG_BUDGET, 50
+    if args.quick:
+        results = Path(tempfile.mkdtemp(prefix="flocking-results-"))
+        sizes, steps, n_seeds, budget, popsize = (25,), 60, 2, 2, None
+    results.mkdir(parents=True, exist_ok=True)
+    cache = results / "baselines.json"
+    if args.baselines or args.quick or not cache.is_file():
+        searches = {str(n): run_searches(n, budget, steps, popsize) for n in sizes}
+        cache.write_text(json.dumps(searches, indent=2) + "\n")
+    searches = json.loads(cache.read_text())
+    seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_seeds))
+    text, data = table(results, sizes, searches, seeds, steps)
+    (results / "table.md").write_text(text)
+    (results / "table.json").write_text(json.dumps(data, indent=2) + "\n")
+    print(text)
+    if not args.quick:
+        fig = gains_figure(results, ROOT / "docs" / "figures" / "flocking_gains.png", seeds[0], steps)
+        if fig is not None:
+            print(f"figure: {fig}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
