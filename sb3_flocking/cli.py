@@ -453,6 +453,17 @@ def _add_sweep_parser(sub: Any) -> None:
 # ---------------------------------------------------------------------------- parser
 
 
+def _by_reward(field: str) -> str:
+    """``"1 with --reward paper, 0 with --reward flocking"``: a default that follows the reward
+    (sb3_flocking.recipes, numpy- and torch-free, so the parser stays light)."""
+    from .recipes import RECIPES
+
+    def fmt(value: object) -> str:
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return ", ".join(f"{fmt(getattr(r, field))} with --reward {name}" for name, r in RECIPES.items())
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .version import __version__
 
@@ -495,11 +506,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--reward", choices=("paper", "flocking"),
                    help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
     t.add_argument("--w-action", type=_finite_float,
-                   help="w_a of eq. 6 (default 1 with --reward paper, 0 with flocking)")
+                   help="w_a of eq. 6 (default " + _by_reward("action_weight") + ")")
     t.add_argument("--noise", choices=("ou", "normal", "none"), help="default ou")
     t.add_argument("--noise-sigma", type=_finite_float,
                    help="noise scale in the normalised action space [-1, 1] (default 0.2)")
-    t.add_argument("--n-envs", type=_POS, help="parallel swarms (default 1)")
+    t.add_argument("--n-envs", type=_POS, help="parallel swarms (default " + _by_reward("n_envs") + ")")
     t.add_argument("--episode-steps", type=_POS, help="episode length (default 1000)")
     t.add_argument("--learning-starts", type=_NONNEG, help="random steps first (default 1000)")
     t.add_argument("--lr", type=_finite_float, help="learning rate (default 1e-4)")
@@ -509,11 +520,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", help="torch device (default cpu)")
     t.add_argument("--threads", type=_POS, help="torch CPU threads (default 1)")
     t.add_argument("--observation", choices=("paper", "relative"),
-                   help="paper: z-scored grid (default); relative: the grid with its scale kept")
+                   help="paper: z-scored grid; relative: the grid with its scale kept (default "
+                   + _by_reward("observation") + ")")
     t.add_argument("--optimizer", choices=("sgd", "adam"),
                    help="sgd: the paper's, momentum 0.3 (default); adam: torch's Adam")
     t.add_argument("--max-grad-norm", type=_finite_float,
-                   help="clip each network's gradient norm (default: none, as the paper)")
+                   help="clip each network's gradient norm, 0: no clipping (default "
+                   + _by_reward("max_grad_norm") + ")")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 

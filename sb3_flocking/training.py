@@ -47,9 +47,10 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from .envs import AESFlockEnv, FlockConfig
-from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS
+from .envs.config import ACTION_MODES, OBSERVATIONS
 from .envs.flock_env import action_space, observation_space
 from .policies import FlockPolicy
+from .recipes import PAPER_RECIPE, recipe
 from .validation import choice as _choice
 from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
 from .validation import finite as _finite
@@ -77,16 +78,7 @@ OU_THETA = 0.15
 #: Time step of the OU process (SB3's default): its correlation time is 1/(theta*dt) ~ 670 steps.
 OU_DT = 1e-2
 #: Action weight w_a of eq. 6 (paper: best in [1, 3]).
-DEFAULT_ACTION_WEIGHT = 1.0
-#: w_a with ``reward="flocking"``: off. The term pays up to 1 per step for large gains, which
-#: outweighs the flocking score and drives every gain to the top of the box
-#: (docs/environment.md, "Reward").
-FLOCKING_ACTION_WEIGHT = 0.0
-
-
-def default_action_weight(reward: str) -> float:
-    """w_a when none is given: the paper's 1.0 with its reward, 0 with ``"flocking"``."""
-    return DEFAULT_ACTION_WEIGHT if reward == "paper" else FLOCKING_ACTION_WEIGHT
+DEFAULT_ACTION_WEIGHT = PAPER_RECIPE.action_weight
 
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (momentum 0.3) or Adam.
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
@@ -603,13 +595,16 @@ class TrainConfig:
     :param seed: seed of everything; sub-env i uses ``seed + i``.
     :param w_force: w_F of eq. 6 (paper: 10 to 20).
     :param w_align: w_psi of eq. 6 (paper: 1).
-    :param w_action: w_a of eq. 6 (paper: 1 to 3); default 1 with ``reward="paper"``, 0 with
-        ``"flocking"``.
-    :param reward: ``"paper"`` (eq. 6) or ``"flocking"`` (docs/environment.md).
-    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (scale kept).
+    :param w_action: w_a of eq. 6 (paper: 1 to 3); default: the reward's
+        :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with ``"flocking"``).
+    :param reward: ``"paper"`` (eq. 6) or ``"flocking"`` (docs/environment.md); it sets the
+        defaults of ``w_action``, ``observation``, ``max_grad_norm`` and ``n_envs``
+        (:mod:`sb3_flocking.recipes`).
+    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (scale kept); default:
+        the reward's recipe.
     :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
     :param noise_sigma: noise scale in the normalised action space (default 0.2).
-    :param n_envs: parallel swarms.
+    :param n_envs: parallel swarms (default: the reward's recipe, 1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
     :param learning_rate: both networks (paper: 1e-4).
@@ -620,8 +615,9 @@ class TrainConfig:
     :param threads: torch CPU threads (small networks train fastest on 1).
     :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
         defaults).
-    :param max_grad_norm: clip each network's gradient to this norm (None: the paper, no
-        clipping); see :class:`~sb3_flocking.FlockPolicy`.
+    :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping
+        (default: the reward's recipe: 0 for the paper, 10 for flocking); see
+        :class:`~sb3_flocking.FlockPolicy`.
     """
 
     robots: int = 25
@@ -632,10 +628,10 @@ class TrainConfig:
     w_align: float = 1.0
     w_action: float | None = None
     reward: str = "paper"
-    observation: str = "paper"
+    observation: str | None = None
     noise: str = "ou"
     noise_sigma: float = DEFAULT_NOISE_SIGMA
-    n_envs: int = 1
+    n_envs: int | None = None
     episode_steps: int = PAPER_EPISODE_STEPS
     learning_starts: int = DEFAULT_LEARNING_STARTS
     learning_rate: float = PAPER_LEARNING_RATE
@@ -657,21 +653,23 @@ class TrainConfig:
             raise ValueError(f"mode must be one of {', '.join(ACTION_MODES)}, got {self.mode!r}")
         if self.noise not in NOISE_TYPES:
             raise ValueError(f"noise must be one of {', '.join(NOISE_TYPES)}, got {self.noise!r}")
+        defaults = recipe(self.reward)  # what the reward implies where nothing is given
+        for name, value in (("w_action", defaults.action_weight),
+                            ("observation", defaults.observation),
+                            ("max_grad_norm", defaults.max_grad_norm), ("n_envs", defaults.n_envs)):
+            if getattr(self, name) is None:
+                set_(name, value)
         for name in ("steps", "n_envs", "episode_steps", "batch_size", "buffer_size", "threads"):
             set_(name, _positive_int(name, getattr(self, name)))
         for name in ("seed", "learning_starts", "checkpoint_every"):
             set_(name, _non_negative_int(name, getattr(self, name)))
-        _choice("reward", self.reward, REWARDS)
         _choice("observation", self.observation, OBSERVATIONS)
-        if self.w_action is None:
-            set_("w_action", default_action_weight(self.reward))
         for name in ("w_force", "w_align", "w_action"):
             set_(name, _finite(name, getattr(self, name)))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
         _choice("optimizer", self.optimizer, OPTIMIZERS)
-        if self.max_grad_norm is not None:
-            set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, positive=True))
+        set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"device must be a torch device name, got {self.device!r}")
 
@@ -716,7 +714,7 @@ class TrainConfig:
         kwargs: dict[str, Any] = {}
         if self.optimizer == "adam":
             kwargs["optimizer_class"] = th.optim.Adam
-        if self.max_grad_norm is not None:
+        if self.max_grad_norm:
             kwargs["max_grad_norm"] = self.max_grad_norm
         return kwargs
 

@@ -273,7 +273,8 @@ def test_sigterm_writes_a_checkpoint(tmp_path: Path) -> None:
 
 def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
     out = tmp_path / "demo"
-    rc, stdout, err = run_cli(["demo", "--out", str(out), "--steps", "60", "--episode-steps",
+    # 100 steps over the flocking recipe's 4 swarms: 25 each, one 20-step episode apiece
+    rc, stdout, err = run_cli(["demo", "--out", str(out), "--steps", "100", "--episode-steps",
                                "20", "--eval-episodes", "1", "--no-progress"], capsys)
     assert rc == 0, err
     assert stdout.strip().splitlines()[-1] == str(out)
