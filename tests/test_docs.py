@@ -13,7 +13,10 @@ Policy
   work, and nothing lands in the checkout).
 * **Shell** (```` ```bash ````, ```` ```sh ````, ```` ```shell ````, ```` ```console ````): each
   block becomes one bash script (``set -euo pipefail``) that runs every command line for real,
-  in the same per-file working directory, with the checkout's ``.venv/bin`` first on ``PATH``.
+  in the same per-file working directory, with ``PATH`` as a new shell has it and the
+  checkout's ``.venv/bin`` taken out of it: the docs write ``.venv/bin/sb3-flocking``, so a
+  command runs only as printed (issue 13: bare ``sb3-flocking`` is "command not found" after
+  ``make demo``).
   In ``console`` blocks only the lines that start with ``$ `` are commands (the rest is output).
   The working directory has ``.venv``, ``examples`` and ``benchmarks`` linked from the checkout,
   so commands written from the repository root (``.venv/bin/python examples/...``) run as
@@ -297,8 +300,10 @@ def shell_script(block: Block, workdir: Path) -> str:
 def shell_env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES")}
-    env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
-    env["VIRTUAL_ENV"] = str(ROOT / ".venv")
+    keep = [d for d in env.get("PATH", "").split(os.pathsep)
+            if d and Path(d).resolve() != VENV_BIN.resolve()]
+    env["PATH"] = os.pathsep.join(keep)
+    env.pop("VIRTUAL_ENV", None)
     env.update(MPLBACKEND="Agg", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
                PYTHONUNBUFFERED="1")
     return env
@@ -504,3 +509,48 @@ def test_the_repository_stands_alone() -> None:
     empty = [n for n in files if "/" not in n and (ROOT / n).is_file()
              and (ROOT / n).stat().st_size == 0]
     assert not empty, empty
+
+
+def test_numbers_that_the_code_sets_are_the_docs_numbers() -> None:
+    """Issue 13 item 3: the pages said the demo trains 8000 steps (it trained 6000) and that
+    make installs three extras (it installs five)."""
+    import configparser
+
+    from sb3_flocking import cli
+
+    flat = {p: re.sub(r"\s+", " ", (ROOT / "docs" / p).read_text(encoding="utf-8"))
+            for p in ("quickstart.md", "evaluation.md")}
+    for page, text in flat.items():
+        training = re.findall(r"(\d[\d,]*) (?:env |training )?steps in (\d+)-step episodes", text)
+        evaluation = re.findall(r"(\d+) unseen seeds of (\d+) steps", text)
+        assert training and evaluation, page
+        assert set(training) == {(str(cli.DEMO_STEPS), str(cli.DEMO_EPISODE_STEPS))}, page
+        assert set(evaluation) == {(str(cli.DEMO_EVAL_EPISODES),
+                                    str(cli.DEMO_EVAL_EPISODE_STEPS))}, page
+        assert f'reward="{cli.DEMO_REWARD}"' in text, page
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    (extras,) = re.findall(r"pip install .*-e '\.\[([\w,]+)\]'", makefile)
+    extras = extras.split(",")
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert sorted(extras) == sorted(cfg["options.extras_require"])
+    missing = [e for e in extras if f"`{e}`" not in flat["quickstart.md"]]
+    assert not missing, f"docs/quickstart.md does not name the extras {missing}"
+
+
+FIGURES = sorted((ROOT / "docs" / "figures").glob("*.png"))
+
+
+@pytest.mark.parametrize("figure", [
+    pytest.param(f, id=f.name, marks=[pytest.mark.xfail(
+        strict=True, reason="examples/reproduce.py draws Figure 3 in one row (issue 13 item 21)")]
+        if f.name == "figure3.png" else []) for f in FIGURES])
+def test_figures_are_readable_in_the_column(figure: Path) -> None:
+    """Issue 13 item 21: the site's column is about 700 px wide (alabaster); a figure much
+    wider is shrunk until its labels cannot be read. At most 1000 px wide and at most twice as
+    wide as high (so not a row of panels)."""
+    from PIL import Image
+
+    with Image.open(figure) as im:
+        width, height = im.size
+    assert width <= 1000 and width <= 2 * height, (width, height)
