@@ -300,5 +300,5 @@ def test_human_render_without_a_display_warns() -> None:
         warnings.simplefilter("error")
         env.step(np.asarray(sb3_flocking.MID_GAINS, np.float32))
     assert np.array_equal(env._window[1].get_array(), env._renderer.draw(
-        env.positions, env.headings, env.links))
+        env.positions, env.headings, env.links, env._swarm.caption(0)))
     env.close()

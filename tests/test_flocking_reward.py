@@ -185,3 +185,28 @@ def test_max_grad_norm_clips_every_optimiser_step_and_is_saved(tmp_path):
     assert DDPG.load(tmp_path / "m.zip").policy.max_grad_norm == 2.0
     with pytest.raises(ValueError, match="max_grad_norm must be None or a finite number > 0"):
         DDPG(FlockPolicy, AESFlockEnv(), policy_kwargs=dict(max_grad_norm=0.0))
+
+
+def test_frames_carry_the_step_and_the_polarisation():
+    from sb3_flocking import AESFlockVecEnv
+    from sb3_flocking.envs.rendering import FLOCKED_TEXT, TEXT, caption
+
+    assert caption(250, 0.9712, True) == "STEP 250  POL 0.97  FLOCKED"
+    env = AESFlockEnv(render_mode="rgb_array")
+    env.reset(seed=0, options={"positions": model.lattice_positions(5, 5, 0.2),
+                               "headings": np.zeros(25)})
+    assert env._swarm.caption(0) == "STEP 0  POL 1.00  FLOCKED"  # aligned, at rest
+    frame = env.render()
+    corner = frame[:20, :200]
+    assert (corner == FLOCKED_TEXT).all(axis=-1).sum() > 50
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.array([1.0, 1.5, 0.035]))
+    text = env._swarm.caption(0)
+    assert text.startswith("STEP 3  POL ") and not text.endswith("FLOCKED")
+    assert (env.render()[:20, :200] == TEXT).all(axis=-1).sum() > 50
+    venv = AESFlockVecEnv(2, render_mode="rgb_array")
+    venv.seed(0)
+    venv.reset()
+    sub = venv.env_method("render", indices=[1])[0]
+    assert (sub[:20, :200] == TEXT).all(axis=-1).sum() > 50

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import model
 from .config import ACTION_HIGH, FlockConfig
+from .rendering import caption
 
 #: Values reported for a swarm whose state stopped being finite, or whose mean spring force
 #: |f_i| passed DIVERGED_FORCE (its episode then ends).
@@ -242,6 +243,12 @@ class SwarmBatch:
         if not np.isfinite(obs).all():
             obs[~np.isfinite(obs).reshape(self.n_swarms, -1).all(axis=1)] = 0.0
         return obs
+
+    def caption(self, b: int) -> str:
+        """Swarm b's frame caption: its step, polarisation and whether it is flocked now."""
+        phi, strain = self.order_and_strain()
+        return caption(self.clocks[b].step, float(phi[b]),
+                       bool(model.is_flocked(phi[b : b + 1], strain[b : b + 1])[0]))
 
     def time_to_flock(self, b: int) -> int:
         """Swarm b's time to flock so far, -1 for "not (yet)"."""

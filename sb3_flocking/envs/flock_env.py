@@ -257,7 +257,8 @@ class AESFlockEnv(gym.Env):
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
             )
             return None
-        frame = self._renderer.draw(self.positions, self.headings, self.links)
+        frame = self._renderer.draw(self.positions, self.headings, self.links,
+                                    self._swarm.caption(0))
         if self.render_mode == "rgb_array":
             return frame
         self._show(frame)

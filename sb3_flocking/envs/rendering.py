@@ -20,6 +20,28 @@ NOSE = np.array([220, 80, 40], np.uint8)
 
 
 HEADING_BINS = 72  # marker orientations, 5 degrees apart
+TEXT = np.array([40, 40, 40], np.uint8)
+FLOCKED_TEXT = np.array([20, 130, 60], np.uint8)
+
+#: A 3x5 pixel font for the caption: rows top to bottom, "#" for ink.
+GLYPHS: dict[str, tuple[str, ...]] = {
+    "0": ("###", "#.#", "#.#", "#.#", "###"), "1": (".#.", "##.", ".#.", ".#.", "###"),
+    "2": ("###", "..#", "###", "#..", "###"), "3": ("###", "..#", ".##", "..#", "###"),
+    "4": ("#.#", "#.#", "###", "..#", "..#"), "5": ("###", "#..", "###", "..#", "###"),
+    "6": ("###", "#..", "###", "#.#", "###"), "7": ("###", "..#", ".#.", ".#.", ".#."),
+    "8": ("###", "#.#", "###", "#.#", "###"), "9": ("###", "#.#", "###", "..#", "###"),
+    ".": ("...", "...", "...", "...", ".#."), " ": ("...", "...", "...", "...", "..."),
+    "S": ("###", "#..", "###", "..#", "###"), "T": ("###", ".#.", ".#.", ".#.", ".#."),
+    "E": ("###", "#..", "##.", "#..", "###"), "P": ("###", "#.#", "###", "#..", "#.."),
+    "O": ("###", "#.#", "#.#", "#.#", "###"), "L": ("#..", "#..", "#..", "#..", "###"),
+    "F": ("###", "#..", "##.", "#..", "#.."), "C": ("###", "#..", "#..", "#..", "###"),
+    "K": ("#.#", "#.#", "##.", "#.#", "#.#"), "D": ("##.", "#.#", "#.#", "#.#", "##."),
+}
+
+
+def caption(step: int, polarisation: float, flocked: bool) -> str:
+    """The text a frame carries: ``"STEP 250  POL 0.97  FLOCKED"``."""
+    return f"STEP {step}  POL {polarisation:.2f}" + ("  FLOCKED" if flocked else "")
 
 
 def _triangle_stamps(
@@ -64,10 +86,16 @@ class FrameRenderer:
         px[:, 1] = self.size - 1 - px[:, 1]  # y up
         return px
 
-    def draw(self, positions: np.ndarray, headings: np.ndarray, links: np.ndarray) -> np.ndarray:
+    def draw(
+        self, positions: np.ndarray, headings: np.ndarray, links: np.ndarray,
+        text: str | None = None,
+    ) -> np.ndarray:
+        """One frame; ``text`` (see :func:`caption`) is written in its top-left corner."""
         img = self._canvas
         img[:] = BACKGROUND
         ok = np.isfinite(positions).all(axis=1) & np.isfinite(headings)
+        if text:
+            self._write(img, text)
         if not ok.any():
             return img.copy()
         px = self.to_pixels(np.where(ok[:, None], positions, positions[ok].mean(axis=0)))
@@ -82,6 +110,22 @@ class FrameRenderer:
         self._plot(img, pts[self._stamp_ok[bins]], ROBOT)
         self._plot(img, pts[self._nose[bins]], NOSE)
         return img.copy()
+
+    def _write(self, img: np.ndarray, text: str) -> None:
+        """``text`` in the 3x5 font, each font pixel a square of ``size // 160`` (>= 1)."""
+        px = max(1, self.size // 160)
+        colour = FLOCKED_TEXT if text.endswith("FLOCKED") else TEXT
+        x0 = y0 = 2 * px
+        for ch in text.upper():
+            glyph = GLYPHS.get(ch, GLYPHS[" "])
+            for r, row in enumerate(glyph):
+                for c, ink in enumerate(row):
+                    if ink == "#":
+                        y, x = y0 + r * px, x0 + c * px
+                        img[y : y + px, x : x + px] = colour
+            x0 += 4 * px
+            if x0 + 3 * px > self.size:
+                break
 
     def _plot(self, img: np.ndarray, pts: np.ndarray, colour: np.ndarray) -> None:
         ij = np.rint(pts).astype(np.int64)

@@ -123,7 +123,8 @@ class FlockSubEnv(gym.Env):
                 f"render() needs render_mode='rgb_array', this sub-env has {self.render_mode!r}"
             )
             return None
-        return self._owner._renderer.draw(self.positions, self.headings, self.links)
+        return self._owner._renderer.draw(self.positions, self.headings, self.links,
+                                          self._batch.caption(self.index))
 
 
 class AESFlockVecEnv(VecEnv):
