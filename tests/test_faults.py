@@ -16,23 +16,23 @@ TRAIN = ["train", "--robots", "9", "--steps", "600", "--learning-starts", "100",
          "--episode-steps", "100", "--checkpoint-every", "200", "--buffer-size", "2000",
          "--no-progress"]
 
-# Runs the CLI in-process with SB3's save_replay_buffer patched: on its second call (the
-# checkpoint at step 400) it writes half a file and then the process is SIGKILLed, as an
+# Runs the CLI in-process with the checkpoint's save_replay_buffer patched: on its second call
+# (the checkpoint at step 400) it writes half a file and then the process is SIGKILLed, as an
 # out-of-memory kill or a power cut would leave it.
 KILL_DURING_SECOND_CHECKPOINT = r"""
 import os, signal, sys
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from sb3_flocking import training
 calls = []
-original = OffPolicyAlgorithm.save_replay_buffer
-def dying_save(self, path):
+original = training.save_replay_buffer
+def dying_save(buffer, path):
     calls.append(path)
     if len(calls) == 2:
         with open(path, "wb") as f:
             f.write(b"half a replay buffer")
             f.flush()
         os.kill(os.getpid(), signal.SIGKILL)
-    return original(self, path)
-OffPolicyAlgorithm.save_replay_buffer = dying_save
+    return original(buffer, path)
+training.save_replay_buffer = dying_save
 from sb3_flocking.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -55,10 +55,12 @@ def test_sigkill_during_a_checkpoint_write_leaves_the_last_complete_one(tmp_path
 
     from stable_baselines3 import DDPG
 
+    from sb3_flocking.training import load_replay_buffer
+
     model = DDPG.load(ckpts[-1] / "model.zip")
     assert model.num_timesteps == 200
-    model.load_replay_buffer(ckpts[-1] / "replay_buffer.pkl")
-    assert model.replay_buffer.size() > 0
+    load_replay_buffer(model, ckpts[-1] / "replay_buffer.npz")
+    assert model.replay_buffer.size() == 200
 
     resumed = cli("train", "--resume", str(run), "--steps", "600", "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
@@ -125,7 +127,7 @@ def test_full_disk_is_refused_before_training(tmp_path):
 def test_too_little_space_for_checkpoints_is_refused_before_training(tmp_path):
     with tmpfs("2m") as disk:  # writable, but a 100,000-transition buffer will not fit
         out = cli("train", "--robots", "9", "--steps", "600", "--buffer-size", "100000",
-                  "--no-progress", "--out", str(disk / "run"))
+                  "--learning-starts", "100", "--no-progress", "--out", str(disk / "run"))
         assert_one_line(out, "--out", "MiB free", "--buffer-size")
         assert not (disk / "run" / "config.json").exists()
 
