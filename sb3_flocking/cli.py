@@ -130,11 +130,12 @@ def _simulate(args: argparse.Namespace) -> int:
         if outside:
             raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
                            f"{'; '.join(outside)} (the action box)")
-    env = AESFlockEnv(n_robots=args.robots, action_mode="collective")
+    env = AESFlockEnv(n_robots=args.robots, action_mode="collective", reward=args.reward)
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
     total = 0.0
-    print(f"N={args.robots}, constant gains (k, beta, alpha) = {tuple(float(g) for g in gains)}")
+    print(f"N={args.robots}, constant gains (k, beta, alpha) = {tuple(float(g) for g in gains)}, "
+          f"reward={args.reward!r}")
     print(f"{'step':>6} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} {'strain':>7} flocked")
     for t in range(1, args.steps + 1):
         _, r, term, _, info = env.step(gains)
@@ -360,7 +361,7 @@ def _sweep(args: argparse.Namespace) -> int:
         robots=args.robots, mode=args.mode, steps=args.steps, episode_steps=args.episode_steps,
         learning_starts=args.learning_starts, buffer_size=args.buffer_size, noise=args.noise,
         noise_sigma=args.noise_sigma, learning_rate=args.lr, tune_noise=args.tune_noise,
-        tune_lr=args.tune_lr, seed=args.seed, evals=args.evals,
+        tune_lr=args.tune_lr, seed=args.seed, evals=args.evals, reward=args.reward,
         prune_episodes=args.prune_episodes, eval_episodes=args.eval_episodes,
         eval_episode_steps=args.eval_episode_steps,
     )
@@ -428,6 +429,9 @@ def _add_sweep_parser(sub: Any) -> None:
                    help="learning rate when not tuned (default 1e-4)")
     w.add_argument("--tune-noise", action="store_true", help="also search sigma in [0.05, 0.5]")
     w.add_argument("--tune-lr", action="store_true", help="also search lr in [1e-5, 1e-3]")
+    w.add_argument("--reward", choices=("paper", "flocking"), default="paper",
+                   help="paper: search w_F, w_psi, w_a of eq. 6 (default); flocking: search "
+                   "w_a in [0, 1] on the flocking reward and recipe")
     w.add_argument("--seed", type=_NONNEG, default=0,
                    help="training seed of every trial (default 0)")
     w.add_argument("--evals", type=_POS, default=4,
@@ -487,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", type=_finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
                    help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
                    "(default: its middle, 1.0 1.5 0.035)")
+    s.add_argument("--reward", choices=("paper", "flocking"), default="paper",
+                   help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
     s.set_defaults(func=_simulate)
 
     t = sub.add_parser(

@@ -70,6 +70,9 @@ REFERENCE_REWARD_WEIGHTS = (10.0, 1.0)
 W_FORCE_RANGE = (10.0, 20.0)
 W_ALIGN_RANGE = (1.0, 3.0)
 W_ACTION_RANGE = (1.0, 3.0)
+#: w_a with ``reward="flocking"``, the only reward weight that acts there: from off (the
+#: recipe's 0) to a term as large as the flocking score's lower half.
+FLOCKING_W_ACTION_RANGE = (0.0, 1.0)
 #: Log-uniform ranges of the optional parameters.
 NOISE_SIGMA_RANGE = (0.05, 0.5)
 LEARNING_RATE_RANGE = (1e-5, 1e-3)
@@ -109,6 +112,9 @@ class SweepSettings:
     :param learning_rate: learning rate when it is not tuned.
     :param tune_noise: also search the noise sigma in :data:`NOISE_SIGMA_RANGE`.
     :param tune_lr: also search the learning rate in :data:`LEARNING_RATE_RANGE`.
+    :param reward: ``"paper"`` (search w_F, w_psi, w_a of eq. 6) or ``"flocking"`` (search
+        only w_a in :data:`FLOCKING_W_ACTION_RANGE`; the rest of the run is the flocking
+        recipe, :mod:`sb3_flocking.recipes`).
     :param seed: training seed of every trial (the same for all: trials differ by their
         parameters only).
     :param evals: evaluations per trial; all but the last are pruning checkpoints, evenly
@@ -131,6 +137,7 @@ class SweepSettings:
     tune_noise: bool = False
     tune_lr: bool = False
     seed: int = 0
+    reward: str = "paper"
     evals: int = 4
     prune_episodes: int = 2
     eval_episodes: int = 5
@@ -161,8 +168,8 @@ class SweepSettings:
         try:
             return TrainConfig(
                 robots=self.robots, mode=self.mode, steps=self.steps, seed=self.seed,
-                w_force=params["w_force"], w_align=params["w_align"],
-                w_action=params["w_action"], noise=self.noise,
+                w_force=params.get("w_force", 10.0), w_align=params.get("w_align", 1.0),
+                w_action=params["w_action"], noise=self.noise, reward=self.reward,
                 noise_sigma=params.get("noise_sigma", self.noise_sigma),
                 episode_steps=self.episode_steps, learning_starts=self.learning_starts,
                 learning_rate=params.get("learning_rate", self.learning_rate),
@@ -182,11 +189,14 @@ class SweepSettings:
 
 def suggest_params(trial: optuna.Trial, settings: SweepSettings) -> dict[str, float]:
     """Draw one trial's parameters from the search space."""
-    params = {
-        "w_force": trial.suggest_float("w_force", *W_FORCE_RANGE),
-        "w_align": trial.suggest_float("w_align", *W_ALIGN_RANGE),
-        "w_action": trial.suggest_float("w_action", *W_ACTION_RANGE),
-    }
+    if settings.reward == "flocking":  # w_F and w_psi do not enter the flocking reward
+        params = {"w_action": trial.suggest_float("w_action", *FLOCKING_W_ACTION_RANGE)}
+    else:
+        params = {
+            "w_force": trial.suggest_float("w_force", *W_FORCE_RANGE),
+            "w_align": trial.suggest_float("w_align", *W_ALIGN_RANGE),
+            "w_action": trial.suggest_float("w_action", *W_ACTION_RANGE),
+        }
     if settings.tune_noise:
         params["noise_sigma"] = trial.suggest_float("noise_sigma", *NOISE_SIGMA_RANGE, log=True)
     if settings.tune_lr:
@@ -652,6 +662,7 @@ def best_summary(study: optuna.Study, program: str = "sb3-flocking") -> str:
     settings = SweepSettings.from_dict(study.user_attrs.get(SETTINGS_ATTR, {}))
     c = settings.train_config(best.params)
     opts = [f"--robots {c.robots}", f"--mode {c.mode}", f"--steps {c.steps}", f"--seed {c.seed}",
+            f"--reward {c.reward}",
             f"--w-force {c.w_force!r}", f"--w-align {c.w_align!r}", f"--w-action {c.w_action!r}",
             f"--noise {c.noise}", f"--noise-sigma {c.noise_sigma!r}", f"--lr {c.learning_rate!r}",
             f"--episode-steps {c.episode_steps}", f"--learning-starts {c.learning_starts}",

@@ -210,3 +210,33 @@ def test_frames_carry_the_step_and_the_polarisation():
     venv.reset()
     sub = venv.env_method("render", indices=[1])[0]
     assert (sub[:20, :200] == TEXT).all(axis=-1).sum() > 50
+
+
+def test_sweep_on_the_flocking_reward_searches_w_a_only():
+    optuna = pytest.importorskip("optuna")
+    from sb3_flocking.sweep import FLOCKING_W_ACTION_RANGE, SweepSettings, suggest_params
+
+    settings = SweepSettings(reward="flocking", steps=100)
+    trial = optuna.create_study().ask()
+    params = suggest_params(trial, settings)
+    assert set(params) == {"w_action"}
+    low, high = FLOCKING_W_ACTION_RANGE
+    assert low <= params["w_action"] <= high
+    config = settings.train_config(params)
+    assert (config.reward, config.observation, config.n_envs) == ("flocking", "relative", 4)
+    from sb3_flocking.sweep import SweepError
+
+    with pytest.raises(SweepError, match="reward must be one of"):
+        SweepSettings(reward="nice")
+
+
+def test_simulate_takes_the_reward(capsys):
+    import json
+
+    from sb3_flocking.cli import main
+
+    assert main(["simulate", "--reward", "flocking", "--steps", "5", "--every", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "reward='flocking'" in out
+    total = json.loads(out.strip().splitlines()[-1])["return"]
+    assert 0.0 <= total <= 10.0  # five steps of a score in [0, 2]
