@@ -21,8 +21,8 @@ Every baseline is scored on the same held-out seeds by the same episode runner
 
 A search scores each candidate on one episode of a fresh search seed (never a held-out one),
 by the flocking return. The table lists time to flock (mean over the episodes that flocked)
-and the flocked fraction first. Output: ``results/flocking/table.md``, ``table.json``,
-``baselines.json`` and ``docs/figures/flocking_gains.png`` (learned against constant gains
+and the flocked fraction first. Output: ``results/flocking/table.md`` (also ``docs/data/flocking_table.md``),
+``table.json``, ``baselines.json`` and ``docs/figures/flocking_gains.png`` (learned against constant gains
 over one held-out episode).
 """
 
@@ -242,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     (results / "table.json").write_text(json.dumps(data, indent=2) + "\n")
     print(text)
     if not args.quick:
+        (ROOT / "docs" / "data" / "flocking_table.md").write_text(text)
         fig = gains_figure(results, ROOT / "docs" / "figures" / "flocking_gains.png", seeds[0], steps)
         if fig is not None:
             print(f"figure: {fig}", file=sys.stderr)
