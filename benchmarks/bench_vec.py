@@ -273,9 +273,13 @@ def evaluate(model: Any, seeds: list[int], steps: int = 1000) -> tuple[bool, lis
     """One deterministic episode per held-out seed, all in one AESFlockVecEnv.
 
     :return: whether every swarm flocked, each one's time to flock (-1 for never), and the
-        mean episode return (eq. 6 without its action term, as the env rewards).
+        mean episode return (as the env rewards: eq. 6 without its action term, or the
+        flocking score).
     """
-    venv = AESFlockVecEnv(len(seeds), max_episode_steps=steps, n_robots=25)
+    from sb3_flocking.training import FlockModelSpec
+
+    config = FlockModelSpec.from_model(model).config  # the reward and observation it trained on
+    venv = AESFlockVecEnv(len(seeds), max_episode_steps=steps, **config.to_dict())
     venv.seed(seeds[0])  # sub-env i gets seeds[0] + i: the seeds must be consecutive
     obs = venv.reset()
     ttf = [-1] * len(seeds)
@@ -300,11 +304,14 @@ LOG_FIELDS = (
 
 def time_to_flock(
     n_envs: int, budget: float, eval_every: int, eval_seeds: int, seed: int,
-    log: str | None = None, **overrides: Any,
+    log: str | None = None, reward: str = "paper", flocked_fraction: float = 1.0,
+    **overrides: Any,
 ) -> dict[str, Any]:
-    """Train ``paper_ddpg`` with ``n_envs`` until every held-out swarm flocks or ``budget``
-    seconds of training pass; returns the first success (or the last evaluation). Every
-    evaluation is appended to the CSV file ``log`` when given."""
+    """Train ``paper_ddpg`` with ``n_envs`` until at least ``flocked_fraction`` of the held-out
+    swarms flock or ``budget`` seconds of training pass; returns the first success (or the
+    last evaluation). With ``reward="flocking"`` the env, w_a and gradient clipping are the
+    flocking recipe's (:mod:`sb3_flocking.recipes`). Every evaluation is appended to the CSV
+    file ``log`` when given."""
     import csv
 
     from stable_baselines3.common.callbacks import BaseCallback
@@ -312,9 +319,15 @@ def time_to_flock(
     from sb3_flocking import paper_ddpg
 
     seeds = list(range(10_000, 10_000 + eval_seeds))  # training uses seed .. seed + n_envs - 1
+    from sb3_flocking.recipes import recipe
+
+    r = recipe(reward)
+    if r.max_grad_norm:
+        overrides.setdefault("policy_kwargs", {"max_grad_norm": r.max_grad_norm})
     model = paper_ddpg(
         "AESFlock-v0", seed=seed, n_envs=n_envs, train_freq=1, gradient_steps=-1,
-        device="cpu", verbose=0, **overrides,
+        device="cpu", verbose=0, action_weight=r.action_weight,
+        env_kwargs={"reward": reward, "observation": r.observation}, **overrides,
     )
     result: dict[str, Any] = {"n_envs": n_envs, "flocked": False}
     if log is not None:
@@ -335,7 +348,8 @@ def time_to_flock(
                 self.last = self.num_timesteps
                 train_cpu = time.process_time() - self.start_cpu - self.paused_cpu
                 t0, c0 = time.perf_counter(), time.process_time()
-                ok, ttf, mean_return = evaluate(self.model, seeds)
+                _, ttf, mean_return = evaluate(self.model, seeds)
+                ok = sum(t >= 0 for t in ttf) >= flocked_fraction * len(ttf)
                 self.paused += time.perf_counter() - t0
                 self.paused_cpu += time.process_time() - c0
                 n_flocked = sum(t >= 0 for t in ttf)
@@ -367,6 +381,7 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
     for n in args.n_envs:
         r = time_to_flock(
             n, args.budget, args.eval_every, args.eval_seeds, args.seed, log=args.log,
+            reward=args.reward, flocked_fraction=args.flocked_fraction,
             **({"learning_starts": args.learning_starts} if args.learning_starts is not None else {}),
         )
         flocked = sum(t >= 0 for t in r["time_to_flock"])
@@ -376,16 +391,18 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
             f"{flocked}/{args.eval_seeds} | {r['mean_return']:.0f} | {r['eval_s']:.0f} |"
         )
     head = (
-        f"DDPG (paper_ddpg), N=25 collective, budget {args.budget:.0f} s of training each, "
+        f"DDPG (paper_ddpg), N=25 collective, reward={args.reward!r}, budget "
+        f"{args.budget:.0f} s of training each, target: {args.flocked_fraction:.0%} flocked, "
         f"{args.eval_seeds} held-out seeds, evaluation every {args.eval_every} transitions\n\n"
-        "| n_envs | flocked untrained | all flocked | training s | training CPU s | "
+        "| n_envs | flocked untrained | target reached | training s | training CPU s | "
         "transitions | gradient steps | flocked at the end | return at the end | evaluation s |\n"
         "|---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     return "\n".join([head, *rows])
 
 
-def summarise_logs(paths: list[str], return_level: float = 400.0) -> str:
+def summarise_logs(paths: list[str], return_level: float = 400.0,
+                   flocked_fraction: float = 1.0) -> str:
     """A table of ``--log`` files: what each run (n_envs, seed) reached and when, with the
     training time at which the held-out mean return first reached ``return_level``."""
     import csv
@@ -401,7 +418,7 @@ def summarise_logs(paths: list[str], return_level: float = 400.0) -> str:
         seeds = int(first["eval_seeds"])
         flocked = [int(r["flocked"]) for r in log]
         best = max(range(len(log)), key=lambda i: (flocked[i], -i))
-        all_flocked = next((r for r in log if int(r["flocked"]) == seeds), None)
+        all_flocked = next((r for r in log if int(r["flocked"]) >= flocked_fraction * seeds), None)
         top = max(log, key=lambda r: float(r["mean_return"]))
         level = next((r for r in log if float(r["mean_return"]) >= return_level), None)
         rows.append(
@@ -416,7 +433,9 @@ def summarise_logs(paths: list[str], return_level: float = 400.0) -> str:
             f"{float(last['train_s']):.0f} | {float(last['train_cpu_s']):.0f} | {len(log)} |"
         )
     head = (
-        "| n_envs | flocked untrained | all flocked at | most flocked | flocked at the end | "
+        "| n_envs | flocked untrained | "
+        + ("all flocked at" if flocked_fraction >= 1 else f"{flocked_fraction:.0%} flocked at")
+        + " | most flocked | flocked at the end | "
         f"return untrained | best return | return at the end | return >= {return_level:g} at "
         "(transitions) | transitions | gradient steps | training s | training CPU s | "
         "evaluations |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
@@ -442,9 +461,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--return-level", type=float, default=400.0,
                    help="with --summarise: report when the held-out return first reached this")
     p.add_argument("--numba-probe", action="store_true", help="time a numba kernel (needs numba)")
+    p.add_argument("--reward", choices=("paper", "flocking"), default="paper",
+                   help="--time-to-flock: the reward (flocking: with the flocking recipe)")
+    p.add_argument("--flocked-fraction", type=float, default=1.0,
+                   help="--time-to-flock: stop once this fraction of held-out swarms flocks")
     args = p.parse_args(argv)
     if args.summarise:
-        print(summarise_logs(args.summarise, args.return_level))
+        print(summarise_logs(args.summarise, args.return_level, args.flocked_fraction))
         return
     try:
         import torch

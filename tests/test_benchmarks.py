@@ -50,3 +50,18 @@ def test_throughput_backends_agree_on_shape():
         venv.close()
     with pytest.raises(ValueError, match="does not split evenly"):
         bench.make_backend("SubprocVecEnv", 3)
+
+
+def test_time_to_flock_on_the_flocking_reward(tmp_path, capsys):
+    bench = load("bench_vec")
+    log = tmp_path / "ttf.csv"
+    bench.main(["--no-throughput", "--time-to-flock", "--n-envs", "2", "--budget", "2",
+                "--eval-every", "100", "--eval-seeds", "2", "--learning-starts", "50",
+                "--reward", "flocking", "--flocked-fraction", "0.5", "--log", str(log)])
+    rows = list(csv.DictReader(log.open()))
+    # the flocking score is in [0, 2] per step: a 1000-step return in [0, 2000]
+    assert rows and all(0.0 <= float(r["mean_return"]) <= 2000.0 for r in rows)
+    table = capsys.readouterr().out
+    assert "reward='flocking'" in table and "target: 50% flocked" in table
+    bench.main(["--summarise", str(log), "--flocked-fraction", "0.5"])
+    assert "| 50% flocked at |" in capsys.readouterr().out
