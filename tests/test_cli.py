@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -394,7 +395,9 @@ def test_version_and_help(capsys) -> None:
             shown = {str(d)}
             if isinstance(d, float):
                 shown |= {f"{d:g}", f"{d:.0e}".replace("e-0", "e-")}  # 1e-4
-            if not any(f"default {v}" in action.help for v in shown):
+            if not any(f"default {v}" in action.help for v in shown) and not (
+                    action.choices and re.search(rf"\b{re.escape(str(d))}\b[^;]*\(default\)",
+                                                 action.help)):  # "paper: eq. 6 (default); ..."
                 missing.append(f"{label}: default {d} not in its help")
     assert not missing, missing
 
