@@ -20,8 +20,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-#: Defaults of ``sb3-flocking demo``: about one minute of training on two idle cores (two
-#: when the machine is busy), then a few seconds of evaluation and rendering.
+#: Defaults of ``sb3-flocking demo``: about 20 s of training on two cores (reward="flocking"
+#: trains four swarms at a time), then a few seconds of evaluation and rendering.
 DEMO_STEPS = 6000
 DEMO_EPISODE_STEPS = 250
 DEMO_EVAL_EPISODES = 3
