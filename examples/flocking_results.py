@@ -172,7 +172,7 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
     models = [(m, p) for m, p in models if p.is_file()]
     if not models:
         return None
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(10.5, 6.4), sharex=True)
     names = ("k", "β", "α")
 
     def episode(act, config):
