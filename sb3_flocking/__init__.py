@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
+from .settings import TRAIN
 from .version import __version__
 from .wrappers import ActionMeanReward
 
@@ -28,7 +29,8 @@ _ENV_KWARGS = {
     "AESFlock100-v0": dict(n_robots=100, action_mode="collective"),
     "AESFlock100Individual-v0": dict(n_robots=100, action_mode="individual"),
 }
-MAX_EPISODE_STEPS = 1000
+#: Episode length of the registered envs (:data:`sb3_flocking.settings.TRAIN`'s).
+MAX_EPISODE_STEPS = TRAIN.episode_steps
 
 
 def register_envs() -> None:

@@ -20,12 +20,15 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from .settings import SWEEP as _SWEEP
+from .settings import TRAIN as _TRAIN
+
 #: Defaults of ``sb3-flocking demo``: about 20 s of training on two cores (reward="flocking"
 #: trains four swarms at a time), then a few seconds of evaluation and rendering.
 DEMO_STEPS = 6000
 DEMO_EPISODE_STEPS = 250
 DEMO_EVAL_EPISODES = 3
-DEMO_EVAL_EPISODE_STEPS = 1000
+DEMO_EVAL_EPISODE_STEPS = _TRAIN.episode_steps
 #: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
 DEMO_REWARD = "flocking"
 
@@ -66,6 +69,14 @@ def _finite_float(text: str) -> float:
 
 
 _POS, _NONNEG = _int_at_least(1), _int_at_least(0)
+
+
+def _num(value: float) -> str:
+    """A default as help text shows it: ``10``, ``0.2``, ``1e-4``."""
+    text = f"{value:g}"
+    if value and abs(value) < 1e-3 and "e" not in text:
+        text = f"{value:.0e}"
+    return text.replace("e-0", "e-")
 
 
 def _robots(text: str) -> int:
@@ -383,11 +394,11 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-#: sweep.py's defaults, repeated so that building the parser loads no torch (a test checks).
-_SWEEP_STORAGE = "sqlite:///sb3-flocking-sweep.db"
-_SWEEP_STUDY = "sb3-flocking"
-_SWEEP_HEARTBEAT = 60
-_SWEEP_STORAGE_ENV = "SB3_FLOCKING_SWEEP_STORAGE"
+#: The sweep's defaults, read from sb3_flocking.settings so that the parser loads no torch.
+_SWEEP_STORAGE = _SWEEP.storage
+_SWEEP_STUDY = _SWEEP.study_name
+_SWEEP_HEARTBEAT = _SWEEP.heartbeat
+_SWEEP_STORAGE_ENV = _SWEEP.storage_env
 
 
 def _add_sweep_parser(sub: Any) -> None:
@@ -404,44 +415,46 @@ def _add_sweep_parser(sub: Any) -> None:
                    f"{_SWEEP_STORAGE})")
     w.add_argument("--study-name", default=_SWEEP_STUDY,
                    help=f"study to create or join (default {_SWEEP_STUDY})")
-    w.add_argument("--n-trials", type=_NONNEG, default=20,
-                   help="finished trials of the study, all workers together (default 20; "
+    w.add_argument("--n-trials", type=_NONNEG, default=_SWEEP.n_trials,
+                   help="finished trials of the study, all workers together (default "
+                   f"{_SWEEP.n_trials}; "
                    "0 prints the table)")
     w.add_argument("--timeout", type=_finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
-    w.add_argument("--robots", type=_robots, default=25,
-                   help="swarm size N, a perfect square (default 25)")
-    w.add_argument("--mode", choices=("collective", "individual"), default="collective",
-                   help="action mode (default collective)")
-    w.add_argument("--steps", type=_POS, default=20_000,
-                   help="training steps per trial (default 20000)")
-    w.add_argument("--episode-steps", type=_POS, default=1000,
-                   help="training episode length (default 1000)")
-    w.add_argument("--learning-starts", type=_NONNEG, default=1000,
-                   help="random steps first (default 1000)")
-    w.add_argument("--buffer-size", type=_POS, default=100_000,
-                   help="replay buffer (default 100000)")
-    w.add_argument("--noise", choices=("ou", "normal", "none"), default="ou",
-                   help="exploration noise (default ou)")
-    w.add_argument("--noise-sigma", type=_finite_float, default=0.2,
-                   help="noise scale when not tuned (default 0.2)")
-    w.add_argument("--lr", type=_finite_float, default=1e-4,
-                   help="learning rate when not tuned (default 1e-4)")
+    w.add_argument("--robots", type=_robots, default=_TRAIN.robots,
+                   help=f"swarm size N, a perfect square (default {_TRAIN.robots})")
+    w.add_argument("--mode", choices=("collective", "individual"), default=_TRAIN.mode,
+                   help=f"action mode (default {_TRAIN.mode})")
+    w.add_argument("--steps", type=_POS, default=_SWEEP.steps,
+                   help=f"training steps per trial (default {_SWEEP.steps})")
+    w.add_argument("--episode-steps", type=_POS, default=_TRAIN.episode_steps,
+                   help=f"training episode length (default {_TRAIN.episode_steps})")
+    w.add_argument("--learning-starts", type=_NONNEG, default=_TRAIN.learning_starts,
+                   help=f"random steps first (default {_TRAIN.learning_starts})")
+    w.add_argument("--buffer-size", type=_POS, default=_TRAIN.buffer_size,
+                   help=f"replay buffer (default {_TRAIN.buffer_size})")
+    w.add_argument("--noise", choices=("ou", "normal", "none"), default=_TRAIN.noise,
+                   help=f"exploration noise (default {_TRAIN.noise})")
+    w.add_argument("--noise-sigma", type=_finite_float, default=_TRAIN.noise_sigma,
+                   help=f"noise scale when not tuned (default {_num(_TRAIN.noise_sigma)})")
+    w.add_argument("--lr", type=_finite_float, default=_TRAIN.learning_rate,
+                   help=f"learning rate when not tuned (default {_num(_TRAIN.learning_rate)})")
     w.add_argument("--tune-noise", action="store_true", help="also search sigma in [0.05, 0.5]")
     w.add_argument("--tune-lr", action="store_true", help="also search lr in [1e-5, 1e-3]")
-    w.add_argument("--reward", choices=("paper", "flocking"), default="paper",
+    w.add_argument("--reward", choices=("paper", "flocking"), default=_TRAIN.reward,
                    help="paper: search w_F, w_psi, w_a of eq. 6 (default); flocking: search "
                    "w_a in [0, 1] on the flocking reward and recipe")
-    w.add_argument("--seed", type=_NONNEG, default=0,
-                   help="training seed of every trial (default 0)")
-    w.add_argument("--evals", type=_POS, default=4,
-                   help="evaluations per trial; all but the last feed the pruner (default 4)")
-    w.add_argument("--prune-episodes", type=_POS, default=2,
-                   help="episodes of each intermediate evaluation (default 2)")
-    w.add_argument("--eval-episodes", type=_POS, default=5,
-                   help="episodes of the final evaluation (default 5)")
-    w.add_argument("--eval-episode-steps", type=_POS, default=1000,
-                   help="length of evaluation episodes (default 1000)")
+    w.add_argument("--seed", type=_NONNEG, default=_TRAIN.seed,
+                   help=f"training seed of every trial (default {_TRAIN.seed})")
+    w.add_argument("--evals", type=_POS, default=_SWEEP.evals,
+                   help="evaluations per trial; all but the last feed the pruner (default "
+                   f"{_SWEEP.evals})")
+    w.add_argument("--prune-episodes", type=_POS, default=_SWEEP.prune_episodes,
+                   help=f"episodes of each intermediate evaluation (default {_SWEEP.prune_episodes})")
+    w.add_argument("--eval-episodes", type=_POS, default=_SWEEP.eval_episodes,
+                   help=f"episodes of the final evaluation (default {_SWEEP.eval_episodes})")
+    w.add_argument("--eval-episode-steps", type=_POS, default=_TRAIN.episode_steps,
+                   help=f"length of evaluation episodes (default {_TRAIN.episode_steps})")
     w.add_argument("--pruner", choices=("median", "none"), default="median",
                    help="median: stop trials below the median of earlier ones at the same "
                    "step (default median)")
@@ -482,9 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
                            metavar="{simulate,train,evaluate,demo,sweep}")
 
     s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
-    s.add_argument("--robots", type=_robots, default=25,
-                   help="swarm size N, a perfect square (default 25)")
-    s.add_argument("--steps", type=_POS, default=1000, help="episode length (default 1000)")
+    s.add_argument("--robots", type=_robots, default=_TRAIN.robots,
+                   help=f"swarm size N, a perfect square (default {_TRAIN.robots})")
+    s.add_argument("--steps", type=_POS, default=_TRAIN.episode_steps,
+                   help=f"episode length (default {_TRAIN.episode_steps})")
     s.add_argument("--seed", type=_NONNEG, default=0, help="env seed (default 0)")
     s.add_argument("--every", type=_POS, default=100,
                    help="print every this many steps (default 100)")
@@ -501,30 +515,41 @@ def build_parser() -> argparse.ArgumentParser:
         "model.zip, DIR/config.json, DIR/episodes.csv, TensorBoard logs in DIR/tensorboard "
         "and checkpoints in DIR/checkpoints. Ctrl-C or SIGTERM writes a checkpoint first.",
     )
-    t.add_argument("--robots", type=_robots, help="swarm size N, a perfect square (default 25)")
-    t.add_argument("--mode", choices=("collective", "individual"), help="default collective")
-    t.add_argument("--steps", type=_POS, help="total env steps (default 100000, the paper's)")
-    t.add_argument("--seed", type=_NONNEG, help="default 0")
+    t.add_argument("--robots", type=_robots,
+                   help=f"swarm size N, a perfect square (default {_TRAIN.robots})")
+    t.add_argument("--mode", choices=("collective", "individual"),
+                   help=f"default {_TRAIN.mode}")
+    t.add_argument("--steps", type=_POS,
+                   help=f"total env steps (default {_TRAIN.total_steps}, the paper's)")
+    t.add_argument("--seed", type=_NONNEG, help=f"default {_TRAIN.seed}")
     t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
-    t.add_argument("--w-force", type=_finite_float, help="w_F of eq. 6 (default 10)")
-    t.add_argument("--w-align", type=_finite_float, help="w_psi of eq. 6 (default 1)")
+    t.add_argument("--w-force", type=_finite_float,
+                   help=f"w_F of eq. 6 (default {_num(_TRAIN.reward_weights[0])})")
+    t.add_argument("--w-align", type=_finite_float,
+                   help=f"w_psi of eq. 6 (default {_num(_TRAIN.reward_weights[1])})")
     t.add_argument("--reward", choices=("paper", "flocking"),
                    help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
     t.add_argument("--w-action", type=_finite_float,
                    help="w_a of eq. 6 (default " + _by_reward("action_weight") + ")")
-    t.add_argument("--noise", choices=("ou", "normal", "none"), help="default ou")
+    t.add_argument("--noise", choices=("ou", "normal", "none"), help=f"default {_TRAIN.noise}")
     t.add_argument("--noise-sigma", type=_finite_float,
-                   help="noise scale in the normalised action space [-1, 1] (default 0.2)")
+                   help="noise scale in the normalised action space [-1, 1] (default "
+                   f"{_num(_TRAIN.noise_sigma)})")
     t.add_argument("--n-envs", type=_POS, help="parallel swarms (default " + _by_reward("n_envs") + ")")
-    t.add_argument("--episode-steps", type=_POS, help="episode length (default 1000)")
-    t.add_argument("--learning-starts", type=_NONNEG, help="random steps first (default 1000)")
-    t.add_argument("--lr", type=_finite_float, help="learning rate (default 1e-4)")
-    t.add_argument("--batch-size", type=_POS, help="default 32")
-    t.add_argument("--buffer-size", type=_POS, help="replay buffer (default 100000)")
-    t.add_argument("--checkpoint-every", type=_NONNEG, help="steps (default 10000; 0: end only)")
-    t.add_argument("--device", help="torch device (default cpu)")
-    t.add_argument("--threads", type=_POS, help="torch CPU threads (default 1)")
+    t.add_argument("--episode-steps", type=_POS,
+                   help=f"episode length (default {_TRAIN.episode_steps})")
+    t.add_argument("--learning-starts", type=_NONNEG,
+                   help=f"random steps first (default {_TRAIN.learning_starts})")
+    t.add_argument("--lr", type=_finite_float,
+                   help=f"learning rate (default {_num(_TRAIN.learning_rate)})")
+    t.add_argument("--batch-size", type=_POS, help=f"default {_TRAIN.batch_size}")
+    t.add_argument("--buffer-size", type=_POS,
+                   help=f"replay buffer (default {_TRAIN.buffer_size})")
+    t.add_argument("--checkpoint-every", type=_NONNEG,
+                   help=f"steps (default {_TRAIN.checkpoint_every}; 0: end only)")
+    t.add_argument("--device", help=f"torch device (default {_TRAIN.device})")
+    t.add_argument("--threads", type=_POS, help=f"torch CPU threads (default {_TRAIN.threads})")
     t.add_argument("--observation", choices=("paper", "relative"),
                    help="paper: z-scored grid; relative: the grid with its scale kept (default "
                    + _by_reward("observation") + ")")
@@ -562,7 +587,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser(
         "demo", help="train briefly, evaluate, and write model, metrics, plot and GIF",
         description=f"Train N=25 collective for {DEMO_STEPS} steps in {DEMO_EPISODE_STEPS}-step "
-        f"episodes (shorter than the paper's 1000, said in the output), evaluate on "
+        f"episodes (shorter than the paper's {_TRAIN.episode_steps}, said in the output), evaluate on "
         f"{DEMO_EVAL_EPISODES} unseen seeds of {DEMO_EVAL_EPISODE_STEPS} steps, plot and render.",
     )
     d.add_argument("--out", metavar="DIR", help="folder (default runs/demo-<date>-<time>)")

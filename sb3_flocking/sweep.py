@@ -43,14 +43,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .evaluation import EVAL_SEED_BASE, EpisodeResult, evaluation_seeds, run_episodes
+from .settings import SWEEP, TRAIN
 from .training import (
-    DEFAULT_BUFFER_SIZE,
-    DEFAULT_LEARNING_STARTS,
-    DEFAULT_NOISE_SIGMA,
     NOISE_TYPES,
-    PAPER_EPISODE_STEPS,
-    PAPER_LEARNING_RATE,
-    PAPER_TOTAL_STEPS,
     FlockModelSpec,
     TrainConfig,
     atomic_save_model,
@@ -65,7 +60,7 @@ if TYPE_CHECKING:
 SWEEP_SEED_BASE = EVAL_SEED_BASE + 100_000
 #: (w_F, w_psi) of the reference return in the score: the env's defaults, the paper's w_F = 10
 #: and w_psi = 1. The action term is left out (it rewards large gains, not a flock).
-REFERENCE_REWARD_WEIGHTS = (10.0, 1.0)
+REFERENCE_REWARD_WEIGHTS = TRAIN.reward_weights
 #: The search space (paper IV-D, section V: w_F in [10, 20], w_a in [1, 3]; w_psi as w_a).
 W_FORCE_RANGE = (10.0, 20.0)
 W_ALIGN_RANGE = (1.0, 3.0)
@@ -76,14 +71,14 @@ FLOCKING_W_ACTION_RANGE = (0.0, 1.0)
 #: Log-uniform ranges of the optional parameters.
 NOISE_SIGMA_RANGE = (0.05, 0.5)
 LEARNING_RATE_RANGE = (1e-5, 1e-3)
-#: Default storage: a SQLite file in the working directory.
-DEFAULT_STORAGE = "sqlite:///sb3-flocking-sweep.db"
+#: Default storage: a SQLite file in the working directory (:data:`~sb3_flocking.settings.SWEEP`).
+DEFAULT_STORAGE = SWEEP.storage
 #: Environment variable that ``sb3-flocking sweep`` reads when ``--storage`` is not given
 #: (so that a database password stays out of command lines and shell histories).
-STORAGE_ENV = "SB3_FLOCKING_SWEEP_STORAGE"
-DEFAULT_STUDY_NAME = "sb3-flocking"
+STORAGE_ENV = SWEEP.storage_env
+DEFAULT_STUDY_NAME = SWEEP.study_name
 #: Seconds between a running trial's heartbeats; a trial silent for twice that is failed.
-DEFAULT_HEARTBEAT = 60
+DEFAULT_HEARTBEAT = SWEEP.heartbeat
 #: How often a trial whose worker died is queued again.
 MAX_RETRIES = 2
 #: Study user attribute that holds the settings every worker must share.
@@ -125,23 +120,23 @@ class SweepSettings:
     :param eval_seed: first evaluation seed.
     """
 
-    robots: int = 25
-    mode: str = "collective"
-    steps: int = 20_000
-    episode_steps: int = PAPER_EPISODE_STEPS
-    learning_starts: int = DEFAULT_LEARNING_STARTS
-    buffer_size: int = DEFAULT_BUFFER_SIZE
-    noise: str = "ou"
-    noise_sigma: float = DEFAULT_NOISE_SIGMA
-    learning_rate: float = PAPER_LEARNING_RATE
+    robots: int = TRAIN.robots
+    mode: str = TRAIN.mode
+    steps: int = SWEEP.steps
+    episode_steps: int = TRAIN.episode_steps
+    learning_starts: int = TRAIN.learning_starts
+    buffer_size: int = TRAIN.buffer_size
+    noise: str = TRAIN.noise
+    noise_sigma: float = TRAIN.noise_sigma
+    learning_rate: float = TRAIN.learning_rate
     tune_noise: bool = False
     tune_lr: bool = False
-    seed: int = 0
-    reward: str = "paper"
-    evals: int = 4
-    prune_episodes: int = 2
-    eval_episodes: int = 5
-    eval_episode_steps: int = PAPER_EPISODE_STEPS
+    seed: int = TRAIN.seed
+    reward: str = TRAIN.reward
+    evals: int = SWEEP.evals
+    prune_episodes: int = SWEEP.prune_episodes
+    eval_episodes: int = SWEEP.eval_episodes
+    eval_episode_steps: int = TRAIN.episode_steps
     eval_seed: int = SWEEP_SEED_BASE
 
     def __post_init__(self) -> None:
@@ -155,7 +150,7 @@ class SweepSettings:
             raise SweepError(f"noise must be one of {', '.join(NOISE_TYPES)}, got {self.noise!r}")
         if self.tune_noise and self.noise == "none":
             raise SweepError("tune_noise needs noise 'ou' or 'normal', not 'none'")
-        self.train_config({"w_force": 10.0, "w_align": 1.0, "w_action": 1.0})  # validates
+        self.train_config({"w_action": 1.0})  # validates
         last = self.eval_seed + max(self.eval_episodes, self.prune_episodes) - 1
         if not isinstance(self.eval_seed, int) or self.eval_seed < 0:
             raise SweepError(f"eval_seed must be an int >= 0, got {self.eval_seed!r}")
@@ -168,7 +163,8 @@ class SweepSettings:
         try:
             return TrainConfig(
                 robots=self.robots, mode=self.mode, steps=self.steps, seed=self.seed,
-                w_force=params.get("w_force", 10.0), w_align=params.get("w_align", 1.0),
+                w_force=params.get("w_force", TRAIN.reward_weights[0]),
+                w_align=params.get("w_align", TRAIN.reward_weights[1]),
                 w_action=params["w_action"], noise=self.noise, reward=self.reward,
                 noise_sigma=params.get("noise_sigma", self.noise_sigma),
                 episode_steps=self.episode_steps, learning_starts=self.learning_starts,
@@ -670,5 +666,5 @@ def best_summary(study: optuna.Study, program: str = "sb3-flocking") -> str:
     return (
         f"best: trial {best.number}, score {best.value:.6g}: {json.dumps(best.params)}\n"
         f"its settings: {program} train {' '.join(opts)} --out runs/best-trial-{best.number}\n"
-        f"(the same with --steps {PAPER_TOTAL_STEPS} trains it with the paper's budget)"
+        f"(the same with --steps {TRAIN.total_steps} trains it with the paper's budget)"
     )

@@ -51,32 +51,33 @@ from .envs.config import ACTION_MODES, OBSERVATIONS
 from .envs.flock_env import action_space, observation_space
 from .policies import FlockPolicy
 from .recipes import PAPER_RECIPE, recipe
+from .settings import TRAIN
 from .validation import choice as _choice
 from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
 from .validation import finite as _finite
 from .version import __version__
 from .wrappers import ActionMeanReward
 
+# The paper's constants and the defaults, under the names this module has always exported
+# (the values live in sb3_flocking.settings).
 #: Learning rate of both networks (paper IV-D).
-PAPER_LEARNING_RATE = 1e-4
+PAPER_LEARNING_RATE = TRAIN.learning_rate
 #: Minibatch size (paper IV-D).
-PAPER_BATCH_SIZE = 32
+PAPER_BATCH_SIZE = TRAIN.batch_size
 #: Training length (paper IV-D): 100 episodes of 1000 steps.
-PAPER_TOTAL_STEPS = 100_000
+PAPER_TOTAL_STEPS = TRAIN.total_steps
 #: Episode length (paper IV-D and the registered envs).
-PAPER_EPISODE_STEPS = 1000
-#: Replay buffer size. The paper gives none; this holds all of its 100,000 training steps.
-DEFAULT_BUFFER_SIZE = 100_000
-#: Steps of uniformly random actions before learning starts. The paper gives none; one
-#: episode of random gains fills the buffer with varied transitions.
-DEFAULT_LEARNING_STARTS = 1000
-#: Action-noise scale in SB3's normalised action space [-1, 1], i.e. 10 % of each gain's range
-#: (0.2, 0.3 and 0.007 for k, beta, alpha). The paper gives none; 0.2 is Lillicrap et al.'s.
-DEFAULT_NOISE_SIGMA = 0.2
-#: Mean reversion of the Ornstein-Uhlenbeck noise (Lillicrap et al., which the paper follows).
-OU_THETA = 0.15
-#: Time step of the OU process (SB3's default): its correlation time is 1/(theta*dt) ~ 670 steps.
-OU_DT = 1e-2
+PAPER_EPISODE_STEPS = TRAIN.episode_steps
+#: Replay buffer size (see :class:`~sb3_flocking.settings.TrainDefaults`).
+DEFAULT_BUFFER_SIZE = TRAIN.buffer_size
+#: Steps of uniformly random actions before learning starts.
+DEFAULT_LEARNING_STARTS = TRAIN.learning_starts
+#: Action-noise scale in SB3's normalised action space [-1, 1].
+DEFAULT_NOISE_SIGMA = TRAIN.noise_sigma
+#: Mean reversion of the Ornstein-Uhlenbeck noise.
+OU_THETA = TRAIN.ou_theta
+#: Time step of the OU process.
+OU_DT = TRAIN.ou_dt
 #: Action weight w_a of eq. 6 (paper: best in [1, 3]).
 DEFAULT_ACTION_WEIGHT = PAPER_RECIPE.action_weight
 
@@ -620,27 +621,27 @@ class TrainConfig:
         :class:`~sb3_flocking.FlockPolicy`.
     """
 
-    robots: int = 25
-    mode: str = "collective"
-    steps: int = PAPER_TOTAL_STEPS
-    seed: int = 0
-    w_force: float = 10.0
-    w_align: float = 1.0
+    robots: int = TRAIN.robots
+    mode: str = TRAIN.mode
+    steps: int = TRAIN.total_steps
+    seed: int = TRAIN.seed
+    w_force: float = TRAIN.reward_weights[0]
+    w_align: float = TRAIN.reward_weights[1]
     w_action: float | None = None
-    reward: str = "paper"
+    reward: str = TRAIN.reward
     observation: str | None = None
-    noise: str = "ou"
-    noise_sigma: float = DEFAULT_NOISE_SIGMA
+    noise: str = TRAIN.noise
+    noise_sigma: float = TRAIN.noise_sigma
     n_envs: int | None = None
-    episode_steps: int = PAPER_EPISODE_STEPS
-    learning_starts: int = DEFAULT_LEARNING_STARTS
-    learning_rate: float = PAPER_LEARNING_RATE
-    batch_size: int = PAPER_BATCH_SIZE
-    buffer_size: int = DEFAULT_BUFFER_SIZE
-    checkpoint_every: int = 10_000
-    device: str = "cpu"
-    threads: int = 1
-    optimizer: str = "sgd"
+    episode_steps: int = TRAIN.episode_steps
+    learning_starts: int = TRAIN.learning_starts
+    learning_rate: float = TRAIN.learning_rate
+    batch_size: int = TRAIN.batch_size
+    buffer_size: int = TRAIN.buffer_size
+    checkpoint_every: int = TRAIN.checkpoint_every
+    device: str = TRAIN.device
+    threads: int = TRAIN.threads
+    optimizer: str = TRAIN.optimizer
     max_grad_norm: float | None = None
 
     def __post_init__(self) -> None:

@@ -27,8 +27,6 @@ from sb3_flocking import cli  # noqa: E402
 from sb3_flocking.evaluation import EpisodeResult  # noqa: E402
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
-    DEFAULT_STORAGE,
-    DEFAULT_STUDY_NAME,
     SETTINGS_ATTR,
     STORAGE_ENV,
     SWEEP_SEED_BASE,
@@ -125,9 +123,7 @@ def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:
         run_sweep(TINY, storage=db, study_name="s", n_trials=1, heartbeat=1)
 
 
-def test_cli_defaults_match_the_module_and_load_no_torch() -> None:
-    assert (cli._SWEEP_STORAGE, cli._SWEEP_STUDY, cli._SWEEP_HEARTBEAT, cli._SWEEP_STORAGE_ENV) \
-        == (DEFAULT_STORAGE, DEFAULT_STUDY_NAME, DEFAULT_HEARTBEAT, STORAGE_ENV)
+def test_the_cli_parser_loads_no_torch() -> None:
     code = ("import sys; from sb3_flocking.cli import build_parser; build_parser(); "
             "bad = [m for m in ('torch', 'optuna', 'stable_baselines3') if m in sys.modules]; "
             "assert not bad, bad")

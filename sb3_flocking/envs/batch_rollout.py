@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from gymnasium.utils.seeding import np_random
 
+from ..settings import TRAIN
 from .config import FlockConfig
 from .core import SwarmBatch
 
@@ -37,7 +38,7 @@ def run_constant_gains(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    max_steps: int = 1000,
+    max_steps: int = TRAIN.episode_steps,
 ) -> RolloutResult:
     """Run every gain triple in ``gains`` (G, 3) on every seed for ``max_steps`` steps.
 
@@ -60,7 +61,7 @@ def run_paired(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    max_steps: int = 1000,
+    max_steps: int = TRAIN.episode_steps,
 ) -> RolloutResult:
     """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,).
 

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from ..model import FORCE_METRICS, NEIGHBOURS, AESParams
+from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
 from ..validation import only_fields
@@ -61,7 +62,7 @@ class FlockConfig:
     d_r: float = DEFAULT_D_R
     d_theta: float = DEFAULT_D_THETA
     action_mode: str = "collective"
-    reward_weights: tuple[float, float] = (10.0, 1.0)
+    reward_weights: tuple[float, float] = TRAIN.reward_weights
     force_metric: str = "mean_norm"
     reward: str = "paper"
     observation: str = "paper"

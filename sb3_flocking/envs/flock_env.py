@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..settings import TRAIN
 from .config import ACTION_HIGH, FlockConfig
 from .core import SwarmBatch, StepMetrics
 from .rendering import FrameRenderer, show_frame
@@ -168,7 +169,7 @@ class AESFlockEnv(gym.Env):
         d_r: float | None = None,
         d_theta: float | None = None,
         action_mode: str = "collective",
-        reward_weights: tuple[float, float] = (10.0, 1.0),
+        reward_weights: tuple[float, float] = TRAIN.reward_weights,
         force_metric: str = "mean_norm",
         reward: str = "paper",
         observation: str = "paper",

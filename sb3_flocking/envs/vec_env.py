@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from ..settings import TRAIN
 from .core import SwarmBatch
 from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
 from .rendering import show_frame
@@ -155,7 +156,7 @@ class AESFlockVecEnv(VecEnv):
     """
 
     def __init__(
-        self, num_envs: int, max_episode_steps: int | None = 1000, **env_kwargs: Any
+        self, num_envs: int, max_episode_steps: int | None = TRAIN.episode_steps, **env_kwargs: Any
     ) -> None:
         num_envs = _positive_int("num_envs", num_envs)
         if max_episode_steps is not None:

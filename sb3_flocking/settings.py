@@ -1,0 +1,105 @@
+"""Every default of training and sweeps, and the paper's constants, declared once.
+
+Standard library only (no numpy, no torch), so that the envs, the training run, the sweeps
+and the command line's parser all read the same values: change one field here and it shows
+in :class:`~sb3_flocking.training.TrainConfig`, ``sb3-flocking train --help``,
+``config.json`` and :class:`~sb3_flocking.sweep.SweepSettings`. The defaults that follow
+from the reward (w_a, the observation, gradient clipping, the number of swarms) are in
+:mod:`sb3_flocking.recipes`.
+
+Bezcioglu et al. (2021), section IV-D, gives the learning rate, the minibatch, the training
+length and the episode length; the rest are this package's choices where the paper gives
+none, each explained beside its field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TrainDefaults:
+    """Defaults of a training run (:class:`~sb3_flocking.training.TrainConfig`).
+
+    :param robots: swarm size N (paper: 25 or 100).
+    :param mode: action mode, ``"collective"`` or ``"individual"``.
+    :param total_steps: training length in env steps (paper: 100 episodes of 1000 steps).
+    :param episode_steps: episode length (paper and the registered envs).
+    :param seed: seed of everything.
+    :param reward_weights: ``(w_F, w_psi)`` of eq. 6 (paper: w_F in [10, 20], w_psi 1).
+    :param reward: ``"paper"`` (eq. 6) or ``"flocking"``.
+    :param learning_rate: both networks (paper).
+    :param batch_size: minibatch (paper).
+    :param buffer_size: replay buffer; the paper gives none, this holds all 100,000 steps.
+    :param learning_starts: uniformly random steps before learning; the paper gives none,
+        one episode of random gains fills the buffer with varied transitions.
+    :param noise: exploration noise, ``"ou"``, ``"normal"`` or ``"none"``.
+    :param noise_sigma: noise scale in SB3's normalised action space [-1, 1], i.e. 10 % of
+        each gain's range (0.2, 0.3 and 0.007 for k, beta, alpha); the paper gives none, 0.2
+        is Lillicrap et al.'s.
+    :param ou_theta: mean reversion of the Ornstein-Uhlenbeck noise (Lillicrap et al., which
+        the paper follows).
+    :param ou_dt: time step of the OU process (SB3's default): its correlation time is
+        1/(theta*dt) ~ 670 steps.
+    :param checkpoint_every: env steps between checkpoints.
+    :param device: torch device.
+    :param threads: torch CPU threads (small networks train fastest on 1).
+    :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"``.
+    """
+
+    robots: int = 25
+    mode: str = "collective"
+    total_steps: int = 100_000
+    episode_steps: int = 1000
+    seed: int = 0
+    reward_weights: tuple[float, float] = (10.0, 1.0)
+    reward: str = "paper"
+    learning_rate: float = 1e-4
+    batch_size: int = 32
+    buffer_size: int = 100_000
+    learning_starts: int = 1000
+    noise: str = "ou"
+    noise_sigma: float = 0.2
+    ou_theta: float = 0.15
+    ou_dt: float = 1e-2
+    checkpoint_every: int = 10_000
+    device: str = "cpu"
+    threads: int = 1
+    optimizer: str = "sgd"
+
+
+@dataclass(frozen=True)
+class SweepDefaults:
+    """Defaults of a reward-weight sweep (:mod:`sb3_flocking.sweep`, ``sb3-flocking sweep``).
+
+    The training fields of a trial that are not here (episode length, buffer, noise, ...)
+    default to :data:`TRAIN`'s.
+
+    :param steps: training env steps per trial.
+    :param n_trials: finished trials of a study, all workers together.
+    :param evals: evaluations per trial (all but the last feed the pruner).
+    :param prune_episodes: episodes of each intermediate evaluation.
+    :param eval_episodes: episodes of the final evaluation.
+    :param storage: Optuna storage: a SQLite file in the working directory.
+    :param storage_env: environment variable read when no storage is given (so that a
+        database password stays out of command lines and shell histories).
+    :param study_name: the study to create or join.
+    :param heartbeat: seconds between a running trial's heartbeats; a trial silent for twice
+        that is failed.
+    """
+
+    steps: int = 20_000
+    n_trials: int = 20
+    evals: int = 4
+    prune_episodes: int = 2
+    eval_episodes: int = 5
+    storage: str = "sqlite:///sb3-flocking-sweep.db"
+    storage_env: str = "SB3_FLOCKING_SWEEP_STORAGE"
+    study_name: str = "sb3-flocking"
+    heartbeat: int = 60
+
+
+#: The training defaults that every module reads.
+TRAIN = TrainDefaults()
+#: The sweep defaults that every module reads.
+SWEEP = SweepDefaults()
