@@ -1,7 +1,7 @@
 """Evaluate a saved flocking policy beside the constant-gain baseline, on unseen seeds.
 
 The model file alone is enough: :func:`load_flock_model` reads the algorithm from it and
-:class:`~sb3_flocking.training.FlockModelSpec` the env it was trained on. Episodes run in one
+:class:`~sb3_flocking.modelspec.FlockModelSpec` the env it was trained on. Episodes run in one
 :class:`~sb3_flocking.AESFlockVecEnv` (sub-env i seeded ``seed + i``), the policy's actions
 deterministic (no exploration noise). The baseline holds the middle of the action box,
 ``(k, beta, alpha) = (1.0, 1.5, 0.035)`` for every robot, on the same seeds.
@@ -9,22 +9,25 @@ deterministic (no exploration noise). The baseline holds the middle of the actio
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
 from .envs.vec_env import AESFlockVecEnv
-from .training import FlockModelSpec, check_device
+from .modelspec import (  # re-exported: they lived here before
+    ModelFileError,
+    FlockModelSpec,
+    check_device,
+    check_model_matches,
+    load_flock_model,
+)
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
@@ -39,10 +42,6 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("time_to_flock", "time to flock (flocked episodes)"),
     ("flocked", "flocked fraction"),
 )
-
-
-class ModelFileError(ValueError):
-    """A model file that is missing, unreadable or not a flocking model."""
 
 
 @dataclass(frozen=True)
@@ -151,72 +150,6 @@ def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
 
 
 # ---------------------------------------------------------------------------- loading
-
-_ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
-
-
-def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseAlgorithm:
-    """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
-
-    The algorithm is read from the file (SAC by its policy, TD3 by its policy delay, else
-    DDPG), then loaded with plain ``<Algorithm>.load`` and no custom objects.
-
-    :raises ModelFileError: if the file is missing, not an SB3 model, or not a flocking model.
-    :raises ValueError: if ``device`` is not one this machine has (SB3 would quietly use the
-        CPU instead).
-    """
-    check_device(device)
-    path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(f"model file not found: {path}")
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as e:
-        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({_reason(e)})") from None
-    algo = _algorithm_of(data)
-    try:
-        model = algo.load(path, device=device)
-    except Exception as e:
-        raise ModelFileError(f"cannot load model {path}: {_reason(e)}") from None
-    try:
-        FlockModelSpec.from_model(model)
-    except ValueError as e:
-        raise ModelFileError(f"{path}: {e}") from None
-    return model
-
-
-def _reason(e: BaseException) -> str:
-    text = str(e).strip().splitlines()
-    return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
-
-
-def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
-    policy = data.get("policy_class", {})
-    text = json.dumps(policy) if not isinstance(policy, str) else policy
-    if "SACPolicy" in text or "sac.policies" in text:
-        return SAC
-    if data.get("policy_delay", 1) not in (1, None) or data.get("target_noise_clip", 0.0) != 0.0:
-        return TD3
-    return DDPG
-
-
-def check_model_matches(
-    spec: FlockModelSpec, robots: int | None = None, mode: str | None = None,
-    model_name: str = "the model",
-) -> None:
-    """Raise ``ValueError`` naming both sides if ``robots`` or ``mode`` contradict the model."""
-    if robots is not None and robots != spec.config.n_robots:
-        raise ValueError(
-            f"{model_name} was trained with n_robots={spec.config.n_robots}, "
-            f"but --robots {robots} was given"
-        )
-    if mode is not None and mode != spec.config.action_mode:
-        raise ValueError(
-            f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
-            f"but --mode {mode} was given"
-        )
-
 
 # ---------------------------------------------------------------------------- episodes
 

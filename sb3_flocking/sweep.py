@@ -43,10 +43,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .evaluation import EVAL_SEED_BASE, EpisodeResult, evaluation_seeds, run_episodes
+from .modelspec import FlockModelSpec
 from .settings import SWEEP, TRAIN
 from .training import (
     NOISE_TYPES,
-    FlockModelSpec,
     TrainConfig,
     atomic_save_model,
 )

@@ -44,13 +44,26 @@ from stable_baselines3.common.noise import (
     OrnsteinUhlenbeckActionNoise,
     VectorizedActionNoise,
 )
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+from stable_baselines3.common.vec_env import (
+    VecEnv,
+    VecEnvWrapper,
+    VecMonitor,
+    is_vecenv_wrapped,
+    unwrap_vec_wrapper,
+)
 
 from .envs import AESFlockEnv, FlockConfig
 from .envs.config import ACTION_MODES, OBSERVATIONS
-from .envs.flock_env import action_space, observation_space
+from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
+from .modelspec import (  # re-exported: the model-file contract lived here before
+    FlockModelSpec,
+    _find_time_limit,
+    _has_wrapper,
+    check_device,
+    spec_from_env,
+)
 from .policies import FlockPolicy
-from .recipes import PAPER_RECIPE, recipe
+from .recipes import recipe
 from .settings import TRAIN
 from .validation import choice as _choice
 from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
@@ -79,7 +92,7 @@ OU_THETA = TRAIN.ou_theta
 #: Time step of the OU process.
 OU_DT = TRAIN.ou_dt
 #: Action weight w_a of eq. 6 (paper: best in [1, 3]).
-DEFAULT_ACTION_WEIGHT = PAPER_RECIPE.action_weight
+DEFAULT_ACTION_WEIGHT = _DEFAULT_ACTION_WEIGHT
 
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (momentum 0.3) or Adam.
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
@@ -90,187 +103,6 @@ NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 
 class RunError(RuntimeError):
     """A training run cannot start or continue (a clear, one-line reason)."""
-
-
-def check_device(device: str) -> th.device:
-    """``device`` as a torch device that this machine has (``"auto"``: CUDA if there is one).
-
-    SB3 quietly falls back to the CPU when CUDA is asked for and missing; this refuses
-    instead, so that a run never records a device it did not use.
-
-    :raises ValueError: naming ``device``, if torch does not know the name or the machine
-        lacks the device.
-    """
-    if device == "auto":
-        return th.device("cuda" if th.cuda.is_available() else "cpu")
-    try:
-        d = th.device(device)
-    except (RuntimeError, TypeError, ValueError):
-        raise ValueError(
-            f"device must be a torch device such as 'cpu', 'cuda', 'cuda:1' or 'auto', got "
-            f"{device!r}"
-        ) from None
-    if d.type == "cuda" and not th.cuda.is_available():
-        raise ValueError(
-            f"device must be one this machine has, got {device!r}: torch {th.__version__} "
-            "finds no CUDA device here (use 'cpu')"
-        )
-    if d.type == "cuda" and d.index is not None and d.index >= th.cuda.device_count():
-        raise ValueError(
-            f"device must be one this machine has, got {device!r}: it has "
-            f"{th.cuda.device_count()} CUDA device(s)"
-        )
-    if d.type == "mps" and not th.backends.mps.is_available():
-        raise ValueError(f"device must be one this machine has, got {device!r}: no MPS here")
-    return d
-
-
-# ---------------------------------------------------------------------------- model spec
-
-
-@dataclass(frozen=True)
-class FlockModelSpec:
-    """What a saved model says about the task it was trained on.
-
-    Stored on the model as plain attributes (``env_config``, ``action_weight``,
-    ``max_episode_steps``, ``train_seeds``), which SB3 writes into ``model.zip`` and plain
-    ``DDPG.load`` restores, so that the file alone rebuilds the env.
-
-    :param config: the env configuration.
-    :param action_weight: ``w_a`` of eq. 6 (the :class:`~sb3_flocking.ActionMeanReward` weight).
-    :param max_episode_steps: episode length during training.
-    :param train_seeds: the env seeds that training used (evaluation avoids them).
-    :param inferred: True when the model carried no spec and it was guessed from its spaces.
-    """
-
-    config: FlockConfig
-    action_weight: float = DEFAULT_ACTION_WEIGHT
-    max_episode_steps: int = PAPER_EPISODE_STEPS
-    train_seeds: tuple[int, ...] = ()
-    inferred: bool = False
-
-    def attach(self, model: BaseAlgorithm) -> None:
-        """Store this spec on ``model`` (plain JSON-able values, saved with it)."""
-        model.env_config = self.config.to_dict()
-        model.action_weight = float(self.action_weight)
-        model.max_episode_steps = int(self.max_episode_steps)
-        model.train_seeds = [int(s) for s in self.train_seeds]
-
-    @classmethod
-    def from_model(cls, model: BaseAlgorithm) -> FlockModelSpec:
-        """Read the spec of ``model``; infer it from the spaces if it has none.
-
-        :raises ValueError: if the model has no spec and its spaces are not a flocking task's.
-        """
-        config = getattr(model, "env_config", None)
-        if isinstance(config, dict):
-            spec = cls(
-                config=FlockConfig.from_dict(config),
-                action_weight=float(getattr(model, "action_weight", DEFAULT_ACTION_WEIGHT)),
-                max_episode_steps=int(getattr(model, "max_episode_steps", PAPER_EPISODE_STEPS)),
-                train_seeds=tuple(int(s) for s in getattr(model, "train_seeds", ()) or ()),
-            )
-            want_obs = observation_space(spec.config).shape
-            want_act = action_space(spec.config).shape
-            if model.observation_space.shape != want_obs or model.action_space.shape != want_act:
-                raise ValueError(
-                    f"its env configuration (N={spec.config.n_robots}, "
-                    f"{spec.config.action_mode}: observation {want_obs}, action {want_act}) does "
-                    f"not match its networks (observation {model.observation_space.shape}, "
-                    f"action {model.action_space.shape})"
-                )
-            return spec
-        obs, act = model.observation_space, model.action_space
-        shape = getattr(obs, "shape", None)
-        if shape is None or len(shape) != 3 or shape[0] != 3 or not isinstance(act, gym.spaces.Box):
-            raise ValueError(
-                f"not a flocking model: its observation space {obs} is not (3, rows, cols)"
-            )
-        n = int(shape[1] * shape[2])
-        if act.shape == (3,):
-            mode = "collective"
-        elif act.shape == (3 * n,):
-            mode = "individual"
-        else:
-            raise ValueError(
-                f"not a flocking model: action shape {act.shape} is neither (3,) nor (3N,)={3 * n}"
-            )
-        seed = getattr(model, "seed", None)
-        return cls(
-            config=FlockConfig(n_robots=n, grid_shape=(shape[1], shape[2]), action_mode=mode),
-            train_seeds=(int(seed),) if seed is not None else (),
-            inferred=True,
-        )
-
-
-def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -> FlockModelSpec:
-    """The :class:`FlockModelSpec` of a (possibly wrapped) flocking env or VecEnv."""
-    if isinstance(env, VecEnv):
-        config = env.get_attr("config", [0])[0]
-        weight = _vec_action_weight(env)
-        if max_episode_steps is None:
-            max_episode_steps = _vec_max_steps(env)
-    else:
-        config = env.unwrapped.config
-        weight = _find_wrapper_attr(env, ActionMeanReward, "weight", 0.0)
-        if max_episode_steps is None:
-            max_episode_steps = _find_time_limit(env)
-    if not isinstance(config, FlockConfig):
-        raise ValueError(f"not a flocking env: its config is {config!r}")
-    return FlockModelSpec(
-        config=config, action_weight=weight,
-        max_episode_steps=int(max_episode_steps or PAPER_EPISODE_STEPS),
-    )
-
-
-def _vec_action_weight(venv: VecEnv) -> float:
-    """w_a of a VecEnv: its VecActionMeanReward, else the ActionMeanReward inside its first
-    sub-env, asked through the VecEnv API so that it works in any VecEnv (a SubprocVecEnv's
-    sub-envs live in other processes); 0 without either."""
-    v: Any = venv
-    while v is not None:
-        if type(v).__name__ == "VecActionMeanReward":
-            return float(v.weight)
-        v = getattr(v, "venv", None)
-    if venv.env_is_wrapped(ActionMeanReward, indices=[0])[0]:
-        return float(venv.get_attr("weight", indices=[0])[0])
-    return 0.0
-
-
-def _vec_max_steps(venv: VecEnv) -> int | None:
-    v: Any = venv
-    while v is not None:
-        for name in ("max_episode_steps", "_max_episode_steps"):
-            if isinstance(getattr(v, name, None), int):
-                return getattr(v, name)
-        v = getattr(v, "venv", None)
-    try:
-        return int(venv.get_attr("spec", [0])[0].max_episode_steps)
-    except Exception:
-        return None
-
-
-def _find_wrapper_attr(env: gym.Env, cls: type, attr: str, default: Any) -> Any:
-    e: Any = env
-    while isinstance(e, gym.Wrapper):
-        if isinstance(e, cls):
-            return getattr(e, attr)
-        e = e.env
-    return default
-
-
-def _find_time_limit(env: gym.Env) -> int | None:
-    e: Any = env
-    while isinstance(e, gym.Wrapper):
-        if isinstance(e, gym.wrappers.TimeLimit):
-            return int(e._max_episode_steps)
-        e = e.env
-    spec = getattr(env, "spec", None)
-    return getattr(spec, "max_episode_steps", None)
-
-
-def _has_wrapper(env: gym.Env, cls: type) -> bool:
-    return _find_wrapper_attr(env, cls, "env", None) is not None
 
 
 # ---------------------------------------------------------------------------- env and noise
@@ -345,12 +177,12 @@ def make_flock_env(
                 f"n_envs={n_envs}, but the given VecEnv has {env.num_envs} envs: n_envs "
                 "applies to an env ID or a FlockConfig; leave it out with a VecEnv"
             )
-        has_term = _vec_has(env, "VecActionMeanReward") or any(
-            env.env_is_wrapped(ActionMeanReward))
-        has_monitor = _vec_has(env, "VecMonitor") or any(env.env_is_wrapped(Monitor))
-        chain = _vec_chain(env)
-        if {"VecActionMeanReward", "VecMonitor"} <= set(chain) and chain.index(
-                "VecActionMeanReward") < chain.index("VecMonitor"):
+        from .vec_wrappers import VecActionMeanReward
+
+        vec_term = unwrap_vec_wrapper(env, VecActionMeanReward)
+        has_term = vec_term is not None or any(env.env_is_wrapped(ActionMeanReward))
+        has_monitor = is_vecenv_wrapped(env, VecMonitor) or any(env.env_is_wrapped(Monitor))
+        if vec_term is not None and is_vecenv_wrapped(vec_term.venv, VecMonitor):
             raise ValueError(
                 "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
                 "miss the action term; wrap it as VecMonitor(VecActionMeanReward(venv, w_a))"
@@ -362,8 +194,6 @@ def make_flock_env(
                 "it without the monitor, or as VecMonitor(VecActionMeanReward(venv, w_a))"
             )
         if not has_term:
-            from .vec_wrappers import VecActionMeanReward
-
             env = VecActionMeanReward(env, action_weight)
         if not has_monitor:
             env = VecMonitor(env)
@@ -383,24 +213,6 @@ def make_flock_env(
     if not _has_wrapper(env, Monitor):
         env = Monitor(env)
     return env, spec_from_env(env, max_episode_steps)
-
-
-def _vec_chain(venv: VecEnv) -> list[str]:
-    """Class names of a VecEnv's wrappers, outermost first, then the base VecEnv's."""
-    names, v = [], venv
-    while v is not None:
-        names.append(type(v).__name__)
-        v = getattr(v, "venv", None)
-    return names
-
-
-def _vec_has(venv: VecEnv, name: str) -> bool:
-    v: Any = venv
-    while v is not None:
-        if type(v).__name__ == name:
-            return True
-        v = getattr(v, "venv", None)
-    return False
 
 
 def make_action_noise(
@@ -521,7 +333,7 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
     """Save ``model`` for evaluation and sharing, in a third of the space.
 
     The file is an ordinary SB3 zip that ``DDPG.load``,
-    :func:`~sb3_flocking.evaluation.load_flock_model` and ``sb3-flocking evaluate`` read as
+    :func:`~sb3_flocking.modelspec.load_flock_model` and ``sb3-flocking evaluate`` read as
     they read any other, with the same actor and critic and the same :class:`FlockModelSpec`, so it acts exactly as the full
     model. It leaves out what only more training would use:
 

@@ -7,7 +7,7 @@ would miss eq. 6's action term, which the agent trains on. :func:`action_mean_re
 the wrapper *inside* the Monitor instead, so the env is ``Monitor(ActionMeanReward(TimeLimit
 (AESFlockEnv)))``, exactly what :func:`~sb3_flocking.paper_ddpg` builds.
 
-:class:`FlockSpecCallback` stores the env's :class:`~sb3_flocking.training.FlockModelSpec` on
+:class:`FlockSpecCallback` stores the env's :class:`~sb3_flocking.modelspec.FlockModelSpec` on
 the model when training starts, so that the ``.zip`` that rl-zoo3 saves is enough for
 ``sb3-flocking evaluate`` (reward weights, action weight, episode length, training seeds).
 
@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from .hyperparams import DDPG_FILE
-from .training import DEFAULT_ACTION_WEIGHT, spec_from_env
+from .modelspec import DEFAULT_ACTION_WEIGHT, spec_from_env
 from .wrappers import ActionMeanReward
 
 #: The shipped rl-zoo3 hyperparameter file (``-conf`` of ``python -m rl_zoo3.train``).
@@ -56,7 +56,7 @@ def action_mean_reward(env: gym.Env, weight: float = DEFAULT_ACTION_WEIGHT) -> g
 
 
 class FlockSpecCallback(BaseCallback):
-    """Attach the training env's :class:`~sb3_flocking.training.FlockModelSpec` to the model.
+    """Attach the training env's :class:`~sb3_flocking.modelspec.FlockModelSpec` to the model.
 
     The spec (env configuration, ``w_a``, episode length, and the env seeds ``seed`` to
     ``seed + n_envs - 1`` that rl-zoo3's ``make_vec_env`` used) is saved with the model, so

@@ -1,0 +1,279 @@
+"""The model-file contract: what a saved flocking model says about its env, and loading it.
+
+:class:`FlockModelSpec` is stored on a model as plain attributes, so that ``model.zip``
+alone rebuilds the env it was trained on; :func:`spec_from_env` reads it from a (wrapped)
+env or VecEnv, :func:`load_flock_model` loads a DDPG, TD3 or SAC model file and checks it.
+This module depends on the envs and the wrappers only; :mod:`sb3_flocking.training` and
+:mod:`sb3_flocking.evaluation` re-export its names.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch as th
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
+
+from .envs import FlockConfig
+from .envs.flock_env import action_space, observation_space
+from .recipes import PAPER_RECIPE
+from .settings import TRAIN
+from .vec_wrappers import VecActionMeanReward
+from .wrappers import ActionMeanReward
+
+#: Action weight w_a of eq. 6 that a model without one is taken to have (the paper's recipe).
+DEFAULT_ACTION_WEIGHT = PAPER_RECIPE.action_weight
+
+
+def check_device(device: str) -> th.device:
+    """``device`` as a torch device that this machine has (``"auto"``: CUDA if there is one).
+
+    SB3 quietly falls back to the CPU when CUDA is asked for and missing; this refuses
+    instead, so that a run never records a device it did not use.
+
+    :raises ValueError: naming ``device``, if torch does not know the name or the machine
+        lacks the device.
+    """
+    if device == "auto":
+        return th.device("cuda" if th.cuda.is_available() else "cpu")
+    try:
+        d = th.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(
+            f"device must be a torch device such as 'cpu', 'cuda', 'cuda:1' or 'auto', got "
+            f"{device!r}"
+        ) from None
+    if d.type == "cuda" and not th.cuda.is_available():
+        raise ValueError(
+            f"device must be one this machine has, got {device!r}: torch {th.__version__} "
+            "finds no CUDA device here (use 'cpu')"
+        )
+    if d.type == "cuda" and d.index is not None and d.index >= th.cuda.device_count():
+        raise ValueError(
+            f"device must be one this machine has, got {device!r}: it has "
+            f"{th.cuda.device_count()} CUDA device(s)"
+        )
+    if d.type == "mps" and not th.backends.mps.is_available():
+        raise ValueError(f"device must be one this machine has, got {device!r}: no MPS here")
+    return d
+
+
+@dataclass(frozen=True)
+class FlockModelSpec:
+    """What a saved model says about the task it was trained on.
+
+    Stored on the model as plain attributes (``env_config``, ``action_weight``,
+    ``max_episode_steps``, ``train_seeds``), which SB3 writes into ``model.zip`` and plain
+    ``DDPG.load`` restores, so that the file alone rebuilds the env.
+
+    :param config: the env configuration.
+    :param action_weight: ``w_a`` of eq. 6 (the :class:`~sb3_flocking.ActionMeanReward` weight).
+    :param max_episode_steps: episode length during training.
+    :param train_seeds: the env seeds that training used (evaluation avoids them).
+    :param inferred: True when the model carried no spec and it was guessed from its spaces.
+    """
+
+    config: FlockConfig
+    action_weight: float = DEFAULT_ACTION_WEIGHT
+    max_episode_steps: int = TRAIN.episode_steps
+    train_seeds: tuple[int, ...] = ()
+    inferred: bool = False
+
+    def attach(self, model: BaseAlgorithm) -> None:
+        """Store this spec on ``model`` (plain JSON-able values, saved with it)."""
+        model.env_config = self.config.to_dict()
+        model.action_weight = float(self.action_weight)
+        model.max_episode_steps = int(self.max_episode_steps)
+        model.train_seeds = [int(s) for s in self.train_seeds]
+
+    @classmethod
+    def from_model(cls, model: BaseAlgorithm) -> FlockModelSpec:
+        """Read the spec of ``model``; infer it from the spaces if it has none.
+
+        :raises ValueError: if the model has no spec and its spaces are not a flocking task's.
+        """
+        config = getattr(model, "env_config", None)
+        if isinstance(config, dict):
+            spec = cls(
+                config=FlockConfig.from_dict(config),
+                action_weight=float(getattr(model, "action_weight", DEFAULT_ACTION_WEIGHT)),
+                max_episode_steps=int(getattr(model, "max_episode_steps", TRAIN.episode_steps)),
+                train_seeds=tuple(int(s) for s in getattr(model, "train_seeds", ()) or ()),
+            )
+            want_obs = observation_space(spec.config).shape
+            want_act = action_space(spec.config).shape
+            if model.observation_space.shape != want_obs or model.action_space.shape != want_act:
+                raise ValueError(
+                    f"its env configuration (N={spec.config.n_robots}, "
+                    f"{spec.config.action_mode}: observation {want_obs}, action {want_act}) does "
+                    f"not match its networks (observation {model.observation_space.shape}, "
+                    f"action {model.action_space.shape})"
+                )
+            return spec
+        obs, act = model.observation_space, model.action_space
+        shape = getattr(obs, "shape", None)
+        if shape is None or len(shape) != 3 or shape[0] != 3 or not isinstance(act, gym.spaces.Box):
+            raise ValueError(
+                f"not a flocking model: its observation space {obs} is not (3, rows, cols)"
+            )
+        n = int(shape[1] * shape[2])
+        if act.shape == (3,):
+            mode = "collective"
+        elif act.shape == (3 * n,):
+            mode = "individual"
+        else:
+            raise ValueError(
+                f"not a flocking model: action shape {act.shape} is neither (3,) nor (3N,)={3 * n}"
+            )
+        seed = getattr(model, "seed", None)
+        return cls(
+            config=FlockConfig(n_robots=n, grid_shape=(shape[1], shape[2]), action_mode=mode),
+            train_seeds=(int(seed),) if seed is not None else (),
+            inferred=True,
+        )
+
+
+def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -> FlockModelSpec:
+    """The :class:`FlockModelSpec` of a (possibly wrapped) flocking env or VecEnv."""
+    if isinstance(env, VecEnv):
+        config = env.get_attr("config", [0])[0]
+        weight = _vec_action_weight(env)
+        if max_episode_steps is None:
+            max_episode_steps = _vec_max_steps(env)
+    else:
+        config = env.unwrapped.config
+        weight = _find_wrapper_attr(env, ActionMeanReward, "weight", 0.0)
+        if max_episode_steps is None:
+            max_episode_steps = _find_time_limit(env)
+    if not isinstance(config, FlockConfig):
+        raise ValueError(f"not a flocking env: its config is {config!r}")
+    return FlockModelSpec(
+        config=config, action_weight=weight,
+        max_episode_steps=int(max_episode_steps or TRAIN.episode_steps),
+    )
+
+
+def _vec_action_weight(venv: VecEnv) -> float:
+    """w_a of a VecEnv: its VecActionMeanReward, else the ActionMeanReward inside its first
+    sub-env, asked through the VecEnv API so that it works in any VecEnv (a SubprocVecEnv's
+    sub-envs live in other processes); 0 without either."""
+    term = unwrap_vec_wrapper(venv, VecActionMeanReward)
+    if term is not None:
+        return float(term.weight)
+    if venv.env_is_wrapped(ActionMeanReward, indices=[0])[0]:
+        return float(venv.get_attr("weight", indices=[0])[0])
+    return 0.0
+
+
+def _vec_max_steps(venv: VecEnv) -> int | None:
+    """The episode length of a VecEnv: the first layer (wrapper or base) that states one as an
+    int, else the registered spec of its first sub-env; None if neither does."""
+    v: Any = venv
+    while v is not None:
+        for name in ("max_episode_steps", "_max_episode_steps"):
+            if isinstance(getattr(v, name, None), int):
+                return getattr(v, name)
+        v = getattr(v, "venv", None)
+    try:
+        return int(venv.get_attr("spec", [0])[0].max_episode_steps)
+    except Exception:
+        return None
+
+
+def _find_wrapper_attr(env: gym.Env, cls: type, attr: str, default: Any) -> Any:
+    wrapper = unwrap_wrapper(env, cls)
+    return default if wrapper is None else getattr(wrapper, attr)
+
+
+def _find_time_limit(env: gym.Env) -> int | None:
+    limit = unwrap_wrapper(env, gym.wrappers.TimeLimit)
+    if limit is not None:
+        return int(limit._max_episode_steps)
+    spec = getattr(env, "spec", None)
+    return getattr(spec, "max_episode_steps", None)
+
+
+def _has_wrapper(env: gym.Env, cls: type) -> bool:
+    return is_wrapped(env, cls)
+
+
+# ---------------------------------------------------------------------------- model files
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, unreadable or not a flocking model."""
+
+
+_ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
+
+
+def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseAlgorithm:
+    """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
+
+    The algorithm is read from the file (SAC by its policy, TD3 by its policy delay, else
+    DDPG), then loaded with plain ``<Algorithm>.load`` and no custom objects.
+
+    :raises ModelFileError: if the file is missing, not an SB3 model, or not a flocking model.
+    :raises ValueError: if ``device`` is not one this machine has (SB3 would quietly use the
+        CPU instead).
+    """
+    check_device(device)
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"model file not found: {path}")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as e:
+        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({_reason(e)})") from None
+    algo = _algorithm_of(data)
+    try:
+        model = algo.load(path, device=device)
+    except Exception as e:
+        raise ModelFileError(f"cannot load model {path}: {_reason(e)}") from None
+    try:
+        FlockModelSpec.from_model(model)
+    except ValueError as e:
+        raise ModelFileError(f"{path}: {e}") from None
+    return model
+
+
+def _reason(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
+
+
+def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
+    policy = data.get("policy_class", {})
+    text = json.dumps(policy) if not isinstance(policy, str) else policy
+    if "SACPolicy" in text or "sac.policies" in text:
+        return SAC
+    if data.get("policy_delay", 1) not in (1, None) or data.get("target_noise_clip", 0.0) != 0.0:
+        return TD3
+    return DDPG
+
+
+def check_model_matches(
+    spec: FlockModelSpec, robots: int | None = None, mode: str | None = None,
+    model_name: str = "the model",
+) -> None:
+    """Raise ``ValueError`` naming both sides if ``robots`` or ``mode`` contradict the model."""
+    if robots is not None and robots != spec.config.n_robots:
+        raise ValueError(
+            f"{model_name} was trained with n_robots={spec.config.n_robots}, "
+            f"but --robots {robots} was given"
+        )
+    if mode is not None and mode != spec.config.action_mode:
+        raise ValueError(
+            f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
+            f"but --mode {mode} was given"
+        )
