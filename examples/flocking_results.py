@@ -15,9 +15,11 @@ Every baseline is scored on the same held-out seeds by the same episode runner
 - the middle of the box;
 - the fastest constant triple of the reward study's grid, picked on these very seeds (so it
   is an optimistic, not an honest, baseline: the best constant gains there are);
-- CMA-ES over constant gains at DDPG's budget (100 episodes = 100,000 env steps) and at 100x;
+- CMA-ES over constant gains at DDPG's budget (100 episodes = 100,000 env steps) and at 100x
+  (10x at N = 100);
 - random search at DDPG's budget;
-- CMA-ES over open-loop schedules of 4 phases of 250 steps, at DDPG's budget and at 100x.
+- CMA-ES over open-loop schedules of 4 phases of 250 steps, at DDPG's budget and at 100x
+  (10x at N = 100).
 
 A search scores each candidate on one episode of a fresh search seed (never a held-out one),
 by the flocking return. The table lists time to flock (mean over the episodes that flocked)
@@ -72,24 +74,37 @@ def schedule_policy(schedule: np.ndarray, spec: FlockModelSpec, steps: int):
     return act
 
 
-def run_searches(n: int, budget: int, steps: int, popsize: int | None = None) -> dict:
+#: The large search budget, as a multiple of DDPG's: 100x at N = 25; 10x at N = 100, where one
+#: 1000-step episode of 100 robots costs four times as much and 100x did not fit a session.
+LARGE = {25: 100, 100: 10}
+
+
+def run_searches(n: int, budget: int, steps: int, cache: Path, popsize: int | None = None,
+                 large: int = 100) -> dict:
+    """The searches of one swarm size; each result goes into ``cache`` (JSON) as it is found,
+    and a search already there is not run again."""
     from sb3_flocking import baselines
 
     config = task(n).config
-    found = {}
-    for name, search in (
-        ("CMA-ES, DDPG's budget", lambda: baselines.cma_es(config, budget, w_action=0.0, max_steps=steps)),
-        ("CMA-ES, 100x budget", lambda: baselines.cma_es(
-            config, 100 * budget, w_action=0.0, max_steps=steps, popsize=popsize)),
-        ("random search, DDPG's budget", lambda: baselines.random_search(
-            config, budget, w_action=0.0, max_steps=steps)),
-        (f"CMA-ES schedule ({PHASES} phases), DDPG's budget", lambda: baselines.cma_es_schedule(
-            config, budget, phases=PHASES, w_action=0.0, max_steps=steps)),
-        (f"CMA-ES schedule ({PHASES} phases), 100x budget", lambda: baselines.cma_es_schedule(
-            config, 100 * budget, phases=PHASES, w_action=0.0, max_steps=steps, popsize=popsize)),
-    ):
+    stored = json.loads(cache.read_text()) if cache.is_file() else {}
+    found = stored.setdefault(str(n), {})
+    searches = {
+        "CMA-ES, DDPG's budget": lambda: baselines.cma_es(config, budget, w_action=0.0, max_steps=steps),
+        f"CMA-ES, {large}x budget": lambda: baselines.cma_es(
+            config, large * budget, w_action=0.0, max_steps=steps, popsize=popsize),
+        "random search, DDPG's budget": lambda: baselines.random_search(
+            config, budget, w_action=0.0, max_steps=steps),
+        f"CMA-ES schedule ({PHASES} phases), DDPG's budget": lambda: baselines.cma_es_schedule(
+            config, budget, phases=PHASES, w_action=0.0, max_steps=steps),
+        f"CMA-ES schedule ({PHASES} phases), {large}x budget": lambda: baselines.cma_es_schedule(
+            config, large * budget, phases=PHASES, w_action=0.0, max_steps=steps, popsize=popsize),
+    }
+    for name, search in searches.items():
+        if name in found:
+            continue
         r = search()
         found[name] = {"gains": np.asarray(r.gains).round(6).tolist(), "env_steps": r.env_steps}
+        cache.write_text(json.dumps(stored, indent=2) + "\n")
         print(f"  N={n} {name}: {np.asarray(r.gains).round(3).tolist()} ({r.env_steps:,} steps)",
               file=sys.stderr, flush=True)
     return found
@@ -232,9 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         sizes, steps, n_seeds, budget, popsize = (25,), 60, 2, 2, None
     results.mkdir(parents=True, exist_ok=True)
     cache = results / "baselines.json"
-    if args.baselines or args.quick or not cache.is_file():
-        searches = {str(n): run_searches(n, budget, steps, popsize) for n in sizes}
-        cache.write_text(json.dumps(searches, indent=2) + "\n")
+    if args.baselines and cache.is_file():
+        cache.unlink()  # all again
+    for n in sizes:  # whatever is not in the cache yet
+        run_searches(n, budget, steps, cache, popsize, large=2 if args.quick else LARGE[n])
     searches = json.loads(cache.read_text())
     seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_seeds))
     text, data = table(results, sizes, searches, seeds, steps)
