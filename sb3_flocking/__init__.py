@@ -52,7 +52,7 @@ _LAZY = {
     "FlockCNN": "policies",
     "FlockPolicy": "policies",
     "FlockMetricsCallback": "callbacks",
-    "paper_ddpg": "training",
+    "paper_ddpg": "ddpg",
     "AESFlockVecEnv": "envs.vec_env",
 }
 
@@ -60,7 +60,7 @@ if TYPE_CHECKING:
     from .callbacks import FlockMetricsCallback
     from .envs.vec_env import AESFlockVecEnv
     from .policies import FlockCNN, FlockPolicy
-    from .training import paper_ddpg
+    from .ddpg import paper_ddpg
 
 
 def __getattr__(name: str) -> Any:

@@ -21,7 +21,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
 from .envs.vec_env import AESFlockVecEnv
-from .modelspec import (  # re-exported: they lived here before
+from .modelspec import (  # noqa: F401 (re-exported: they lived here before)
     ModelFileError,
     FlockModelSpec,
     check_device,

@@ -1,15 +1,15 @@
-"""The paper's DDPG set-up in one call, and the resumable training run behind ``sb3-flocking train``.
-
-:func:`paper_ddpg` returns SB3's :class:`~stable_baselines3.DDPG` configured as in Bezcioglu
-et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1e-4, minibatch
-32, SGD with momentum 0.3, Ornstein-Uhlenbeck or Gaussian action noise, and the env wrapped as
-``Monitor(ActionMeanReward(env))`` so that logged returns include eq. 6's action term.
+"""The resumable training run behind ``sb3-flocking train``.
 
 :func:`run_training` is a whole run in a folder: TensorBoard logs, per-episode metrics,
 periodic atomic checkpoints (model and replay buffer), a checkpoint on SIGINT/SIGTERM,
 ``resume`` to the same total step count, the full config beside the model and the final
 model at ``DIR/model.zip``. The model file carries its env configuration
-(:class:`FlockModelSpec`), so it alone is enough to evaluate it.
+(:class:`~sb3_flocking.modelspec.FlockModelSpec`), so it alone is enough to evaluate it.
+
+The agent comes from :mod:`sb3_flocking.ddpg` (:func:`~sb3_flocking.paper_ddpg`), the files
+from :mod:`sb3_flocking.runfiles`, the model-file contract from :mod:`sb3_flocking.modelspec`;
+this module re-exports their names, so that imports from ``sb3_flocking.training`` keep
+working.
 """
 
 from __future__ import annotations
@@ -28,371 +28,75 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import FrameType
-from typing import Any, Literal
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import DDPG
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.noise import (
-    ActionNoise,
-    NormalActionNoise,
-    OrnsteinUhlenbeckActionNoise,
-    VectorizedActionNoise,
-)
-from stable_baselines3.common.vec_env import (
-    VecEnv,
-    VecEnvWrapper,
-    VecMonitor,
-    is_vecenv_wrapped,
-    unwrap_vec_wrapper,
-)
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from .envs import AESFlockEnv, FlockConfig
-from .envs.config import ACTION_MODES, OBSERVATIONS
-from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
-from .modelspec import (  # re-exported: the model-file contract lived here before
-    FlockModelSpec,
-    _find_time_limit,
-    _has_wrapper,
-    check_device,
-    spec_from_env,
+# Re-exported: these lived here before ddpg, runfiles and modelspec were split out.
+from .ddpg import (  # noqa: F401
+    DEFAULT_ACTION_WEIGHT,
+    DEFAULT_BUFFER_SIZE,
+    DEFAULT_LEARNING_STARTS,
+    DEFAULT_NOISE_SIGMA,
+    NOISE_TYPES,
+    OU_DT,
+    OU_THETA,
+    PAPER_BATCH_SIZE,
+    PAPER_EPISODE_STEPS,
+    PAPER_LEARNING_RATE,
+    PAPER_TOTAL_STEPS,
+    NoiseType,
+    _int,
+    _non_negative_int,
+    _positive_int,
+    env_kwargs_for,
+    make_action_noise,
+    make_flock_env,
+    paper_ddpg,
 )
-from .policies import FlockPolicy
+from .envs import FlockConfig
+from .envs.config import ACTION_MODES, OBSERVATIONS
+from .modelspec import FlockModelSpec, check_device, spec_from_env  # noqa: F401
 from .recipes import recipe
+from .runfiles import (  # noqa: F401
+    CHECKPOINT_DIR,
+    CONFIG_FILE,
+    EPISODES_FILE,
+    MODEL_FILE,
+    OLD_REPLAY_BUFFER_FILE,
+    REPLAY_BUFFER_FILE,
+    RESUME_STATE_FILE,
+    SMALL_MODEL_EXCLUDES,
+    TENSORBOARD_DIR,
+    _vec_env_from_state,
+    _vec_env_state,
+    atomic_save_model,
+    atomic_write_text,
+    list_checkpoints,
+    load_replay_buffer,
+    resume_state,
+    save_replay_buffer,
+    save_small_model,
+    write_checkpoint,
+)
 from .settings import TRAIN
 from .validation import choice as _choice
 from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
 from .validation import finite as _finite
 from .version import __version__
-from .wrappers import ActionMeanReward
-
-# The paper's constants and the defaults, under the names this module has always exported
-# (the values live in sb3_flocking.settings).
-#: Learning rate of both networks (paper IV-D).
-PAPER_LEARNING_RATE = TRAIN.learning_rate
-#: Minibatch size (paper IV-D).
-PAPER_BATCH_SIZE = TRAIN.batch_size
-#: Training length (paper IV-D): 100 episodes of 1000 steps.
-PAPER_TOTAL_STEPS = TRAIN.total_steps
-#: Episode length (paper IV-D and the registered envs).
-PAPER_EPISODE_STEPS = TRAIN.episode_steps
-#: Replay buffer size (see :class:`~sb3_flocking.settings.TrainDefaults`).
-DEFAULT_BUFFER_SIZE = TRAIN.buffer_size
-#: Steps of uniformly random actions before learning starts.
-DEFAULT_LEARNING_STARTS = TRAIN.learning_starts
-#: Action-noise scale in SB3's normalised action space [-1, 1].
-DEFAULT_NOISE_SIGMA = TRAIN.noise_sigma
-#: Mean reversion of the Ornstein-Uhlenbeck noise.
-OU_THETA = TRAIN.ou_theta
-#: Time step of the OU process.
-OU_DT = TRAIN.ou_dt
-#: Action weight w_a of eq. 6 (paper: best in [1, 3]).
-DEFAULT_ACTION_WEIGHT = _DEFAULT_ACTION_WEIGHT
 
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (momentum 0.3) or Adam.
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 
-NoiseType = Literal["ou", "normal", "none"]
-NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
-
-
 class RunError(RuntimeError):
     """A training run cannot start or continue (a clear, one-line reason)."""
-
-
-# ---------------------------------------------------------------------------- env and noise
-
-
-def env_kwargs_for(env_id: str) -> tuple[dict[str, Any], int]:
-    """Constructor kwargs and episode length of a registered flocking env ID."""
-    try:
-        spec = gym.spec(env_id)
-    except Exception:
-        from . import ENV_IDS
-
-        raise ValueError(f"unknown env ID {env_id!r}; flocking envs: {', '.join(ENV_IDS)}") from None
-    if spec.entry_point not in ("sb3_flocking.envs:AESFlockEnv",) and spec.entry_point is not AESFlockEnv:
-        raise ValueError(f"env ID {env_id!r} is not a flocking env (entry point {spec.entry_point})")
-    return dict(spec.kwargs), int(spec.max_episode_steps or PAPER_EPISODE_STEPS)
-
-
-def make_flock_env(
-    env: str | gym.Env | VecEnv | FlockConfig,
-    *,
-    n_envs: int = 1,
-    action_weight: float = DEFAULT_ACTION_WEIGHT,
-    max_episode_steps: int | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-) -> tuple[gym.Env | VecEnv, FlockModelSpec]:
-    """The training env of the paper: ``Monitor(ActionMeanReward(TimeLimit(AESFlockEnv)))``.
-
-    With ``n_envs > 1``, ``VecMonitor(VecActionMeanReward(AESFlockVecEnv(n_envs, ...)))``.
-
-    :param env: a registered ID (``"AESFlock-v0"``, ...), a :class:`FlockConfig`, or an env
-        instance. An instance is wrapped in ``TimeLimit`` (if it has none), ``ActionMeanReward``
-        (if it has none) and ``Monitor`` (if it has none); a VecEnv in ``VecActionMeanReward``
-        and ``VecMonitor`` (each if it has none, in its sub-envs or around it). An env or
-        VecEnv that has a monitor but no action term inside it is refused: the monitor's
-        returns would leave the term out.
-    :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
-        must be left out or match its ``num_envs``).
-    :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
-    :param max_episode_steps: episode length (default: the ID's, else 1000 as in the paper).
-    :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
-    :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
-    """
-    n_envs = _positive_int("n_envs", n_envs)
-    if max_episode_steps is not None:
-        max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
-    if isinstance(env, (str, FlockConfig)):
-        if isinstance(env, str):
-            kwargs, spec_steps = env_kwargs_for(env)
-        else:
-            kwargs, spec_steps = env.to_dict(), PAPER_EPISODE_STEPS
-        kwargs.update(env_kwargs or {})
-        steps = max_episode_steps or spec_steps
-        config = FlockConfig.from_dict(kwargs)
-        if n_envs == 1:
-            inner = gym.wrappers.TimeLimit(AESFlockEnv(**kwargs), max_episode_steps=steps)
-            wrapped: gym.Env | VecEnv = Monitor(ActionMeanReward(inner, action_weight))
-        else:
-            from .envs.vec_env import AESFlockVecEnv
-            from .vec_wrappers import VecActionMeanReward
-
-            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, **kwargs)
-            wrapped = VecMonitor(VecActionMeanReward(venv, action_weight))
-        spec = FlockModelSpec(config=config, action_weight=float(action_weight),
-                              max_episode_steps=steps)
-        return wrapped, spec
-    if env_kwargs:
-        raise ValueError("env_kwargs can only be used with an env ID or a FlockConfig")
-    if isinstance(env, VecEnv):
-        if n_envs not in (1, env.num_envs):
-            raise ValueError(
-                f"n_envs={n_envs}, but the given VecEnv has {env.num_envs} envs: n_envs "
-                "applies to an env ID or a FlockConfig; leave it out with a VecEnv"
-            )
-        from .vec_wrappers import VecActionMeanReward
-
-        vec_term = unwrap_vec_wrapper(env, VecActionMeanReward)
-        has_term = vec_term is not None or any(env.env_is_wrapped(ActionMeanReward))
-        has_monitor = is_vecenv_wrapped(env, VecMonitor) or any(env.env_is_wrapped(Monitor))
-        if vec_term is not None and is_vecenv_wrapped(vec_term.venv, VecMonitor):
-            raise ValueError(
-                "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
-                "miss the action term; wrap it as VecMonitor(VecActionMeanReward(venv, w_a))"
-            )
-        if has_monitor and not has_term:
-            raise ValueError(
-                "the VecEnv is wrapped in VecMonitor (or its envs in Monitor) without the "
-                "action term inside: its logged returns would miss w_a * mean(a_norm); pass "
-                "it without the monitor, or as VecMonitor(VecActionMeanReward(venv, w_a))"
-            )
-        if not has_term:
-            env = VecActionMeanReward(env, action_weight)
-        if not has_monitor:
-            env = VecMonitor(env)
-        return env, spec_from_env(env, max_episode_steps)
-    if n_envs != 1:
-        raise ValueError("n_envs > 1 needs an env ID or a FlockConfig, not an env instance")
-    if not isinstance(env, gym.Env) or not isinstance(getattr(env.unwrapped, "config", None), FlockConfig):
-        raise ValueError(f"env must be a flocking env ID, FlockConfig or env instance, got {env!r}")
-    if _has_wrapper(env, Monitor) and not _has_wrapper(env, ActionMeanReward):
-        raise ValueError(
-            "the env is wrapped in Monitor without ActionMeanReward inside it: pass it unwrapped"
-        )
-    if _find_time_limit(env) is None:
-        env = gym.wrappers.TimeLimit(env, max_episode_steps or PAPER_EPISODE_STEPS)
-    if not _has_wrapper(env, ActionMeanReward):
-        env = ActionMeanReward(env, action_weight)
-    if not _has_wrapper(env, Monitor):
-        env = Monitor(env)
-    return env, spec_from_env(env, max_episode_steps)
-
-
-def make_action_noise(
-    noise: NoiseType,
-    action_dim: int,
-    sigma: float = DEFAULT_NOISE_SIGMA,
-    n_envs: int = 1,
-    theta: float = OU_THETA,
-) -> ActionNoise | None:
-    """Exploration noise in SB3's normalised action space [-1, 1].
-
-    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15, dt 1e-2), ``"normal"`` (Gaussian)
-        or ``"none"``.
-    :param action_dim: size of the action.
-    :param sigma: noise scale (default 0.2, i.e. 10 % of each gain's range).
-    :param n_envs: wraps the noise in ``VectorizedActionNoise`` when > 1.
-    :param theta: OU mean reversion.
-    """
-    if noise not in NOISE_TYPES:
-        raise ValueError(f"noise must be one of {', '.join(map(repr, NOISE_TYPES))}, got {noise!r}")
-    sigma = _finite("noise_sigma", sigma, non_negative=True)
-    if noise == "none":
-        return None
-    mean, scale = np.zeros(action_dim), np.full(action_dim, sigma)
-    base: ActionNoise
-    if noise == "ou":
-        base = OrnsteinUhlenbeckActionNoise(mean, scale, theta=_finite("theta", theta), dt=OU_DT)
-    else:
-        base = NormalActionNoise(mean, scale)
-    return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
-
-
-def paper_ddpg(
-    env: str | gym.Env | VecEnv | FlockConfig,
-    noise: NoiseType = "ou",
-    seed: int | None = 0,
-    *,
-    action_weight: float = DEFAULT_ACTION_WEIGHT,
-    noise_sigma: float = DEFAULT_NOISE_SIGMA,
-    n_envs: int = 1,
-    max_episode_steps: int | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-    threads: int | None = 1,
-    **overrides: Any,
-) -> DDPG:
-    """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
-
-    ``DDPG(FlockPolicy, Monitor(ActionMeanReward(env)), learning_rate=1e-4, batch_size=32,
-    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2))``.
-    The env's :class:`FlockModelSpec` is stored on the model, so the saved file alone
-    rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
-    ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults.
-
-    :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
-        :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
-    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian) or
-        ``"none"``.
-    :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
-    :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
-    :param noise_sigma: noise scale in the normalised action space [-1, 1] (default 0.2).
-    :param n_envs: number of parallel swarms.
-    :param max_episode_steps: episode length (default: the ID's, 1000 as in the paper).
-    :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
-        ``{"reward_weights": (20.0, 1.0)}``.
-    :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this
-        many; ``None`` leaves them alone. The default, 1, is the fastest for these small
-        networks: with torch's default of one thread per core, the threads spend longer
-        coordinating than computing (the README's 300-step one-liner takes about 40 s on two
-        cores instead of 2 s).
-    :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
-        paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
-        ``tensorboard_log``, ``device``, ``verbose``, ...).
-    """
-    if threads is not None:
-        th.set_num_threads(_positive_int("threads", threads))
-    wrapped, spec = make_flock_env(
-        env, n_envs=n_envs, action_weight=action_weight,
-        max_episode_steps=max_episode_steps, env_kwargs=env_kwargs,
-    )
-    num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
-    kwargs: dict[str, Any] = dict(
-        learning_rate=PAPER_LEARNING_RATE,
-        batch_size=PAPER_BATCH_SIZE,
-        buffer_size=DEFAULT_BUFFER_SIZE,
-        learning_starts=DEFAULT_LEARNING_STARTS,
-        action_noise=make_action_noise(
-            noise, spec.config.action_size, noise_sigma, n_envs=num_envs
-        ),
-        seed=seed,
-    )
-    kwargs.update(overrides)
-    model = DDPG(FlockPolicy, wrapped, **kwargs)
-    seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
-    replace(spec, train_seeds=seeds).attach(model)
-    return model
-
-
-# ---------------------------------------------------------------------------- atomic files
-
-
-def atomic_save_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
-    """``model.save`` to a temporary file beside ``path``, then ``os.replace`` it into place."""
-    path = Path(path)
-    with _atomic_file(path) as f:
-        model.save(f)
-    return path
-
-
-#: What :func:`save_small_model` leaves out of the model's data: the state of the training
-#: loop, which only continuing the training in the same process would use.
-SMALL_MODEL_EXCLUDES: tuple[str, ...] = (
-    "_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer",
-    "ep_success_buffer", "action_noise",
-)
-
-
-def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
-    """Save ``model`` for evaluation and sharing, in a third of the space.
-
-    The file is an ordinary SB3 zip that ``DDPG.load``,
-    :func:`~sb3_flocking.modelspec.load_flock_model` and ``sb3-flocking evaluate`` read as
-    they read any other, with the same actor and critic and the same :class:`FlockModelSpec`, so it acts exactly as the full
-    model. It leaves out what only more training would use:
-
-    * the optimisers' state (SGD's momentum: one more copy of the actor and the critic);
-    * the target networks' own weights: the file stores the actor and critic once, and the
-      targets load as copies of them (as SB3 initialises them);
-    * the training loop's last observation, episode statistics and action noise
-      (:data:`SMALL_MODEL_EXCLUDES`).
-
-    At N = 100, individual mode, that is 4.7 MB instead of 14 MB. Training such a model
-    further starts from zero momentum and from targets equal to the networks, so it does not
-    continue the original run; resume runs from their checkpoints. The replay buffer is never
-    in a model file. Written atomically, as :func:`atomic_save_model`.
-    """
-    params = model.get_parameters()
-    for name, state in params.items():
-        if name.endswith("optimizer"):
-            params[name] = {"state": {}, "param_groups": state["param_groups"]}
-    policy = params.get("policy", {})
-    for key in list(policy):  # e.g. "actor_target.mu.0.weight" -> "actor.mu.0.weight"
-        head, _, rest = key.partition(".")
-        online = f"{head[: -len('_target')]}.{rest}"
-        if head.endswith("_target") and online in policy and policy[online].shape == policy[key].shape:
-            policy[key] = policy[online]  # one storage: torch.save writes it once
-    path = Path(path)
-    model.get_parameters = lambda: params  # type: ignore[method-assign] # read by model.save
-    try:
-        with _atomic_file(path) as f:
-            model.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
-    finally:
-        del model.get_parameters
-    return path
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    with _atomic_file(Path(path)) as f:
-        f.write(text.encode())
-
-
-@contextmanager
-def _atomic_file(path: Path) -> Iterator[Any]:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; give it the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 # ---------------------------------------------------------------------------- run config
@@ -530,173 +234,6 @@ class TrainConfig:
         if self.max_grad_norm:
             kwargs["max_grad_norm"] = self.max_grad_norm
         return kwargs
-
-
-def _positive_int(name: str, value: Any) -> int:
-    v = _int(name, value)
-    if v < 1:
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-    return v
-
-
-def _non_negative_int(name: str, value: Any) -> int:
-    v = _int(name, value)
-    if v < 0:
-        raise ValueError(f"{name} must be an int >= 0, got {value!r}")
-    return v
-
-
-def _int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an int, got {value!r}")
-    return int(value)
-
-
-# ---------------------------------------------------------------------------- checkpoints
-
-CHECKPOINT_DIR = "checkpoints"
-CONFIG_FILE = "config.json"
-MODEL_FILE = "model.zip"
-EPISODES_FILE = "episodes.csv"
-TENSORBOARD_DIR = "tensorboard"
-#: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).
-REPLAY_BUFFER_FILE = "replay_buffer.npz"
-#: What else an exact resume needs: the training env and every random generator.
-RESUME_STATE_FILE = "resume_state.pkl"
-#: The whole preallocated buffer, as SB3 pickles it (checkpoints of sb3-flocking <= 0.x).
-OLD_REPLAY_BUFFER_FILE = "replay_buffer.pkl"
-
-
-def save_replay_buffer(buffer: Any, path: str | os.PathLike[str]) -> Path:
-    """Write the transitions that an SB3 ``ReplayBuffer`` holds, not its capacity.
-
-    SB3's ``save_replay_buffer`` pickles the whole preallocated buffer: 100,000 transitions
-    (about 60 MB at N = 25) however few are filled. This writes an uncompressed ``.npz`` of
-    the filled rows of each array (all of them once the buffer has wrapped around) and its
-    write position; :func:`load_replay_buffer` puts them back, so the buffer's contents are
-    the same to the last bit.
-    """
-    size = int(buffer.buffer_size)
-    n = size if buffer.full else int(buffer.pos)
-    arrays = {name: a[:n] for name, a in vars(buffer).items()
-              if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] == size}
-    meta = {"buffer_size": size, "pos": int(buffer.pos), "full": bool(buffer.full),
-            "n_envs": int(buffer.n_envs), "class": type(buffer).__name__}
-    path = Path(path)
-    with open(path, "wb") as f:
-        np.savez(f, __meta__=np.array(json.dumps(meta)), **arrays)
-    return path
-
-
-def load_replay_buffer(model: BaseAlgorithm, path: str | os.PathLike[str]) -> None:
-    """Fill ``model.replay_buffer`` from :func:`save_replay_buffer`'s file.
-
-    :raises ValueError: if the file's buffer does not fit the model's (size, shapes, dtypes).
-    """
-    buffer = model.replay_buffer
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["__meta__"]))
-        if meta["buffer_size"] != buffer.buffer_size or meta["n_envs"] != buffer.n_envs:
-            raise ValueError(
-                f"{path}: a replay buffer of {meta['buffer_size']} x {meta['n_envs']} envs, but "
-                f"the model's holds {buffer.buffer_size} x {buffer.n_envs}"
-            )
-        for name in data.files:
-            if name == "__meta__":
-                continue
-            target, saved = getattr(buffer, name, None), data[name]
-            if (not isinstance(target, np.ndarray) or target.shape[1:] != saved.shape[1:]
-                    or target.dtype != saved.dtype):
-                raise ValueError(f"{path}: its {name!r} does not fit the model's replay buffer")
-            target[: len(saved)] = saved
-    buffer.pos, buffer.full = int(meta["pos"]), bool(meta["full"])
-
-
-def resume_state(model: BaseAlgorithm, episodes_in_progress: Any = None) -> dict[str, Any]:
-    """What a checkpoint needs beside the model and the buffer to continue exactly.
-
-    The training env as it is (swarm states, step counts, monitors, each env's generator) and
-    the generators of numpy, torch, Python and the model's action space, which draw the
-    minibatches, the exploration noise, the random actions of the first steps and TD3's
-    target noise; ``episodes_in_progress`` is :class:`~sb3_flocking.FlockMetricsCallback`'s
-    running sums, so that ``episodes.csv`` continues as if uninterrupted.
-    """
-    return {
-        "env": _vec_env_state(model.get_env()),
-        "numpy": np.random.get_state(),
-        "torch": th.get_rng_state(),
-        "random": random.getstate(),
-        "action_space": model.action_space.np_random.bit_generator.state,
-        "episodes_in_progress": episodes_in_progress,
-    }
-
-
-def _vec_env_state(venv: VecEnv) -> dict[str, Any]:
-    """A VecEnv in picklable parts: SB3's VecEnvWrappers keep their class's members (ABC
-    internals, which do not pickle), so each wrapper is stored as its class and its own
-    attributes, around the base VecEnv."""
-    wrappers, v = [], venv
-    while isinstance(v, VecEnvWrapper):
-        attrs = {k: x for k, x in vars(v).items() if k not in ("venv", "class_attributes")}
-        wrappers.append((type(v), attrs))
-        v = v.venv
-    return {"base": v, "wrappers": wrappers}
-
-
-def _vec_env_from_state(state: dict[str, Any]) -> VecEnv:
-    import inspect
-
-    v = state["base"]
-    for cls, attrs in reversed(state["wrappers"]):
-        w = cls.__new__(cls)
-        w.__dict__.update(attrs, venv=v, class_attributes=dict(inspect.getmembers(cls)))
-        v = w
-    return v
-
-
-def write_checkpoint(
-    model: BaseAlgorithm, run_dir: Path, keep: int = 2, state: dict[str, Any] | None = None,
-) -> Path:
-    """Model, replay buffer (its filled part) and ``state`` in ``run_dir/checkpoints/step-<t>/``.
-
-    The files go to a temporary folder that is renamed into place, so a checkpoint folder is
-    complete or absent; older checkpoints beyond the ``keep`` newest are removed.
-
-    :param state: :func:`resume_state` (written to ``resume_state.pkl``), for an exact resume.
-    """
-    import cloudpickle
-
-    root = run_dir / CHECKPOINT_DIR
-    root.mkdir(parents=True, exist_ok=True)
-    final = root / f"step-{model.num_timesteps:012d}"
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root))
-    try:
-        model.save(tmp / MODEL_FILE)
-        if getattr(model, "replay_buffer", None) is not None:
-            save_replay_buffer(model.replay_buffer, tmp / REPLAY_BUFFER_FILE)
-        if state is not None:
-            (tmp / RESUME_STATE_FILE).write_bytes(cloudpickle.dumps(state))
-        (tmp / "state.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
-        for p in tmp.iterdir():
-            with open(p, "rb") as f:
-                os.fsync(f.fileno())
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    for old in list_checkpoints(run_dir)[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
-    return final
-
-
-def list_checkpoints(run_dir: Path) -> list[Path]:
-    """Complete checkpoint folders of a run, oldest first."""
-    root = Path(run_dir) / CHECKPOINT_DIR
-    if not root.is_dir():
-        return []
-    return sorted(p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file())
 
 
 # Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped

@@ -21,9 +21,9 @@ TRAIN = ["train", "--robots", "9", "--steps", "600", "--learning-starts", "100",
 # out-of-memory kill or a power cut would leave it.
 KILL_DURING_SECOND_CHECKPOINT = r"""
 import os, signal, sys
-from sb3_flocking import training
+from sb3_flocking import runfiles  # where write_checkpoint finds it
 calls = []
-original = training.save_replay_buffer
+original = runfiles.save_replay_buffer
 def dying_save(buffer, path):
     calls.append(path)
     if len(calls) == 2:
@@ -32,7 +32,7 @@ def dying_save(buffer, path):
             f.flush()
         os.kill(os.getpid(), signal.SIGKILL)
     return original(buffer, path)
-training.save_replay_buffer = dying_save
+runfiles.save_replay_buffer = dying_save
 from sb3_flocking.cli import main
 sys.exit(main(sys.argv[1:]))
 """

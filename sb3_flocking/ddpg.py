@@ -1,0 +1,294 @@
+"""The paper's DDPG set-up in one call: the training env, the exploration noise, the agent.
+
+:func:`paper_ddpg` returns SB3's :class:`~stable_baselines3.DDPG` configured as in Bezcioglu
+et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1e-4, minibatch
+32, SGD with momentum 0.3, Ornstein-Uhlenbeck or Gaussian action noise, and the env wrapped as
+``Monitor(ActionMeanReward(env))`` so that logged returns include eq. 6's action term
+(:func:`make_flock_env`). The values come from :mod:`sb3_flocking.settings`;
+:mod:`sb3_flocking.training` re-exports every name here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import DDPG
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.noise import (
+    ActionNoise,
+    NormalActionNoise,
+    OrnsteinUhlenbeckActionNoise,
+    VectorizedActionNoise,
+)
+from stable_baselines3.common.vec_env import (
+    VecEnv,
+    VecMonitor,
+    is_vecenv_wrapped,
+    unwrap_vec_wrapper,
+)
+
+from .envs import AESFlockEnv, FlockConfig
+from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
+from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
+from .policies import FlockPolicy
+from .settings import TRAIN
+from .validation import finite as _finite
+from .wrappers import ActionMeanReward
+
+#: The entry point of the registered flocking envs.
+_ENTRY_POINT = "sb3_flocking.envs:AESFlockEnv"
+
+# The paper's constants and the defaults, under the names this module has always exported
+# (the values live in sb3_flocking.settings).
+#: Learning rate of both networks (paper IV-D).
+PAPER_LEARNING_RATE = TRAIN.learning_rate
+#: Minibatch size (paper IV-D).
+PAPER_BATCH_SIZE = TRAIN.batch_size
+#: Training length (paper IV-D): 100 episodes of 1000 steps.
+PAPER_TOTAL_STEPS = TRAIN.total_steps
+#: Episode length (paper IV-D and the registered envs).
+PAPER_EPISODE_STEPS = TRAIN.episode_steps
+#: Replay buffer size (see :class:`~sb3_flocking.settings.TrainDefaults`).
+DEFAULT_BUFFER_SIZE = TRAIN.buffer_size
+#: Steps of uniformly random actions before learning starts.
+DEFAULT_LEARNING_STARTS = TRAIN.learning_starts
+#: Action-noise scale in SB3's normalised action space [-1, 1].
+DEFAULT_NOISE_SIGMA = TRAIN.noise_sigma
+#: Mean reversion of the Ornstein-Uhlenbeck noise.
+OU_THETA = TRAIN.ou_theta
+#: Time step of the OU process.
+OU_DT = TRAIN.ou_dt
+#: Action weight w_a of eq. 6 (paper: best in [1, 3]).
+DEFAULT_ACTION_WEIGHT = _DEFAULT_ACTION_WEIGHT
+
+NoiseType = Literal["ou", "normal", "none"]
+NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
+
+
+
+# ---------------------------------------------------------------------------- env and noise
+
+
+def env_kwargs_for(env_id: str) -> tuple[dict[str, Any], int]:
+    """Constructor kwargs and episode length of a registered flocking env ID."""
+    try:
+        spec = gym.spec(env_id)
+    except Exception:
+        ids = [i for i, s in gym.registry.items() if s.entry_point == _ENTRY_POINT]
+        raise ValueError(f"unknown env ID {env_id!r}; flocking envs: {', '.join(ids)}") from None
+    if spec.entry_point not in (_ENTRY_POINT,) and spec.entry_point is not AESFlockEnv:
+        raise ValueError(f"env ID {env_id!r} is not a flocking env (entry point {spec.entry_point})")
+    return dict(spec.kwargs), int(spec.max_episode_steps or PAPER_EPISODE_STEPS)
+
+
+def make_flock_env(
+    env: str | gym.Env | VecEnv | FlockConfig,
+    *,
+    n_envs: int = 1,
+    action_weight: float = DEFAULT_ACTION_WEIGHT,
+    max_episode_steps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> tuple[gym.Env | VecEnv, FlockModelSpec]:
+    """The training env of the paper: ``Monitor(ActionMeanReward(TimeLimit(AESFlockEnv)))``.
+
+    With ``n_envs > 1``, ``VecMonitor(VecActionMeanReward(AESFlockVecEnv(n_envs, ...)))``.
+
+    :param env: a registered ID (``"AESFlock-v0"``, ...), a :class:`FlockConfig`, or an env
+        instance. An instance is wrapped in ``TimeLimit`` (if it has none), ``ActionMeanReward``
+        (if it has none) and ``Monitor`` (if it has none); a VecEnv in ``VecActionMeanReward``
+        and ``VecMonitor`` (each if it has none, in its sub-envs or around it). An env or
+        VecEnv that has a monitor but no action term inside it is refused: the monitor's
+        returns would leave the term out.
+    :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
+        must be left out or match its ``num_envs``).
+    :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
+    :param max_episode_steps: episode length (default: the ID's, else 1000 as in the paper).
+    :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
+    :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
+    """
+    n_envs = _positive_int("n_envs", n_envs)
+    if max_episode_steps is not None:
+        max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
+    if isinstance(env, (str, FlockConfig)):
+        if isinstance(env, str):
+            kwargs, spec_steps = env_kwargs_for(env)
+        else:
+            kwargs, spec_steps = env.to_dict(), PAPER_EPISODE_STEPS
+        kwargs.update(env_kwargs or {})
+        steps = max_episode_steps or spec_steps
+        config = FlockConfig.from_dict(kwargs)
+        if n_envs == 1:
+            inner = gym.wrappers.TimeLimit(AESFlockEnv(**kwargs), max_episode_steps=steps)
+            wrapped: gym.Env | VecEnv = Monitor(ActionMeanReward(inner, action_weight))
+        else:
+            from .envs.vec_env import AESFlockVecEnv
+            from .vec_wrappers import VecActionMeanReward
+
+            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, **kwargs)
+            wrapped = VecMonitor(VecActionMeanReward(venv, action_weight))
+        spec = FlockModelSpec(config=config, action_weight=float(action_weight),
+                              max_episode_steps=steps)
+        return wrapped, spec
+    if env_kwargs:
+        raise ValueError("env_kwargs can only be used with an env ID or a FlockConfig")
+    if isinstance(env, VecEnv):
+        if n_envs not in (1, env.num_envs):
+            raise ValueError(
+                f"n_envs={n_envs}, but the given VecEnv has {env.num_envs} envs: n_envs "
+                "applies to an env ID or a FlockConfig; leave it out with a VecEnv"
+            )
+        from .vec_wrappers import VecActionMeanReward
+
+        vec_term = unwrap_vec_wrapper(env, VecActionMeanReward)
+        has_term = vec_term is not None or any(env.env_is_wrapped(ActionMeanReward))
+        has_monitor = is_vecenv_wrapped(env, VecMonitor) or any(env.env_is_wrapped(Monitor))
+        if vec_term is not None and is_vecenv_wrapped(vec_term.venv, VecMonitor):
+            raise ValueError(
+                "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
+                "miss the action term; wrap it as VecMonitor(VecActionMeanReward(venv, w_a))"
+            )
+        if has_monitor and not has_term:
+            raise ValueError(
+                "the VecEnv is wrapped in VecMonitor (or its envs in Monitor) without the "
+                "action term inside: its logged returns would miss w_a * mean(a_norm); pass "
+                "it without the monitor, or as VecMonitor(VecActionMeanReward(venv, w_a))"
+            )
+        if not has_term:
+            env = VecActionMeanReward(env, action_weight)
+        if not has_monitor:
+            env = VecMonitor(env)
+        return env, spec_from_env(env, max_episode_steps)
+    if n_envs != 1:
+        raise ValueError("n_envs > 1 needs an env ID or a FlockConfig, not an env instance")
+    if not isinstance(env, gym.Env) or not isinstance(getattr(env.unwrapped, "config", None), FlockConfig):
+        raise ValueError(f"env must be a flocking env ID, FlockConfig or env instance, got {env!r}")
+    if _has_wrapper(env, Monitor) and not _has_wrapper(env, ActionMeanReward):
+        raise ValueError(
+            "the env is wrapped in Monitor without ActionMeanReward inside it: pass it unwrapped"
+        )
+    if _find_time_limit(env) is None:
+        env = gym.wrappers.TimeLimit(env, max_episode_steps or PAPER_EPISODE_STEPS)
+    if not _has_wrapper(env, ActionMeanReward):
+        env = ActionMeanReward(env, action_weight)
+    if not _has_wrapper(env, Monitor):
+        env = Monitor(env)
+    return env, spec_from_env(env, max_episode_steps)
+
+
+def make_action_noise(
+    noise: NoiseType,
+    action_dim: int,
+    sigma: float = DEFAULT_NOISE_SIGMA,
+    n_envs: int = 1,
+    theta: float = OU_THETA,
+) -> ActionNoise | None:
+    """Exploration noise in SB3's normalised action space [-1, 1].
+
+    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15, dt 1e-2), ``"normal"`` (Gaussian)
+        or ``"none"``.
+    :param action_dim: size of the action.
+    :param sigma: noise scale (default 0.2, i.e. 10 % of each gain's range).
+    :param n_envs: wraps the noise in ``VectorizedActionNoise`` when > 1.
+    :param theta: OU mean reversion.
+    """
+    if noise not in NOISE_TYPES:
+        raise ValueError(f"noise must be one of {', '.join(map(repr, NOISE_TYPES))}, got {noise!r}")
+    sigma = _finite("noise_sigma", sigma, non_negative=True)
+    if noise == "none":
+        return None
+    mean, scale = np.zeros(action_dim), np.full(action_dim, sigma)
+    base: ActionNoise
+    if noise == "ou":
+        base = OrnsteinUhlenbeckActionNoise(mean, scale, theta=_finite("theta", theta), dt=OU_DT)
+    else:
+        base = NormalActionNoise(mean, scale)
+    return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
+
+
+def paper_ddpg(
+    env: str | gym.Env | VecEnv | FlockConfig,
+    noise: NoiseType = "ou",
+    seed: int | None = 0,
+    *,
+    action_weight: float = DEFAULT_ACTION_WEIGHT,
+    noise_sigma: float = DEFAULT_NOISE_SIGMA,
+    n_envs: int = 1,
+    max_episode_steps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    threads: int | None = 1,
+    **overrides: Any,
+) -> DDPG:
+    """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
+
+    ``DDPG(FlockPolicy, Monitor(ActionMeanReward(env)), learning_rate=1e-4, batch_size=32,
+    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2))``.
+    The env's :class:`FlockModelSpec` is stored on the model, so the saved file alone
+    rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
+    ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults.
+
+    :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
+        :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
+    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian) or
+        ``"none"``.
+    :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
+    :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
+    :param noise_sigma: noise scale in the normalised action space [-1, 1] (default 0.2).
+    :param n_envs: number of parallel swarms.
+    :param max_episode_steps: episode length (default: the ID's, 1000 as in the paper).
+    :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
+        ``{"reward_weights": (20.0, 1.0)}``.
+    :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this
+        many; ``None`` leaves them alone. The default, 1, is the fastest for these small
+        networks: with torch's default of one thread per core, the threads spend longer
+        coordinating than computing (the README's 300-step one-liner takes about 40 s on two
+        cores instead of 2 s).
+    :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
+        paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
+        ``tensorboard_log``, ``device``, ``verbose``, ...).
+    """
+    if threads is not None:
+        th.set_num_threads(_positive_int("threads", threads))
+    wrapped, spec = make_flock_env(
+        env, n_envs=n_envs, action_weight=action_weight,
+        max_episode_steps=max_episode_steps, env_kwargs=env_kwargs,
+    )
+    num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
+    kwargs: dict[str, Any] = dict(
+        learning_rate=PAPER_LEARNING_RATE,
+        batch_size=PAPER_BATCH_SIZE,
+        buffer_size=DEFAULT_BUFFER_SIZE,
+        learning_starts=DEFAULT_LEARNING_STARTS,
+        action_noise=make_action_noise(
+            noise, spec.config.action_size, noise_sigma, n_envs=num_envs
+        ),
+        seed=seed,
+    )
+    kwargs.update(overrides)
+    model = DDPG(FlockPolicy, wrapped, **kwargs)
+    seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
+    replace(spec, train_seeds=seeds).attach(model)
+    return model
+
+
+def _positive_int(name: str, value: Any) -> int:
+    v = _int(name, value)
+    if v < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    return v
+
+
+def _non_negative_int(name: str, value: Any) -> int:
+    v = _int(name, value)
+    if v < 0:
+        raise ValueError(f"{name} must be an int >= 0, got {value!r}")
+    return v
+
+
+def _int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an int, got {value!r}")
+    return int(value)

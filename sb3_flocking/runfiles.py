@@ -1,0 +1,255 @@
+"""The files of a training run, written so that a crash never leaves half of one.
+
+Atomic model and text writes (a temporary file beside the target, then ``os.replace``), the
+small model file for sharing, and checkpoints: the model, the filled part of the replay
+buffer and the state an exact resume needs, in a folder that is renamed into place.
+:mod:`sb3_flocking.training` re-exports every name here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+# ---------------------------------------------------------------------------- atomic files
+
+
+def atomic_save_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
+    """``model.save`` to a temporary file beside ``path``, then ``os.replace`` it into place."""
+    path = Path(path)
+    with _atomic_file(path) as f:
+        model.save(f)
+    return path
+
+
+#: What :func:`save_small_model` leaves out of the model's data: the state of the training
+#: loop, which only continuing the training in the same process would use.
+SMALL_MODEL_EXCLUDES: tuple[str, ...] = (
+    "_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer",
+    "ep_success_buffer", "action_noise",
+)
+
+
+def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
+    """Save ``model`` for evaluation and sharing, in a third of the space.
+
+    The file is an ordinary SB3 zip that ``DDPG.load``,
+    :func:`~sb3_flocking.modelspec.load_flock_model` and ``sb3-flocking evaluate`` read as
+    they read any other, with the same actor and critic and the same :class:`FlockModelSpec`, so it acts exactly as the full
+    model. It leaves out what only more training would use:
+
+    * the optimisers' state (SGD's momentum: one more copy of the actor and the critic);
+    * the target networks' own weights: the file stores the actor and critic once, and the
+      targets load as copies of them (as SB3 initialises them);
+    * the training loop's last observation, episode statistics and action noise
+      (:data:`SMALL_MODEL_EXCLUDES`).
+
+    At N = 100, individual mode, that is 4.7 MB instead of 14 MB. Training such a model
+    further starts from zero momentum and from targets equal to the networks, so it does not
+    continue the original run; resume runs from their checkpoints. The replay buffer is never
+    in a model file. Written atomically, as :func:`atomic_save_model`.
+    """
+    params = model.get_parameters()
+    for name, state in params.items():
+        if name.endswith("optimizer"):
+            params[name] = {"state": {}, "param_groups": state["param_groups"]}
+    policy = params.get("policy", {})
+    for key in list(policy):  # e.g. "actor_target.mu.0.weight" -> "actor.mu.0.weight"
+        head, _, rest = key.partition(".")
+        online = f"{head[: -len('_target')]}.{rest}"
+        if head.endswith("_target") and online in policy and policy[online].shape == policy[key].shape:
+            policy[key] = policy[online]  # one storage: torch.save writes it once
+    path = Path(path)
+    model.get_parameters = lambda: params  # type: ignore[method-assign] # read by model.save
+    try:
+        with _atomic_file(path) as f:
+            model.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
+    finally:
+        del model.get_parameters
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    with _atomic_file(Path(path)) as f:
+        f.write(text.encode())
+
+
+@contextmanager
+def _atomic_file(path: Path) -> Iterator[Any]:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; give it the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+# ---------------------------------------------------------------------------- checkpoints
+
+CHECKPOINT_DIR = "checkpoints"
+CONFIG_FILE = "config.json"
+MODEL_FILE = "model.zip"
+EPISODES_FILE = "episodes.csv"
+TENSORBOARD_DIR = "tensorboard"
+#: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).
+REPLAY_BUFFER_FILE = "replay_buffer.npz"
+#: What else an exact resume needs: the training env and every random generator.
+RESUME_STATE_FILE = "resume_state.pkl"
+#: The whole preallocated buffer, as SB3 pickles it (checkpoints of sb3-flocking <= 0.x).
+OLD_REPLAY_BUFFER_FILE = "replay_buffer.pkl"
+
+
+def save_replay_buffer(buffer: Any, path: str | os.PathLike[str]) -> Path:
+    """Write the transitions that an SB3 ``ReplayBuffer`` holds, not its capacity.
+
+    SB3's ``save_replay_buffer`` pickles the whole preallocated buffer: 100,000 transitions
+    (about 60 MB at N = 25) however few are filled. This writes an uncompressed ``.npz`` of
+    the filled rows of each array (all of them once the buffer has wrapped around) and its
+    write position; :func:`load_replay_buffer` puts them back, so the buffer's contents are
+    the same to the last bit.
+    """
+    size = int(buffer.buffer_size)
+    n = size if buffer.full else int(buffer.pos)
+    arrays = {name: a[:n] for name, a in vars(buffer).items()
+              if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] == size}
+    meta = {"buffer_size": size, "pos": int(buffer.pos), "full": bool(buffer.full),
+            "n_envs": int(buffer.n_envs), "class": type(buffer).__name__}
+    path = Path(path)
+    with open(path, "wb") as f:
+        np.savez(f, __meta__=np.array(json.dumps(meta)), **arrays)
+    return path
+
+
+def load_replay_buffer(model: BaseAlgorithm, path: str | os.PathLike[str]) -> None:
+    """Fill ``model.replay_buffer`` from :func:`save_replay_buffer`'s file.
+
+    :raises ValueError: if the file's buffer does not fit the model's (size, shapes, dtypes).
+    """
+    buffer = model.replay_buffer
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["__meta__"]))
+        if meta["buffer_size"] != buffer.buffer_size or meta["n_envs"] != buffer.n_envs:
+            raise ValueError(
+                f"{path}: a replay buffer of {meta['buffer_size']} x {meta['n_envs']} envs, but "
+                f"the model's holds {buffer.buffer_size} x {buffer.n_envs}"
+            )
+        for name in data.files:
+            if name == "__meta__":
+                continue
+            target, saved = getattr(buffer, name, None), data[name]
+            if (not isinstance(target, np.ndarray) or target.shape[1:] != saved.shape[1:]
+                    or target.dtype != saved.dtype):
+                raise ValueError(f"{path}: its {name!r} does not fit the model's replay buffer")
+            target[: len(saved)] = saved
+    buffer.pos, buffer.full = int(meta["pos"]), bool(meta["full"])
+
+
+def resume_state(model: BaseAlgorithm, episodes_in_progress: Any = None) -> dict[str, Any]:
+    """What a checkpoint needs beside the model and the buffer to continue exactly.
+
+    The training env as it is (swarm states, step counts, monitors, each env's generator) and
+    the generators of numpy, torch, Python and the model's action space, which draw the
+    minibatches, the exploration noise, the random actions of the first steps and TD3's
+    target noise; ``episodes_in_progress`` is :class:`~sb3_flocking.FlockMetricsCallback`'s
+    running sums, so that ``episodes.csv`` continues as if uninterrupted.
+    """
+    return {
+        "env": _vec_env_state(model.get_env()),
+        "numpy": np.random.get_state(),
+        "torch": th.get_rng_state(),
+        "random": random.getstate(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+        "episodes_in_progress": episodes_in_progress,
+    }
+
+
+def _vec_env_state(venv: VecEnv) -> dict[str, Any]:
+    """A VecEnv in picklable parts: SB3's VecEnvWrappers keep their class's members (ABC
+    internals, which do not pickle), so each wrapper is stored as its class and its own
+    attributes, around the base VecEnv."""
+    wrappers, v = [], venv
+    while isinstance(v, VecEnvWrapper):
+        attrs = {k: x for k, x in vars(v).items() if k not in ("venv", "class_attributes")}
+        wrappers.append((type(v), attrs))
+        v = v.venv
+    return {"base": v, "wrappers": wrappers}
+
+
+def _vec_env_from_state(state: dict[str, Any]) -> VecEnv:
+    import inspect
+
+    v = state["base"]
+    for cls, attrs in reversed(state["wrappers"]):
+        w = cls.__new__(cls)
+        w.__dict__.update(attrs, venv=v, class_attributes=dict(inspect.getmembers(cls)))
+        v = w
+    return v
+
+
+def write_checkpoint(
+    model: BaseAlgorithm, run_dir: Path, keep: int = 2, state: dict[str, Any] | None = None,
+) -> Path:
+    """Model, replay buffer (its filled part) and ``state`` in ``run_dir/checkpoints/step-<t>/``.
+
+    The files go to a temporary folder that is renamed into place, so a checkpoint folder is
+    complete or absent; older checkpoints beyond the ``keep`` newest are removed.
+
+    :param state: :func:`resume_state` (written to ``resume_state.pkl``), for an exact resume.
+    """
+    import cloudpickle
+
+    root = run_dir / CHECKPOINT_DIR
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / f"step-{model.num_timesteps:012d}"
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root))
+    try:
+        model.save(tmp / MODEL_FILE)
+        if getattr(model, "replay_buffer", None) is not None:
+            save_replay_buffer(model.replay_buffer, tmp / REPLAY_BUFFER_FILE)
+        if state is not None:
+            (tmp / RESUME_STATE_FILE).write_bytes(cloudpickle.dumps(state))
+        (tmp / "state.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
+        for p in tmp.iterdir():
+            with open(p, "rb") as f:
+                os.fsync(f.fileno())
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    for old in list_checkpoints(run_dir)[:-keep]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def list_checkpoints(run_dir: Path) -> list[Path]:
+    """Complete checkpoint folders of a run, oldest first."""
+    root = Path(run_dir) / CHECKPOINT_DIR
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file())
