@@ -1,0 +1,115 @@
+"""The import rules of docs/architecture.md, read from every module's source with ``ast``.
+
+Imports inside functions count as much as those at the top: a lazy import from a lower layer
+to a higher one is a circle all the same.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
+
+#: The layer of each module (docs/architecture.md), from the bottom.
+LAYERS: dict[str, int] = {
+    "settings": 1, "validation": 1, "version": 1,
+    "model": 2,
+    "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
+    "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
+    "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
+    "runfiles": 4, "zoo": 4, "hyperparams": 4,
+    "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "sweep": 5,
+    "cli": 6, "": 6,  # "" is the package's __init__
+}
+#: Within the orchestration layer: what each module may import.
+ORCHESTRATION = {
+    "ddpg": set(), "training": {"ddpg"}, "evaluation": set(), "baselines": set(),
+    "sweep": {"ddpg", "training", "evaluation"},
+}
+HEAVY = ("torch", "stable_baselines3", "optuna")
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str) -> tuple[set[str], set[str], list[str]]:
+    """(modules of this package, other top-level modules, names taken from the root package)
+    that module ``name`` imports anywhere in its source."""
+    path = MODULES[name]
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    package = [p for p in package if p]
+    internal, external, from_root = set(), set(), []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name == "sb3_flocking" or alias.name.startswith("sb3_flocking."):
+                    internal.add(alias.name.removeprefix("sb3_flocking").lstrip("."))
+                else:
+                    external.add(alias.name.split(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - (node.level - 1)]
+            elif node.module and node.module.split(".")[0] == "sb3_flocking":
+                base, node_module = [], node.module.removeprefix("sb3_flocking").lstrip(".")
+                node = ast.ImportFrom(module=node_module or None, names=node.names, level=1)
+            else:
+                external.add((node.module or "").split(".")[0])
+                continue
+            if node.module:
+                internal.add(".".join([*base, *node.module.split(".")]))
+                continue
+            for alias in node.names:  # from . import x: x must be a submodule
+                target = ".".join([*base, alias.name])
+                if target in MODULES:
+                    internal.add(target)
+                else:
+                    from_root.append(f"{'.'.join(base) or 'sb3_flocking'}.{alias.name}")
+    return internal, external, from_root
+
+
+@pytest.mark.parametrize("name", sorted(MODULES), ids=lambda n: n or "__init__")
+def test_imports_follow_the_layers(name: str) -> None:
+    assert name in LAYERS, f"{name}: add it to LAYERS here and to docs/architecture.md"
+    internal, external, from_root = _imports(name)
+    assert not from_root, f"{name} imports names of a package __init__: {from_root}"
+    layer = LAYERS[name]
+    up = sorted(m for m in internal if LAYERS[m] > layer)
+    assert not up, f"{name} (layer {layer}) imports a higher layer: {up}"
+    if name != "":
+        assert "cli" not in internal, f"{name} imports cli"
+    if name in ORCHESTRATION:
+        peers = {m for m in internal if m in ORCHESTRATION} - {name}
+        assert peers <= ORCHESTRATION[name], f"{name} imports {sorted(peers - ORCHESTRATION[name])}"
+    if layer <= 3 and name != "envs.vec_env":
+        heavy = sorted(set(external) & set(HEAVY))
+        assert not heavy, f"{name} imports {heavy}"
+
+
+def test_the_bottom_layers_import_almost_nothing() -> None:
+    stdlib = set(sys.stdlib_module_names) | {"__future__"}
+    for name in ("settings", "validation", "version"):
+        internal, external, _ = _imports(name)
+        assert not internal and external <= stdlib, (name, internal, external - stdlib)
+    internal, external, _ = _imports("model")
+    assert not internal and external <= stdlib | {"numpy"}, external - stdlib
+
+
+def test_the_architecture_page_names_every_module() -> None:
+    text = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    missing = [n for n in MODULES if n and f"`{n.replace('.', '/')}" not in text
+               and f"`{n}" not in text]
+    assert not missing, f"docs/architecture.md does not describe {missing}"
