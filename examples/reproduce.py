@@ -169,7 +169,8 @@ def figure3(results: Path, plan: Plan, out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(18, 4))
+    fig, grid = plt.subplots(2, 2, figsize=(10, 7.4))  # 2x2: readable in the docs' column
+    axes = grid.ravel()
     panels = (("return", "(a) episode return"), ("mean_global_force", "(b) mean global force"),
               ("q_value", "(c) Q-value (critic on visited states)"))
     # a diverging run falls to returns of -7000 and forces of 0.8: panels (a) and (b) are

@@ -541,10 +541,7 @@ def test_numbers_that_the_code_sets_are_the_docs_numbers() -> None:
 FIGURES = sorted((ROOT / "docs" / "figures").glob("*.png"))
 
 
-@pytest.mark.parametrize("figure", [
-    pytest.param(f, id=f.name, marks=[pytest.mark.xfail(
-        strict=True, reason="examples/reproduce.py draws Figure 3 in one row (issue 13 item 21)")]
-        if f.name == "figure3.png" else []) for f in FIGURES])
+@pytest.mark.parametrize("figure", [pytest.param(f, id=f.name) for f in FIGURES])
 def test_figures_are_readable_in_the_column(figure: Path) -> None:
     """Issue 13 item 21: the site's column is about 700 px wide (alabaster); a figure much
     wider is shrunk until its labels cannot be read. At most 1000 px wide and at most twice as
