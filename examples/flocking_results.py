@@ -133,7 +133,7 @@ def _ttf(e: EpisodeResult | dict) -> int | None:
 def agent_rows(results: Path, n: int, mode: str) -> tuple[list[dict], list[str]]:
     """Every committed run of a case: its held-out episodes (pooled) and run names."""
     episodes, names = [], []
-    for run in sorted(results.glob(f"n{n}_{mode}_s*")):
+    for run in sorted(results.glob(f"n{n}_{mode}_s[0-9]*")):
         ev = run / "evaluation.json"
         if ev.is_file():
             episodes += json.loads(ev.read_text())["episodes"]["policy"]
@@ -146,10 +146,11 @@ def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int
     for n in sizes:
         spec = task(n)
         rows: dict[str, dict] = {}
-        for mode in MODES:
+        for mode, label in [(m, m) for m in MODES] + [
+                (f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES]:
             eps, names = agent_rows(results, n, mode)
             if eps:
-                rows[f"DDPG, {mode} ({len(names)} run{'s' if len(names) > 1 else ''})"] = dict(
+                rows[f"DDPG, {label} ({len(names)} run{'s' if len(names) > 1 else ''})"] = dict(
                     summary(eps), env_steps=100_000, runs=names)
         consts = {"middle of the box": (MID_GAINS, 0),
                   "fastest grid triple (picked on these seeds)": (GRID_BEST[n], 0)}
