@@ -105,24 +105,9 @@ def cma_es(
     :param popsize: candidates per generation (default: cma's, 7 in three dimensions).
     :param sigma0: initial step size in the normalised box.
     """
-    import cma  # the ``results`` extra
-
-    opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
-    if popsize:
-        opts["popsize"] = popsize
-    es = cma.CMAEvolutionStrategy([0.5, 0.5, 0.5], sigma0, opts)
-    res = SearchResult("CMA-ES", HIGH / 2)
-    best = -np.inf
-    while res.episodes < budget_episodes and not es.stop():
-        xs = es.ask()
-        xs = xs[: budget_episodes - res.episodes]
-        g = np.clip(np.asarray(xs), 0.0, 1.0) * HIGH
-        ret, _ = _score(config, g, res, seed, w_action, max_steps)
-        if len(xs) == es.popsize:
-            es.tell(xs, list(-ret))  # cma minimises
-        if ret.max() > best:
-            best, res.gains = float(ret.max()), g[int(ret.argmax())]
-        res.history.append((res.episodes, best))
+    res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, w_action, max_steps,
+                      popsize, sigma0)
+    res.gains = res.gains[0]  # the one phase: a constant triple
     return res
 
 
@@ -139,22 +124,33 @@ def cma_es_schedule(
     one episode of a fresh search seed, as :func:`cma_es` does. ``gains`` of the result has
     shape (phases, 3).
     """
-    import cma  # the ``results`` extra
-
     if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= max_steps:
         raise ValueError(f"phases must be an int in [1, max_steps={max_steps}], got {phases!r}")
+    return _cma_search(f"CMA-ES schedule ({phases} phases)", config, budget_episodes, phases,
+                       seed, w_action, max_steps, popsize, sigma0)
+
+
+def _cma_search(
+    name: str, config: FlockConfig, budget_episodes: int, phases: int, seed: int,
+    w_action: float, max_steps: int, popsize: int | None, sigma0: float,
+) -> SearchResult:
+    """CMA-ES over schedules of ``phases`` triples in the normalised box, from its centre;
+    ``gains`` of the result is the best-ever candidate, shape (phases, 3). A one-phase
+    schedule is a constant triple (the batched core runs it exactly as one)."""
+    import cma  # the ``results`` extra
+
     opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
     if popsize:
         opts["popsize"] = popsize
     es = cma.CMAEvolutionStrategy([0.5] * (3 * phases), sigma0, opts)
-    res = SearchResult(f"CMA-ES schedule ({phases} phases)", np.tile(HIGH / 2, (phases, 1)))
+    res = SearchResult(name, np.tile(HIGH / 2, (phases, 1)))
     best = -np.inf
     while res.episodes < budget_episodes and not es.stop():
         xs = es.ask()[: budget_episodes - res.episodes]
         g = np.clip(np.asarray(xs), 0.0, 1.0).reshape(len(xs), phases, 3) * HIGH
         ret, _ = _score(config, g, res, seed, w_action, max_steps)
         if len(xs) == es.popsize:
-            es.tell(xs, list(-ret))
+            es.tell(xs, list(-ret))  # cma minimises
         if ret.max() > best:
             best, res.gains = float(ret.max()), g[int(ret.argmax())]
         res.history.append((res.episodes, best))

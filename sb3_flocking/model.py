@@ -323,7 +323,7 @@ def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:
 
 
 def is_flocked(polarisation_: np.ndarray, mean_strain_: np.ndarray) -> np.ndarray:
-    """The flocked criterion (docs/environment.md, "Flocked"): aligned and intact."""
+    """The flocked criterion (docs/physics.md, "Metrics"): aligned and intact."""
     return (polarisation_ >= FLOCK_POLARISATION) & (mean_strain_ <= FLOCK_STRAIN)
 
 

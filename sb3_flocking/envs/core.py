@@ -21,8 +21,8 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 def diverged_reward(config: FlockConfig) -> float:
-    """The reward of a step whose state stopped being finite: the paper's for a force of
-    100, or the lowest flocking score, 0."""
+    """The reward of a step whose swarm diverged (not finite, or its mean spring force past
+    DIVERGED_FORCE): the paper's for a force of 100, or the lowest flocking score, 0."""
     return -config.reward_weights[0] * DIVERGED_FORCE if config.reward == "paper" else 0.0
 
 
