@@ -67,9 +67,7 @@ def schedule_policy(schedule: np.ndarray, spec: FlockModelSpec, steps: int):
     def act(obs: np.ndarray) -> np.ndarray:
         g = schedule[min(t[0] * len(schedule) // steps, len(schedule) - 1)]
         t[0] += 1
-        if spec.config.action_mode == "individual":
-            g = np.tile(g, spec.config.n_robots)
-        return np.tile(g, (len(obs), 1))
+        return np.tile(spec.config.actions.action(g, spec.config.n_robots), (len(obs), 1))
 
     return act
 

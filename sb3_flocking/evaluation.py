@@ -217,11 +217,9 @@ def run_episodes(
 
 
 def constant_gains(spec: FlockModelSpec) -> np.ndarray:
-    """The baseline's action: the middle of the action box, tiled in individual mode."""
-    gains = np.asarray(MID_GAINS, dtype=np.float32)
-    if spec.config.action_mode == "individual":
-        gains = np.tile(gains, spec.config.n_robots)
-    return gains
+    """The baseline's action: the middle of the action box for every robot, float32."""
+    c = spec.config
+    return c.actions.action(np.asarray(MID_GAINS, dtype=np.float32), c.n_robots)
 
 
 def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = None) -> tuple[int, ...]:

@@ -24,6 +24,7 @@ from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 
 from .envs import FlockConfig
+from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
 from .recipes import PAPER_RECIPE
 from .settings import TRAIN
@@ -126,17 +127,14 @@ class FlockModelSpec:
                 f"not a flocking model: its observation space {obs} is not (3, rows, cols)"
             )
         n = int(shape[1] * shape[2])
-        if act.shape == (3,):
-            mode = "collective"
-        elif act.shape == (3 * n,):
-            mode = "individual"
-        else:
+        mode = mode_of_size(act.shape[0], n) if len(act.shape) == 1 else None
+        if mode is None:
             raise ValueError(
                 f"not a flocking model: action shape {act.shape} is neither (3,) nor (3N,)={3 * n}"
             )
         seed = getattr(model, "seed", None)
         return cls(
-            config=FlockConfig(n_robots=n, grid_shape=(shape[1], shape[2]), action_mode=mode),
+            config=FlockConfig(n_robots=n, grid_shape=(shape[1], shape[2]), action_mode=mode.name),
             train_seeds=(int(seed),) if seed is not None else (),
             inferred=True,
         )

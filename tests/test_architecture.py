@@ -20,6 +20,7 @@ LAYERS: dict[str, int] = {
     "model": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
+    "envs.actions": 3, "envs.episodes": 3,
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
     "runfiles": 4, "zoo": 4, "hyperparams": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "sweep": 5,

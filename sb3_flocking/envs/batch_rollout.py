@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium.utils.seeding import np_random
 
 from ..settings import TRAIN
+from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
 
@@ -74,7 +75,7 @@ def run_paired(
     if len(seeds) != len(schedule):
         raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(schedule)}")
     B, P = schedule.shape[:2]
-    batch = SwarmBatch(replace(config, action_mode="collective"), n_swarms=B)
+    batch = SwarmBatch(replace(config, action_mode=COLLECTIVE.name), n_swarms=B)
     rngs = []
     for b, seed in enumerate(seeds):
         rng, _ = np_random(seed)

@@ -16,8 +16,9 @@ from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
 from ..validation import only_fields
+from .actions import ACTION_HIGH, ACTION_MODES, MID_GAINS, MODES, ActionMode  # noqa: F401
+# (ACTION_HIGH and MID_GAINS are re-exported: they lived here before envs/actions.py)
 
-ACTION_MODES = ("collective", "individual")
 #: ``reward="paper"``: eq. 6, -w_F F_g + w_psi psi; ``"flocking"``: the flocked criterion as a
 #: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
 REWARDS = ("paper", "flocking")
@@ -28,11 +29,6 @@ MAX_REWARD_WEIGHT = 1e6
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
 MAX_SCALE = 1e6
-#: Upper bounds of (k, beta, alpha): the paper's action scaling vector <2.0, 3.0, 0.07>.
-ACTION_HIGH = (2.0, 3.0, 0.07)
-#: The middle of the action box: the constant-gain baseline.
-MID_GAINS = tuple(h / 2.0 for h in ACTION_HIGH)
-
 # Defaults of the constants the paper does not give, chosen by the parameter study in
 # docs/physics.md (examples/parameter_study.py): at the middle of the action box a 25-robot
 # swarm flocks within an episode on most seeds, while at N=100 it depends on the gains.
@@ -142,9 +138,14 @@ class FlockConfig:
 
     @property
     def action_size(self) -> int:
-        return 3 if self.action_mode == "collective" else 3 * self.n_robots
+        return self.actions.size(self.n_robots)
 
     def to_dict(self) -> dict[str, Any]:
+    @property
+    def actions(self) -> ActionMode:
+        """The :class:`~sb3_flocking.envs.actions.ActionMode` of ``action_mode``."""
+        return MODES[self.action_mode]
+
         """Plain Python values only, so that it pickles and JSON-serialises anywhere."""
         d = asdict(self)
         d["grid_shape"] = list(d["grid_shape"])

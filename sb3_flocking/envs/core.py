@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import model
-from .config import ACTION_HIGH, FlockConfig
+from .config import FlockConfig
 from .rendering import caption
 
 #: Values reported for a swarm whose state stopped being finite, or whose mean spring force
@@ -92,9 +92,7 @@ class SwarmBatch:
         self.topology: model.Topology | None = None
         self._springs: model.Springs | None = None
         self.clocks = [model.FlockClock() for _ in range(n_swarms)]
-        high = np.asarray(ACTION_HIGH)
-        self.action_low = np.zeros(config.action_size)
-        self.action_high = high if c.action_mode == "collective" else np.tile(high, self.n)
+        self.action_low, self.action_high = c.actions.box(self.n)  # the decimal bounds
 
     # ------------------------------------------------------------------ reset
 
@@ -138,9 +136,9 @@ class SwarmBatch:
         """
         a = np.asarray(action, dtype=np.float64)
         if a.shape != shape:
-            order = "(k, beta, alpha)" + (" per robot" if self.config.action_mode == "individual" else "")
+            mode = self.config.actions
             raise ValueError(
-                f"action must have shape {shape} ({self.config.action_mode} mode, order {order}), "
+                f"action must have shape {shape} ({mode.name} mode, order {mode.order}), "
                 f"got shape {a.shape}"
             )
         if not np.isfinite(a).all():
@@ -148,13 +146,9 @@ class SwarmBatch:
         return np.minimum(np.maximum(a.reshape(self.n_swarms, -1), self.action_low), self.action_high)
 
     def robot_gains(self, actions: np.ndarray) -> Gains:
-        """Clipped actions (B, action_size) -> per-robot gains (k, beta, alpha), each (B * n,)."""
-        if self.config.action_mode == "collective":
-            if self.n_swarms == 1:  # shape (1,) broadcasts over the robots: no copies
-                return Gains(actions[:, 0], actions[:, 1], actions[:, 2])
-            return Gains(*(np.repeat(actions[:, g], self.n) for g in range(3)))
-        per_robot = actions.reshape(-1, 3)
-        return Gains(*(np.ascontiguousarray(per_robot[:, g]) for g in range(3)))
+        """Clipped actions (B, action_size) -> per-robot gains (k, beta, alpha), each (B * n,)
+        (a single swarm's shared gains of shape (1,), which broadcast over its robots)."""
+        return Gains(*self.config.actions.robot_gains(actions, self.n))
 
     def step(self, gains: Gains, rngs: list[np.random.Generator]) -> StepMetrics:
         """Advance every swarm one Euler step with per-robot gains."""

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..settings import TRAIN
-from .config import ACTION_HIGH, FlockConfig
+from .config import FlockConfig
 from .core import SwarmBatch, StepMetrics
 from .rendering import FrameRenderer, show_frame
 
@@ -23,10 +23,9 @@ def observation_space(config: FlockConfig) -> spaces.Box:
 
 
 def action_space(config: FlockConfig) -> spaces.Box:
-    high = np.asarray(ACTION_HIGH, dtype=np.float32)
-    if config.action_mode == "individual":
-        high = np.tile(high, config.n_robots)
-    return spaces.Box(low=np.zeros_like(high), high=high, dtype=np.float32)
+    """The float32 box of ``config``'s action mode (its bounds normalise the action term)."""
+    low, high = config.actions.box(config.n_robots, np.float32)
+    return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
 def step_infos(m: StepMetrics, times_to_flock: list[int]) -> list[dict[str, Any]]:
