@@ -22,11 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
-from .envs.config import ACTION_HIGH, FlockConfig
+from .envs.config import FlockConfig
 
-# The action space is float32: its bounds, not the decimal ones, normalise the action term.
-HIGH = np.asarray(ACTION_HIGH, dtype=np.float32).astype(np.float64)
+# The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
+# normalise the action term, as ActionMeanReward sees them.
+LOW, HIGH = (bound.astype(np.float64) for bound in COLLECTIVE.box(1, np.float32))
 #: Search episodes use seeds from here on; evaluation uses others (evaluation.EVAL_SEED_BASE).
 SEARCH_SEED_BASE = 0
 
@@ -53,12 +55,17 @@ def with_action_term(
 ) -> np.ndarray:
     """Eq. 6 returns: the env's return plus the ``ActionMeanReward`` term of constant gains.
 
-    For a schedule (G, P, 3) the term is averaged over its phases (exact for full episodes).
+    Each step adds :func:`~sb3_flocking.envs.actions.action_term` of its gains, as the wrapper
+    does. For a schedule (G, P, 3) the term is averaged over its phases (exact for full
+    episodes whose phases have equal lengths).
+
+    :param r: the rollout of ``gains``, of shape (G,) or (G, S).
+    :param gains: (G, 3) constant triples or (G, P, 3) schedules.
+    :param w_action: ``w_a``.
     """
-    gains = np.clip(np.atleast_2d(gains), 0.0, HIGH)
-    if gains.ndim == 3:
-        gains = gains.mean(axis=1)
-    per_step = w_action * (gains / HIGH).mean(axis=1)  # as ActionMeanReward adds each step
+    per_step = action_term(np.atleast_2d(np.asarray(gains, dtype=np.float64)), LOW, HIGH, w_action)
+    if per_step.ndim == 2:  # a schedule: one term per phase
+        per_step = per_step.mean(axis=1)
     per_step = per_step.reshape(per_step.shape + (1,) * (r.steps.ndim - 1))
     return r.episode_return + per_step * r.steps
 

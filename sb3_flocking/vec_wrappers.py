@@ -10,14 +10,15 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvWrapper,
 )
 
-from .wrappers import action_mean_term, action_term_setup
+from .envs.actions import action_term
+from .wrappers import action_term_setup
 
 
 class VecActionMeanReward(VecEnvWrapper):
     """Adds eq. 6's action term ``w_a * mean(a_norm)`` to each sub-env's reward.
 
     The same term as :class:`~sb3_flocking.ActionMeanReward` (both call
-    :func:`~sb3_flocking.wrappers.action_mean_term`): ``a_norm = (clip(a) - low) / (high - low)``,
+    :func:`~sb3_flocking.envs.actions.action_term`): ``a_norm = (clip(a) - low) / (high - low)``,
     reported as ``info["action_reward"]``. Rewards stay float32, as SB3's VecEnvs return them.
     Wrap :class:`~stable_baselines3.common.vec_env.VecMonitor` outside this wrapper so that
     logged returns include every term that trained the agent.
@@ -40,7 +41,7 @@ class VecActionMeanReward(VecEnvWrapper):
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
         # The env has validated the actions (it raises on NaN or a wrong shape) before this.
-        terms = action_mean_term(self._actions, self._low, self._high, self.weight)
+        terms = action_term(self._actions, self._low, self._high, self.weight)
         for info, term in zip(infos, terms.tolist()):
             info["action_reward"] = term
         return obs, (rewards + terms).astype(np.float32), dones, infos

@@ -8,17 +8,11 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from .envs.actions import action_term
 
-def action_mean_term(
-    action: np.ndarray, low: np.ndarray, high: np.ndarray, weight: float
-) -> np.ndarray:
-    """``weight * mean(a_norm)`` over the last axis, a_norm = (clip(a) - low) / (high - low).
-
-    Works for one action (shape (A,)) and for a batch (shape (B, A)); shared by
-    :class:`ActionMeanReward` and its vectorised twin so that both add the same number.
-    """
-    a = np.clip(np.asarray(action, dtype=np.float64), low, high)
-    return weight * np.mean((a - low) / (high - low), axis=-1)
+#: Eq. 6's action term by its former name: :func:`sb3_flocking.envs.actions.action_term`, which
+#: both reward wrappers and the baselines' returns call.
+action_mean_term = action_term
 
 
 def action_term_setup(
@@ -58,6 +52,6 @@ class ActionMeanReward(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         # The env has validated the action (it raises on NaN or a wrong shape) before this.
-        term = float(action_mean_term(action, self._low, self._high, self.weight))
+        term = float(action_term(action, self._low, self._high, self.weight))
         info = dict(info, action_reward=term)
         return obs, float(reward) + term, terminated, truncated, info
