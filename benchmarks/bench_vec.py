@@ -270,30 +270,26 @@ def numba_probe(batches: tuple[int, ...] = (16, 256, 1024)) -> str:
 
 
 def evaluate(model: Any, seeds: list[int], steps: int = 1000) -> tuple[bool, list[int], float]:
-    """One deterministic episode per held-out seed, all in one AESFlockVecEnv.
+    """One deterministic episode per held-out seed, by ``sb3-flocking evaluate``'s runner.
 
     :return: whether every swarm flocked, each one's time to flock (-1 for never), and the
         mean episode return (as the env rewards: eq. 6 without its action term, or the
         flocking score).
     """
-    from sb3_flocking.training import FlockModelSpec
+    from dataclasses import replace
 
-    config = FlockModelSpec.from_model(model).config  # the reward and observation it trained on
-    venv = AESFlockVecEnv(len(seeds), max_episode_steps=steps, **config.to_dict())
-    venv.seed(seeds[0])  # sub-env i gets seeds[0] + i: the seeds must be consecutive
-    obs = venv.reset()
-    ttf = [-1] * len(seeds)
-    returns = np.zeros(len(seeds))
-    running = [True] * len(seeds)  # an episode that ended (diverged) does not count again
-    while any(running):
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, done, infos = venv.step(action)
-        for i, info in enumerate(infos):
-            if running[i]:
-                ttf[i] = info["time_to_flock"]
-                returns[i] += float(reward[i])
-                running[i] = not done[i]
-    return all(t >= 0 for t in ttf), ttf, float(returns.mean())
+    from sb3_flocking.envs.episodes import summarise
+    from sb3_flocking.evaluation import run_episodes
+    from sb3_flocking.modelspec import FlockModelSpec
+
+    # the reward and observation it trained on; no action term in the return
+    spec = replace(FlockModelSpec.from_model(model), action_weight=0.0)
+    def act(obs: np.ndarray) -> np.ndarray:
+        return model.predict(obs, deterministic=True)[0]
+
+    episodes = run_episodes(act, spec, seeds, steps)
+    ttf = [e.time_to_flock for e in episodes]
+    return all(e.flocked for e in episodes), ttf, summarise(episodes)["return"]["mean"]
 
 
 LOG_FIELDS = (

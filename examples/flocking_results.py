@@ -32,16 +32,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from sb3_flocking.envs import MID_GAINS, FlockConfig
-from sb3_flocking.evaluation import EVAL_SEED_BASE, EpisodeResult, run_episodes
-from sb3_flocking.training import FlockModelSpec
+from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
+from sb3_flocking.evaluation import EVAL_SEED_BASE, run_episodes
+from sb3_flocking.modelspec import FlockModelSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "flocking"
@@ -108,33 +109,27 @@ def run_searches(n: int, budget: int, steps: int, cache: Path, popsize: int | No
     return found
 
 
-def summary(episodes: list[EpisodeResult] | list[dict]) -> dict:
-    ttf = [_ttf(e) for e in episodes]
-    ret = [e.episode_return if isinstance(e, EpisodeResult) else e["return"] for e in episodes]
-    pol = [e.final_polarisation if isinstance(e, EpisodeResult) else e["final_polarisation"]
-           for e in episodes]
-    flocked = [t for t in ttf if t is not None]
-    return {
-        "time_to_flock": float(np.mean(flocked)) if flocked else None,
-        "flocked": len(flocked) / len(ttf),
-        "episodes": len(ttf),
-        "return_mean": float(np.mean(ret)), "return_std": float(np.std(ret)),
-        "final_polarisation": float(np.mean(pol)),
-    }
+def summary(episodes: Sequence[EpisodeResult]) -> dict:
+    """A table row from the episodes' :func:`~sb3_flocking.envs.episodes.summarise`: time to
+    flock over the flocked episodes (None if none flocked), the flocked fraction first."""
+    s = summarise(episodes)
+    return json_safe({
+        "time_to_flock": s["time_to_flock"]["mean"],
+        "flocked": s["flocked"]["mean"],
+        "episodes": len(episodes),
+        "return_mean": s["return"]["mean"], "return_std": s["return"]["std"],
+        "final_polarisation": s["final_polarisation"]["mean"],
+    })
 
 
-def _ttf(e: EpisodeResult | dict) -> int | None:
-    t = e.time_to_flock if isinstance(e, EpisodeResult) else e["time_to_flock"]
-    return None if t is None or t < 0 else int(t)
-
-
-def agent_rows(results: Path, n: int, mode: str) -> tuple[list[dict], list[str]]:
+def agent_rows(results: Path, n: int, mode: str) -> tuple[list[EpisodeResult], list[str]]:
     """Every committed run of a case: its held-out episodes (pooled) and run names."""
     episodes, names = [], []
     for run in sorted(results.glob(f"n{n}_{mode}_s[0-9]*")):
         ev = run / "evaluation.json"
         if ev.is_file():
-            episodes += json.loads(ev.read_text())["episodes"]["policy"]
+            policy = json.loads(ev.read_text())["episodes"]["policy"]
+            episodes += [EpisodeResult.from_dict(d) for d in policy]
             names.append(run.name)
     return episodes, names
 

@@ -32,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,7 @@ import numpy as np
 
 from sb3_flocking import baselines as bl
 from sb3_flocking.envs import ACTION_HIGH, MID_GAINS, FlockConfig
+from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED_BASE = 1_000_000  # as sb3_flocking.evaluation; never a training reset seed
@@ -238,21 +240,31 @@ def search_baselines(plan: Plan, sizes: tuple[int, ...], episode_steps: int) -> 
     return cache
 
 
-def summary(returns, ttf, final_force, final_alignment, final_polarisation) -> dict:
-    ttf = np.asarray(ttf)
-    flocked = ttf >= 0
-    return {
-        "return": float(np.mean(returns)), "return_std": float(np.std(returns)),
-        "final_global_force": float(np.mean(final_force)),
-        "final_alignment": float(np.mean(final_alignment)),
-        "final_polarisation": float(np.mean(final_polarisation)),
-        "time_to_flock": float(ttf[flocked].mean()) if flocked.any() else None,
-        "flocked_fraction": float(flocked.mean()),
-    }
+def summary(episodes: Sequence[EpisodeResult]) -> dict:
+    """A table row: the means of :func:`~sb3_flocking.envs.episodes.summarise`, the return's
+    std, and the time to flock over the flocked episodes (None if none flocked)."""
+    s = summarise(episodes)
+    return json_safe({
+        "return": s["return"]["mean"], "return_std": s["return"]["std"],
+        "final_global_force": s["final_global_force"]["mean"],
+        "final_alignment": s["final_alignment"]["mean"],
+        "final_polarisation": s["final_polarisation"]["mean"],
+        "time_to_flock": s["time_to_flock"]["mean"],
+        "flocked_fraction": s["flocked"]["mean"],
+    })
 
 
+#: A run's ``evaluation.json`` holds a list per field (time to flock -1 for never), no lengths.
 EPISODE_FIELDS = ("return", "time_to_flock", "final_global_force", "final_alignment",
                   "final_polarisation")
+
+
+def cached_episodes(data: dict) -> list[EpisodeResult]:
+    """The episodes of a run's ``evaluation.json`` (see :func:`policy_episodes`)."""
+    columns = zip(data["seeds"], *(data[k] for k in EPISODE_FIELDS))
+    return [EpisodeResult(seed=seed, episode_return=ret, length=None, final_global_force=force,
+                          final_alignment=psi, final_polarisation=phi, time_to_flock=ttf)
+            for seed, ret, ttf, force, psi, phi in columns]
 
 
 def policy_episodes(run: Path, seeds: list[int], episode_steps: int) -> dict | None:
@@ -294,10 +306,10 @@ def evaluate_policies(results: Path, plan: Plan, cases: tuple[Case, ...], seeds:
                 if (d := policy_episodes(run_dir(results, case, s), seeds, plan.episode_steps))]
         if not runs:
             continue
-        pooled = {k: [x for d in runs for x in d[k]] for k in EPISODE_FIELDS}
-        s = summary(*(pooled[k] for k in EPISODE_FIELDS))
+        pooled = [e for d in runs for e in cached_episodes(d)]
+        s = summary(pooled)
         steps = [d["env_steps"] for d in runs]
-        s.update(env_steps=min(steps), runs=len(runs), episodes=len(pooled["return"]))
+        s.update(env_steps=min(steps), runs=len(runs), episodes=len(pooled))
         partial = "" if min(steps) >= plan.steps else f", stopped at {min(steps):,} steps"
         lr = "" if case.lr is None else f", lr {case.lr:g} (not the paper's)"
         rows[(case.robots, f"DDPG, {case.mode}{lr} ({len(runs)} run{'s' * (len(runs) > 1)}{partial})")] = s
@@ -319,18 +331,19 @@ def evaluate_baselines(cache: dict, plan: Plan, seeds: list[int]) -> dict:
         cfg = FlockConfig(n_robots=int(n))
         for name, b in found.items():
             ret, r = bl.evaluate_gains(cfg, np.array([b["gains"]]), seeds, max_steps=plan.episode_steps)
-            s = summary(ret[0], r.time_to_flock[0], r.final_global_force[0],
-                        r.final_alignment[0], r.final_polarisation[0])
+            s = summary(r.episodes(returns=ret))  # eq. 6's returns, the action term included
             g = ", ".join(f"{x:.3g}" for x in b["gains"])
             s.update(env_steps=b["env_steps"], gains=b["gains"])
             rows[(int(n), f"{name}: ({g})")] = s
     return rows
 
 
-def format_table(rows: dict) -> str:
+def format_table(rows: dict, n_seeds: int) -> str:
+    """The markdown table of ``rows``, one section per swarm size, each row on the same
+    ``n_seeds`` held-out seeds."""
     out = []
     for n in sorted({n for n, _ in rows}):
-        out += [f"\n**N = {n}** (20 held-out seeds each; DDPG rows pool their runs)\n",
+        out += [f"\n**N = {n}** ({n_seeds} held-out seeds each; DDPG rows pool their runs)\n",
                 "| policy | return | final global force | final alignment | final polarisation "
                 "| time to flock | flocked | env steps spent |",
                 "|---|---|---|---|---|---|---|---|"]
@@ -375,7 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + plan.eval_episodes))
     rows = evaluate_policies(results, plan, tuple(c for c in cases if c.w_action == 1.0), seeds)
     rows.update(evaluate_baselines(cache, plan, seeds))
-    table = format_table(rows)
+    table = format_table(rows, len(seeds))
     (results / "table.md").write_text(table)
     (results / "table.json").write_text(json.dumps(
         [{"robots": n, "policy": name, **s} for (n, name), s in rows.items()], indent=1))

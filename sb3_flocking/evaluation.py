@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,12 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
+from .envs.episodes import (  # noqa: F401 (re-exported: they lived here before)
+    METRICS,
+    EpisodeResult,
+    json_safe,
+    summarise,
+)
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import (  # noqa: F401 (re-exported: they lived here before)
     ModelFileError,
@@ -32,42 +38,6 @@ from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
 EVAL_SEED_BASE = 1_000_000
-
-#: Summary metrics, in table order: (key, label).
-METRICS: tuple[tuple[str, str], ...] = (
-    ("return", "return"),
-    ("final_global_force", "final global force"),
-    ("final_alignment", "final alignment"),
-    ("final_polarisation", "final polarisation"),
-    ("time_to_flock", "time to flock (flocked episodes)"),
-    ("flocked", "flocked fraction"),
-)
-
-
-@dataclass(frozen=True)
-class EpisodeResult:
-    """One evaluation episode.
-
-    :param seed: the env seed.
-    :param episode_return: sum of rewards, eq. 6 with the action term.
-    :param length: steps (shorter than the limit only if the swarm diverged).
-    :param final_global_force: F_g after the last step.
-    :param final_alignment: psi after the last step.
-    :param final_polarisation: phi after the last step.
-    :param time_to_flock: first step of the first run of 100 flocked steps, -1 for never.
-    """
-
-    seed: int
-    episode_return: float
-    length: int
-    final_global_force: float
-    final_alignment: float
-    final_polarisation: float
-    time_to_flock: int
-
-    @property
-    def flocked(self) -> bool:
-        return self.time_to_flock >= 0
 
 
 @dataclass(frozen=True)
@@ -99,57 +69,14 @@ class Evaluation:
             "env": self.spec.config.to_dict(),
             "action_weight": self.spec.action_weight,
             "policy": summarise(self.policy),
-            "episodes": {"policy": [_episode_dict(e) for e in self.policy]},
+            "episodes": {"policy": [e.to_dict() for e in self.policy]},
         }
         if self.baseline:
             out["baseline"] = summarise(self.baseline)
             out["baseline_gains"] = list(MID_GAINS)
-            out["episodes"]["baseline"] = [_episode_dict(e) for e in self.baseline]
-        return _json_safe(out)
+            out["episodes"]["baseline"] = [e.to_dict() for e in self.baseline]
+        return json_safe(out)
 
-
-def _episode_dict(e: EpisodeResult) -> dict[str, Any]:
-    d = asdict(e)
-    d["return"] = d.pop("episode_return")
-    d["flocked"] = e.flocked
-    if not e.flocked:
-        d["time_to_flock"] = None  # "never", as in the summaries (-1 is the env's info)
-    return d
-
-
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
-def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
-    """Mean and (population) std of each metric of :data:`METRICS`.
-
-    Time to flock is averaged over the episodes that flocked (NaN if none did); the flocked
-    fraction's "std" is that of the 0/1 indicator.
-    """
-    def stats(values: Sequence[float]) -> dict[str, float]:
-        if not values:
-            return {"mean": math.nan, "std": math.nan}
-        a = np.asarray(values, dtype=np.float64)
-        return {"mean": float(a.mean()), "std": float(a.std())}
-
-    return {
-        "return": stats([e.episode_return for e in episodes]),
-        "final_global_force": stats([e.final_global_force for e in episodes]),
-        "final_alignment": stats([e.final_alignment for e in episodes]),
-        "final_polarisation": stats([e.final_polarisation for e in episodes]),
-        "time_to_flock": stats([e.time_to_flock for e in episodes if e.flocked]),
-        "flocked": stats([float(e.flocked) for e in episodes]),
-    }
-
-
-# ---------------------------------------------------------------------------- loading
 
 # ---------------------------------------------------------------------------- episodes
 

@@ -2,6 +2,8 @@
 
 Swarm g * S + s runs gains ``g`` on seed ``s``; each swarm's generator is seeded exactly as
 ``AESFlockEnv.reset(seed=s)`` seeds its own, so every row reproduces a single-env episode.
+The results are arrays, one entry per episode; :meth:`RolloutResult.episodes` gives them as
+the :class:`~sb3_flocking.envs.episodes.EpisodeResult` records that every runner reports.
 """
 
 from __future__ import annotations
@@ -15,11 +17,12 @@ from ..settings import TRAIN
 from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
+from .episodes import EpisodeResult
 
 
 @dataclass(frozen=True)
 class RolloutResult:
-    """Per (gains, seed) arrays of shape (G, S)."""
+    """Per-episode arrays, all of one shape: (G, S) per (gains, seed), or (G,) per pair."""
 
     episode_return: np.ndarray  # sum of the env's rewards (no action term)
     final_global_force: np.ndarray
@@ -29,10 +32,33 @@ class RolloutResult:
     time_to_flock: np.ndarray  # -1 for never
     steps: np.ndarray  # steps run (< max when the swarm diverged)
     diverged: np.ndarray
+    seeds: np.ndarray  # the reset seed of each episode
 
     @property
     def flocked(self) -> np.ndarray:
         return self.time_to_flock >= 0
+
+    def episodes(self, returns: np.ndarray | None = None) -> tuple[EpisodeResult, ...]:
+        """Every episode as an :class:`EpisodeResult`, in row-major order (gains, then seed).
+
+        The records keep what every runner reports; the mean strain and the diverged flag
+        stay in the arrays.
+
+        :param returns: the returns to record instead of ``episode_return``, of its shape:
+            eq. 6's, with the action term (:func:`sb3_flocking.baselines.with_action_term`).
+        """
+        total = self.episode_return if returns is None else np.asarray(returns, dtype=np.float64)
+        if total.shape != self.episode_return.shape:
+            raise ValueError(
+                f"returns must have the results' shape {self.episode_return.shape}, "
+                f"got {total.shape}"
+            )
+        columns = zip(
+            self.seeds.ravel().tolist(), total.ravel().tolist(), self.steps.ravel().tolist(),
+            self.final_global_force.ravel().tolist(), self.final_alignment.ravel().tolist(),
+            self.final_polarisation.ravel().tolist(), self.time_to_flock.ravel().tolist(),
+        )
+        return tuple(EpisodeResult(*row) for row in columns)
 
 
 def run_constant_gains(
@@ -106,6 +132,7 @@ def run_paired(
         time_to_flock=np.array([batch.time_to_flock(b) for b in range(B)]),
         steps=steps,
         diverged=last["diverged"],
+        seeds=np.array(seeds, dtype=np.int64),
     )
 
 

@@ -1,0 +1,139 @@
+"""One record of an episode and one summary of many: the result schema of every episode runner.
+
+``sb3-flocking evaluate`` (:func:`sb3_flocking.evaluation.run_episodes`), the batched
+constant-gain core (:meth:`~sb3_flocking.envs.batch_rollout.RolloutResult.episodes`), the
+sweep's score, the benchmarks and the examples all report :class:`EpisodeResult` records and
+summarise them with :func:`summarise`, so that "time to flock" or "flocked fraction" means one
+thing everywhere. numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Summary metrics, in table order: (key, label).
+METRICS: tuple[tuple[str, str], ...] = (
+    ("return", "return"),
+    ("final_global_force", "final global force"),
+    ("final_alignment", "final alignment"),
+    ("final_polarisation", "final polarisation"),
+    ("time_to_flock", "time to flock (flocked episodes)"),
+    ("flocked", "flocked fraction"),
+)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One episode.
+
+    :param seed: the env seed.
+    :param episode_return: sum of rewards (with eq. 6's action term where the runner adds it).
+    :param length: steps (shorter than the limit only if the swarm diverged); None where the
+        source did not record it.
+    :param final_global_force: F_g after the last step.
+    :param final_alignment: psi after the last step.
+    :param final_polarisation: phi after the last step.
+    :param time_to_flock: first step of the first run of 100 flocked steps, -1 for never.
+    """
+
+    seed: int
+    episode_return: float
+    length: int | None
+    final_global_force: float
+    final_alignment: float
+    final_polarisation: float
+    time_to_flock: int
+
+    @property
+    def flocked(self) -> bool:
+        return self.time_to_flock >= 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The episode as ``evaluation.json`` lists it: ``return`` for the return, the flocked
+        flag, and ``time_to_flock`` None for "never" (as in the summaries; -1 is the env's)."""
+        return {
+            "seed": self.seed,
+            "length": self.length,
+            "final_global_force": self.final_global_force,
+            "final_alignment": self.final_alignment,
+            "final_polarisation": self.final_polarisation,
+            "time_to_flock": self.time_to_flock if self.flocked else None,
+            "return": self.episode_return,
+            "flocked": self.flocked,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> EpisodeResult:
+        """The inverse of :meth:`to_dict` (its ``flocked`` follows from ``time_to_flock``).
+
+        :raises ValueError: if ``d`` lacks a key of :meth:`to_dict`, or its ``flocked``
+            contradicts its ``time_to_flock``.
+        """
+        missing = [k for k in _DICT_KEYS if k not in d]
+        if missing:
+            raise ValueError(
+                f"an episode needs the keys {list(_DICT_KEYS)}, this one lacks {missing}"
+            )
+        ttf = d["time_to_flock"]
+        episode = cls(
+            seed=int(d["seed"]),
+            episode_return=_float(d["return"]),
+            length=None if d["length"] is None else int(d["length"]),
+            final_global_force=_float(d["final_global_force"]),
+            final_alignment=_float(d["final_alignment"]),
+            final_polarisation=_float(d["final_polarisation"]),
+            time_to_flock=-1 if ttf is None else int(ttf),
+        )
+        if "flocked" in d and bool(d["flocked"]) != episode.flocked:
+            raise ValueError(
+                f"an episode with time_to_flock={ttf!r} cannot have flocked={d['flocked']!r}"
+            )
+        return episode
+
+
+_DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_polarisation",
+              "time_to_flock", "return")
+
+
+def _float(x: Any) -> float:
+    """A JSON number, or None for a value that was not finite (:func:`json_safe`)."""
+    return math.nan if x is None else float(x)
+
+
+def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
+    """Mean and (population) std of each metric of :data:`METRICS`.
+
+    Time to flock is averaged over the episodes that flocked (NaN if none did, None once
+    through :func:`json_safe`); the flocked fraction's "std" is that of the 0/1 indicator.
+    """
+    def stats(values: Sequence[float]) -> dict[str, float]:
+        if not values:
+            return {"mean": math.nan, "std": math.nan}
+        a = np.asarray(values, dtype=np.float64)
+        return {"mean": float(a.mean()), "std": float(a.std())}
+
+    return {
+        "return": stats([e.episode_return for e in episodes]),
+        "final_global_force": stats([e.final_global_force for e in episodes]),
+        "final_alignment": stats([e.final_alignment for e in episodes]),
+        "final_polarisation": stats([e.final_polarisation for e in episodes]),
+        "time_to_flock": stats([e.time_to_flock for e in episodes if e.flocked]),
+        "flocked": stats([float(e.flocked) for e in episodes]),
+    }
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` with every non-finite float as None, tuples as lists: what JSON can hold, and how
+    the summaries write "never flocked"."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
