@@ -173,14 +173,13 @@ def _vec_action_weight(venv: VecEnv) -> float:
 
 
 def _vec_max_steps(venv: VecEnv) -> int | None:
-    """The episode length of a VecEnv: the first layer (wrapper or base) that states one as an
-    int, else the registered spec of its first sub-env; None if neither does."""
-    v: Any = venv
-    while v is not None:
-        for name in ("max_episode_steps", "_max_episode_steps"):
-            if isinstance(getattr(v, name, None), int):
-                return getattr(v, name)
-        v = getattr(v, "venv", None)
+    """The episode length of a VecEnv: the one it states as an int (an SB3 VecEnvWrapper hands
+    an attribute it lacks down to the VecEnv it wraps, so this finds an ``AESFlockVecEnv``'s
+    under any wrappers), else the registered spec of its first sub-env; None if neither does."""
+    for name in ("max_episode_steps", "_max_episode_steps"):
+        steps = getattr(venv, name, None)  # None also where two layers state it (SB3 refuses)
+        if isinstance(steps, int):
+            return steps
     try:
         return int(venv.get_attr("spec", [0])[0].max_episode_steps)
     except Exception:
