@@ -44,7 +44,7 @@ def main() -> None:
     if args.model is None:
         steps = int(quick or 500)
         print(f"no model given: training a tiny one ({steps} steps, 100-step episodes)")
-        tiny = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=100,
+        tiny = paper_ddpg("AESFlock-v0", seed=0, episode_steps=100,
                           learning_starts=min(100, steps))
         tiny.learn(steps)
         args.model = args.gif.parent / "tiny_model.zip"

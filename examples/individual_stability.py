@@ -23,7 +23,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_flocking.training import TrainConfig
+from sb3_flocking.envs import FlockConfig
+from sb3_flocking.training import TrainConfig, build_model
 
 
 def grad_norm(params) -> float:
@@ -110,11 +111,10 @@ def main() -> None:
     args = ap.parse_args()
     th.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    extra: dict = {} if args.max_grad_norm is None else {"max_grad_norm": args.max_grad_norm}
-    if args.reward != "paper":
-        extra["reward"] = args.reward
-    cfg = TrainConfig(robots=args.robots, mode="individual", steps=args.steps, seed=args.seed, **extra)
-    model = cfg.build_model()
+    cfg = TrainConfig(
+        env=FlockConfig(n_robots=args.robots, action_mode="individual", reward=args.reward),
+        total_steps=args.steps, seed=args.seed, max_grad_norm=args.max_grad_norm)
+    model = build_model(cfg)
     diag = Diagnostics(args.out / "diagnostics.csv", args.every)
     try:
         model.learn(args.steps, callback=diag)

@@ -28,7 +28,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_flocking import AESFlockVecEnv, __version__
 from sb3_flocking.callbacks import FlockMetricsCallback
-from sb3_flocking.training import TrainConfig
+from sb3_flocking.envs import FlockConfig
+from sb3_flocking.training import TrainConfig, build_model
 
 #: Validation swarms start here: far from training seeds (0, 1, ...) and from the held-out
 #: test seeds of evaluation (1,000,000 on).
@@ -50,17 +51,18 @@ def main() -> None:
     if args.quick:
         args.steps, args.eval_every, args.val_episodes, episode_steps = 400, 200, 2, 50
     th.set_num_threads(1)
-    config = TrainConfig(robots=args.robots, mode=args.mode, seed=args.seed, steps=args.steps,
-                         reward="flocking", episode_steps=episode_steps,
-                         learning_starts=min(1000, args.steps // 4), checkpoint_every=0)
+    config = TrainConfig(
+        env=FlockConfig(n_robots=args.robots, action_mode=args.mode, reward="flocking"),
+        seed=args.seed, total_steps=args.steps, episode_steps=episode_steps,
+        learning_starts=min(1000, args.steps // 4), checkpoint_every=0)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "config.json").write_text(json.dumps({
         "train": config.to_dict(), "version": __version__,
         "validation": {"seed_base": VALIDATION_SEED_BASE, "episodes": args.val_episodes,
                        "every": args.eval_every},
     }, indent=2) + "\n")
-    model = config.build_model()
-    val = AESFlockVecEnv(args.val_episodes, max_episode_steps=episode_steps, **config.env_kwargs)
+    model = build_model(config)
+    val = AESFlockVecEnv(args.val_episodes, max_episode_steps=episode_steps, **config.env.to_dict())
     val.seed(VALIDATION_SEED_BASE)
     validation = EvalCallback(
         VecMonitor(val), n_eval_episodes=args.val_episodes,

@@ -36,6 +36,7 @@ from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
 from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
 from .policies import FlockPolicy
 from .settings import TRAIN
+from .train_config import NOISE_TYPES
 from .validation import finite as _finite
 from .wrappers import ActionMeanReward
 
@@ -66,7 +67,6 @@ OU_DT = TRAIN.ou_dt
 DEFAULT_ACTION_WEIGHT = _DEFAULT_ACTION_WEIGHT
 
 NoiseType = Literal["ou", "normal", "none"]
-NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 
 
 
@@ -90,8 +90,9 @@ def make_flock_env(
     *,
     n_envs: int = 1,
     action_weight: float = DEFAULT_ACTION_WEIGHT,
-    max_episode_steps: int | None = None,
+    episode_steps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    max_episode_steps: int | None = None,
 ) -> tuple[gym.Env | VecEnv, FlockModelSpec]:
     """The training env of the paper: ``Monitor(ActionMeanReward(TimeLimit(AESFlockEnv)))``.
 
@@ -106,13 +107,13 @@ def make_flock_env(
     :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
         must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
-    :param max_episode_steps: episode length (default: the ID's, else 1000 as in the paper).
+    :param episode_steps: episode length (default: the ID's, else 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
+    :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
     """
     n_envs = _positive_int("n_envs", n_envs)
-    if max_episode_steps is not None:
-        max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
+    max_episode_steps = _episode_steps(episode_steps, max_episode_steps)
     if isinstance(env, (str, FlockConfig)):
         if isinstance(env, str):
             kwargs, spec_steps = env_kwargs_for(env)
@@ -217,9 +218,10 @@ def paper_ddpg(
     action_weight: float = DEFAULT_ACTION_WEIGHT,
     noise_sigma: float = DEFAULT_NOISE_SIGMA,
     n_envs: int = 1,
-    max_episode_steps: int | None = None,
+    episode_steps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     threads: int | None = 1,
+    max_episode_steps: int | None = None,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
@@ -238,7 +240,7 @@ def paper_ddpg(
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
     :param noise_sigma: noise scale in the normalised action space [-1, 1] (default 0.2).
     :param n_envs: number of parallel swarms.
-    :param max_episode_steps: episode length (default: the ID's, 1000 as in the paper).
+    :param episode_steps: episode length (default: the ID's, 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
         ``{"reward_weights": (20.0, 1.0)}``.
     :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this
@@ -246,6 +248,7 @@ def paper_ddpg(
         networks: with torch's default of one thread per core, the threads spend longer
         coordinating than computing (the README's 300-step one-liner takes about 40 s on two
         cores instead of 2 s).
+    :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
         ``tensorboard_log``, ``device``, ``verbose``, ...).
@@ -254,7 +257,7 @@ def paper_ddpg(
         th.set_num_threads(_positive_int("threads", threads))
     wrapped, spec = make_flock_env(
         env, n_envs=n_envs, action_weight=action_weight,
-        max_episode_steps=max_episode_steps, env_kwargs=env_kwargs,
+        episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
     )
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
     kwargs: dict[str, Any] = dict(
@@ -262,6 +265,8 @@ def paper_ddpg(
         batch_size=PAPER_BATCH_SIZE,
         buffer_size=DEFAULT_BUFFER_SIZE,
         learning_starts=DEFAULT_LEARNING_STARTS,
+        tau=TRAIN.tau,
+        gamma=TRAIN.gamma,
         action_noise=make_action_noise(
             noise, spec.config.action_size, noise_sigma, n_envs=num_envs
         ),
@@ -272,6 +277,16 @@ def paper_ddpg(
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> int | None:
+    """``episode_steps``, or its former name ``max_episode_steps``; not both."""
+    if max_episode_steps is not None:
+        if episode_steps is not None:
+            raise ValueError("episode_steps and max_episode_steps (its former name) are both "
+                             "given; give episode_steps only")
+        episode_steps = max_episode_steps
+    return None if episode_steps is None else _positive_int("episode_steps", episode_steps)
 
 
 def _positive_int(name: str, value: Any) -> int:

@@ -34,10 +34,11 @@ from .modelspec import (  # noqa: F401 (re-exported: they lived here before)
     check_model_matches,
     load_flock_model,
 )
+from .settings import EVAL
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
-EVAL_SEED_BASE = 1_000_000
+EVAL_SEED_BASE = EVAL.seed
 
 
 @dataclass(frozen=True)
@@ -163,8 +164,8 @@ def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = Non
     used = set(spec.train_seeds) & set(seeds)
     if used:
         raise ValueError(
-            f"evaluation seeds {base}..{base + episodes - 1} include training seed(s) "
-            f"{sorted(used)}; choose another --seed"
+            f"seed={base}: evaluation seeds {base}..{base + episodes - 1} include training "
+            f"seed(s) {sorted(used)}; choose another"
         )
     return seeds
 

@@ -27,6 +27,8 @@ from stable_baselines3.td3.policies import Actor, TD3Policy
 from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
+from .settings import TRAIN
+
 #: Kernel sizes of the three convolutions (paper IV-B: "a filter size of 3 for the first
 #: convolution layer and 2 for the following").
 PAPER_KERNEL_SIZES: tuple[int, int, int] = (3, 2, 2)
@@ -39,8 +41,8 @@ DEFAULT_CHANNELS: tuple[int, int, int] = (32, 64, 64)
 PAPER_ACTOR_FINAL_INIT = 3e-3
 #: Half-width of the uniform init of the critic's last layer (paper IV-C).
 PAPER_CRITIC_FINAL_INIT = 3e-4
-#: SGD momentum for both networks (paper IV-D).
-PAPER_MOMENTUM = 0.3
+#: SGD momentum for both networks (paper IV-D; :data:`sb3_flocking.settings.TRAIN`'s).
+PAPER_MOMENTUM = TRAIN.momentum
 
 
 def min_grid_size(kernel_sizes: Sequence[int]) -> int:

@@ -7,7 +7,8 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
 - ``action_weight`` 0: the action term pays up to 1 per step for large gains, which outweighs
   the flocking score and drives every gain to the top of the box (docs/environment.md).
 - ``observation="relative"``: the paper's z-scores hide how aligned and how stretched the
-  swarm is, the very quantities the flocking score rewards (docs/environment.md).
+  swarm is, the very quantities the flocking score rewards (docs/environment.md). The env
+  itself takes it as the default of this reward (``FlockConfig.observation``).
 - ``max_grad_norm`` 10: the gradient clipping that keeps the individual mode finite
   (docs/training.md, "A stable individual mode").
 - ``n_envs`` 4: four swarms per step and one gradient step per four transitions, a 100,000-step
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .envs.config import REWARDS
+from .envs.config import OBSERVATION_OF_REWARD, REWARDS
 from .validation import choice
 
 
@@ -42,9 +43,11 @@ class Recipe:
 
 
 #: The paper's set-up (section IV).
-PAPER_RECIPE = Recipe(action_weight=1.0, observation="paper", max_grad_norm=0.0, n_envs=1)
+PAPER_RECIPE = Recipe(action_weight=1.0, observation=OBSERVATION_OF_REWARD["paper"],
+                      max_grad_norm=0.0, n_envs=1)
 #: This package's recipe for ``reward="flocking"`` (the module docstring says why).
-FLOCKING_RECIPE = Recipe(action_weight=0.0, observation="relative", max_grad_norm=10.0, n_envs=4)
+FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["flocking"],
+                         max_grad_norm=10.0, n_envs=4)
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS

@@ -21,13 +21,14 @@ from dataclasses import dataclass
 class TrainDefaults:
     """Defaults of a training run (:class:`~sb3_flocking.training.TrainConfig`).
 
-    :param robots: swarm size N (paper: 25 or 100).
-    :param mode: action mode, ``"collective"`` or ``"individual"``.
+    The env's own defaults (swarm size, action mode, reward) are those of
+    :class:`~sb3_flocking.FlockConfig`, which a run holds.
+
     :param total_steps: training length in env steps (paper: 100 episodes of 1000 steps).
     :param episode_steps: episode length (paper and the registered envs).
     :param seed: seed of everything.
-    :param reward_weights: ``(w_F, w_psi)`` of eq. 6 (paper: w_F in [10, 20], w_psi 1).
-    :param reward: ``"paper"`` (eq. 6) or ``"flocking"``.
+    :param reward_weights: ``(w_F, w_psi)`` of eq. 6 (paper: w_F in [10, 20], w_psi 1), the
+        default of :class:`~sb3_flocking.FlockConfig`.
     :param learning_rate: both networks (paper).
     :param batch_size: minibatch (paper).
     :param buffer_size: replay buffer; the paper gives none, this holds all 100,000 steps.
@@ -44,16 +45,16 @@ class TrainDefaults:
     :param checkpoint_every: env steps between checkpoints.
     :param device: torch device.
     :param threads: torch CPU threads (small networks train fastest on 1).
-    :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"``.
+    :param optimizer: ``"sgd"`` (the paper's, with ``momentum``) or ``"adam"``.
+    :param momentum: SGD momentum of both networks (paper IV-D).
+    :param tau: soft target update; the paper gives none, SB3's DDPG default.
+    :param gamma: discount; the paper gives none, SB3's DDPG default.
     """
 
-    robots: int = 25
-    mode: str = "collective"
     total_steps: int = 100_000
     episode_steps: int = 1000
     seed: int = 0
     reward_weights: tuple[float, float] = (10.0, 1.0)
-    reward: str = "paper"
     learning_rate: float = 1e-4
     batch_size: int = 32
     buffer_size: int = 100_000
@@ -66,6 +67,9 @@ class TrainDefaults:
     device: str = "cpu"
     threads: int = 1
     optimizer: str = "sgd"
+    momentum: float = 0.3
+    tau: float = 0.005
+    gamma: float = 0.99
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,10 @@ class SweepDefaults:
     :param study_name: the study to create or join.
     :param heartbeat: seconds between a running trial's heartbeats; a trial silent for twice
         that is failed.
+    :param eval_seed: first seed of the sweep's evaluation episodes: held out from training
+        (which uses small seeds) and apart from ``sb3-flocking evaluate``'s range
+        (:data:`EVAL`), so that the chosen parameters can then be checked on seeds that the
+        sweep never looked at.
     """
 
     steps: int = 20_000
@@ -97,9 +105,24 @@ class SweepDefaults:
     storage_env: str = "SB3_FLOCKING_SWEEP_STORAGE"
     study_name: str = "sb3-flocking"
     heartbeat: int = 60
+    eval_seed: int = 1_100_000
+
+
+@dataclass(frozen=True)
+class EvalDefaults:
+    """Defaults of evaluating a policy (``sb3-flocking evaluate``).
+
+    :param seed: first evaluation seed: far from the small seeds that training uses.
+    :param episodes: episodes, one per seed.
+    """
+
+    seed: int = 1_000_000
+    episodes: int = 10
 
 
 #: The training defaults that every module reads.
 TRAIN = TrainDefaults()
 #: The sweep defaults that every module reads.
 SWEEP = SweepDefaults()
+#: The evaluation defaults that every module reads.
+EVAL = EvalDefaults()

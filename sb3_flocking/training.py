@@ -25,7 +25,7 @@ import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -61,10 +61,7 @@ from .ddpg import (  # noqa: F401
     make_flock_env,
     paper_ddpg,
 )
-from .envs import FlockConfig
-from .envs.config import ACTION_MODES, OBSERVATIONS
 from .modelspec import FlockModelSpec, check_device, spec_from_env  # noqa: F401
-from .recipes import recipe
 from .runfiles import (  # noqa: F401
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -87,153 +84,55 @@ from .runfiles import (  # noqa: F401
     write_checkpoint,
 )
 from .settings import TRAIN
-from .validation import choice as _choice
-from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
-from .validation import finite as _finite
+from .train_config import OPTIMIZERS, RESUMABLE, TrainConfig  # noqa: F401
 from .version import __version__
 
-#: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (momentum 0.3) or Adam.
-OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
-
 class RunError(RuntimeError):
-    """A training run cannot start or continue (a clear, one-line reason)."""
+    """A training run cannot start or continue (a clear, one-line reason naming the field or
+    argument at fault: ``out``, ``resume``, ``buffer_size``, ...)."""
 
 
-# ---------------------------------------------------------------------------- run config
+class RunExistsError(RunError):
+    """``out`` already holds a run: resume it (``resume=True``) or choose another folder.
 
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything that defines a training run of ``sb3-flocking train`` (saved as config.json).
-
-    :param robots: swarm size N, a perfect square (paper: 25 or 100).
-    :param mode: ``"collective"`` (3 actions) or ``"individual"`` (3N actions).
-    :param steps: total env steps (paper: 100,000), over all parallel envs.
-    :param seed: seed of everything; sub-env i uses ``seed + i``.
-    :param w_force: w_F of eq. 6 (paper: 10 to 20).
-    :param w_align: w_psi of eq. 6 (paper: 1).
-    :param w_action: w_a of eq. 6 (paper: 1 to 3); default: the reward's
-        :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with ``"flocking"``).
-    :param reward: ``"paper"`` (eq. 6) or ``"flocking"`` (docs/environment.md); it sets the
-        defaults of ``w_action``, ``observation``, ``max_grad_norm`` and ``n_envs``
-        (:mod:`sb3_flocking.recipes`).
-    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (scale kept); default:
-        the reward's recipe.
-    :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
-    :param noise_sigma: noise scale in the normalised action space (default 0.2).
-    :param n_envs: parallel swarms (default: the reward's recipe, 1 for the paper).
-    :param episode_steps: episode length (paper and registered envs: 1000).
-    :param learning_starts: random-action steps before learning.
-    :param learning_rate: both networks (paper: 1e-4).
-    :param batch_size: minibatch (paper: 32).
-    :param buffer_size: replay buffer size.
-    :param checkpoint_every: env steps between checkpoints (0: only at the end and on a signal).
-    :param device: torch device (``"cpu"``, ``"cuda"``, ``"auto"``).
-    :param threads: torch CPU threads (small networks train fastest on 1).
-    :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
-        defaults).
-    :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping
-        (default: the reward's recipe: 0 for the paper, 10 for flocking); see
-        :class:`~sb3_flocking.FlockPolicy`.
+    :param run_dir: the folder.
+    :param found: the file of a run found there.
     """
 
-    robots: int = TRAIN.robots
-    mode: str = TRAIN.mode
-    steps: int = TRAIN.total_steps
-    seed: int = TRAIN.seed
-    w_force: float = TRAIN.reward_weights[0]
-    w_align: float = TRAIN.reward_weights[1]
-    w_action: float | None = None
-    reward: str = TRAIN.reward
-    observation: str | None = None
-    noise: str = TRAIN.noise
-    noise_sigma: float = TRAIN.noise_sigma
-    n_envs: int | None = None
-    episode_steps: int = TRAIN.episode_steps
-    learning_starts: int = TRAIN.learning_starts
-    learning_rate: float = TRAIN.learning_rate
-    batch_size: int = TRAIN.batch_size
-    buffer_size: int = TRAIN.buffer_size
-    checkpoint_every: int = TRAIN.checkpoint_every
-    device: str = TRAIN.device
-    threads: int = TRAIN.threads
-    optimizer: str = TRAIN.optimizer
-    max_grad_norm: float | None = None
+    def __init__(self, run_dir: Path, found: str) -> None:
+        self.run_dir, self.found = run_dir, found
+        super().__init__(f"out {run_dir} already holds a run ({found}); resume it "
+                         "(resume=True) or choose another out")
 
-    def __post_init__(self) -> None:
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        robots = _int("robots", self.robots)
-        if not is_square_swarm(robots):
-            raise ValueError(f"robots must be {SQUARE_SWARM_RULE}, got {robots}")
-        set_("robots", robots)
-        if self.mode not in ACTION_MODES:
-            raise ValueError(f"mode must be one of {', '.join(ACTION_MODES)}, got {self.mode!r}")
-        if self.noise not in NOISE_TYPES:
-            raise ValueError(f"noise must be one of {', '.join(NOISE_TYPES)}, got {self.noise!r}")
-        defaults = recipe(self.reward)  # what the reward implies where nothing is given
-        for name, value in (("w_action", defaults.action_weight),
-                            ("observation", defaults.observation),
-                            ("max_grad_norm", defaults.max_grad_norm), ("n_envs", defaults.n_envs)):
-            if getattr(self, name) is None:
-                set_(name, value)
-        for name in ("steps", "n_envs", "episode_steps", "batch_size", "buffer_size", "threads"):
-            set_(name, _positive_int(name, getattr(self, name)))
-        for name in ("seed", "learning_starts", "checkpoint_every"):
-            set_(name, _non_negative_int(name, getattr(self, name)))
-        _choice("observation", self.observation, OBSERVATIONS)
-        for name in ("w_force", "w_align", "w_action"):
-            set_(name, _finite(name, getattr(self, name)))
-        set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
-        set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
-        _choice("optimizer", self.optimizer, OPTIMIZERS)
-        set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
-        if not isinstance(self.device, str) or not self.device:
-            raise ValueError(f"device must be a torch device name, got {self.device!r}")
 
-    @property
-    def env_kwargs(self) -> dict[str, Any]:
-        return dict(
-            n_robots=self.robots, action_mode=self.mode,
-            reward_weights=(self.w_force, self.w_align), reward=self.reward,
-            observation=self.observation,
-        )
+def build_model(config: TrainConfig) -> DDPG:
+    """The :func:`~sb3_flocking.paper_ddpg` model of a run."""
+    return paper_ddpg(
+        config.env,
+        noise=config.noise,  # type: ignore[arg-type]
+        seed=config.seed,
+        action_weight=config.action_weight,
+        noise_sigma=config.noise_sigma,
+        n_envs=config.n_envs,
+        episode_steps=config.episode_steps,
+        learning_rate=config.learning_rate,
+        batch_size=config.batch_size,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        device=config.device,
+        policy_kwargs=policy_kwargs(config),
+        threads=config.threads,
+    )
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        only_fields(cls, d, "train options")
-        return cls(**d)
-
-    def build_model(self) -> DDPG:
-        """The :func:`paper_ddpg` model of this run."""
-        return paper_ddpg(
-            FlockConfig(**self.env_kwargs),
-            noise=self.noise,  # type: ignore[arg-type]
-            seed=self.seed,
-            action_weight=self.w_action,
-            noise_sigma=self.noise_sigma,
-            n_envs=self.n_envs,
-            max_episode_steps=self.episode_steps,
-            learning_rate=self.learning_rate,
-            batch_size=self.batch_size,
-            buffer_size=self.buffer_size,
-            learning_starts=self.learning_starts,
-            device=self.device,
-            policy_kwargs=self.policy_kwargs,
-            threads=self.threads,
-        )
-
-    @property
-    def policy_kwargs(self) -> dict[str, Any]:
-        """:class:`~sb3_flocking.FlockPolicy` arguments that differ from the paper's."""
-        kwargs: dict[str, Any] = {}
-        if self.optimizer == "adam":
-            kwargs["optimizer_class"] = th.optim.Adam
-        if self.max_grad_norm:
-            kwargs["max_grad_norm"] = self.max_grad_norm
-        return kwargs
+def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """:class:`~sb3_flocking.FlockPolicy` arguments of a run that differ from the paper's."""
+    kwargs: dict[str, Any] = {}
+    if config.optimizer == "adam":
+        kwargs["optimizer_class"] = th.optim.Adam
+    if config.max_grad_norm:
+        kwargs["max_grad_norm"] = config.max_grad_norm
+    return kwargs
 
 
 # Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped
@@ -320,7 +219,7 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
         finally:
             os.unlink(probe)
     except OSError as e:
-        raise RunError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+        raise RunError(f"out {out}: cannot write there ({e.strerror or e})") from None
     return out
 
 
@@ -345,21 +244,21 @@ def check_free_space(
     free = shutil.disk_usage(run_dir).free
     if free < need:
         raise RunError(
-            f"--out {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
+            f"out {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
             f"about {need / 2**20:.0f} MiB ({keep + 1} copies of a replay buffer of "
-            f"{filled:,} transitions); free space or lower --buffer-size"
+            f"{filled:,} transitions); free space or lower buffer_size"
         )
 
 
 def load_run_config(run_dir: Path) -> TrainConfig:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
-        raise RunError(f"--resume {run_dir}: no {CONFIG_FILE} there, so no run to resume")
+        raise RunError(f"resume {run_dir}: no {CONFIG_FILE} there, so no run to resume")
     try:
         data = json.loads(path.read_text())
         return TrainConfig.from_dict(data["train"])
     except (ValueError, KeyError, TypeError) as e:
-        raise RunError(f"--resume {run_dir}: {CONFIG_FILE} is not a valid run config ({e})") from None
+        raise RunError(f"resume {run_dir}: {CONFIG_FILE} is not a valid run config ({e})") from None
 
 
 def run_training(
@@ -376,7 +275,7 @@ def run_training(
     :param config: the run's settings (on ``resume``, those of the run, with ``steps`` possibly
         raised to continue further).
     :param out: the run folder.
-    :param resume: continue from the newest checkpoint in ``out`` to ``config.steps`` in total.
+    :param resume: continue from the newest checkpoint in ``out`` to ``config.total_steps`` in total.
     :param progress_bar: show SB3's progress bar.
     :param log: where one-line notes go.
     :param handle_signals: stop cleanly, with a checkpoint, on SIGINT and SIGTERM (only
@@ -393,9 +292,9 @@ def run_training(
             f"note: episodes are truncated at {config.episode_steps} steps "
             f"(the paper and the registered envs use {PAPER_EPISODE_STEPS})"
         )
-    if config.steps <= config.learning_starts:
+    if config.total_steps <= config.learning_starts:
         log(
-            f"warning: steps={config.steps} is not more than learning_starts="
+            f"warning: total_steps={config.total_steps} is not more than learning_starts="
             f"{config.learning_starts}, so this run takes only random actions and never "
             "trains the networks"
         )
@@ -406,19 +305,16 @@ def run_training(
         ckpts = list_checkpoints(run_dir)
         if ckpts:
             model, episodes_in_progress = _load_checkpoint(config, ckpts[-1])
-            log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of {config.steps}")
+            log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of {config.total_steps}")
         else:
             log(f"no checkpoint in {run_dir}: starting the run from step 0")
     else:
         for name in (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR):
             if (run_dir / name).exists():
-                raise RunError(
-                    f"--out {run_dir} already holds a run ({name}); pass --resume {run_dir} "
-                    "to continue it or choose another --out"
-                )
+                raise RunExistsError(run_dir, name)
     if model is None:
-        model = config.build_model()
-    check_free_space(run_dir, model, steps=config.steps)
+        model = build_model(config)
+    check_free_space(run_dir, model, steps=config.total_steps)
     env_config = FlockModelSpec.from_model(model).config.to_dict()
     atomic_write_text(
         run_dir / CONFIG_FILE,
@@ -426,9 +322,9 @@ def run_training(
                     "paper_defaults": _paper_defaults()}, indent=2) + "\n",
     )
     result.num_timesteps = model.num_timesteps
-    if model.num_timesteps >= config.steps:
+    if model.num_timesteps >= config.total_steps:
         result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
-        log(f"the run already has {model.num_timesteps} >= {config.steps} steps; nothing to do")
+        log(f"the run already has {model.num_timesteps} >= {config.total_steps} steps; nothing to do")
         return result
 
     model.set_logger(configure(str(run_dir / TENSORBOARD_DIR), ["tensorboard", "csv"]))
@@ -459,7 +355,7 @@ def run_training(
     try:
         try:
             model.learn(
-                total_timesteps=config.steps - model.num_timesteps,
+                total_timesteps=config.total_steps - model.num_timesteps,
                 callback=callbacks,
                 reset_num_timesteps=not resume or model.num_timesteps == 0,
                 progress_bar=progress_bar,
@@ -473,7 +369,7 @@ def run_training(
             raise RunError(
                 f"training diverged at step {model.num_timesteps}: the networks' weights are no "
                 f"longer finite; the last complete checkpoint is "
-                f"{last[-1] if last else 'none'} (try a lower --lr)"
+                f"{last[-1] if last else 'none'} (try a lower learning_rate)"
             ) from None
         with _signals_ignored(handle_signals):
             if stop.stopped_at is not None:  # stopped by a signal, with its checkpoint
@@ -514,7 +410,7 @@ def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
     """
     import cloudpickle
 
-    fresh = config.build_model()  # the env, wrappers and noise of this run
+    fresh = build_model(config)  # the env, wrappers and noise of this run
     try:
         state_file = ckpt / RESUME_STATE_FILE
         state = cloudpickle.loads(state_file.read_bytes()) if state_file.is_file() else None
@@ -561,5 +457,6 @@ def _keep_through_next_reset(noise: ActionNoise) -> None:
 
 def _paper_defaults() -> dict[str, Any]:
     return {
-        "optimizer": "SGD", "momentum": 0.3, "ou_theta": OU_THETA, "ou_dt": OU_DT, "tau": 0.005, "gamma": 0.99,
+        "optimizer": "SGD", "momentum": TRAIN.momentum, "ou_theta": TRAIN.ou_theta,
+        "ou_dt": TRAIN.ou_dt, "tau": TRAIN.tau, "gamma": TRAIN.gamma,
     }

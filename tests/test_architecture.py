@@ -20,16 +20,21 @@ LAYERS: dict[str, int] = {
     "model": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
-    "envs.actions": 3, "envs.episodes": 3,
+    "envs.actions": 3, "envs.episodes": 3, "train_config": 3, "sweep.space": 3,
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
     "runfiles": 4, "zoo": 4, "hyperparams": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "sweep": 5,
-    "cli": 6, "": 6,  # "" is the package's __init__
+    "sweep.scoring": 5, "sweep.storage": 5, "sweep.worker": 5, "sweep.tables": 5,
+    "cli": 6, "cli.options": 6, "cli.commands": 6, "cli.__main__": 6,
+    "": 6,  # "" is the package's __init__
 }
 #: Within the orchestration layer: what each module may import.
+_SWEEP = {"ddpg", "training", "evaluation"}
 ORCHESTRATION = {
     "ddpg": set(), "training": {"ddpg"}, "evaluation": set(), "baselines": set(),
-    "sweep": {"ddpg", "training", "evaluation"},
+    "sweep": _SWEEP, "sweep.scoring": _SWEEP, "sweep.storage": set(),
+    "sweep.tables": {"sweep.storage"}, "sweep.worker": _SWEEP | {"sweep.scoring", "sweep.storage",
+                                                                  "sweep.tables"},
 }
 HEAVY = ("torch", "stable_baselines3", "optuna")
 
@@ -54,7 +59,14 @@ def _imports(name: str) -> tuple[set[str], set[str], list[str]]:
     package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
     package = [p for p in package if p]
     internal, external, from_root = set(), set(), []
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    # Imports for type hints only (``if TYPE_CHECKING:``) load nothing.
+    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and isinstance(block.test, ast.Name) and block.test.id == "TYPE_CHECKING"
+                   for n in ast.walk(block)}
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name == "sb3_flocking" or alias.name.startswith("sb3_flocking."):
@@ -90,7 +102,7 @@ def test_imports_follow_the_layers(name: str) -> None:
     layer = LAYERS[name]
     up = sorted(m for m in internal if LAYERS[m] > layer)
     assert not up, f"{name} (layer {layer}) imports a higher layer: {up}"
-    if name != "":
+    if name != "" and name.split(".")[0] != "cli":
         assert "cli" not in internal, f"{name} imports cli"
     if name in ORCHESTRATION:
         peers = {m for m in internal if m in ORCHESTRATION} - {name}

@@ -65,8 +65,8 @@ def test_train_writes_the_run_folder(trained: Path) -> None:
     ckpts = sorted((trained / "checkpoints").iterdir())
     assert [p.name for p in ckpts] == ["step-000000000100", "step-000000000120"]
     config = json.loads((trained / "config.json").read_text())
-    assert config["train"]["steps"] == 120 and config["train"]["seed"] == 3
-    assert config["train"]["w_action"] == 2.0 and config["train"]["episode_steps"] == 40
+    assert config["train"]["total_steps"] == 120 and config["train"]["seed"] == 3
+    assert config["train"]["action_weight"] == 2.0 and config["train"]["episode_steps"] == 40
     assert config["env"]["n_robots"] == 25 and config["env"]["action_mode"] == "collective"
     with open(trained / "episodes.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -137,7 +137,7 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["evaluate", "{tmp}/pendulum.zip"], ["not a flocking model"]),
         (["evaluate", "{tmp}/tampered.zip"], ["N=100", "does not match its networks"]),
         (["evaluate", "{run}/model.zip", "--robots", "100"],
-         ["n_robots=25", "--robots 100"]),
+         ["N=25", "--robots 100"]),
         (["evaluate", "{run}/model.zip", "--mode", "individual"],
          ["'collective'", "--mode individual"]),
         (["evaluate", "{run}/model.zip", "--episodes", "0"], ["--episodes", ">= 1"]),
@@ -350,8 +350,13 @@ def test_library_messages_are_translated_into_options() -> None:
 
     assert _option_names("n_envs must be an int >= 1, got 0") == "--n-envs must be an int >= 1, got 0"
     assert _option_names("learning_rate must be > 0, got -1") == "--lr must be > 0, got -1"
-    assert (_option_names("warning: steps=40 is not more than learning_starts=40")
+    assert (_option_names("warning: total_steps=40 is not more than learning_starts=40")
             == "warning: --steps 40 is not more than --learning-starts 40")
+    # A field with an underscore is an option anywhere; a plain word only where it is one.
+    assert _option_names("try a lower learning_rate") == "try a lower --lr"
+    assert _option_names("out /x: cannot write there", {"out": "out"}) == (
+        "--out /x: cannot write there")
+    assert _option_names("choose another out") == "choose another out"
     # Other fields that end in a field's name are left alone.
     assert _option_names("max_episode_steps=3, episode_steps=4") == (
         "max_episode_steps=3, --episode-steps 4")
@@ -360,9 +365,11 @@ def test_library_messages_are_translated_into_options() -> None:
     from sb3_flocking.training import TrainConfig
 
     with pytest.raises(ValueError) as e:
-        TrainConfig(robots=0)
-    assert _option_names(str(e.value)) == (
-        "--robots must be a perfect square >= 4 (e.g. 25, 100), got 0")
+        TrainConfig().replace(n_robots=1)
+    assert _option_names(str(e.value)) == "--robots must be >= 2, got 1"
+    with pytest.raises(ValueError) as e:
+        TrainConfig().replace(total_steps=0)
+    assert _option_names(str(e.value)) == "--steps must be an int >= 1, got 0"
 
 
 def test_version_and_help(capsys) -> None:
@@ -480,7 +487,7 @@ def test_demo_prints_commands_that_run_and_reproduce_its_table(tmp_path: Path, c
     report = stdout.rsplit(str(out), 1)[0].strip()
     assert report == (out / "evaluation.md").read_text().strip()
     assert report.splitlines()[-1].startswith("verdict: the policy ")
-    assert json.loads((out / "config.json").read_text())["train"]["reward"] == "flocking"
+    assert json.loads((out / "config.json").read_text())["train"]["env"]["reward"] == "flocking"
     (again,) = [line for line in err.splitlines() if "evaluate again" in line]
     (board,) = [line for line in err.splitlines() if "TensorBoard:" in line]
     words = shlex.split(again.split(": ", 1)[1])

@@ -74,7 +74,7 @@ def test_bad_reward_or_observation(kwargs, match):
     from sb3_flocking.training import TrainConfig
 
     with pytest.raises(ValueError, match=match):
-        TrainConfig(**kwargs)
+        TrainConfig().replace(**kwargs)
 
 
 def test_springs_off_scores_below_gains_that_flock():
@@ -216,18 +216,17 @@ def test_sweep_on_the_flocking_reward_searches_w_a_only():
     optuna = pytest.importorskip("optuna")
     from sb3_flocking.sweep import FLOCKING_W_ACTION_RANGE, SweepSettings, suggest_params
 
-    settings = SweepSettings(reward="flocking", steps=100)
+    from sb3_flocking.train_config import TrainConfig
+
+    settings = SweepSettings(train=TrainConfig(env=FlockConfig(reward="flocking"), total_steps=100))
     trial = optuna.create_study().ask()
     params = suggest_params(trial, settings)
     assert set(params) == {"w_action"}
     low, high = FLOCKING_W_ACTION_RANGE
     assert low <= params["w_action"] <= high
     config = settings.train_config(params)
-    assert (config.reward, config.observation, config.n_envs) == ("flocking", "relative", 4)
-    from sb3_flocking.sweep import SweepError
-
-    with pytest.raises(SweepError, match="reward must be one of"):
-        SweepSettings(reward="nice")
+    assert (config.env.reward, config.env.observation, config.n_envs) == ("flocking", "relative", 4)
+    assert config.action_weight == params["w_action"]
 
 
 def test_simulate_takes_the_reward(capsys):

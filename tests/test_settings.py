@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 from sb3_flocking import MAX_EPISODE_STEPS, FlockConfig, settings
 from sb3_flocking.settings import SWEEP, TRAIN
@@ -17,36 +20,75 @@ def test_defaults_are_the_papers() -> None:
     assert MAX_EPISODE_STEPS == TRAIN.episode_steps
 
 
-def test_a_default_changed_in_settings_shows_in_config_help_and_sweep() -> None:
-    # Each consumer reads the settings when it is imported, so patch them first (in a fresh
-    # interpreter: the package's own modules are imported once per process).
+def _edited_package(tmp_path: Path, edits: dict[str, str]) -> Path:
+    """A copy of the package with ``settings.py``'s lines ``old`` replaced by ``new``: a
+    default changed in its one place, as a newcomer would change it."""
+    root = tmp_path / "pkg"
+    shutil.copytree(Path(settings.__file__).parent, root / "sb3_flocking",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    path = root / "sb3_flocking" / "settings.py"
+    text = path.read_text()
+    for old, new in edits.items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path.write_text(text)
+    return root
+
+
+def test_a_default_changed_in_settings_shows_in_env_config_help_and_sweep(tmp_path: Path) -> None:
+    root = _edited_package(tmp_path, {
+        "learning_rate: float = 1e-4": "learning_rate: float = 3e-4",
+        "batch_size: int = 32": "batch_size: int = 64",
+        "buffer_size: int = 100_000": "buffer_size: int = 5000",
+        "learning_starts: int = 1000": "learning_starts: int = 77",
+        "noise_sigma: float = 0.2": "noise_sigma: float = 0.3",
+        "total_steps: int = 100_000": "total_steps: int = 1234",
+        "reward_weights: tuple[float, float] = (10.0, 1.0)":
+            "reward_weights: tuple[float, float] = (12.0, 2.0)",
+        "episode_steps: int = 1000": "episode_steps: int = 500",
+        "steps: int = 20_000": "steps: int = 4321",
+        "heartbeat: int = 60": "heartbeat: int = 7",
+        'study_name: str = "sb3-flocking"': 'study_name: str = "other"',
+    })
     code = """
-import dataclasses, json, sys
-import sb3_flocking.settings as s
-s.TRAIN = dataclasses.replace(s.TRAIN, learning_rate=3e-4, batch_size=64, buffer_size=5000,
-                              learning_starts=77, noise_sigma=0.3, total_steps=1234)
-s.SWEEP = dataclasses.replace(s.SWEEP, steps=4321, heartbeat=7, study_name="other")
+import json, sys
+import gymnasium as gym
+import sb3_flocking
+assert sb3_flocking.__file__.startswith(sys.argv[1]), sb3_flocking.__file__
 from sb3_flocking.cli import build_parser
 from sb3_flocking.sweep import DEFAULT_HEARTBEAT, SweepSettings
-from sb3_flocking.training import TrainConfig
+from sb3_flocking.train_config import TrainConfig
 sub = build_parser()._subparsers._group_actions[0].choices
+env = gym.make("AESFlock-v0")
 json.dump({"train": TrainConfig().to_dict(), "sweep": SweepSettings().to_dict(),
            "train_help": sub["train"].format_help(), "sweep_help": sub["sweep"].format_help(),
-           "heartbeat": DEFAULT_HEARTBEAT}, sys.stdout)
+           "heartbeat": DEFAULT_HEARTBEAT, "env_weights": env.unwrapped.config.reward_weights,
+           "env_steps": env.spec.max_episode_steps}, sys.stdout)
 """
-    out = json.loads(subprocess.run([sys.executable, "-c", code], check=True, timeout=300,
-                                    capture_output=True, text=True).stdout)
-    train, sweep = out["train"], out["sweep"]
+    environ = {**os.environ, "PYTHONPATH": str(root)}
+    ran = subprocess.run([sys.executable, "-c", code, str(root)], timeout=300,
+                         capture_output=True, text=True, env=environ, cwd=tmp_path)
+    assert ran.returncode == 0, ran.stderr
+    out = json.loads(ran.stdout)
+    train, sweep = out["train"], out["sweep"]["train"]
     assert (train["learning_rate"], train["batch_size"], train["buffer_size"],
-            train["learning_starts"], train["noise_sigma"], train["steps"]) \
-        == (3e-4, 64, 5000, 77, 0.3, 1234)
+            train["learning_starts"], train["noise_sigma"], train["total_steps"],
+            train["episode_steps"], train["env"]["reward_weights"]) \
+        == (3e-4, 64, 5000, 77, 0.3, 1234, 500, [12.0, 2.0])
     assert (sweep["learning_rate"], sweep["buffer_size"], sweep["learning_starts"],
-            sweep["noise_sigma"], sweep["steps"]) == (3e-4, 5000, 77, 0.3, 4321)
+            sweep["noise_sigma"], sweep["total_steps"], sweep["env"]["reward_weights"]) \
+        == (3e-4, 5000, 77, 0.3, 4321, [12.0, 2.0])
+    assert out["sweep"]["eval_episode_steps"] == 500
     assert out["heartbeat"] == 7
+    # The env: the registered episode length and FlockConfig's weights.
+    assert (out["env_weights"], out["env_steps"]) == ([12.0, 2.0], 500)
+    # config.json is TrainConfig.to_dict() (sb3_flocking.training.run_training), so the run
+    # folder of a default run records the new values: the dict above.
     help_text = " ".join(out["train_help"].split())
     for shown in ("learning rate (default 3e-4)", "default 64", "replay buffer (default 5000)",
                   "random steps first (default 77)", "(default 0.3)",
-                  "total env steps (default 1234"):
+                  "total env steps (default 1234", "w_F of eq. 6 (default 12)",
+                  "episode length (default 500)"):
         assert shown in help_text, shown
     sweep_help = " ".join(out["sweep_help"].split())
     for shown in ("(default 4321)", "(default 7)", "(default other)", "(default 3e-4)"):

@@ -7,6 +7,7 @@ starts a server on loopback and sets it), on PostgreSQL.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import signal
@@ -16,6 +17,7 @@ import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -24,6 +26,7 @@ optuna = pytest.importorskip("optuna", reason="optuna is not installed (pip inst
 from optuna.trial import TrialState  # noqa: E402
 
 from sb3_flocking import cli  # noqa: E402
+from sb3_flocking.train_config import TrainConfig  # noqa: E402
 from sb3_flocking.evaluation import EpisodeResult  # noqa: E402
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
@@ -48,14 +51,21 @@ needs_pg = pytest.mark.skipif(
 WORKER_TIMEOUT_S = 300
 
 #: A trial of about a second: 60 steps in 20-step episodes, two evaluations of 20 steps.
-TINY = SweepSettings(steps=60, episode_steps=20, learning_starts=20, buffer_size=1000, evals=2,
-                     prune_episodes=1, eval_episodes=2, eval_episode_steps=20)
+TINY = SweepSettings(train=TrainConfig(total_steps=60, episode_steps=20, learning_starts=20,
+                                       buffer_size=1000, checkpoint_every=0),
+                     evals=2, prune_episodes=1, eval_episodes=2, eval_episode_steps=20)
+
+
+def tiny(**changes: Any) -> SweepSettings:
+    """TINY with ``changes``: the sweep's own fields, the trial's TrainConfig fields and its env's."""
+    own = {k: changes.pop(k) for k in list(changes) if k in SweepSettings.__dataclass_fields__}
+    return dataclasses.replace(TINY, train=TINY.train.replace(**changes), **own)
 
 
 def tiny_args(settings: SweepSettings = TINY) -> list[str]:
-    s = settings
-    return ["--steps", str(s.steps), "--episode-steps", str(s.episode_steps),
-            "--learning-starts", str(s.learning_starts), "--buffer-size", str(s.buffer_size),
+    s, t = settings, settings.train
+    return ["--steps", str(t.total_steps), "--episode-steps", str(t.episode_steps),
+            "--learning-starts", str(t.learning_starts), "--buffer-size", str(t.buffer_size),
             "--evals", str(s.evals), "--prune-episodes", str(s.prune_episodes),
             "--eval-episodes", str(s.eval_episodes),
             "--eval-episode-steps", str(s.eval_episode_steps)]
@@ -101,21 +111,46 @@ def test_score_parts() -> None:
 
 def test_settings_are_checked() -> None:
     with pytest.raises(SweepError, match="training seed"):
-        SweepSettings(seed=SWEEP_SEED_BASE + 1)
-    with pytest.raises(SweepError, match="evals"):
-        SweepSettings(steps=3, evals=4)
-    with pytest.raises(SweepError, match="robots"):
-        SweepSettings(robots=24)
+        tiny(seed=SWEEP_SEED_BASE + 1)
+    with pytest.raises(SweepError, match="evals=4 cannot exceed total_steps=3"):
+        tiny(total_steps=3, evals=4)
+    with pytest.raises(SweepError, match="prune_episodes must be an int >= 1, got 0"):
+        tiny(prune_episodes=0)
     with pytest.raises(SweepError, match="tune_noise"):
-        SweepSettings(noise="none", tune_noise=True)
+        tiny(noise="none", tune_noise=True)
+    with pytest.raises(SweepError, match="unknown parameters"):
+        TINY.train_config({"w_gamma": 1.0})
     assert SweepSettings.from_dict(TINY.to_dict()) == TINY
+
+
+def test_a_trial_is_the_studys_run_with_the_drawn_parameters() -> None:
+    params = {"w_force": 12.5, "w_align": 2.5, "w_action": 1.5, "noise_sigma": 0.1,
+              "learning_rate": 3e-4}
+    c = TINY.train_config(params)
+    assert (c.env.reward_weights, c.action_weight, c.noise_sigma, c.learning_rate) == (
+        (12.5, 2.5), 1.5, 0.1, 3e-4)
+    assert c.replace(reward_weights=TINY.train.env.reward_weights, action_weight=1.0,
+                     noise_sigma=TINY.train.noise_sigma,
+                     learning_rate=TINY.train.learning_rate) == TINY.train
+
+
+def test_settings_stored_by_earlier_versions_still_load() -> None:
+    old = {"robots": 100, "mode": "individual", "steps": 500, "episode_steps": 50,
+           "learning_starts": 10, "buffer_size": 300, "noise": "normal", "noise_sigma": 0.3,
+           "learning_rate": 2e-4, "tune_noise": True, "tune_lr": False, "seed": 3,
+           "reward": "paper", "evals": 2, "prune_episodes": 1, "eval_episodes": 3,
+           "eval_episode_steps": 40, "eval_seed": SWEEP_SEED_BASE}
+    s = SweepSettings.from_dict(old)
+    assert (s.train.env.n_robots, s.train.env.action_mode, s.train.total_steps,
+            s.train.noise, s.train.seed, s.train.checkpoint_every, s.tune_noise, s.evals) == (
+        100, "individual", 500, "normal", 3, 0, True, 2)
 
 
 def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:
     db = str(tmp_path / "s.db")
     open_study(db, "s", TINY)
-    other = SweepSettings.from_dict({**TINY.to_dict(), "steps": 80})
-    with pytest.raises(SweepError, match=r"other settings \(steps=60 there, 80 here\)"):
+    other = tiny(total_steps=80)
+    with pytest.raises(SweepError, match=r"other settings \(train.total_steps=60 there, 80 here\)"):
         run_sweep(other, storage=db, study_name="s", n_trials=1)
     stored = optuna.load_study(study_name="s", storage=storage_url(db)).user_attrs[SETTINGS_ATTR]
     assert stored == {**TINY.to_dict(), "heartbeat": DEFAULT_HEARTBEAT}
@@ -133,7 +168,7 @@ def test_the_cli_parser_loads_no_torch() -> None:
 def test_workers_that_open_a_new_storage_at_once_all_get_in(tmp_path: Path) -> None:
     # Each creates Optuna's tables; the losers of that race open the storage again.
     code = ("import sys; from sb3_flocking.sweep import SweepSettings, open_study; "
-            "open_study(sys.argv[1], 'r', SweepSettings(steps=10, evals=1))")
+            "open_study(sys.argv[1], 'r', SweepSettings(evals=1))")
     url = f"sqlite:///{tmp_path / 'new.db'}"
     procs = [subprocess.Popen([sys.executable, "-c", code, url], stderr=subprocess.PIPE,
                               text=True) for _ in range(4)]
@@ -145,7 +180,7 @@ def test_workers_that_open_a_new_storage_at_once_all_get_in(tmp_path: Path) -> N
 
 
 def test_trials_report_and_the_pruner_prunes(tmp_path: Path) -> None:
-    settings = SweepSettings.from_dict({**TINY.to_dict(), "evals": 3})
+    settings = tiny(evals=3)
     # Every score is below 10: each trial is pruned at its first report.
     study = run_sweep(settings, storage=str(tmp_path / "p.db"), study_name="p", n_trials=2,
                       pruner=optuna.pruners.ThresholdPruner(lower=10.0), heartbeat=1,
@@ -157,8 +192,7 @@ def test_trials_report_and_the_pruner_prunes(tmp_path: Path) -> None:
 
 
 def test_a_trial_trains_scores_and_saves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    settings = SweepSettings.from_dict({**TINY.to_dict(), "evals": 3, "tune_lr": True,
-                                        "tune_noise": True})
+    settings = tiny(evals=3, tune_lr=True, tune_noise=True)
     rc = cli.main(["sweep", "--storage", str(tmp_path / "c.db"), "--study-name", "c",
                    "--n-trials", "1", "--heartbeat", "1", "--out", str(tmp_path / "models"),
                    "--tune-lr", "--tune-noise", *tiny_args(settings)])
@@ -212,14 +246,14 @@ def _run_the_printed_command(out: str, settings: SweepSettings, params: dict, tm
 
 def test_the_best_trial_of_a_normal_noise_sweep(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    settings = SweepSettings.from_dict({**TINY.to_dict(), "noise": "normal", "seed": 4,
-                                        "noise_sigma": 0.3, "learning_rate": 3e-4})
+    settings = tiny(noise="normal", seed=4, noise_sigma=0.3, learning_rate=3e-4)
     rc = cli.main(["sweep", "--storage", str(tmp_path / "n.db"), "--study-name", "n",
                    "--n-trials", "1", "--heartbeat", "1", "--noise", "normal", "--seed", "4",
                    "--noise-sigma", "0.3", "--lr", "3e-4", *tiny_args(settings)])
     out, err = capsys.readouterr()
     assert rc == 0, err
-    assert "--noise normal --noise-sigma 0.3 --lr 0.0003" in out
+    for shown in ("--noise normal ", "--noise-sigma 0.3 ", "--lr 0.0003 ", "--seed 4 "):
+        assert shown in out, shown
     (t,) = optuna.load_study(study_name="n", storage=storage_url(str(tmp_path / "n.db"))).trials
     _run_the_printed_command(out, settings, t.params, tmp_path, capsys)
 
@@ -298,7 +332,7 @@ def test_two_workers_share_one_study(storage: str, tmp_path: Path) -> None:
     one worker, none is lost, none is run twice."""
     name, n = _study_name(), 6
     logs = [tmp_path / "w0.log", tmp_path / "w1.log"]
-    settings = SweepSettings.from_dict({**TINY.to_dict(), "steps": 90, "evals": 3})
+    settings = tiny(total_steps=90, evals=3)
     try:
         procs = [_worker(storage, name, n, log, *tiny_args(settings)) for log in logs]
         for p, log in zip(procs, logs):
@@ -329,7 +363,7 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
     """SIGKILL a worker mid-trial: its trial is failed by the heartbeat check, queued again
     with the same parameters, and another worker finishes the study."""
     name, n = _study_name(), 2
-    settings = SweepSettings.from_dict({**TINY.to_dict(), "steps": 400, "evals": 2})
+    settings = tiny(total_steps=400, evals=2)
     args = tiny_args(settings)
     try:
         victim = _worker(storage, name, n, tmp_path / "victim.log", *args)

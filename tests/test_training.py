@@ -105,7 +105,7 @@ def test_vectorised_training_env() -> None:
     from sb3_flocking.envs.vec_env import AESFlockVecEnv
     from sb3_flocking.vec_wrappers import VecActionMeanReward
 
-    model = paper_ddpg("AESFlock-v0", n_envs=3, seed=5, max_episode_steps=40,
+    model = paper_ddpg("AESFlock-v0", n_envs=3, seed=5, episode_steps=40,
                        action_weight=2.0, **TINY)
     env = model.get_env()
     assert isinstance(env, VecMonitor)
@@ -183,7 +183,7 @@ def test_q_value_is_critic_of_actor_on_visited_states() -> None:
             self.last_obs_at_end = self.model._last_obs.copy()
             return super()._q_estimate(observations)
 
-    model = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=40, **TINY)
+    model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=40, **TINY)
     cb = Keep()
     model.learn(40, callback=cb)
     assert cb.kept.shape == (40, 3, 5, 5)
@@ -200,7 +200,7 @@ def test_q_value_is_critic_of_actor_on_visited_states() -> None:
 
 def test_same_seed_same_run() -> None:
     def run() -> list[th.Tensor]:
-        model = paper_ddpg("AESFlock-v0", seed=7, max_episode_steps=40, **TINY)
+        model = paper_ddpg("AESFlock-v0", seed=7, episode_steps=40, **TINY)
         model.learn(80)
         return [p.detach().clone() for p in model.policy.parameters()]
 
@@ -218,7 +218,7 @@ def _script(code: str) -> str:
 @pytest.mark.parametrize("mode", ["collective", "individual"])
 def test_save_then_plain_load_in_fresh_process(mode: str, tmp_path: Path) -> None:
     env_id = "AESFlock-v0" if mode == "collective" else "AESFlockIndividual-v0"
-    model = paper_ddpg(env_id, seed=2, max_episode_steps=30, **TINY)
+    model = paper_ddpg(env_id, seed=2, episode_steps=30, **TINY)
     model.learn(60)
     path = tmp_path / "model.zip"
     model.save(path)
@@ -250,7 +250,7 @@ def test_save_then_plain_load_in_fresh_process(mode: str, tmp_path: Path) -> Non
 
 
 def test_evaluate_model_uses_unseen_seeds_and_matches_single_env(tmp_path: Path) -> None:
-    model = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30, **TINY)
+    model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, **TINY)
     ev = evaluate_model(model, episodes=2, episode_steps=25)
     assert ev.seeds == (1_000_000, 1_000_001)
     assert not set(ev.seeds) & set(model.train_seeds)
@@ -287,7 +287,7 @@ def test_spec_is_inferred_for_a_plain_sb3_model(tmp_path: Path) -> None:
 
 
 def test_checkpoints_are_complete_and_pruned(tmp_path: Path) -> None:
-    model = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30, **TINY)
+    model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, **TINY)
     model.learn(40)
     for _ in range(3):
         write_checkpoint(model, tmp_path)
@@ -321,7 +321,7 @@ def test_load_flock_model_reads_the_algorithm_from_the_file(tmp_path: Path) -> N
     from sb3_flocking import FlockCNN
     from sb3_flocking.training import spec_from_env
 
-    env, _ = make_flock_env("AESFlock-v0", max_episode_steps=20)
+    env, _ = make_flock_env("AESFlock-v0", episode_steps=20)
     models = {
         "ddpg": DDPG(FlockPolicy, env, buffer_size=10),
         "td3": TD3(FlockPolicy, env, buffer_size=10),
@@ -409,8 +409,8 @@ def _zoo_like_env() -> gym.Env:
 def _tiny_run(steps: int, **kw) -> "TrainConfig":
     from sb3_flocking.training import TrainConfig
 
-    return TrainConfig(steps=steps, episode_steps=40, learning_starts=40, buffer_size=2000,
-                       checkpoint_every=0, seed=3, **kw)
+    return TrainConfig(total_steps=steps, episode_steps=40, learning_starts=40, buffer_size=2000,
+                       checkpoint_every=0, seed=3).replace(**kw)
 
 
 def _run(config, out: Path, resume: bool = False):
@@ -428,7 +428,7 @@ def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
     """Item 16: a checkpoint's buffer costs what it holds, and loads back the same contents."""
     from sb3_flocking.training import REPLAY_BUFFER_FILE, save_replay_buffer
 
-    model = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30, learning_starts=30,
+    model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, learning_starts=30,
                        buffer_size=5000)
     model.learn(70)
     buf = model.replay_buffer
@@ -439,7 +439,7 @@ def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
                          if isinstance(a, np.ndarray) and a.shape[:1] == (5000,)) // 5000
     size = (ckpt / REPLAY_BUFFER_FILE).stat().st_size
     assert 70 * per_transition <= size < 70 * per_transition + 4096
-    fresh = paper_ddpg("AESFlock-v0", seed=1, max_episode_steps=30, buffer_size=5000)
+    fresh = paper_ddpg("AESFlock-v0", seed=1, episode_steps=30, buffer_size=5000)
     load_replay_buffer(fresh, ckpt / REPLAY_BUFFER_FILE)
     for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
         assert np.array_equal(getattr(fresh.replay_buffer, name), getattr(buf, name)), name
@@ -459,7 +459,7 @@ def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, n_envs: int, tmp_
     """Item 17: stopping at ``stop`` (an episode boundary, or the middle of one) and resuming
     to 200 steps gives the run that went straight to 200: the same weights, episodes.csv and
     training seeds."""
-    kw = {"n_envs": n_envs, "mode": "individual"} if n_envs > 1 else {}
+    kw = {"n_envs": n_envs, "action_mode": "individual"} if n_envs > 1 else {}
     _run(_tiny_run(200, **kw), tmp_path / "straight")
     _run(_tiny_run(stop, **kw), tmp_path / "resumed")
     _run(_tiny_run(200, **kw), tmp_path / "resumed", resume=True)
@@ -497,7 +497,7 @@ def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None
     from sb3_flocking.training import atomic_save_model, save_small_model
 
     model = paper_ddpg("AESFlock100-v0", seed=2, learning_starts=20, buffer_size=100,
-                       max_episode_steps=30)
+                       episode_steps=30)
     model.learn(40)
     atomic_save_model(model, tmp_path / "full.zip")
     save_small_model(model, tmp_path / "small.zip")
@@ -538,3 +538,14 @@ def test_a_device_the_machine_lacks_is_refused() -> None:
             check_device("cuda")
         with pytest.raises(ValueError, match="finds no CUDA device here"):
             load_flock_model("any.zip", device="cuda")
+
+
+def test_episode_steps_has_one_name_and_its_former_one_still_works() -> None:
+    from sb3_flocking.modelspec import FlockModelSpec
+
+    new = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30)
+    old = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30)
+    assert FlockModelSpec.from_model(new) == FlockModelSpec.from_model(old)
+    assert FlockModelSpec.from_model(new).max_episode_steps == 30
+    with pytest.raises(ValueError, match="episode_steps and max_episode_steps"):
+        paper_ddpg("AESFlock-v0", episode_steps=30, max_episode_steps=30)

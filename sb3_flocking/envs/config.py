@@ -25,6 +25,9 @@ REWARDS = ("paper", "flocking")
 #: ``observation="paper"``: the z-scored x, y, theta grid; ``"relative"``: the same grid with
 #: the scale kept (model.relative_observation), so that alignment and strain are visible.
 OBSERVATIONS = ("paper", "relative")
+#: The observation of each reward when none is given: the paper's with its reward, and with
+#: ``"flocking"`` the one that shows what it scores (docs/environment.md).
+OBSERVATION_OF_REWARD: dict[str, str] = {"paper": "paper", "flocking": "relative"}
 MAX_REWARD_WEIGHT = 1e6
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
@@ -61,7 +64,7 @@ class FlockConfig:
     reward_weights: tuple[float, float] = TRAIN.reward_weights
     force_metric: str = "mean_norm"
     reward: str = "paper"
-    observation: str = "paper"
+    observation: str | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -99,6 +102,8 @@ class FlockConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("force_metric", self.force_metric, FORCE_METRICS)
         _choice("reward", self.reward, REWARDS)
+        if self.observation is None:
+            set_("observation", OBSERVATION_OF_REWARD[self.reward])
         _choice("observation", self.observation, OBSERVATIONS)
         set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE))
         radius = self.sensing_radius
@@ -137,15 +142,15 @@ class FlockConfig:
         return self.grid_shape[1]
 
     @property
-    def action_size(self) -> int:
-        return self.actions.size(self.n_robots)
-
-    def to_dict(self) -> dict[str, Any]:
-    @property
     def actions(self) -> ActionMode:
         """The :class:`~sb3_flocking.envs.actions.ActionMode` of ``action_mode``."""
         return MODES[self.action_mode]
 
+    @property
+    def action_size(self) -> int:
+        return self.actions.size(self.n_robots)
+
+    def to_dict(self) -> dict[str, Any]:
         """Plain Python values only, so that it pickles and JSON-serialises anywhere."""
         d = asdict(self)
         d["grid_shape"] = list(d["grid_shape"])

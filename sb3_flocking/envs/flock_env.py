@@ -145,9 +145,10 @@ class AESFlockEnv(gym.Env):
     :param force_metric: ``"mean_norm"`` (default) or ``"norm_of_sum"`` (eq. 7 read literally;
         identically zero with shared gains, see ``docs/physics.md``).
     :param reward: ``"paper"`` (eq. 6, the default) or ``"flocking"`` (scores flocking).
-    :param observation: ``"paper"`` (z-scored grid, the default) or ``"relative"`` (the
-        grid with its scale kept: positions from the centroid in spacings, headings from the
-        mean heading over pi; see the observation space above).
+    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (the grid with its
+        scale kept: positions from the centroid in spacings, headings from the mean heading
+        over pi; see the observation space above). Default: the reward's, ``"paper"`` with
+        ``reward="paper"`` and ``"relative"`` with ``"flocking"``.
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a matplotlib
         window; without a display it warns that nothing is shown).
     :param render_size: frame width and height in pixels.
@@ -171,7 +172,7 @@ class AESFlockEnv(gym.Env):
         reward_weights: tuple[float, float] = TRAIN.reward_weights,
         force_metric: str = "mean_norm",
         reward: str = "paper",
-        observation: str = "paper",
+        observation: str | None = None,
         render_mode: str | None = None,
         render_size: int = 400,
     ) -> None:

@@ -1,0 +1,214 @@
+"""The ``sb3-flocking`` command line: simulate, train, evaluate, demo, sweep.
+
+Errors print one line on stderr (``sb3-flocking <command>: error: ...``) and exit non-zero,
+without a traceback (set ``SB3_FLOCKING_DEBUG=1`` to see one). The parser is built here from
+the settings' fields (:mod:`sb3_flocking.cli.options`) and loads no torch; the subcommands
+(:mod:`sb3_flocking.cli.commands`) import torch and SB3 only when they run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any, NoReturn
+
+from ..envs.config import ACTION_MODES, REWARDS, FlockConfig
+from ..settings import EVAL, SWEEP, TRAIN
+from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
+from ..train_config import TrainConfig
+from . import commands
+from . import options as opts
+from .commands import (  # noqa: F401 (the names this module has always had)
+    DEMO_EPISODE_STEPS,
+    DEMO_EVAL_EPISODE_STEPS,
+    DEMO_EVAL_EPISODES,
+    DEMO_REWARD,
+    DEMO_STEPS,
+    CLIError,
+)
+
+_ENV = FlockConfig()
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad command line in one line (no usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _add_sweep_parser(sub: Any) -> None:
+    w = sub.add_parser(
+        "sweep", help="Optuna study of the reward weights, shared by workers on many machines",
+        description="Search w_F in [10, 20], w_psi and w_a in [1, 3] (and optionally the noise "
+        "sigma and learning rate): each trial trains DDPG and is scored on held-out seeds "
+        "(flocked fraction, then time to flock, then return; docs/sweeps.md). Run the same "
+        "command on several machines with one --storage URL and --study-name to share a study.",
+    )
+    w.add_argument("--storage", default=None,
+                   help="Optuna RDB URL or SQLite file, e.g. postgresql://user:password@host/db "
+                   f"for workers on several machines (default: ${SWEEP.storage_env}, else "
+                   f"{SWEEP.storage})")
+    w.add_argument("--study-name", default=SWEEP.study_name,
+                   help=f"study to create or join (default {SWEEP.study_name})")
+    w.add_argument("--n-trials", type=opts.NONNEG, default=SWEEP.n_trials,
+                   help="finished trials of the study, all workers together (default "
+                   f"{SWEEP.n_trials}; 0 prints the table)")
+    w.add_argument("--timeout", type=opts.finite_float, default=None,
+                   help="seconds after which this worker starts no new trial")
+    # Every trial's run: the fields of TrainConfig that the search does not set.
+    opts.add_train_options(w, default_trial(), exclude=SEARCHED_FIELDS, help={
+        "total_steps": "training env steps per trial",
+        "reward": "paper: search w_F, w_psi, w_a of eq. 6; flocking: search w_a in [0, 1] on "
+                  "the flocking reward and recipe",
+        "noise_sigma": "noise scale when not tuned",
+        "learning_rate": "learning rate when not tuned",
+        "seed": "training seed of every trial",
+    })
+    own = opts.dataclass_options(SweepSettings, exclude={"train"})
+    defaults = SweepSettings()
+    opts.add_options(w, own, {o.field: str(getattr(defaults, o.field)) for o in own
+                              if o.kind != "bool"})
+    w.add_argument("--pruner", choices=("median", "none"), default="median",
+                   help="median: stop trials below the median of earlier ones at the same "
+                   "step (default median)")
+    w.add_argument("--sampler-seed", type=opts.NONNEG, default=None,
+                   help="TPE sampler seed (one worker: a reproducible sweep)")
+    w.add_argument("--heartbeat", type=opts.POS, default=SWEEP.heartbeat,
+                   help="seconds between a trial's heartbeats; a trial silent for twice that "
+                   f"is failed and run again (default {SWEEP.heartbeat})")
+    w.add_argument("--out", help="save each finished trial's model in OUT/trial-NNNN/")
+    w.set_defaults(func=commands._sweep)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ..version import __version__
+
+    p = _Parser(
+        prog="sb3-flocking",
+        description="Swarm flocking by the Active Elastic Sheet model, with the DDPG agent of "
+        "Bezcioglu et al. (2021): simulate constant gains, train, evaluate, a demo, and "
+        "reward-weight sweeps. 'sb3-flocking COMMAND --help' describes each command.",
+    )
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                           metavar="{simulate,train,evaluate,demo,sweep}")
+
+    s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
+    s.add_argument("--robots", type=opts.robots, default=_ENV.n_robots,
+                   help=f"swarm size N, a perfect square (default {_ENV.n_robots})")
+    s.add_argument("--steps", type=opts.POS, default=TRAIN.episode_steps,
+                   help=f"episode length (default {TRAIN.episode_steps})")
+    s.add_argument("--seed", type=opts.NONNEG, default=0, help="env seed (default 0)")
+    s.add_argument("--every", type=opts.POS, default=100,
+                   help="print every this many steps (default 100)")
+    s.add_argument("--gains", type=opts.finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
+                   help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
+                   "(default: its middle, 1.0 1.5 0.035)")
+    s.add_argument("--reward", choices=REWARDS, default=_ENV.reward,
+                   help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
+    s.set_defaults(func=commands._simulate)
+
+    t = sub.add_parser(
+        "train", help="train the paper's DDPG agent",
+        description="Train DDPG with the paper's network and hyper-parameters. Writes DIR/"
+        "model.zip, DIR/config.json, DIR/episodes.csv, TensorBoard logs in DIR/tensorboard "
+        "and checkpoints in DIR/checkpoints. Ctrl-C or SIGTERM writes a checkpoint first.",
+    )
+    t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
+    t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
+    opts.add_train_options(t, TrainConfig())
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=commands._train)
+
+    e = sub.add_parser(
+        "evaluate", help="evaluate a saved model beside the constant-gain baseline",
+        description="Evaluate MODEL.zip (its env is read from the file) with deterministic "
+        "actions on seeds never used in training, beside the middle-of-the-box gains.",
+    )
+    e.add_argument("model", metavar="MODEL.zip", help="a model file (sb3-flocking train's, "
+                   "rl-zoo3's, or any SB3 DDPG, TD3 or SAC model of a flocking env)")
+    e.add_argument("--episodes", type=opts.POS, default=EVAL.episodes,
+                   help=f"episodes, one per seed (default {EVAL.episodes})")
+    e.add_argument("--seed", type=opts.NONNEG, default=None,
+                   help=f"first seed (default {EVAL.seed})")
+    e.add_argument("--episode-steps", type=opts.POS, default=None,
+                   help="episode length (default: the model's training episodes)")
+    e.add_argument("--robots", type=opts.POS, help="check that the model is for this N")
+    e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
+    e.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
+    e.add_argument("--frame-every", type=opts.POS, default=5,
+                   help="GIF: one frame every this many steps (default 5)")
+    e.add_argument("--no-baseline", action="store_true",
+                   help="leave out the constant mid-gain baseline")
+    e.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    e.set_defaults(func=commands._evaluate)
+
+    d = sub.add_parser(
+        "demo", help="train briefly, evaluate, and write model, metrics, plot and GIF",
+        description=f"Train N=25 collective for {commands.DEMO_STEPS} steps in {commands.DEMO_EPISODE_STEPS}-step "
+        f"episodes (shorter than the paper's {TRAIN.episode_steps}, said in the output), evaluate on "
+        f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps, plot and render.",
+    )
+    d.add_argument("--out", metavar="DIR", help="folder (default runs/demo-<date>-<time>)")
+    d.add_argument("--steps", type=opts.POS, default=commands.DEMO_STEPS,
+                   help=f"training env steps (default {commands.DEMO_STEPS})")
+    d.add_argument("--episode-steps", type=opts.POS, default=commands.DEMO_EPISODE_STEPS,
+                   help=f"training episode length (default {commands.DEMO_EPISODE_STEPS})")
+    d.add_argument("--eval-episodes", type=opts.POS, default=commands.DEMO_EVAL_EPISODES,
+                   help=f"evaluation episodes, of {commands.DEMO_EVAL_EPISODE_STEPS} steps each "
+                   f"(default {commands.DEMO_EVAL_EPISODES})")
+    d.add_argument("--seed", type=opts.NONNEG, default=0, help="training seed (default 0)")
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.set_defaults(func=commands._demo)
+    _add_sweep_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    prog = f"sb3-flocking {args.command}"
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - one line, no traceback, for every failure
+        if os.environ.get("SB3_FLOCKING_DEBUG"):
+            raise
+        known = _known_error_types()
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if isinstance(e, OSError) and e.filename is not None:
+            msg = f"{e.filename}: {e.strerror or msg}"
+        if not isinstance(e, CLIError):  # the library names its fields; say the options
+            msg = opts.option_names(msg, _COMMAND_FIELDS.get(args.command, {}))
+        if not isinstance(e, known):
+            msg = f"{type(e).__name__}: {msg} (SB3_FLOCKING_DEBUG=1 shows the traceback)"
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2 if isinstance(e, (CLIError, ValueError, TypeError)) else 1
+
+
+#: Each command's own arguments of the library -> its options (without ``--``), beside the
+#: settings' fields (:func:`sb3_flocking.cli.options.field_flags`).
+_COMMAND_FIELDS: dict[str, dict[str, str]] = {
+    "train": commands.TRAIN_ARGS,
+    "simulate": {"n_robots": "robots"},
+    "evaluate": {"episodes": "episodes", "frame_every": "frame_every"},
+    "demo": {"episodes": "eval_episodes"},
+    "sweep": commands.SWEEP_ARGS,
+}
+
+
+def _option_names(msg: str, fields: dict[str, str] | None = None) -> str:
+    """:func:`sb3_flocking.cli.options.option_names` (its former name)."""
+    return opts.option_names(msg, fields)
+
+
+def _known_error_types() -> tuple[type[BaseException], ...]:
+    types: list[type[BaseException]] = [CLIError, ValueError, TypeError, OSError]
+    if "sb3_flocking.training" in sys.modules:
+        types.append(sys.modules["sb3_flocking.training"].RunError)
+    return tuple(types)

@@ -1,0 +1,326 @@
+"""The subcommands of ``sb3-flocking``: simulate, train, evaluate, demo, sweep.
+
+Each imports the layer it runs when it runs, so that the parser (:mod:`sb3_flocking.cli`)
+stays free of torch. Errors are :class:`CLIError` (one line, exit status 2) or the
+library's, which name fields; :func:`sb3_flocking.cli.main` says those as options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..settings import SWEEP, TRAIN
+from ..train_config import RESUMABLE, TrainConfig
+from . import options as opts
+
+#: Defaults of ``sb3-flocking demo``: about 20 s of training on two cores (reward="flocking"
+#: trains four swarms at a time), then a few seconds of evaluation and rendering.
+DEMO_STEPS = 6000
+DEMO_EPISODE_STEPS = 250
+DEMO_EVAL_EPISODES = 3
+DEMO_EVAL_EPISODE_STEPS = TRAIN.episode_steps
+#: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
+DEMO_REWARD = "flocking"
+#: ``train``'s options that are not settings of the run: library argument -> option.
+TRAIN_ARGS = {"out": "out", "resume": "resume"}
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _program(name: str) -> str:
+    """How to call ``name``, an executable of this Python environment, as printed advice: the
+    path relative to the working directory when it lies under it (``.venv/bin/sb3-flocking``
+    after ``make``), the bare name when that is what the shell finds, else the full path."""
+    import shutil
+
+    path = Path(sys.executable).parent / name
+    if not path.is_file():
+        return name
+    found = shutil.which(name)
+    if found is not None and Path(found).resolve() == path.resolve():
+        return name
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+
+# ---------------------------------------------------------------------------- simulate
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from ..envs import ACTION_HIGH, MID_GAINS, AESFlockEnv
+
+    if args.gains is not None:
+        outside = [f"{name} {g:g} is outside [0, {high:g}]" for name, g, high in
+                   zip(("k", "beta", "alpha"), args.gains, ACTION_HIGH) if not 0 <= g <= high]
+        if outside:
+            raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
+                           f"{'; '.join(outside)} (the action box)")
+    env = AESFlockEnv(n_robots=args.robots, action_mode="collective", reward=args.reward)
+    env.reset(seed=args.seed)
+    gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
+    total = 0.0
+    print(f"N={args.robots}, constant gains (k, beta, alpha) = {tuple(float(g) for g in gains)}, "
+          f"reward={args.reward!r}")
+    print(f"{'step':>6} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} {'strain':>7} flocked")
+    for t in range(1, args.steps + 1):
+        _, r, term, _, info = env.step(gains)
+        total += r
+        if t % args.every == 0 or term:
+            print(
+                f"{t:6d} {r:9.4f} {info['global_force']:8.4f} {info['alignment']:6.3f} "
+                f"{info['polarisation']:6.3f} {info['mean_strain']:7.4f} {info['flocked']}"
+            )
+        if term:
+            break
+    ttf = info["time_to_flock"]
+    print(json.dumps({"return": total, "time_to_flock": None if ttf < 0 else ttf}))
+    return 0
+
+
+def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
+    """The run of ``train``'s options: a new one in ``--out`` or the one in ``--resume``."""
+    options = opts.train_options()
+    given = opts.given(args, options)
+    if args.resume is not None:
+        from ..training import load_run_config
+
+        run_dir = Path(args.resume)
+        if args.out is not None and Path(args.out).resolve() != run_dir.resolve():
+            raise CLIError(f"--out {args.out} and --resume {args.resume} name different runs")
+        saved = load_run_config(run_dir)
+        for o in options:
+            if o.field in given and o.field not in RESUMABLE \
+                    and given[o.field] != opts.get(saved, o.field):
+                allowed = ", ".join(o2.flag for o2 in options if o2.field in RESUMABLE)
+                raise CLIError(
+                    f"{o.flag} {given[o.field]} does not match the run in {run_dir} "
+                    f"({o.field}={opts.get(saved, o.field)}); only {allowed} may change on "
+                    "--resume"
+                )
+        config = opts.with_options(saved, {f: v for f, v in given.items() if f in RESUMABLE})
+        _check_device(config.device)
+        return config, run_dir, True
+    if args.out is None:
+        raise CLIError("--out DIR is required (or --resume DIR to continue a run)")
+    try:
+        config = opts.with_options(TrainConfig(), given)
+    except ValueError as e:
+        raise CLIError(opts.option_names(str(e))) from None
+    _check_device(config.device)
+    return config, Path(args.out), False
+
+
+def _check_device(device: str) -> None:
+    from ..training import check_device
+
+    try:
+        check_device(device)
+    except ValueError as e:
+        raise CLIError(opts.option_names(str(e))) from None
+
+
+def _say(msg: str) -> None:
+    """A note of the library on stderr, in the CLI's words (see :func:`_option_names`)."""
+    print(opts.option_names(msg), file=sys.stderr)
+
+
+def _train(args: argparse.Namespace) -> int:
+    config, run_dir, resume = _train_config(args)
+    from ..training import RunExistsError, run_training
+
+    try:
+        result = run_training(config, run_dir, resume=resume,
+                              progress_bar=not args.no_progress, log=_say)
+    except RunExistsError as e:
+        raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); pass --resume "
+                       f"{e.run_dir} to continue it or choose another --out") from None
+    return _report_run(result, config)
+
+
+def _report_run(result: Any, config: TrainConfig) -> int:
+    if result.signal is not None:
+        name = signal.Signals(result.signal).name
+        print(
+            f"sb3-flocking train: interrupted ({name}) at step {result.num_timesteps} of "
+            f"{config.total_steps}; checkpoint written to {result.checkpoint}; continue with: "
+            f"{_program('sb3-flocking')} train --resume {result.run_dir}",
+            file=sys.stderr,
+        )
+        return 128 + int(result.signal)
+    print(f"model: {result.model_path} ({result.num_timesteps} steps)", file=sys.stderr)
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from ..evaluation import (
+        check_model_matches,
+        evaluate_model,
+        format_table,
+        load_flock_model,
+        save_gif,
+        versus_baseline,
+    )
+    from ..modelspec import FlockModelSpec
+
+    torch.set_num_threads(1)
+    if args.gif is not None:
+        if Path(args.gif).suffix.lower() != ".gif":
+            raise CLIError(f"--gif {args.gif}: the file must end in .gif (it is written as a GIF)")
+        _check_writable_file(args.gif, "--gif")
+    model = load_flock_model(args.model, device=args.device)
+    spec = FlockModelSpec.from_model(model)
+    if spec.inferred:
+        print(
+            f"note: {args.model} carries no env configuration; assuming the defaults for "
+            f"N={spec.config.n_robots} {spec.config.action_mode} and w_a={spec.action_weight}",
+            file=sys.stderr,
+        )
+    check_model_matches(spec, args.robots, args.mode, model_name=str(args.model))
+    frames: list[np.ndarray] | None = [] if args.gif is not None else None
+    ev = evaluate_model(
+        model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
+        baseline=not args.no_baseline, frames=frames, frame_every=args.frame_every,
+    )
+    if args.json:
+        print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
+    else:
+        print(_report(ev, format_table, versus_baseline))
+    if frames is not None:
+        save_gif(frames, args.gif)
+        print(f"gif: {args.gif} ({len(frames)} frames)", file=sys.stderr)
+    return 0
+
+
+def _report(ev: Any, format_table: Any, versus_baseline: Any) -> str:
+    """The table of an evaluation, with the verdict line under it when there is a baseline."""
+    table = format_table(ev)
+    return f"{table}\n\n{versus_baseline(ev)}" if ev.baseline else table
+
+
+def _check_writable_file(path: str, option: str) -> None:
+    parent = Path(path).resolve().parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise CLIError(f"{option} {path}: cannot write into {parent}")
+
+
+# ---------------------------------------------------------------------------- demo
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from ..envs import FlockConfig
+    from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
+    from ..evaluation import save_gif, versus_baseline
+    from ..training import EPISODES_FILE, MODEL_FILE, run_training
+
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
+    config = TrainConfig(
+        env=FlockConfig(n_robots=25, action_mode="collective", reward=DEMO_REWARD),
+        total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
+        learning_starts=min(args.episode_steps, args.steps), checkpoint_every=0,
+    )
+    say = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    say(
+        f"demo: DDPG with the paper's network and hyper-parameters on N=25 robots, collective "
+        f"gains, {config.total_steps} env steps (the paper trains 100,000), with the reward that "
+        f"scores flocking (reward='{DEMO_REWARD}'; the paper's eq. 6 is best served by "
+        "switching the springs off: docs/environment.md)"
+    )
+    t0 = time.perf_counter()
+    result = run_training(config, out, progress_bar=not args.no_progress, log=say)
+    if result.signal is not None:
+        return _report_run(result, config)
+    say(f"demo: trained in {time.perf_counter() - t0:.0f} s")
+    from ..callbacks import count_csv_rows
+
+    if count_csv_rows(out / EPISODES_FILE):
+        plot_learning_curve(out / EPISODES_FILE, out / "learning_curve.png")
+    else:
+        say(f"demo: no training episode finished in {config.total_steps} steps, so no learning curve")
+    model = load_flock_model(out / MODEL_FILE)
+    say(
+        f"demo: evaluating on {args.eval_episodes} unseen seed"
+        f"{'s' if args.eval_episodes != 1 else ''} with "
+        f"{DEMO_EVAL_EPISODE_STEPS}-step episodes, beside the constant mid-gain baseline"
+    )
+    frames: list[np.ndarray] = []
+    ev = evaluate_model(model, episodes=args.eval_episodes,
+                        episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=10)
+    table = _report(ev, format_table, versus_baseline)
+    (out / "evaluation.md").write_text(table + "\n")
+    (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
+    save_gif(frames, out / "episode.gif")
+    print(table)
+    say(
+        f"\ndemo: done in {time.perf_counter() - t0:.0f} s. Everything is in {out}/:\n"
+        f"  {'  '.join(sorted(p.name for p in out.iterdir() if not p.name.startswith('.')))}\n"
+        f"  evaluate again (the table above): {_program('sb3-flocking')} evaluate "
+        f"{out / MODEL_FILE} --episodes {args.eval_episodes} "
+        f"--episode-steps {DEMO_EVAL_EPISODE_STEPS}\n"
+        f"  TensorBoard: {_program('tensorboard')} --logdir {out / 'tensorboard'}"
+    )
+    print(out)
+    return 0
+
+
+# ---------------------------------------------------------------------------- sweep
+
+#: ``sweep``'s options that are not settings of the study: library argument -> option.
+SWEEP_ARGS = {"storage": "storage", "study_name": "study_name", "n_trials": "n_trials",
+              "timeout": "timeout", "pruner": "pruner", "sampler_seed": "sampler_seed",
+              "heartbeat": "heartbeat", "out": "out"}
+
+
+def sweep_settings(args: argparse.Namespace) -> Any:
+    """The :class:`~sb3_flocking.sweep.SweepSettings` of ``sweep``'s options."""
+    from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
+
+    train = opts.with_options(default_trial(),
+                              opts.given(args, opts.train_options(SEARCHED_FIELDS)))
+    own = opts.given(args, opts.dataclass_options(SweepSettings, {"train"}))
+    return SweepSettings(train=train, **own)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from ..sweep import baseline_score, best_summary, best_trial, run_sweep, trials_table
+
+    settings = sweep_settings(args)
+    storage = args.storage or os.environ.get(SWEEP.storage_env) or SWEEP.storage
+    study = run_sweep(
+        settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
+        timeout=args.timeout, pruner=args.pruner, sampler_seed=args.sampler_seed,
+        heartbeat=args.heartbeat, out=args.out,
+        log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr, flush=True),
+    )
+    print(f"study {study.study_name!r}: {len(study.trials)} trials")
+    print()
+    print(trials_table(study))
+    print()
+    print(best_summary(study))
+    found = best_trial(study)
+    if found is not None:
+        best, config = found
+        command = opts.train_command(config, _program("sb3-flocking"),
+                                     f"runs/best-trial-{best.number}")
+        print(f"its settings: {command}\n(the same with --steps {TRAIN.total_steps} trains it "
+              "with the paper's budget)")
+    base = baseline_score(settings)
+    ttf = "never" if base.time_to_flock is None else f"{base.time_to_flock:.0f}"
+    print(f"baseline (constant mid gains, the same seeds): score {base.value:.6g} (flocked "
+          f"{base.flocked:.2f}, time to flock {ttf}, reference return {base.reference_return:.4g})")
+    return 0

@@ -1,0 +1,260 @@
+"""The command line's options of a run, built from the fields of the settings they set.
+
+``sb3-flocking train`` and ``sb3-flocking sweep`` take one option per field of
+:class:`~sb3_flocking.train_config.TrainConfig` (and the env fields it exposes,
+:data:`~sb3_flocking.train_config.ENV_FIELDS`), ``sweep`` one more per field of
+:class:`~sb3_flocking.sweep.SweepSettings`. An option is named after its field
+(``batch_size``: ``--batch-size``) unless :data:`ALIASES` gives it another name; its help
+and default come from the field. The library's messages name fields; :func:`option_names`
+says them as options. Torch-free: ``--help`` loads neither torch nor SB3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import shlex
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from ..recipes import RECIPES
+from ..train_config import BY_REWARD, ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
+from ..validation import SQUARE_SWARM_RULE, is_square_swarm
+
+#: Fields whose option has another name (field -> option without ``--``): the one alias
+#: table. ``reward_weights[i]`` is element i of the env's ``(w_F, w_psi)``.
+ALIASES: dict[str, str] = {
+    "n_robots": "robots", "action_mode": "mode", "total_steps": "steps",
+    "learning_rate": "lr", "action_weight": "w_action",
+    "reward_weights[0]": "w_force", "reward_weights[1]": "w_align",
+}
+#: The help of the two options of ``reward_weights``.
+_WEIGHT_HELP = {"reward_weights[0]": "w_F of eq. 6", "reward_weights[1]": "w_psi of eq. 6"}
+#: How a run is kept, not what it trains: left out of a command that repeats a run.
+_HOW_KEPT = frozenset({"checkpoint_every", "threads"})
+
+
+# ---------------------------------------------------------------------------- value types
+
+
+def int_at_least(low: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an int >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an int >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"int >= {low}"
+    return parse
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def robots(text: str) -> int:
+    """A swarm size on a square lattice, the one rule of every subcommand's ``--robots``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {text!r}") from None
+    if not is_square_swarm(value):
+        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {value}")
+    return value
+
+
+robots.__name__ = "swarm size"
+POS, NONNEG = int_at_least(1), int_at_least(0)
+
+
+def num(value: float) -> str:
+    """A default as help text shows it: ``10``, ``0.2``, ``1e-4``."""
+    text = f"{value:g}"
+    if value and abs(value) < 1e-3 and "e" not in text:
+        text = f"{value:.0e}"
+    return text.replace("e-0", "e-")
+
+
+def by_reward(name: str) -> str:
+    """``"1 with --reward paper, 0 with --reward flocking"``: a default that follows the
+    reward (:mod:`sb3_flocking.recipes`)."""
+    def fmt(value: object) -> str:
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
+                     for reward, r in RECIPES.items())
+
+
+# ---------------------------------------------------------------------------- the options
+
+
+@dataclasses.dataclass(frozen=True)
+class ConfigOption:
+    """One option of a settings field.
+
+    :param field: the field: of TrainConfig, an env field of :data:`ENV_FIELDS`
+        (``reward_weights[0]`` for one element), or of SweepSettings.
+    :param help: the field's one-line help.
+    :param kind: ``"int"``, ``"float"``, ``"str"`` or ``"bool"``.
+    :param low: the lowest int allowed.
+    :param choices: the names allowed.
+    """
+
+    field: str
+    help: str
+    kind: str
+    low: int | None = None
+    choices: tuple[str, ...] | None = None
+
+    @property
+    def name(self) -> str:
+        """The option without ``--``, with underscores (argparse's dest)."""
+        return ALIASES.get(self.field, self.field)
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+    def argparse_type(self) -> Any:
+        if self.field == "n_robots":
+            return robots
+        if self.kind == "int":
+            return int if self.low is None else int_at_least(self.low)
+        return finite_float if self.kind == "float" else None
+
+
+def dataclass_options(cls: type, exclude: Iterable[str] = ()) -> list[ConfigOption]:
+    """An option per field of the settings dataclass ``cls`` that has a ``help``."""
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.name in exclude or "help" not in f.metadata:
+            continue
+        kind = str(f.type).split("|")[0].strip()
+        out.append(ConfigOption(f.name, f.metadata["help"], kind, f.metadata.get("low"),
+                                f.metadata.get("choices")))
+    return out
+
+
+def train_options(exclude: Iterable[str] = ()) -> list[ConfigOption]:
+    """The options of a run: the env fields of :data:`ENV_FIELDS`, then TrainConfig's."""
+    exclude = set(exclude)
+    env: list[ConfigOption] = []
+    for name in ENV_FIELDS:
+        if name in exclude:
+            continue
+        if name == "reward_weights":
+            env += [ConfigOption(k, h, "float") for k, h in _WEIGHT_HELP.items()]
+        else:
+            kind = "int" if name == "n_robots" else "str"
+            env.append(ConfigOption(name, ENV_HELP[name], kind, choices=ENV_CHOICES.get(name)))
+    return env + dataclass_options(TrainConfig, exclude)
+
+
+def get(config: TrainConfig, field: str) -> Any:
+    """The value of an option's field in ``config``."""
+    if field.startswith("reward_weights["):
+        return config.env.reward_weights[int(field[-2])]
+    return getattr(config.env if field in ENV_FIELDS else config, field)
+
+
+def default_text(config: TrainConfig, option: ConfigOption) -> str:
+    """The default of ``option`` in ``config`` as its help shows it."""
+    if option.field in BY_REWARD or option.field == "observation":
+        return by_reward(option.field)
+    value = get(config, option.field)
+    return num(value) if isinstance(value, float) else str(value)
+
+
+def add_options(parser: argparse.ArgumentParser, options: list[ConfigOption],
+                defaults: dict[str, str], help: dict[str, str] | None = None) -> None:
+    """Add ``options`` to ``parser``, each defaulting to None (so that what was given is
+    known) with ``(default X)`` from ``defaults`` (field -> text) in its help."""
+    for o in options:
+        text = (help or {}).get(o.field, o.help)
+        if o.field in defaults:
+            text += f" (default {defaults[o.field]})"
+        if o.kind == "bool":
+            parser.add_argument(o.flag, dest=o.name, action="store_true", default=None, help=text)
+        else:
+            parser.add_argument(o.flag, dest=o.name, type=o.argparse_type(), choices=o.choices,
+                                help=text)
+
+
+def add_train_options(parser: argparse.ArgumentParser, defaults: TrainConfig,
+                      exclude: Iterable[str] = (), help: dict[str, str] | None = None) -> None:
+    """Add an option per field of a run (:func:`train_options`), defaults from ``defaults``."""
+    options = train_options(exclude)
+    add_options(parser, options, {o.field: default_text(defaults, o) for o in options}, help)
+
+
+def given(args: argparse.Namespace, options: list[ConfigOption]) -> dict[str, Any]:
+    """field -> value of the options given on the command line."""
+    return {o.field: getattr(args, o.name) for o in options
+            if getattr(args, o.name, None) is not None}
+
+
+def with_options(config: TrainConfig, changes: dict[str, Any]) -> TrainConfig:
+    """``config`` with the fields of :func:`given` changed (``reward_weights[i]`` too)."""
+    changes = dict(changes)
+    weights = list(config.env.reward_weights)
+    for i in (0, 1):
+        key = f"reward_weights[{i}]"
+        if key in changes:
+            weights[i] = changes.pop(key)
+            changes["reward_weights"] = tuple(weights)
+    return config.replace(**changes)
+
+
+def train_command(config: TrainConfig, program: str, out: str) -> str:
+    """The ``train`` command that trains ``config`` again, in ``out`` (every field that it
+    trains with, floats to full precision; how the run is kept is left to the defaults)."""
+    words = [program, "train"]
+    for o in train_options(exclude=_HOW_KEPT):
+        value = get(config, o.field)
+        words += [o.flag, repr(value) if isinstance(value, float) else str(value)]
+    return " ".join(map(shlex.quote, [*words, "--out", out]))
+
+
+# ---------------------------------------------------------------------------- messages
+
+
+def field_flags(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """field -> option of every settings field (``extra``: a command's own)."""
+    flags = {o.field: o.flag for o in train_options()}
+    flags["reward_weights"] = "--w-force/--w-align"
+    from ..sweep.space import SweepSettings
+
+    flags |= {o.field: o.flag for o in dataclass_options(SweepSettings)}
+    return flags | {f: "--" + opt.replace("_", "-") for f, opt in (extra or {}).items()}
+
+
+def option_names(msg: str, extra: dict[str, str] | None = None) -> str:
+    """A library message in the command line's words: a field it names at the start
+    (``"n_envs must be ..."``), as ``field=value`` (``"total_steps=40"``) or, for a name
+    with an underscore, anywhere, becomes the option (``"--n-envs must be ..."``,
+    ``"--steps 40"``).
+
+    :param extra: a command's own field -> option (without ``--``) names.
+    """
+    flags = field_flags(extra)
+    for f, flag in sorted(flags.items(), key=lambda kv: -len(kv[0])):
+        if "[" in f:
+            continue
+        if msg.startswith(f + " "):
+            msg = flag + msg[len(f):]
+        msg = re.sub(rf"(?<![\w.-]){re.escape(f)}=", flag + " ", msg)
+        if "_" in f:
+            msg = re.sub(rf"(?<![\w.-]){re.escape(f)}(?![\w=])", flag, msg)
+    return msg

@@ -1,0 +1,92 @@
+"""The score of a trained policy (maximised by a sweep): :func:`flock_score`.
+
+For ``E`` evaluation episodes of ``T`` steps, on seeds from
+:data:`~sb3_flocking.sweep.space.SWEEP_SEED_BASE`:
+
+* ``F``: the flocked fraction (episodes whose swarm flocked, docs/physics.md, "Metrics");
+* ``S``: mean over the flocked episodes of ``1 - time_to_flock / T`` (0 if none flocked);
+* ``q = 1/2 + atan(r) / pi`` with ``r`` the mean reward per step under the *reference*
+  weights :data:`REFERENCE_REWARD_WEIGHTS` and no action term.
+
+``score = F + S / (E + 1) + q / (E (E + 1) T)`` orders trials lexicographically: more flocked
+episodes first, then faster flocking, then a higher reference return. The return is measured
+with fixed weights because the trials' own weights differ: under its own weights, a trial
+would score higher just by choosing a larger ``w_psi`` or ``w_a``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ..evaluation import EpisodeResult, evaluation_seeds, run_episodes
+from ..modelspec import FlockModelSpec
+from ..settings import TRAIN
+from .space import SweepSettings
+
+#: (w_F, w_psi) of the reference return in the score: the env's defaults, the paper's w_F = 10
+#: and w_psi = 1. The action term is left out (it rewards large gains, not a flock).
+REFERENCE_REWARD_WEIGHTS = TRAIN.reward_weights
+@dataclass(frozen=True)
+class Score:
+    """:func:`flock_score` and its parts."""
+
+    value: float
+    flocked: float
+    time_to_flock: float | None
+    reference_return: float
+    episodes: int
+
+    def attrs(self) -> dict[str, Any]:
+        return {"flocked": self.flocked, "time_to_flock": self.time_to_flock,
+                "reference_return": self.reference_return, "eval_episodes": self.episodes}
+
+
+def flock_score(episodes: Sequence[EpisodeResult], episode_steps: int) -> Score:
+    """The sweep's objective (see the module docstring): flocked fraction, then speed of
+    flocking, then the reference return, folded into one float that orders them
+    lexicographically. ``episodes`` must have been run under the reference weights."""
+    e, t = len(episodes), int(episode_steps)
+    if e < 1 or t < 1:
+        raise ValueError("flock_score needs at least one episode of at least one step")
+    flocked = [ep for ep in episodes if ep.flocked]
+    f = len(flocked) / e
+    ttf = sum(ep.time_to_flock for ep in flocked) / len(flocked) if flocked else None
+    s = 1.0 - ttf / t if ttf is not None else 0.0
+    ret = sum(ep.episode_return for ep in episodes) / e
+    per_step = ret / t
+    q = 0.5 + math.atan(per_step) / math.pi if math.isfinite(per_step) else 0.0
+    value = f + s / (e + 1) + q / (e * (e + 1) * t)
+    return Score(value=value, flocked=f, time_to_flock=ttf, reference_return=ret, episodes=e)
+
+
+def score_model(model: Any, episodes: int, settings: SweepSettings) -> Score:
+    """Score ``model`` on ``episodes`` held-out seeds under the reference weights."""
+    spec = FlockModelSpec.from_model(model)
+    seeds = evaluation_seeds(spec, episodes, settings.eval_seed)
+    ref = replace(spec, config=replace(spec.config, reward_weights=REFERENCE_REWARD_WEIGHTS),
+                  action_weight=0.0)
+
+    def act(obs: Any) -> Any:
+        return model.predict(obs, deterministic=True)[0]
+
+    results = run_episodes(act, ref, seeds, settings.eval_episode_steps)
+    return flock_score(results, settings.eval_episode_steps)
+
+
+def baseline_score(settings: SweepSettings) -> Score:
+    """The score of the constant mid-box gains (evaluate's baseline) on the sweep's seeds."""
+    import numpy as np
+
+    from ..evaluation import constant_gains
+
+    config = replace(settings.train.env, reward_weights=REFERENCE_REWARD_WEIGHTS)
+    spec = FlockModelSpec(config=config, action_weight=0.0)
+    gains = constant_gains(spec)
+    seeds = range(settings.eval_seed, settings.eval_seed + settings.eval_episodes)
+    results = run_episodes(lambda obs: np.tile(gains, (len(obs), 1)), spec, list(seeds),
+                           settings.eval_episode_steps)
+    return flock_score(results, settings.eval_episode_steps)
+

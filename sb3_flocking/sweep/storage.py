@@ -1,0 +1,185 @@
+"""Where a study lives: Optuna's RDB storage (SQLite or PostgreSQL), opening and joining it.
+
+Workers coordinate only through the storage: a local SQLite file by default, or any Optuna
+RDB URL (``postgresql://user:pass@host/db``) for workers on several machines. The study's
+first worker stores its settings and a worker with different ones is refused. Heartbeats
+mark the trials of a worker that died as failed, and such a trial is queued again with the
+same parameters (up to :data:`MAX_RETRIES` times).
+"""
+
+from __future__ import annotations
+
+import random
+import time
+import warnings
+from typing import TYPE_CHECKING, Any
+
+from ..settings import SWEEP
+from .space import SweepError, SweepSettings
+
+if TYPE_CHECKING:
+    import optuna
+
+#: Default storage: a SQLite file in the working directory (:data:`~sb3_flocking.settings.SWEEP`).
+DEFAULT_STORAGE = SWEEP.storage
+#: Environment variable that ``sb3-flocking sweep`` reads when no storage is given (so that
+#: a database password stays out of command lines and shell histories).
+STORAGE_ENV = SWEEP.storage_env
+DEFAULT_STUDY_NAME = SWEEP.study_name
+#: Seconds between a running trial's heartbeats; a trial silent for twice that is failed.
+DEFAULT_HEARTBEAT = SWEEP.heartbeat
+#: How often a trial whose worker died is queued again.
+MAX_RETRIES = 2
+#: Study user attribute that holds the settings every worker must share.
+SETTINGS_ATTR = "sb3_flocking.sweep.settings"
+
+
+
+def storage_url(storage: str) -> str:
+    """An Optuna RDB URL; a plain path is taken as a SQLite file.
+
+    A ``postgresql://`` (or ``postgres://``) URL without a driver gets the installed one,
+    psycopg2 (the ``sweep`` extra's) first: SQLAlchemy 2.1 would otherwise pick psycopg 3.
+    """
+    import importlib.util
+
+    if "://" not in storage:
+        return f"sqlite:///{storage}"
+    scheme, rest = storage.split("://", 1)
+    if scheme in ("postgresql", "postgres"):
+        for driver in ("psycopg2", "psycopg"):
+            if importlib.util.find_spec(driver) is not None:
+                return f"postgresql+{driver}://{rest}"
+        return f"postgresql://{rest}"
+    return storage
+
+
+def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:
+    """Optuna's RDB storage with heartbeats and re-queueing of trials whose worker died."""
+    import optuna
+
+    url = storage_url(storage)
+    if url.startswith("sqlite"):
+        # Workers wait for each other's writes instead of failing on "database is locked".
+        engine_kwargs: dict[str, Any] = {"connect_args": {"timeout": 120}}
+    else:
+        engine_kwargs = {"pool_pre_ping": True}
+    retry_cls = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        if retry_cls is not None:  # Optuna >= 4.9
+            callbacks = {"heartbeat_stale_trial_callback": retry_cls(max_retry=MAX_RETRIES)}
+        else:
+            callbacks = {"failed_trial_callback":
+                         optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRIES)}
+        for attempt in range(1, _OPEN_ATTEMPTS + 1):
+            try:
+                return optuna.storages.RDBStorage(
+                    url, engine_kwargs=engine_kwargs, heartbeat_interval=int(heartbeat),
+                    **callbacks,
+                )
+            except ImportError as e:
+                raise SweepError(f"storage {_redact(url)}: {e} (for PostgreSQL: pip install "
+                                 "psycopg2-binary)") from None
+            except Exception as e:  # sqlalchemy's errors: a bad URL, a server that is down
+                if attempt < _OPEN_ATTEMPTS and _is_creation_race(e):
+                    time.sleep(random.uniform(0.2, 1.0) * attempt)
+                    continue
+                msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                raise SweepError(f"storage {_redact(url)}: cannot open it ({msg})") from None
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+#: Tries at opening a storage that other workers are creating at the same moment.
+_OPEN_ATTEMPTS = 6
+
+
+def _is_creation_race(e: BaseException) -> bool:
+    """Two workers that open a new database at once both create Optuna's tables; the loser
+    gets a duplicate key (PostgreSQL: pg_type; SQLite: alembic_version), a "table already
+    exists", or SQLite's "database is locked". Opening again then finds the tables."""
+    try:
+        from sqlalchemy import exc
+    except ImportError:  # pragma: no cover - optuna depends on sqlalchemy
+        return False
+    if isinstance(e, (exc.IntegrityError, exc.ProgrammingError)):
+        return True
+    return isinstance(e, exc.OperationalError) and (
+        "locked" in str(e) or "already exists" in str(e))
+
+
+def _redact(url: str) -> str:
+    """The URL without its password."""
+    if "://" in url and "@" in url:
+        scheme, rest = url.split("://", 1)
+        cred, host = rest.rsplit("@", 1)
+        if ":" in cred:
+            return f"{scheme}://{cred.split(':', 1)[0]}:***@{host}"
+    return url
+
+
+def open_study(
+    storage: str,
+    study_name: str = DEFAULT_STUDY_NAME,
+    settings: SweepSettings | None = None,
+    pruner: str | optuna.pruners.BasePruner = "median",
+    sampler_seed: int | None = None,
+    heartbeat: int = DEFAULT_HEARTBEAT,
+) -> optuna.Study:
+    """Create the study or join it. With ``settings``, a study started with other settings is
+    refused; the first worker stores its own."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    st = make_storage(storage, heartbeat)
+    if not isinstance(pruner, str):
+        p: optuna.pruners.BasePruner = pruner
+    elif pruner == "median":
+        # Prune below the median of earlier trials at the same step, once 3 trials have
+        # finished, and never before learning has started.
+        warmup = settings.train.learning_starts if settings is not None else 0
+        p = optuna.pruners.MedianPruner(
+            n_startup_trials=3, n_warmup_steps=warmup)
+    elif pruner == "none":
+        p = optuna.pruners.NopPruner()
+    else:
+        raise SweepError(f"pruner must be 'median' or 'none', got {pruner!r}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
+    study = optuna.create_study(storage=st, study_name=study_name, direction="maximize",
+                                sampler=sampler, pruner=p, load_if_exists=True)
+    if settings is not None:
+        _check_settings(study, settings, heartbeat)
+    return study
+
+
+def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int) -> None:
+    # The heartbeat too: a worker with a shorter one would fail the healthy trials of others.
+    mine = {**settings.to_dict(), "heartbeat": int(heartbeat)}
+    theirs = study.user_attrs.get(SETTINGS_ATTR)
+    if theirs is None:
+        study.set_user_attr(SETTINGS_ATTR, mine)
+        return
+    ours, other = _flat(mine), _flat(theirs)
+    diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()
+            if other.get(k) != v]
+    if diff:
+        raise SweepError(
+            f"study {study.study_name!r} was started with other settings ({'; '.join(diff)}); "
+            "give this worker the same settings or choose another study_name"
+        )
+
+
+
+def _flat(d: dict[str, Any]) -> dict[str, Any]:
+    """Nested settings as ``{"train.env.n_robots": 25, ...}``, so that a difference names the
+    field (settings stored by earlier versions are flat already); lists compare as lists."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in _flat(v).items()})
+        else:
+            out[k] = list(v) if isinstance(v, tuple) else v
+    return out

@@ -1,0 +1,204 @@
+"""The worker: train and score trials of a study until it has its ``n_trials``.
+
+Every worker of a study runs :func:`run_sweep` with the same settings (see
+:mod:`sb3_flocking.sweep.storage`); ``n_trials`` is the study's total. Each trial trains the
+paper's DDPG (:func:`~sb3_flocking.training.build_model`) with the drawn parameters and is
+scored on held-out seeds (:mod:`sb3_flocking.sweep.scoring`), reporting intermediate scores
+for pruning.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..training import atomic_save_model, build_model
+from .scoring import Score, score_model
+from .space import SweepError, SweepSettings, suggest_params
+from .storage import DEFAULT_HEARTBEAT, DEFAULT_STORAGE, DEFAULT_STUDY_NAME, open_study
+from .tables import LABELS, fmt_value
+
+if TYPE_CHECKING:
+    import optuna
+
+
+
+def train_and_score(
+    settings: SweepSettings,
+    params: dict[str, float],
+    report: Callable[[float, int], None] | None = None,
+    save_to: Path | None = None,
+) -> Score:
+    """Train one trial and score it: the objective without Optuna.
+
+    Training runs in ``settings.evals`` chunks; after each chunk but the last, the policy is
+    scored on ``prune_episodes`` episodes and ``report(score, num_timesteps)`` is called
+    (which may raise to stop the trial). The last chunk ends with the full evaluation.
+    """
+    import torch as th
+
+    th.set_num_threads(1)
+    model = build_model(settings.train_config(params))
+    done = 0
+    for k in range(1, settings.evals + 1):
+        target = settings.train.total_steps * k // settings.evals
+        model.learn(total_timesteps=target - done, reset_num_timesteps=(k == 1),
+                    progress_bar=False)
+        done = target
+        if k < settings.evals and report is not None:
+            report(score_model(model, settings.prune_episodes, settings).value,
+                   int(model.num_timesteps))
+    score = score_model(model, settings.eval_episodes, settings)
+    if save_to is not None:
+        save_to.mkdir(parents=True, exist_ok=True)
+        atomic_save_model(model, save_to / "model.zip")
+    return score
+
+@dataclass
+class Budget:
+    """Trials of a study by what they mean for its ``n_trials``."""
+
+    done: int = 0      # COMPLETE, PRUNED, or FAIL and not queued again
+    running: int = 0
+    waiting: int = 0   # queued (a retry of a trial whose worker died)
+    superseded: set[int] = field(default_factory=set)
+
+
+def budget(study: optuna.Study) -> Budget:
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False)
+    b = Budget()
+    for t in trials:
+        b.superseded.update(int(n) for n in t.system_attrs.get("retry_history", []))
+    for t in trials:
+        if t.state in (TrialState.COMPLETE, TrialState.PRUNED):
+            b.done += 1
+        elif t.state == TrialState.FAIL and t.number not in b.superseded:
+            b.done += 1
+        elif t.state == TrialState.RUNNING:
+            b.running += 1
+        elif t.state == TrialState.WAITING:
+            b.waiting += 1
+    return b
+
+
+def run_sweep(
+    settings: SweepSettings,
+    storage: str = DEFAULT_STORAGE,
+    study_name: str = DEFAULT_STUDY_NAME,
+    n_trials: int = 20,
+    timeout: float | None = None,
+    pruner: str | optuna.pruners.BasePruner = "median",
+    sampler_seed: int | None = None,
+    heartbeat: int = DEFAULT_HEARTBEAT,
+    out: str | os.PathLike[str] | None = None,
+    log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr, flush=True),
+) -> optuna.Study:
+    """Work on a study until it has ``n_trials`` finished trials, or ``timeout`` seconds.
+
+    A worker starts a trial while the study has fewer than ``n_trials`` trials finished,
+    running or queued. When the rest of the budget is held by trials running on other
+    workers, it waits (polling every ``heartbeat`` seconds) until they finish, or until their
+    worker is found dead and a trial is queued again, which it then runs. No trial starts
+    after ``timeout`` seconds; one that is running finishes. Two workers that ask for the
+    study's last trial at the same moment may both start one: a study can end with up to
+    (workers - 1) trials more than ``n_trials``.
+
+    :param out: if given, each finished trial's model goes to ``out/trial-NNNN/model.zip``.
+    :return: the study.
+    """
+    import optuna
+
+    if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 0:
+        raise SweepError(f"n_trials must be an int >= 0, got {n_trials!r}")
+    if timeout is not None and not timeout > 0:
+        raise SweepError(f"timeout must be > 0 seconds, got {timeout!r}")
+    study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    out_dir = Path(out) if out is not None else None
+    objective = _Objective(settings, worker, out_dir, log)
+    start = time.monotonic()
+    announced_wait = False
+    while True:
+        if timeout is not None and time.monotonic() - start >= timeout:
+            log(f"sweep: timeout={timeout:g} s reached; this worker stops")
+            break
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            optuna.storages.fail_stale_trials(study)
+        b = budget(study)
+        if b.done >= n_trials:
+            break
+        if b.waiting == 0 and b.done + b.running >= n_trials:
+            if not announced_wait:
+                log(f"sweep: waiting for {b.running} trial(s) running on other workers")
+                announced_wait = True
+            pause = float(heartbeat)
+            if timeout is not None:
+                pause = min(pause, max(0.0, timeout - (time.monotonic() - start)))
+            time.sleep(max(pause, 0.1))
+            continue
+        announced_wait = False
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
+    return study
+
+
+class _Objective:
+    def __init__(self, settings: SweepSettings, worker: str, out: Path | None,
+                 log: Callable[[str], None]) -> None:
+        self.settings, self.worker, self.out, self.log = settings, worker, out, log
+
+    def __call__(self, trial: optuna.Trial) -> float:
+        import optuna
+
+        t0 = time.monotonic()
+        params = suggest_params(trial, self.settings)
+        trial.set_user_attr("worker", self.worker)
+        retried = _retried_from(trial)
+        note = f" (re-run of trial {retried})" if retried is not None else ""
+        self.log(f"trial {trial.number}{note} on {self.worker}: {_fmt_params(params)}")
+
+        def report(value: float, step: int) -> None:
+            trial.report(value, step)
+            if trial.should_prune():
+                trial.set_user_attr("steps", step)
+                trial.set_user_attr("seconds", round(time.monotonic() - t0, 1))
+                self.log(f"trial {trial.number}: pruned at step {step} (score {value:.6g})")
+                raise optuna.TrialPruned(f"score {value:.6g} at step {step}")
+
+        save_to = self.out / f"trial-{trial.number:04d}" if self.out is not None else None
+        score = train_and_score(self.settings, params, report, save_to)
+        for k, v in score.attrs().items():
+            trial.set_user_attr(k, v)
+        trial.set_user_attr("steps", self.settings.train.total_steps)
+        trial.set_user_attr("seconds", round(time.monotonic() - t0, 1))
+        if save_to is not None:
+            trial.set_user_attr("model", str(save_to / "model.zip"))
+        ttf = "never" if score.time_to_flock is None else f"{score.time_to_flock:.0f}"
+        self.log(f"trial {trial.number}: score {score.value:.6g} (flocked {score.flocked:.2f}, "
+                 f"time to flock {ttf}, reference return {score.reference_return:.4g}) in "
+                 f"{time.monotonic() - t0:.0f} s")
+        return score.value
+
+
+def _retried_from(trial: optuna.Trial) -> int | None:
+    """The number of the trial that ``trial`` re-runs (its worker died), if any."""
+    for t in trial.study.get_trials(deepcopy=False):
+        if t.number == trial.number:
+            n = t.system_attrs.get("failed_trial")
+            return None if n is None else int(n)
+    return None
+
+
+def _fmt_params(params: dict[str, float]) -> str:
+    return ", ".join(f"{LABELS.get(k, k)}={fmt_value(k, v)}" for k, v in params.items())

@@ -1,0 +1,193 @@
+"""What defines a training run, torch-free: :class:`TrainConfig`, saved as ``config.json``.
+
+A run holds the env it trains on, a :class:`~sb3_flocking.FlockConfig`, and the settings of
+the agent and of the run around it. Each field is declared once, here, with its default
+read from :mod:`sb3_flocking.settings` (or, for the fields that follow from the reward,
+from :mod:`sb3_flocking.recipes`) and a one-line ``help`` that ``sb3-flocking train`` and
+``sb3-flocking sweep`` show: the command line builds its options from these fields.
+
+Numpy and the envs' config only, so that the command line's parser can read it without
+loading torch. The agent is built from it by :func:`sb3_flocking.training.build_model`.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import Field, asdict, dataclass, field, fields, replace
+from typing import Any
+
+from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
+from .recipes import recipe
+from .settings import TRAIN
+from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
+from .validation import choice as _choice
+from .validation import finite as _finite
+
+#: Exploration noises of ``TrainConfig.noise``.
+NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
+#: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (with momentum) or Adam.
+OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
+#: Fields that may change when a run is resumed (the rest define the run).
+RESUMABLE: frozenset[str] = frozenset({"total_steps", "checkpoint_every", "device", "threads"})
+#: What the reward's recipe sets where a field is None (:mod:`sb3_flocking.recipes`).
+BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs")
+
+#: The env fields that a run's settings expose (the rest keep FlockConfig's defaults).
+ENV_FIELDS: tuple[str, ...] = ("n_robots", "action_mode", "reward_weights", "reward",
+                               "observation")
+#: Help of the env fields, for the command line (FlockConfig documents them in full).
+ENV_HELP: dict[str, str] = {
+    "n_robots": f"swarm size N, {SQUARE_SWARM_RULE}",
+    "action_mode": "action mode: collective (3 gains) or individual (3 per robot)",
+    "reward_weights": "(w_F, w_psi) of eq. 6",
+    "reward": "paper: eq. 6; flocking: scores flocking (docs/environment.md)",
+    "observation": "paper: z-scored grid; relative: the grid with its scale kept",
+}
+#: Allowed values of the env fields that take a name.
+ENV_CHOICES: dict[str, tuple[str, ...]] = {
+    "action_mode": ACTION_MODES, "reward": REWARDS, "observation": OBSERVATIONS,
+}
+
+
+def _opt(default: Any, help: str, *, low: int | None = None,
+         choices: tuple[str, ...] | None = None) -> Any:
+    """A field with the metadata the command line reads: its help, the lowest int, choices."""
+    return field(default=default, metadata={"help": help, "low": low, "choices": choices})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run of ``sb3-flocking train`` (saved as config.json).
+
+    :param env: the task, a :class:`~sb3_flocking.FlockConfig` of a square swarm; a run
+        sets its ``n_robots``, ``action_mode``, ``reward_weights``, ``reward`` and
+        ``observation`` (the observation defaults to the reward's).
+    :param total_steps: total env steps over all parallel envs (paper: 100,000).
+    :param seed: seed of everything; sub-env i uses ``seed + i``.
+    :param action_weight: w_a of eq. 6's action term (paper: 1 to 3); None: the reward's
+        :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
+        ``"flocking"``).
+    :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
+    :param noise_sigma: noise scale in the normalised action space (default 0.2).
+    :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
+    :param episode_steps: episode length (paper and registered envs: 1000).
+    :param learning_starts: random-action steps before learning.
+    :param learning_rate: both networks (paper: 1e-4).
+    :param batch_size: minibatch (paper: 32).
+    :param buffer_size: replay buffer size.
+    :param checkpoint_every: env steps between checkpoints (0: only at the end and on a
+        signal).
+    :param device: torch device (``"cpu"``, ``"cuda"``, ``"auto"``).
+    :param threads: torch CPU threads (small networks train fastest on 1).
+    :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
+        defaults).
+    :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping;
+        None: the reward's recipe (0 for the paper, 10 for flocking); see
+        :class:`~sb3_flocking.FlockPolicy`.
+
+    A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
+    flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
+    ``w_align``, ``w_action``).
+    """
+
+    env: FlockConfig = field(default_factory=FlockConfig)
+    total_steps: int = _opt(TRAIN.total_steps, "total env steps", low=1)
+    seed: int = _opt(TRAIN.seed, "seed of everything", low=0)
+    action_weight: float | None = _opt(None, "w_a of eq. 6's action term")
+    noise: str = _opt(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
+    noise_sigma: float = _opt(TRAIN.noise_sigma,
+                              "noise scale in the normalised action space [-1, 1]")
+    n_envs: int | None = _opt(None, "parallel swarms", low=1)
+    episode_steps: int = _opt(TRAIN.episode_steps, "episode length", low=1)
+    learning_starts: int = _opt(TRAIN.learning_starts, "random steps first", low=0)
+    learning_rate: float = _opt(TRAIN.learning_rate, "learning rate")
+    batch_size: int = _opt(TRAIN.batch_size, "minibatch", low=1)
+    buffer_size: int = _opt(TRAIN.buffer_size, "replay buffer", low=1)
+    checkpoint_every: int = _opt(TRAIN.checkpoint_every,
+                                 "env steps between checkpoints; 0: end only", low=0)
+    device: str = _opt(TRAIN.device, "torch device")
+    threads: int = _opt(TRAIN.threads, "torch CPU threads", low=1)
+    optimizer: str = _opt(TRAIN.optimizer, "sgd: the paper's, with momentum; adam: torch's Adam",
+                          choices=OPTIMIZERS)
+    max_grad_norm: float | None = _opt(None, "clip each network's gradient norm; 0: no clipping")
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        if not isinstance(self.env, FlockConfig):
+            raise TypeError(f"env must be a FlockConfig, got {self.env!r}")
+        if self.env.grid_shape[0] != self.env.grid_shape[1] or not is_square_swarm(self.env.n_robots):
+            raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
+        _choice("noise", self.noise, NOISE_TYPES)
+        defaults = recipe(self.env.reward)  # what the reward implies where nothing is given
+        for name in BY_REWARD:
+            if getattr(self, name) is None:
+                set_(name, getattr(defaults, name))
+        for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
+                     "threads", "seed", "learning_starts", "checkpoint_every"):
+            set_(name, _int(name, getattr(self, name), self.field(name).metadata["low"]))
+        set_("action_weight", _finite("action_weight", self.action_weight))
+        set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
+        set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
+        _choice("optimizer", self.optimizer, OPTIMIZERS)
+        set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
+        if not isinstance(self.device, str) or not self.device:
+            raise ValueError(f"device must be a torch device name, got {self.device!r}")
+
+    @classmethod
+    def field(cls, name: str) -> Field[Any]:
+        """The dataclass field ``name`` (its metadata holds the command line's help)."""
+        return {f.name: f for f in fields(cls)}[name]
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with ``changes``; names of :data:`ENV_FIELDS` change the env."""
+        env = {k: changes.pop(k) for k in ENV_FIELDS if k in changes}
+        if "n_robots" in env:  # the lattice follows the swarm size
+            env["grid_shape"] = None
+        if env:
+            changes["env"] = replace(changes.get("env", self.env), **env)
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values, the env as its :meth:`FlockConfig.to_dict`."""
+        d = asdict(self)
+        d["env"] = self.env.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        """The config of :meth:`to_dict`, or of an earlier version's flat ``config.json``."""
+        d = dict(d)
+        env = d.pop("env", None)
+        legacy = {k: d.pop(k) for k in list(d) if k in _LEGACY}
+        if legacy:
+            env = dict(env or {})
+            for old, new in _LEGACY.items():
+                if old not in legacy or new == "reward_weights":
+                    continue
+                if new in ENV_FIELDS:
+                    env[new] = legacy[old]
+                else:
+                    d[new] = legacy[old]
+            if "w_force" in legacy or "w_align" in legacy:
+                w_f, w_psi = env.get("reward_weights", TRAIN.reward_weights)
+                env["reward_weights"] = (legacy.get("w_force", w_f), legacy.get("w_align", w_psi))
+        only_fields(cls, {**d, "env": env}, "train options")
+        if isinstance(env, dict):
+            env = FlockConfig.from_dict(env)
+        return cls(env=env, **d) if env is not None else cls(**d)
+
+
+#: Names of the flat ``config.json`` of versions up to 0.1 -> today's (env fields included).
+_LEGACY: dict[str, str] = {
+    "robots": "n_robots", "mode": "action_mode", "reward": "reward",
+    "observation": "observation", "steps": "total_steps", "w_action": "action_weight",
+    "w_force": "reward_weights", "w_align": "reward_weights",
+}
+
+
+def _int(name: str, value: Any, low: int | None) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):  # numpy ints too
+        raise ValueError(f"{name} must be an int, got {value!r}")
+    if low is not None and value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    return int(value)

@@ -1,0 +1,93 @@
+"""TrainConfig: one name per concept, the env as a FlockConfig, and the config.json of earlier
+versions still loads."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sb3_flocking.envs import FlockConfig
+from sb3_flocking.recipes import FLOCKING_RECIPE, PAPER_RECIPE
+from sb3_flocking.settings import TRAIN
+from sb3_flocking.train_config import ENV_FIELDS, TrainConfig
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+
+def test_the_env_is_a_flock_config_and_the_reward_sets_the_rest() -> None:
+    paper = TrainConfig()
+    assert paper.env == FlockConfig()
+    assert (paper.action_weight, paper.max_grad_norm, paper.n_envs, paper.env.observation) == (
+        PAPER_RECIPE.action_weight, PAPER_RECIPE.max_grad_norm, PAPER_RECIPE.n_envs,
+        PAPER_RECIPE.observation)
+    flocking = TrainConfig(env=FlockConfig(reward="flocking"))
+    assert (flocking.action_weight, flocking.max_grad_norm, flocking.n_envs,
+            flocking.env.observation) == (
+        FLOCKING_RECIPE.action_weight, FLOCKING_RECIPE.max_grad_norm, FLOCKING_RECIPE.n_envs,
+        FLOCKING_RECIPE.observation)
+    # What is given is kept.
+    given = TrainConfig(env=FlockConfig(reward="flocking", observation="paper"), n_envs=2,
+                        action_weight=0.5)
+    assert (given.env.observation, given.n_envs, given.action_weight) == ("paper", 2, 0.5)
+
+
+def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
+    c = TrainConfig().replace(n_robots=100, action_mode="individual", total_steps=50,
+                              reward_weights=(20.0, 1.0))
+    assert (c.env.n_robots, c.env.grid_shape, c.env.action_mode, c.env.reward_weights,
+            c.total_steps) == (100, (10, 10), "individual", (20.0, 1.0), 50)
+    assert set(ENV_FIELDS) <= {f for f in FlockConfig.__dataclass_fields__}
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    (dict(n_robots=24), "n_robots=24 is not a perfect square"),
+    (dict(total_steps=0), "total_steps must be an int >= 1, got 0"),
+    (dict(seed=-1), "seed must be an int >= 0, got -1"),
+    (dict(total_steps=2.5), "total_steps must be an int, got 2.5"),
+    (dict(noise="pink"), "noise must be one of 'ou', 'normal', 'none', got 'pink'"),
+    (dict(optimizer="rmsprop"), "optimizer must be one of 'sgd', 'adam'"),
+    (dict(learning_rate=0.0), "learning_rate must be > 0"),
+    (dict(action_weight=float("nan")), "action_weight must be a finite number"),
+    (dict(device=""), "device must be a torch device name"),
+])
+def test_errors_name_the_field(changes: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        TrainConfig().replace(**changes)
+
+
+def test_round_trip_and_unknown_keys() -> None:
+    c = TrainConfig(env=FlockConfig(n_robots=100, reward="flocking"), seed=4, n_envs=2)
+    assert TrainConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    with pytest.raises(ValueError, match=r"unknown train options \['lr'\]"):
+        TrainConfig.from_dict({**c.to_dict(), "lr": 1e-3})
+
+
+def test_the_flat_config_of_earlier_versions_loads() -> None:
+    old = {"robots": 100, "mode": "individual", "steps": 5000, "seed": 2, "w_force": 15.0,
+           "w_align": 2.0, "w_action": 1.5, "reward": "paper", "noise": "normal",
+           "learning_rate": 3e-4}
+    c = TrainConfig.from_dict(old)
+    assert (c.env.n_robots, c.env.action_mode, c.total_steps, c.seed, c.env.reward_weights,
+            c.action_weight, c.env.reward, c.noise, c.learning_rate) == (
+        100, "individual", 5000, 2, (15.0, 2.0), 1.5, "paper", "normal", 3e-4)
+    # Only one of the weights given: the other is the default's.
+    assert TrainConfig.from_dict({"w_force": 12.0}).env.reward_weights == (
+        12.0, TRAIN.reward_weights[1])
+
+
+def test_every_committed_config_json_loads_as_it_was_trained() -> None:
+    paths = sorted(RESULTS.rglob("config.json"))
+    assert len(paths) >= 20, paths
+    for path in paths:
+        data = json.loads(path.read_text())
+        if "train" not in data:
+            continue
+        c = TrainConfig.from_dict(data["train"])
+        old = data["train"]
+        assert c.env.n_robots == old.get("robots", old.get("env", {}).get("n_robots")), path
+        if "env" in data:  # the env the run was built with
+            now = c.env.to_dict()  # an earlier version's holds fewer fields, at their defaults
+            assert {k: now[k] for k in data["env"]} == data["env"], path
+        assert TrainConfig.from_dict(c.to_dict()) == c, path
