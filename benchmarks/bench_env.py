@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from sb3_flocking import AESFlockEnv
+from sb3_flocking.envs import ACTION_MODES
 from sb3_flocking import model as m
 
 SIZES = (25, 100, 400, 1600, 10000)
@@ -90,10 +91,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     per_robot = {}
     for n in SIZES:
-        for mode in ("collective", "individual"):
+        for mode in ACTION_MODES:
             env = AESFlockEnv(n_robots=n, action_mode=mode)
             env.reset(seed=0)
-            action = (mid if mode == "collective" else np.tile(mid, n)).astype(np.float32)
+            action = env.config.actions.action(mid, n).astype(np.float32)
             env.step(action)
             t1 = timed(lambda: env.step(action), 1)
             reps = max(3, int(budget / max(t1, 1e-7)))
@@ -107,7 +108,7 @@ def main() -> None:
                 naive_cell, ratio = f"{tn * 1e6:.1f}", f"{tn / t:.1f}x"
             print(f"| {n} | {mode} | {t * 1e6:.1f} | {1 / t:,.0f} | {naive_cell} | {ratio} "
                   f"| {t / n * 1e6:.3f} |")
-    for mode in ("collective", "individual"):
+    for mode in ACTION_MODES:
         print(f"\nper-robot cost N=10000 / N=1600 ({mode}): "
               f"{per_robot[(10000, mode)] / per_robot[(1600, mode)]:.2f}")
 

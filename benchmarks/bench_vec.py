@@ -37,7 +37,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import sb3_flocking  # noqa: F401  (registers the env IDs)
-from sb3_flocking import AESFlockVecEnv
+from sb3_flocking import ACTION_HIGH, AESFlockVecEnv
 
 N_ROBOTS = 100
 ENV_ID = "sb3_flocking:AESFlock100-v0"  # the prefix imports the package in a worker
@@ -115,7 +115,7 @@ def timed_steps(venv: VecEnv, actions: np.ndarray, min_seconds: float, repeats: 
 
 def throughput_table(batches: tuple[int, ...], min_seconds: float, repeats: int) -> str:
     rng = np.random.default_rng(0)
-    high = np.float32([2.0, 3.0, 0.07])
+    high = np.float32(ACTION_HIGH)
     names = ("AESFlockVecEnv", "DummyVecEnv", "SubprocVecEnv")
     rows = []
     for batch in batches:

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from sb3_flocking import AESFlockEnv
+from sb3_flocking.envs import ACTION_MODES
 
 
 def rss_mb() -> float:
@@ -31,7 +32,7 @@ def random_config(rng: np.random.Generator) -> dict:
     return dict(
         n_robots=int(rng.choice([4, 9, 25, 100, 400])),
         neighbours=str(rng.choice(["lattice4", "lattice8", "radius"])),
-        action_mode=str(rng.choice(["collective", "individual"])),
+        action_mode=str(rng.choice(list(ACTION_MODES))),
         dt=float(10 ** rng.uniform(-2, 1.3)),
         d_r=float(rng.choice([0.0, 10 ** rng.uniform(-3, 0)])),
         d_theta=float(rng.choice([0.0, 10 ** rng.uniform(-3, 0)])),
