@@ -12,25 +12,9 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
-from .settings import TRAIN
+from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, MAX_EPISODE_STEPS
 from .version import __version__
 from .wrappers import ActionMeanReward
-
-#: The registered environment IDs: the paper's four cases (N in {25, 100} x action mode).
-ENV_IDS: tuple[str, ...] = (
-    "AESFlock-v0",
-    "AESFlockIndividual-v0",
-    "AESFlock100-v0",
-    "AESFlock100Individual-v0",
-)
-_ENV_KWARGS = {
-    "AESFlock-v0": dict(n_robots=25, action_mode="collective"),
-    "AESFlockIndividual-v0": dict(n_robots=25, action_mode="individual"),
-    "AESFlock100-v0": dict(n_robots=100, action_mode="collective"),
-    "AESFlock100Individual-v0": dict(n_robots=100, action_mode="individual"),
-}
-#: Episode length of the registered envs (:data:`sb3_flocking.settings.TRAIN`'s).
-MAX_EPISODE_STEPS = TRAIN.episode_steps
 
 
 def register_envs() -> None:
@@ -39,9 +23,9 @@ def register_envs() -> None:
         if env_id not in gym.registry:
             gym.register(
                 id=env_id,
-                entry_point="sb3_flocking.envs:AESFlockEnv",
+                entry_point=ENTRY_POINT,
                 max_episode_steps=MAX_EPISODE_STEPS,
-                kwargs=_ENV_KWARGS[env_id],
+                kwargs=ENV_KWARGS[env_id],
             )
 
 

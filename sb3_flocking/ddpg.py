@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 from .envs import AESFlockEnv, FlockConfig
+from .envs.registry import ENTRY_POINT
 from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
 from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
 from .policies import FlockPolicy
@@ -40,8 +41,6 @@ from .train_config import NOISE_TYPES
 from .validation import finite as _finite
 from .wrappers import ActionMeanReward
 
-#: The entry point of the registered flocking envs.
-_ENTRY_POINT = "sb3_flocking.envs:AESFlockEnv"
 
 # The paper's constants and the defaults, under the names this module has always exported
 # (the values live in sb3_flocking.settings).
@@ -78,9 +77,9 @@ def env_kwargs_for(env_id: str) -> tuple[dict[str, Any], int]:
     try:
         spec = gym.spec(env_id)
     except Exception:
-        ids = [i for i, s in gym.registry.items() if s.entry_point == _ENTRY_POINT]
+        ids = [i for i, s in gym.registry.items() if s.entry_point == ENTRY_POINT]
         raise ValueError(f"unknown env ID {env_id!r}; flocking envs: {', '.join(ids)}") from None
-    if spec.entry_point not in (_ENTRY_POINT,) and spec.entry_point is not AESFlockEnv:
+    if spec.entry_point not in (ENTRY_POINT,) and spec.entry_point is not AESFlockEnv:
         raise ValueError(f"env ID {env_id!r} is not a flocking env (entry point {spec.entry_point})")
     return dict(spec.kwargs), int(spec.max_episode_steps or PAPER_EPISODE_STEPS)
 

@@ -22,18 +22,13 @@ import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from .hyperparams import DDPG_FILE
+from .hyperparams import DDPG_FILE, MONITOR_INFO_KEYWORDS  # noqa: F401 (named here before)
 from .modelspec import DEFAULT_ACTION_WEIGHT, spec_from_env
 from .wrappers import ActionMeanReward
 
 #: The shipped rl-zoo3 hyperparameter file (``-conf`` of ``python -m rl_zoo3.train``).
 HYPERPARAMS_FILE: Path = DDPG_FILE
 
-#: ``info`` keys that the yml's ``monitor_kwargs`` asks Monitor to log at each episode's end.
-MONITOR_INFO_KEYWORDS: tuple[str, ...] = (
-    "global_force", "alignment", "polarisation", "mean_strain", "time_to_flock", "flocked",
-    "action_reward",
-)
 
 
 def action_mean_reward(env: gym.Env, weight: float = DEFAULT_ACTION_WEIGHT) -> gym.Env:

@@ -37,6 +37,16 @@ def test_the_file_ships_in_the_package_with_every_env() -> None:
         assert env_id in data, env_id
 
 
+def test_the_shipped_file_is_the_one_the_settings_write() -> None:
+    """ddpg.yml is written from sb3_flocking.settings (python -m sb3_flocking.hyperparams):
+    a default changed there and the file rewritten, or the file edited by hand, shows here."""
+    from sb3_flocking.hyperparams import ddpg_hyperparams, ddpg_yaml
+
+    assert HYPERPARAMS_FILE.read_text() == ddpg_yaml(), (
+        "ddpg.yml is not what the settings give: run python -m sb3_flocking.hyperparams")
+    assert yaml.safe_load(ddpg_yaml()) == ddpg_hyperparams()
+
+
 def test_the_package_form_of_conf_reads_the_same_file() -> None:
     import importlib
 

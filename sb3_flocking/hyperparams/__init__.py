@@ -2,22 +2,86 @@
 
 ``ddpg.yml`` is the paper's DDPG set-up for the four registered envs. Give rl-zoo3 the file,
 ``-conf <path>`` (:data:`DDPG_FILE`; ``python -m sb3_flocking.zoo`` prints it), or this
-package, ``-conf sb3_flocking.hyperparams``: rl-zoo3 then reads :data:`hyperparams`, the same
-file's contents.
+package, ``-conf sb3_flocking.hyperparams``: rl-zoo3 then reads :data:`hyperparams`.
+
+Both are built from :mod:`sb3_flocking.settings` (:func:`ddpg_hyperparams`): the file is
+written by ``python -m sb3_flocking.hyperparams`` (:func:`ddpg_yaml`), so a default changed
+in the settings is one command away from the file, and ``tests/test_zoo.py`` checks that the
+shipped file is the one the settings give.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
+from ..envs.registry import ENV_IDS
+from ..recipes import PAPER_RECIPE
+from ..settings import TRAIN
+
 #: The DDPG hyperparameter file.
 DDPG_FILE = Path(__file__).resolve().with_name("ddpg.yml")
+#: ``info`` keys that ``monitor_kwargs`` asks Monitor to log at each episode's end.
+MONITOR_INFO_KEYWORDS: tuple[str, ...] = (
+    "global_force", "alignment", "polarisation", "mean_strain", "time_to_flock", "flocked",
+    "action_reward",
+)
+_NOISE = {"ou": "ornstein-uhlenbeck", "normal": "normal"}
+
+_HEADER = """\
+# rl-zoo3 hyperparameters of the paper's DDPG set-up (Bezcioglu et al. 2021, IV-D), the same
+# as sb3_flocking.paper_ddpg and `sb3-flocking train`. Written from sb3_flocking/settings.py by
+# `python -m sb3_flocking.hyperparams`: change a value there, not here. Train and replay with
+# (docs/sweeps.md):
+#
+#   python -m rl_zoo3.train --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \\
+#       -conf "$(python -m sb3_flocking.zoo)"     # this file; or: -conf sb3_flocking.hyperparams
+#   python -m rl_zoo3.enjoy --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \\
+#       -f logs/ --no-render -n 1000
+#
+# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path.
+# env_wrapper: sb3_flocking.zoo.action_mean_reward adds eq. 6's w_a * mean(a_norm) term *inside*
+#   rl-zoo3's Monitor (a plain ActionMeanReward there would sit outside it, and the logged
+#   returns would miss the term the agent trains on).
+# env_kwargs: reward_weights = (w_F, w_psi) of eq. 6 (paper: w_F in [10, 20], w_psi = 1).
+# noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
+#   normalised action space [-1, 1].
+"""
+
+
+def ddpg_hyperparams() -> dict[str, Any]:
+    """The file's contents: every env id with the paper's set-up, from the settings."""
+    paper: dict[str, Any] = {
+        "n_timesteps": float(TRAIN.total_steps),
+        "policy": "sb3_flocking.policies.FlockPolicy",
+        "learning_rate": TRAIN.learning_rate,
+        "batch_size": TRAIN.batch_size,
+        "buffer_size": TRAIN.buffer_size,
+        "learning_starts": TRAIN.learning_starts,
+        "tau": TRAIN.tau,
+        "gamma": TRAIN.gamma,
+        "noise_type": _NOISE[TRAIN.noise],
+        "noise_std": TRAIN.noise_sigma,
+        "env_wrapper": [{"sb3_flocking.zoo.action_mean_reward":
+                         {"weight": PAPER_RECIPE.action_weight}}],
+        "env_kwargs": {"reward_weights": list(TRAIN.reward_weights)},
+        "monitor_kwargs": f"dict(info_keywords={MONITOR_INFO_KEYWORDS!r})",
+        "callback": ["sb3_flocking.zoo.FlockSpecCallback"],
+    }
+    return {env_id: dict(paper) for env_id in ENV_IDS}
+
+
+def ddpg_yaml() -> str:
+    """The text of ``ddpg.yml``: the header, then each env id with one line per key, each
+    value written as JSON (which YAML reads as it is)."""
+    lines = []
+    for env_id, hp in ddpg_hyperparams().items():
+        lines += ["", f"{env_id}:", *(f"  {key}: {json.dumps(value)}" for key, value in hp.items())]
+    return _HEADER + "\n".join(lines) + "\n"
 
 
 def __getattr__(name: str) -> Any:
-    if name == "hyperparams":  # read on use: PyYAML comes with rl-zoo3
-        import yaml
-
-        return yaml.safe_load(DDPG_FILE.read_text())
+    if name == "hyperparams":  # what ``-conf sb3_flocking.hyperparams`` reads
+        return ddpg_hyperparams()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,46 +1,81 @@
 # rl-zoo3 hyperparameters of the paper's DDPG set-up (Bezcioglu et al. 2021, IV-D), the same
-# as sb3_flocking.paper_ddpg and `sb3-flocking train`. Train and replay with (docs/sweeps.md):
+# as sb3_flocking.paper_ddpg and `sb3-flocking train`. Written from sb3_flocking/settings.py by
+# `python -m sb3_flocking.hyperparams`: change a value there, not here. Train and replay with
+# (docs/sweeps.md):
 #
 #   python -m rl_zoo3.train --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \
 #       -conf "$(python -m sb3_flocking.zoo)"     # this file; or: -conf sb3_flocking.hyperparams
 #   python -m rl_zoo3.enjoy --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \
 #       -f logs/ --no-render -n 1000
 #
-# policy: FlockPolicy (paper CNN, paper init, SGD with momentum 0.3), loaded by its dotted path.
+# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path.
 # env_wrapper: sb3_flocking.zoo.action_mean_reward adds eq. 6's w_a * mean(a_norm) term *inside*
 #   rl-zoo3's Monitor (a plain ActionMeanReward there would sit outside it, and the logged
 #   returns would miss the term the agent trains on).
 # env_kwargs: reward_weights = (w_F, w_psi) of eq. 6 (paper: w_F in [10, 20], w_psi = 1).
-# noise: OU with theta 0.15, dt 1e-2 (rl-zoo3's and SB3's defaults, as paper_ddpg), sigma 0.2
-#   in SB3's normalised action space [-1, 1].
-# Everything else (tau 0.005, gamma 0.99, train_freq 1, gradient_steps 1) is SB3's DDPG default.
+# noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
+#   normalised action space [-1, 1].
 
-default: &paper
-  n_timesteps: !!float 1e5          # 100 episodes of 1000 steps
-  policy: 'sb3_flocking.policies.FlockPolicy'
-  learning_rate: !!float 1e-4
+AESFlock-v0:
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
   batch_size: 32
   buffer_size: 100000
   learning_starts: 1000
-  noise_type: 'ornstein-uhlenbeck'
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
   noise_std: 0.2
-  env_wrapper:
-    - sb3_flocking.zoo.action_mean_reward:
-        weight: 1.0                  # w_a of eq. 6 (paper: 1 to 3)
-  env_kwargs:
-    reward_weights: [10.0, 1.0]      # (w_F, w_psi)
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
-  callback:
-    - sb3_flocking.zoo.FlockSpecCallback
-
-AESFlock-v0:
-  <<: *paper
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlockIndividual-v0:
-  <<: *paper
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100-v0:
-  <<: *paper
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100Individual-v0:
-  <<: *paper
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
