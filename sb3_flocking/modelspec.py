@@ -266,11 +266,11 @@ def check_model_matches(
     """Raise ``ValueError`` naming both sides if ``robots`` or ``mode`` contradict the model."""
     if robots is not None and robots != spec.config.n_robots:
         raise ValueError(
-            f"{model_name} was trained with n_robots={spec.config.n_robots}, "
-            f"but --robots {robots} was given"
+            f"{model_name} was trained with N={spec.config.n_robots} robots, "
+            f"but n_robots {robots} was asked for"
         )
     if mode is not None and mode != spec.config.action_mode:
         raise ValueError(
             f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
-            f"but --mode {mode} was given"
+            f"but action_mode {mode} was asked for"
         )
