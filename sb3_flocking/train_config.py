@@ -84,6 +84,7 @@ class TrainConfig:
     :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping;
         None: the reward's recipe (0 for the paper, 10 for flocking); see
         :class:`~sb3_flocking.FlockPolicy`.
+    :param gamma: the discount factor (the paper gives none; SB3's DDPG default).
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -110,6 +111,7 @@ class TrainConfig:
     optimizer: str = _opt(TRAIN.optimizer, "sgd: the paper's, with momentum; adam: torch's Adam",
                           choices=OPTIMIZERS)
     max_grad_norm: float | None = _opt(None, "clip each network's gradient norm; 0: no clipping")
+    gamma: float = _opt(TRAIN.gamma, "discount factor")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -130,6 +132,9 @@ class TrainConfig:
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
+        set_("gamma", _finite("gamma", self.gamma, non_negative=True))
+        if self.gamma > 1:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"device must be a torch device name, got {self.device!r}")
 

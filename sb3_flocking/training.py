@@ -122,6 +122,7 @@ def build_model(config: TrainConfig) -> DDPG:
         device=config.device,
         policy_kwargs=policy_kwargs(config),
         threads=config.threads,
+        gamma=config.gamma,
     )
 
 
@@ -458,5 +459,5 @@ def _keep_through_next_reset(noise: ActionNoise) -> None:
 def _paper_defaults() -> dict[str, Any]:
     return {
         "optimizer": "SGD", "momentum": TRAIN.momentum, "ou_theta": TRAIN.ou_theta,
-        "ou_dt": TRAIN.ou_dt, "tau": TRAIN.tau, "gamma": TRAIN.gamma,
+        "ou_dt": TRAIN.ou_dt, "tau": TRAIN.tau,
     }

@@ -51,6 +51,7 @@ def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
     (dict(learning_rate=0.0), "learning_rate must be > 0"),
     (dict(action_weight=float("nan")), "action_weight must be a finite number"),
     (dict(device=""), "device must be a torch device name"),
+    (dict(gamma=1.5), r"gamma must be in \[0, 1\], got 1.5"),
 ])
 def test_errors_name_the_field(changes: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -549,3 +549,10 @@ def test_episode_steps_has_one_name_and_its_former_one_still_works() -> None:
     assert FlockModelSpec.from_model(new).max_episode_steps == 30
     with pytest.raises(ValueError, match="episode_steps and max_episode_steps"):
         paper_ddpg("AESFlock-v0", episode_steps=30, max_episode_steps=30)
+
+
+def test_the_discount_of_a_run_reaches_the_agent() -> None:
+    from sb3_flocking.training import TrainConfig, build_model
+
+    assert build_model(TrainConfig(gamma=0.999, buffer_size=100)).gamma == 0.999
+    assert build_model(TrainConfig(buffer_size=100)).gamma == 0.99  # SB3's, as before
