@@ -8,6 +8,7 @@ the :class:`~sb3_flocking.envs.episodes.EpisodeResult` records that every runner
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -97,23 +98,46 @@ def run_paired(
     ``[p * max_steps // P, (p + 1) * max_steps // P)``.
     """
     schedule = _check_schedule(gains)
-    seeds = [int(s) for s in seeds]
+    P = schedule.shape[1]
     if len(seeds) != len(schedule):
         raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(schedule)}")
-    B, P = schedule.shape[:2]
+    return run_closed_loop(config, lambda t, *order: schedule[:, t * P // max_steps], seeds,
+                           max_steps)
+
+
+#: Gains that look at the swarm: ``policy(t, polarisation, mean_strain, alignment)`` gives the
+#: (B, 3) gains of step t from each swarm's order after step t - 1 (at t = 0: the start
+#: state's, with alignment 0, which needs forces: as the env's reset info, which has none).
+GainPolicy = Callable[[int, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def run_closed_loop(
+    config: FlockConfig,
+    policy: GainPolicy,
+    seeds: list[int] | np.ndarray,
+    max_steps: int = TRAIN.episode_steps,
+) -> RolloutResult:
+    """Episode b runs on ``seeds[b]`` with the gains ``policy`` gives at each step (shared by
+    a swarm's robots, clipped to the box); results have shape (B,). :func:`run_paired` is the
+    open-loop case."""
+    seeds = [int(s) for s in seeds]
+    B = len(seeds)
     batch = SwarmBatch(replace(config, action_mode=COLLECTIVE.name), n_swarms=B)
     rngs = []
     for b, seed in enumerate(seeds):
         rng, _ = np_random(seed)
         batch.reset_swarm(b, rng)
         rngs.append(rng)
-    phases = [batch.robot_gains(batch.check_action(schedule[:, p], (B, 3))) for p in range(P)]
+    phi, strain = batch.order_and_strain()
+    psi = np.zeros(B)
     total = np.zeros(B)
     steps = np.zeros(B, np.int64)
     alive = np.ones(B, bool)
     last: dict[str, np.ndarray] = {}
     for t in range(max_steps):
-        m = batch.step(phases[t * P // max_steps], rngs)
+        gains = batch.robot_gains(batch.check_action(policy(t, phi, strain, psi), (B, 3)))
+        m = batch.step(gains, rngs)
+        phi, strain, psi = m.polarisation, m.mean_strain, m.alignment
         total += np.where(alive, m.reward, 0.0)
         steps += alive
         for key in ("global_force", "alignment", "polarisation", "mean_strain", "diverged"):

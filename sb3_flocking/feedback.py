@@ -1,0 +1,178 @@
+"""Closed-loop gains without deep RL: a feedback law of the swarm's order, learned by CMA-ES.
+
+The DDPG agents of this package learn nearly constant gains (docs/results.md, "Agents on the
+flocking reward"). A :class:`FeedbackLaw` is the simplest policy that closes the loop: after
+each step it reads what the env reports of the swarm as a whole (``info``: the polarisation
+phi, the mean strain and the alignment psi, docs/physics.md, "Metrics") and sets the shared
+gains
+
+    (k, beta, alpha) = high * sigmoid(W @ [1, phi, min(strain / 0.05, 4), psi])
+
+with ``high`` the top of the action box and W a 3 x 4 matrix: 12 numbers.
+:func:`search_feedback_law` finds W by CMA-ES on training seeds, each candidate scored by
+the mean time to flock of its episodes in the batched core, an episode that does not flock
+counting :data:`UNFLOCKED_COST` episode lengths. It is evolution strategies rather than
+DDPG, and the honest closed-loop rival of the agents: what a controller of the swarm's order
+alone achieves.
+
+Numpy only (``cma`` is imported on use, the ``results`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import model
+from .envs.batch_rollout import RolloutResult, run_closed_loop
+from .envs.config import ACTION_HIGH, FlockConfig
+from .settings import TRAIN
+
+#: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
+FEATURES: tuple[str, ...] = ("bias", "polarisation", "strain", "alignment")
+#: Cap of the strain feature: a stretched sheet saturates it instead of the sigmoids.
+STRAIN_CAP = 4.0
+#: The search's cost of an episode that does not flock, in episode lengths.
+UNFLOCKED_COST = 1.5
+
+
+def order_features(
+    polarisation: np.ndarray, mean_strain: np.ndarray, alignment: np.ndarray
+) -> np.ndarray:
+    """(B, 4): the law's inputs :data:`FEATURES` of B swarms."""
+    phi = np.asarray(polarisation, dtype=np.float64)
+    strain = np.minimum(np.asarray(mean_strain, dtype=np.float64) / model.FLOCK_STRAIN, STRAIN_CAP)
+    return np.stack([np.ones_like(phi), phi, strain, np.asarray(alignment, np.float64)], axis=1)
+
+
+@dataclass(frozen=True)
+class FeedbackLaw:
+    """Shared gains as a function of the swarm's order (see the module docstring).
+
+    :param weights: W, 3 rows (k, beta, alpha) of :data:`FEATURES` weights.
+    :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    env: dict[str, Any] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weights, dtype=np.float64)
+        if w.shape != (3, len(FEATURES)) or not np.isfinite(w).all():
+            raise ValueError(f"weights must be 3 rows of {len(FEATURES)} finite numbers "
+                             f"({', '.join(FEATURES)}), got shape {w.shape}")
+        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
+
+    def gains(self, polarisation: np.ndarray, mean_strain: np.ndarray,
+              alignment: np.ndarray) -> np.ndarray:
+        """(B, 3) gains (k, beta, alpha) inside the action box."""
+        z = order_features(polarisation, mean_strain, alignment) @ np.asarray(self.weights).T
+        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+
+    def act(self, info: Mapping[str, Any]) -> np.ndarray:
+        """The collective action for an env's last ``info`` (reset's has no alignment: 0)."""
+        g = self.gains(np.array([info["polarisation"]]), np.array([info["mean_strain"]]),
+                       np.array([info.get("alignment", 0.0)]))
+        return g[0].astype(np.float32)
+
+    def rollout(self, config: FlockConfig, seeds: Sequence[int],
+                episode_steps: int = TRAIN.episode_steps) -> RolloutResult:
+        """The law's episodes on ``seeds``, all at once in the batched core: the very episodes
+        of the env stepped with :meth:`act` (float32 actions, as the env's action space)."""
+        return run_closed_loop(
+            config, lambda t, phi, s, psi: self.gains(phi, s, psi).astype(np.float32), seeds,
+            episode_steps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"features": list(FEATURES), "weights": [list(r) for r in self.weights],
+                "env": self.env}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> FeedbackLaw:
+        if list(d.get("features", FEATURES)) != list(FEATURES):
+            raise ValueError(f"a law of features {d.get('features')}; this version reads "
+                             f"{list(FEATURES)}")
+        return cls(weights=tuple(tuple(r) for r in d["weights"]), env=d.get("env"))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> FeedbackLaw:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def time_to_flock_cost(result: RolloutResult, episode_steps: int) -> float:
+    """The search's objective (minimised): the mean time to flock, an episode that did not
+    flock counting :data:`UNFLOCKED_COST` ``* episode_steps``."""
+    ttf = np.where(result.flocked, result.time_to_flock, UNFLOCKED_COST * episode_steps)
+    return float(np.mean(ttf))
+
+
+@dataclass(frozen=True)
+class LawSearch:
+    """A :func:`search_feedback_law` result.
+
+    :param law: the mean of the search's final distribution (it generalises better to new
+        seeds than the best candidate seen, which the search's noise favours).
+    :param best: the best candidate seen, and its cost.
+    :param costs: the best cost of each generation.
+    :param episodes: training episodes run.
+    """
+
+    law: FeedbackLaw
+    best: tuple[FeedbackLaw, float]
+    costs: tuple[float, ...]
+    episodes: int
+
+
+def search_feedback_law(
+    config: FlockConfig,
+    seeds: Sequence[int],
+    generations: int = 80,
+    popsize: int = 12,
+    seed: int = 0,
+    episode_steps: int = TRAIN.episode_steps,
+    log: Any = None,
+) -> LawSearch:
+    """CMA-ES over W, each candidate run on every seed of ``seeds`` (training seeds: keep the
+    evaluation's apart). Starts at W = 0 (the middle of the box) with step size 1.
+
+    :param log: called with one line per generation, if given.
+    """
+    import cma  # the ``results`` extra
+
+    seeds = [int(s) for s in seeds]
+    if not seeds or generations < 1 or popsize < 2:
+        raise ValueError("search_feedback_law needs seeds, generations >= 1 and popsize >= 2")
+    es = cma.CMAEvolutionStrategy([0.0] * 3 * len(FEATURES), 1.0,
+                                  {"popsize": popsize, "seed": seed + 1, "verbose": -9})
+    shape = (3, len(FEATURES))
+    best: tuple[np.ndarray, float] = (np.zeros(shape), float("inf"))
+    costs = []
+    for g in range(generations):
+        xs = es.ask()
+        vals = [time_to_flock_cost(FeedbackLaw(np.reshape(x, shape)).rollout(
+            config, seeds, episode_steps), episode_steps) for x in xs]
+        es.tell(xs, vals)
+        i = int(np.argmin(vals))
+        if vals[i] < best[1]:
+            best = (np.reshape(xs[i], shape), float(vals[i]))
+        costs.append(float(vals[i]))
+        if log is not None:
+            log(f"generation {g + 1}/{generations}: best {vals[i]:.1f}, so far {best[1]:.1f}")
+    env = config.to_dict()
+    return LawSearch(
+        law=FeedbackLaw(np.reshape(es.result.xfavorite, shape), env=env),
+        best=(FeedbackLaw(best[0], env=env), best[1]),
+        costs=tuple(costs),
+        episodes=generations * popsize * len(seeds),
+    )
