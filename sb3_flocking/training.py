@@ -37,7 +37,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
 # Re-exported: these lived here before ddpg, runfiles and modelspec were split out.
 from .ddpg import (  # noqa: F401
@@ -433,9 +432,7 @@ def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
     spec = FlockModelSpec.from_model(fresh)
     replace(spec, train_seeds=tuple(dict.fromkeys(spec.train_seeds + seeds))).attach(model)
     if state is not None:
-        base = model.get_env()
-        while isinstance(base, VecEnvWrapper):
-            base = base.venv
+        base = model.get_env().unwrapped  # the VecEnv under the wrappers
         base._reset_seeds()  # DDPG.load seeded it for a reset that will not happen
         np.random.set_state(state["numpy"])
         th.set_rng_state(state["torch"])

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
 
 from .hyperparams import DDPG_FILE, MONITOR_INFO_KEYWORDS  # noqa: F401 (named here before)
@@ -42,9 +43,9 @@ def action_mean_reward(env: gym.Env, weight: float = DEFAULT_ACTION_WEIGHT) -> g
     :param env: a flocking env, possibly wrapped in a Monitor.
     :param weight: ``w_a`` of eq. 6 (default 1.0).
     """
+    if is_wrapped(env, ActionMeanReward):
+        raise ValueError("this env already adds the action term (ActionMeanReward)")
     if isinstance(env, Monitor):
-        if isinstance(env.env, ActionMeanReward):
-            raise ValueError("this env already adds the action term (ActionMeanReward)")
         env.env = ActionMeanReward(env.env, weight)
         return env
     return ActionMeanReward(env, weight)

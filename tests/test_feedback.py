@@ -74,3 +74,14 @@ def test_the_search_is_seeded_and_keeps_its_best() -> None:
     assert runs[0].episodes == 2 * 4 * 2 and len(runs[0].costs) == 2
     assert runs[0].best[1] == min(runs[0].costs)
     assert len(FEATURES) == 4 and runs[0].law.env == config.to_dict()
+
+
+def test_in_the_individual_mode_the_law_gives_every_robot_its_gains() -> None:
+    config = FlockConfig(n_robots=25, reward="flocking")
+    res = LAW.rollout(config, [4], 200)
+    env = AESFlockEnv(**{**config.to_dict(), "action_mode": "individual"})
+    _, info = env.reset(seed=4)
+    for _ in range(200):
+        _, _, _, _, info = env.step(np.tile(LAW.act(info), 25))
+    assert info["polarisation"] == res.final_polarisation[0]
+    assert info["mean_strain"] == res.final_mean_strain[0]

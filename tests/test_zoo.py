@@ -121,6 +121,8 @@ def test_action_mean_reward_without_a_monitor_and_twice() -> None:
     assert isinstance(wrapped, ActionMeanReward) and wrapped.weight == 2.0
     with pytest.raises(ValueError, match="already"):
         action_mean_reward(Monitor(ActionMeanReward(gym.make("AESFlock-v0"))))
+    with pytest.raises(ValueError, match="already"):  # anywhere inside, not only under Monitor
+        action_mean_reward(ActionMeanReward(gym.make("AESFlock-v0")))
 
 
 @pytest.mark.slow
