@@ -230,9 +230,9 @@ def search_baselines(plan: Plan, sizes: tuple[int, ...], episode_steps: int) -> 
         found = {
             "middle of the box": bl.constant("middle of the box", MID_GAINS),
             "top of the box": bl.constant("top of the box", ACTION_HIGH),
-            f"CMA-ES ({plan.search_budget} episodes)": bl.cma_es(cfg, plan.search_budget, 0, max_steps=episode_steps),
-            f"CMA-ES ({plan.large_budget} episodes)": bl.cma_es(cfg, plan.large_budget, 0, max_steps=episode_steps, popsize=50),
-            f"random search ({plan.search_budget} episodes)": bl.random_search(cfg, plan.search_budget, 0, max_steps=episode_steps),
+            f"CMA-ES ({plan.search_budget} episodes)": bl.cma_es(cfg, plan.search_budget, 0, episode_steps=episode_steps),
+            f"CMA-ES ({plan.large_budget} episodes)": bl.cma_es(cfg, plan.large_budget, 0, episode_steps=episode_steps, popsize=50),
+            f"random search ({plan.search_budget} episodes)": bl.random_search(cfg, plan.search_budget, 0, episode_steps=episode_steps),
         }
         cache[str(n)] = {k: {"gains": [float(g) for g in v.gains], "env_steps": v.env_steps,
                              "episodes": v.episodes} for k, v in found.items()}
@@ -330,7 +330,7 @@ def evaluate_baselines(cache: dict, plan: Plan, seeds: list[int]) -> dict:
     for n, found in cache.items():
         cfg = FlockConfig(n_robots=int(n))
         for name, b in found.items():
-            ret, r = bl.evaluate_gains(cfg, np.array([b["gains"]]), seeds, max_steps=plan.episode_steps)
+            ret, r = bl.evaluate_gains(cfg, np.array([b["gains"]]), seeds, episode_steps=plan.episode_steps)
             s = summary(r.episodes(returns=ret))  # eq. 6's returns, the action term included
             g = ", ".join(f"{x:.3g}" for x in b["gains"])
             s.update(env_steps=b["env_steps"], gains=b["gains"])

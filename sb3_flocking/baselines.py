@@ -25,6 +25,7 @@ import numpy as np
 from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
+from .settings import TRAIN
 
 # The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
 # normalise the action term, as ActionMeanReward sees them.
@@ -72,10 +73,10 @@ def with_action_term(
 
 def evaluate_gains(
     config: FlockConfig, gains: np.ndarray, seeds: list[int], w_action: float = 1.0,
-    max_steps: int = 1000,
+    episode_steps: int = TRAIN.episode_steps,
 ) -> tuple[np.ndarray, RolloutResult]:
     """Returns (G, S) of constant gains on every seed, and the rollout."""
-    r = run_constant_gains(config, gains, seeds, max_steps)
+    r = run_constant_gains(config, gains, seeds, episode_steps)
     return with_action_term(r, gains, w_action), r
 
 
@@ -86,7 +87,7 @@ def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
 
 def random_search(
     config: FlockConfig, budget_episodes: int, seed: int = 0, w_action: float = 1.0,
-    max_steps: int = 1000, batch: int = 50,
+    episode_steps: int = TRAIN.episode_steps, batch: int = 50,
 ) -> SearchResult:
     """Uniform random triples in the action box, each scored on one episode; keeps the best."""
     rng = np.random.default_rng(seed)
@@ -94,7 +95,7 @@ def random_search(
     best = -np.inf
     while res.episodes < budget_episodes:
         g = rng.uniform(0.0, 1.0, size=(min(batch, budget_episodes - res.episodes), 3)) * HIGH
-        ret, roll = _score(config, g, res, seed, w_action, max_steps)
+        ret, roll = _score(config, g, res, seed, w_action, episode_steps)
         if ret.max() > best:
             best, res.gains = float(ret.max()), g[int(ret.argmax())]
         res.history.append((res.episodes, best))
@@ -103,7 +104,7 @@ def random_search(
 
 def cma_es(
     config: FlockConfig, budget_episodes: int, seed: int = 0, w_action: float = 1.0,
-    max_steps: int = 1000, popsize: int | None = None, sigma0: float = 0.3,
+    episode_steps: int = TRAIN.episode_steps, popsize: int | None = None, sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over the normalised box [0, 1]^3 from its centre, one episode per candidate.
 
@@ -112,7 +113,7 @@ def cma_es(
     :param popsize: candidates per generation (default: cma's, 7 in three dimensions).
     :param sigma0: initial step size in the normalised box.
     """
-    res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, w_action, max_steps,
+    res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, w_action, episode_steps,
                       popsize, sigma0)
     res.gains = res.gains[0]  # the one phase: a constant triple
     return res
@@ -120,7 +121,7 @@ def cma_es(
 
 def cma_es_schedule(
     config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
-    w_action: float = 1.0, max_steps: int = 1000, popsize: int | None = None,
+    w_action: float = 1.0, episode_steps: int = TRAIN.episode_steps, popsize: int | None = None,
     sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over open-loop schedules: ``phases`` constant triples of equal length.
@@ -131,15 +132,15 @@ def cma_es_schedule(
     one episode of a fresh search seed, as :func:`cma_es` does. ``gains`` of the result has
     shape (phases, 3).
     """
-    if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= max_steps:
-        raise ValueError(f"phases must be an int in [1, max_steps={max_steps}], got {phases!r}")
+    if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= episode_steps:
+        raise ValueError(f"phases must be an int in [1, episode_steps={episode_steps}], got {phases!r}")
     return _cma_search(f"CMA-ES schedule ({phases} phases)", config, budget_episodes, phases,
-                       seed, w_action, max_steps, popsize, sigma0)
+                       seed, w_action, episode_steps, popsize, sigma0)
 
 
 def _cma_search(
     name: str, config: FlockConfig, budget_episodes: int, phases: int, seed: int,
-    w_action: float, max_steps: int, popsize: int | None, sigma0: float,
+    w_action: float, episode_steps: int, popsize: int | None, sigma0: float,
 ) -> SearchResult:
     """CMA-ES over schedules of ``phases`` triples in the normalised box, from its centre;
     ``gains`` of the result is the best-ever candidate, shape (phases, 3). A one-phase
@@ -155,7 +156,7 @@ def _cma_search(
     while res.episodes < budget_episodes and not es.stop():
         xs = es.ask()[: budget_episodes - res.episodes]
         g = np.clip(np.asarray(xs), 0.0, 1.0).reshape(len(xs), phases, 3) * HIGH
-        ret, _ = _score(config, g, res, seed, w_action, max_steps)
+        ret, _ = _score(config, g, res, seed, w_action, episode_steps)
         if len(xs) == es.popsize:
             es.tell(xs, list(-ret))  # cma minimises
         if ret.max() > best:
@@ -164,10 +165,10 @@ def _cma_search(
     return res
 
 
-def _score(config, gains, res, seed, w_action, max_steps):
+def _score(config, gains, res, seed, w_action, episode_steps):
     """One episode per candidate, each on a fresh search seed; charges the steps to ``res``."""
     seeds = [SEARCH_SEED_BASE + 100_000 * seed + res.episodes + i for i in range(len(gains))]
-    r = run_paired(config, gains, seeds, max_steps)
+    r = run_paired(config, gains, seeds, episode_steps)
     res.episodes += len(gains)
     res.env_steps += int(r.steps.sum())
     return with_action_term(r, gains, w_action), r

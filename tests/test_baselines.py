@@ -12,10 +12,10 @@ CFG = FlockConfig(n_robots=9)
 
 @pytest.mark.parametrize("search", [bl.cma_es, bl.random_search])
 def test_budget_is_respected_and_counted(search):
-    res = search(CFG, budget_episodes=12, seed=3, max_steps=40)
+    res = search(CFG, budget_episodes=12, seed=3, episode_steps=40)
     assert res.episodes == 12 and res.env_steps <= 12 * 40
     assert np.all((res.gains >= 0) & (res.gains <= bl.HIGH))
-    again = search(CFG, budget_episodes=12, seed=3, max_steps=40)
+    again = search(CFG, budget_episodes=12, seed=3, episode_steps=40)
     assert np.array_equal(res.gains, again.gains)
     best = [b for _, b in res.history]
     assert best == sorted(best)  # best-so-far never drops
@@ -23,7 +23,7 @@ def test_budget_is_respected_and_counted(search):
 
 def test_returns_include_the_action_term_like_the_wrapper():
     gains = np.array([[1.0, 1.5, 0.035]], np.float32).astype(np.float64)
-    ret, _ = bl.evaluate_gains(CFG, gains, [5], w_action=2.0, max_steps=30)
+    ret, _ = bl.evaluate_gains(CFG, gains, [5], w_action=2.0, episode_steps=30)
     env = ActionMeanReward(AESFlockEnv(n_robots=9), weight=2.0)
     env.reset(seed=5)
     total = sum(env.step(gains[0].astype(np.float32))[1] for _ in range(30))

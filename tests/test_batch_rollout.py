@@ -11,7 +11,7 @@ from sb3_flocking.envs.batch_rollout import run_constant_gains
 def test_rows_equal_single_env_episodes():
     gains = np.array([[1.0, 1.5, 0.035], [2.0, 0.5, 0.07]], np.float32)  # as the env sees them
     seeds = [3, 11]
-    r = run_constant_gains(FlockConfig(n_robots=16, d_r=0.01), gains, seeds, max_steps=120)
+    r = run_constant_gains(FlockConfig(n_robots=16, d_r=0.01), gains, seeds, episode_steps=120)
     for g, s in np.ndindex(2, 2):
         env = AESFlockEnv(n_robots=16, d_r=0.01)
         env.reset(seed=seeds[s])

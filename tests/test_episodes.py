@@ -83,7 +83,7 @@ def test_rollout_rows_are_records_of_their_seeds():
         assert e.episode_return == r.episode_return[g, s] and e.length == r.steps[g, s]
         assert e.time_to_flock == r.time_to_flock[g, s]
         assert e.final_polarisation == r.final_polarisation[g, s]
-    ret, r = bl.evaluate_gains(FlockConfig(n_robots=9), gains, seeds, w_action=2.0, max_steps=60)
+    ret, r = bl.evaluate_gains(FlockConfig(n_robots=9), gains, seeds, w_action=2.0, episode_steps=60)
     assert [e.episode_return for e in r.episodes(returns=ret)] == ret.ravel().tolist()
     with pytest.raises(ValueError, match=r"returns must have the results' shape \(2, 3\)"):
         r.episodes(returns=ret[0])
@@ -101,7 +101,7 @@ def test_a_rollout_row_is_the_evaluation_runners_episode():
     seeds = [5, 6]
     runner = run_episodes(lambda obs: np.tile(gains, (len(obs), 1)), spec, seeds, 50)
     triple = gains[:3].astype(np.float64)[None]  # the same float32 triple for every robot
-    ret, r = bl.evaluate_gains(spec.config, triple, seeds, w_action=1.5, max_steps=50)
+    ret, r = bl.evaluate_gains(spec.config, triple, seeds, w_action=1.5, episode_steps=50)
     batched = r.episodes(returns=ret)
     for a, b in zip(runner, batched):
         assert a.episode_return == pytest.approx(b.episode_return, rel=1e-6)  # float32 rewards

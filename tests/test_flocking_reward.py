@@ -156,7 +156,7 @@ def test_cma_es_schedule_spends_its_budget_and_returns_a_schedule():
     from sb3_flocking.baselines import HIGH, cma_es_schedule
 
     res = cma_es_schedule(FlockConfig(reward="flocking"), 12, phases=3, w_action=0.0,
-                          max_steps=60, popsize=6)
+                          episode_steps=60, popsize=6)
     assert res.gains.shape == (3, 3)
     assert res.episodes == 12 and res.env_steps == 12 * 60
     assert ((res.gains >= 0) & (res.gains <= HIGH)).all()

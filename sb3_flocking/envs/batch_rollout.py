@@ -66,9 +66,9 @@ def run_constant_gains(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    max_steps: int = TRAIN.episode_steps,
+    episode_steps: int = TRAIN.episode_steps,
 ) -> RolloutResult:
-    """Run every gain triple in ``gains`` (G, 3) on every seed for ``max_steps`` steps.
+    """Run every gain triple in ``gains`` (G, 3) on every seed for ``episode_steps`` steps.
 
     The gains are shared by the robots of a swarm, as in the collective mode (for an
     individual-mode config they are tiled over the robots). A diverged swarm stops there.
@@ -76,12 +76,12 @@ def run_constant_gains(
     :param config: the task; its ``action_mode`` is ignored.
     :param gains: (G, 3) constant ``(k, beta, alpha)``; clipped to the action box.
     :param seeds: the S reset seeds.
-    :param max_steps: episode length (the registered envs use 1000).
+    :param episode_steps: episode length (the registered envs use 1000).
     """
     gains = _check_gains(gains)
     seeds = [int(s) for s in seeds]
     G, S = len(gains), len(seeds)
-    flat = run_paired(config, np.repeat(gains, S, axis=0), seeds * G, max_steps)
+    flat = run_paired(config, np.repeat(gains, S, axis=0), seeds * G, episode_steps)
     return RolloutResult(*(getattr(flat, f.name).reshape(G, S) for f in fields(RolloutResult)))
 
 
@@ -89,20 +89,20 @@ def run_paired(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    max_steps: int = TRAIN.episode_steps,
+    episode_steps: int = TRAIN.episode_steps,
 ) -> RolloutResult:
     """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,).
 
     ``gains`` of shape (G, 3) holds each triple for the whole episode; (G, P, 3) is an
     open-loop schedule of P phases of equal length: phase p covers steps
-    ``[p * max_steps // P, (p + 1) * max_steps // P)``.
+    ``[p * episode_steps // P, (p + 1) * episode_steps // P)``.
     """
     schedule = _check_schedule(gains)
     P = schedule.shape[1]
     if len(seeds) != len(schedule):
         raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(schedule)}")
-    return run_closed_loop(config, lambda t, *order: schedule[:, t * P // max_steps], seeds,
-                           max_steps)
+    return run_closed_loop(config, lambda t, *order: schedule[:, t * P // episode_steps], seeds,
+                           episode_steps)
 
 
 #: Gains that look at the swarm: ``policy(t, polarisation, mean_strain, alignment)`` gives the
@@ -115,7 +115,7 @@ def run_closed_loop(
     config: FlockConfig,
     policy: GainPolicy,
     seeds: list[int] | np.ndarray,
-    max_steps: int = TRAIN.episode_steps,
+    episode_steps: int = TRAIN.episode_steps,
 ) -> RolloutResult:
     """Episode b runs on ``seeds[b]`` with the gains ``policy`` gives at each step (shared by
     a swarm's robots, clipped to the box); results have shape (B,). :func:`run_paired` is the
@@ -134,7 +134,7 @@ def run_closed_loop(
     steps = np.zeros(B, np.int64)
     alive = np.ones(B, bool)
     last: dict[str, np.ndarray] = {}
-    for t in range(max_steps):
+    for t in range(episode_steps):
         gains = batch.robot_gains(batch.check_action(policy(t, phi, strain, psi), (B, 3)))
         m = batch.step(gains, rngs)
         phi, strain, psi = m.polarisation, m.mean_strain, m.alignment
