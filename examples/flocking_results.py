@@ -19,7 +19,10 @@ Every baseline is scored on the same held-out seeds by the same episode runner
   (10x at N = 100);
 - random search at DDPG's budget;
 - CMA-ES over open-loop schedules of 4 phases of 250 steps, at DDPG's budget and at 100x
-  (10x at N = 100).
+  (10x at N = 100);
+- the closed-loop feedback law of ``examples/feedback_law.py`` (``results/flocking/
+  feedback_n<N>.json``), searched on training seeds, run here by its batched rollout (the very
+  episodes of the env: tests/test_feedback.py).
 
 A search scores each candidate on one episode of a fresh search seed (never a held-out one),
 by the flocking return. The table lists time to flock (mean over the episodes that flocked)
@@ -42,6 +45,7 @@ import numpy as np
 from sb3_flocking.envs import MID_GAINS, FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
 from sb3_flocking.evaluation import EVAL_SEED_BASE, run_episodes
+from sb3_flocking.feedback import FeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -153,6 +157,12 @@ def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int
             eps = run_episodes(schedule_policy(np.asarray(gains), spec, steps), spec, seeds, steps)
             rows[name] = dict(summary(list(eps)), env_steps=spent,
                               gains=np.asarray(gains).round(4).tolist())
+        law = results / f"feedback_n{n}.json"
+        if law.is_file():  # examples/feedback_law.py; both modes: every robot gets its gains
+            found = json.loads(law.read_text())
+            eps = FeedbackLaw.from_dict(found["law"]).rollout(spec.config, seeds, steps).episodes()
+            rows["feedback law of the swarm's order (CMA-ES, closed loop; both modes)"] = dict(
+                summary(list(eps)), env_steps=found["search"]["env_steps"])
         data[str(n)] = rows
         lines += [f"\n**N = {n}** ({len(seeds)} held-out seeds, {steps}-step episodes; DDPG rows "
                   "pool their runs)\n",
@@ -186,10 +196,10 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
 
     def episode(act, config):
         env = AESFlockEnv(**config.to_dict())
-        obs, _ = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
         g, pol, strain = [], [], []
         for _ in range(steps):
-            obs, _, term, _, info = env.step(act(obs))
+            obs, _, term, _, info = env.step(act(obs, info))
             g.append(env.gains.mean(axis=0))
             pol.append(info["polarisation"])
             strain.append(info["mean_strain"])
@@ -201,9 +211,14 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
     for mode, path in models:
         model = load_flock_model(path)
         spec = FlockModelSpec.from_model(model)
-        runs.append((f"DDPG {mode}", *episode(lambda o: model.predict(o, deterministic=True)[0], spec.config)))
+        runs.append((f"DDPG {mode}", *episode(
+            lambda o, i, m=model: m.predict(o, deterministic=True)[0], spec.config)))
+    law = results / "feedback_n25.json"
+    if law.is_file():
+        runs.append(("feedback law (CMA-ES)", *episode(
+            lambda o, i, f=FeedbackLaw.load(law): f.act(i), task(25).config)))
     for label, gains in (("middle of the box", MID_GAINS), ("fastest grid triple", GRID_BEST[25])):
-        runs.append((label, *episode(lambda o, g=gains: np.asarray(g, np.float32), task(25).config)))
+        runs.append((label, *episode(lambda o, i, g=gains: np.asarray(g, np.float32), task(25).config)))
     for label, g, pol, strain, ttf in runs:
         tag = f"{label} (flocks at {ttf})" if ttf >= 0 else f"{label} (never flocks)"
         for i in range(3):
