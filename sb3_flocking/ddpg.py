@@ -35,7 +35,7 @@ from .envs import AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT
 from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
 from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
-from .policies import FlockPolicy
+from .policies import FlockMlpPolicy, FlockPolicy
 from .settings import TRAIN
 from .train_config import NOISE_TYPES
 from .validation import finite as _finite
@@ -226,7 +226,10 @@ def paper_ddpg(
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
 
     ``DDPG(FlockPolicy, Monitor(ActionMeanReward(env)), learning_rate=1e-4, batch_size=32,
-    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2))``.
+    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2))``;
+    with a 1-D observation (``observation="order"``) the policy is
+    :class:`~sb3_flocking.policies.FlockMlpPolicy`, the same optimiser and gradient clipping
+    on an MLP (:func:`policy_for`).
     The env's :class:`FlockModelSpec` is stored on the model, so the saved file alone
     rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
     ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults.
@@ -272,10 +275,18 @@ def paper_ddpg(
         seed=seed,
     )
     kwargs.update(overrides)
-    model = DDPG(FlockPolicy, wrapped, **kwargs)
+    model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def policy_for(observation_space: gym.spaces.Space) -> type[FlockPolicy]:
+    """The policy of :func:`paper_ddpg` for an observation space: the paper's
+    :class:`~sb3_flocking.FlockPolicy` (CNN) for the ``(3, rows, cols)`` grid, its MLP
+    version :class:`~sb3_flocking.policies.FlockMlpPolicy` for a 1-D observation
+    (``observation="order"``). Both take the same optimiser and ``max_grad_norm``."""
+    return FlockMlpPolicy if len(observation_space.shape or ()) == 1 else FlockPolicy
 
 
 def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> int | None:

@@ -29,26 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from . import model
+from .model import STRAIN_CAP, order_features  # noqa: F401 (re-exported; shared with the env)
 from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.config import ACTION_HIGH, FlockConfig
 from .settings import TRAIN
 
 #: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
 FEATURES: tuple[str, ...] = ("bias", "polarisation", "strain", "alignment")
-#: Cap of the strain feature: a stretched sheet saturates it instead of the sigmoids.
-STRAIN_CAP = 4.0
 #: The search's cost of an episode that does not flock, in episode lengths.
 UNFLOCKED_COST = 1.5
-
-
-def order_features(
-    polarisation: np.ndarray, mean_strain: np.ndarray, alignment: np.ndarray
-) -> np.ndarray:
-    """(B, 4): the law's inputs :data:`FEATURES` of B swarms."""
-    phi = np.asarray(polarisation, dtype=np.float64)
-    strain = np.minimum(np.asarray(mean_strain, dtype=np.float64) / model.FLOCK_STRAIN, STRAIN_CAP)
-    return np.stack([np.ones_like(phi), phi, strain, np.asarray(alignment, np.float64)], axis=1)
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,8 @@ FLOCK_STRAIN = 0.05
 FLOCK_HOLD = 100
 #: Below this norm a force is "zero": psi_i is taken as 1 (no rotation is induced).
 ZERO_FORCE = 1e-12
+#: Cap of the order features' strain, in units of FLOCK_STRAIN: a stretched sheet saturates it.
+STRAIN_CAP = 4.0
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -425,3 +427,25 @@ def relative_observation(
     ch[:, 1] = np.clip(rel.imag, -bound, bound)
     ch[:, 2] = wrap_angle(theta.reshape(n_swarms, -1) - mean_heading[:, None]) / math.pi
     return ch.reshape(n_swarms, 3, rows, cols)
+
+
+def order_features(
+    polarisation: np.ndarray, mean_strain: np.ndarray, alignment: np.ndarray
+) -> np.ndarray:
+    """(B, 4): ``[1, phi, min(strain / FLOCK_STRAIN, STRAIN_CAP), psi]`` of B swarms, the
+    swarm's order as the flocked criterion reads it (the inputs of the feedback law,
+    :mod:`sb3_flocking.feedback`)."""
+    phi = np.asarray(polarisation, dtype=np.float64)
+    strain = np.minimum(np.asarray(mean_strain, dtype=np.float64) / FLOCK_STRAIN, STRAIN_CAP)
+    return np.stack([np.ones_like(phi), phi, strain, np.asarray(alignment, np.float64)], axis=1)
+
+
+def order_observation(
+    polarisation: np.ndarray, mean_strain: np.ndarray, alignment: np.ndarray
+) -> np.ndarray:
+    """(B, 3) in [0, 1]: ``[phi, min(strain / FLOCK_STRAIN, STRAIN_CAP) / STRAIN_CAP, psi]``,
+    the :func:`order_features` without the bias, the strain scaled to [0, 1]. A non-finite
+    input stays non-finite (the env observes zeros then)."""
+    obs = order_features(polarisation, mean_strain, alignment)[:, 1:]
+    obs[:, 1] /= STRAIN_CAP
+    return obs

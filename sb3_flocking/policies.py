@@ -21,7 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch as th
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from stable_baselines3.common.policies import ContinuousCritic
@@ -43,6 +43,9 @@ PAPER_ACTOR_FINAL_INIT = 3e-3
 PAPER_CRITIC_FINAL_INIT = 3e-4
 #: SGD momentum for both networks (paper IV-D; :data:`sb3_flocking.settings.TRAIN`'s).
 PAPER_MOMENTUM = TRAIN.momentum
+#: Hidden layers of :class:`FlockMlpPolicy`: SB3's default for DDPG and TD3 (Lillicrap et
+#: al.'s low-dimensional DDPG).
+MLP_NET_ARCH: tuple[int, ...] = (400, 300)
 
 
 def min_grid_size(kernel_sizes: Sequence[int]) -> int:
@@ -299,3 +302,41 @@ class FlockPolicy(TD3Policy):
             normalize_images=self.normalize_images,
         )
         return data
+
+
+class FlockMlpPolicy(FlockPolicy):
+    """:class:`FlockPolicy` with an MLP in place of the CNN, for a 1-D observation
+    (``observation="order"``, shape ``(3,)``), which no convolution can take.
+
+    Actor: the observation - Linear 400 - ReLU - Linear 300 - ReLU - Linear to the action size
+    - tanh; critic: the observation and the action concatenated - Linear 400 - ReLU - Linear
+    300 - ReLU - Linear 1 (SB3's default layers for DDPG, ``net_arch=[400, 300]``). The rest
+    is :class:`FlockPolicy`'s, so that a run's ``optimizer`` and ``max_grad_norm`` mean the
+    same for both: SGD with the paper's momentum 0.3 (Adam with
+    ``optimizer_class=th.optim.Adam``), gradient clipping by ``max_grad_norm``, the uniform
+    initialisation (the last layers in +-3e-3 and +-3e-4, as Lillicrap et al.'s DDPG) and
+    separate actor and critic. :func:`sb3_flocking.paper_ddpg` chooses it when the env's
+    observation is 1-D.
+
+    :param net_arch: hidden layers (default ``[400, 300]``).
+    :param features_extractor_class: default ``FlattenExtractor`` (the observation as is).
+    :param kwargs: any other :class:`FlockPolicy` argument.
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Space,
+        action_space: gym.spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=list(MLP_NET_ARCH) if net_arch is None else net_arch,
+            features_extractor_class=features_extractor_class,
+            **kwargs,
+        )

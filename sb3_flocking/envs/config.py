@@ -23,8 +23,9 @@ from .actions import ACTION_HIGH, ACTION_MODES, MID_GAINS, MODES, ActionMode  # 
 #: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
 REWARDS = ("paper", "flocking")
 #: ``observation="paper"``: the z-scored x, y, theta grid; ``"relative"``: the same grid with
-#: the scale kept (model.relative_observation), so that alignment and strain are visible.
-OBSERVATIONS = ("paper", "relative")
+#: the scale kept (model.relative_observation), so that alignment and strain are visible;
+#: ``"order"``: the swarm's order alone, (phi, capped strain, psi) (model.order_observation).
+OBSERVATIONS = ("paper", "relative", "order")
 #: The observation of each reward when none is given: the paper's with its reward, and with
 #: ``"flocking"`` the one that shows what it scores (docs/environment.md).
 OBSERVATION_OF_REWARD: dict[str, str] = {"paper": "paper", "flocking": "relative"}

@@ -44,7 +44,7 @@ class StepMetrics(NamedTuple):
     flocked: np.ndarray
     diverged: np.ndarray
     reward: np.ndarray
-    observation: np.ndarray  # (B, 3, rows, cols) float32
+    observation: np.ndarray  # (B, *observation shape) float32
 
 
 def step_noise(rngs: list[np.random.Generator], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -92,6 +92,9 @@ class SwarmBatch:
         self.topology: model.Topology | None = None
         self._springs: model.Springs | None = None
         self.clocks = [model.FlockClock() for _ in range(n_swarms)]
+        # Each swarm's alignment psi after its last step (0 from reset: no gains yet), which
+        # observation="order" shows.
+        self.last_alignment = np.zeros(n_swarms)
         self.action_low, self.action_high = c.actions.box(self.n)  # the decimal bounds
 
     # ------------------------------------------------------------------ reset
@@ -116,6 +119,7 @@ class SwarmBatch:
         if self.topology is None and all(p is not None for p in self._per_swarm):
             self.topology = model.Topology.stack(self._per_swarm, n)
         self.clocks[b].reset()
+        self.last_alignment[b] = 0.0
         self._springs = self._n = None
 
     @property
@@ -175,7 +179,7 @@ class SwarmBatch:
         psi = model.alignment(forces, n, B, norm=norm)
         phi = model.polarisation(n, B)
         strain = model.mean_strain(self._springs.lengths, self.topology)
-        obs = self._observation()
+        obs = self._observation((phi, strain, psi))
         w_f, w_psi = c.reward_weights
         if c.reward == "paper":
             reward = -w_f * f_g + w_psi * psi
@@ -201,6 +205,7 @@ class SwarmBatch:
             phi = np.where(ok, phi, 0.0)
             strain = np.where(ok, strain, DIVERGED_STRAIN)
             reward = np.where(ok, reward, diverged_reward(c))
+        self.last_alignment = psi.copy()
         flocked = model.is_flocked(phi, strain) & ok
         for clock, f in zip(self.clocks, flocked):
             clock.update(bool(f))
@@ -218,8 +223,16 @@ class SwarmBatch:
 
     # ------------------------------------------------------------------ observation
 
-    def _observation(self) -> np.ndarray:
+    def _observation(
+        self, order: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """The observation of every swarm; ``order``, (phi, strain, psi) of the state when the
+        caller has them (``observation="order"`` reads them, else its psi is the last step's)."""
         c = self.config
+        if c.observation == "order":
+            if order is None:
+                order = (*self.order_and_strain(), self.last_alignment)
+            return model.order_observation(*order).astype(np.float32)
         if c.observation == "relative":
             return model.relative_observation(
                 self.z, self.headings, self.n_swarms, c.rows, c.cols, c.spacing,
@@ -230,8 +243,9 @@ class SwarmBatch:
         ).astype(np.float32)
 
     def observation(self) -> np.ndarray:
-        """(B, 3, rows, cols) float32 of the current state; a non-finite swarm observes zeros.
-        (``step`` returns the same in its metrics.)"""
+        """(B, 3, rows, cols) float32 of the current state, (B, 3) with
+        ``observation="order"``; a non-finite swarm observes zeros. (``step`` returns the
+        same in its metrics.)"""
         with np.errstate(all="ignore"):
             obs = self._observation()
         if not np.isfinite(obs).all():

@@ -16,6 +16,10 @@ from .rendering import FrameRenderer, show_frame
 
 
 def observation_space(config: FlockConfig) -> spaces.Box:
+    """The float32 box of ``config``'s observation: the (3, rows, cols) grid, or (3,) in
+    [0, 1] with ``observation="order"``."""
+    if config.observation == "order":
+        return spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float32)
     # A z-score over N values never exceeds sqrt(N - 1) in size; sqrt(N) leaves room for
     # float32 rounding, so every observation lies inside the box.
     bound = math.sqrt(config.n_robots)
@@ -88,6 +92,12 @@ class AESFlockEnv(gym.Env):
     swarm's centroid in units of ``spacing`` (clipped to +-sqrt(N)) and theta from the mean
     heading, divided by pi; unlike z-scores these show how aligned and how stretched the
     swarm is (docs/environment.md).
+    ``observation="order"``: ``Box(0, 1, (3,), float32)``, the swarm's order alone:
+    ``[phi, min(mean_strain / 0.05, 4) / 4, psi]``, the polarisation and mean strain of the
+    state and the alignment psi of the last step (``info``'s; 0 after reset, before any
+    gains). These are what the flocked criterion and ``reward="flocking"`` read, and a
+    feedback law of them alone (:mod:`sb3_flocking.feedback`) flocks more swarms than any
+    constant gains. A 1-D observation: :func:`~sb3_flocking.paper_ddpg` gives it an MLP.
 
     ## Reward
 
@@ -145,10 +155,11 @@ class AESFlockEnv(gym.Env):
     :param force_metric: ``"mean_norm"`` (default) or ``"norm_of_sum"`` (eq. 7 read literally;
         identically zero with shared gains, see ``docs/physics.md``).
     :param reward: ``"paper"`` (eq. 6, the default) or ``"flocking"`` (scores flocking).
-    :param observation: ``"paper"`` (z-scored grid) or ``"relative"`` (the grid with its
+    :param observation: ``"paper"`` (z-scored grid), ``"relative"`` (the grid with its
         scale kept: positions from the centroid in spacings, headings from the mean heading
-        over pi; see the observation space above). Default: the reward's, ``"paper"`` with
-        ``reward="paper"`` and ``"relative"`` with ``"flocking"``.
+        over pi) or ``"order"`` (phi, strain, psi; see the observation space above).
+        Default: the reward's, ``"paper"`` with ``reward="paper"`` and ``"relative"`` with
+        ``"flocking"``.
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a matplotlib
         window; without a display it warns that nothing is shown).
     :param render_size: frame width and height in pixels.
