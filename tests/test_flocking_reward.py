@@ -61,7 +61,8 @@ def test_paper_reward_is_still_the_default_and_unchanged():
     "kwargs,match",
     [
         (dict(reward="flock"), "reward must be one of 'paper', 'flocking', got 'flock'"),
-        (dict(observation="raw"), "observation must be one of 'paper', 'relative', got 'raw'"),
+        (dict(observation="raw"),
+         "observation must be one of 'paper', 'relative', 'order', got 'raw'"),
     ],
 )
 def test_bad_reward_or_observation(kwargs, match):
