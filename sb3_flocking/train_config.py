@@ -41,7 +41,8 @@ ENV_HELP: dict[str, str] = {
     "action_mode": "action mode: collective (3 gains) or individual (3 per robot)",
     "reward_weights": "(w_F, w_psi) of eq. 6",
     "reward": "paper: eq. 6; flocking: scores flocking (docs/environment.md)",
-    "observation": "paper: z-scored grid; relative: the grid with its scale kept",
+    "observation": "paper: z-scored grid; relative: the grid with its scale kept; order: "
+                   "polarisation, strain and alignment (an MLP policy)",
 }
 #: Allowed values of the env fields that take a name.
 ENV_CHOICES: dict[str, tuple[str, ...]] = {
@@ -144,8 +145,17 @@ class TrainConfig:
         return {f.name: f for f in fields(cls)}[name]
 
     def replace(self, **changes: Any) -> TrainConfig:
-        """A copy with ``changes``; names of :data:`ENV_FIELDS` change the env."""
+        """A copy with ``changes``; names of :data:`ENV_FIELDS` change the env.
+
+        A new reward also brings its recipe's :data:`BY_REWARD` fields and its observation,
+        unless the same call gives them: ``TrainConfig().replace(reward="flocking")`` is
+        ``TrainConfig(env=FlockConfig(reward="flocking"))``.
+        """
         env = {k: changes.pop(k) for k in ENV_FIELDS if k in changes}
+        if env.get("reward", self.env.reward) != self.env.reward:
+            for name in BY_REWARD:
+                changes.setdefault(name, None)  # None: the reward's recipe
+            env.setdefault("observation", None)  # None: the reward's observation
         if "n_robots" in env:  # the lattice follows the swarm size
             env["grid_shape"] = None
         if env:

@@ -498,3 +498,26 @@ def test_demo_prints_commands_that_run_and_reproduce_its_table(tmp_path: Path, c
     rc, again_out, err = run_cli(words[1:], capsys)
     assert rc == 0, err
     assert again_out.strip() == report
+
+
+def test_reward_flocking_on_the_command_line_brings_its_recipe(tmp_path: Path, capsys) -> None:
+    """--reward flocking alone trains with the flocking recipe (w_a 0, relative observation,
+    clipping at 10, four swarms), as TrainConfig(env=FlockConfig(reward="flocking")) does; the
+    sweep's trials too."""
+    from sb3_flocking.cli import build_parser, commands
+    from sb3_flocking.recipes import FLOCKING_RECIPE
+
+    out = tmp_path / "r"
+    rc, _, err = run_cli(["train", "--reward", "flocking", "--out", str(out), "--steps", "40",
+                          "--episode-steps", "20", "--learning-starts", "20",
+                          "--buffer-size", "200", "--no-progress"], capsys)
+    assert rc == 0, err
+    train = json.loads((out / "config.json").read_text())["train"]
+    assert (train["action_weight"], train["max_grad_norm"], train["n_envs"],
+            train["env"]["observation"]) == (
+        FLOCKING_RECIPE.action_weight, FLOCKING_RECIPE.max_grad_norm, FLOCKING_RECIPE.n_envs,
+        FLOCKING_RECIPE.observation)
+    args = build_parser().parse_args(["sweep", "--reward", "flocking", "--n-envs", "2"])
+    trial = commands.sweep_settings(args).train
+    assert (trial.n_envs, trial.max_grad_norm, trial.env.observation) == (
+        2, FLOCKING_RECIPE.max_grad_norm, FLOCKING_RECIPE.observation)

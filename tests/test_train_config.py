@@ -33,6 +33,17 @@ def test_the_env_is_a_flock_config_and_the_reward_sets_the_rest() -> None:
     assert (given.env.observation, given.n_envs, given.action_weight) == ("paper", 2, 0.5)
 
 
+def test_a_new_reward_brings_its_recipe_unless_given() -> None:
+    assert TrainConfig().replace(reward="flocking") == TrainConfig(env=FlockConfig(reward="flocking"))
+    given = TrainConfig().replace(reward="flocking", n_envs=2, observation="order")
+    assert (given.n_envs, given.env.observation, given.action_weight) == (2, "order", 0.0)
+    back = TrainConfig(env=FlockConfig(reward="flocking")).replace(reward="paper")
+    assert back == TrainConfig()
+    # The same reward again changes nothing else.
+    kept = TrainConfig(n_envs=3).replace(reward="paper")
+    assert kept.n_envs == 3
+
+
 def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
     c = TrainConfig().replace(n_robots=100, action_mode="individual", total_steps=50,
                               reward_weights=(20.0, 1.0))
