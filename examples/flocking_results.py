@@ -144,7 +144,8 @@ def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int
         spec = task(n)
         rows: dict[str, dict] = {}
         for mode, label in [(m, m) for m in MODES] + [
-                (f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES]:
+                (f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES] + [
+                (f"{m}_order", f"{m}, observation='order'") for m in MODES]:
             eps, names = agent_rows(results, n, mode)
             if eps:
                 rows[f"DDPG, {label} ({len(names)} run{'s' if len(names) > 1 else ''})"] = dict(
@@ -216,7 +217,8 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
     law = results / "feedback_n25.json"
     if law.is_file():
         runs.append(("feedback law (CMA-ES)", *episode(
-            lambda o, i, f=FeedbackLaw.load(law): f.act(i), task(25).config)))
+            lambda o, i, f=FeedbackLaw.from_dict(json.loads(law.read_text())["law"]): f.act(i),
+            task(25).config)))
     for label, gains in (("middle of the box", MID_GAINS), ("fastest grid triple", GRID_BEST[25])):
         runs.append((label, *episode(lambda o, i, g=gains: np.asarray(g, np.float32), task(25).config)))
     for label, g, pol, strain, ttf in runs:
