@@ -138,18 +138,36 @@ def agent_rows(results: Path, n: int, mode: str) -> tuple[list[EpisodeResult], l
     return episodes, names
 
 
+LAW_ROW = "feedback law of the swarm's order (CMA-ES, closed loop; both modes)"
+
+
+def paired_ratio(law: Sequence[EpisodeResult], other: Sequence[EpisodeResult]) -> float | None:
+    """The law's mean time to flock over the seeds where both flocked, over the other's: a
+    comparison of times on the same swarms (each row's own mean leaves out the swarms it did
+    not flock, which are the slow ones). DDPG rows pool runs: each of their episodes is paired
+    with the law's episode on its seed."""
+    times = {e.seed: e.time_to_flock for e in law if e.flocked}
+    pairs = [(times[e.seed], e.time_to_flock) for e in other if e.flocked and e.seed in times]
+    if not pairs:
+        return None
+    ours, theirs = np.mean(pairs, axis=0)
+    return float(ours / theirs)
+
+
 def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int], steps: int) -> tuple[str, dict]:
     lines, data = [], {}
     for n in sizes:
         spec = task(n)
         rows: dict[str, dict] = {}
+        episodes: dict[str, list[EpisodeResult]] = {}
         for mode, label in [(m, m) for m in MODES] + [
                 (f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES] + [
                 (f"{m}_order", f"{m}, observation='order'") for m in MODES]:
             eps, names = agent_rows(results, n, mode)
             if eps:
-                rows[f"DDPG, {label} ({len(names)} run{'s' if len(names) > 1 else ''})"] = dict(
-                    summary(eps), env_steps=100_000, runs=names)
+                name = f"DDPG, {label} ({len(names)} run{'s' if len(names) > 1 else ''})"
+                rows[name] = dict(summary(eps), env_steps=100_000, runs=names)
+                episodes[name] = eps
         consts = {"middle of the box": (MID_GAINS, 0),
                   "fastest grid triple (picked on these seeds)": (GRID_BEST[n], 0)}
         for name, found in searches.get(str(n), {}).items():
@@ -158,21 +176,27 @@ def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int
             eps = run_episodes(schedule_policy(np.asarray(gains), spec, steps), spec, seeds, steps)
             rows[name] = dict(summary(list(eps)), env_steps=spent,
                               gains=np.asarray(gains).round(4).tolist())
+            episodes[name] = list(eps)
         law = results / f"feedback_n{n}.json"
         if law.is_file():  # examples/feedback_law.py; both modes: every robot gets its gains
             found = json.loads(law.read_text())
             eps = FeedbackLaw.from_dict(found["law"]).rollout(spec.config, seeds, steps).episodes()
-            rows["feedback law of the swarm's order (CMA-ES, closed loop; both modes)"] = dict(
-                summary(list(eps)), env_steps=found["search"]["env_steps"])
+            rows[LAW_ROW] = dict(summary(list(eps)), env_steps=found["search"]["env_steps"])
+            episodes[LAW_ROW] = list(eps)
+            for name, row in rows.items():
+                row["law_time_ratio"] = paired_ratio(episodes[LAW_ROW], episodes[name])
         data[str(n)] = rows
         lines += [f"\n**N = {n}** ({len(seeds)} held-out seeds, {steps}-step episodes; DDPG rows "
                   "pool their runs)\n",
-                  "| policy | time to flock | flocked | return | final polarisation | env steps spent |",
-                  "|---|---|---|---|---|---|"]
+                  "| policy | time to flock | flocked | return | final polarisation | env steps "
+                  "spent | the law's time / this row's, same episodes |",
+                  "|---|---|---|---|---|---|---|"]
         for name, r in rows.items():
             ttf = "never" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+            ratio = r.get("law_time_ratio")
             lines.append(f"| {name} | {ttf} | {r['flocked']:.0%} | {r['return_mean']:.1f} ± "
-                         f"{r['return_std']:.1f} | {r['final_polarisation']:.3f} | {r['env_steps']:,} |")
+                         f"{r['return_std']:.1f} | {r['final_polarisation']:.3f} | {r['env_steps']:,} "
+                         f"| {'' if ratio is None else f'{ratio:.2f}'} |")
     return "\n".join(lines) + "\n", data
 
 
