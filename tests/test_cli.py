@@ -521,3 +521,14 @@ def test_reward_flocking_on_the_command_line_brings_its_recipe(tmp_path: Path, c
     trial = commands.sweep_settings(args).train
     assert (trial.n_envs, trial.max_grad_norm, trial.env.observation) == (
         2, FLOCKING_RECIPE.max_grad_norm, FLOCKING_RECIPE.observation)
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["train"], ["evaluate"], ["demo"], ["sweep"]])
+def test_every_help_loads_no_torch(command: list[str]) -> None:
+    """Issue 14: `sb3-flocking --help` and every subcommand's --help read the settings only."""
+    code = ("import sys\nfrom sb3_flocking.cli import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\n"
+            "print([m for m in ('torch', 'stable_baselines3', 'optuna') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code, *command, "--help"], capture_output=True,
+                         text=True, timeout=120, check=True).stdout
+    assert "usage: sb3-flocking" in out and out.strip().endswith("[]"), out[-300:]
