@@ -138,6 +138,13 @@ def agent_rows(results: Path, n: int, mode: str) -> tuple[list[EpisodeResult], l
     return episodes, names
 
 
+#: Run folders ``n<N>_<key>_s<seed>`` -> their row's label (runs of a key are pooled).
+AGENTS: tuple[tuple[str, str], ...] = (
+    *((m, m) for m in MODES),
+    *((f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES),
+    *((f"{m}_order", f"{m}, observation='order'") for m in MODES),
+    *((f"{m}_order_adam_g999", f"{m}, observation='order', Adam 1e-3, γ 0.999") for m in MODES),
+)
 LAW_ROW = "feedback law of the swarm's order (CMA-ES, closed loop; both modes)"
 
 
@@ -160,9 +167,7 @@ def table(results: Path, sizes: tuple[int, ...], searches: dict, seeds: list[int
         spec = task(n)
         rows: dict[str, dict] = {}
         episodes: dict[str, list[EpisodeResult]] = {}
-        for mode, label in [(m, m) for m in MODES] + [
-                (f"{m}_validated", f"{m}, best validation checkpoint") for m in MODES] + [
-                (f"{m}_order", f"{m}, observation='order'") for m in MODES]:
+        for mode, label in AGENTS:
             eps, names = agent_rows(results, n, mode)
             if eps:
                 name = f"DDPG, {label} ({len(names)} run{'s' if len(names) > 1 else ''})"
@@ -213,6 +218,8 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
 
     torch.set_num_threads(1)
     models = [(m, results / f"n25_{m}_s0" / "model.zip") for m in MODES]
+    models.append(("collective, order, γ 0.999",
+                   results / "n25_collective_order_adam_g999_s0" / "model.zip"))
     models = [(m, p) for m, p in models if p.is_file()]
     if not models:
         return None
