@@ -134,7 +134,8 @@ def test_flocking_results_agent_rows_from_the_committed_evaluations():
     for mode in ("collective", "individual"):
         episodes, names = flocking.agent_rows(FLOCKING, 25, mode)
         row = dict(flocking.summary(episodes), env_steps=100_000, runs=names)
-        assert row == table["25"][f"DDPG, {mode} ({len(names)} runs)"]
+        committed = table["25"][f"DDPG, {mode} ({len(names)} runs)"]
+        assert row == {k: committed[k] for k in row}  # the table adds the law's time ratio
 
 
 def test_bench_vec_evaluates_with_the_shared_runner():
