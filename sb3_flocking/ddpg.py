@@ -39,6 +39,7 @@ from .policies import FlockMlpPolicy, FlockPolicy
 from .settings import TRAIN
 from .train_config import NOISE_TYPES
 from .validation import finite as _finite
+from .validation import integer
 from .wrappers import ActionMeanReward
 
 
@@ -300,20 +301,12 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
 
 
 def _positive_int(name: str, value: Any) -> int:
-    v = _int(name, value)
-    if v < 1:
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-    return v
+    return integer(name, value, 1)
 
 
 def _non_negative_int(name: str, value: Any) -> int:
-    v = _int(name, value)
-    if v < 0:
-        raise ValueError(f"{name} must be an int >= 0, got {value!r}")
-    return v
+    return integer(name, value, 0)
 
 
 def _int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an int, got {value!r}")
-    return int(value)
+    return integer(name, value)

@@ -12,14 +12,13 @@ loading torch. The agent is built from it by :func:`sb3_flocking.training.build_
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
 from .recipes import recipe
 from .settings import TRAIN
-from .validation import SQUARE_SWARM_RULE, is_square_swarm, only_fields
+from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
 from .validation import finite as _finite
 
@@ -50,9 +49,10 @@ ENV_CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _opt(default: Any, help: str, *, low: int | None = None,
-         choices: tuple[str, ...] | None = None) -> Any:
-    """A field with the metadata the command line reads: its help, the lowest int, choices."""
+def setting(default: Any, help: str, *, low: int | None = None,
+            choices: tuple[str, ...] | None = None) -> Any:
+    """A settings field with the metadata the command line reads (:mod:`sb3_flocking.cli.options`):
+    its help, the lowest int, the allowed names."""
     return field(default=default, metadata={"help": help, "low": low, "choices": choices})
 
 
@@ -93,26 +93,26 @@ class TrainConfig:
     """
 
     env: FlockConfig = field(default_factory=FlockConfig)
-    total_steps: int = _opt(TRAIN.total_steps, "total env steps", low=1)
-    seed: int = _opt(TRAIN.seed, "seed of everything", low=0)
-    action_weight: float | None = _opt(None, "w_a of eq. 6's action term")
-    noise: str = _opt(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
-    noise_sigma: float = _opt(TRAIN.noise_sigma,
+    total_steps: int = setting(TRAIN.total_steps, "total env steps", low=1)
+    seed: int = setting(TRAIN.seed, "seed of everything", low=0)
+    action_weight: float | None = setting(None, "w_a of eq. 6's action term")
+    noise: str = setting(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
+    noise_sigma: float = setting(TRAIN.noise_sigma,
                               "noise scale in the normalised action space [-1, 1]")
-    n_envs: int | None = _opt(None, "parallel swarms", low=1)
-    episode_steps: int = _opt(TRAIN.episode_steps, "episode length", low=1)
-    learning_starts: int = _opt(TRAIN.learning_starts, "random steps first", low=0)
-    learning_rate: float = _opt(TRAIN.learning_rate, "learning rate")
-    batch_size: int = _opt(TRAIN.batch_size, "minibatch", low=1)
-    buffer_size: int = _opt(TRAIN.buffer_size, "replay buffer", low=1)
-    checkpoint_every: int = _opt(TRAIN.checkpoint_every,
+    n_envs: int | None = setting(None, "parallel swarms", low=1)
+    episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
+    learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
+    learning_rate: float = setting(TRAIN.learning_rate, "learning rate")
+    batch_size: int = setting(TRAIN.batch_size, "minibatch", low=1)
+    buffer_size: int = setting(TRAIN.buffer_size, "replay buffer", low=1)
+    checkpoint_every: int = setting(TRAIN.checkpoint_every,
                                  "env steps between checkpoints; 0: end only", low=0)
-    device: str = _opt(TRAIN.device, "torch device")
-    threads: int = _opt(TRAIN.threads, "torch CPU threads", low=1)
-    optimizer: str = _opt(TRAIN.optimizer, "sgd: the paper's, with momentum; adam: torch's Adam",
+    device: str = setting(TRAIN.device, "torch device")
+    threads: int = setting(TRAIN.threads, "torch CPU threads", low=1)
+    optimizer: str = setting(TRAIN.optimizer, "sgd: the paper's, with momentum; adam: torch's Adam",
                           choices=OPTIMIZERS)
-    max_grad_norm: float | None = _opt(None, "clip each network's gradient norm; 0: no clipping")
-    gamma: float = _opt(TRAIN.gamma, "discount factor")
+    max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
+    gamma: float = setting(TRAIN.gamma, "discount factor")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -127,7 +127,7 @@ class TrainConfig:
                 set_(name, getattr(defaults, name))
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every"):
-            set_(name, _int(name, getattr(self, name), self.field(name).metadata["low"]))
+            set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
@@ -198,11 +198,3 @@ _LEGACY: dict[str, str] = {
     "observation": "observation", "steps": "total_steps", "w_action": "action_weight",
     "w_force": "reward_weights", "w_align": "reward_weights",
 }
-
-
-def _int(name: str, value: Any, low: int | None) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):  # numpy ints too
-        raise ValueError(f"{name} must be an int, got {value!r}")
-    if low is not None and value < low:
-        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
-    return int(value)

@@ -4,6 +4,7 @@ the value and what is allowed."""
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import fields
 from typing import Any
 
@@ -26,6 +27,16 @@ def finite(
     if at_most is not None and x > at_most:
         raise ValueError(f"{name} must be <= {at_most:g}, got {value!r}")
     return x
+
+
+def integer(name: str, value: Any, low: int | None = None) -> int:
+    """``value`` as an int (numpy ints too, not bools), at least ``low`` if given;
+    ``ValueError`` naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an int, got {value!r}")
+    if low is not None and value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    return int(value)
 
 
 #: Swarm sizes of a square lattice (``FlockConfig`` without ``grid_shape``): what the

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 from ..settings import SWEEP
-from ..train_config import TrainConfig
+from ..train_config import TrainConfig, setting
 
 if TYPE_CHECKING:
     import optuna
@@ -57,11 +57,6 @@ def _text(r: tuple[float, float]) -> str:
     return "[" + ", ".join(f"{x:g}".replace("e-0", "e-") for x in r) + "]"
 
 
-def _opt(default: Any, help: str, *, low: int | None = None) -> Any:
-    """A field with the command line's metadata (see :mod:`sb3_flocking.train_config`)."""
-    return field(default=default, metadata={"help": help, "low": low, "choices": None})
-
-
 @dataclass(frozen=True)
 class SweepSettings:
     """What every trial of a study shares (stored in the study; see :mod:`sb3_flocking.sweep`).
@@ -83,16 +78,16 @@ class SweepSettings:
     """
 
     train: TrainConfig = field(default_factory=default_trial)
-    tune_noise: bool = _opt(False, f"also search sigma in {_text(NOISE_SIGMA_RANGE)}")
-    tune_lr: bool = _opt(False, f"also search lr in {_text(LEARNING_RATE_RANGE)}")
-    evals: int = _opt(SWEEP.evals, "evaluations per trial; all but the last feed the pruner",
+    tune_noise: bool = setting(False, f"also search sigma in {_text(NOISE_SIGMA_RANGE)}")
+    tune_lr: bool = setting(False, f"also search lr in {_text(LEARNING_RATE_RANGE)}")
+    evals: int = setting(SWEEP.evals, "evaluations per trial; all but the last feed the pruner",
                       low=1)
-    prune_episodes: int = _opt(SWEEP.prune_episodes, "episodes of each intermediate evaluation",
+    prune_episodes: int = setting(SWEEP.prune_episodes, "episodes of each intermediate evaluation",
                                low=1)
-    eval_episodes: int = _opt(SWEEP.eval_episodes, "episodes of the final evaluation", low=1)
-    eval_episode_steps: int = _opt(default_trial().episode_steps,
+    eval_episodes: int = setting(SWEEP.eval_episodes, "episodes of the final evaluation", low=1)
+    eval_episode_steps: int = setting(default_trial().episode_steps,
                                    "length of evaluation episodes", low=1)
-    eval_seed: int = _opt(SWEEP_SEED_BASE, "first evaluation seed", low=0)
+    eval_seed: int = setting(SWEEP_SEED_BASE, "first evaluation seed", low=0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.train, TrainConfig):
