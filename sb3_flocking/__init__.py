@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
-from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, MAX_EPISODE_STEPS
+from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, EPISODE_STEPS
 from .version import __version__
 from .wrappers import ActionMeanReward
 
@@ -24,7 +24,7 @@ def register_envs() -> None:
             gym.register(
                 id=env_id,
                 entry_point=ENTRY_POINT,
-                max_episode_steps=MAX_EPISODE_STEPS,
+                max_episode_steps=EPISODE_STEPS[env_id],
                 kwargs=ENV_KWARGS[env_id],
             )
 

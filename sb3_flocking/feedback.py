@@ -99,10 +99,11 @@ class FeedbackLaw:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
-def time_to_flock_cost(result: RolloutResult, episode_steps: int) -> float:
+def time_to_flock_cost(result: RolloutResult, episode_time: float) -> float:
     """The search's objective (minimised): the mean time to flock, an episode that did not
-    flock counting :data:`UNFLOCKED_COST` ``* episode_steps``."""
-    ttf = np.where(result.flocked, result.time_to_flock, UNFLOCKED_COST * episode_steps)
+    flock counting :data:`UNFLOCKED_COST` ``* episode_time`` (the episode's simulated
+    time: its steps times the decision interval)."""
+    ttf = np.where(result.flocked, result.time_to_flock, UNFLOCKED_COST * episode_time)
     return float(np.mean(ttf))
 
 
@@ -150,7 +151,8 @@ def search_feedback_law(
     for g in range(generations):
         xs = es.ask()
         vals = [time_to_flock_cost(FeedbackLaw(np.reshape(x, shape)).rollout(
-            config, seeds, episode_steps), episode_steps) for x in xs]
+            config, seeds, episode_steps), episode_steps * config.decision_interval)
+            for x in xs]
         es.tell(xs, vals)
         i = int(np.argmin(vals))
         if vals[i] < best[1]:

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
-NEIGHBOURS = ("lattice4", "lattice8", "radius")
+NEIGHBOURS = ("lattice4", "lattice8", "radius", "triangular")
 FORCE_METRICS = ("mean_norm", "norm_of_sum")
 
 #: A swarm is flocked when polarisation >= this ...

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
     "settings": 1, "validation": 1, "version": 1,
-    "model": 2,
+    "model": 2, "sheet": 2, "integrators": 2, "criterion": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
     "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep.space": 3,

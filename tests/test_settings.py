@@ -9,7 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sb3_flocking import MAX_EPISODE_STEPS, FlockConfig, settings
+from sb3_flocking import FlockConfig, settings
+from sb3_flocking.envs.registry import MAX_EPISODE_STEPS
 from sb3_flocking.settings import SWEEP, TRAIN
 
 

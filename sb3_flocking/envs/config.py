@@ -11,6 +11,8 @@ import operator
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from ..criterion import CRITERIA
+from ..integrators import INTEGRATORS
 from ..model import FORCE_METRICS, NEIGHBOURS, AESParams
 from ..settings import TRAIN
 from ..validation import choice as _choice
@@ -41,6 +43,12 @@ DEFAULT_DT = 1.0
 DEFAULT_D_R = 0.0  # the paper's random force; off by default, see docs/physics.md
 DEFAULT_D_THETA = 0.005
 DEFAULT_POSITION_NOISE = 0.05  # a quarter of the spacing
+#: Time a swarm must stay flocked for the start of that run to count as its time to flock.
+DEFAULT_FLOCK_HOLD = 100.0
+#: A decision interval must be a whole number of physics steps, to this relative tolerance.
+STEP_TOLERANCE = 1e-9
+#: At most this many physics steps per decision.
+MAX_SUBSTEPS = 10_000
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,10 @@ class FlockConfig:
     force_metric: str = "mean_norm"
     reward: str = "paper"
     observation: str | None = None
+    integrator: str = "euler"
+    decision_interval: float | None = None
+    criterion: str = "order"
+    flock_hold: float = DEFAULT_FLOCK_HOLD
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -116,6 +128,24 @@ class FlockConfig:
         for name in ("position_noise", "d_r", "d_theta", "v0"):
             set_(name, _finite(name, getattr(self, name), non_negative=True, at_most=MAX_SCALE))
         set_("dt", _finite("dt", self.dt, positive=True, at_most=MAX_SCALE))
+        _choice("integrator", self.integrator, INTEGRATORS)
+        _choice("criterion", self.criterion, CRITERIA)
+        interval = self.dt if self.decision_interval is None else _finite(
+            "decision_interval", self.decision_interval, positive=True, at_most=MAX_SCALE)
+        steps = round(interval / self.dt)
+        if steps < 1 or abs(steps * self.dt - interval) > STEP_TOLERANCE * interval:
+            raise ValueError(
+                f"decision_interval must be a whole number of physics steps dt={self.dt!r}, "
+                f"got {self.decision_interval!r}"
+            )
+        if steps > MAX_SUBSTEPS:
+            raise ValueError(
+                f"decision_interval must be at most {MAX_SUBSTEPS} physics steps dt={self.dt!r}, "
+                f"got {self.decision_interval!r} ({steps} steps)"
+            )
+        set_("decision_interval", float(interval))
+        set_("flock_hold", _finite("flock_hold", self.flock_hold, non_negative=True,
+                                   at_most=MAX_SCALE))
         try:
             w_f, w_psi = self.reward_weights
         except (TypeError, ValueError):
@@ -133,6 +163,17 @@ class FlockConfig:
     @property
     def params(self) -> AESParams:
         return AESParams(v0=self.v0, dt=self.dt, d_r=self.d_r, d_theta=self.d_theta)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps of ``dt`` per decision (per ``env.step()``)."""
+        return round(self.decision_interval / self.dt)
+
+    @property
+    def hold_steps(self) -> int:
+        """Decisions a swarm must stay flocked: ``flock_hold`` in decision intervals, rounded
+        up (at least 1)."""
+        return max(1, math.ceil(self.flock_hold / self.decision_interval - STEP_TOLERANCE))
 
     @property
     def rows(self) -> int:

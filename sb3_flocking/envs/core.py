@@ -9,13 +9,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import model
+from .. import integrators, model, sheet
+from ..criterion import CRITERION, Order
 from .config import FlockConfig
 from .rendering import caption
 
 #: Values reported for a swarm whose state stopped being finite, or whose mean spring force
 #: |f_i| passed DIVERGED_FORCE (its episode then ends).
 DIVERGED_FORCE = 100.0
+#: The same threshold under any other physics than the paper's step (the v1 envs). A sheet
+#: whose springs cannot steer it (beta = alpha = 0) drifts apart on its random headings and
+#: reaches mean forces of a few hundred within an episode; a blow-up grows exponentially
+#: past any bound. Only the latter is a divergence (docs/physics.md, "Stability").
+DIVERGED_FORCE_V1 = 1e6
 DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
@@ -45,6 +51,11 @@ class StepMetrics(NamedTuple):
     diverged: np.ndarray
     reward: np.ndarray
     observation: np.ndarray  # (B, *observation shape) float32
+    sheet_area: np.ndarray  # the shape metrics of criterion.Order
+    min_cell_area: np.ndarray
+    nearest_neighbour: np.ndarray
+    speed: np.ndarray
+    shape_flocked: np.ndarray  # the shape criterion (v1's), whatever the env's criterion
 
 
 def step_noise(rngs: list[np.random.Generator], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -75,13 +86,21 @@ class SwarmBatch:
         self.n = config.n_robots
         self.params = config.params
         c = config
-        self._base = model.lattice_positions(c.rows, c.cols, c.spacing)
-        if c.neighbours == "radius":
-            self._lattice = None
+        triangular = c.neighbours == "triangular"
+        if triangular:
+            self._base = sheet.triangular_positions(c.rows, c.cols, c.spacing)
+            self._lattice = sheet.triangular_links(c.rows, c.cols, c.spacing)
         else:
-            self._lattice = model.lattice_links(
+            self._base = model.lattice_positions(c.rows, c.cols, c.spacing)
+            self._lattice = None if c.neighbours == "radius" else model.lattice_links(
                 c.rows, c.cols, c.spacing, diagonals=c.neighbours == "lattice8"
             )
+        self.shape = sheet.SheetShape(model.to_complex(self._base), "triangular" if triangular
+                                      else "square", c.rows, c.cols, c.spacing)
+        # The paper's step (one Euler step per decision) keeps its own code path, so that
+        # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
+        self._fused = c.integrator != "euler" or c.substeps != 1
+        self.diverged_force = DIVERGED_FORCE_V1 if self._fused else DIVERGED_FORCE
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
         self._per_swarm = [self._lattice] * n_swarms
         total = n_swarms * self.n
@@ -91,7 +110,11 @@ class SwarmBatch:
         self._n: np.ndarray | None = None  # heading vectors exp(i theta), cached per state
         self.topology: model.Topology | None = None
         self._springs: model.Springs | None = None
-        self.clocks = [model.FlockClock() for _ in range(n_swarms)]
+        self.clocks = [model.FlockClock(c.hold_steps) for _ in range(n_swarms)]
+        # The shape criterion's clocks (the same as ``clocks`` under criterion="shape").
+        self.shape_clocks = (self.clocks if c.criterion == "shape"
+                             else [model.FlockClock(c.hold_steps) for _ in range(n_swarms)])
+        self._centre = np.zeros(n_swarms, np.complex128)  # each swarm's centroid
         # Each swarm's alignment psi after its last step (0 from reset: no gains yet), which
         # observation="order" shows.
         self.last_alignment = np.zeros(n_swarms)
@@ -119,6 +142,8 @@ class SwarmBatch:
         if self.topology is None and all(p is not None for p in self._per_swarm):
             self.topology = model.Topology.stack(self._per_swarm, n)
         self.clocks[b].reset()
+        self.shape_clocks[b].reset()
+        self._centre[b] = self.z[sl].mean()
         self.last_alignment[b] = 0.0
         self._springs = self._n = None
 
@@ -155,8 +180,11 @@ class SwarmBatch:
         return Gains(*self.config.actions.robot_gains(actions, self.n))
 
     def step(self, gains: Gains, rngs: list[np.random.Generator]) -> StepMetrics:
-        """Advance every swarm one Euler step with per-robot gains."""
+        """Advance every swarm one decision interval (``config.substeps`` physics steps) with
+        per-robot gains."""
         assert self.topology is not None, "reset every swarm before stepping"
+        if self._fused:
+            return self._fused_step(gains, rngs)
         n = self.n
         if self._springs is None:
             self._springs = model.springs(self.z, self.topology)
@@ -172,6 +200,38 @@ class SwarmBatch:
             self.gains = gains
             return self._metrics(self._springs.forces(k))
 
+    def _fused_step(self, gains: Gains, rngs: list[np.random.Generator]) -> StepMetrics:
+        """The decision interval's physics steps in one call of integrators.advance; each
+        swarm draws all of its noise for the interval at once (e_i angles only if d_r > 0,
+        then xi)."""
+        c, m, n = self.config, self.config.substeps, self.n
+        xi = np.empty((len(rngs), m, n))
+        u = np.empty((len(rngs), m, n)) if c.d_r else None
+        for b, rng in enumerate(rngs):
+            if u is not None:
+                rng.random(out=u[b])
+            rng.standard_normal(out=xi[b])
+        angle = None if u is None else (u * model.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
+        with np.errstate(all="ignore"):
+            self.z, self.headings, self._springs = integrators.advance(
+                self.z, self.headings, gains, self.topology, self.params, c.integrator,
+                angle, xi.transpose(1, 0, 2).reshape(m, -1),
+            )
+            self._n = np.exp(1j * self.headings)
+            self.gains = gains
+            return self._metrics(self._springs.forces(gains.k))
+
+    def shape_order(self, phi: np.ndarray, strain: np.ndarray) -> Order:
+        """The criterion's metrics of the current state; the speed is the centroid's over the
+        last decision interval (measured since the last call), in units of v0."""
+        c = self.config
+        area, cell, nearest = self.shape.metrics(self.z, self.n_swarms)
+        centre = np.add.reduce(self.z.reshape(self.n_swarms, -1), axis=1) / self.n
+        moved = np.abs(centre - self._centre)
+        self._centre = centre
+        speed = moved / (c.decision_interval * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
+        return Order(phi, strain, area, cell, nearest, speed)
+
     def _metrics(self, forces: np.ndarray) -> StepMetrics:
         B, c, n = self.n_swarms, self.config, self._n
         norm = np.abs(forces)
@@ -180,11 +240,16 @@ class SwarmBatch:
         phi = model.polarisation(n, B)
         strain = model.mean_strain(self._springs.lengths, self.topology)
         obs = self._observation((phi, strain, psi))
+        with np.errstate(all="ignore"):
+            order = self.shape_order(phi, strain)
+            shape_flocked = CRITERION.flocked(order, shape=True)
         w_f, w_psi = c.reward_weights
         if c.reward == "paper":
             reward = -w_f * f_g + w_psi * psi
-        else:
+        elif c.criterion == "order":
             reward = model.flocking_reward(phi, strain)
+        else:  # the shape criterion as a dense score, plus 1 while it is met
+            reward = CRITERION.progress(order, shape=True) + shape_flocked
         # Usable while the metrics, the reward and the observation are finite, the reward
         # even in float32 (SB3's buffers): lengths, z-scores and w_F * F_g overflow long
         # before the positions do. A swarm whose mean spring force passes DIVERGED_FORCE has
@@ -194,7 +259,7 @@ class SwarmBatch:
         # (docs/training.md, "A stable individual mode").
         mean_norm = f_g if c.force_metric == "mean_norm" else model.per_swarm_mean(norm, B)
         ok = (
-            np.isfinite(strain + psi + phi) & (mean_norm <= DIVERGED_FORCE)
+            np.isfinite(strain + psi + phi) & (mean_norm <= self.diverged_force)
             & (np.abs(reward) < FLOAT32_MAX)
         )
         if not ok.all() or not np.isfinite(obs).all():
@@ -206,10 +271,16 @@ class SwarmBatch:
             strain = np.where(ok, strain, DIVERGED_STRAIN)
             reward = np.where(ok, reward, diverged_reward(c))
         self.last_alignment = psi.copy()
-        flocked = model.is_flocked(phi, strain) & ok
+        shape_flocked &= ok
+        flocked = shape_flocked if c.criterion == "shape" else model.is_flocked(phi, strain) & ok
         for clock, f in zip(self.clocks, flocked):
             clock.update(bool(f))
-        return StepMetrics(f_g, psi, phi, strain, flocked, ~ok, reward, obs)
+        if self.shape_clocks is not self.clocks:
+            for clock, f in zip(self.shape_clocks, shape_flocked):
+                clock.update(bool(f))
+        area, cell, nearest, speed = (np.where(ok, np.nan_to_num(x), 0.0) for x in order[2:])
+        return StepMetrics(f_g, psi, phi, strain, flocked, ~ok, reward, obs,
+                           area, cell, nearest, speed, shape_flocked)
 
     def order_and_strain(self) -> tuple[np.ndarray, np.ndarray]:
         """Polarisation and mean strain of the current state, per swarm (no gains needed)."""
@@ -253,12 +324,26 @@ class SwarmBatch:
         return obs
 
     def caption(self, b: int) -> str:
-        """Swarm b's frame caption: its step, polarisation and whether it is flocked now."""
-        phi, strain = self.order_and_strain()
-        return caption(self.clocks[b].step, float(phi[b]),
-                       bool(model.is_flocked(phi[b : b + 1], strain[b : b + 1])[0]))
+        """Swarm b's frame caption: its time, polarisation and whether it meets the shape
+        criterion (a real flock) at its last step."""
+        phi, _ = self.order_and_strain()
+        clock = self.shape_clocks[b]
+        return caption(self.time(b), float(phi[b]), bool(clock.run_start is not None))
 
-    def time_to_flock(self, b: int) -> int:
-        """Swarm b's time to flock so far, -1 for "not (yet)"."""
-        t = self.clocks[b].time
-        return -1 if t is None else t
+    def time(self, b: int) -> float | int:
+        """Simulated time since swarm b's reset (an int where it is whole, as at dt = 1)."""
+        return as_time(self.clocks[b].step * self.config.decision_interval)
+
+    def time_to_flock(self, b: int, shape: bool = False) -> float | int:
+        """Swarm b's time to flock so far, in time units, -1 for "not (yet)": the start of
+        its first run of ``flock_hold`` flocked time (by the env's criterion, or by the
+        shape criterion with ``shape=True``). The run starts at the end of its first
+        flocked decision interval."""
+        t = (self.shape_clocks if shape else self.clocks)[b].time
+        return -1 if t is None else as_time(t * self.config.decision_interval)
+
+
+def as_time(t: float) -> float | int:
+    """A simulated time as an int where it is whole (every time of the v0 envs), else a float."""
+    r = round(t)
+    return int(r) if abs(t - r) < 1e-9 * max(1.0, abs(t)) else float(t)

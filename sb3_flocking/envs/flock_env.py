@@ -9,9 +9,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..settings import TRAIN
 from .config import FlockConfig
-from .core import SwarmBatch, StepMetrics
+from .core import StepMetrics, SwarmBatch
 from .rendering import FrameRenderer, show_frame
 
 
@@ -32,14 +31,13 @@ def action_space(config: FlockConfig) -> spaces.Box:
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
-def step_infos(m: StepMetrics, times_to_flock: list[int]) -> list[dict[str, Any]]:
-    """The ``info`` of each swarm after a step: plain Python scalars, always finite.
-
-    :param times_to_flock: each swarm's time to flock so far (-1 for "not yet").
-    """
+def step_infos(m: StepMetrics, batch: SwarmBatch) -> list[dict[str, Any]]:
+    """The ``info`` of each swarm after a step: plain Python scalars, always finite."""
     columns = zip(
         m.global_force.tolist(), m.alignment.tolist(), m.polarisation.tolist(),
-        m.mean_strain.tolist(), m.flocked.tolist(), m.diverged.tolist(), times_to_flock,
+        m.mean_strain.tolist(), m.flocked.tolist(), m.diverged.tolist(),
+        m.sheet_area.tolist(), m.min_cell_area.tolist(), m.nearest_neighbour.tolist(),
+        m.speed.tolist(), m.shape_flocked.tolist(),
     )
     return [
         {
@@ -49,9 +47,17 @@ def step_infos(m: StepMetrics, times_to_flock: list[int]) -> list[dict[str, Any]
             "mean_strain": strain,
             "flocked": flocked,
             "diverged": diverged,
-            "time_to_flock": ttf,
+            "time_to_flock": batch.time_to_flock(b),
+            "time": batch.time(b),
+            "sheet_area": area,
+            "min_cell_area": cell,
+            "nearest_neighbour": nearest,
+            "speed": speed,
+            "flocked_shape": shape,
+            "time_to_flock_shape": batch.time_to_flock(b, shape=True),
         }
-        for f_g, psi, phi, strain, flocked, diverged, ttf in columns
+        for b, (f_g, psi, phi, strain, flocked, diverged, area, cell, nearest, speed, shape)
+        in enumerate(columns)
     ]
 
 
@@ -64,6 +70,9 @@ def reset_info(polarisation: np.ndarray, mean_strain: np.ndarray, b: int) -> dic
         "flocked": False,
         "diverged": False,
         "time_to_flock": -1,
+        "time": 0,
+        "flocked_shape": False,
+        "time_to_flock_shape": -1,
     }
 
 
@@ -169,34 +178,20 @@ class AESFlockEnv(gym.Env):
 
     def __init__(
         self,
-        n_robots: int = 25,
-        grid_shape: tuple[int, int] | None = None,
-        neighbours: str = "lattice4",
-        spacing: float = 0.2,
-        sensing_radius: float | None = None,
-        position_noise: float | None = None,
-        v0: float | None = None,
-        dt: float | None = None,
-        d_r: float | None = None,
-        d_theta: float | None = None,
-        action_mode: str = "collective",
-        reward_weights: tuple[float, float] = TRAIN.reward_weights,
-        force_metric: str = "mean_norm",
-        reward: str = "paper",
-        observation: str | None = None,
+        config: FlockConfig | None = None,
+        *,
         render_mode: str | None = None,
         render_size: int = 400,
+        **kwargs: Any,
     ) -> None:
-        given = dict(
-            position_noise=position_noise, v0=v0, dt=dt, d_r=d_r, d_theta=d_theta,
-        )
-        self.config = FlockConfig(
-            n_robots=n_robots, grid_shape=grid_shape, neighbours=neighbours, spacing=spacing,
-            sensing_radius=sensing_radius, action_mode=action_mode,
-            reward_weights=reward_weights, force_metric=force_metric, reward=reward,
-            observation=observation,
-            **{k: v for k, v in given.items() if v is not None},
-        )
+        if config is not None and not isinstance(config, FlockConfig):
+            raise TypeError(f"config must be a FlockConfig, got {config!r}")
+        if config is not None and kwargs:
+            raise TypeError(
+                f"pass either config or the FlockConfig arguments, got both (config and "
+                f"{sorted(kwargs)})"
+            )
+        self.config = FlockConfig(**kwargs) if config is None else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
@@ -254,7 +249,7 @@ class AESFlockEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         actions = self._swarm.check_action(action, self.action_space.shape)
         m = self._swarm.step(self._swarm.robot_gains(actions), [self.np_random])
-        info = step_infos(m, [self._swarm.time_to_flock(0)])[0]
+        info = step_infos(m, self._swarm)[0]
         if self.render_mode == "human":
             self.render()
         return m.observation[0], float(m.reward[0]), bool(m.diverged[0]), False, info

@@ -1,7 +1,13 @@
-"""The registered environment ids: the paper's four cases (N in {25, 100} x action mode).
+"""The registered environment ids: the paper's task (``-v0``) and the real-flock task
+(``-v1``), each for N in {25, 100} x action mode.
 
 Declared here, below everything that names them (the package's ``__init__`` registers them,
-the rl-zoo3 file lists them), with the episode length of :data:`~sb3_flocking.settings.TRAIN`.
+the rl-zoo3 file lists them). Gymnasium's convention: a new version of a task is a new id,
+and the old id keeps its behaviour. ``-v0`` is the paper's set-up, bit for bit: the
+4-neighbour lattice, one explicit Euler step of dt = 1 per decision, the order criterion
+(polarisation and strain), 1000-step episodes. ``-v1`` is a flock that keeps its shape: the
+triangular lattice, Heun's method at dt = 0.5, a decision every 10 time units, the
+shape criterion and ``reward="flocking"`` (docs/physics.md, "The v1 task").
 """
 
 from __future__ import annotations
@@ -10,16 +16,43 @@ from typing import Any
 
 from ..settings import TRAIN
 
-#: id -> the :class:`~sb3_flocking.AESFlockEnv` arguments it stands for.
+#: The physics and criterion of every ``-v1`` env (docs/physics.md, "The v1 task").
+V1_PHYSICS: dict[str, Any] = dict(
+    neighbours="triangular", integrator="heun", dt=0.5, decision_interval=10.0,
+    criterion="shape",
+)
+#: Simulated time of a ``-v1`` episode, per swarm size: a larger sheet takes longer to order.
+V1_EPISODE_TIME: dict[int, float] = {25: 1000.0, 100: 3000.0}
+
+_CASES = {"AESFlock": (25, "collective"), "AESFlockIndividual": (25, "individual"),
+          "AESFlock100": (100, "collective"), "AESFlock100Individual": (100, "individual")}
+
+#: id -> the :class:`~sb3_flocking.FlockConfig` arguments it stands for.
 ENV_KWARGS: dict[str, dict[str, Any]] = {
-    "AESFlock-v0": dict(n_robots=25, action_mode="collective"),
-    "AESFlockIndividual-v0": dict(n_robots=25, action_mode="individual"),
-    "AESFlock100-v0": dict(n_robots=100, action_mode="collective"),
-    "AESFlock100Individual-v0": dict(n_robots=100, action_mode="individual"),
+    **{f"{name}-v0": dict(n_robots=n, action_mode=mode) for name, (n, mode) in _CASES.items()},
+    **{f"{name}-v1": dict(n_robots=n, action_mode=mode, reward="flocking", **V1_PHYSICS)
+       for name, (n, mode) in _CASES.items()},
 }
 #: The registered environment ids.
 ENV_IDS: tuple[str, ...] = tuple(ENV_KWARGS)
-#: Episode length of the registered envs.
+#: The paper's ids.
+V0_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if i.endswith("-v0"))
+#: The real-flock ids.
+V1_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if i.endswith("-v1"))
+#: Episode length of the registered v0 envs, in steps (= time units at dt = 1).
 MAX_EPISODE_STEPS: int = TRAIN.episode_steps
+#: Episode length of each registered env, in env steps (decisions).
+EPISODE_STEPS: dict[str, int] = {
+    env_id: MAX_EPISODE_STEPS if env_id in V0_IDS else round(
+        V1_EPISODE_TIME[kw["n_robots"]] / kw["decision_interval"])
+    for env_id, kw in ENV_KWARGS.items()
+}
 #: Where Gymnasium finds the env class.
 ENTRY_POINT = "sb3_flocking.envs:AESFlockEnv"
+
+
+def env_kwargs(env_id: str) -> dict[str, Any]:
+    """The arguments of a registered id (a copy); ``ValueError`` naming the ids otherwise."""
+    if env_id not in ENV_KWARGS:
+        raise ValueError(f"env_id must be one of {list(ENV_IDS)}, got {env_id!r}")
+    return dict(ENV_KWARGS[env_id])

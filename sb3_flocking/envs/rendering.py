@@ -36,12 +36,15 @@ GLYPHS: dict[str, tuple[str, ...]] = {
     "O": ("###", "#.#", "#.#", "#.#", "###"), "L": ("#..", "#..", "#..", "#..", "###"),
     "F": ("###", "#..", "##.", "#..", "#.."), "C": ("###", "#..", "#..", "#..", "###"),
     "K": ("#.#", "#.#", "##.", "#.#", "#.#"), "D": ("##.", "#.#", "#.#", "#.#", "##."),
+    "I": ("###", ".#.", ".#.", ".#.", "###"), "M": ("#.#", "###", "###", "#.#", "#.#"),
 }
 
 
-def caption(step: int, polarisation: float, flocked: bool) -> str:
-    """The text a frame carries: ``"STEP 250  POL 0.97  FLOCKED"``."""
-    return f"STEP {step}  POL {polarisation:.2f}" + ("  FLOCKED" if flocked else "")
+def caption(time: float, polarisation: float, flocked: bool) -> str:
+    """The text a frame carries: ``"TIME 250  POL 0.97  FLOCKED"``, the simulated time,
+    the polarisation and FLOCKED while the swarm meets the shape criterion (a real flock:
+    aligned, at rest length, its shape kept and moving; :mod:`sb3_flocking.criterion`)."""
+    return f"TIME {time:g}  POL {polarisation:.2f}" + ("  FLOCKED" if flocked else "")
 
 
 def _triangle_stamps(

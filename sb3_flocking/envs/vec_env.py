@@ -211,7 +211,7 @@ class AESFlockVecEnv(VecEnv):
         else:
             truncated = self._elapsed >= self.max_episode_steps
         dones = terminated | truncated
-        infos = step_infos(m, [batch.time_to_flock(b) for b in range(self.num_envs)])
+        infos = step_infos(m, batch)
         for info, time_limit in zip(infos, (truncated & ~terminated).tolist()):
             info["TimeLimit.truncated"] = time_limit
         if dones.any():

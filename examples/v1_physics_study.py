@@ -1,0 +1,200 @@
+"""The studies behind the v1 physics (docs/physics.md, "The v1 task"): time integration,
+lattice, stability over the action box, and the decision interval.
+
+    .venv/bin/python examples/v1_physics_study.py            # all parts, about 10 CPU-minutes
+    .venv/bin/python examples/v1_physics_study.py --part convergence
+
+Writes results/v1/physics_study.json and docs/data/v1_*.md (tables the docs include).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from gymnasium.utils.seeding import np_random
+
+from sb3_flocking import FlockConfig
+from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
+from sb3_flocking.envs.batch_rollout import run_closed_loop, run_constant_gains
+from sb3_flocking.envs.core import DIVERGED_FORCE_V1, SwarmBatch
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "v1"
+DATA = ROOT / "docs" / "data"
+SEEDS = list(range(9_400_000, 9_400_100))  # held out: no training or search uses them
+
+
+def base(n: int = 25, **kw) -> FlockConfig:
+    """The v1 task's physics with ``kw`` changed (defaults: the registered v1 envs')."""
+    from sb3_flocking.envs.registry import V1_PHYSICS
+
+    return FlockConfig(n_robots=n, reward="flocking", **{**V1_PHYSICS, **kw})
+
+
+def rollout(config: FlockConfig, gains, seeds, total_time: float):
+    decisions = int(round(total_time / config.decision_interval))
+    return run_constant_gains(config, np.atleast_2d(gains), seeds, decisions)
+
+
+def summary(r) -> dict:
+    f = r.flocked.ravel()
+    t = r.time_to_flock.ravel()[f]
+    return {"flocked": float(f.mean()), "time_to_flock": float(t.mean()) if f.any() else None,
+            "diverged": float(r.diverged.mean())}
+
+
+# ------------------------------------------------------------------------- convergence
+
+
+def trajectory(config: FlockConfig, seed: int, gains, total_time: float) -> np.ndarray:
+    """Positions (n,) complex of one noise-free swarm after ``total_time``."""
+    batch = SwarmBatch(config, 1)
+    rng, _ = np_random(seed)
+    batch.reset_swarm(0, rng)
+    g = batch.robot_gains(np.asarray(gains, float)[None])
+    for _ in range(int(round(total_time / config.decision_interval))):
+        batch.step(g, [rng])
+    return batch.z.copy(), batch.headings.copy()
+
+
+def convergence(lattice: str) -> list[dict]:
+    rows = []
+    seeds = SEEDS[:5]
+    ref_cfg = base(neighbours=lattice, d_theta=0.0, integrator="heun", dt=0.01,
+                   decision_interval=5.0)
+    # Pathwise error after 10 time units: the disordered start is chaotic, so later on
+    # trajectories part ways at any step (the error saturates at the sheet's size).
+    horizon = 10.0
+    refs = [trajectory(ref_cfg, s, MID_GAINS, horizon) for s in seeds]
+    stat_ref = summary(rollout(base(neighbours=lattice, integrator="heun", dt=0.05,
+                                    decision_interval=10.0), MID_GAINS, SEEDS, 1000.0))
+    print(lattice, "reference", stat_ref, flush=True)
+    rows.append({"lattice": lattice, "integrator": "heun (reference)", "dt": 0.01,
+                 "position_error": 0.0, "heading_error": 0.0, **stat_ref, "us_per_time": None, "note": "statistics: heun at dt = 0.05"})
+    for integrator in ("euler", "semi_implicit", "heun"):
+        for dt in (1.0, 0.5, 0.25, 0.125):
+            cfg = base(neighbours=lattice, d_theta=0.0, integrator=integrator, dt=dt,
+                       decision_interval=5.0)
+            errs, herrs = [], []
+            for s, (zr, hr) in zip(seeds, refs):
+                z, h = trajectory(cfg, s, MID_GAINS, horizon)
+                err = np.abs(z - zr) / cfg.spacing
+                errs.append(float(np.nan_to_num(err, nan=1e9).max()))
+                herrs.append(float(np.nan_to_num(np.abs(np.angle(np.exp(1j * (h - hr)))), nan=9).max()))
+            noisy = replace(cfg, d_theta=base().d_theta)
+            t0 = time.process_time()
+            st = summary(rollout(noisy, MID_GAINS, SEEDS, 1000.0))
+            cost = (time.process_time() - t0) / (len(SEEDS) * 1000.0) * 1e6
+            rows.append({"lattice": lattice, "integrator": integrator, "dt": dt,
+                         "position_error": float(np.median(errs)),
+                         "heading_error": float(np.median(herrs)), **st,
+                         "us_per_time": cost})
+            print(rows[-1], flush=True)
+    return rows
+
+
+# ------------------------------------------------------------------------- lattices
+
+
+def lattices() -> list[dict]:
+    rows = []
+    for n, total in ((25, 1000.0), (100, 3000.0)):
+        for lattice in ("lattice4", "lattice8", "triangular"):
+            r = rollout(base(n, neighbours=lattice), MID_GAINS, SEEDS[: 100 if n == 25 else 40],
+                        total)
+            rows.append({"n_robots": n, "lattice": lattice, "time": total, **summary(r)})
+            print(rows[-1], flush=True)
+    return rows
+
+
+# ------------------------------------------------------------------------- stability
+
+
+def corners() -> np.ndarray:
+    high = np.asarray(ACTION_HIGH)
+    return np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)]) * high
+
+
+def stability() -> dict:
+    out = {}
+    for n, total in ((25, 1000.0), (100, 1000.0)):
+        cfg = base(n)
+        r = rollout(cfg, corners(), SEEDS[:20], total)
+        out[f"n{n}_corners"] = {
+            "diverged": int(r.diverged.sum()), "episodes": int(r.diverged.size),
+            "max_final_global_force": float(np.nanmax(r.final_global_force)),
+        }
+        # Individual mode: per-robot gains drawn anew each decision, uniform over the box,
+        # and per-robot corners held for the episode.
+        icfg = replace(cfg, action_mode="individual")
+        rng = np.random.default_rng(0)
+        B = 20
+        batch = SwarmBatch(icfg, B)
+        rngs = []
+        for b in range(B):
+            g, _ = np_random(SEEDS[b])
+            batch.reset_swarm(b, g)
+            rngs.append(g)
+        high = np.tile(np.asarray(ACTION_HIGH), n)
+        fixed = rng.integers(0, 2, size=(B // 2, 3 * n)) * high
+        worst, diverged = 0.0, np.zeros(B, bool)
+        for t in range(int(total / cfg.decision_interval)):
+            act = rng.uniform(0, 1, size=(B, 3 * n)) * high
+            act[: B // 2] = fixed
+            m = batch.step(batch.robot_gains(batch.check_action(act, (B, 3 * n))), rngs)
+            diverged |= m.diverged
+            worst = max(worst, float(np.max(m.global_force)))
+        out[f"n{n}_individual"] = {"diverged": int(diverged.sum()), "episodes": B,
+                                   "max_global_force": worst,
+                                   "diverged_threshold": DIVERGED_FORCE_V1}
+        print(n, out, flush=True)
+    return out
+
+
+# ------------------------------------------------------------------------- decision interval
+
+
+def decision_interval() -> list[dict]:
+    """The feedback law of results/flocking/feedback_n25.json (searched on v0) run with
+    decisions every 1 to 50 time units: how coarse can a closed loop decide?"""
+    from sb3_flocking.feedback import FeedbackLaw
+
+    law = FeedbackLaw.from_dict(json.loads(
+        (ROOT / "results" / "flocking" / "feedback_n25.json").read_text())["law"])
+    rows = []
+    for interval in (1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
+        cfg = base(decision_interval=interval)
+        r = law.rollout(cfg, SEEDS[:100], int(round(1000.0 / interval)))
+        t0 = time.process_time()
+        rows.append({"decision_interval": interval, **summary(r),
+                     "decisions_per_episode": int(round(1000.0 / interval))})
+        print(rows[-1], time.process_time() - t0, flush=True)
+    return rows
+
+
+PARTS = {"convergence": lambda: {l: convergence(l) for l in ("triangular", "lattice8")},
+         "lattices": lattices, "stability": stability, "decision_interval": decision_interval}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--part", choices=sorted(PARTS), action="append")
+    args = p.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / "physics_study.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for part in args.part or sorted(PARTS):
+        t0 = time.process_time()
+        results[part] = PARTS[part]()
+        results[part + "_cpu_s"] = time.process_time() - t0
+        path.write_text(json.dumps(results, indent=1))
+    print(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,274 @@
+"""The v1 task: the triangular lattice, the integrators, the decision interval and the shape
+criterion (a flock passes it, a collapsed or folded sheet fails it)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sb3_flocking  # noqa: F401  (registers the ids)
+from sb3_flocking import AESFlockEnv, FlockConfig, integrators, model, sheet
+from sb3_flocking.criterion import CRITERION, Order
+from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
+from sb3_flocking.envs.batch_rollout import run_constant_gains
+from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.registry import EPISODE_STEPS, V1_EPISODE_TIME, V1_IDS, V1_PHYSICS
+
+V1 = dict(V1_PHYSICS, reward="flocking")
+
+
+def v1_env(**kw) -> AESFlockEnv:
+    return AESFlockEnv(**{**V1, **kw})
+
+
+def rest_state(env: AESFlockEnv, heading: float = 0.3) -> dict:
+    """The lattice at rest, every robot heading the same way."""
+    swarm = env.unwrapped._swarm
+    return {"positions": swarm._base.copy(), "headings": np.full(env.unwrapped.config.n_robots, heading)}
+
+
+# ------------------------------------------------------------------ the triangular lattice
+
+
+def test_triangular_lattice_links_six_nearest_neighbours_at_rest_length():
+    rows = cols = 6
+    pos = sheet.triangular_positions(rows, cols, 0.2)
+    links, rest = sheet.triangular_links(rows, cols, 0.2)
+    d = np.linalg.norm(pos[links[:, 0]] - pos[links[:, 1]], axis=1)
+    np.testing.assert_allclose(d, 0.2, rtol=1e-12)
+    np.testing.assert_array_equal(rest, 0.2)
+    degree = np.bincount(links.ravel(), minlength=rows * cols).reshape(rows, cols)
+    assert (degree[1:-1, 1:-1] == 6).all()
+    # every pair closer than 1.01 spacings is a link, and no other
+    i, j = np.triu_indices(rows * cols, 1)
+    close = np.linalg.norm(pos[i] - pos[j], axis=1) < 0.202
+    assert set(zip(i[close], j[close])) == set(map(tuple, links.tolist()))
+
+
+def test_robot_keeps_its_grid_spot_on_the_triangular_lattice():
+    pos = sheet.triangular_positions(3, 4, 1.0)
+    # robot i is at row i // cols, column i % cols: odd rows shifted half a spacing
+    np.testing.assert_allclose(pos[5], [1.5, math.sqrt(3) / 2])
+    np.testing.assert_allclose(pos[8], [0.0, math.sqrt(3)])
+
+
+@pytest.mark.parametrize("layout", ["square", "triangular"])
+def test_cells_are_counter_clockwise_and_tile_the_ring(layout):
+    rows, cols = 4, 5
+    pos = (sheet.triangular_positions(rows, cols, 0.2) if layout == "triangular"
+           else model.lattice_positions(rows, cols, 0.2))
+    z = model.to_complex(pos)
+    cells = sheet.triangle_cells(rows, cols, layout)
+    areas = sheet.signed_triangle_areas(z, cells)
+    assert (areas > 0).all()
+    # the unit triangles tile the polygon inside the outer ring
+    assert areas.sum() == pytest.approx(float(sheet.ring_area(z, sheet.outer_ring(rows, cols))))
+
+
+# ------------------------------------------------------------------ the criterion
+
+
+def order_of(env: AESFlockEnv, info: dict) -> Order:
+    return Order(*(np.array([info[k]]) for k in (
+        "polarisation", "mean_strain", "sheet_area", "min_cell_area", "nearest_neighbour",
+        "speed")))
+
+
+def step_from(env: AESFlockEnv, positions, headings, gains=(0.0, 0.0, 0.0)):
+    env.reset(seed=0, options={"positions": positions, "headings": headings})
+    return env.step(np.asarray(gains, np.float32))
+
+
+def test_rigidly_translating_lattice_is_flocked():
+    env = v1_env(d_theta=0.0)
+    state = rest_state(env)
+    # springs at rest: no force, so the gains do nothing and the sheet translates at v0
+    for t in range(EPISODE_STEPS["AESFlock-v1"]):
+        _, _, _, _, info = step_from(env, **state) if t == 0 else env.step(
+            np.asarray(MID_GAINS, np.float32))
+        assert info["flocked"] and info["flocked_shape"]
+        if info["time_to_flock"] >= 0:
+            break
+    c = env.config
+    assert info["time_to_flock"] == c.decision_interval  # flocked from the first decision
+    assert info["time"] == pytest.approx(c.flock_hold)  # known once it held for flock_hold
+    assert info["speed"] == pytest.approx(1.0)
+    assert info["sheet_area"] == pytest.approx(1.0)
+    assert info["nearest_neighbour"] == pytest.approx(1.0)
+
+
+def test_collapsed_sheet_is_not_flocked():
+    env = v1_env(d_theta=0.0)
+    n = env.config.n_robots
+    rng = np.random.default_rng(1)
+    # every robot within 0.01 spacings of one point, all aligned and moving at v0
+    pile = 0.002 * rng.normal(size=(n, 2))
+    _, _, _, _, info = step_from(env, pile, np.zeros(n))
+    assert info["polarisation"] == pytest.approx(1.0)
+    assert not info["flocked"] and not info["flocked_shape"]
+    assert info["nearest_neighbour"] < 0.5 and info["sheet_area"] < 0.8
+    # the v0 criterion (polarisation and strain) cannot see it when the strain is small
+    order = order_of(env, info)
+    assert not CRITERION.flocked(order, shape=True)
+
+
+def test_folded_lattice4_sheet_passes_v0_and_fails_v1():
+    """A square sheet sheared flat: every lattice4 spring at rest length, the cells folded."""
+    rows = cols = 5
+    s = 0.2
+    r, c = np.divmod(np.arange(25), cols)
+    shear = math.radians(85)  # cells flattened to rhombi of 5 % of their area
+    pos = np.stack((c * s + r * s * math.sin(shear), r * s * math.cos(shear)), axis=1)
+    v0_env = AESFlockEnv(d_theta=0.0)  # lattice4 and the order criterion
+    _, _, _, _, info0 = step_from(v0_env, pos, np.zeros(25))
+    assert info0["mean_strain"] < 1e-3 and info0["polarisation"] == pytest.approx(1.0)
+    assert info0["flocked"]  # what v0 counted as a flock
+    assert not info0["flocked_shape"]
+    assert info0["min_cell_area"] < 0.5 and info0["sheet_area"] < 0.8
+    assert "FLOCKED" not in v0_env.unwrapped._swarm.caption(0)
+
+
+def test_disordered_swarm_is_not_flocked():
+    env = gym.make("AESFlock-v1")
+    env.reset(seed=3)
+    for _ in range(3):
+        *_, info = env.step(np.zeros(3, np.float32))  # springs off: headings stay random
+        assert not info["flocked"] and info["polarisation"] < 0.95
+
+
+def test_criterion_terms():
+    ok = Order(*(np.array([v]) for v in (0.99, 0.01, 1.0, 0.9, 0.9, 1.0)))
+    assert CRITERION.flocked(ok, shape=True) and CRITERION.progress(ok, True) == 1.0
+    for i, bad in enumerate((0.5, 0.2, 0.5, 0.2, 0.2, 0.5)):
+        values = list(ok)
+        values[i] = np.array([bad])
+        assert not CRITERION.flocked(Order(*values), shape=True), Order._fields[i]
+        assert CRITERION.progress(Order(*values), True) < 1.0
+    # the order criterion reads polarisation and strain only
+    folded = ok._replace(sheet_area=np.array([-0.1]))
+    assert CRITERION.flocked(folded, shape=False) and not CRITERION.flocked(folded, True)
+
+
+# ------------------------------------------------------------------ time in time units
+
+
+@pytest.mark.parametrize("dt", [1.0, 0.5, 0.25])
+def test_time_to_flock_is_the_same_in_time_units_whatever_the_physics_step(dt):
+    env = v1_env(dt=dt, d_theta=0.0, decision_interval=10.0)
+    state = rest_state(env)
+    _, _, _, _, info = step_from(env, **state)
+    while info["time_to_flock"] < 0:
+        *_, info = env.step(np.asarray(MID_GAINS, np.float32))
+    assert info["time_to_flock"] == 10 and info["time"] == 100
+
+
+@pytest.mark.parametrize("interval", [5.0, 10.0, 20.0])
+def test_the_hold_is_in_time_units(interval):
+    env = v1_env(d_theta=0.0, decision_interval=interval)
+    _, _, _, _, info = step_from(env, **rest_state(env))
+    steps = 1
+    while info["time_to_flock"] < 0:
+        *_, info = env.step(np.asarray(MID_GAINS, np.float32))
+        steps += 1
+    assert steps * interval == pytest.approx(env.config.flock_hold)
+
+
+def test_decision_interval_must_be_whole_physics_steps():
+    with pytest.raises(ValueError, match="decision_interval must be a whole number of physics"):
+        FlockConfig(dt=0.25, decision_interval=1.1)
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        FlockConfig(integrator="rk4")
+    with pytest.raises(ValueError, match="criterion must be one of"):
+        FlockConfig(criterion="loose")
+    assert FlockConfig(dt=0.25, decision_interval=10).substeps == 40
+    assert FlockConfig().substeps == 1 and FlockConfig().decision_interval == 1.0
+
+
+# ------------------------------------------------------------------ integrators
+
+
+def noise_free_run(integrator: str, dt: float, total: float = 4.0) -> np.ndarray:
+    cfg = FlockConfig(neighbours="triangular", integrator=integrator, dt=dt, d_theta=0.0,
+                      decision_interval=total, reward="flocking")
+    batch = SwarmBatch(cfg, 1)
+    rng = np.random.default_rng(5)
+    batch.reset_swarm(0, rng)
+    batch.step(batch.robot_gains(np.asarray([MID_GAINS])), [rng])
+    return batch.z.copy()
+
+
+@pytest.mark.parametrize("integrator, order", [("euler", 1), ("semi_implicit", 1), ("heun", 2)])
+def test_integrators_converge_at_their_order(integrator, order):
+    ref = noise_free_run("heun", 1 / 256)
+    errs = [np.abs(noise_free_run(integrator, dt) - ref).max() for dt in (1 / 8, 1 / 16)]
+    ratio = errs[0] / errs[1]
+    assert 2 ** order * 0.7 < ratio < 2 ** order * 1.4, (errs, ratio)
+
+
+def test_fused_euler_is_the_papers_step_repeated():
+    """Euler at dt with m physics steps per decision is m of the paper's steps (no noise)."""
+    one = FlockConfig(d_theta=0.0, dt=0.5)
+    four = replace(one, decision_interval=2.0)
+    rng_a, rng_b = np.random.default_rng(2), np.random.default_rng(2)
+    a, b = SwarmBatch(one, 1), SwarmBatch(four, 1)
+    a.reset_swarm(0, rng_a)
+    b.reset_swarm(0, rng_b)
+    gains = a.robot_gains(np.asarray([MID_GAINS]))
+    for _ in range(4):
+        a.step(gains, [rng_a])
+    b.step(gains, [rng_b])
+    np.testing.assert_allclose(b.z, a.z, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.headings, a.headings, rtol=0, atol=1e-12)
+
+
+def test_advance_rejects_an_unknown_integrator():
+    cfg = FlockConfig()
+    batch = SwarmBatch(cfg, 1)
+    batch.reset_swarm(0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        integrators.advance(batch.z, batch.headings, (1.0, 1.0, 0.01), batch.topology,
+                            cfg.params, "leapfrog", None, np.zeros((1, 25)))
+
+
+# ------------------------------------------------------------------ the registered v1 envs
+
+
+@pytest.mark.parametrize("env_id", V1_IDS)
+def test_v1_ids(env_id):
+    env = gym.make(env_id)
+    c = env.unwrapped.config
+    assert c.neighbours == "triangular" and c.criterion == "shape" and c.reward == "flocking"
+    assert env.spec.max_episode_steps * c.decision_interval == V1_EPISODE_TIME[c.n_robots]
+    n = c.n_robots
+    assert env.action_space.shape == ((3,) if "Individual" not in env_id else (3 * n,))
+    assert env.action_space.dtype == np.float32
+
+
+def test_every_corner_of_the_box_is_stable():
+    """No corner of the action box blows a v1 swarm up (collective mode; 200 time units)."""
+    high = np.asarray(ACTION_HIGH)
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)]) * high
+    cfg = FlockConfig(**V1)
+    r = run_constant_gains(cfg, corners, [0, 1, 2], episode_steps=20)
+    assert not r.diverged.any()
+    # a sheet whose springs cannot steer (beta = alpha = 0) drifts apart, far from a blow-up
+    assert np.isfinite(r.final_global_force).all() and (r.final_global_force < 1e3).all()
+
+
+def test_per_robot_gains_in_the_box_are_stable():
+    cfg = FlockConfig(**V1, action_mode="individual")
+    B = 4
+    batch = SwarmBatch(cfg, B)
+    rngs = [np.random.default_rng(b) for b in range(B)]
+    for b, rng in enumerate(rngs):
+        batch.reset_swarm(b, rng)
+    high = np.tile(np.asarray(ACTION_HIGH), 25)
+    pick = np.random.default_rng(9)
+    for _ in range(20):
+        act = pick.integers(0, 2, size=(B, 75)) * high  # per-robot corners, new each decision
+        m = batch.step(batch.robot_gains(batch.check_action(act, (B, 75))), rngs)
+        assert not m.diverged.any()
