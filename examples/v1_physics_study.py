@@ -122,7 +122,7 @@ def corners() -> np.ndarray:
 
 def stability() -> dict:
     out = {}
-    for n, total in ((25, 1000.0), (100, 1000.0)):
+    for n, total in ((25, 1000.0), (100, 3000.0)):
         cfg = base(n)
         r = rollout(cfg, corners(), SEEDS[:20], total)
         out[f"n{n}_corners"] = {

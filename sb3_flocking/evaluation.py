@@ -138,7 +138,8 @@ def run_episodes(
             final_global_force=float(final[i]["global_force"]),
             final_alignment=float(final[i]["alignment"]),
             final_polarisation=float(final[i]["polarisation"]),
-            time_to_flock=int(final[i]["time_to_flock"]),
+            time_to_flock=final[i]["time_to_flock"],
+            time_to_flock_shape=final[i]["time_to_flock_shape"],
         )
         for i in range(n)
     )

@@ -37,6 +37,34 @@ def _rates(
     return (params.v0 + alpha * g_n.real) * n, beta * g_n.imag
 
 
+def link_gains(k: np.ndarray, topology: model.Topology) -> np.ndarray | None:
+    """Each link's gain, the mean of its two robots' k, where the robots' k differ (the
+    individual mode); None where one k is shared (then k_i f_i is the same force)."""
+    k = np.asarray(k)
+    if k.size != topology.n_total:
+        return None
+    return 0.5 * (k.take(topology.first) + k.take(topology.second))
+
+
+def spring_forces(
+    z: np.ndarray, topology: model.Topology, k: np.ndarray, per_link: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The spring forces (N,) and link lengths (M,) at ``z``: eq. 3 with robot i's gain
+    k_i, or with ``per_link`` gains (:func:`link_gains`) so that f_ij = -f_ji holds for any
+    per-robot k (Newton's third law: the sheet cannot push itself)."""
+    if per_link is None:
+        s = model.springs(z, topology)
+        return s.forces(k), s.lengths
+    r = z.take(topology.first) - z.take(topology.second)
+    length = np.abs(r)
+    rest = topology.rest_lengths
+    c = np.divide(rest - length, rest * length, out=np.zeros(length.shape), where=length > 0.0)
+    push = (c * per_link) * r
+    both_ends = np.concatenate((push, -push)).view(np.float64)
+    total = np.bincount(topology._scatter, weights=both_ends, minlength=2 * topology.n_total)
+    return total.view(np.complex128), length
+
+
 def advance(
     z: np.ndarray,
     theta: np.ndarray,
@@ -46,24 +74,25 @@ def advance(
     integrator: str,
     noise_angle: np.ndarray | None,
     noise_xi: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, model.Springs]:
+    symmetric: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Advance the swarms ``len(noise_xi)`` physics steps of ``params.dt`` with fixed gains.
 
     :param gains: per-robot ``(k, beta, alpha)``, each (N,) or broadcastable.
     :param noise_angle: (m, N) directions of e_i, or None when ``params.d_r`` is 0.
     :param noise_xi: (m, N) standard normal heading noise, one row per physics step.
-    :return: the positions, headings and springs (at the new positions, k = 1) after the
-        m steps.
+    :param symmetric: per-robot k act through link gains (:func:`spring_forces`).
+    :return: the positions, headings, spring forces and link lengths after the m steps.
     """
     k, beta, alpha = gains
+    per_link = link_gains(k, topology) if symmetric else None
     dt = params.dt
     sigma = params.d_theta * math.sqrt(dt)
-    springs = model.springs(z, topology)
+    f, lengths = spring_forces(z, topology, k, per_link)
     for s in range(len(noise_xi)):
         angle = None if noise_angle is None else noise_angle[s]
         kick = sigma * noise_xi[s]
         n = np.exp(1j * theta)
-        f = springs.forces(k)
         if integrator == "euler":
             dz, dtheta = _rates(f, n, beta, alpha, params, angle)
             z = z + dt * dz
@@ -76,12 +105,12 @@ def advance(
         elif integrator == "heun":
             dz0, dth0 = _rates(f, n, beta, alpha, params, angle)
             z1, th1 = z + dt * dz0, theta + dt * dth0 + kick
-            f1 = model.springs(z1, topology).forces(k)
+            f1, _ = spring_forces(z1, topology, k, per_link)
             dz1, dth1 = _rates(f1, np.exp(1j * th1), beta, alpha, params, angle)
             z = z + 0.5 * dt * (dz0 + dz1)
             theta = theta + 0.5 * dt * (dth0 + dth1) + kick
         else:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         theta = model.wrap_angle(theta)
-        springs = model.springs(z, topology)
-    return z, theta, springs
+        f, lengths = spring_forces(z, topology, k, per_link)
+    return z, theta, f, lengths

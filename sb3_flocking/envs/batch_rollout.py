@@ -34,6 +34,7 @@ class RolloutResult:
     steps: np.ndarray  # steps run (< max when the swarm diverged)
     diverged: np.ndarray
     seeds: np.ndarray  # the reset seed of each episode
+    time_to_flock_shape: np.ndarray  # by the shape criterion (v1's); -1 for never
 
     @property
     def flocked(self) -> np.ndarray:
@@ -58,6 +59,7 @@ class RolloutResult:
             self.seeds.ravel().tolist(), total.ravel().tolist(), self.steps.ravel().tolist(),
             self.final_global_force.ravel().tolist(), self.final_alignment.ravel().tolist(),
             self.final_polarisation.ravel().tolist(), self.time_to_flock.ravel().tolist(),
+            self.time_to_flock_shape.ravel().tolist(),
         )
         return tuple(EpisodeResult(*row) for row in columns)
 
@@ -157,6 +159,7 @@ def run_closed_loop(
         steps=steps,
         diverged=last["diverged"],
         seeds=np.array(seeds, dtype=np.int64),
+        time_to_flock_shape=np.array([batch.time_to_flock(b, shape=True) for b in range(B)]),
     )
 
 

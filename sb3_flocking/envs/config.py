@@ -43,6 +43,10 @@ DEFAULT_DT = 1.0
 DEFAULT_D_R = 0.0  # the paper's random force; off by default, see docs/physics.md
 DEFAULT_D_THETA = 0.005
 DEFAULT_POSITION_NOISE = 0.05  # a quarter of the spacing
+#: How per-robot k act on the springs: ``"robot"``, robot i feels k_i times its springs'
+#: force (eq. 3; the paper's); ``"link"``, each link pulls both its robots with the mean of
+#: their k, so that f_ij = -f_ji for any per-robot gains. The same with a shared k.
+SPRING_GAINS = ("robot", "link")
 #: Time a swarm must stay flocked for the start of that run to count as its time to flock.
 DEFAULT_FLOCK_HOLD = 100.0
 #: A decision interval must be a whole number of physics steps, to this relative tolerance.
@@ -78,6 +82,7 @@ class FlockConfig:
     decision_interval: float | None = None
     criterion: str = "order"
     flock_hold: float = DEFAULT_FLOCK_HOLD
+    spring_gain: str = "robot"
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -130,6 +135,7 @@ class FlockConfig:
         set_("dt", _finite("dt", self.dt, positive=True, at_most=MAX_SCALE))
         _choice("integrator", self.integrator, INTEGRATORS)
         _choice("criterion", self.criterion, CRITERIA)
+        _choice("spring_gain", self.spring_gain, SPRING_GAINS)
         interval = self.dt if self.decision_interval is None else _finite(
             "decision_interval", self.decision_interval, positive=True, at_most=MAX_SCALE)
         steps = round(interval / self.dt)

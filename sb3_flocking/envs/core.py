@@ -99,7 +99,7 @@ class SwarmBatch:
                                       else "square", c.rows, c.cols, c.spacing)
         # The paper's step (one Euler step per decision) keeps its own code path, so that
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
-        self._fused = c.integrator != "euler" or c.substeps != 1
+        self._fused = c.integrator != "euler" or c.substeps != 1 or c.spring_gain != "robot"
         self.diverged_force = DIVERGED_FORCE_V1 if self._fused else DIVERGED_FORCE
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
         self._per_swarm = [self._lattice] * n_swarms
@@ -213,13 +213,14 @@ class SwarmBatch:
             rng.standard_normal(out=xi[b])
         angle = None if u is None else (u * model.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
         with np.errstate(all="ignore"):
-            self.z, self.headings, self._springs = integrators.advance(
+            self.z, self.headings, forces, lengths = integrators.advance(
                 self.z, self.headings, gains, self.topology, self.params, c.integrator,
-                angle, xi.transpose(1, 0, 2).reshape(m, -1),
+                angle, xi.transpose(1, 0, 2).reshape(m, -1), symmetric=c.spring_gain == "link",
             )
+            self._springs = model.Springs(unit_forces=forces, lengths=lengths)  # lengths only
             self._n = np.exp(1j * self.headings)
             self.gains = gains
-            return self._metrics(self._springs.forces(gains.k))
+            return self._metrics(forces)
 
     def shape_order(self, phi: np.ndarray, strain: np.ndarray) -> Order:
         """The criterion's metrics of the current state; the speed is the centroid's over the

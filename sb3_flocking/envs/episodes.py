@@ -24,6 +24,8 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("final_polarisation", "final polarisation"),
     ("time_to_flock", "time to flock (flocked episodes)"),
     ("flocked", "flocked fraction"),
+    ("time_to_flock_shape", "time to flock, shape criterion (flocked episodes)"),
+    ("flocked_shape", "flocked fraction, shape criterion (a real flock)"),
 )
 
 
@@ -38,7 +40,12 @@ class EpisodeResult:
     :param final_global_force: F_g after the last step.
     :param final_alignment: psi after the last step.
     :param final_polarisation: phi after the last step.
-    :param time_to_flock: first step of the first run of 100 flocked steps, -1 for never.
+    :param time_to_flock: the time to flock by the env's criterion, in time units (the
+        start of the first run of ``flock_hold`` flocked time; at dt = 1 the step), -1 for
+        never.
+    :param time_to_flock_shape: the same by the shape criterion (v1's: a flock that keeps
+        its shape; the same as ``time_to_flock`` on v1), -1 for never; None where the
+        source did not record it (files written before 0.3).
     """
 
     seed: int
@@ -47,11 +54,17 @@ class EpisodeResult:
     final_global_force: float
     final_alignment: float
     final_polarisation: float
-    time_to_flock: int
+    time_to_flock: float
+    time_to_flock_shape: float | None = None
 
     @property
     def flocked(self) -> bool:
         return self.time_to_flock >= 0
+
+    @property
+    def flocked_shape(self) -> bool | None:
+        """Flocked by the shape criterion; None where it was not recorded."""
+        return None if self.time_to_flock_shape is None else self.time_to_flock_shape >= 0
 
     def to_dict(self) -> dict[str, Any]:
         """The episode as ``evaluation.json`` lists it: ``return`` for the return, the flocked
@@ -65,6 +78,8 @@ class EpisodeResult:
             "time_to_flock": self.time_to_flock if self.flocked else None,
             "return": self.episode_return,
             "flocked": self.flocked,
+            "time_to_flock_shape": (self.time_to_flock_shape if self.flocked_shape else None),
+            "flocked_shape": self.flocked_shape,
         }
 
     @classmethod
@@ -87,7 +102,10 @@ class EpisodeResult:
             final_global_force=_float(d["final_global_force"]),
             final_alignment=_float(d["final_alignment"]),
             final_polarisation=_float(d["final_polarisation"]),
-            time_to_flock=-1 if ttf is None else int(ttf),
+            time_to_flock=-1 if ttf is None else _time(ttf),
+            time_to_flock_shape=(None if "flocked_shape" not in d or d["flocked_shape"] is None
+                                 else -1 if d.get("time_to_flock_shape") is None
+                                 else _time(d["time_to_flock_shape"])),
         )
         if "flocked" in d and bool(d["flocked"]) != episode.flocked:
             raise ValueError(
@@ -98,6 +116,12 @@ class EpisodeResult:
 
 _DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_polarisation",
               "time_to_flock", "return")
+
+
+def _time(x: Any) -> float | int:
+    """A time read from JSON: an int where it is whole (every v0 time), else a float."""
+    t = float(x)
+    return int(t) if t.is_integer() else t
 
 
 def _float(x: Any) -> float:
@@ -124,6 +148,10 @@ def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
         "final_polarisation": stats([e.final_polarisation for e in episodes]),
         "time_to_flock": stats([e.time_to_flock for e in episodes if e.flocked]),
         "flocked": stats([float(e.flocked) for e in episodes]),
+        "time_to_flock_shape": stats([e.time_to_flock_shape for e in episodes
+                                      if e.flocked_shape]),
+        "flocked_shape": stats([float(e.flocked_shape) for e in episodes
+                                if e.flocked_shape is not None]),
     }
 
 

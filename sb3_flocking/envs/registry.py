@@ -6,7 +6,7 @@ the rl-zoo3 file lists them). Gymnasium's convention: a new version of a task is
 and the old id keeps its behaviour. ``-v0`` is the paper's set-up, bit for bit: the
 4-neighbour lattice, one explicit Euler step of dt = 1 per decision, the order criterion
 (polarisation and strain), 1000-step episodes. ``-v1`` is a flock that keeps its shape: the
-triangular lattice, Heun's method at dt = 0.5, a decision every 10 time units, the
+triangular lattice, Heun's method at dt = 0.25, a decision every 10 time units, the
 shape criterion and ``reward="flocking"`` (docs/physics.md, "The v1 task").
 """
 
@@ -18,8 +18,8 @@ from ..settings import TRAIN
 
 #: The physics and criterion of every ``-v1`` env (docs/physics.md, "The v1 task").
 V1_PHYSICS: dict[str, Any] = dict(
-    neighbours="triangular", integrator="heun", dt=0.5, decision_interval=10.0,
-    criterion="shape",
+    neighbours="triangular", integrator="heun", dt=0.25, decision_interval=10.0,
+    criterion="shape", spring_gain="link",
 )
 #: Simulated time of a ``-v1`` episode, per swarm size: a larger sheet takes longer to order.
 V1_EPISODE_TIME: dict[int, float] = {25: 1000.0, 100: 3000.0}
