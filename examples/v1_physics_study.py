@@ -181,10 +181,59 @@ PARTS = {"convergence": lambda: {l: convergence(l) for l in ("triangular", "latt
          "lattices": lattices, "stability": stability, "decision_interval": decision_interval}
 
 
+def write_tables(d: dict) -> None:
+    """docs/data/v1_{convergence,lattices,decision_interval,stability}.md from the results."""
+    if "convergence" in d:
+        lines = ["| lattice | integrator | dt | position error after 10 time units (spacings) | "
+                 "heading error (rad) | flocked (100 swarms) | time to flock | "
+                 "µs per time unit per swarm |", "|---|---|---|---|---|---|---|---|"]
+        for lat in ("triangular", "lattice8"):
+            for r in d["convergence"][lat]:
+                ttf = "–" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+                us = "–" if r["us_per_time"] is None else f"{r['us_per_time']:.1f}"
+                name = (r["integrator"] if "reference" not in r["integrator"]
+                        else "Heun, reference (statistics: dt = 0.05)")
+                lines.append(f"| {lat} | {name} | {r['dt']:g} | {r['position_error']:.4f} | "
+                             f"{r['heading_error']:.3f} | {r['flocked']:.0%} | {ttf} | {us} |")
+        (DATA / "v1_convergence.md").write_text("\n".join(lines) + "\n")
+    if "lattices" in d:
+        lines = ["| N | simulated time | lattice | flocked | time to flock |", "|---|---|---|---|---|"]
+        for r in d["lattices"]:
+            ttf = "never" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+            lines.append(f"| {r['n_robots']} | {r['time']:g} | {r['lattice']} | "
+                         f"{r['flocked']:.0%} | {ttf} |")
+        (DATA / "v1_lattices.md").write_text("\n".join(lines) + "\n")
+    if "decision_interval" in d:
+        lines = ["| decision interval (time units) | decisions per 1000 time units | "
+                 "flocked (100 swarms) | time to flock |", "|---|---|---|---|"]
+        for r in d["decision_interval"]:
+            lines.append(f"| {r['decision_interval']:g} | {r['decisions_per_episode']} | "
+                         f"{r['flocked']:.0%} | {r['time_to_flock']:.0f} |")
+        (DATA / "v1_decision_interval.md").write_text("\n".join(lines) + "\n")
+    if "stability" in d:
+        s = d["stability"]
+        what = {"corners": "the 8 corners of the box (collective)",
+                "individual": "per-robot gains: corners held, or uniform anew each decision "
+                              "(individual)"}
+        lines = ["| N | actions | time | swarms | diverged | largest mean spring force |",
+                 "|---|---|---|---|---|---|"]
+        for n, total in ((25, 1000), (100, 3000)):
+            for kind in ("corners", "individual"):
+                r = s[f"n{n}_{kind}"]
+                force = r.get("max_final_global_force", r.get("max_global_force"))
+                lines.append(f"| {n} | {what[kind]} | {total} | {r['episodes']} | "
+                             f"{r['diverged']} | {force:.0f} |")
+        (DATA / "v1_stability.md").write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--part", choices=sorted(PARTS), action="append")
+    p.add_argument("--tables", action="store_true", help="only write the tables from the json")
     args = p.parse_args()
+    if args.tables:
+        write_tables(json.loads((OUT / "physics_study.json").read_text()))
+        return
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / "physics_study.json"
     results = json.loads(path.read_text()) if path.exists() else {}
@@ -193,6 +242,7 @@ def main() -> None:
         results[part] = PARTS[part]()
         results[part + "_cpu_s"] = time.process_time() - t0
         path.write_text(json.dumps(results, indent=1))
+    write_tables(results)
     print(json.dumps(results, indent=1))
 
 

@@ -16,6 +16,7 @@ from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
+from .envs.registry import EPISODE_STEPS, env_kwargs
 from .recipes import recipe
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
@@ -138,6 +139,17 @@ class TrainConfig:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"device must be a torch device name, got {self.device!r}")
+
+    @classmethod
+    def for_env(cls, env_id: str, **changes: Any) -> TrainConfig:
+        """The run of a registered env id (its :class:`FlockConfig` and episode length), with
+        ``changes`` as in :meth:`replace`: ``TrainConfig.for_env("AESFlock-v1")`` trains on the
+        v1 task, with its reward's recipe.
+
+        :raises ValueError: for an id that is not registered (the message lists them).
+        """
+        config = cls(env=FlockConfig(**env_kwargs(env_id)), episode_steps=EPISODE_STEPS[env_id])
+        return config.replace(**changes) if changes else config
 
     @classmethod
     def field(cls, name: str) -> Field[Any]:

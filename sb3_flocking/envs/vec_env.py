@@ -182,6 +182,15 @@ class AESFlockVecEnv(VecEnv):
         super().__init__(num_envs, template.observation_space, template.action_space)
         self.metadata = AESFlockEnv.metadata  # as DummyVecEnv takes its envs' metadata
 
+    @classmethod
+    def make(cls, env_id: str, num_envs: int, **overrides: Any) -> AESFlockVecEnv:
+        """``num_envs`` swarms of a registered id (``"AESFlock-v0"``, ``"AESFlock-v1"``, ...)
+        with its episode length; ``overrides`` change its :class:`FlockConfig` arguments."""
+        from .registry import EPISODE_STEPS, env_kwargs
+
+        return cls(num_envs, max_episode_steps=EPISODE_STEPS[env_id] if env_id in EPISODE_STEPS
+                   else None, **{**env_kwargs(env_id), **overrides})
+
     # ------------------------------------------------------------------ VecEnv API
 
     def reset(self) -> VecEnvObs:
@@ -277,7 +286,8 @@ class AESFlockVecEnv(VecEnv):
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
-        """Always ``False``: the sub-envs are bare (the time limit is the VecEnv's own)."""
+        """Whether each sub-env is wrapped in ``wrapper_class``: never, in practice, since the
+        sub-envs are bare (the time limit is the VecEnv's own)."""
         from stable_baselines3.common.env_util import is_wrapped
 
         return [is_wrapped(env, wrapper_class) for env in self._get_target_envs(indices)]
