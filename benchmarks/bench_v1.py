@@ -30,7 +30,7 @@ def per_time_unit(env_id: str, n_envs: int | None, simulated: float, reps: int) 
         env.reset(seed=0)
         action = np.asarray(MID_GAINS, np.float32)
         step = lambda: env.step(action)  # noqa: E731
-        interval = env.config.decision_interval
+        interval = env.config.time_per_step
     else:
         from sb3_flocking.envs.vec_env import AESFlockVecEnv
 
@@ -39,7 +39,7 @@ def per_time_unit(env_id: str, n_envs: int | None, simulated: float, reps: int) 
         env.reset()
         action = np.tile(np.asarray(MID_GAINS, np.float32), (n_envs, 1))
         step = lambda: env.step(action)  # noqa: E731
-        interval = env.config.decision_interval
+        interval = env.config.time_per_step
     steps = max(2, int(round(simulated / interval)))
     step()  # warm up
     times = []

@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.process_time()
         g = chunks(config, G, train[:grid_seeds], steps)
         cost = np.where(g["time_to_flock"] >= 0, g["time_to_flock"],
-                        (steps + 1) * config.decision_interval).mean(axis=1)
+                        (steps + 1) * config.time_per_step).mean(axis=1)
         found["grid"] = {"gains": G[int(np.argmin(cost))].tolist(),
                          "episodes": int(g["time_to_flock"].size),
                          "cpu_s": time.process_time() - t0}
@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     save()
 
     lines = [f"{env_id}, {len(held)} held-out swarms (seeds {held[0]:,}-{held[-1]:,}), "
-             f"{steps} decisions of {config.decision_interval:g} time units:", "",
+             f"{steps} decisions of {config.time_per_step:g} time units:", "",
              "| policy | search episodes | flocked (95 % interval) | time to flock | "
              "x best constant (same swarms) |", "|---|---|---|---|---|"]
     for name, r in results.items():
@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     if "reward" not in stored:
         t0 = time.process_time()
         g = chunks(config, G, held[:grid_seeds], steps)
-        T = (steps + 1) * config.decision_interval
+        T = (steps + 1) * config.time_per_step
         ttf = np.where(g["time_to_flock"] >= 0, g["time_to_flock"], T)
         ret = g["episode_return"]
         rho = spearman(ret.mean(axis=1), -ttf.mean(axis=1))

@@ -55,7 +55,7 @@ def final_states(kwargs: dict, total_time: float = 1000.0) -> dict[str, np.ndarr
         batch.reset_swarm(b, rng)
         rngs.append(rng)
     gains = batch.robot_gains(batch.check_action(np.tile(MID_GAINS, (B, 1)), (B, 3)))
-    for _ in range(int(round(total_time / config.decision_interval))):
+    for _ in range(int(round(total_time / config.time_per_step))):
         m = batch.step(gains, rngs)
     out = {k: getattr(m, k) for k in METRICS}
     out["v0_flocked"] = np.array([batch.time_to_flock(b) >= 0 for b in range(B)])

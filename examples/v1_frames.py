@@ -30,7 +30,7 @@ def episode(env_id: str, every_time: float, size: int = 320):
     env.reset(seed=SEED)
     frames, infos = [env.render()], []
     action = np.asarray(MID_GAINS, np.float32)
-    interval = env.unwrapped.config.decision_interval
+    interval = env.unwrapped.config.time_per_step
     every = max(1, round(every_time / interval))
     t, done = 0, False
     while not done:

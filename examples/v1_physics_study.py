@@ -37,7 +37,7 @@ def base(n: int = 25, **kw) -> FlockConfig:
 
 
 def rollout(config: FlockConfig, gains, seeds, total_time: float):
-    decisions = int(round(total_time / config.decision_interval))
+    decisions = int(round(total_time / config.time_per_step))
     return run_constant_gains(config, np.atleast_2d(gains), seeds, decisions)
 
 
@@ -57,7 +57,7 @@ def trajectory(config: FlockConfig, seed: int, gains, total_time: float) -> np.n
     rng, _ = np_random(seed)
     batch.reset_swarm(0, rng)
     g = batch.robot_gains(np.asarray(gains, float)[None])
-    for _ in range(int(round(total_time / config.decision_interval))):
+    for _ in range(int(round(total_time / config.time_per_step))):
         batch.step(g, [rng])
     return batch.z.copy(), batch.headings.copy()
 
@@ -143,7 +143,7 @@ def stability() -> dict:
         high = np.tile(np.asarray(ACTION_HIGH), n)
         fixed = rng.integers(0, 2, size=(B // 2, 3 * n)) * high
         worst, diverged = 0.0, np.zeros(B, bool)
-        for t in range(int(total / cfg.decision_interval)):
+        for t in range(int(total / cfg.time_per_step)):
             act = rng.uniform(0, 1, size=(B, 3 * n)) * high
             act[: B // 2] = fixed
             m = batch.step(batch.robot_gains(batch.check_action(act, (B, 3 * n))), rngs)

@@ -151,7 +151,7 @@ def search_feedback_law(
     for g in range(generations):
         xs = es.ask()
         vals = [time_to_flock_cost(FeedbackLaw(np.reshape(x, shape)).rollout(
-            config, seeds, episode_steps), episode_steps * config.decision_interval)
+            config, seeds, episode_steps), episode_steps * config.time_per_step)
             for x in xs]
         es.tell(xs, vals)
         i = int(np.argmin(vals))

@@ -188,15 +188,18 @@ def test_max_grad_norm_clips_every_optimiser_step_and_is_saved(tmp_path):
         DDPG(FlockPolicy, AESFlockEnv(), policy_kwargs=dict(max_grad_norm=0.0))
 
 
-def test_frames_carry_the_step_and_the_polarisation():
+def test_frames_carry_the_time_and_the_polarisation():
     from sb3_flocking import AESFlockVecEnv
     from sb3_flocking.envs.rendering import FLOCKED_TEXT, TEXT, caption
 
-    assert caption(250, 0.9712, True) == "STEP 250  POL 0.97  FLOCKED"
-    env = AESFlockEnv(render_mode="rgb_array")
+    assert caption(250, 0.9712, True) == "TIME 250  POL 0.97  FLOCKED"
+    assert caption(2.5, 0.5, False) == "TIME 2.5  POL 0.50"
+    env = AESFlockEnv(render_mode="rgb_array", d_theta=0.0)
     env.reset(seed=0, options={"positions": model.lattice_positions(5, 5, 0.2),
                                "headings": np.zeros(25)})
-    assert env._swarm.caption(0) == "STEP 0  POL 1.00  FLOCKED"  # aligned, at rest
+    assert env._swarm.caption(0) == "TIME 0  POL 1.00"  # no step yet: its speed is unknown
+    env.step(np.array([1.0, 1.5, 0.035]))
+    assert env._swarm.caption(0) == "TIME 1  POL 1.00  FLOCKED"  # aligned, at rest, moving
     frame = env.render()
     corner = frame[:20, :200]
     assert (corner == FLOCKED_TEXT).all(axis=-1).sum() > 50
@@ -204,7 +207,7 @@ def test_frames_carry_the_step_and_the_polarisation():
     for _ in range(3):
         env.step(np.array([1.0, 1.5, 0.035]))
     text = env._swarm.caption(0)
-    assert text.startswith("STEP 3  POL ") and not text.endswith("FLOCKED")
+    assert text.startswith("TIME 3  POL ") and not text.endswith("FLOCKED")
     assert (env.render()[:20, :200] == TEXT).all(axis=-1).sum() > 50
     venv = AESFlockVecEnv(2, render_mode="rgb_array")
     venv.seed(0)

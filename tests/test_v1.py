@@ -94,7 +94,7 @@ def test_rigidly_translating_lattice_is_flocked():
         if info["time_to_flock"] >= 0:
             break
     c = env.config
-    assert info["time_to_flock"] == c.decision_interval  # flocked from the first decision
+    assert info["time_to_flock"] == c.time_per_step  # flocked from the first decision
     assert info["time"] == pytest.approx(c.flock_hold)  # known once it held for flock_hold
     assert info["speed"] == pytest.approx(1.0)
     assert info["sheet_area"] == pytest.approx(1.0)
@@ -185,7 +185,8 @@ def test_decision_interval_must_be_whole_physics_steps():
     with pytest.raises(ValueError, match="criterion must be one of"):
         FlockConfig(criterion="loose")
     assert FlockConfig(dt=0.25, decision_interval=10).substeps == 40
-    assert FlockConfig().substeps == 1 and FlockConfig().decision_interval == 1.0
+    assert FlockConfig().substeps == 1 and FlockConfig().decision_interval is None
+    assert replace(FlockConfig(), dt=2.0).time_per_step == 2.0  # None follows dt
 
 
 # ------------------------------------------------------------------ integrators
@@ -242,7 +243,7 @@ def test_v1_ids(env_id):
     env = gym.make(env_id)
     c = env.unwrapped.config
     assert c.neighbours == "triangular" and c.criterion == "shape" and c.reward == "flocking"
-    assert env.spec.max_episode_steps * c.decision_interval == V1_EPISODE_TIME[c.n_robots]
+    assert env.spec.max_episode_steps * c.time_per_step == V1_EPISODE_TIME[c.n_robots]
     n = c.n_robots
     assert env.action_space.shape == ((3,) if "Individual" not in env_id else (3 * n,))
     assert env.action_space.dtype == np.float32

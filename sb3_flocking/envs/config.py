@@ -149,7 +149,8 @@ class FlockConfig:
                 f"decision_interval must be at most {MAX_SUBSTEPS} physics steps dt={self.dt!r}, "
                 f"got {self.decision_interval!r} ({steps} steps)"
             )
-        set_("decision_interval", float(interval))
+        # None stays None (one physics step, whatever dt a later replace() gives)
+        set_("decision_interval", None if self.decision_interval is None else float(interval))
         set_("flock_hold", _finite("flock_hold", self.flock_hold, non_negative=True,
                                    at_most=MAX_SCALE))
         try:
@@ -173,13 +174,19 @@ class FlockConfig:
     @property
     def substeps(self) -> int:
         """Physics steps of ``dt`` per decision (per ``env.step()``)."""
-        return round(self.decision_interval / self.dt)
+        return round(self.time_per_step / self.dt)
 
     @property
     def hold_steps(self) -> int:
         """Decisions a swarm must stay flocked: ``flock_hold`` in decision intervals, rounded
         up (at least 1)."""
-        return max(1, math.ceil(self.flock_hold / self.decision_interval - STEP_TOLERANCE))
+        return max(1, math.ceil(self.flock_hold / self.time_per_step - STEP_TOLERANCE))
+
+    @property
+    def time_per_step(self) -> float:
+        """Simulated time of one ``env.step()``: ``decision_interval``, or ``dt`` where that
+        is None (the paper's one physics step per decision)."""
+        return self.dt if self.decision_interval is None else self.decision_interval
 
     @property
     def rows(self) -> int:

@@ -230,7 +230,7 @@ class SwarmBatch:
         centre = np.add.reduce(self.z.reshape(self.n_swarms, -1), axis=1) / self.n
         moved = np.abs(centre - self._centre)
         self._centre = centre
-        speed = moved / (c.decision_interval * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
+        speed = moved / (c.time_per_step * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
         return Order(phi, strain, area, cell, nearest, speed)
 
     def _metrics(self, forces: np.ndarray) -> StepMetrics:
@@ -333,7 +333,7 @@ class SwarmBatch:
 
     def time(self, b: int) -> float | int:
         """Simulated time since swarm b's reset (an int where it is whole, as at dt = 1)."""
-        return as_time(self.clocks[b].step * self.config.decision_interval)
+        return as_time(self.clocks[b].step * self.config.time_per_step)
 
     def time_to_flock(self, b: int, shape: bool = False) -> float | int:
         """Swarm b's time to flock so far, in time units, -1 for "not (yet)": the start of
@@ -341,7 +341,7 @@ class SwarmBatch:
         shape criterion with ``shape=True``). The run starts at the end of its first
         flocked decision interval."""
         t = (self.shape_clocks if shape else self.clocks)[b].time
-        return -1 if t is None else as_time(t * self.config.decision_interval)
+        return -1 if t is None else as_time(t * self.config.time_per_step)
 
 
 def as_time(t: float) -> float | int:

@@ -1,6 +1,6 @@
 """rl-zoo3 hyperparameter files shipped with sb3-flocking (see ``docs/sweeps.md``).
 
-``ddpg.yml`` is the paper's DDPG set-up for the four registered envs. Give rl-zoo3 the file,
+``ddpg.yml`` is the paper's DDPG set-up for every registered env (with its reward's recipe). Give rl-zoo3 the file,
 ``-conf <path>`` (:data:`DDPG_FILE`; ``python -m sb3_flocking.zoo`` prints it), or this
 package, ``-conf sb3_flocking.hyperparams``: rl-zoo3 then reads :data:`hyperparams`.
 
@@ -16,8 +16,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..envs.registry import ENV_IDS
-from ..recipes import PAPER_RECIPE
+from ..envs.registry import ENV_IDS, ENV_KWARGS
+from ..recipes import recipe
 from ..settings import TRAIN
 
 #: The DDPG hyperparameter file.
@@ -25,7 +25,7 @@ DDPG_FILE = Path(__file__).resolve().with_name("ddpg.yml")
 #: ``info`` keys that ``monitor_kwargs`` asks Monitor to log at each episode's end.
 MONITOR_INFO_KEYWORDS: tuple[str, ...] = (
     "global_force", "alignment", "polarisation", "mean_strain", "time_to_flock", "flocked",
-    "action_reward",
+    "flocked_shape", "time_to_flock_shape", "action_reward",
 )
 _NOISE = {"ou": "ornstein-uhlenbeck", "normal": "normal"}
 
@@ -51,8 +51,15 @@ _HEADER = """\
 
 
 def ddpg_hyperparams() -> dict[str, Any]:
-    """The file's contents: every env id with the paper's set-up, from the settings."""
-    paper: dict[str, Any] = {
+    """The file's contents: every env id with the paper's set-up, from the settings, and the
+    recipe of the id's reward (:mod:`sb3_flocking.recipes`: the v1 ids train on
+    ``reward="flocking"`` with w_a 0, gradient clipping and four swarms)."""
+    return {env_id: _hyperparams(ENV_KWARGS[env_id].get("reward", "paper")) for env_id in ENV_IDS}
+
+
+def _hyperparams(reward: str) -> dict[str, Any]:
+    r = recipe(reward)
+    hp: dict[str, Any] = {
         "n_timesteps": float(TRAIN.total_steps),
         "policy": "sb3_flocking.policies.FlockPolicy",
         "learning_rate": TRAIN.learning_rate,
@@ -63,13 +70,16 @@ def ddpg_hyperparams() -> dict[str, Any]:
         "gamma": TRAIN.gamma,
         "noise_type": _NOISE[TRAIN.noise],
         "noise_std": TRAIN.noise_sigma,
-        "env_wrapper": [{"sb3_flocking.zoo.action_mean_reward":
-                         {"weight": PAPER_RECIPE.action_weight}}],
+        "env_wrapper": [{"sb3_flocking.zoo.action_mean_reward": {"weight": r.action_weight}}],
         "env_kwargs": {"reward_weights": list(TRAIN.reward_weights)},
         "monitor_kwargs": f"dict(info_keywords={MONITOR_INFO_KEYWORDS!r})",
         "callback": ["sb3_flocking.zoo.FlockSpecCallback"],
     }
-    return {env_id: dict(paper) for env_id in ENV_IDS}
+    if r.n_envs != 1:
+        hp["n_envs"] = r.n_envs
+    if r.max_grad_norm:
+        hp["policy_kwargs"] = f"dict(max_grad_norm={r.max_grad_norm!r})"
+    return hp
 
 
 def ddpg_yaml() -> str:

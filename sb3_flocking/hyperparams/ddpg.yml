@@ -29,7 +29,7 @@ AESFlock-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlockIndividual-v0:
@@ -45,7 +45,7 @@ AESFlockIndividual-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100-v0:
@@ -61,7 +61,7 @@ AESFlock100-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100Individual-v0:
@@ -77,5 +77,77 @@ AESFlock100Individual-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+
+AESFlock-v1:
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  n_envs: 4
+  policy_kwargs: "dict(max_grad_norm=10.0)"
+
+AESFlockIndividual-v1:
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  n_envs: 4
+  policy_kwargs: "dict(max_grad_norm=10.0)"
+
+AESFlock100-v1:
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  n_envs: 4
+  policy_kwargs: "dict(max_grad_norm=10.0)"
+
+AESFlock100Individual-v1:
+  n_timesteps: 100000.0
+  policy: "sb3_flocking.policies.FlockPolicy"
+  learning_rate: 0.0001
+  batch_size: 32
+  buffer_size: 100000
+  learning_starts: 1000
+  tau: 0.005
+  gamma: 0.99
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
+  env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
+  env_kwargs: {"reward_weights": [10.0, 1.0]}
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  n_envs: 4
+  policy_kwargs: "dict(max_grad_norm=10.0)"
