@@ -177,8 +177,35 @@ def decision_interval() -> list[dict]:
     return rows
 
 
+def defaults() -> list[dict]:
+    """v0 (the speed) and D_theta (the heading noise) around the defaults, at N = 25 and 100:
+    the middle of the box, and a 3 x 3 x 3 grid of gains inside the box (each gain at 1/3,
+    2/3 and 3/3 of its range) plus k = 0, on 20 held-out swarms, 1000 time units. The spacing
+    only sets the unit of length: what matters is v0 against it (0.004 / 0.2 = 2 % of a
+    spacing per time unit), which the v0 axis varies."""
+    import itertools
+
+    grid = np.array(list(itertools.product(*[np.linspace(0, h, 4)[1:] for h in ACTION_HIGH])))
+    off = np.array([[0.0, ACTION_HIGH[1] / 2, ACTION_HIGH[2] / 2]])
+    rows = []
+    for n in (25, 100):
+        for v0 in (0.002, 0.004, 0.008):
+            for d_theta in (0.0025, 0.005, 0.01):
+                cfg = base(n, v0=v0, d_theta=d_theta)
+                r = rollout(cfg, np.concatenate([np.asarray([MID_GAINS]), off, grid]),
+                            SEEDS[:20], 1000.0)
+                f = r.flocked.mean(axis=1)
+                rows.append({"n_robots": n, "v0": v0, "d_theta": d_theta, "middle": float(f[0]),
+                             "springs_off": float(f[1]), "best": float(f[2:].max()),
+                             "median": float(np.median(f[2:])),
+                             "below_20": float((f[2:] < 0.2).mean())})
+                print(rows[-1], flush=True)
+    return rows
+
+
 PARTS = {"convergence": lambda: {l: convergence(l) for l in ("triangular", "lattice8")},
-         "lattices": lattices, "stability": stability, "decision_interval": decision_interval}
+         "lattices": lattices, "stability": stability, "decision_interval": decision_interval,
+         "defaults": defaults}
 
 
 def write_tables(d: dict) -> None:
@@ -210,6 +237,14 @@ def write_tables(d: dict) -> None:
             lines.append(f"| {r['decision_interval']:g} | {r['decisions_per_episode']} | "
                          f"{r['flocked']:.0%} | {r['time_to_flock']:.0f} |")
         (DATA / "v1_decision_interval.md").write_text("\n".join(lines) + "\n")
+    if "defaults" in d:
+        lines = ["| N | v0 | D_theta | middle of the box | k = 0 | best of the grid | "
+                 "median of the grid | grid triples below 20 % |", "|---|---|---|---|---|---|---|---|"]
+        for r in d["defaults"]:
+            lines.append(f"| {r['n_robots']} | {r['v0']:g} | {r['d_theta']:g} | "
+                         f"{r['middle']:.0%} | {r['springs_off']:.0%} | {r['best']:.0%} | "
+                         f"{r['median']:.0%} | {r['below_20']:.0%} |")
+        (DATA / "v1_defaults.md").write_text("\n".join(lines) + "\n")
     if "stability" in d:
         s = d["stability"]
         what = {"corners": "the 8 corners of the box (collective)",

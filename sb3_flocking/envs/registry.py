@@ -22,7 +22,7 @@ V1_PHYSICS: dict[str, Any] = dict(
     criterion="shape", spring_gain="link",
 )
 #: Simulated time of a ``-v1`` episode, per swarm size: a larger sheet takes longer to order.
-V1_EPISODE_TIME: dict[int, float] = {25: 1000.0, 100: 3000.0}
+V1_EPISODE_TIME: dict[int, float] = {25: 1000.0, 100: 1000.0}
 
 _CASES = {"AESFlock": (25, "collective"), "AESFlockIndividual": (25, "individual"),
           "AESFlock100": (100, "collective"), "AESFlock100Individual": (100, "individual")}
