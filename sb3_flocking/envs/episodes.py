@@ -127,6 +127,46 @@ def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
     }
 
 
+#: The z of a two-sided 95 % interval.
+Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % by default).
+
+    ``successes`` of ``n`` trials (episodes that flocked of those run); unlike the normal
+    approximation it stays inside [0, 1] and is not empty at 0 or ``n`` successes.
+
+    :raises ValueError: unless ``0 <= successes <= n`` and ``n >= 1`` are ints.
+    """
+    for name, v in (("successes", successes), ("n", n)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"{name} must be an int, got {v!r}")
+    if n < 1 or not 0 <= successes <= n:
+        raise ValueError(f"wilson_interval needs 0 <= successes <= n and n >= 1, got "
+                         f"successes={successes}, n={n}")
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    lo, hi = max(0.0, centre - half), min(1.0, centre + half)
+    if successes == 0:
+        lo = 0.0
+    if successes == n:
+        hi = 1.0
+    return lo, hi
+
+
+def flocked_interval(episodes: Sequence[EpisodeResult]) -> tuple[float, float]:
+    """The 95 % Wilson interval of the flocked fraction of ``episodes``.
+
+    :raises ValueError: if there are no episodes.
+    """
+    if not episodes:
+        raise ValueError("flocked_interval needs at least one episode")
+    return wilson_interval(sum(e.flocked for e in episodes), len(episodes))
+
+
 def json_safe(x: Any) -> Any:
     """``x`` with every non-finite float as None, tuples as lists: what JSON can hold, and how
     the summaries write "never flocked"."""
