@@ -1,7 +1,7 @@
 """Why the individual mode diverges: gradient norms, Q, action saturation, during training.
 
-    python examples/individual_stability.py --out stab-paper --seed 1 --steps 27000
-    python examples/individual_stability.py --out stab-clip --seed 1 --steps 27000 --max-grad-norm 1
+    python examples/individual_stability.py --out runs/stab-paper --seed 1 --steps 27000
+    python examples/individual_stability.py --out runs/stab-clip --seed 1 --steps 27000 --max-grad-norm 1
 
 Trains ``sb3-flocking train``'s DDPG (the paper's settings unless told otherwise) and, every
 ``--every`` steps, writes one row of ``diagnostics.csv``: the norms of the gradients that the

@@ -23,8 +23,10 @@ from .envs import MID_GAINS
 from .envs.episodes import (  # noqa: F401 (re-exported: they lived here before)
     METRICS,
     EpisodeResult,
+    flocked_interval,
     json_safe,
     summarise,
+    wilson_interval,
 )
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import (  # noqa: F401 (re-exported: they lived here before)
@@ -59,24 +61,35 @@ class Evaluation:
     baseline: tuple[EpisodeResult, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: summaries (mean, std; NaN as None) and every episode.
+        """JSON-ready: the summaries (mean, std; NaN as None), then every episode.
 
-        "Never" is ``None`` throughout: an episode's ``time_to_flock`` when it did not flock,
-        and the summary's when no episode flocked.
+        The flocked fraction's summary also holds ``ci95``, its 95 % Wilson interval
+        (:func:`~sb3_flocking.envs.episodes.wilson_interval`): what another CPU's rounding
+        may move it within. "Never" is ``None`` throughout: an episode's ``time_to_flock``
+        when it did not flock, and the summary's when no episode flocked.
         """
         out: dict[str, Any] = {
             "seeds": list(self.seeds),
             "episode_steps": self.episode_steps,
             "env": self.spec.config.to_dict(),
             "action_weight": self.spec.action_weight,
-            "policy": summarise(self.policy),
-            "episodes": {"policy": [e.to_dict() for e in self.policy]},
+            "policy": _summary(self.policy),
         }
+        episodes = {"policy": [e.to_dict() for e in self.policy]}
         if self.baseline:
-            out["baseline"] = summarise(self.baseline)
+            out["baseline"] = _summary(self.baseline)
             out["baseline_gains"] = list(MID_GAINS)
-            out["episodes"]["baseline"] = [e.to_dict() for e in self.baseline]
+            episodes["baseline"] = [e.to_dict() for e in self.baseline]
+        out["episodes"] = episodes
         return json_safe(out)
+
+
+def _summary(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, Any]]:
+    """:func:`summarise`, with the flocked fraction's 95 % interval as ``ci95``."""
+    s = summarise(episodes)
+    if episodes:
+        s["flocked"]["ci95"] = list(flocked_interval(episodes))
+    return s
 
 
 # ---------------------------------------------------------------------------- episodes
@@ -222,9 +235,14 @@ def format_table(ev: Evaluation) -> str:
     cols = ["metric", "policy"] + (["baseline (mid gains)"] if base else [])
     rows = [cols, ["---"] * len(cols)]
     for key, label in METRICS:
-        row = [label, _fmt(pol[key])]
-        if base:
-            row.append(_fmt(base[key]))
+        if key == "flocked":
+            row = [f"{label} (95% interval)", _fmt_fraction(ev.policy)]
+            if base:
+                row.append(_fmt_fraction(ev.baseline))
+        else:
+            row = [label, _fmt(pol[key])]
+            if base:
+                row.append(_fmt(base[key]))
         rows.append(row)
     widths = [max(len(r[i]) for r in rows) for i in range(len(cols))]
     lines = [
@@ -246,21 +264,36 @@ def versus_baseline(ev: Evaluation) -> str:
     n = len(ev.policy)
     pol = [e.time_to_flock for e in ev.policy if e.flocked]
     base = [e.time_to_flock for e in ev.baseline if e.flocked]
+    of_n = "the one episode" if n == 1 else f"{{}} of {n} episodes"
     if len(pol) != len(base):
         beats = len(pol) > len(base)
-        why = f"it flocked in {len(pol)} of {n} episodes, the baseline in {len(base)}"
+        if n == 1:
+            why = ("it flocked in the one episode, the baseline did not" if beats else
+                   "it did not flock in the one episode, the baseline did")
+        else:
+            why = f"it flocked in {of_n.format(len(pol))}, the baseline in {len(base)}"
     elif not pol:
         beats = False
-        why = f"a tie: neither flocked in any of the {n} episodes"
+        why = f"a tie: neither flocked in {'the one episode' if n == 1 else f'any of the {n} episodes'}"
     else:
         tp, tb = sum(pol) / len(pol), sum(base) / len(base)
         beats = tp < tb
-        why = (f"both flocked in {len(pol)} of {n} episodes, the policy after {tp:.0f} steps "
-               f"on average, the baseline after {tb:.0f}")
+        mean = "" if len(pol) == 1 else " on average"
+        why = (f"both flocked in {of_n.format(len(pol))}, the policy after {tp:.0f} steps"
+               f"{mean}, the baseline after {tb:.0f}")
         if tp == tb:
-            why = f"a tie: both flocked in {len(pol)} of {n} episodes, after {tp:.0f} steps on average"
+            why = f"a tie: both flocked in {of_n.format(len(pol))}, after {tp:.0f} steps{mean}"
     verdict = "beats" if beats else "does not beat"
     return f"verdict: the policy {verdict} the mid-gain baseline ({why})"
+
+
+def _fmt_fraction(episodes: Sequence[EpisodeResult]) -> str:
+    """``0.65 [0.43, 0.82]``: the flocked fraction and its 95 % Wilson interval."""
+    if not episodes:
+        return "n/a"
+    k = sum(e.flocked for e in episodes)
+    lo, hi = wilson_interval(k, len(episodes))
+    return f"{k / len(episodes):.2f} [{lo:.2f}, {hi:.2f}]"
 
 
 def _fmt(s: dict[str, float]) -> str:

@@ -100,7 +100,8 @@ def test_evaluate_table_json_and_gif(trained: Path, tmp_path: Path, capsys) -> N
                            capsys)
     assert rc == 0, err
     for label in ("return", "final global force", "final alignment", "final polarisation",
-                  "time to flock", "flocked fraction", "baseline (mid gains)", "±"):
+                  "time to flock", "flocked fraction (95% interval)", "baseline (mid gains)",
+                  "±"):
         assert label in out
     gif = tmp_path / "ep.gif"
     rc, out, err = run_cli(["evaluate", model, "--episodes", "2", "--episode-steps", "30",
@@ -112,7 +113,11 @@ def test_evaluate_table_json_and_gif(trained: Path, tmp_path: Path, capsys) -> N
         assert set(data[side]) == {"return", "final_global_force", "final_alignment",
                                    "final_polarisation", "time_to_flock", "flocked"}
         assert set(data[side]["return"]) == {"mean", "std"}
+        lo, hi = data[side]["flocked"]["ci95"]  # the flocked fraction's 95 % interval
+        assert 0 <= lo <= data[side]["flocked"]["mean"] <= hi <= 1 and hi > 0
         assert len(data["episodes"][side]) == 2
+    # The summaries first, the episodes last (they were between the policy and the baseline).
+    assert list(data)[-1] == "episodes" and list(data).index("baseline") < list(data).index("episodes")
     from PIL import Image
 
     with Image.open(gif) as im:
@@ -456,11 +461,17 @@ def _episode(ttf: int):
          "beats the mid-gain baseline (both flocked in 2 of 2 episodes, the policy after 400 "
          "steps on average, the baseline after 500)"),
         ([700], [600],
-         "does not beat the mid-gain baseline (both flocked in 1 of 1 episodes, the policy "
-         "after 700 steps on average, the baseline after 600)"),
+         "does not beat the mid-gain baseline (both flocked in the one episode, the policy "
+         "after 700 steps, the baseline after 600)"),
         ([600], [600],
-         "does not beat the mid-gain baseline (a tie: both flocked in 1 of 1 episodes, after "
-         "600 steps on average)"),
+         "does not beat the mid-gain baseline (a tie: both flocked in the one episode, after "
+         "600 steps)"),
+        ([-1], [-1], "does not beat the mid-gain baseline (a tie: neither flocked in the one "
+         "episode)"),
+        ([5], [-1], "beats the mid-gain baseline (it flocked in the one episode, the baseline "
+         "did not)"),
+        ([-1], [5], "does not beat the mid-gain baseline (it did not flock in the one episode, "
+         "the baseline did)"),
     ],
 )
 def test_verdict_on_flocked_fraction_then_time_to_flock(policy, baseline, line) -> None:

@@ -551,3 +551,55 @@ def test_figures_are_readable_in_the_column(figure: Path) -> None:
     with Image.open(figure) as im:
         width, height = im.size
     assert width <= 1000 and width <= 2 * height, (width, height)
+
+
+#: Pages whose Python blocks continue one session (a walkthrough), so a block may use the
+#: names of the blocks before it. Every other page's blocks each stand alone.
+CONTINUED_PAGES = {
+    "docs/quickstart.md",  # a walkthrough: make an env, step it, train, predict
+    "docs/environment.md",  # not yet made to stand alone (its blocks use gym and np unimported)
+}
+
+
+def free_names(source: str) -> list[str]:
+    """The names a block of Python reads and neither imports, binds nor finds in builtins."""
+    import ast
+    import builtins
+
+    bound = set(dir(builtins))
+    read: list[str] = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            bound |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            bound.add(node.name)
+        elif isinstance(node, ast.arg):
+            bound.add(node.arg)
+        elif isinstance(node, ast.ExceptHandler) and node.name:
+            bound.add(node.name)
+        elif isinstance(node, ast.Name):
+            (bound.add(node.id) if isinstance(node.ctx, (ast.Store, ast.Del))
+             else read.append(node.id))
+    return sorted(set(read) - bound)
+
+
+@pytest.mark.parametrize(
+    "block",
+    [pytest.param(b, id=b.id) for b in BLOCKS
+     if b.kind == "python" and b.file not in CONTINUED_PAGES],
+)
+def test_each_python_block_stands_alone(block: Block) -> None:
+    """Issue 21 item 3: docs/evaluation.md's rendering block raised NameError save_gif when
+    pasted alone (the page's first block had imported it), and the plain-SB3 block of
+    docs/training.md took 89 s alone against 20 s in order, because only the page's first block
+    set torch to one thread. A reader copies one block: it must hold its own imports, and a
+    block that trains its own SB3 model sets torch's threads (``paper_ddpg`` does it itself)."""
+    assert free_names(block.source) == [], f"{block.id} (line {block.line}) uses names it does not define"
+    if ".learn(" in block.source and "paper_ddpg" not in block.source:
+        assert "set_num_threads" in block.source, (
+            f"{block.id} (line {block.line}) trains with plain SB3 without torch.set_num_threads(1)")
+
+
+def test_free_names_finds_what_a_block_lacks() -> None:
+    assert free_names("from x import save_gif\nsave_gif(frames, 'a.gif')") == ["frames"]
+    assert free_names("import numpy as np\nfor t in range(3):\n    y = np.ones(t)\nprint(y)") == []

@@ -155,3 +155,17 @@ def test_bench_vec_evaluates_with_the_shared_runner():
         total += reward
     assert ttf == [i["time_to_flock"] for i in last] and flocked == all(t >= 0 for t in ttf)
     assert mean_return == float(total.mean()) and math.isfinite(mean_return)
+
+
+def test_the_wilson_interval_of_the_flocked_fraction():
+    from sb3_flocking.envs.episodes import flocked_interval, wilson_interval
+
+    lo, hi = wilson_interval(13, 20)  # the textbook value: 0.65 of 20 -> [0.433, 0.819]
+    assert (round(lo, 3), round(hi, 3)) == (0.433, 0.819)
+    assert wilson_interval(0, 20)[0] == 0.0 and wilson_interval(20, 20)[1] == 1.0
+    assert wilson_interval(0, 20)[1] == pytest.approx(0.1611, abs=1e-4)
+    assert flocked_interval([ep(100), ep(-1)]) == wilson_interval(1, 2)
+    with pytest.raises(ValueError, match="successes=3, n=2"):
+        wilson_interval(3, 2)
+    with pytest.raises(ValueError, match="at least one episode"):
+        flocked_interval([])
