@@ -7,13 +7,16 @@
 
 ``FlockPolicy`` is a ``TD3Policy`` (the paper's networks, init and SGD), so DDPG and TD3 take
 it directly; SAC takes the paper's ``FlockCNN`` as its features extractor. Monitor goes
-outside ActionMeanReward so that logged returns include eq. 6's action term.
+outside ActionMeanReward so that logged returns include eq. 6's action term. The DDPG model
+is saved, loaded back with plain ``DDPG.load`` and run in ``sb3_flocking.env_for(path)``, the
+env it was trained on rebuilt from the file (SB3 restores the networks, not the env).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +26,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
 import sb3_flocking  # noqa: F401  (registers AESFlock-v0 and friends)
-from sb3_flocking import ActionMeanReward, FlockCNN, FlockMetricsCallback, FlockPolicy
+from sb3_flocking import ActionMeanReward, FlockCNN, FlockMetricsCallback, FlockPolicy, env_for
 from sb3_flocking.training import spec_from_env
 
 
@@ -36,6 +39,8 @@ def main() -> None:
     p.add_argument("--steps", type=int,
                    default=int(os.environ.get("SB3_FLOCKING_EXAMPLE_STEPS", 5000)))
     p.add_argument("--quick", action="store_true", help="100 steps: a smoke run")
+    p.add_argument("--out", type=Path, default=Path("runs/examples/plain_sb3"),
+                   help="where the DDPG model is saved (default runs/examples/plain_sb3)")
     args = p.parse_args()
     if args.quick:
         args.steps = 100
@@ -68,6 +73,22 @@ def main() -> None:
     for name, model in (("DDPG", ddpg), ("TD3", td3), ("SAC", sac)):
         action, _ = model.predict(obs, deterministic=True)
         print(f"{name}: gains (k, beta, alpha) = {np.round(action, 4)}")
+
+    # The saved file rebuilds its env: load it with plain SB3, step it in env_for(path).
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "ddpg.zip"
+    ddpg.save(path)
+    loaded = DDPG.load(path)
+    eval_env = env_for(path)  # gym.make of the model's env, its TimeLimit and w_a
+    obs, _ = eval_env.reset(seed=1_000_000)
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = eval_env.step(
+            loaded.predict(obs, deterministic=True)[0])
+        total += reward
+        done = terminated or truncated
+    print(f"{path} in env_for({path}) ({eval_env.spec.id}, "
+          f"{eval_env.spec.max_episode_steps} steps): return {total:.2f}")
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ _LAZY = {
     "FlockMetricsCallback": "callbacks",
     "paper_ddpg": "ddpg",
     "AESFlockVecEnv": "envs.vec_env",
+    "env_for": "modelspec",
 }
 
 if TYPE_CHECKING:
@@ -45,6 +46,7 @@ if TYPE_CHECKING:
     from .envs.vec_env import AESFlockVecEnv
     from .policies import FlockCNN, FlockPolicy
     from .ddpg import paper_ddpg
+    from .modelspec import env_for
 
 
 def __getattr__(name: str) -> Any:
@@ -67,6 +69,7 @@ __all__ = [
     "FlockMetricsCallback",
     "FlockPolicy",
     "__version__",
+    "env_for",
     "paper_ddpg",
     "register_envs",
 ]

@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 from .envs import FlockConfig
 from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
+from .envs.registry import ENV_IDS, ENV_KWARGS
 from .recipes import PAPER_RECIPE
 from .settings import TRAIN
 from .vec_wrappers import VecActionMeanReward
@@ -89,9 +90,24 @@ class FlockModelSpec:
     train_seeds: tuple[int, ...] = ()
     inferred: bool = False
 
+    @property
+    def env_id(self) -> str | None:
+        """The registered env id whose env this is (its arguments and no others), else None.
+
+        ``reward="flocking"`` models, for one, have none: ``gym.make("AESFlock-v0")`` is the
+        paper's reward and observation, which their networks fit just as well, so only
+        :func:`env_for` (or these arguments) gives their env.
+        """
+        return registered_id(self.config)
+
     def attach(self, model: BaseAlgorithm) -> None:
-        """Store this spec on ``model`` (plain JSON-able values, saved with it)."""
+        """Store this spec on ``model`` (plain JSON-able values, saved with it).
+
+        ``env_id`` (the registered id, or None) is written for readers of the file that do
+        not have this package; this package reads the env from ``env_config`` alone.
+        """
         model.env_config = self.config.to_dict()
+        model.env_id = self.env_id
         model.action_weight = float(self.action_weight)
         model.max_episode_steps = int(self.max_episode_steps)
         model.train_seeds = [int(s) for s in self.train_seeds]
@@ -138,6 +154,61 @@ class FlockModelSpec:
             train_seeds=(int(seed),) if seed is not None else (),
             inferred=True,
         )
+
+
+def registered_id(config: FlockConfig) -> str | None:
+    """The registered id (:data:`~sb3_flocking.envs.registry.ENV_IDS`) whose env has exactly
+    ``config``, else None."""
+    for env_id in ENV_IDS:
+        if FlockConfig(**ENV_KWARGS[env_id]) == config:
+            return env_id
+    return None
+
+
+def make_env(spec: FlockModelSpec, action_term: bool = True, **kwargs: Any) -> gym.Env:
+    """The Gymnasium env of ``spec``: ``gym.make`` of its registered id with its episode
+    length (``TimeLimit``), wrapped in :class:`~sb3_flocking.ActionMeanReward` when it trained
+    with an action term (``action_term=False`` leaves it out).
+
+    Where no id stands for the config (``reward="flocking"``, another N), it is the
+    registered id of its N and action mode (else ``AESFlock-v0``) made with every argument
+    of the config, so ``env.spec.kwargs`` holds them all.
+
+    :param kwargs: more env arguments, such as ``render_mode="rgb_array"``.
+    """
+    env_id = spec.env_id  # registered: importing this module ran the package's __init__
+    env_kwargs = dict(kwargs)
+    if env_id is None:
+        c = spec.config
+        env_id = next((i for i in ENV_IDS if ENV_KWARGS[i].get("n_robots") == c.n_robots
+                       and ENV_KWARGS[i].get("action_mode") == c.action_mode), ENV_IDS[0])
+        env_kwargs = {**c.to_dict(), **kwargs}
+    env = gym.make(env_id, max_episode_steps=spec.max_episode_steps, **env_kwargs)
+    if action_term and spec.action_weight:
+        env = ActionMeanReward(env, spec.action_weight)
+    return env
+
+
+def env_for(model: BaseAlgorithm | str | os.PathLike[str], action_term: bool = True,
+            **kwargs: Any) -> gym.Env:
+    """The env that ``model`` was trained on, rebuilt from the model or its ``model.zip``.
+
+    A model's networks fit every env of the same N and action mode, so SB3 cannot tell a
+    wrong one: ``DDPG.load(path)`` stepped in ``gym.make("AESFlock-v0")`` runs a
+    ``reward="flocking"`` model on the paper's observation, where it never flocks. This
+    reads the env from the file (:class:`FlockModelSpec`) and makes it with Gymnasium
+    (``env = sb3_flocking.env_for("model.zip")`` beside ``DDPG.load("model.zip")``).
+
+    :param model: a loaded model, or the path of a model file (DDPG, TD3 or SAC).
+    :param action_term: wrap :class:`~sb3_flocking.ActionMeanReward` with the model's w_a,
+        as in training (where w_a is not 0).
+    :param kwargs: more env arguments, such as ``render_mode="rgb_array"``.
+    :raises ModelFileError: if the path is not a flocking model file.
+    :raises ValueError: if the model is not a flocking model.
+    """
+    if isinstance(model, (str, os.PathLike)):
+        model = load_flock_model(model)
+    return make_env(FlockModelSpec.from_model(model), action_term=action_term, **kwargs)
 
 
 def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -> FlockModelSpec:

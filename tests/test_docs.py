@@ -18,9 +18,9 @@ Policy
   command runs only as printed (issue 13: bare ``sb3-flocking`` is "command not found" after
   ``make demo``).
   In ``console`` blocks only the lines that start with ``$ `` are commands (the rest is output).
-  The working directory has ``.venv``, ``examples`` and ``benchmarks`` linked from the checkout,
-  so commands written from the repository root (``.venv/bin/python examples/...``) run as
-  written. Two documented exceptions, so that the suite stays fast:
+  The working directory has ``.venv``, ``examples``, ``benchmarks`` and ``results`` linked
+  from the checkout, so commands written from the repository root (``.venv/bin/python
+  examples/...``, a committed ``results/.../model.zip``) run as written. Two documented exceptions, so that the suite stays fast:
 
   (a) ``make <target>`` is checked with ``make -n <target>`` in the repository root (a dry run:
       ``make test`` is this test run itself, and ``make demo`` is what ``sb3-flocking demo``,
@@ -80,7 +80,7 @@ VENV_BIN = ROOT / ".venv" / "bin"
 PYTHON_LANGS = {"python", "py", "python3"}
 SHELL_LANGS = {"bash", "sh", "shell", "console"}
 #: Entries of the checkout linked into each file's working directory.
-LINKED = (".venv", "examples", "benchmarks")
+LINKED = (".venv", "examples", "benchmarks", "results")
 #: Commands that make an indented code block a shell block.
 COMMAND_PREFIXES = (".venv/bin/", "python", "sb3-flocking", "make ")
 #: option -> largest value a docs test runs with.

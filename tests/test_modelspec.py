@@ -50,3 +50,64 @@ def test_a_bare_model_of_another_action_size_is_refused():
     assert str(e.value) == (
         "not a flocking model: action shape (4,) is neither (3,) nor (3N,)=75"
     )
+
+
+# ---------------------------------------------------------------------------- env_for (issue 21 item 5)
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "results" / "flocking" / "n25_collective_s0" / "model.zip"
+
+
+def test_env_for_a_committed_model_is_the_env_it_trained_on():
+    """``DDPG.load`` stepped in ``gym.make("AESFlock-v0")`` ran this reward="flocking" model
+    on the paper's reward and observation, and SB3 could not notice (the spaces agree)."""
+    from stable_baselines3 import DDPG
+
+    from sb3_flocking import ActionMeanReward, env_for
+
+    env = env_for(COMMITTED)
+    config = env.unwrapped.config
+    assert (config.reward, config.observation, config.n_robots) == ("flocking", "relative", 25)
+    assert env.spec.max_episode_steps == 1000 and isinstance(env, gym.wrappers.TimeLimit)
+    assert not isinstance(env, ActionMeanReward)  # it trained with w_a = 0
+    model = DDPG.load(COMMITTED)
+    assert env_for(model).unwrapped.config == config
+    assert env.observation_space == model.observation_space
+    assert FlockModelSpec.from_model(model).env_id is None  # no registered id stands for it
+
+
+def test_env_for_round_trips_a_fresh_model(tmp_path):
+    from stable_baselines3 import DDPG
+
+    from sb3_flocking import ActionMeanReward, env_for, paper_ddpg
+    from sb3_flocking.envs import FlockConfig
+
+    registered = paper_ddpg("AESFlockIndividual-v0", episode_steps=30, buffer_size=10)
+    registered.save(tmp_path / "registered.zip")
+    loaded = DDPG.load(tmp_path / "registered.zip")
+    assert loaded.env_id == "AESFlockIndividual-v0"  # the file says which env it needs
+    env = env_for(tmp_path / "registered.zip")
+    assert env.spec.id == "AESFlockIndividual-v0" and env.spec.max_episode_steps == 30
+    assert isinstance(env, ActionMeanReward) and env.weight == 1.0
+    assert env_for(loaded, action_term=False).spec.max_episode_steps == 30
+
+    config = FlockConfig(n_robots=9, reward="flocking", d_theta=0.01)
+    custom = paper_ddpg(config, episode_steps=20, action_weight=2.5, buffer_size=10)
+    custom.save(tmp_path / "custom.zip")
+    env = env_for(tmp_path / "custom.zip", render_mode="rgb_array")
+    assert env.unwrapped.config == config and env.spec.max_episode_steps == 20
+    assert env.weight == 2.5 and env.unwrapped.render_mode == "rgb_array"
+    assert DDPG.load(tmp_path / "custom.zip").env_id is None
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    for _ in range(20):
+        *_, terminated, truncated, _ = env.step(custom.predict(obs, deterministic=True)[0])
+    assert truncated or terminated
+
+
+def test_env_for_refuses_what_is_not_a_flocking_model(tmp_path):
+    from sb3_flocking import env_for
+    from sb3_flocking.modelspec import ModelFileError
+
+    with pytest.raises(ModelFileError, match="model file not found"):
+        env_for(tmp_path / "missing.zip")
