@@ -603,3 +603,66 @@ def test_each_python_block_stands_alone(block: Block) -> None:
 def test_free_names_finds_what_a_block_lacks() -> None:
     assert free_names("from x import save_gif\nsave_gif(frames, 'a.gif')") == ["frames"]
     assert free_names("import numpy as np\nfor t in range(3):\n    y = np.ones(t)\nprint(y)") == []
+
+
+def _train_parser_options() -> list[tuple[str, str]]:
+    """(option, default as its help gives it) of ``sb3-flocking train``, in help order."""
+    from sb3_flocking.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    out = []
+    for action in sub.choices["train"]._actions:
+        if "-h" in action.option_strings:
+            continue
+        found = re.search(r"\(default ([^)]*)\)\s*$", action.help or "")
+        out.append((action.option_strings[0], found.group(1) if found else ""))
+    return out
+
+
+def _training_option_table() -> list[tuple[str, str]]:
+    """(option, default) of the option table of docs/training.md, one per option."""
+    text = (ROOT / "docs" / "training.md").read_text(encoding="utf-8")
+    table = text[text.index("| option | default | |"):].split("\n\n")[0].splitlines()[2:]
+    rows = []
+    for line in table:
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        flags = [re.sub(r"[` ].*", "", f.strip("` ")) for f in cells[0].split(",")]
+        default = cells[1].replace("`", "")
+        defaults = [default] if len(flags) == 1 else [d.strip() for d in default.split(",")]
+        assert len(defaults) == len(flags), line
+        rows += list(zip(flags, defaults))
+    return rows
+
+
+def test_the_training_option_table_is_the_parsers() -> None:
+    """Issue 21 item 2: the table lacked --reward, --observation, --optimizer, --max-grad-norm
+    and --gamma, and gave --n-envs and --w-action as 1 where ``train --help`` said 4 and 0 under
+    --reward flocking."""
+    assert _training_option_table() == _train_parser_options()
+
+
+def test_the_scalars_said_to_be_in_tensorboard_are_there(tmp_path: Path) -> None:
+    """Issue 21 item 2: four "TensorBoard scalars" were only in progress.csv."""
+    import csv as csv_module
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from sb3_flocking.cli import main
+
+    text = re.sub(r"\s+", " ", (ROOT / "docs" / "training.md").read_text(encoding="utf-8"))
+    section = text[text.index("The others are SB3's own"):text.index("### `episodes.csv`")]
+    in_tb, only_csv = section.split("to `progress.csv` only")
+    in_tb = set(re.findall(r"`((?:rollout|train|time)/\w+)`", in_tb))
+    only_csv = set(re.findall(r"`((?:rollout|train|time)/\w+)`", only_csv))
+    assert len(in_tb) >= 6 and len(only_csv) == 4
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--steps", "60", "--episode-steps", "20",
+                 "--learning-starts", "20", "--checkpoint-every", "0", "--no-progress"]) == 0
+    acc = EventAccumulator(str(out / "tensorboard"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    assert in_tb <= tags and not only_csv & tags, (in_tb - tags, only_csv & tags)
+    (progress,) = out.glob("tensorboard/**/progress.csv")
+    with open(progress, newline="") as f:
+        assert only_csv <= set(csv_module.DictReader(f).fieldnames)
