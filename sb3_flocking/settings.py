@@ -84,7 +84,8 @@ class SweepDefaults:
     :param evals: evaluations per trial (all but the last feed the pruner).
     :param prune_episodes: episodes of each intermediate evaluation.
     :param eval_episodes: episodes of the final evaluation.
-    :param storage: Optuna storage: a SQLite file in the working directory.
+    :param storage: Optuna storage: a SQLite file under ``runs/`` in the working directory
+        (which git ignores; the folder is created when the storage is opened).
     :param storage_env: environment variable read when no storage is given (so that a
         database password stays out of command lines and shell histories).
     :param study_name: the study to create or join.
@@ -101,7 +102,7 @@ class SweepDefaults:
     evals: int = 4
     prune_episodes: int = 2
     eval_episodes: int = 5
-    storage: str = "sqlite:///sb3-flocking-sweep.db"
+    storage: str = "sqlite:///runs/sb3-flocking-sweep.db"
     storage_env: str = "SB3_FLOCKING_SWEEP_STORAGE"
     study_name: str = "sb3-flocking"
     heartbeat: int = 60

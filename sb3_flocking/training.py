@@ -91,7 +91,14 @@ class RunError(RuntimeError):
     argument at fault: ``out``, ``resume``, ``buffer_size``, ...)."""
 
 
-class RunExistsError(RunError):
+class RunSetupError(RunError):
+    """The run's folder cannot be used (``out`` unwritable, full or holding another run,
+    ``resume`` without a run), found before anything is trained: a bad argument, where a
+    plain :class:`RunError` is a failure while running (the networks diverged, a checkpoint
+    that cannot be read)."""
+
+
+class RunExistsError(RunSetupError):
     """``out`` already holds a run: resume it (``resume=True``) or choose another folder.
 
     :param run_dir: the folder.
@@ -205,7 +212,7 @@ class RunResult:
 def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
     """Create ``out`` and check that it is writable, before anything is trained.
 
-    :raises RunError: if it cannot be created or written.
+    :raises RunSetupError: if it cannot be created or written.
     """
     out = Path(out)
     try:
@@ -219,7 +226,7 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
         finally:
             os.unlink(probe)
     except OSError as e:
-        raise RunError(f"out {out}: cannot write there ({e.strerror or e})") from None
+        raise RunSetupError(f"out {out}: cannot write there ({e.strerror or e})") from None
     return out
 
 
@@ -232,7 +239,7 @@ def check_free_space(
     ``keep`` checkpoints are kept and one more is written before the oldest goes, so
     ``keep + 1`` buffers must fit, with the model files.
 
-    :raises RunError: naming the folder, the free space and the need.
+    :raises RunSetupError: naming the folder, the free space and the need.
     """
     buffer = getattr(model, "replay_buffer", None)
     arrays = [v for v in vars(buffer).values() if isinstance(v, np.ndarray)] if buffer else []
@@ -243,7 +250,7 @@ def check_free_space(
     need = (keep + 1) * (data + 4 * params)  # model.zip: weights, targets and optimiser state
     free = shutil.disk_usage(run_dir).free
     if free < need:
-        raise RunError(
+        raise RunSetupError(
             f"out {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
             f"about {need / 2**20:.0f} MiB ({keep + 1} copies of a replay buffer of "
             f"{filled:,} transitions); free space or lower buffer_size"
@@ -253,12 +260,28 @@ def check_free_space(
 def load_run_config(run_dir: Path) -> TrainConfig:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
-        raise RunError(f"resume {run_dir}: no {CONFIG_FILE} there, so no run to resume")
+        raise RunSetupError(f"resume {run_dir}: no {CONFIG_FILE} there, so no run to resume")
     try:
         data = json.loads(path.read_text())
         return TrainConfig.from_dict(data["train"])
     except (ValueError, KeyError, TypeError) as e:
-        raise RunError(f"resume {run_dir}: {CONFIG_FILE} is not a valid run config ({e})") from None
+        raise RunSetupError(
+            f"resume {run_dir}: {CONFIG_FILE} is not a valid run config ({e})") from None
+
+
+def _notes(config: TrainConfig, log: Callable[[str], None]) -> None:
+    """What a user should know of the training that is about to run."""
+    if config.episode_steps != PAPER_EPISODE_STEPS:
+        log(
+            f"note: episodes are truncated at {config.episode_steps} steps "
+            f"(the paper and the registered envs use {PAPER_EPISODE_STEPS})"
+        )
+    if config.total_steps <= config.learning_starts:
+        log(
+            f"warning: total_steps={config.total_steps} is not more than learning_starts="
+            f"{config.learning_starts}, so this run takes only random actions and never "
+            "trains the networks"
+        )
 
 
 def run_training(
@@ -280,41 +303,36 @@ def run_training(
     :param log: where one-line notes go.
     :param handle_signals: stop cleanly, with a checkpoint, on SIGINT and SIGTERM (only
         possible in the main thread; elsewhere signals keep their handlers).
-    :raises RunError: on an unusable folder or checkpoint.
+    :raises RunSetupError: on an unusable folder, before anything is trained.
+    :raises RunError: on a checkpoint that cannot be loaded, or networks that diverge.
     """
     from .callbacks import FlockMetricsCallback, truncate_csv_after
 
     check_device(config.device)
     run_dir = prepare_run_dir(out)
     th.set_num_threads(config.threads)
-    if config.episode_steps != PAPER_EPISODE_STEPS:
-        log(
-            f"note: episodes are truncated at {config.episode_steps} steps "
-            f"(the paper and the registered envs use {PAPER_EPISODE_STEPS})"
-        )
-    if config.total_steps <= config.learning_starts:
-        log(
-            f"warning: total_steps={config.total_steps} is not more than learning_starts="
-            f"{config.learning_starts}, so this run takes only random actions and never "
-            "trains the networks"
-        )
     result = RunResult(run_dir=run_dir, num_timesteps=0)
     model: DDPG | None = None
     episodes_in_progress = None
+    # Refusals first, then notes about the training that will run, and only if some will.
     if resume:
         ckpts = list_checkpoints(run_dir)
         if ckpts:
             model, episodes_in_progress = _load_checkpoint(config, ckpts[-1])
-            log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of {config.total_steps}")
-        else:
-            log(f"no checkpoint in {run_dir}: starting the run from step 0")
     else:
         for name in (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR):
             if (run_dir / name).exists():
                 raise RunExistsError(run_dir, name)
+    done = model is not None and model.num_timesteps >= config.total_steps
     if model is None:
         model = build_model(config)
     check_free_space(run_dir, model, steps=config.total_steps)
+    if not done:
+        if resume:
+            log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of "
+                f"{config.total_steps}" if ckpts else
+                f"no checkpoint in {run_dir}: starting the run from step 0")
+        _notes(config, log)
     env_config = FlockModelSpec.from_model(model).config.to_dict()
     atomic_write_text(
         run_dir / CONFIG_FILE,
@@ -322,9 +340,10 @@ def run_training(
                     "paper_defaults": _paper_defaults()}, indent=2) + "\n",
     )
     result.num_timesteps = model.num_timesteps
-    if model.num_timesteps >= config.total_steps:
+    if done:
         result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
-        log(f"the run already has {model.num_timesteps} >= {config.total_steps} steps; nothing to do")
+        log(f"the run in {run_dir} already has {model.num_timesteps} steps and "
+            f"total_steps={config.total_steps} asks for no more; nothing to do")
         return result
 
     model.set_logger(configure(str(run_dir / TENSORBOARD_DIR), ["tensorboard", "csv"]))

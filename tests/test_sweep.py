@@ -263,11 +263,56 @@ def test_n_trials_0_prints_the_table_and_env_storage(
 ) -> None:
     db = tmp_path / "env.db"
     monkeypatch.setenv(STORAGE_ENV, f"sqlite:///{db}")
+    open_study(str(db), "e")  # a study to read
     rc = cli.main(["sweep", "--n-trials", "0", "--study-name", "e", *tiny_args()])
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert db.is_file()
     assert "study 'e': 0 trials" in out and "best: no trial has completed yet" in out
+
+
+def test_n_trials_0_of_a_study_that_is_not_there_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 21 item 9: it created the database, ran the baseline and printed an empty table."""
+    db = tmp_path / "new.db"
+    rc = cli.main(["sweep", "--storage", str(db), "--n-trials", "0", *tiny_args()])
+    _, err = capsys.readouterr()
+    assert rc == 2
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("sb3-flocking sweep: error: --n-trials 0"), err
+    assert "'sb3-flocking' is not in" in err and "--n-trials must be >= 1" in err
+    assert not db.exists()
+    open_study(str(db), "other")  # the database is there, the study is not
+    rc = cli.main(["sweep", "--storage", str(db), "--n-trials", "0", *tiny_args()])
+    assert rc == 2 and "--n-trials 0" in capsys.readouterr().err
+
+
+def test_a_sqlite_storage_gets_its_folder_and_the_default_is_under_runs(tmp_path: Path) -> None:
+    """Issue 21 item 12: the default storage was sb3-flocking-sweep.db in the working directory."""
+    from sb3_flocking.settings import SWEEP
+    from sb3_flocking.sweep import make_storage, sqlite_file
+
+    assert sqlite_file(SWEEP.storage) == Path("runs/sb3-flocking-sweep.db")
+    assert sqlite_file("postgresql://u@h/db") is None and sqlite_file("sqlite:///:memory:") is None
+    make_storage(str(tmp_path / "new" / "folder" / "s.db"))
+    assert (tmp_path / "new" / "folder" / "s.db").is_file()
+
+
+def test_sweep_without_optuna_names_the_extra(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 21 item 4: it said ModuleNotFoundError: No module named 'optuna'."""
+    monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna now fails, as uninstalled
+    rc = cli.main(["sweep", "--n-trials", "1"])
+    _, err = capsys.readouterr()
+    assert rc == 1
+    assert err.strip() == ("sb3-flocking sweep: error: sweeps need Optuna, which this Python "
+                           "environment lacks: pip install 'sb3-flocking[sweep]'")
+    from sb3_flocking.sweep import require_optuna
+
+    with pytest.raises(ModuleNotFoundError, match=r"sb3-flocking\[sweep\]"):
+        require_optuna()
 
 
 def test_unreachable_storage_is_one_line_without_the_password(

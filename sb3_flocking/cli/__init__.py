@@ -1,7 +1,9 @@
 """The ``sb3-flocking`` command line: simulate, train, evaluate, demo, sweep.
 
-Errors print one line on stderr (``sb3-flocking <command>: error: ...``) and exit non-zero,
-without a traceback (set ``SB3_FLOCKING_DEBUG=1`` to see one). The parser is built here from
+Errors print one line on stderr (``sb3-flocking <command>: error: ...``) without a traceback
+(set ``SB3_FLOCKING_DEBUG=1`` to see one), and exit with 2 for a bad command line (an
+option's value, or a path it names that cannot be used) and 1 for a failure while running
+(:data:`EXIT_USAGE`, :data:`EXIT_FAILURE`). The parser is built here from
 the settings' fields (:mod:`sb3_flocking.cli.options`) and loads no torch; the subcommands
 (:mod:`sb3_flocking.cli.commands`) import torch and SB3 only when they run.
 """
@@ -26,6 +28,7 @@ from .commands import (  # noqa: F401 (the names this module has always had)
     DEMO_REWARD,
     DEMO_STEPS,
     CLIError,
+    CLIFailure,
 )
 
 _ENV = FlockConfig()
@@ -54,7 +57,7 @@ def _add_sweep_parser(sub: Any) -> None:
                    help=f"study to create or join (default {SWEEP.study_name})")
     w.add_argument("--n-trials", type=opts.NONNEG, default=SWEEP.n_trials,
                    help="finished trials of the study, all workers together (default "
-                   f"{SWEEP.n_trials}; 0 prints the table)")
+                   f"{SWEEP.n_trials}; 0 prints the table of an existing study)")
     w.add_argument("--timeout", type=opts.finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
     # Every trial's run: the fields of TrainConfig that the search does not set.
@@ -183,12 +186,28 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         if isinstance(e, OSError) and e.filename is not None:
             msg = f"{e.filename}: {e.strerror or msg}"
-        if not isinstance(e, CLIError):  # the library names its fields; say the options
+        if not isinstance(e, (CLIError, CLIFailure)):  # the library names fields; say options
             msg = opts.option_names(msg, _COMMAND_FIELDS.get(args.command, {}))
         if not isinstance(e, known):
             msg = f"{type(e).__name__}: {msg} (SB3_FLOCKING_DEBUG=1 shows the traceback)"
         print(f"{prog}: error: {msg}", file=sys.stderr)
-        return 2 if isinstance(e, (CLIError, ValueError, TypeError)) else 1
+        return EXIT_USAGE if isinstance(e, _usage_error_types()) else EXIT_FAILURE
+
+
+#: Exit status of a bad command line: an option's value, or a path it names that cannot be used
+#: (a missing model file or --resume folder, an --out that cannot be written or holds a run).
+EXIT_USAGE = 2
+#: Exit status of a failure while running (networks that diverge, a checkpoint that cannot
+#: be read, an install that lacks an extra, an unexpected error).
+EXIT_FAILURE = 1
+
+
+def _usage_error_types() -> tuple[type[BaseException], ...]:
+    """The errors that mean the command line is wrong: :data:`EXIT_USAGE`."""
+    types: list[type[BaseException]] = [CLIError, ValueError, TypeError]
+    if "sb3_flocking.training" in sys.modules:
+        types.append(sys.modules["sb3_flocking.training"].RunSetupError)
+    return tuple(types)
 
 
 #: Each command's own arguments of the library -> its options (without ``--``), beside the
@@ -208,7 +227,7 @@ def _option_names(msg: str, fields: dict[str, str] | None = None) -> str:
 
 
 def _known_error_types() -> tuple[type[BaseException], ...]:
-    types: list[type[BaseException]] = [CLIError, ValueError, TypeError, OSError]
+    types: list[type[BaseException]] = [CLIError, CLIFailure, ValueError, TypeError, OSError]
     if "sb3_flocking.training" in sys.modules:
         types.append(sys.modules["sb3_flocking.training"].RunError)
     return tuple(types)

@@ -38,6 +38,10 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+class CLIFailure(Exception):
+    """A failure while running, said in the command line's words: one line, exit status 1."""
+
+
 def _program(name: str) -> str:
     """How to call ``name``, an executable of this Python environment, as printed advice: the
     path relative to the working directory when it lies under it (``.venv/bin/sb3-flocking``
@@ -297,6 +301,12 @@ def sweep_settings(args: argparse.Namespace) -> Any:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..sweep.space import require_optuna
+
+    try:
+        require_optuna()
+    except ModuleNotFoundError as e:
+        raise CLIFailure(str(e)) from None
     from ..sweep import baseline_score, best_summary, best_trial, run_sweep, trials_table
 
     settings = sweep_settings(args)

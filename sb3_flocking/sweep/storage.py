@@ -12,6 +12,7 @@ from __future__ import annotations
 import random
 import time
 import warnings
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..settings import SWEEP
@@ -20,7 +21,7 @@ from .space import SweepError, SweepSettings
 if TYPE_CHECKING:
     import optuna
 
-#: Default storage: a SQLite file in the working directory (:data:`~sb3_flocking.settings.SWEEP`).
+#: Default storage: a SQLite file under ``runs/`` (:data:`~sb3_flocking.settings.SWEEP`).
 DEFAULT_STORAGE = SWEEP.storage
 #: Environment variable that ``sb3-flocking sweep`` reads when no storage is given (so that
 #: a database password stays out of command lines and shell histories).
@@ -54,11 +55,40 @@ def storage_url(storage: str) -> str:
     return storage
 
 
+def sqlite_file(storage: str) -> Path | None:
+    """The file of a SQLite storage (a URL or a plain path), None for another database or an
+    in-memory one."""
+    url = storage_url(storage)
+    if not url.startswith("sqlite:///"):
+        return None
+    path = url[len("sqlite:///"):].split("?", 1)[0]
+    return None if path in ("", ":memory:") else Path(path)
+
+
+def study_exists(storage: str, study_name: str) -> bool:
+    """Whether ``storage`` holds ``study_name``; a SQLite file that is not there is not
+    created."""
+    import optuna
+
+    file = sqlite_file(storage)
+    if file is not None and not file.is_file():
+        return False
+    return study_name in optuna.study.get_all_study_names(storage=make_storage(storage))
+
+
 def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:
-    """Optuna's RDB storage with heartbeats and re-queueing of trials whose worker died."""
+    """Optuna's RDB storage with heartbeats and re-queueing of trials whose worker died (the
+    folder of a SQLite file is created)."""
     import optuna
 
     url = storage_url(storage)
+    file = sqlite_file(storage)
+    if file is not None:
+        try:
+            file.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SweepError(f"storage {url}: cannot create its folder {file.parent} "
+                             f"({e.strerror or e})") from None
     if url.startswith("sqlite"):
         # Workers wait for each other's writes instead of failing on "database is locked".
         engine_kwargs: dict[str, Any] = {"connect_args": {"timeout": 120}}
@@ -80,14 +110,14 @@ def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.sto
                     **callbacks,
                 )
             except ImportError as e:
-                raise SweepError(f"storage {_redact(url)}: {e} (for PostgreSQL: pip install "
+                raise SweepError(f"storage {redact(url)}: {e} (for PostgreSQL: pip install "
                                  "psycopg2-binary)") from None
             except Exception as e:  # sqlalchemy's errors: a bad URL, a server that is down
                 if attempt < _OPEN_ATTEMPTS and _is_creation_race(e):
                     time.sleep(random.uniform(0.2, 1.0) * attempt)
                     continue
                 msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                raise SweepError(f"storage {_redact(url)}: cannot open it ({msg})") from None
+                raise SweepError(f"storage {redact(url)}: cannot open it ({msg})") from None
     raise AssertionError("unreachable")  # pragma: no cover
 
 
@@ -109,7 +139,7 @@ def _is_creation_race(e: BaseException) -> bool:
         "locked" in str(e) or "already exists" in str(e))
 
 
-def _redact(url: str) -> str:
+def redact(url: str) -> str:
     """The URL without its password."""
     if "://" in url and "@" in url:
         scheme, rest = url.split("://", 1)

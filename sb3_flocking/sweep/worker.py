@@ -21,8 +21,16 @@ from typing import TYPE_CHECKING
 
 from ..training import atomic_save_model, build_model
 from .scoring import Score, score_model
-from .space import SweepError, SweepSettings, suggest_params
-from .storage import DEFAULT_HEARTBEAT, DEFAULT_STORAGE, DEFAULT_STUDY_NAME, open_study
+from .space import SweepError, SweepSettings, require_optuna, suggest_params
+from .storage import (
+    DEFAULT_HEARTBEAT,
+    DEFAULT_STORAGE,
+    DEFAULT_STUDY_NAME,
+    open_study,
+    redact,
+    storage_url,
+    study_exists,
+)
 from .tables import LABELS, fmt_value
 
 if TYPE_CHECKING:
@@ -114,11 +122,18 @@ def run_sweep(
 
     :param out: if given, each finished trial's model goes to ``out/trial-NNNN/model.zip``.
     :return: the study.
+    :raises ModuleNotFoundError: naming the ``sweep`` extra, if Optuna is not installed.
     """
+    require_optuna()
     import optuna
 
     if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 0:
         raise SweepError(f"n_trials must be an int >= 0, got {n_trials!r}")
+    if n_trials == 0 and not study_exists(storage, study_name):
+        raise SweepError(
+            f"n_trials=0 runs no trial and only reads a study, but study {study_name!r} is not "
+            f"in {redact(storage_url(storage))}: n_trials must be >= 1 to start it"
+        )
     if timeout is not None and not timeout > 0:
         raise SweepError(f"timeout must be > 0 seconds, got {timeout!r}")
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
