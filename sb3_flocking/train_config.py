@@ -39,7 +39,7 @@ ENV_HELP: dict[str, str] = {
     "n_robots": f"swarm size N, {SQUARE_SWARM_RULE}",
     "action_mode": "action mode: collective (3 gains) or individual (3 per robot)",
     "reward_weights": "(w_F, w_psi) of eq. 6",
-    "reward": "paper: eq. 6; flocking: scores flocking (docs/environment.md)",
+    "reward": "paper: eq. 6; flocking: a dense score of the flocked criterion",
     "observation": "paper: z-scored grid; relative: the grid with its scale kept; order: "
                    "polarisation, strain and alignment (an MLP policy)",
 }

@@ -257,6 +257,16 @@ def check_free_space(
         )
 
 
+def check_no_run(run_dir: Path) -> None:
+    """Refuse a folder that holds a run (its config, model or checkpoints).
+
+    :raises RunExistsError: naming the folder and the file found.
+    """
+    for name in (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR):
+        if (run_dir / name).exists():
+            raise RunExistsError(run_dir, name)
+
+
 def load_run_config(run_dir: Path) -> TrainConfig:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
@@ -320,9 +330,7 @@ def run_training(
         if ckpts:
             model, episodes_in_progress = _load_checkpoint(config, ckpts[-1])
     else:
-        for name in (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR):
-            if (run_dir / name).exists():
-                raise RunExistsError(run_dir, name)
+        check_no_run(run_dir)
     done = model is not None and model.num_timesteps >= config.total_steps
     if model is None:
         model = build_model(config)

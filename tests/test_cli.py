@@ -543,3 +543,95 @@ def test_every_help_loads_no_torch(command: list[str]) -> None:
     out = subprocess.run([sys.executable, "-c", code, *command, "--help"], capture_output=True,
                          text=True, timeout=120, check=True).stdout
     assert "usage: sb3-flocking" in out and out.strip().endswith("[]"), out[-300:]
+
+
+# ---------------------------------------------------------------------------- issue 21
+
+
+def test_the_demo_speaks_in_its_own_options(tmp_path: Path, capsys) -> None:
+    """Item 6: demo warned of total_steps=20 and learning_starts=20 (neither its option), and
+    refused a folder holding a run with "resume it (resume=True)" (demo has no --resume).
+    Item 13: it pointed to docs/environment.md, which a wheel does not hold."""
+    out = tmp_path / "demo"
+    rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--episode-steps", "20",
+                          "--eval-episodes", "1", "--no-progress"], capsys)
+    assert rc == 0, err
+    for word in ("total_steps", "learning_starts", "warning", "docs/", "resume=True"):
+        assert word not in err, (word, err)
+    assert json.loads((out / "config.json").read_text())["train"]["learning_starts"] == 10
+    rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--no-progress"], capsys)
+    assert_one_line_error(rc, err, f"--out {out} already holds a run", "choose another --out",
+                          "train --resume")
+    assert rc == 2 and "resume=True" not in err  # one line: refused before anything is said
+    (tmp_path / "afile").write_text("a file, not a folder")
+    rc, _, err = run_cli(["demo", "--out", str(tmp_path / "afile" / "d"), "--no-progress"], capsys)
+    assert_one_line_error(rc, err, f"--out {tmp_path / 'afile' / 'd'}: cannot write there")
+    assert rc == 2
+
+
+def test_no_help_names_a_docs_file() -> None:
+    """Item 13: a wheel holds no docs/, so the command line must not send users there."""
+    from sb3_flocking.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in {"": parser, **sub.choices}.items():
+        assert "docs/" not in p.format_help(), name
+
+
+def test_refusals_come_before_warnings(trained: Path, tmp_path: Path, capsys) -> None:
+    """Item 7: `train --out runs/first --steps 10` on a run warned of --learning-starts, then
+    refused; `train --resume runs/first --steps 1000` warned, said "resuming ... at step 2000
+    of 1000", then "nothing to do"."""
+    rc, _, err = run_cli(["train", "--out", str(trained), "--steps", "10"], capsys)
+    assert_one_line_error(rc, err, "already holds a run", "--resume")
+    rc, _, err = run_cli(["train", "--resume", str(trained), "--steps", "40"], capsys)
+    assert rc == 0, err
+    assert err.splitlines() == [
+        f"the run in {trained} already has 120 steps and --steps 40 asks for no more; nothing "
+        "to do",
+        f"model: {trained / 'model.zip'} (120 steps)",
+    ]
+
+
+@pytest.mark.parametrize(
+    "args,code",
+    [
+        (["train", "--out", "{tmp}/r", "--n-envs", "0"], 2),  # argparse: a bad value
+        (["train", "--out", "{tmp}/r", "--bogus"], 2),  # argparse: no such option
+        (["train", "--out", "{tmp}/r", "--robots", "7"], 2),
+        (["train", "--out", "{tmp}/afile/sub", "--steps", "10"], 2),  # --out cannot be written
+        (["train", "--out", "{run}", "--steps", "10"], 2),  # --out holds a run
+        (["train", "--resume", "{tmp}/missing"], 2),  # --resume of a missing folder
+        (["train", "--resume", "{run}", "--robots", "100"], 2),
+        (["evaluate", "{tmp}/missing.zip"], 2),
+        (["demo", "--out", "{tmp}/afile/d"], 2),
+    ],
+)
+def test_exit_status_2_is_a_bad_command_line(args, code, trained: Path, tmp_path: Path,
+                                             capsys) -> None:
+    """Item 8: a read-only --out and --resume of a missing folder exited 1, a bad option 2.
+    The rule (docs/training.md): 2 for a bad command line, an option's value or a path it names
+    that cannot be used; 1 for a failure while running."""
+    (tmp_path / "afile").write_text("a file, not a folder")
+    args = [a.format(tmp=tmp_path, run=trained) for a in args]
+    rc, _, err = run_cli(args, capsys)
+    assert rc == code, err
+    from sb3_flocking.cli import EXIT_USAGE
+
+    assert EXIT_USAGE == 2
+
+
+def test_exit_status_1_is_a_failure_while_running(tmp_path: Path, capsys, monkeypatch) -> None:
+    """Item 8: networks that diverge (a RunError while training) exit 1."""
+    from sb3_flocking import training
+    from sb3_flocking.cli import EXIT_FAILURE
+
+    def diverge(*args, **kwargs):
+        raise training.RunError("training diverged at step 7: the networks' weights are no "
+                                "longer finite; the last complete checkpoint is none")
+
+    monkeypatch.setattr(training, "run_training", diverge)
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
+    assert rc == EXIT_FAILURE == 1
+    assert_one_line_error(rc, err, "training diverged at step 7")

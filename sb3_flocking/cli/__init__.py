@@ -46,7 +46,7 @@ def _add_sweep_parser(sub: Any) -> None:
         "sweep", help="Optuna study of the reward weights, shared by workers on many machines",
         description="Search w_F in [10, 20], w_psi and w_a in [1, 3] (and optionally the noise "
         "sigma and learning rate): each trial trains DDPG and is scored on held-out seeds "
-        "(flocked fraction, then time to flock, then return; docs/sweeps.md). Run the same "
+        "(flocked fraction, then time to flock, then return). Run the same "
         "command on several machines with one --storage URL and --study-name to share a study.",
     )
     w.add_argument("--storage", default=None,
@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
                    "(default: its middle, 1.0 1.5 0.035)")
     s.add_argument("--reward", choices=REWARDS, default=_ENV.reward,
-                   help="paper: eq. 6 (default); flocking: scores flocking (docs/environment.md)")
+                   help="paper: eq. 6 (default); flocking: a dense score of the flocked criterion")
     s.set_defaults(func=commands._simulate)
 
     t = sub.add_parser(
@@ -216,7 +216,7 @@ _COMMAND_FIELDS: dict[str, dict[str, str]] = {
     "train": commands.TRAIN_ARGS,
     "simulate": {"n_robots": "robots"},
     "evaluate": {"episodes": "episodes", "frame_every": "frame_every"},
-    "demo": {"episodes": "eval_episodes"},
+    "demo": commands.DEMO_ARGS,
     "sweep": commands.SWEEP_ARGS,
 }
 

@@ -29,6 +29,8 @@ DEMO_EPISODE_STEPS = 250
 DEMO_EVAL_EPISODES = 3
 DEMO_EVAL_EPISODE_STEPS = TRAIN.episode_steps
 #: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
+#: Its training learns after the first episode, or half of ``--steps`` if that is sooner, so
+#: that a short demo trains too (learning_starts is not an option of the demo).
 DEMO_REWARD = "flocking"
 #: ``train``'s options that are not settings of the run: library argument -> option.
 TRAIN_ARGS = {"out": "out", "resume": "resume"}
@@ -230,20 +232,28 @@ def _demo(args: argparse.Namespace) -> int:
     from ..envs import FlockConfig
     from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
     from ..evaluation import save_gif, versus_baseline
-    from ..training import EPISODES_FILE, MODEL_FILE, run_training
+    from ..training import EPISODES_FILE, MODEL_FILE, RunExistsError, check_no_run
+    from ..training import prepare_run_dir, run_training
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
     config = TrainConfig(
         env=FlockConfig(n_robots=25, action_mode="collective", reward=DEMO_REWARD),
         total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
-        learning_starts=min(args.episode_steps, args.steps), checkpoint_every=0,
+        learning_starts=min(args.episode_steps, args.steps // 2), checkpoint_every=0,
     )
-    say = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    # The library's notes name its fields; the demo says them as its options.
+    say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
+    try:  # the refusals first
+        check_no_run(prepare_run_dir(out))
+    except RunExistsError as e:
+        raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); choose another "
+                       f"--out (to train that run further: {_program('sb3-flocking')} train "
+                       f"--resume {e.run_dir})") from None
     say(
         f"demo: DDPG with the paper's network and hyper-parameters on N=25 robots, collective "
         f"gains, {config.total_steps} env steps (the paper trains 100,000), with the reward that "
-        f"scores flocking (reward='{DEMO_REWARD}'; the paper's eq. 6 is best served by "
-        "switching the springs off: docs/environment.md)"
+        f"scores flocking (--reward {DEMO_REWARD} of '{_program('sb3-flocking')} train'; the "
+        "paper's eq. 6 is best served by switching the springs off)"
     )
     t0 = time.perf_counter()
     result = run_training(config, out, progress_bar=not args.no_progress, log=say)
@@ -280,6 +290,10 @@ def _demo(args: argparse.Namespace) -> int:
     )
     print(out)
     return 0
+
+
+#: ``demo``'s options that are arguments of the library: library argument -> option.
+DEMO_ARGS = {"out": "out", "episodes": "eval_episodes"}
 
 
 # ---------------------------------------------------------------------------- sweep
