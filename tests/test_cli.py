@@ -635,3 +635,12 @@ def test_exit_status_1_is_a_failure_while_running(tmp_path: Path, capsys, monkey
     rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
     assert rc == EXIT_FAILURE == 1
     assert_one_line_error(rc, err, "training diverged at step 7")
+
+
+def test_simulate_prints_the_gains_without_float32_noise(capsys) -> None:
+    """Item 10: it printed alpha 0.03500000014901161."""
+    rc, out, err = run_cli(["simulate", "--steps", "1"], capsys)
+    assert rc == 0, err
+    assert "constant gains (k, beta, alpha) = (1, 1.5, 0.035), reward='paper'" in out
+    rc, out, _ = run_cli(["simulate", "--steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
+    assert "(k, beta, alpha) = (0.3, 2.25, 0.0123)" in out

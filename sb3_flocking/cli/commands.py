@@ -79,8 +79,9 @@ def _simulate(args: argparse.Namespace) -> int:
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
     total = 0.0
-    print(f"N={args.robots}, constant gains (k, beta, alpha) = {tuple(float(g) for g in gains)}, "
-          f"reward={args.reward!r}")
+    # The float32 gains the env gets, to float32's precision (not float64's 0.0350000001...).
+    shown = ", ".join(f"{float(g):.7g}" for g in gains)
+    print(f"N={args.robots}, constant gains (k, beta, alpha) = ({shown}), reward={args.reward!r}")
     print(f"{'step':>6} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} {'strain':>7} flocked")
     for t in range(1, args.steps + 1):
         _, r, term, _, info = env.step(gains)
