@@ -11,12 +11,22 @@ the wrapper *inside* the Monitor instead, so the env is ``Monitor(ActionMeanRewa
 the model when training starts, so that the ``.zip`` that rl-zoo3 saves is enough for
 ``sb3-flocking evaluate`` (reward weights, action weight, episode length, training seeds).
 
+Under rl-zoo3 (``python -m rl_zoo3.train`` or ``rl_zoo3.enjoy``), importing this module sets
+torch to one thread unless the user chose a count (rl-zoo3's ``--num-threads``, or
+``OMP_NUM_THREADS``), and says so on stderr (:func:`one_thread_under_zoo`): rl-zoo3 leaves
+torch at one thread per core by default, and these small networks train some 20 times slower
+so (777 s against 34 s for 2000 steps on two cores).
+
 This module imports Stable-Baselines3 (and so torch); ``import sb3_flocking`` does not load it.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import ModuleType
 
 import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
@@ -29,6 +39,44 @@ from .wrappers import ActionMeanReward
 
 #: The shipped rl-zoo3 hyperparameter file (``-conf`` of ``python -m rl_zoo3.train``).
 HYPERPARAMS_FILE: Path = DDPG_FILE
+#: The rl-zoo3 programs that train or run a policy, and take ``--num-threads``.
+ZOO_PROGRAMS = ("rl_zoo3.train", "rl_zoo3.enjoy", "rl_zoo3.cli")
+
+
+def _zoo_program(modules: Mapping[str, ModuleType]) -> str | None:
+    """The rl-zoo3 program that runs in this process, if one does."""
+    main = modules.get("__main__")
+    spec = getattr(main, "__spec__", None)
+    names = [getattr(spec, "name", None), *(m for m in ZOO_PROGRAMS if m in modules)]
+    return next((n for n in names if n in ZOO_PROGRAMS), None)
+
+
+def one_thread_under_zoo(
+    argv: Sequence[str] | None = None,
+    environ: Mapping[str, str] | None = None,
+    modules: Mapping[str, ModuleType] | None = None,
+) -> bool:
+    """Under rl-zoo3, set torch to one thread unless the user chose a count; say so on stderr.
+
+    :param argv: the command line (default ``sys.argv``): ``--num-threads`` there is a choice.
+    :param environ: the environment (default ``os.environ``): ``OMP_NUM_THREADS`` is a choice.
+    :param modules: the loaded modules (default ``sys.modules``), where rl-zoo3's program is
+        found.
+    :return: whether it set the thread count.
+    """
+    argv = sys.argv if argv is None else argv
+    environ = os.environ if environ is None else environ
+    program = _zoo_program(sys.modules if modules is None else modules)
+    if program is None or "OMP_NUM_THREADS" in environ:
+        return False
+    if any(a == "--num-threads" or a.startswith("--num-threads=") for a in argv):
+        return False
+    import torch as th
+
+    th.set_num_threads(1)
+    print(f"sb3_flocking.zoo: torch set to 1 thread for {program} (the flocking networks train "
+          "fastest on one; pass --num-threads N to choose)", file=sys.stderr)
+    return True
 
 
 
@@ -79,6 +127,8 @@ def zoo_train_command(env_id: str = "AESFlock-v0", *extra: str) -> list[str]:
     return [sys.executable, "-m", "rl_zoo3.train", "--algo", "ddpg", "--env", env_id,
             "--gym-packages", "sb3_flocking", "-conf", str(HYPERPARAMS_FILE), *extra]
 
+
+one_thread_under_zoo()
 
 if __name__ == "__main__":  # ``python -m sb3_flocking.zoo``: the path for ``-conf``
     print(HYPERPARAMS_FILE)

@@ -234,3 +234,29 @@ def test_the_zoo_extra_alone_installs_what_rl_zoo3_imports() -> None:
                 if dists and not dists & closure:
                     missing.add(f"{path.name}: {top} ({', '.join(sorted(dists))})")
     assert not missing, missing
+
+
+def test_under_rl_zoo3_torch_gets_one_thread_unless_the_user_chose(capsys) -> None:
+    """Issue 21 item 11: rl-zoo3 without --num-threads 1 trained 23 times slower, silently."""
+    from types import SimpleNamespace
+
+    import torch as th
+
+    from sb3_flocking.zoo import one_thread_under_zoo
+
+    zoo = {"__main__": SimpleNamespace(__spec__=SimpleNamespace(name="rl_zoo3.train"))}
+    mine = {"__main__": SimpleNamespace(__spec__=None)}
+    before = th.get_num_threads()
+    try:
+        th.set_num_threads(2)
+        assert not one_thread_under_zoo(["x.py"], {}, mine)  # not rl-zoo3: leave torch alone
+        assert not one_thread_under_zoo(["train.py", "--num-threads", "2"], {}, zoo)
+        assert not one_thread_under_zoo(["train.py", "--num-threads=2"], {}, zoo)
+        assert not one_thread_under_zoo(["train.py"], {"OMP_NUM_THREADS": "2"}, zoo)
+        assert th.get_num_threads() == 2 and capsys.readouterr().err == ""
+        assert one_thread_under_zoo(["train.py", "--algo", "ddpg"], {}, zoo)
+        assert th.get_num_threads() == 1
+        assert "torch set to 1 thread for rl_zoo3.train" in capsys.readouterr().err
+        assert one_thread_under_zoo([], {}, {"rl_zoo3.enjoy": SimpleNamespace(), **mine})
+    finally:
+        th.set_num_threads(before)
