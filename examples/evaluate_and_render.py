@@ -9,7 +9,7 @@ never used in training (from 1,000,000 up) and deterministic actions; the baseli
 middle of the action box, (k, beta, alpha) = (1.0, 1.5, 0.035). ``--episodes`` and
 ``--episode-steps`` (or ``SB3_FLOCKING_EXAMPLE_STEPS``, which also sets the tiny model's
 training steps) keep it quick. The same from the shell:
-``sb3-flocking evaluate MODEL.zip --episodes 10 --gif out.gif``.
+``sb3-flocking evaluate MODEL.zip --episodes 10 --gif runs/out.gif``.
 """
 
 from __future__ import annotations

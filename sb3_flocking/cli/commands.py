@@ -316,7 +316,7 @@ def sweep_settings(args: argparse.Namespace) -> Any:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from ..sweep.space import require_optuna
+    from ..sweep.storage import require_optuna
 
     try:
         require_optuna()

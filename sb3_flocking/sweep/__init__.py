@@ -26,12 +26,12 @@ _PARTS: dict[str, tuple[str, ...]] = {
     "space": ("SWEEP_SEED_BASE", "W_FORCE_RANGE", "W_ALIGN_RANGE", "W_ACTION_RANGE",
               "FLOCKING_W_ACTION_RANGE", "NOISE_SIGMA_RANGE", "LEARNING_RATE_RANGE",
               "PARAM_FIELDS", "SEARCHED_FIELDS", "SweepError", "SweepSettings", "default_trial",
-              "suggest_params", "INSTALL_SWEEP", "require_optuna"),
+              "suggest_params"),
     "scoring": ("REFERENCE_REWARD_WEIGHTS", "Score", "flock_score", "score_model",
                 "baseline_score"),
     "storage": ("DEFAULT_STORAGE", "STORAGE_ENV", "DEFAULT_STUDY_NAME", "DEFAULT_HEARTBEAT",
                 "MAX_RETRIES", "SETTINGS_ATTR", "storage_url", "make_storage", "open_study",
-                "sqlite_file", "study_exists"),
+                "sqlite_file", "study_exists", "INSTALL_SWEEP", "require_optuna"),
     "worker": ("train_and_score", "Budget", "budget", "run_sweep"),
     "tables": ("trials_table", "best_trial", "best_summary"),
 }
@@ -41,7 +41,6 @@ if TYPE_CHECKING:
     from .scoring import REFERENCE_REWARD_WEIGHTS, Score, baseline_score, flock_score, score_model
     from .space import (
         FLOCKING_W_ACTION_RANGE,
-        INSTALL_SWEEP,
         LEARNING_RATE_RANGE,
         NOISE_SIGMA_RANGE,
         PARAM_FIELDS,
@@ -53,18 +52,19 @@ if TYPE_CHECKING:
         SweepError,
         SweepSettings,
         default_trial,
-        require_optuna,
         suggest_params,
     )
     from .storage import (
         DEFAULT_HEARTBEAT,
         DEFAULT_STORAGE,
+        INSTALL_SWEEP,
         DEFAULT_STUDY_NAME,
         MAX_RETRIES,
         SETTINGS_ATTR,
         STORAGE_ENV,
         make_storage,
         open_study,
+        require_optuna,
         sqlite_file,
         storage_url,
         study_exists,

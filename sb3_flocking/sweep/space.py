@@ -15,25 +15,6 @@ from ..train_config import TrainConfig, setting
 if TYPE_CHECKING:
     import optuna
 
-#: What installs Optuna and the PostgreSQL driver: the package's ``sweep`` extra.
-INSTALL_SWEEP = "pip install 'sb3-flocking[sweep]'"
-
-
-def require_optuna() -> None:
-    """Check that Optuna can be imported (it is the ``sweep`` extra's, not a dependency).
-
-    :raises ModuleNotFoundError: naming the extra to install, if it cannot.
-    """
-    try:
-        import optuna  # noqa: F401
-    except ModuleNotFoundError as e:
-        if e.name != "optuna" and not (e.name or "").startswith("optuna."):
-            raise
-        raise ModuleNotFoundError(
-            f"sweeps need Optuna, which this Python environment lacks: {INSTALL_SWEEP}",
-            name="optuna") from None
-
-
 #: First seed of the sweep's evaluation episodes (:data:`~sb3_flocking.settings.SWEEP`).
 SWEEP_SEED_BASE = SWEEP.eval_seed
 #: The search space (paper IV-D, section V: w_F in [10, 20], w_a in [1, 3]; w_psi as w_a).

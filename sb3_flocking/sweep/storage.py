@@ -35,6 +35,24 @@ MAX_RETRIES = 2
 SETTINGS_ATTR = "sb3_flocking.sweep.settings"
 
 
+#: What installs Optuna and the PostgreSQL driver: the package's ``sweep`` extra.
+INSTALL_SWEEP = "pip install 'sb3-flocking[sweep]'"
+
+
+def require_optuna() -> None:
+    """Check that Optuna can be imported (it is the ``sweep`` extra's, not a dependency).
+
+    :raises ModuleNotFoundError: naming the extra to install, if it cannot.
+    """
+    try:
+        import optuna  # noqa: F401
+    except ModuleNotFoundError as e:
+        if e.name != "optuna" and not (e.name or "").startswith("optuna."):
+            raise
+        raise ModuleNotFoundError(
+            f"sweeps need Optuna, which this Python environment lacks: {INSTALL_SWEEP}",
+            name="optuna") from None
+
 
 def storage_url(storage: str) -> str:
     """An Optuna RDB URL; a plain path is taken as a SQLite file.

@@ -21,13 +21,14 @@ from typing import TYPE_CHECKING
 
 from ..training import atomic_save_model, build_model
 from .scoring import Score, score_model
-from .space import SweepError, SweepSettings, require_optuna, suggest_params
+from .space import SweepError, SweepSettings, suggest_params
 from .storage import (
     DEFAULT_HEARTBEAT,
     DEFAULT_STORAGE,
     DEFAULT_STUDY_NAME,
     open_study,
     redact,
+    require_optuna,
     storage_url,
     study_exists,
 )
