@@ -29,6 +29,8 @@ DEMO_EPISODE_STEPS = 250
 DEMO_EVAL_EPISODES = 3
 DEMO_EVAL_EPISODE_STEPS = TRAIN.episode_steps
 #: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
+#: Its training learns after the first episode, or half of ``--steps`` if that is sooner, so
+#: that a short demo trains too (learning_starts is not an option of the demo).
 DEMO_REWARD = "flocking"
 #: ``train``'s options that are not settings of the run: library argument -> option.
 TRAIN_ARGS = {"out": "out", "resume": "resume"}
@@ -36,6 +38,10 @@ TRAIN_ARGS = {"out": "out", "resume": "resume"}
 
 class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+class CLIFailure(Exception):
+    """A failure while running, said in the command line's words: one line, exit status 1."""
 
 
 def _program(name: str) -> str:
@@ -73,8 +79,9 @@ def _simulate(args: argparse.Namespace) -> int:
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
     total = 0.0
-    print(f"N={args.robots}, constant gains (k, beta, alpha) = {tuple(float(g) for g in gains)}, "
-          f"reward={args.reward!r}")
+    # The float32 gains the env gets, to float32's precision (not float64's 0.0350000001...).
+    shown = ", ".join(f"{float(g):.7g}" for g in gains)
+    print(f"N={args.robots}, constant gains (k, beta, alpha) = ({shown}), reward={args.reward!r}")
     print(f"{'step':>6} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} {'strain':>7} flocked")
     for t in range(1, args.steps + 1):
         _, r, term, _, info = env.step(gains)
@@ -226,20 +233,28 @@ def _demo(args: argparse.Namespace) -> int:
     from ..envs import FlockConfig
     from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
     from ..evaluation import save_gif, versus_baseline
-    from ..training import EPISODES_FILE, MODEL_FILE, run_training
+    from ..training import EPISODES_FILE, MODEL_FILE, RunExistsError, check_no_run
+    from ..training import prepare_run_dir, run_training
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
     config = TrainConfig(
         env=FlockConfig(n_robots=25, action_mode="collective", reward=DEMO_REWARD),
         total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
-        learning_starts=min(args.episode_steps, args.steps), checkpoint_every=0,
+        learning_starts=min(args.episode_steps, args.steps // 2), checkpoint_every=0,
     )
-    say = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    # The library's notes name its fields; the demo says them as its options.
+    say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
+    try:  # the refusals first
+        check_no_run(prepare_run_dir(out))
+    except RunExistsError as e:
+        raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); choose another "
+                       f"--out (to train that run further: {_program('sb3-flocking')} train "
+                       f"--resume {e.run_dir})") from None
     say(
         f"demo: DDPG with the paper's network and hyper-parameters on N=25 robots, collective "
         f"gains, {config.total_steps} env steps (the paper trains 100,000), with the reward that "
-        f"scores flocking (reward='{DEMO_REWARD}'; the paper's eq. 6 is best served by "
-        "switching the springs off: docs/environment.md)"
+        f"scores flocking (--reward {DEMO_REWARD} of '{_program('sb3-flocking')} train'; the "
+        "paper's eq. 6 is best served by switching the springs off)"
     )
     t0 = time.perf_counter()
     result = run_training(config, out, progress_bar=not args.no_progress, log=say)
@@ -278,6 +293,10 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``demo``'s options that are arguments of the library: library argument -> option.
+DEMO_ARGS = {"out": "out", "episodes": "eval_episodes"}
+
+
 # ---------------------------------------------------------------------------- sweep
 
 #: ``sweep``'s options that are not settings of the study: library argument -> option.
@@ -297,6 +316,12 @@ def sweep_settings(args: argparse.Namespace) -> Any:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..sweep.storage import require_optuna
+
+    try:
+        require_optuna()
+    except ModuleNotFoundError as e:
+        raise CLIFailure(str(e)) from None
     from ..sweep import baseline_score, best_summary, best_trial, run_sweep, trials_table
 
     settings = sweep_settings(args)

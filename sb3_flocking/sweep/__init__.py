@@ -30,7 +30,8 @@ _PARTS: dict[str, tuple[str, ...]] = {
     "scoring": ("REFERENCE_REWARD_WEIGHTS", "Score", "flock_score", "score_model",
                 "baseline_score"),
     "storage": ("DEFAULT_STORAGE", "STORAGE_ENV", "DEFAULT_STUDY_NAME", "DEFAULT_HEARTBEAT",
-                "MAX_RETRIES", "SETTINGS_ATTR", "storage_url", "make_storage", "open_study"),
+                "MAX_RETRIES", "SETTINGS_ATTR", "storage_url", "make_storage", "open_study",
+                "sqlite_file", "study_exists", "INSTALL_SWEEP", "require_optuna"),
     "worker": ("train_and_score", "Budget", "budget", "run_sweep"),
     "tables": ("trials_table", "best_trial", "best_summary"),
 }
@@ -56,13 +57,17 @@ if TYPE_CHECKING:
     from .storage import (
         DEFAULT_HEARTBEAT,
         DEFAULT_STORAGE,
+        INSTALL_SWEEP,
         DEFAULT_STUDY_NAME,
         MAX_RETRIES,
         SETTINGS_ATTR,
         STORAGE_ENV,
         make_storage,
         open_study,
+        require_optuna,
+        sqlite_file,
         storage_url,
+        study_exists,
     )
     from .tables import best_summary, best_trial, trials_table
     from .worker import Budget, budget, run_sweep, train_and_score
