@@ -16,6 +16,7 @@ import sys
 from typing import Any, NoReturn
 
 from ..envs.config import ACTION_MODES, REWARDS, FlockConfig
+from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
 from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
 from ..train_config import TrainConfig
@@ -32,6 +33,10 @@ from .commands import (  # noqa: F401 (the names this module has always had)
 )
 
 _ENV = FlockConfig()
+#: Help of ``--env``, the same for every command that takes it.
+ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
+            "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks); "
+            "the other options change it; one of " + ", ".join(ENV_IDS))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -60,6 +65,7 @@ def _add_sweep_parser(sub: Any) -> None:
                    f"{SWEEP.n_trials}; 0 prints the table of an existing study)")
     w.add_argument("--timeout", type=opts.finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
+    w.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
     # Every trial's run: the fields of TrainConfig that the search does not set.
     opts.add_train_options(w, default_trial(), exclude=SEARCHED_FIELDS, help={
         "total_steps": "training env steps per trial",
@@ -99,18 +105,22 @@ def build_parser() -> argparse.ArgumentParser:
                            metavar="{simulate,train,evaluate,demo,sweep}")
 
     s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
-    s.add_argument("--robots", type=opts.robots, default=_ENV.n_robots,
-                   help=f"swarm size N, a perfect square (default {_ENV.n_robots})")
-    s.add_argument("--steps", type=opts.POS, default=TRAIN.episode_steps,
-                   help=f"episode length (default {TRAIN.episode_steps})")
+    s.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
+    s.add_argument("--robots", type=opts.robots, default=None,
+                   help=f"swarm size N, a perfect square (default: the env's; {_ENV.n_robots} "
+                   "without --env)")
+    s.add_argument("--steps", type=opts.POS, default=None,
+                   help=f"episode length in env steps (default: the env's; "
+                   f"{TRAIN.episode_steps} without --env)")
     s.add_argument("--seed", type=opts.NONNEG, default=0, help="env seed (default 0)")
     s.add_argument("--every", type=opts.POS, default=100,
                    help="print every this many steps (default 100)")
     s.add_argument("--gains", type=opts.finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
                    help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
                    "(default: its middle, 1.0 1.5 0.035)")
-    s.add_argument("--reward", choices=REWARDS, default=_ENV.reward,
-                   help="paper: eq. 6 (default); flocking: a dense score of the flocked criterion")
+    s.add_argument("--reward", choices=REWARDS, default=None,
+                   help="paper: eq. 6 (the default without --env); flocking: a dense score of "
+                   "the flocked criterion (the v1 ids' reward)")
     s.set_defaults(func=commands._simulate)
 
     t = sub.add_parser(
@@ -121,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
+    t.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
     opts.add_train_options(t, TrainConfig())
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=commands._train)

@@ -75,21 +75,35 @@ def _simulate(args: argparse.Namespace) -> int:
         if outside:
             raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
                            f"{'; '.join(outside)} (the action box)")
-    env = AESFlockEnv(n_robots=args.robots, action_mode="collective", reward=args.reward)
+    from ..envs.registry import EPISODE_STEPS, env_kwargs
+
+    env_id = args.env or "AESFlock-v0"
+    kwargs = env_kwargs(env_id)
+    kwargs["action_mode"] = "collective"
+    if args.robots is not None:
+        kwargs["n_robots"] = args.robots
+    if args.reward is not None:
+        kwargs["reward"] = args.reward
+    steps = EPISODE_STEPS[env_id] if args.steps is None else args.steps
+    env = AESFlockEnv(**kwargs)
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
     total = 0.0
     # The float32 gains the env gets, to float32's precision (not float64's 0.0350000001...).
     shown = ", ".join(f"{float(g):.7g}" for g in gains)
-    print(f"N={args.robots}, constant gains (k, beta, alpha) = ({shown}), reward={args.reward!r}")
-    print(f"{'step':>6} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} {'strain':>7} flocked")
-    for t in range(1, args.steps + 1):
+    c = env.config
+    print(f"{env_id}: N={c.n_robots}, constant gains (k, beta, alpha) = ({shown}), "
+          f"reward={c.reward!r}, {c.time_per_step:g} time units per step")
+    print(f"{'step':>6} {'time':>7} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} "
+          f"{'strain':>7} flocked")
+    for t in range(1, steps + 1):
         _, r, term, _, info = env.step(gains)
         total += r
         if t % args.every == 0 or term:
             print(
-                f"{t:6d} {r:9.4f} {info['global_force']:8.4f} {info['alignment']:6.3f} "
-                f"{info['polarisation']:6.3f} {info['mean_strain']:7.4f} {info['flocked']}"
+                f"{t:6d} {info['time']:7g} {r:9.4f} {info['global_force']:8.4f} "
+                f"{info['alignment']:6.3f} {info['polarisation']:6.3f} "
+                f"{info['mean_strain']:7.4f} {info['flocked']}"
             )
         if term:
             break
@@ -109,6 +123,9 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         if args.out is not None and Path(args.out).resolve() != run_dir.resolve():
             raise CLIError(f"--out {args.out} and --resume {args.resume} name different runs")
         saved = load_run_config(run_dir)
+        if getattr(args, "env", None) is not None:
+            raise CLIError(f"--env {args.env}: a resumed run keeps its env (the one in "
+                           f"{run_dir}/config.json); leave --env out with --resume")
         for o in options:
             if o.field in given and o.field not in RESUMABLE \
                     and given[o.field] != opts.get(saved, o.field):
@@ -124,11 +141,19 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
     if args.out is None:
         raise CLIError("--out DIR is required (or --resume DIR to continue a run)")
     try:
-        config = opts.with_options(TrainConfig(), given)
+        config = opts.with_options(base_config(args.env), given)
     except ValueError as e:
         raise CLIError(opts.option_names(str(e))) from None
     _check_device(config.device)
     return config, Path(args.out), False
+
+
+def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
+    """The run that ``--env`` stands for (TrainConfig's defaults without it), with
+    ``changes``; the options given then change it."""
+    if env_id is None:
+        return TrainConfig(**changes)
+    return TrainConfig.for_env(env_id, **changes)
 
 
 def _check_device(device: str) -> None:
@@ -309,8 +334,11 @@ def sweep_settings(args: argparse.Namespace) -> Any:
     """The :class:`~sb3_flocking.sweep.SweepSettings` of ``sweep``'s options."""
     from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
 
-    train = opts.with_options(default_trial(),
-                              opts.given(args, opts.train_options(SEARCHED_FIELDS)))
+    base = default_trial()
+    if getattr(args, "env", None) is not None:
+        base = base_config(args.env, total_steps=base.total_steps,
+                           checkpoint_every=base.checkpoint_every)
+    train = opts.with_options(base, opts.given(args, opts.train_options(SEARCHED_FIELDS)))
     own = opts.given(args, opts.dataclass_options(SweepSettings, {"train"}))
     return SweepSettings(train=train, **own)
 

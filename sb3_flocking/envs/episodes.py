@@ -68,7 +68,9 @@ class EpisodeResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The episode as ``evaluation.json`` lists it: ``return`` for the return, the flocked
-        flag, and ``time_to_flock`` None for "never" (as in the summaries; -1 is the env's)."""
+        flag, and ``time_to_flock`` None for "never" (as in the summaries; -1 is the env's);
+        the shape criterion's ``time_to_flock_shape`` and ``flocked_shape`` where recorded
+        (not in files of 0.2, which so read back as they were)."""
         return {
             "seed": self.seed,
             "length": self.length,
@@ -78,9 +80,10 @@ class EpisodeResult:
             "time_to_flock": self.time_to_flock if self.flocked else None,
             "return": self.episode_return,
             "flocked": self.flocked,
-            "time_to_flock_shape": (self.time_to_flock_shape if self.flocked_shape else None),
+        } | ({} if self.flocked_shape is None else {
+            "time_to_flock_shape": self.time_to_flock_shape if self.flocked_shape else None,
             "flocked_shape": self.flocked_shape,
-        }
+        })
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> EpisodeResult:
