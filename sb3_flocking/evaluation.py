@@ -89,6 +89,10 @@ def _summary(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, Any]]:
     s = summarise(episodes)
     if episodes:
         s["flocked"]["ci95"] = list(flocked_interval(episodes))
+        shape = [e for e in episodes if e.flocked_shape is not None]
+        if shape:
+            s["flocked_shape"]["ci95"] = list(wilson_interval(
+                sum(e.flocked_shape for e in shape), len(shape)))
     return s
 
 

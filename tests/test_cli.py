@@ -111,7 +111,8 @@ def test_evaluate_table_json_and_gif(trained: Path, tmp_path: Path, capsys) -> N
     assert data["seeds"] == [1_000_000, 1_000_001] and data["episode_steps"] == 30
     for side in ("policy", "baseline"):
         assert set(data[side]) == {"return", "final_global_force", "final_alignment",
-                                   "final_polarisation", "time_to_flock", "flocked"}
+                                   "final_polarisation", "time_to_flock", "flocked",
+                                   "time_to_flock_shape", "flocked_shape"}
         assert set(data[side]["return"]) == {"mean", "std"}
         lo, hi = data[side]["flocked"]["ci95"]  # the flocked fraction's 95 % interval
         assert 0 <= lo <= data[side]["flocked"]["mean"] <= hi <= 1 and hi > 0

@@ -273,3 +273,47 @@ def test_per_robot_gains_in_the_box_are_stable():
         act = pick.integers(0, 2, size=(B, 75)) * high  # per-robot corners, new each decision
         m = batch.step(batch.robot_gains(batch.check_action(act, (B, 75))), rngs)
         assert not m.diverged.any()
+
+
+# ------------------------------------------------------------------ the command line
+
+
+def test_simulate_takes_an_env_id(capsys):
+    from sb3_flocking.cli import main
+
+    assert main(["simulate", "--env", "AESFlock-v1", "--steps", "3", "--every", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "AESFlock-v1: N=25" in out and "10 time units per step" in out
+    assert "     3      30 " in out  # step 3 is time 30
+
+
+def test_train_takes_an_env_id_and_a_resume_keeps_its_env(tmp_path, capsys):
+    import json
+
+    from sb3_flocking.cli import main
+
+    run = tmp_path / "v1"
+    assert main(["train", "--env", "AESFlock-v1", "--out", str(run), "--steps", "24",
+                 "--learning-starts", "12", "--n-envs", "2", "--checkpoint-every", "0",
+                 "--no-progress"]) == 0
+    saved = json.loads((run / "config.json").read_text())["train"]
+    assert saved["episode_steps"] == 100 and saved["env"]["neighbours"] == "triangular"
+    assert saved["env"]["criterion"] == "shape" and saved["action_weight"] == 0.0
+    assert main(["train", "--resume", str(run), "--env", "AESFlock-v0", "--steps", "30"]) == 2
+    assert "a resumed run keeps its env" in capsys.readouterr().err
+
+
+def test_evaluate_reports_the_shape_criterion_with_its_interval(tmp_path, capsys):
+    import json
+
+    from sb3_flocking.cli import main
+
+    run = tmp_path / "v0"
+    assert main(["train", "--out", str(run), "--steps", "30", "--learning-starts", "10",
+                 "--episode-steps", "10", "--checkpoint-every", "0", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(run / "model.zip"), "--episodes", "3", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    shape = data["policy"]["flocked_shape"]
+    assert shape["mean"] == 0.0 and len(shape["ci95"]) == 2  # a v0 sheet never keeps its shape
+    assert all("flocked_shape" in e for e in data["episodes"]["policy"])
