@@ -450,3 +450,19 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
         assert "FAIL" in trials_table(study)
     finally:
         _cleanup(storage, name)
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_any_trial(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 21 items 6 and 8: said in the command line's words, as a bad command line (2),
+    before a trial trains (a trial's failure to save was caught as a failed trial)."""
+    (tmp_path / "afile").write_text("a file, not a folder")
+    db = tmp_path / "s.db"
+    rc = cli.main(["sweep", "--storage", str(db), "--n-trials", "1", "--out",
+                   str(tmp_path / "afile" / "models"), *tiny_args()])
+    _, err = capsys.readouterr()
+    assert rc == 2
+    assert err.strip().startswith(
+        f"sb3-flocking sweep: error: --out {tmp_path / 'afile' / 'models'}: cannot write there")
+    assert len(err.strip().splitlines()) == 1 and not db.exists()

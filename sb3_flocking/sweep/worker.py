@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..training import atomic_save_model, build_model
+from ..training import atomic_save_model, build_model, prepare_run_dir
 from .scoring import Score, score_model
 from .space import SweepError, SweepSettings, suggest_params
 from .storage import (
@@ -122,6 +122,7 @@ def run_sweep(
     (workers - 1) trials more than ``n_trials``.
 
     :param out: if given, each finished trial's model goes to ``out/trial-NNNN/model.zip``.
+    :raises RunSetupError: if ``out`` cannot be written.
     :return: the study.
     :raises ModuleNotFoundError: naming the ``sweep`` extra, if Optuna is not installed.
     """
@@ -137,9 +138,10 @@ def run_sweep(
         )
     if timeout is not None and not timeout > 0:
         raise SweepError(f"timeout must be > 0 seconds, got {timeout!r}")
+    # A folder that cannot be written is refused now, not after a trial's training.
+    out_dir = prepare_run_dir(out) if out is not None else None
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    out_dir = Path(out) if out is not None else None
     objective = _Objective(settings, worker, out_dir, log)
     start = time.monotonic()
     announced_wait = False
