@@ -557,7 +557,6 @@ def test_figures_are_readable_in_the_column(figure: Path) -> None:
 #: names of the blocks before it. Every other page's blocks each stand alone.
 CONTINUED_PAGES = {
     "docs/quickstart.md",  # a walkthrough: make an env, step it, train, predict
-    "docs/environment.md",  # not yet made to stand alone (its blocks use gym and np unimported)
 }
 
 
