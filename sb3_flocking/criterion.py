@@ -58,25 +58,28 @@ class FlockCriterion:
     speed: float = 0.9
 
     def terms(self, m: Order, shape: bool) -> list[np.ndarray]:
-        """Each condition as the fraction of its threshold reached (>= 1: met)."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = [m.polarisation / self.polarisation, self.strain / m.mean_strain]
-            if shape:
-                out += [m.sheet_area / self.sheet_area, m.min_cell_area / self.cell_area,
-                        m.nearest_neighbour / self.nearest, m.speed / self.speed]
-        return [np.nan_to_num(t, nan=0.0, posinf=np.inf, neginf=-np.inf) for t in out]
+        """Each condition as the fraction of its threshold reached (>= 1: met); call it
+        inside ``np.errstate(divide="ignore")`` (a strain of 0 gives inf: met)."""
+        out = [m.polarisation / self.polarisation, self.strain / m.mean_strain]
+        if shape:
+            out += [m.sheet_area / self.sheet_area, m.min_cell_area / self.cell_area,
+                    m.nearest_neighbour / self.nearest, m.speed / self.speed]
+        return out
 
     def flocked(self, m: Order, shape: bool) -> np.ndarray:
-        """Whether each swarm meets every condition now (bool, (B,))."""
-        ok = np.ones(np.shape(m.polarisation), bool)
-        for t in self.terms(m, shape):
-            ok &= t >= 1.0
+        """Whether each swarm meets every condition now (bool, (B,); False where a metric
+        is NaN)."""
+        ok = (m.polarisation >= self.polarisation) & (m.mean_strain <= self.strain)
+        if shape:
+            ok &= (m.sheet_area >= self.sheet_area) & (m.min_cell_area >= self.cell_area)
+            ok &= (m.nearest_neighbour >= self.nearest) & (m.speed >= self.speed)
         return ok
 
     def progress(self, m: Order, shape: bool) -> np.ndarray:
         """The worst condition's fraction of its threshold, clipped to [0, 1]: exactly 1 when
         flocked. The dense part of ``reward="flocking"``."""
-        worst = np.minimum.reduce(self.terms(m, shape))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            worst = np.minimum.reduce(self.terms(m, shape))
         return np.clip(worst, 0.0, 1.0)
 
 

@@ -123,7 +123,8 @@ def run_episodes(
     if frames is not None:
         kwargs.update(render_mode="rgb_array", render_size=render_size)
     venv = VecActionMeanReward(
-        AESFlockVecEnv(n, max_episode_steps=episode_steps, **kwargs), spec.action_weight
+        AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, **kwargs),
+        spec.action_weight
     )
     returns = np.zeros(n)
     length = np.zeros(n, dtype=np.int64)

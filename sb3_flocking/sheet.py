@@ -103,10 +103,9 @@ def signed_triangle_areas(z: np.ndarray, cells: np.ndarray) -> np.ndarray:
 
 def ring_area(z: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """Signed (shoelace) area inside the polygon ``z[..., ring]``, per leading index."""
-    p = z[..., ring]
-    # A contiguous copy, so that every row sums in the same order whatever the batch size:
-    # a swarm of a batch gets a lone swarm's area to the bit.
-    terms = np.ascontiguousarray((p.conj() * np.roll(p, -1, axis=-1)).imag)
+    # A contiguous product, so that every row sums in the same order whatever the batch
+    # size: a swarm of a batch gets a lone swarm's area to the bit.
+    terms = (z[..., ring].conj() * z[..., np.roll(ring, -1)]).imag.copy()
     return 0.5 * np.add.reduce(terms, axis=-1)
 
 
@@ -127,6 +126,7 @@ class SheetShape:
         self.cell_rest = signed_triangle_areas(rest, self.cells)
         self.ring_rest = float(ring_area(rest, self.ring)) if len(self.ring) > 2 else 0.0
         self._i, self._j = np.triu_indices(self.n, k=1)
+        self._ring_next = np.roll(self.ring, -1)
 
     def metrics(self, z: np.ndarray, n_swarms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sheet_area, min_cell_area, nearest_neighbour) per swarm, each (B,):
@@ -138,8 +138,9 @@ class SheetShape:
         * the smallest distance between any two robots of the swarm, in spacings.
         """
         zs = z.reshape(n_swarms, self.n)
-        if self.ring_rest > 0.0:
-            area = ring_area(zs, self.ring) / self.ring_rest
+        if self.ring_rest > 0.0:  # ring_area, with the ring's successors precomputed
+            terms = (zs[:, self.ring].conj() * zs[:, self._ring_next]).imag.copy()
+            area = 0.5 * np.add.reduce(terms, axis=1) / self.ring_rest
         else:
             area = np.ones(n_swarms)
         if len(self.cells):

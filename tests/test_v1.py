@@ -123,13 +123,29 @@ def test_folded_lattice4_sheet_passes_v0_and_fails_v1():
     r, c = np.divmod(np.arange(25), cols)
     shear = math.radians(85)  # cells flattened to rhombi of 5 % of their area
     pos = np.stack((c * s + r * s * math.sin(shear), r * s * math.cos(shear)), axis=1)
-    v0_env = AESFlockEnv(d_theta=0.0)  # lattice4 and the order criterion
+    v0_env = AESFlockEnv(d_theta=0.0, track_shape=True)  # lattice4 and the order criterion
     _, _, _, _, info0 = step_from(v0_env, pos, np.zeros(25))
     assert info0["mean_strain"] < 1e-3 and info0["polarisation"] == pytest.approx(1.0)
     assert info0["flocked"]  # what v0 counted as a flock
     assert not info0["flocked_shape"]
-    assert info0["min_cell_area"] < 0.5 and info0["sheet_area"] < 0.8
-    assert "FLOCKED" not in v0_env.unwrapped._swarm.caption(0)
+    swarm = v0_env.unwrapped._swarm
+    area, cell, nearest = swarm.shape.metrics(swarm.z, 1)
+    assert cell[0] < 0.5 and area[0] < 0.8 and nearest[0] < 0.5  # folded: far rows meet
+    assert "FLOCKED" not in swarm.caption(0)
+
+
+def test_v0_envs_track_the_shape_criterion_only_when_asked():
+    plain = gym.make("AESFlock-v0")
+    tracked = gym.make("AESFlock-v0", track_shape=True)
+    (_, a), (_, b) = plain.reset(seed=4), tracked.reset(seed=4)
+    assert "flocked_shape" not in a and b["flocked_shape"] is False
+    gains = np.asarray(MID_GAINS, np.float32)
+    for _ in range(5):
+        oa, ra, *_, ia = plain.step(gains)
+        ob, rb, *_, ib = tracked.step(gains)
+        assert ra == rb and np.array_equal(oa, ob)  # the same episode
+    assert {k: ib[k] for k in ia} == ia and "time_to_flock_shape" in ib
+    assert "sheet_area" not in ib  # the shape metrics are v1's info
 
 
 def test_disordered_swarm_is_not_flocked():

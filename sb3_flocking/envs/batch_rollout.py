@@ -124,7 +124,7 @@ def run_closed_loop(
     open-loop case."""
     seeds = [int(s) for s in seeds]
     B = len(seeds)
-    batch = SwarmBatch(replace(config, action_mode=COLLECTIVE.name), n_swarms=B)
+    batch = SwarmBatch(replace(config, action_mode=COLLECTIVE.name), n_swarms=B, track_shape=True)
     rngs = []
     for b, seed in enumerate(seeds):
         rng, _ = np_random(seed)

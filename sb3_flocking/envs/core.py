@@ -51,10 +51,10 @@ class StepMetrics(NamedTuple):
     diverged: np.ndarray
     reward: np.ndarray
     observation: np.ndarray  # (B, *observation shape) float32
-    sheet_area: np.ndarray  # the shape metrics of criterion.Order
-    min_cell_area: np.ndarray
-    nearest_neighbour: np.ndarray
-    speed: np.ndarray
+    sheet_area: np.ndarray | None  # the shape metrics of criterion.Order (None: v0's
+    min_cell_area: np.ndarray | None  # order criterion, which does not report them)
+    nearest_neighbour: np.ndarray | None
+    speed: np.ndarray | None
     shape_flocked: np.ndarray  # the shape criterion (v1's), whatever the env's criterion
 
 
@@ -78,9 +78,15 @@ class SwarmBatch:
     Each swarm draws its noise from its own generator, in a fixed order (initial jitter,
     initial headings at reset; e_i angles, then xi_i at each step), so swarm b of a batch
     follows exactly the trajectory of a lone swarm given the same generator.
+
+    :param track_shape: follow the shape criterion (v1's) at every step, its verdict and
+        time to flock; None: only where it is the env's criterion. Under the order
+        criterion (v0) it costs as much as the rest of a step, so v0 envs track it only when
+        asked (evaluation and the batched rollouts do).
     """
 
-    def __init__(self, config: FlockConfig, n_swarms: int = 1) -> None:
+    def __init__(self, config: FlockConfig, n_swarms: int = 1,
+                 track_shape: bool | None = None) -> None:
         self.config = config
         self.n_swarms = n_swarms
         self.n = config.n_robots
@@ -101,6 +107,7 @@ class SwarmBatch:
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
         self._fused = c.integrator != "euler" or c.substeps != 1 or c.spring_gain != "robot"
         self.diverged_force = DIVERGED_FORCE_V1 if self._fused else DIVERGED_FORCE
+        self.track_shape = c.criterion == "shape" if track_shape is None else bool(track_shape)
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
         self._per_swarm = [self._lattice] * n_swarms
         total = n_swarms * self.n
@@ -115,6 +122,7 @@ class SwarmBatch:
         self.shape_clocks = (self.clocks if c.criterion == "shape"
                              else [model.FlockClock(c.hold_steps) for _ in range(n_swarms)])
         self._centre = np.zeros(n_swarms, np.complex128)  # each swarm's centroid
+        self._speed = np.zeros(n_swarms)  # its speed over the last step, in units of v0
         # Each swarm's alignment psi after its last step (0 from reset: no gains yet), which
         # observation="order" shows.
         self.last_alignment = np.zeros(n_swarms)
@@ -222,18 +230,22 @@ class SwarmBatch:
             self.gains = gains
             return self._metrics(forces)
 
-    def shape_order(self, phi: np.ndarray, strain: np.ndarray) -> Order:
-        """The criterion's metrics of the current state; the speed is the centroid's over the
-        last decision interval (measured since the last call), in units of v0."""
+    def _move_centre(self) -> np.ndarray:
+        """Each swarm's centroid speed since the last call, in units of v0 per decision
+        interval (1 where v0 = 0: nothing to meet); the centroids are kept for the next."""
         c = self.config
-        area, cell, nearest = self.shape.metrics(self.z, self.n_swarms)
         centre = np.add.reduce(self.z.reshape(self.n_swarms, -1), axis=1) / self.n
         moved = np.abs(centre - self._centre)
         self._centre = centre
-        speed = moved / (c.time_per_step * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
-        return Order(phi, strain, area, cell, nearest, speed)
+        self._speed = moved / (c.time_per_step * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
+        return self._speed
+
+    def shape_order(self, phi: np.ndarray, strain: np.ndarray, speed: np.ndarray) -> Order:
+        """The shape criterion's metrics of the current state (:class:`criterion.Order`)."""
+        return Order(phi, strain, *self.shape.metrics(self.z, self.n_swarms), speed)
 
     def _metrics(self, forces: np.ndarray) -> StepMetrics:
+        """The state's metrics, reward and observation; called inside ``np.errstate``."""
         B, c, n = self.n_swarms, self.config, self._n
         norm = np.abs(forces)
         f_g = model.global_force(forces, B, c.force_metric, norm=norm)
@@ -241,13 +253,19 @@ class SwarmBatch:
         phi = model.polarisation(n, B)
         strain = model.mean_strain(self._springs.lengths, self.topology)
         obs = self._observation((phi, strain, psi))
-        with np.errstate(all="ignore"):
-            order = self.shape_order(phi, strain)
-            shape_flocked = CRITERION.flocked(order, shape=True)
+        speed = self._move_centre()
+        order_met = model.is_flocked(phi, strain)
+        shape = c.criterion == "shape"
+        # The shape metrics cost as much as the rest of a v0 step: a v0 env (the order
+        # criterion) computes them only when it tracks the shape criterion, and then only
+        # where the order criterion holds (the shape criterion needs it too).
+        track = shape or (self.track_shape and order_met.any())
+        order = self.shape_order(phi, strain, speed) if track else None
+        shape_flocked = np.zeros(B, bool) if order is None else CRITERION.flocked(order, True)
         w_f, w_psi = c.reward_weights
         if c.reward == "paper":
             reward = -w_f * f_g + w_psi * psi
-        elif c.criterion == "order":
+        elif not shape:
             reward = model.flocking_reward(phi, strain)
         else:  # the shape criterion as a dense score, plus 1 while it is met
             reward = CRITERION.progress(order, shape=True) + shape_flocked
@@ -263,6 +281,7 @@ class SwarmBatch:
             np.isfinite(strain + psi + phi) & (mean_norm <= self.diverged_force)
             & (np.abs(reward) < FLOAT32_MAX)
         )
+        shape_metrics = None if not shape else order[2:]
         if not ok.all() or not np.isfinite(obs).all():
             ok &= np.isfinite(obs).reshape(B, -1).all(axis=1)
             obs[~ok] = 0.0
@@ -271,17 +290,19 @@ class SwarmBatch:
             phi = np.where(ok, phi, 0.0)
             strain = np.where(ok, strain, DIVERGED_STRAIN)
             reward = np.where(ok, reward, diverged_reward(c))
+            order_met &= ok
+            shape_flocked &= ok
+            if shape_metrics is not None:
+                shape_metrics = tuple(np.where(ok, np.nan_to_num(x), 0.0) for x in shape_metrics)
         self.last_alignment = psi.copy()
-        shape_flocked &= ok
-        flocked = shape_flocked if c.criterion == "shape" else model.is_flocked(phi, strain) & ok
-        for clock, f in zip(self.clocks, flocked):
-            clock.update(bool(f))
-        if self.shape_clocks is not self.clocks:
-            for clock, f in zip(self.shape_clocks, shape_flocked):
-                clock.update(bool(f))
-        area, cell, nearest, speed = (np.where(ok, np.nan_to_num(x), 0.0) for x in order[2:])
+        flocked = shape_flocked if shape else order_met
+        for clock, f in zip(self.clocks, flocked.tolist()):
+            clock.update(f)
+        if self.track_shape and self.shape_clocks is not self.clocks:
+            for clock, f in zip(self.shape_clocks, shape_flocked.tolist()):
+                clock.update(f)
         return StepMetrics(f_g, psi, phi, strain, flocked, ~ok, reward, obs,
-                           area, cell, nearest, speed, shape_flocked)
+                           *(shape_metrics or (None,) * 4), shape_flocked)
 
     def order_and_strain(self) -> tuple[np.ndarray, np.ndarray]:
         """Polarisation and mean strain of the current state, per swarm (no gains needed)."""
@@ -327,9 +348,17 @@ class SwarmBatch:
     def caption(self, b: int) -> str:
         """Swarm b's frame caption: its time, polarisation and whether it meets the shape
         criterion (a real flock) at its last step."""
-        phi, _ = self.order_and_strain()
-        clock = self.shape_clocks[b]
-        return caption(self.time(b), float(phi[b]), bool(clock.run_start is not None))
+        phi, strain = self.order_and_strain()
+        if self.track_shape:
+            flocked = self.shape_clocks[b].run_start is not None
+        elif self.clocks[b].step == 0:
+            flocked = False  # no step yet: its speed is unknown
+        else:
+            sl = slice(b, b + 1)
+            z = self.z.reshape(self.n_swarms, -1)[b]
+            order = Order(phi[sl], strain[sl], *self.shape.metrics(z, 1), self._speed[sl])
+            flocked = bool(CRITERION.flocked(order, True)[0])
+        return caption(self.time(b), float(phi[b]), flocked)
 
     def time(self, b: int) -> float | int:
         """Simulated time since swarm b's reset (an int where it is whole, as at dt = 1)."""

@@ -32,14 +32,14 @@ def action_space(config: FlockConfig) -> spaces.Box:
 
 
 def step_infos(m: StepMetrics, batch: SwarmBatch) -> list[dict[str, Any]]:
-    """The ``info`` of each swarm after a step: plain Python scalars, always finite."""
+    """The ``info`` of each swarm after a step: plain Python scalars, always finite. The
+    shape criterion's metrics are there under ``criterion="shape"`` (v1), its verdict in
+    every env."""
     columns = zip(
         m.global_force.tolist(), m.alignment.tolist(), m.polarisation.tolist(),
         m.mean_strain.tolist(), m.flocked.tolist(), m.diverged.tolist(),
-        m.sheet_area.tolist(), m.min_cell_area.tolist(), m.nearest_neighbour.tolist(),
-        m.speed.tolist(), m.shape_flocked.tolist(),
     )
-    return [
+    infos = [
         {
             "global_force": f_g,
             "alignment": psi,
@@ -49,31 +49,40 @@ def step_infos(m: StepMetrics, batch: SwarmBatch) -> list[dict[str, Any]]:
             "diverged": diverged,
             "time_to_flock": batch.time_to_flock(b),
             "time": batch.time(b),
-            "sheet_area": area,
-            "min_cell_area": cell,
-            "nearest_neighbour": nearest,
-            "speed": speed,
-            "flocked_shape": shape,
-            "time_to_flock_shape": batch.time_to_flock(b, shape=True),
         }
-        for b, (f_g, psi, phi, strain, flocked, diverged, area, cell, nearest, speed, shape)
-        in enumerate(columns)
+        for b, (f_g, psi, phi, strain, flocked, diverged) in enumerate(columns)
     ]
+    if batch.track_shape:
+        for b, (info, shape) in enumerate(zip(infos, m.shape_flocked.tolist())):
+            info["flocked_shape"] = shape
+            info["time_to_flock_shape"] = batch.time_to_flock(b, shape=True)
+    if m.sheet_area is not None:
+        for info, *values in zip(infos, m.sheet_area.tolist(), m.min_cell_area.tolist(),
+                                 m.nearest_neighbour.tolist(), m.speed.tolist()):
+            info.update(zip(SHAPE_KEYS, values))
+    return infos
 
 
-def reset_info(polarisation: np.ndarray, mean_strain: np.ndarray, b: int) -> dict[str, Any]:
+#: The shape criterion's metrics in a v1 env's ``info``.
+SHAPE_KEYS = ("sheet_area", "min_cell_area", "nearest_neighbour", "speed")
+
+
+def reset_info(
+    polarisation: np.ndarray, mean_strain: np.ndarray, b: int, track_shape: bool = False
+) -> dict[str, Any]:
     """The ``info`` of swarm b at reset, from :meth:`SwarmBatch.order_and_strain`: what can
-    be said of a state without gains."""
-    return {
+    be said of a state without gains (with the shape criterion's verdict where tracked)."""
+    info: dict[str, Any] = {
         "polarisation": float(polarisation[b]),
         "mean_strain": float(mean_strain[b]),
         "flocked": False,
         "diverged": False,
         "time_to_flock": -1,
         "time": 0,
-        "flocked_shape": False,
-        "time_to_flock_shape": -1,
     }
+    if track_shape:
+        info.update(flocked_shape=False, time_to_flock_shape=-1)
+    return info
 
 
 class AESFlockEnv(gym.Env):
@@ -182,6 +191,7 @@ class AESFlockEnv(gym.Env):
         *,
         render_mode: str | None = None,
         render_size: int = 400,
+        track_shape: bool | None = None,
         **kwargs: Any,
     ) -> None:
         if config is not None and not isinstance(config, FlockConfig):
@@ -201,7 +211,7 @@ class AESFlockEnv(gym.Env):
         self.render_mode = render_mode
         self.observation_space = observation_space(self.config)
         self.action_space = action_space(self.config)
-        self._swarm = SwarmBatch(self.config, n_swarms=1)
+        self._swarm = SwarmBatch(self.config, n_swarms=1, track_shape=track_shape)
         self._renderer = FrameRenderer(render_size, self.config)
         self._window = None
 
@@ -256,7 +266,7 @@ class AESFlockEnv(gym.Env):
 
     def _state_info(self) -> dict[str, Any]:
         """What can be said of the state at reset without gains: order and strain."""
-        return reset_info(*self._swarm.order_and_strain(), 0)
+        return reset_info(*self._swarm.order_and_strain(), 0, self._swarm.track_shape)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

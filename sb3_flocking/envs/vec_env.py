@@ -102,7 +102,7 @@ class FlockSubEnv(gym.Env):
         :return: this sub-env's observation and reset info.
         """
         self._reset_state(seed, options)
-        info = reset_info(*self._batch.order_and_strain(), self.index)
+        info = reset_info(*self._batch.order_and_strain(), self.index, self._batch.track_shape)
         return self._batch.observation()[self.index], info
 
     def _reset_state(self, seed: int | None, options: dict[str, Any] | None) -> None:
@@ -150,13 +150,17 @@ class AESFlockVecEnv(VecEnv):
     :param num_envs: number of sub-envs (swarms) B.
     :param max_episode_steps: truncate episodes after this many steps (1000, as registered);
         ``None`` never truncates.
+    :param track_shape: follow the shape criterion (``info["flocked_shape"]``,
+        ``info["time_to_flock_shape"]``) in a v0 env too (v1 envs always do; see
+        :class:`~sb3_flocking.envs.core.SwarmBatch`).
     :param env_kwargs: the arguments of :class:`AESFlockEnv` (``n_robots``, ``action_mode``,
         ``reward_weights``, ...); ``render_mode`` may be ``None`` or ``"rgb_array"``
         (``render(mode="human")`` then shows the tiled frames in a matplotlib window).
     """
 
     def __init__(
-        self, num_envs: int, max_episode_steps: int | None = TRAIN.episode_steps, **env_kwargs: Any
+        self, num_envs: int, max_episode_steps: int | None = TRAIN.episode_steps,
+        track_shape: bool | None = None, **env_kwargs: Any
     ) -> None:
         num_envs = _positive_int("num_envs", num_envs)
         if max_episode_steps is not None:
@@ -174,7 +178,7 @@ class AESFlockVecEnv(VecEnv):
         self.action_space = template.action_space
         self._renderer = template._renderer
         self._window: Any = None
-        self._batch = SwarmBatch(self.config, n_swarms=num_envs)
+        self._batch = SwarmBatch(self.config, n_swarms=num_envs, track_shape=track_shape)
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._action_shape = (num_envs, *self.action_space.shape)
         self._actions: np.ndarray | None = None
@@ -236,7 +240,7 @@ class AESFlockVecEnv(VecEnv):
         """``reset_infos`` of the swarms just reset, from one batch evaluation."""
         phi, strain = self._batch.order_and_strain()
         for b in swarms:
-            self.reset_infos[b] = reset_info(phi, strain, b)
+            self.reset_infos[b] = reset_info(phi, strain, b, self._batch.track_shape)
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
         """The sub-envs' frames tiled into one (``render_mode="rgb_array"``); with
