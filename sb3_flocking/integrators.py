@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from . import model
+from . import kernels, model
 
 INTEGRATORS = ("euler", "semi_implicit", "heun")
 
@@ -66,6 +66,42 @@ def spring_forces(
 
 
 def advance(
+    z: np.ndarray,
+    theta: np.ndarray,
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray],
+    topology: model.Topology,
+    params: model.AESParams,
+    integrator: str,
+    noise_angle: np.ndarray | None,
+    noise_xi: np.ndarray,
+    symmetric: bool = True,
+    compiled: bool | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Advance the swarms ``len(noise_xi)`` physics steps of ``params.dt`` with fixed gains:
+    :func:`advance_numpy`'s equations, run by the compiled kernel (:mod:`sb3_flocking.kernels`)
+    where numba is there (``compiled=None``), or by numpy (``compiled=False``). The two agree
+    to rounding, not to the bit."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    use_kernel = kernels.available() if compiled is None else compiled
+    if not use_kernel:
+        return advance_numpy(z, theta, gains, topology, params, integrator, noise_angle,
+                             noise_xi, symmetric)
+    n = topology.n_total
+    k, beta, alpha = (np.ascontiguousarray(np.broadcast_to(np.asarray(g, np.float64), n))
+                      for g in gains)
+    per_link = link_gains(k, topology) if symmetric and not (k == k[0]).all() else None
+    ones_links = np.ones(len(topology.first))
+    robot_k, link_k = (np.ones(n), per_link) if per_link is not None else (k, ones_links)
+    angle = np.zeros((len(noise_xi), 0)) if noise_angle is None else np.ascontiguousarray(
+        noise_angle)
+    return kernels.advance(z, theta, robot_k, link_k, beta, alpha, topology.first,
+                           topology.second, topology.rest_lengths, params.v0, params.dt,
+                           params.d_r, params.d_theta, integrator, angle,
+                           np.ascontiguousarray(noise_xi))
+
+
+def advance_numpy(
     z: np.ndarray,
     theta: np.ndarray,
     gains: tuple[np.ndarray, np.ndarray, np.ndarray],

@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from . import kernels
+
 #: Height of a row of the triangular lattice, in spacings.
 ROW_HEIGHT = math.sqrt(3.0) / 2.0
 
@@ -147,5 +149,7 @@ class SheetShape:
             cell = (signed_triangle_areas(zs, self.cells) / self.cell_rest).min(axis=1)
         else:
             cell = np.ones(n_swarms)
-        nearest = np.abs(zs[:, self._i] - zs[:, self._j]).min(axis=1) / self.spacing
+        fast = kernels.nearest(zs)  # all pairs, compiled where numba is there
+        pairs = np.abs(zs[:, self._i] - zs[:, self._j]).min(axis=1) if fast is None else fast
+        nearest = pairs / self.spacing
         return area, cell, nearest

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
     "settings": 1, "validation": 1, "version": 1,
-    "model": 2, "sheet": 2, "integrators": 2, "criterion": 2,
+    "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2, "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
     "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep.space": 3,
@@ -120,6 +120,12 @@ def test_the_bottom_layers_import_almost_nothing() -> None:
         assert not internal and external <= stdlib, (name, internal, external - stdlib)
     internal, external, _ = _imports("model")
     assert not internal and external <= stdlib | {"numpy"}, external - stdlib
+    for name in ("sheet", "integrators", "criterion", "kernels"):  # the model's other modules
+        internal, external, _ = _imports(name)
+        assert internal <= {"model", "kernels", "_kernel_loops"}, (name, internal)
+        assert external <= stdlib | {"numpy"}, (name, external - stdlib)
+    _, external, _ = _imports("_kernel_loops")  # the compiled loops: numba, loaded on use
+    assert external <= stdlib | {"numpy", "numba"}, external - stdlib
 
 
 def test_the_architecture_page_names_every_module() -> None:

@@ -333,3 +333,53 @@ def test_evaluate_reports_the_shape_criterion_with_its_interval(tmp_path, capsys
     shape = data["policy"]["flocked_shape"]
     assert shape["mean"] == 0.0 and len(shape["ci95"]) == 2  # a v0 sheet never keeps its shape
     assert all("flocked_shape" in e for e in data["episodes"]["policy"])
+
+
+# ------------------------------------------------------------------ the compiled path
+
+
+@pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
+                    reason="numba is not installed")
+@pytest.mark.parametrize("integrator", ["euler", "semi_implicit", "heun"])
+@pytest.mark.parametrize("mode", ["collective", "individual"])
+def test_the_compiled_kernel_agrees_with_numpy(integrator, mode):
+    """Ten time units (40 physics steps) of three swarms, with noise and random gains."""
+    cfg = FlockConfig(**{**V1, "integrator": integrator, "action_mode": mode, "d_r": 0.01})
+    batch = SwarmBatch(cfg, 3)
+    for b in range(3):
+        batch.reset_swarm(b, np.random.default_rng(b))
+    rng = np.random.default_rng(7)
+    act = rng.uniform(0, 1, size=(3, cfg.action_size)) * batch.action_high
+    gains = batch.robot_gains(batch.check_action(act, (3, cfg.action_size)))
+    angle, xi = rng.uniform(-np.pi, np.pi, (40, 75)), rng.standard_normal((40, 75))
+    args = (batch.z, batch.headings, gains, batch.topology, cfg.params, integrator, angle, xi)
+    fast = integrators.advance(*args, compiled=True)
+    slow = integrators.advance(*args, compiled=False)
+    np.testing.assert_allclose(fast[0], slow[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (fast[1] - slow[1]))), 0, atol=1e-11)
+    np.testing.assert_allclose(fast[2], slow[2], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast[3], slow[3], rtol=0, atol=1e-12)
+
+
+def test_the_env_without_numba_is_the_same_episode(monkeypatch):
+    """SB3_FLOCKING_NUMBA=0 runs the numpy path: the same episode to rounding."""
+    from sb3_flocking import kernels
+
+    def episode():
+        env = gym.make("AESFlock-v1")
+        env.reset(seed=11)
+        out = [env.step(np.asarray(MID_GAINS, np.float32))[4] for _ in range(5)]
+        return env.unwrapped.positions.copy(), out
+
+    pos_default, infos_default = episode()
+    monkeypatch.setenv("SB3_FLOCKING_NUMBA", "0")
+    kernels._compiled.cache_clear()
+    try:
+        assert not kernels.available()
+        pos_numpy, infos_numpy = episode()
+    finally:
+        monkeypatch.delenv("SB3_FLOCKING_NUMBA")
+        kernels._compiled.cache_clear()
+    np.testing.assert_allclose(pos_default, pos_numpy, rtol=0, atol=1e-10)
+    for a, b in zip(infos_default, infos_numpy):
+        assert a["polarisation"] == pytest.approx(b["polarisation"], abs=1e-10)

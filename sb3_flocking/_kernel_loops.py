@@ -1,0 +1,103 @@
+"""The compiled loops of :mod:`sb3_flocking.kernels` (imports numba: load it through
+``kernels``, which falls back to numpy without it)."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+# fastmath: reassociation and fused multiply-adds (the kernel agrees with numpy to rounding,
+# not to the bit either way). It also lets LLVM assume no NaN or inf, which nothing here
+# tests for: a swarm that blows up is caught by the env, on the way, by its mean spring force
+# (envs/core.py, DIVERGED_FORCE_V1), long before any value overflows.
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def nearest(zs):
+    """The smallest distance between two robots of each swarm, zs (B, n) complex."""
+    out = np.empty(zs.shape[0])
+    for b in range(zs.shape[0]):
+        best = np.inf
+        for i in range(zs.shape[1]):
+            for j in range(i + 1, zs.shape[1]):
+                d = zs[b, i] - zs[b, j]
+                dd = d.real * d.real + d.imag * d.imag
+                if dd < best:
+                    best = dd
+        out[b] = math.sqrt(best)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def _springs(z, robot_k, link_k, first, second, rest, out, lengths):
+    """Eq. 3 at ``z`` into ``out`` (and the link lengths into ``lengths``)."""
+    out[:] = 0.0
+    for m in range(len(first)):
+        i, j = first[m], second[m]
+        r = z[i] - z[j]
+        length = math.sqrt(r.real * r.real + r.imag * r.imag)
+        lengths[m] = length
+        if length > 0.0:  # -(|r| - l) / (l |r|) = 1 / |r| - 1 / l
+            push = (link_k[m] * (1.0 / length - 1.0 / rest[m])) * r
+            out[i] += push
+            out[j] -= push
+    for i in range(len(out)):
+        out[i] *= robot_k[i]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def _wrap(a):
+    """To [-pi, pi): a heading moves far less than a turn per step, so a subtraction
+    nearly always does (the modulo is the fallback)."""
+    if -math.pi <= a < math.pi:
+        return a
+    y = a + math.pi
+    return y % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt, d_r,
+            d_theta, code, noise_angle, noise_xi, forces, lengths):
+    """``noise_xi.shape[0]`` physics steps in place on ``z`` and ``theta``; the forces and
+    link lengths at the end into ``forces`` and ``lengths`` (see kernels.advance)."""
+    n = len(z)
+    sigma = d_theta * math.sqrt(dt)
+    f1 = np.empty_like(z)
+    z1 = np.empty_like(z)
+    th1 = np.empty(n)
+    dz0 = np.empty_like(z)
+    dth0 = np.empty(n)
+    _springs(z, robot_k, link_k, first, second, rest, forces, lengths)
+    for s in range(noise_xi.shape[0]):
+        for i in range(n):
+            g = forces[i]
+            if d_r != 0.0:
+                g += d_r * complex(math.cos(noise_angle[s, i]), math.sin(noise_angle[s, i]))
+            nh = complex(math.cos(theta[i]), math.sin(theta[i]))
+            gn = g * nh.conjugate()
+            kick = sigma * noise_xi[s, i]
+            if code == 0:  # explicit Euler
+                z[i] = z[i] + dt * ((v0 + alpha[i] * gn.real) * nh)
+                theta[i] = _wrap(theta[i] + dt * (beta[i] * gn.imag) + kick)
+            elif code == 1:  # semi-implicit: the heading first, then along the new one
+                t = theta[i] + dt * beta[i] * gn.imag + kick
+                nn = complex(math.cos(t), math.sin(t))
+                z[i] = z[i] + dt * (v0 + alpha[i] * (g * nn.conjugate()).real) * nn
+                theta[i] = _wrap(t)
+            else:  # Heun: the predictor here, the corrector below
+                dz0[i] = (v0 + alpha[i] * gn.real) * nh
+                dth0[i] = beta[i] * gn.imag
+                z1[i] = z[i] + dt * dz0[i]
+                th1[i] = theta[i] + dt * dth0[i] + kick
+        if code == 2:
+            _springs(z1, robot_k, link_k, first, second, rest, f1, lengths)
+            for i in range(n):
+                g = f1[i]
+                if d_r != 0.0:
+                    g += d_r * complex(math.cos(noise_angle[s, i]), math.sin(noise_angle[s, i]))
+                nh = complex(math.cos(th1[i]), math.sin(th1[i]))
+                gn = g * nh.conjugate()
+                z[i] = z[i] + 0.5 * dt * (dz0[i] + (v0 + alpha[i] * gn.real) * nh)
+                theta[i] = _wrap(theta[i] + 0.5 * dt * (dth0[i] + beta[i] * gn.imag)
+                                 + sigma * noise_xi[s, i])
+        _springs(z, robot_k, link_k, first, second, rest, forces, lengths)
