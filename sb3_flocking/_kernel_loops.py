@@ -6,13 +6,15 @@ import math
 import numpy as np
 from numba import njit
 
-# fastmath: reassociation and fused multiply-adds (the kernel agrees with numpy to rounding,
-# not to the bit either way). It also lets LLVM assume no NaN or inf, which nothing here
-# tests for: a swarm that blows up is caught by the env, on the way, by its mean spring force
-# (envs/core.py, DIVERGED_FORCE_V1), long before any value overflows.
+#: fastmath: it lets LLVM assume no NaN or inf, which nothing here tests for (a swarm that
+#: blows up is caught by the env, on the way, by its mean spring force: envs/core.py,
+#: DIVERGED_FORCE_V1), and reassociate. No loop here sums across robots, so every robot's
+#: arithmetic is the same whatever the batch: a swarm of a batch follows a lone swarm to the
+#: bit (tests/test_vec_env.py). About 1.6x faster than without.
+FAST = True
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def nearest(zs):
     """The smallest distance between two robots of each swarm, zs (B, n) complex."""
     out = np.empty(zs.shape[0])
@@ -28,7 +30,7 @@ def nearest(zs):
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
 def _springs(z, robot_k, link_k, first, second, rest, out, lengths):
     """Eq. 3 at ``z`` into ``out`` (and the link lengths into ``lengths``)."""
     out[:] = 0.0
@@ -45,7 +47,7 @@ def _springs(z, robot_k, link_k, first, second, rest, out, lengths):
         out[i] *= robot_k[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
 def _wrap(a):
     """To [-pi, pi): a heading moves far less than a turn per step, so a subtraction
     nearly always does (the modulo is the fallback)."""
@@ -55,7 +57,7 @@ def _wrap(a):
     return y % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
 def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt, d_r,
             d_theta, code, noise_angle, noise_xi, forces, lengths):
     """``noise_xi.shape[0]`` physics steps in place on ``z`` and ``theta``; the forces and

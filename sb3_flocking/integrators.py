@@ -90,7 +90,7 @@ def advance(
     n = topology.n_total
     k, beta, alpha = (np.ascontiguousarray(np.broadcast_to(np.asarray(g, np.float64), n))
                       for g in gains)
-    per_link = link_gains(k, topology) if symmetric and not (k == k[0]).all() else None
+    per_link = link_gains(k, topology) if symmetric else None
     ones_links = np.ones(len(topology.first))
     robot_k, link_k = (np.ones(n), per_link) if per_link is not None else (k, ones_links)
     angle = np.zeros((len(noise_xi), 0)) if noise_angle is None else np.ascontiguousarray(
@@ -117,7 +117,9 @@ def advance_numpy(
     :param gains: per-robot ``(k, beta, alpha)``, each (N,) or broadcastable.
     :param noise_angle: (m, N) directions of e_i, or None when ``params.d_r`` is 0.
     :param noise_xi: (m, N) standard normal heading noise, one row per physics step.
-    :param symmetric: per-robot k act through link gains (:func:`spring_forces`).
+    :param symmetric: per-robot k act through link gains (:func:`spring_forces`); only for
+        per-robot gains (with a shared k, k_i f_i is the same force, and is what a lone
+        swarm and a batch both compute, to the bit).
     :return: the positions, headings, spring forces and link lengths after the m steps.
     """
     k, beta, alpha = gains

@@ -13,14 +13,21 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan, VecMonito
 
 import sb3_flocking
 from sb3_flocking import ActionMeanReward, AESFlockEnv, AESFlockVecEnv
+from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.vec_wrappers import VecActionMeanReward
 
 #: A time step at which an explicit Euler step overshoots: every swarm diverges in ~70 steps.
 VIOLENT = dict(n_robots=9, dt=1e4)
+V1_KWARGS = {k: v for k, v in ENV_KWARGS["AESFlock-v1"].items()
+             if k not in ("n_robots", "action_mode")}
 CONFIGS = [
     dict(n_robots=9, d_r=0.01),
     dict(n_robots=16, neighbours="radius", action_mode="individual"),
     dict(n_robots=12, grid_shape=(3, 4), neighbours="lattice8", force_metric="norm_of_sum"),
+    # v1's physics (the compiled kernel where numba is there) and its per-link gains
+    dict(n_robots=9, **V1_KWARGS),
+    dict(n_robots=25, **V1_KWARGS),
+    dict(n_robots=12, grid_shape=(3, 4), action_mode="individual", d_r=0.01, **V1_KWARGS),
 ]
 
 

@@ -223,7 +223,8 @@ class SwarmBatch:
         with np.errstate(all="ignore"):
             self.z, self.headings, forces, lengths = integrators.advance(
                 self.z, self.headings, gains, self.topology, self.params, c.integrator,
-                angle, xi.transpose(1, 0, 2).reshape(m, -1), symmetric=c.spring_gain == "link",
+                angle, xi.transpose(1, 0, 2).reshape(m, -1),
+                symmetric=c.spring_gain == "link" and c.actions.per_robot,
             )
             self._springs = model.Springs(unit_forces=forces, lengths=lengths)  # lengths only
             self._n = np.exp(1j * self.headings)
