@@ -58,6 +58,17 @@ def _wrap(a):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
+def _project(f, d_r, angle, heading):
+    """g = f + D_r e (the random force), the heading vector n and g conj(n) (g . n in its
+    real part, g . n_perp in its imaginary part), as integrators._rates reads them."""
+    g = f
+    if d_r != 0.0:
+        g += d_r * complex(math.cos(angle), math.sin(angle))
+    nh = complex(math.cos(heading), math.sin(heading))
+    return g, nh, g * nh.conjugate()
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
 def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt, d_r,
             d_theta, code, noise_angle, noise_xi, forces, lengths):
     """``noise_xi.shape[0]`` physics steps in place on ``z`` and ``theta``; the forces and
@@ -72,11 +83,8 @@ def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt,
     _springs(z, robot_k, link_k, first, second, rest, forces, lengths)
     for s in range(noise_xi.shape[0]):
         for i in range(n):
-            g = forces[i]
-            if d_r != 0.0:
-                g += d_r * complex(math.cos(noise_angle[s, i]), math.sin(noise_angle[s, i]))
-            nh = complex(math.cos(theta[i]), math.sin(theta[i]))
-            gn = g * nh.conjugate()
+            angle = noise_angle[s, i] if d_r != 0.0 else 0.0
+            g, nh, gn = _project(forces[i], d_r, angle, theta[i])
             kick = sigma * noise_xi[s, i]
             if code == 0:  # explicit Euler
                 z[i] = z[i] + dt * ((v0 + alpha[i] * gn.real) * nh)
@@ -94,11 +102,8 @@ def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt,
         if code == 2:
             _springs(z1, robot_k, link_k, first, second, rest, f1, lengths)
             for i in range(n):
-                g = f1[i]
-                if d_r != 0.0:
-                    g += d_r * complex(math.cos(noise_angle[s, i]), math.sin(noise_angle[s, i]))
-                nh = complex(math.cos(th1[i]), math.sin(th1[i]))
-                gn = g * nh.conjugate()
+                angle = noise_angle[s, i] if d_r != 0.0 else 0.0
+                _, nh, gn = _project(f1[i], d_r, angle, th1[i])
                 z[i] = z[i] + 0.5 * dt * (dz0[i] + (v0 + alpha[i] * gn.real) * nh)
                 theta[i] = _wrap(theta[i] + 0.5 * dt * (dth0[i] + beta[i] * gn.imag)
                                  + sigma * noise_xi[s, i])
