@@ -251,9 +251,6 @@ def summary(episodes: Sequence[EpisodeResult]) -> dict:
         "final_polarisation": s["final_polarisation"]["mean"],
         "time_to_flock": s["time_to_flock"]["mean"],
         "flocked_fraction": s["flocked"]["mean"],
-        "flocked_shape": s["flocked_shape"]["mean"],
-        "shape_episodes": sum(e.flocked_shape is not None for e in episodes),
-        "episodes": len(episodes),
     })
 
 
@@ -263,14 +260,11 @@ EPISODE_FIELDS = ("return", "time_to_flock", "final_global_force", "final_alignm
 
 
 def cached_episodes(data: dict) -> list[EpisodeResult]:
-    """The episodes of a run's ``evaluation.json`` (see :func:`policy_episodes`); the shape
-    criterion's times where the file has them (files of 0.2 do not)."""
-    shape = data.get("time_to_flock_shape", [None] * len(data["seeds"]))
-    columns = zip(data["seeds"], *(data[k] for k in EPISODE_FIELDS), shape)
+    """The episodes of a run's ``evaluation.json`` (see :func:`policy_episodes`)."""
+    columns = zip(data["seeds"], *(data[k] for k in EPISODE_FIELDS))
     return [EpisodeResult(seed=seed, episode_return=ret, length=None, final_global_force=force,
-                          final_alignment=psi, final_polarisation=phi, time_to_flock=ttf,
-                          time_to_flock_shape=ttf_shape)
-            for seed, ret, ttf, force, psi, phi, ttf_shape in columns]
+                          final_alignment=psi, final_polarisation=phi, time_to_flock=ttf)
+            for seed, ret, ttf, force, psi, phi in columns]
 
 
 def policy_episodes(run: Path, seeds: list[int], episode_steps: int) -> dict | None:
@@ -298,8 +292,7 @@ def policy_episodes(run: Path, seeds: list[int], episode_steps: int) -> dict | N
             "return": [e.episode_return for e in eps], "time_to_flock": [e.time_to_flock for e in eps],
             "final_global_force": [e.final_global_force for e in eps],
             "final_alignment": [e.final_alignment for e in eps],
-            "final_polarisation": [e.final_polarisation for e in eps],
-            "time_to_flock_shape": [e.time_to_flock_shape for e in eps]}
+            "final_polarisation": [e.final_polarisation for e in eps]}
     tmp = cache.with_suffix(".json.tmp")  # a crash never leaves a half-written cache
     tmp.write_text(json.dumps(data, indent=1))
     tmp.replace(cache)
@@ -352,19 +345,16 @@ def format_table(rows: dict, n_seeds: int) -> str:
     for n in sorted({n for n, _ in rows}):
         out += [f"\n**N = {n}** ({n_seeds} held-out seeds each; DDPG rows pool their runs)\n",
                 "| policy | return | final global force | final alignment | final polarisation "
-                "| time to flock | flocked | flocked by v1's shape criterion | env steps spent |",
-                "|---|---|---|---|---|---|---|---|---|"]
+                "| time to flock | flocked | env steps spent |",
+                "|---|---|---|---|---|---|---|---|"]
         for (m, name), s in rows.items():
             if m != n:
                 continue
             ttf = "never" if s["time_to_flock"] is None else f"{s['time_to_flock']:.0f}"
-            shape = ("n/a" if s["flocked_shape"] is None else f"{s['flocked_shape']:.0%}")
-            if s["flocked_shape"] is not None and s["shape_episodes"] < s["episodes"]:
-                shape += f" ({s['shape_episodes']} of {s['episodes']} episodes)"
             out.append(f"| {name} | {s['return']:.1f} ± {s['return_std']:.1f} | "
                        f"{s['final_global_force']:.4f} | {s['final_alignment']:.3f} | "
                        f"{s['final_polarisation']:.3f} | {ttf} | {s['flocked_fraction']:.0%} | "
-                       f"{shape} | {s['env_steps']:,} |")
+                       f"{s['env_steps']:,} |")
     return "\n".join(out) + "\n"
 
 

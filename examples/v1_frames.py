@@ -2,8 +2,9 @@
 
     .venv/bin/python examples/v1_frames.py
 
-Writes docs/figures/flock.gif (AESFlock-v1, the middle of the box, held-out seed 9,400,000)
-and docs/figures/v0_v1_strip.png: six frames of one v0 episode (the 4-neighbour sheet at
+Writes docs/figures/flock.gif (AESFlock-v1 under the best policy of
+results/v1/baselines_n25.json, the most swarms flocked and then the fastest, on held-out seed
+9,400,000; the middle of the box before that file exists) and docs/figures/v0_v1_strip.png: six frames of one v0 episode (the 4-neighbour sheet at
 dt = 1, which the v0 criterion calls flocked while it lies collapsed) above six of v1 (a
 triangular sheet that aligns, keeps its shape and moves). Each frame's caption gives the
 simulated time, the polarisation and FLOCKED while the shape criterion holds.
@@ -25,16 +26,40 @@ FIG = ROOT / "docs" / "figures"
 SEED = 9_400_000
 
 
-def episode(env_id: str, every_time: float, size: int = 320):
+def best_policy():
+    """(name, act(info, t) -> action) of the best row of the v1 baselines, or the middle of
+    the box."""
+    import json
+
+    from sb3_flocking.feedback import FeedbackLaw
+
+    path = ROOT / "results" / "v1" / "baselines_n25.json"
+    middle = ("the middle of the box", lambda info, t: np.asarray(MID_GAINS, np.float32))
+    if not path.exists() or "held_out" not in json.loads(path.read_text()):
+        return middle
+    data = json.loads(path.read_text())
+    rows = data["held_out"]["rows"]
+    name = max(rows, key=lambda k: (rows[k]["flocked"], -(rows[k]["time_to_flock"] or 1e9)))
+    gains = rows[name]["gains"]
+    if gains == "closed loop":
+        law = FeedbackLaw.from_dict(data["searches"]["feedback law"]["law"])
+        return name, lambda info, t: law.act(info)
+    g = np.asarray(gains, np.float32)
+    if g.ndim == 2:  # an open-loop schedule of equal phases over the episode's 100 steps
+        return name, lambda info, t: g[min(len(g) - 1, t * len(g) // 100)]
+    return name, lambda info, t: g
+
+
+def episode(env_id: str, every_time: float, size: int = 320, policy=None):
     env = gym.make(env_id, render_mode="rgb_array", render_size=size)
-    env.reset(seed=SEED)
+    _, info = env.reset(seed=SEED)
     frames, infos = [env.render()], []
-    action = np.asarray(MID_GAINS, np.float32)
+    act = policy or (lambda info, t: np.asarray(MID_GAINS, np.float32))
     interval = env.unwrapped.config.time_per_step
     every = max(1, round(every_time / interval))
     t, done = 0, False
     while not done:
-        _, _, term, trunc, info = env.step(action)
+        _, _, term, trunc, info = env.step(act(info, t))
         t += 1
         done = term or trunc
         if t % every == 0:
@@ -50,10 +75,11 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     FIG.mkdir(parents=True, exist_ok=True)
-    frames, infos = episode("AESFlock-v1", 10.0)
+    name, policy = best_policy()
+    frames, infos = episode("AESFlock-v1", 10.0, policy=policy)
     save_gif(frames, FIG / "flock.gif", fps=12)
     last = infos[-1]
-    print("v1 GIF:", len(frames), "frames; last:", {k: last[k] for k in (
+    print(f"v1 GIF of {name}:", len(frames), "frames; last:", {k: last[k] for k in (
         "time", "polarisation", "flocked", "time_to_flock", "sheet_area", "min_cell_area",
         "nearest_neighbour", "speed")})
     picks = (0, 100, 200, 300, 500, 1000)  # simulated times

@@ -383,3 +383,24 @@ def test_the_env_without_numba_is_the_same_episode(monkeypatch):
     np.testing.assert_allclose(pos_default, pos_numpy, rtol=0, atol=1e-10)
     for a, b in zip(infos_default, infos_numpy):
         assert a["polarisation"] == pytest.approx(b["polarisation"], abs=1e-10)
+
+
+def test_sweep_trials_train_on_the_env_id():
+    from sb3_flocking.cli import build_parser, commands
+
+    args = build_parser().parse_args(["sweep", "--env", "AESFlock100-v1", "--steps", "500"])
+    settings = commands.sweep_settings(args)
+    assert settings.train.env.n_robots == 100 and settings.train.env.criterion == "shape"
+    assert settings.train.episode_steps == EPISODE_STEPS["AESFlock100-v1"]
+    assert settings.train.total_steps == 500 and settings.train.checkpoint_every == 0
+
+
+def test_the_rl_zoo3_file_trains_v1_on_its_recipe():
+    from sb3_flocking.hyperparams import ddpg_hyperparams
+
+    hp = ddpg_hyperparams()
+    assert set(V1_IDS) <= set(hp)
+    v1, v0 = hp["AESFlock-v1"], hp["AESFlock-v0"]
+    assert v1["env_wrapper"][0]["sb3_flocking.zoo.action_mean_reward"]["weight"] == 0.0
+    assert v1["n_envs"] == 4 and "max_grad_norm=10.0" in v1["policy_kwargs"]
+    assert "n_envs" not in v0 and "policy_kwargs" not in v0
