@@ -115,7 +115,7 @@ def main() -> None:
     axes[0].legend(fontsize=7, loc="upper left")
     fig.suptitle("end of 1000 time units, middle of the box, N = 25, held-out seeds")
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "figures" / "v1_criterion.png", dpi=90)
+    fig.savefig(ROOT / "docs" / "figures" / "v1_criterion.png", dpi=70)  # 980 px wide
     print("\n".join(lines))
 
 

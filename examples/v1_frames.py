@@ -87,7 +87,7 @@ def main() -> None:
     for env_id in ("AESFlock-v0", "AESFlock-v1"):
         f, _ = episode(env_id, 10.0)
         rows.append([f[min(len(f) - 1, t // 10)] for t in picks])
-    fig, axes = plt.subplots(2, len(picks), figsize=(2.2 * len(picks), 4.8))
+    fig, axes = plt.subplots(2, len(picks), figsize=(2.2 * len(picks), 4.8))  # 13.2 in
     for r, (label, row) in enumerate(zip(("v0: lattice4, Euler dt = 1", "v1: triangular, Heun "
                                           "dt = 0.25"), rows)):
         for c, (t, frame) in enumerate(zip(picks, row)):
@@ -100,7 +100,7 @@ def main() -> None:
         axes[r, 0].set_ylabel(label)
     fig.suptitle(f"middle of the box, N = 25, held-out seed {SEED:,}")
     fig.tight_layout()
-    fig.savefig(FIG / "v0_v1_strip.png", dpi=80)
+    fig.savefig(FIG / "v0_v1_strip.png", dpi=72)  # 950 px: the docs column
     print("wrote", FIG / "flock.gif", FIG / "v0_v1_strip.png")
 
 

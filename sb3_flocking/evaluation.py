@@ -90,7 +90,7 @@ def _summary(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, Any]]:
     if episodes:
         s["flocked"]["ci95"] = list(flocked_interval(episodes))
         shape = [e for e in episodes if e.flocked_shape is not None]
-        if shape:
+        if shape and "flocked_shape" in s:
             s["flocked_shape"]["ci95"] = list(wilson_interval(
                 sum(e.flocked_shape for e in shape), len(shape)))
     return s
@@ -241,6 +241,8 @@ def format_table(ev: Evaluation) -> str:
     cols = ["metric", "policy"] + (["baseline (mid gains)"] if base else [])
     rows = [cols, ["---"] * len(cols)]
     for key, label in METRICS:
+        if key not in pol:  # the shape criterion, where it was not tracked
+            continue
         if key == "flocked":
             row = [f"{label} (95% interval)", _fmt_fraction(ev.policy)]
             if base:

@@ -273,7 +273,8 @@ def test_evaluate_model_uses_unseen_seeds_and_matches_single_env(tmp_path: Path)
     d = ev.to_dict()
     json.dumps(d, allow_nan=False)
     assert set(d["policy"]) == {"return", "final_global_force", "final_alignment",
-                                "final_polarisation", "time_to_flock", "flocked"}
+                                "final_polarisation", "time_to_flock", "flocked",
+                                "time_to_flock_shape", "flocked_shape"}  # evaluate tracks it
 
 
 def test_spec_is_inferred_for_a_plain_sb3_model(tmp_path: Path) -> None:

@@ -144,18 +144,20 @@ def summarise(episodes: Sequence[EpisodeResult]) -> dict[str, dict[str, float]]:
         a = np.asarray(values, dtype=np.float64)
         return {"mean": float(a.mean()), "std": float(a.std())}
 
-    return {
+    out = {
         "return": stats([e.episode_return for e in episodes]),
         "final_global_force": stats([e.final_global_force for e in episodes]),
         "final_alignment": stats([e.final_alignment for e in episodes]),
         "final_polarisation": stats([e.final_polarisation for e in episodes]),
         "time_to_flock": stats([e.time_to_flock for e in episodes if e.flocked]),
         "flocked": stats([float(e.flocked) for e in episodes]),
-        "time_to_flock_shape": stats([e.time_to_flock_shape for e in episodes
-                                      if e.flocked_shape]),
-        "flocked_shape": stats([float(e.flocked_shape) for e in episodes
-                                if e.flocked_shape is not None]),
     }
+    shaped = [e for e in episodes if e.flocked_shape is not None]
+    if shaped:  # the shape criterion, where it was tracked (not in files of 0.2)
+        out["time_to_flock_shape"] = stats([e.time_to_flock_shape for e in shaped
+                                            if e.flocked_shape])
+        out["flocked_shape"] = stats([float(e.flocked_shape) for e in shaped])
+    return out
 
 
 #: The z of a two-sided 95 % interval.

@@ -25,8 +25,10 @@ DDPG_FILE = Path(__file__).resolve().with_name("ddpg.yml")
 #: ``info`` keys that ``monitor_kwargs`` asks Monitor to log at each episode's end.
 MONITOR_INFO_KEYWORDS: tuple[str, ...] = (
     "global_force", "alignment", "polarisation", "mean_strain", "time_to_flock", "flocked",
-    "flocked_shape", "time_to_flock_shape", "action_reward",
+    "action_reward",
 )
+#: ... and those of the envs that track the shape criterion (the v1 ids).
+SHAPE_INFO_KEYWORDS: tuple[str, ...] = ("flocked_shape", "time_to_flock_shape")
 _NOISE = {"ou": "ornstein-uhlenbeck", "normal": "normal"}
 
 _HEADER = """\
@@ -54,11 +56,14 @@ def ddpg_hyperparams() -> dict[str, Any]:
     """The file's contents: every env id with the paper's set-up, from the settings, and the
     recipe of the id's reward (:mod:`sb3_flocking.recipes`: the v1 ids train on
     ``reward="flocking"`` with w_a 0, gradient clipping and four swarms)."""
-    return {env_id: _hyperparams(ENV_KWARGS[env_id].get("reward", "paper")) for env_id in ENV_IDS}
+    return {env_id: _hyperparams(ENV_KWARGS[env_id].get("reward", "paper"),
+                                 ENV_KWARGS[env_id].get("criterion") == "shape")
+            for env_id in ENV_IDS}
 
 
-def _hyperparams(reward: str) -> dict[str, Any]:
+def _hyperparams(reward: str, shape: bool) -> dict[str, Any]:
     r = recipe(reward)
+    keywords = MONITOR_INFO_KEYWORDS + (SHAPE_INFO_KEYWORDS if shape else ())
     hp: dict[str, Any] = {
         "n_timesteps": float(TRAIN.total_steps),
         "policy": "sb3_flocking.policies.FlockPolicy",
@@ -72,7 +77,7 @@ def _hyperparams(reward: str) -> dict[str, Any]:
         "noise_std": TRAIN.noise_sigma,
         "env_wrapper": [{"sb3_flocking.zoo.action_mean_reward": {"weight": r.action_weight}}],
         "env_kwargs": {"reward_weights": list(TRAIN.reward_weights)},
-        "monitor_kwargs": f"dict(info_keywords={MONITOR_INFO_KEYWORDS!r})",
+        "monitor_kwargs": f"dict(info_keywords={keywords!r})",
         "callback": ["sb3_flocking.zoo.FlockSpecCallback"],
     }
     if r.n_envs != 1:

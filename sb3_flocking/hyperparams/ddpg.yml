@@ -29,7 +29,7 @@ AESFlock-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlockIndividual-v0:
@@ -45,7 +45,7 @@ AESFlockIndividual-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100-v0:
@@ -61,7 +61,7 @@ AESFlock100-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock100Individual-v0:
@@ -77,7 +77,7 @@ AESFlock100Individual-v0:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock-v1:
@@ -93,7 +93,7 @@ AESFlock-v1:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
   policy_kwargs: "dict(max_grad_norm=10.0)"
@@ -111,7 +111,7 @@ AESFlockIndividual-v1:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
   policy_kwargs: "dict(max_grad_norm=10.0)"
@@ -129,7 +129,7 @@ AESFlock100-v1:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
   policy_kwargs: "dict(max_grad_norm=10.0)"
@@ -147,7 +147,7 @@ AESFlock100Individual-v1:
   noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
-  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'flocked_shape', 'time_to_flock_shape', 'action_reward'))"
+  monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
   policy_kwargs: "dict(max_grad_norm=10.0)"
