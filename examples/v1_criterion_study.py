@@ -48,7 +48,7 @@ SETUPS = {
 def final_states(kwargs: dict, total_time: float = 1000.0) -> dict[str, np.ndarray]:
     config = FlockConfig(**kwargs)
     B = len(SEEDS)
-    batch = SwarmBatch(config, B)
+    batch = SwarmBatch(config, B, track_shape=True)
     rngs = []
     for b, s in enumerate(SEEDS):
         rng, _ = np_random(s)
@@ -57,7 +57,9 @@ def final_states(kwargs: dict, total_time: float = 1000.0) -> dict[str, np.ndarr
     gains = batch.robot_gains(batch.check_action(np.tile(MID_GAINS, (B, 1)), (B, 3)))
     for _ in range(int(round(total_time / config.time_per_step))):
         m = batch.step(gains, rngs)
-    out = {k: getattr(m, k) for k in METRICS}
+    area, cell, nearest = batch.shape.metrics(batch.z, B)  # the state at the end
+    out = {"polarisation": m.polarisation, "mean_strain": m.mean_strain, "sheet_area": area,
+           "min_cell_area": cell, "nearest_neighbour": nearest, "speed": batch.speed}
     out["v0_flocked"] = np.array([batch.time_to_flock(b) >= 0 for b in range(B)])
     out["v1_flocked"] = np.array([batch.time_to_flock(b, shape=True) >= 0 for b in range(B)])
     out["flocked_now_order"] = m.flocked if config.criterion == "order" else None

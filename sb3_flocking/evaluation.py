@@ -287,10 +287,10 @@ def versus_baseline(ev: Evaluation) -> str:
         tp, tb = sum(pol) / len(pol), sum(base) / len(base)
         beats = tp < tb
         mean = "" if len(pol) == 1 else " on average"
-        why = (f"both flocked in {of_n.format(len(pol))}, the policy after {tp:.0f} steps"
+        why = (f"both flocked in {of_n.format(len(pol))}, the policy after {tp:.0f} time units"
                f"{mean}, the baseline after {tb:.0f}")
         if tp == tb:
-            why = f"a tie: both flocked in {of_n.format(len(pol))}, after {tp:.0f} steps{mean}"
+            why = f"a tie: both flocked in {of_n.format(len(pol))}, after {tp:.0f} time units{mean}"
     verdict = "beats" if beats else "does not beat"
     return f"verdict: the policy {verdict} the mid-gain baseline ({why})"
 

@@ -460,13 +460,13 @@ def _episode(ttf: int):
          "does not beat the mid-gain baseline (a tie: neither flocked in any of the 2 episodes)"),
         ([300, 500], [600, 400],
          "beats the mid-gain baseline (both flocked in 2 of 2 episodes, the policy after 400 "
-         "steps on average, the baseline after 500)"),
+         "time units on average, the baseline after 500)"),
         ([700], [600],
          "does not beat the mid-gain baseline (both flocked in the one episode, the policy "
-         "after 700 steps, the baseline after 600)"),
+         "after 700 time units, the baseline after 600)"),
         ([600], [600],
          "does not beat the mid-gain baseline (a tie: both flocked in the one episode, after "
-         "600 steps)"),
+         "600 time units)"),
         ([-1], [-1], "does not beat the mid-gain baseline (a tie: neither flocked in the one "
          "episode)"),
         ([5], [-1], "beats the mid-gain baseline (it flocked in the one episode, the baseline "

@@ -241,6 +241,11 @@ class SwarmBatch:
         self._speed = moved / (c.time_per_step * c.v0) if c.v0 > 0 else np.ones(self.n_swarms)
         return self._speed
 
+    @property
+    def speed(self) -> np.ndarray:
+        """Each swarm's centroid speed over its last step, in units of v0."""
+        return self._speed.copy()
+
     def shape_order(self, phi: np.ndarray, strain: np.ndarray, speed: np.ndarray) -> Order:
         """The shape criterion's metrics of the current state (:class:`criterion.Order`)."""
         return Order(phi, strain, *self.shape.metrics(self.z, self.n_swarms), speed)
