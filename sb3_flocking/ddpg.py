@@ -36,8 +36,10 @@ from .envs.registry import ENTRY_POINT
 from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
 from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
 from .policies import FlockMlpPolicy, FlockPolicy
+from .recipes import with_recipe
 from .settings import TRAIN
-from .train_config import NOISE_TYPES
+from .train_config import NOISE_TYPES, OPTIMIZERS, TrainConfig
+from .validation import choice as _choice
 from .validation import finite as _finite
 from .validation import integer
 from .wrappers import ActionMeanReward
@@ -215,19 +217,24 @@ def paper_ddpg(
     noise: NoiseType = "ou",
     seed: int | None = 0,
     *,
-    action_weight: float = DEFAULT_ACTION_WEIGHT,
+    action_weight: float | None = None,
     noise_sigma: float = DEFAULT_NOISE_SIGMA,
-    n_envs: int = 1,
+    n_envs: int | None = None,
     episode_steps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     threads: int | None = 1,
     max_episode_steps: int | None = None,
+    optimizer: str = TRAIN.optimizer,
+    max_grad_norm: float | None = None,
+    actor_learning_rate: float | None = None,
     **overrides: Any,
 ) -> DDPG:
-    """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV).
+    """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
+    the env's reward's recipe (:mod:`sb3_flocking.recipes`).
 
     ``DDPG(FlockPolicy, Monitor(ActionMeanReward(env)), learning_rate=1e-4, batch_size=32,
-    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2))``;
+    buffer_size=100_000, learning_starts=1000, action_noise=OU(theta=0.15, sigma=0.2),
+    device="cpu")``;
     with a 1-D observation (``observation="order"``) the policy is
     :class:`~sb3_flocking.policies.FlockMlpPolicy`, the same optimiser and gradient clipping
     on an MLP (:func:`policy_for`).
@@ -235,14 +242,24 @@ def paper_ddpg(
     rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
     ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults.
 
+    This is the one builder of the package's agent: :func:`build_model` (and so
+    ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
+    fields (:func:`paper_ddpg_kwargs`), so that the same settings give the same agent. The
+    settings that follow the reward (``action_weight``, ``max_grad_norm``, ``n_envs``) take
+    the recipe of the env's reward where they are None: with ``reward="paper"`` w_a = 1, no
+    clipping and one swarm (the paper's), with ``reward="flocking"`` w_a = 0, clipping at 10
+    and four swarms. ``n_envs`` follows the recipe only for an ID or a FlockConfig; an env
+    instance is one swarm, a VecEnv its own ``num_envs``.
+
     :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
     :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian) or
         ``"none"``.
     :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
-    :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
+    :param action_weight: ``w_a`` of eq. 6; None: the reward's recipe (1 for the paper's,
+        who found 1 to 3 best; 0 for ``"flocking"``).
     :param noise_sigma: noise scale in the normalised action space [-1, 1] (default 0.2).
-    :param n_envs: number of parallel swarms.
+    :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
     :param episode_steps: episode length (default: the ID's, 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
         ``{"reward_weights": (20.0, 1.0)}``.
@@ -252,14 +269,26 @@ def paper_ddpg(
         coordinating than computing (the README's 300-step one-liner takes about 40 s on two
         cores instead of 2 s).
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
+    :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"`` (torch's defaults).
+    :param max_grad_norm: clip each network's gradient norm (:class:`FlockPolicy`); 0: no
+        clipping; None: the reward's recipe.
+    :param actor_learning_rate: the actor's own learning rate; None: ``learning_rate`` for
+        both networks (the paper's).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
-        ``tensorboard_log``, ``device``, ``verbose``, ...).
+        which are added to those of ``optimizer``, ``max_grad_norm`` and
+        ``actor_learning_rate``, ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
     if threads is not None:
         th.set_num_threads(_positive_int("threads", threads))
+    _choice("optimizer", optimizer, OPTIMIZERS)
+    own = with_recipe(_env_config(env, env_kwargs).reward, dict(
+        action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs))
+    if n_envs is None and not isinstance(env, (str, FlockConfig)):
+        own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
+    max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
     wrapped, spec = make_flock_env(
-        env, n_envs=n_envs, action_weight=action_weight,
+        env, n_envs=own["n_envs"], action_weight=_finite("action_weight", own["action_weight"]),
         episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
     )
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
@@ -273,13 +302,67 @@ def paper_ddpg(
         action_noise=make_action_noise(
             noise, spec.config.action_size, noise_sigma, n_envs=num_envs
         ),
+        device=TRAIN.device,
         seed=seed,
     )
-    kwargs.update(overrides)
+    policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate)
+    policy_kwargs.update(overrides.pop("policy_kwargs", None) or {})
+    kwargs.update(overrides, policy_kwargs=policy_kwargs)
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
+                        actor_learning_rate: float | None) -> dict[str, Any]:
+    """:class:`~sb3_flocking.FlockPolicy` arguments that differ from the paper's."""
+    kwargs: dict[str, Any] = {}
+    if optimizer == "adam":
+        kwargs["optimizer_class"] = th.optim.Adam
+    if max_grad_norm:
+        kwargs["max_grad_norm"] = float(max_grad_norm)
+    if actor_learning_rate is not None:
+        kwargs["actor_learning_rate"] = _finite("actor_learning_rate", actor_learning_rate,
+                                                positive=True)
+    return kwargs
+
+
+def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The :func:`paper_ddpg` keywords of a run: every field of ``config`` that builds the
+    agent (the env is ``config.env``; ``total_steps`` and ``checkpoint_every`` belong to
+    the run)."""
+    return dict(
+        noise=config.noise, seed=config.seed, action_weight=config.action_weight,
+        noise_sigma=config.noise_sigma, n_envs=config.n_envs,
+        episode_steps=config.episode_steps, threads=config.threads,
+        optimizer=config.optimizer, max_grad_norm=config.max_grad_norm,
+        actor_learning_rate=config.actor_learning_rate,
+        learning_rate=config.learning_rate, batch_size=config.batch_size,
+        buffer_size=config.buffer_size, learning_starts=config.learning_starts,
+        device=config.device, gamma=config.gamma,
+    )
+
+
+def build_model(config: TrainConfig) -> DDPG:
+    """The agent of a run: :func:`paper_ddpg` of its env with its fields."""
+    return paper_ddpg(config.env, **paper_ddpg_kwargs(config))
+
+
+def _env_config(env: Any, env_kwargs: dict[str, Any] | None) -> FlockConfig:
+    """The :class:`FlockConfig` that :func:`make_flock_env` will build or find (for the
+    reward's recipe); the errors for a bad env are its."""
+    if isinstance(env, str):
+        return FlockConfig.from_dict({**env_kwargs_for(env)[0], **(env_kwargs or {})})
+    if isinstance(env, FlockConfig):
+        return FlockConfig.from_dict({**env.to_dict(), **(env_kwargs or {})}) if env_kwargs else env
+    if isinstance(env, VecEnv):
+        config = env.get_attr("config", [0])[0]
+    else:
+        config = getattr(getattr(env, "unwrapped", None), "config", None)
+    if not isinstance(config, FlockConfig):
+        raise ValueError(f"env must be a flocking env ID, FlockConfig or env instance, got {env!r}")
+    return config
 
 
 def policy_for(observation_space: gym.spaces.Space) -> type[FlockPolicy]:

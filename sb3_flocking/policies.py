@@ -28,6 +28,7 @@ from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
 from .settings import TRAIN
+from .validation import finite
 
 #: Kernel sizes of the three convolutions (paper IV-B: "a filter size of 3 for the first
 #: convolution layer and 2 for the following").
@@ -98,6 +99,25 @@ def clip_gradients(optimizer: th.optim.Optimizer, max_norm: float) -> None:
         return step(*args, **kwargs)
 
     optimizer.step = clipped_step  # type: ignore[method-assign]
+
+
+def fix_learning_rate(optimizer: th.optim.Optimizer, learning_rate: float) -> None:
+    """Make every ``optimizer.step()`` use ``learning_rate``, whatever the algorithm set.
+
+    SB3's DDPG and TD3 have one learning rate: before each round of gradient steps they set
+    it on both optimisers (``_update_learning_rate``). This patches the one optimiser, as
+    :func:`clip_gradients` does, so that its state dict and saving stay the optimiser's own.
+    """
+    step = optimizer.step
+
+    def fixed_lr_step(*args: Any, **kwargs: Any) -> Any:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate
+        return step(*args, **kwargs)
+
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate
+    optimizer.step = fixed_lr_step  # type: ignore[method-assign]
 
 
 class FlockCNN(BaseFeaturesExtractor):
@@ -214,6 +234,11 @@ class FlockPolicy(TD3Policy):
     :param max_grad_norm: clip the gradient of each network to this global norm before every
         optimiser step (``torch.nn.utils.clip_grad_norm_``); ``None`` (the paper) clips
         nothing. The individual mode needs it: docs/training.md, "A stable individual mode".
+    :param actor_learning_rate: the actor's learning rate, apart from the critic's (which is
+        the algorithm's ``learning_rate``, as in Lillicrap et al.'s DDPG: 1e-4 for the
+        actor, 1e-3 for the critic); ``None`` (the paper) gives both networks the
+        algorithm's rate (:func:`fix_learning_rate`). Saved with the policy's arguments, so
+        a loaded or resumed model keeps it.
     """
 
     def __init__(
@@ -233,6 +258,7 @@ class FlockPolicy(TD3Policy):
         actor_final_init: float = PAPER_ACTOR_FINAL_INIT,
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
         max_grad_norm: float | None = None,
+        actor_learning_rate: float | None = None,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -249,6 +275,9 @@ class FlockPolicy(TD3Policy):
         ):
             raise ValueError(f"max_grad_norm must be None or a finite number > 0, got {max_grad_norm!r}")
         self.max_grad_norm = None if max_grad_norm is None else float(max_grad_norm)
+        self.actor_learning_rate = (None if actor_learning_rate is None else
+                                    finite("actor_learning_rate", actor_learning_rate,
+                                           positive=True))
         for name, value in (("actor_final_init", actor_final_init),
                             ("critic_final_init", critic_final_init)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -279,6 +308,8 @@ class FlockPolicy(TD3Policy):
         if self.max_grad_norm is not None:
             clip_gradients(self.actor.optimizer, self.max_grad_norm)
             clip_gradients(self.critic.optimizer, self.max_grad_norm)
+        if self.actor_learning_rate is not None:
+            fix_learning_rate(self.actor.optimizer, self.actor_learning_rate)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         actor = super().make_actor(features_extractor)
@@ -299,6 +330,7 @@ class FlockPolicy(TD3Policy):
             actor_final_init=self.actor_final_init,
             critic_final_init=self.critic_final_init,
             max_grad_norm=self.max_grad_norm,
+            actor_learning_rate=self.actor_learning_rate,
             normalize_images=self.normalize_images,
         )
         return data

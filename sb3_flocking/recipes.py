@@ -21,6 +21,7 @@ unless it is given; ``config.json`` records the values used.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from .envs.config import OBSERVATION_OF_REWARD, REWARDS
 from .validation import choice
@@ -51,8 +52,24 @@ FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["f
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS
+#: The training settings that the reward's recipe sets where they are None (the observation
+#: is the env's, :class:`~sb3_flocking.FlockConfig`).
+BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs")
 
 
 def recipe(reward: str) -> Recipe:
     """The :class:`Recipe` of ``reward``; ``ValueError`` naming ``reward`` otherwise."""
     return RECIPES[choice("reward", reward, REWARDS)]
+
+
+def with_recipe(reward: str, values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from
+    ``reward``'s recipe: the one place where a training setting follows the reward, for
+    :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
+    alike."""
+    defaults = recipe(reward)
+    out = dict(values)
+    for name in BY_REWARD:
+        if out.get(name) is None:
+            out[name] = getattr(defaults, name)
+    return out

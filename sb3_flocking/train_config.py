@@ -17,7 +17,7 @@ from typing import Any
 
 from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
-from .recipes import recipe
+from .recipes import BY_REWARD, with_recipe  # noqa: F401 (BY_REWARD: re-exported)
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
@@ -29,8 +29,8 @@ NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 #: Fields that may change when a run is resumed (the rest define the run).
 RESUMABLE: frozenset[str] = frozenset({"total_steps", "checkpoint_every", "device", "threads"})
-#: What the reward's recipe sets where a field is None (:mod:`sb3_flocking.recipes`).
-BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs")
+# BY_REWARD, what the reward's recipe sets where a field is None, is declared in
+# sb3_flocking.recipes and re-exported here.
 
 #: The env fields that a run's settings expose (the rest keep FlockConfig's defaults).
 ENV_FIELDS: tuple[str, ...] = ("n_robots", "action_mode", "reward_weights", "reward",
@@ -74,7 +74,8 @@ class TrainConfig:
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
-    :param learning_rate: both networks (paper: 1e-4).
+    :param learning_rate: both networks (paper: 1e-4); the critic's alone when
+        ``actor_learning_rate`` is given.
     :param batch_size: minibatch (paper: 32).
     :param buffer_size: replay buffer size.
     :param checkpoint_every: env steps between checkpoints (0: only at the end and on a
@@ -87,6 +88,10 @@ class TrainConfig:
         None: the reward's recipe (0 for the paper, 10 for flocking); see
         :class:`~sb3_flocking.FlockPolicy`.
     :param gamma: the discount factor (the paper gives none; SB3's DDPG default).
+    :param actor_learning_rate: the actor's learning rate, apart from the critic's
+        ``learning_rate`` (Lillicrap et al.: 1e-4 against 1e-3); None (the default): both
+        networks learn at ``learning_rate``, as in the paper
+        (:class:`~sb3_flocking.FlockPolicy`).
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -103,7 +108,8 @@ class TrainConfig:
     n_envs: int | None = setting(None, "parallel swarms", low=1)
     episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
-    learning_rate: float = setting(TRAIN.learning_rate, "learning rate")
+    learning_rate: float = setting(TRAIN.learning_rate,
+                                   "learning rate (the critic's alone with an actor's)")
     batch_size: int = setting(TRAIN.batch_size, "minibatch", low=1)
     buffer_size: int = setting(TRAIN.buffer_size, "replay buffer", low=1)
     checkpoint_every: int = setting(TRAIN.checkpoint_every,
@@ -114,6 +120,8 @@ class TrainConfig:
                           choices=OPTIMIZERS)
     max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
     gamma: float = setting(TRAIN.gamma, "discount factor")
+    actor_learning_rate: float | None = setting(
+        None, "the actor's own learning rate; None: the learning rate of both")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -122,16 +130,19 @@ class TrainConfig:
         if self.env.grid_shape[0] != self.env.grid_shape[1] or not is_square_swarm(self.env.n_robots):
             raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
         _choice("noise", self.noise, NOISE_TYPES)
-        defaults = recipe(self.env.reward)  # what the reward implies where nothing is given
+        # What the reward implies where nothing is given.
+        filled = with_recipe(self.env.reward, {n: getattr(self, n) for n in BY_REWARD})
         for name in BY_REWARD:
-            if getattr(self, name) is None:
-                set_(name, getattr(defaults, name))
+            set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
+        if self.actor_learning_rate is not None:
+            set_("actor_learning_rate",
+                 _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))

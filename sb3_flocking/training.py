@@ -55,10 +55,13 @@ from .ddpg import (  # noqa: F401
     _int,
     _non_negative_int,
     _positive_int,
+    build_model,
     env_kwargs_for,
+    flock_policy_kwargs,
     make_action_noise,
     make_flock_env,
     paper_ddpg,
+    paper_ddpg_kwargs,
 )
 from .modelspec import FlockModelSpec, check_device, spec_from_env  # noqa: F401
 from .runfiles import (  # noqa: F401
@@ -104,35 +107,10 @@ class RunExistsError(RunError):
                          "(resume=True) or choose another out")
 
 
-def build_model(config: TrainConfig) -> DDPG:
-    """The :func:`~sb3_flocking.paper_ddpg` model of a run."""
-    return paper_ddpg(
-        config.env,
-        noise=config.noise,  # type: ignore[arg-type]
-        seed=config.seed,
-        action_weight=config.action_weight,
-        noise_sigma=config.noise_sigma,
-        n_envs=config.n_envs,
-        episode_steps=config.episode_steps,
-        learning_rate=config.learning_rate,
-        batch_size=config.batch_size,
-        buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts,
-        device=config.device,
-        policy_kwargs=policy_kwargs(config),
-        threads=config.threads,
-        gamma=config.gamma,
-    )
-
-
 def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
     """:class:`~sb3_flocking.FlockPolicy` arguments of a run that differ from the paper's."""
-    kwargs: dict[str, Any] = {}
-    if config.optimizer == "adam":
-        kwargs["optimizer_class"] = th.optim.Adam
-    if config.max_grad_norm:
-        kwargs["max_grad_norm"] = config.max_grad_norm
-    return kwargs
+    return flock_policy_kwargs(config.optimizer, config.max_grad_norm,
+                               config.actor_learning_rate)
 
 
 # Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped

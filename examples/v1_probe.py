@@ -1,0 +1,149 @@
+"""A short DDPG probe on a v1 task: train one run, then judge it on 100 held-out swarms.
+
+    .venv/bin/python examples/v1_probe.py --name order_alr1e-4_s0 --env AESFlock-v1 \\
+        --steps 30000 --seed 0 --set observation=order optimizer=adam learning_rate=1e-3 \\
+        actor_learning_rate=1e-4
+    .venv/bin/python examples/v1_probe.py --quick          # seconds, a smoke run in runs/
+
+The run is :meth:`TrainConfig.for_env` of ``--env`` (its reward's recipe) with the ``--set``
+changes, trained by :func:`sb3_flocking.training.run_training` in ``runs/probes/<name>``
+(one torch thread). The final model is then evaluated with
+:func:`sb3_flocking.evaluation.evaluate_model` on seeds 1,000,000-1,000,099 (those of
+``sb3-flocking evaluate`` and of ``examples/v1_baselines.py``), beside the middle of the box
+on the same swarms, flocked by the env's own criterion (v1's shape criterion). The flocked
+fraction comes with its 95 % Wilson interval; the time to flock is in time units, over the
+flocked episodes, and as the mean ratio to the middle of the box on the swarms where both
+flocked.
+
+Writes ``results/agents/probes/<name>/``: ``config.json``, ``episodes.csv``,
+``evaluation.json`` (the evaluation's summaries and episodes, with ``probe``: the numbers
+above, the training's CPU seconds and the command) and ``model.zip`` (the small model,
+:func:`~sb3_flocking.runfiles.save_small_model`, when under 3 MB).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.modelspec import load_flock_model
+from sb3_flocking.runfiles import save_small_model
+from sb3_flocking.settings import EVAL
+from sb3_flocking.train_config import ENV_FIELDS, TrainConfig
+from sb3_flocking.training import run_training
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = 3 * 2**20
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % Wilson score interval of k successes in n trials."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``field=value`` pairs, each value of its TrainConfig field's type."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set {item!r}: expected field=value")
+        if name in ENV_FIELDS:
+            out[name] = int(text) if name == "n_robots" else text
+            continue
+        try:
+            kind = str(TrainConfig.field(name).type)
+        except KeyError:
+            raise SystemExit(f"--set {name}: not a TrainConfig field") from None
+        if text == "None":
+            out[name] = None
+        elif kind.startswith("int"):
+            out[name] = int(text)
+        elif kind.startswith("float"):
+            out[name] = float(text)
+        else:
+            out[name] = text
+    return out
+
+
+def probe_summary(ev: Any, cpu_s: float) -> dict[str, Any]:
+    pol, base = ev.policy, ev.baseline
+    n = len(pol)
+    k, kb = sum(e.flocked for e in pol), sum(e.flocked for e in base)
+    tp = [e.time_to_flock for e in pol if e.flocked]
+    tb = [e.time_to_flock for e in base if e.flocked]
+    both = [(p.time_to_flock, b.time_to_flock) for p, b in zip(pol, base)
+            if p.flocked and b.flocked]
+    mean = lambda xs: sum(xs) / len(xs) if xs else None  # noqa: E731
+    return {
+        "episodes": n,
+        "flocked": k / n, "interval": list(wilson(k, n)),
+        "time_to_flock": mean(tp),
+        "middle_flocked": kb / n, "middle_interval": list(wilson(kb, n)),
+        "middle_time_to_flock": mean(tb),
+        "paired_swarms": len(both),
+        "x_middle": mean([p / b for p, b in both]),
+        "train_cpu_s": cpu_s,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--name", default="quick")
+    ap.add_argument("--env", default="AESFlock-v1")
+    ap.add_argument("--steps", type=int, default=30_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
+    ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick")
+    args = ap.parse_args(argv)
+    changes = parse_set(args.set)
+    steps, episodes = args.steps, args.episodes
+    run_root, out_root = ROOT / "runs" / "probes", ROOT / "results" / "agents" / "probes"
+    if args.quick:
+        steps, episodes = 400, 4
+        changes.setdefault("learning_starts", 100)
+        run_root, out_root = ROOT / "runs" / "probes_quick", ROOT / "runs" / "probes_quick_out"
+    config = TrainConfig.for_env(args.env, total_steps=steps, seed=args.seed, threads=1,
+                                 checkpoint_every=0, **changes)
+    run_dir, out = run_root / args.name, out_root / args.name
+    if args.quick and run_dir.exists():
+        shutil.rmtree(run_dir)
+    t0 = time.process_time()
+    result = run_training(config, run_dir, progress_bar=False)
+    cpu_s = time.process_time() - t0
+    if result.model_path is None:
+        print("the run did not finish", file=sys.stderr)
+        return 1
+    model = load_flock_model(result.model_path)
+    ev = evaluate_model(model, episodes=episodes, seed=EVAL.seed)
+    data = ev.to_dict()
+    data["probe"] = probe_summary(ev, cpu_s)
+    data["probe"]["command"] = " ".join(
+        [".venv/bin/python", "examples/v1_probe.py"] + [shlex.quote(a) for a in
+                                                         (argv if argv is not None else sys.argv[1:])])
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "episodes.csv"):
+        shutil.copy2(run_dir / name, out / name)
+    (out / "evaluation.json").write_text(json.dumps(data, indent=1) + "\n")
+    small = save_small_model(model, out / "model.zip")
+    if small.stat().st_size > SMALL:
+        small.unlink()
+    p = data["probe"]
+    print(json.dumps({k: v for k, v in p.items() if k != "command"}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
