@@ -1,0 +1,206 @@
+"""One way in: paper_ddpg, build_model(TrainConfig) and ``sb3-flocking train`` build the same
+agent for the same settings; the actor's own learning rate holds through training, saving,
+loading and resume."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import DDPG
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from sb3_flocking.cli import build_parser
+from sb3_flocking.cli.commands import _train_config
+from sb3_flocking.ddpg import build_model, paper_ddpg
+from sb3_flocking.envs import FlockConfig
+from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.recipes import FLOCKING_RECIPE, PAPER_RECIPE
+from sb3_flocking.runfiles import save_small_model
+from sb3_flocking.train_config import TrainConfig
+from sb3_flocking.training import run_training
+
+TINY = dict(buffer_size=200, learning_starts=20, batch_size=8)
+
+
+def _noise(noise: Any) -> Any:
+    if noise is None:
+        return None
+    inner = getattr(noise, "base_noise", noise)
+    return (type(noise).__name__, type(inner).__name__, getattr(noise, "n_envs", 1),
+            inner._mu.tolist(), inner._sigma.tolist(), getattr(inner, "_theta", None),
+            getattr(inner, "_dt", None))
+
+
+def _chain(env: VecEnv) -> list[Any]:
+    """The wrappers from the outside in, with their settings."""
+    out: list[Any] = []
+    while isinstance(env, VecEnvWrapper):
+        out.append((type(env).__name__, vars(env).get("weight")))
+        env = env.venv
+    out.append((type(env).__name__, env.num_envs, getattr(env, "max_episode_steps", None)))
+    if hasattr(env, "envs") and not hasattr(env, "_batch"):  # a DummyVecEnv
+        sub = env.envs[0]
+        while hasattr(sub, "env"):
+            out.append((type(sub).__name__, vars(sub).get("weight"),
+                        vars(sub).get("_max_episode_steps")))
+            sub = sub.env
+        out.append(type(sub).__name__)
+    return out
+
+
+def _optimiser(opt: th.optim.Optimizer) -> Any:
+    groups = [{k: v for k, v in g.items() if k != "params"} for g in opt.param_groups]
+    return type(opt).__name__, groups, opt.step.__name__
+
+
+def agent(model: DDPG) -> dict[str, Any]:
+    """Every hyper-parameter, wrapper and starting weight of a model."""
+    pk = dict(model.policy_kwargs)
+    return {
+        "algorithm": type(model).__name__,
+        "policy": type(model.policy).__name__,
+        **{k: getattr(model, k) for k in (
+            "learning_rate", "batch_size", "buffer_size", "learning_starts", "tau", "gamma",
+            "gradient_steps", "policy_delay", "target_policy_noise", "target_noise_clip",
+            "seed", "train_seeds", "action_weight", "max_episode_steps", "env_config")},
+        "train_freq": (model.train_freq.frequency, str(model.train_freq.unit)),
+        "device": str(model.device),
+        "policy_kwargs": {k: getattr(v, "__name__", v) for k, v in pk.items()},
+        "max_grad_norm": model.policy.max_grad_norm,
+        "actor_learning_rate": model.policy.actor_learning_rate,
+        "actor_optimizer": _optimiser(model.actor.optimizer),
+        "critic_optimizer": _optimiser(model.critic.optimizer),
+        "noise": _noise(model.action_noise),
+        "env": _chain(model.get_env()),
+        "num_envs": model.get_env().num_envs,
+        "spec": FlockModelSpec.from_model(model),
+        "weights": {k: v.numpy().tolist() for k, v in model.policy.state_dict().items()},
+    }
+
+
+def cli_config(*argv: str, out: Path) -> TrainConfig:
+    args = build_parser().parse_args(["train", *argv, "--out", str(out)])
+    return _train_config(args)[0]
+
+
+@pytest.mark.parametrize("reward", ["flocking", "paper"])
+def test_paper_ddpg_the_config_and_the_command_line_build_the_same_agent(
+        reward: str, tmp_path: Path) -> None:
+    """The same settings, three ways in: the same hyper-parameters, wrappers and weights."""
+    one_liner = paper_ddpg(FlockConfig(reward=reward), seed=3, **TINY)
+    config = TrainConfig(env=FlockConfig(reward=reward), seed=3, **TINY)
+    command = cli_config("--reward", reward, "--seed", "3", "--buffer-size", "200",
+                         "--learning-starts", "20", "--batch-size", "8", out=tmp_path)
+    assert command == config
+    ways = [agent(one_liner), agent(build_model(config)), agent(build_model(command))]
+    assert ways[0] == ways[1] == ways[2]
+    recipe = FLOCKING_RECIPE if reward == "flocking" else PAPER_RECIPE
+    a = ways[0]
+    assert a["action_weight"] == recipe.action_weight
+    assert a["num_envs"] == recipe.n_envs
+    assert a["max_grad_norm"] == (recipe.max_grad_norm or None)
+    assert a["device"] == "cpu"
+
+
+def test_the_v1_one_liner_is_the_v1_run_with_its_recipe() -> None:
+    """paper_ddpg("AESFlock-v1") takes the flocking recipe: w_a 0, clipping at 10, four swarms
+    (it used to train w_a 1, unclipped, on one swarm)."""
+    changes = dict(optimizer="adam", learning_rate=1e-3, actor_learning_rate=1e-4, gamma=0.95,
+                   **TINY)
+    one_liner = paper_ddpg("AESFlock-v1", **changes)
+    run = build_model(TrainConfig.for_env("AESFlock-v1", **changes))
+    a, b = agent(one_liner), agent(run)
+    assert a == b
+    assert (a["action_weight"], a["max_grad_norm"], a["max_episode_steps"]) == (0.0, 10.0, 100)
+    assert a["env"][:3] == [("VecMonitor", None), ("VecActionMeanReward", 0.0),
+                            ("AESFlockVecEnv", FLOCKING_RECIPE.n_envs, 100)]
+    assert a["actor_optimizer"][0] == a["critic_optimizer"][0] == "Adam"
+    assert a["actor_optimizer"][1][0]["lr"] == 1e-4
+    assert a["critic_optimizer"][1][0]["lr"] == 1e-3
+    # Given values win over the recipe's, as in TrainConfig.
+    given = paper_ddpg("AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)
+    assert agent(given) == agent(build_model(TrainConfig.for_env(
+        "AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)))
+    assert given.policy.max_grad_norm is None and given.get_env().num_envs == 1
+
+
+def test_bad_builder_arguments_name_the_parameter() -> None:
+    with pytest.raises(ValueError, match="optimizer must be one of 'sgd', 'adam', got 'rmsprop'"):
+        paper_ddpg("AESFlock-v1", optimizer="rmsprop")
+    with pytest.raises(ValueError, match="actor_learning_rate must be > 0, got -0.001"):
+        paper_ddpg("AESFlock-v1", actor_learning_rate=-1e-3, **TINY)
+    with pytest.raises(ValueError, match="max_grad_norm must be >= 0, got -1"):
+        paper_ddpg("AESFlock-v1", max_grad_norm=-1, **TINY)
+    with pytest.raises(ValueError, match="actor_learning_rate must be > 0, got 0"):
+        TrainConfig(actor_learning_rate=0)
+    with pytest.raises(ValueError, match="actor_learning_rate must be a finite number"):
+        TrainConfig(actor_learning_rate=float("nan"))
+
+
+def test_actor_learning_rate_round_trips_and_old_configs_load() -> None:
+    c = TrainConfig.for_env("AESFlock-v1", actor_learning_rate=1e-4, learning_rate=1e-3)
+    d = json.loads(json.dumps(c.to_dict()))
+    assert d["actor_learning_rate"] == 1e-4
+    assert TrainConfig.from_dict(d) == c
+    d.pop("actor_learning_rate")  # a config.json written before the field existed
+    old = TrainConfig.from_dict(d)
+    assert old.actor_learning_rate is None and old == c.replace(actor_learning_rate=None)
+    assert agent(build_model(old.replace(**TINY)))["actor_learning_rate"] is None
+
+
+def test_the_command_line_option_sets_the_actors_rate(tmp_path: Path) -> None:
+    c = cli_config("--reward", "flocking", "--lr", "1e-3", "--actor-learning-rate", "1e-4",
+                   out=tmp_path)
+    assert (c.learning_rate, c.actor_learning_rate) == (1e-3, 1e-4)
+    assert cli_config(out=tmp_path).actor_learning_rate is None
+
+
+def _rates(model: DDPG) -> tuple[float, float]:
+    return (model.actor.optimizer.param_groups[0]["lr"],
+            model.critic.optimizer.param_groups[0]["lr"])
+
+
+def test_the_actors_rate_holds_through_learning_saving_and_loading(tmp_path: Path) -> None:
+    """SB3 sets its one learning rate on both optimisers before each update; the actor's
+    step uses its own, and a saved (full or small) model keeps it."""
+    model = paper_ddpg("AESFlock-v1", optimizer="adam", learning_rate=1e-3,
+                       actor_learning_rate=1e-4, n_envs=1, **TINY)
+    before = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(60)
+    assert model.logger.name_to_value["train/learning_rate"] == 1e-3  # SB3's: the critic's
+    assert _rates(model) == (1e-4, 1e-3)
+    # An Adam step moves a weight by about the learning rate: the actor's by 1e-4 (at 1e-3,
+    # the critic's, its weights would have moved ten times as far).
+    moved = max(float((p.detach() - b).abs().max())
+                for p, b in zip(model.actor.parameters(), before))
+    assert model._n_updates == 40 and 1e-4 < moved < 2 * 40 * 1e-4
+    model.save(tmp_path / "full.zip")
+    save_small_model(model, tmp_path / "small.zip")
+    for name in ("full.zip", "small.zip"):
+        loaded = load_flock_model(tmp_path / name)
+        assert loaded.policy.actor_learning_rate == 1e-4
+        assert _rates(loaded) == (1e-4, 1e-3)
+        loaded.set_env(model.get_env())
+        loaded.learn(30, reset_num_timesteps=False)
+        assert _rates(loaded) == (1e-4, 1e-3)
+
+
+def test_a_resumed_run_keeps_the_actors_rate(tmp_path: Path) -> None:
+    config = TrainConfig.for_env("AESFlock-v1", total_steps=80, checkpoint_every=40,
+                                 optimizer="adam", learning_rate=1e-3, actor_learning_rate=2e-4,
+                                 **TINY)
+    run_training(config.replace(total_steps=40), tmp_path / "run", progress_bar=False,
+                 handle_signals=False)
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())["train"]
+    assert saved["actor_learning_rate"] == 2e-4
+    result = run_training(config, tmp_path / "run", resume=True, progress_bar=False,
+                          handle_signals=False)
+    model = load_flock_model(result.model_path)
+    assert model.num_timesteps == 80
+    assert _rates(model) == (2e-4, 1e-3)
+    np.testing.assert_equal(model.policy.actor_learning_rate, 2e-4)
