@@ -108,8 +108,7 @@ class TrainConfig:
     n_envs: int | None = setting(None, "parallel swarms", low=1)
     episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
-    learning_rate: float = setting(TRAIN.learning_rate,
-                                   "learning rate (the critic's alone with an actor's)")
+    learning_rate: float = setting(TRAIN.learning_rate, "learning rate")
     batch_size: int = setting(TRAIN.batch_size, "minibatch", low=1)
     buffer_size: int = setting(TRAIN.buffer_size, "replay buffer", low=1)
     checkpoint_every: int = setting(TRAIN.checkpoint_every,
@@ -121,7 +120,8 @@ class TrainConfig:
     max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
     gamma: float = setting(TRAIN.gamma, "discount factor")
     actor_learning_rate: float | None = setting(
-        None, "the actor's own learning rate; None: the learning rate of both")
+        None, "the actor's own learning rate, the learning rate then the critic's; None: "
+              "the learning rate for both")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
