@@ -272,8 +272,8 @@ def paper_ddpg(
     :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"`` (torch's defaults).
     :param max_grad_norm: clip each network's gradient norm (:class:`FlockPolicy`); 0: no
         clipping; None: the reward's recipe.
-    :param actor_learning_rate: the actor's own learning rate; None: ``learning_rate`` for
-        both networks (the paper's).
+    :param actor_learning_rate: the actor's own learning rate; None, or the same as
+        ``learning_rate``: one rate for both networks (the paper's).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -305,9 +305,12 @@ def paper_ddpg(
         device=TRAIN.device,
         seed=seed,
     )
+    given_policy_kwargs = overrides.pop("policy_kwargs", None) or {}
+    kwargs.update(overrides)
+    if actor_learning_rate is not None and actor_learning_rate == kwargs["learning_rate"]:
+        actor_learning_rate = None  # one rate for both, SB3's own (a schedule too)
     policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate)
-    policy_kwargs.update(overrides.pop("policy_kwargs", None) or {})
-    kwargs.update(overrides, policy_kwargs=policy_kwargs)
+    kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)

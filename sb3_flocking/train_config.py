@@ -89,9 +89,11 @@ class TrainConfig:
         :class:`~sb3_flocking.FlockPolicy`.
     :param gamma: the discount factor (the paper gives none; SB3's DDPG default).
     :param actor_learning_rate: the actor's learning rate, apart from the critic's
-        ``learning_rate`` (Lillicrap et al.: 1e-4 against 1e-3); None (the default): both
-        networks learn at ``learning_rate``, as in the paper
-        (:class:`~sb3_flocking.FlockPolicy`).
+        ``learning_rate`` (Lillicrap et al.: 1e-4 against 1e-3); None (the default): the
+        same as ``learning_rate``, as in the paper (:class:`~sb3_flocking.FlockPolicy`).
+        It follows ``learning_rate`` while the two are equal: :meth:`replace` with a new
+        ``learning_rate`` moves an equal actor's rate with it. A ``config.json`` written
+        before the field existed loads with the two equal.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -120,8 +122,8 @@ class TrainConfig:
     max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
     gamma: float = setting(TRAIN.gamma, "discount factor")
     actor_learning_rate: float | None = setting(
-        None, "the actor's own learning rate, the learning rate then the critic's; None: "
-              "the learning rate for both")
+        None, "the actor's own learning rate, the learning rate then the critic's "
+              "(unless given: the learning rate, for both)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -140,9 +142,8 @@ class TrainConfig:
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
-        if self.actor_learning_rate is not None:
-            set_("actor_learning_rate",
-                 _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
+        set_("actor_learning_rate", self.learning_rate if self.actor_learning_rate is None
+             else _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))
@@ -172,8 +173,11 @@ class TrainConfig:
 
         A new reward also brings its recipe's :data:`BY_REWARD` fields and its observation,
         unless the same call gives them: ``TrainConfig().replace(reward="flocking")`` is
-        ``TrainConfig(env=FlockConfig(reward="flocking"))``.
+        ``TrainConfig(env=FlockConfig(reward="flocking"))``. A new ``learning_rate`` also
+        sets an actor's rate equal to the old one, unless the same call gives it.
         """
+        if "learning_rate" in changes and self.actor_learning_rate == self.learning_rate:
+            changes.setdefault("actor_learning_rate", None)  # None: the learning rate
         env = {k: changes.pop(k) for k in ENV_FIELDS if k in changes}
         if env.get("reward", self.env.reward) != self.env.reward:
             for name in BY_REWARD:

@@ -149,15 +149,29 @@ def test_actor_learning_rate_round_trips_and_old_configs_load() -> None:
     assert TrainConfig.from_dict(d) == c
     d.pop("actor_learning_rate")  # a config.json written before the field existed
     old = TrainConfig.from_dict(d)
-    assert old.actor_learning_rate is None and old == c.replace(actor_learning_rate=None)
+    assert old.actor_learning_rate == old.learning_rate == 1e-3
+    assert old == c.replace(actor_learning_rate=None)
+    # One rate for both builds the agent of before: no patched actor optimiser.
     assert agent(build_model(old.replace(**TINY)))["actor_learning_rate"] is None
+    # The actor's rate follows a new learning rate while the two are equal, not once apart.
+    assert TrainConfig().replace(learning_rate=1e-3).actor_learning_rate == 1e-3
+    assert c.replace(learning_rate=3e-3).actor_learning_rate == 1e-4
+    assert TrainConfig().replace(learning_rate=1e-3, actor_learning_rate=2e-4
+                                 ).actor_learning_rate == 2e-4
 
 
 def test_the_command_line_option_sets_the_actors_rate(tmp_path: Path) -> None:
     c = cli_config("--reward", "flocking", "--lr", "1e-3", "--actor-learning-rate", "1e-4",
                    out=tmp_path)
     assert (c.learning_rate, c.actor_learning_rate) == (1e-3, 1e-4)
-    assert cli_config(out=tmp_path).actor_learning_rate is None
+    # Unless given, the actor's rate is the learning rate, whichever it is.
+    assert cli_config(out=tmp_path).actor_learning_rate == TrainConfig().learning_rate
+    assert cli_config("--lr", "3e-4", out=tmp_path).actor_learning_rate == 3e-4
+    # train_command (the command that repeats a run) parses back to the run.
+    from sb3_flocking.cli.options import train_command
+    import shlex
+    words = shlex.split(train_command(c, "sb3-flocking", str(tmp_path)))
+    assert cli_config(*words[2:-2], out=tmp_path) == c
 
 
 def _rates(model: DDPG) -> tuple[float, float]:
