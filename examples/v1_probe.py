@@ -4,6 +4,7 @@
         --steps 30000 --seed 0 --set observation=order optimizer=adam learning_rate=1e-3 \\
         actor_learning_rate=1e-4
     .venv/bin/python examples/v1_probe.py --quick          # seconds, a smoke run in runs/
+    .venv/bin/python examples/v1_probe.py --table          # results/agents/probes/README.md
 
 The run is :meth:`TrainConfig.for_env` of ``--env`` (its reward's recipe) with the ``--set``
 changes, trained by :func:`sb3_flocking.training.run_training` in ``runs/probes/<name>``
@@ -98,6 +99,88 @@ def probe_summary(ev: Any, cpu_s: float) -> dict[str, Any]:
     }
 
 
+def pct(x: float) -> str:
+    return f"{100 * x:.0f}"
+
+
+def best_constant(env_id: str, seeds: list[int]) -> tuple[list[float], dict[int, float]] | None:
+    """The best constant gains of ``examples/v1_baselines.py`` (its grid search, in
+    results/v1/baselines_n25.json) on ``seeds``: the gains and seed -> time to flock of the
+    swarms that flocked; None before that search has run."""
+    import numpy as np
+
+    from sb3_flocking import FlockConfig
+    from sb3_flocking.envs.batch_rollout import run_constant_gains
+    from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
+
+    cache = ROOT / "results" / "v1" / "baselines_n25.json"
+    found = json.loads(cache.read_text()).get("searches", {}) if cache.is_file() else {}
+    if "grid" not in found:
+        return None
+    gains = found["grid"]["gains"]
+    r = run_constant_gains(FlockConfig(**ENV_KWARGS[env_id]), np.array([gains]), seeds,
+                           EPISODE_STEPS[env_id])
+    return gains, {s: float(t) for s, t, f in zip(seeds, r.time_to_flock[0], r.flocked[0]) if f}
+
+
+def table(folder: Path) -> str:
+    """The markdown table of every probe in ``folder`` (its ``evaluation.json``)."""
+    rows = []
+    paths = sorted(folder.glob("*/evaluation.json"))
+    seeds = json.loads(paths[0].read_text())["seeds"] if paths else []
+    best = best_constant("AESFlock-v1", seeds) if paths else None
+    for path in paths:
+        data = json.loads(path.read_text())
+        p = data["probe"]
+        x_best = "n/a"
+        if best is not None and data["seeds"] == seeds:
+            both = [e["time_to_flock"] / best[1][e["seed"]] for e in data["episodes"]["policy"]
+                    if e["flocked"] and e["seed"] in best[1]]
+            x_best = f"{sum(both) / len(both):.2f} ({len(both)})" if both else "n/a"
+        train = json.loads((path.parent / "config.json").read_text())["train"]
+        actor = train.get("actor_learning_rate") or train["learning_rate"]
+        rows.append(
+            f"| {path.parent.name} | {train['env']['observation']} | {train['optimizer']} | "
+            f"{train['learning_rate']:g} | {actor:g} | {train['gamma']:g} | {train['seed']} | "
+            f"{train['total_steps']:,} | {pct(p['flocked'])} ({pct(p['interval'][0])}-"
+            f"{pct(p['interval'][1])}) | {p['time_to_flock'] or float('nan'):.0f} | "
+            f"{pct(p['middle_flocked'])} | {p['middle_time_to_flock']:.0f} | "
+            f"{p['x_middle'] or float('nan'):.2f} ({p['paired_swarms']}) | {x_best} | "
+            f"{p['train_cpu_s'] / 60:.1f} |")
+    commands = [json.loads(p.read_text())["probe"]["command"]
+                for p in sorted(folder.glob("*/evaluation.json"))]
+    head = [
+        "# DDPG probes on AESFlock-v1 (N = 25, collective)",
+        "",
+        "Written by `.venv/bin/python examples/v1_probe.py --table` from the `evaluation.json`",
+        "of each folder. Each run is `TrainConfig.for_env(\"AESFlock-v1\")` (the flocking",
+        "recipe: w_a 0, gradient clipping at 10, 4 swarms, OU noise 0.2, batch 32, 1000 random",
+        "steps first) with the changes in its command; one torch thread. Each model is judged",
+        "on the 100 held-out swarms 1,000,000-1,000,099 (deterministic actions), beside the",
+        "middle of the box (k, beta, alpha) = (1, 1.5, 0.035) on the same swarms, by v1's shape",
+        "criterion. Flocked: % with its 95 % Wilson interval; time: mean time to flock in time",
+        "units over the flocked swarms; x middle: the mean ratio of the probe's time to the",
+        "middle of the box's on the swarms where both flocked (their number in brackets); x best:",
+        "the same against the best constant gains of `examples/v1_baselines.py`'s grid search",
+        "(results/v1/baselines_n25.json). CPU: the training's CPU-minutes (the machine's 2",
+        "cores were shared with other jobs).",
+        "",
+    ]
+    if best is not None:
+        times = list(best[1].values())
+        lo, hi = wilson(len(times), len(seeds))
+        head += [f"Best constant gains {best[0]} on the same swarms: flocked "
+                 f"{pct(len(times) / len(seeds))} % ({pct(lo)}-{pct(hi)}), time "
+                 f"{sum(times) / len(times):.0f}.", ""]
+    head += [
+        "| probe | observation | optimiser | critic lr | actor lr | gamma | seed | env steps "
+        "| flocked % (95 % CI) | time | middle % | middle time | x middle (swarms) "
+        "| x best (swarms) | CPU min |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    return "\n".join(head + rows + ["", "Commands:", "", "```bash", *commands, "```", ""])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--name", default="quick")
@@ -107,7 +190,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
     ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick")
+    ap.add_argument("--table", action="store_true",
+                    help="only write the table of the committed probes (README.md there)")
     args = ap.parse_args(argv)
+    if args.table:
+        path = ROOT / "results" / "agents" / "probes" / "README.md"
+        path.write_text(table(path.parent))
+        print(path)
+        return 0
     changes = parse_set(args.set)
     steps, episodes = args.steps, args.episodes
     run_root, out_root = ROOT / "runs" / "probes", ROOT / "results" / "agents" / "probes"
