@@ -227,6 +227,9 @@ def paper_ddpg(
     optimizer: str = TRAIN.optimizer,
     max_grad_norm: float | None = None,
     actor_learning_rate: float | None = None,
+    policy_delay: int = TRAIN.policy_delay,
+    target_policy_noise: float = TRAIN.target_policy_noise,
+    target_noise_clip: float = TRAIN.target_noise_clip,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -274,6 +277,12 @@ def paper_ddpg(
         clipping; None: the reward's recipe.
     :param actor_learning_rate: the actor's own learning rate; None, or the same as
         ``learning_rate``: one rate for both networks (the paper's).
+    :param policy_delay: critic updates per update of the actor and the target networks
+        (TD3's delayed actor updates: 2); 1, the default, is DDPG's.
+    :param target_policy_noise: TD3's target policy smoothing: the std of the Gaussian
+        noise added to the target actor's actions in the critic's target, in the normalised
+        action space [-1, 1]; 0, the default, is DDPG's none.
+    :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -287,6 +296,9 @@ def paper_ddpg(
     if n_envs is None and not isinstance(env, (str, FlockConfig)):
         own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
     max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
+    policy_delay = _positive_int("policy_delay", policy_delay)
+    target_policy_noise = _finite("target_policy_noise", target_policy_noise, non_negative=True)
+    target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
     wrapped, spec = make_flock_env(
         env, n_envs=own["n_envs"], action_weight=_finite("action_weight", own["action_weight"]),
         episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
@@ -312,9 +324,22 @@ def paper_ddpg(
     policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate)
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
+    _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def _td3_options(model: DDPG, policy_delay: int, target_policy_noise: float,
+                 target_noise_clip: float) -> None:
+    """TD3's delayed actor updates and target policy smoothing on SB3's DDPG (a TD3 with
+    both off: ``policy_delay=1``, its noise clipped to 0). They are the model's attributes,
+    saved in its file, so a loaded or resumed model keeps them (:func:`load_flock_model`
+    then loads it as a TD3 with one critic, the same algorithm)."""
+    if policy_delay != 1:
+        model.policy_delay = policy_delay
+    if target_policy_noise > 0:  # else DDPG's: 0.1 clipped to 0 (the same random numbers)
+        model.target_policy_noise, model.target_noise_clip = target_policy_noise, target_noise_clip
 
 
 def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
@@ -343,7 +368,9 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         actor_learning_rate=config.actor_learning_rate,
         learning_rate=config.learning_rate, batch_size=config.batch_size,
         buffer_size=config.buffer_size, learning_starts=config.learning_starts,
-        device=config.device, gamma=config.gamma,
+        device=config.device, gamma=config.gamma, policy_delay=config.policy_delay,
+        target_policy_noise=config.target_policy_noise,
+        target_noise_clip=config.target_noise_clip,
     )
 
 

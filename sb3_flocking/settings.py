@@ -49,6 +49,12 @@ class TrainDefaults:
     :param momentum: SGD momentum of both networks (paper IV-D).
     :param tau: soft target update; the paper gives none, SB3's DDPG default.
     :param gamma: discount; the paper gives none, SB3's DDPG default.
+    :param policy_delay: critic updates per update of the actor and the targets; 1 is DDPG's
+        (TD3, Fujimoto et al. 2018: 2).
+    :param target_policy_noise: std of the Gaussian noise on the target actor's actions in
+        the critic's target (target policy smoothing), in SB3's normalised action space;
+        0 is DDPG's none (TD3: 0.2).
+    :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
     """
 
     total_steps: int = 100_000
@@ -70,6 +76,9 @@ class TrainDefaults:
     momentum: float = 0.3
     tau: float = 0.005
     gamma: float = 0.99
+    policy_delay: int = 1
+    target_policy_noise: float = 0.0
+    target_noise_clip: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -94,6 +94,10 @@ class TrainConfig:
         It follows ``learning_rate`` while the two are equal: :meth:`replace` with a new
         ``learning_rate`` moves an equal actor's rate with it. A ``config.json`` written
         before the field existed loads with the two equal.
+    :param policy_delay: critic updates per actor and target update (1: DDPG; TD3: 2).
+    :param target_policy_noise: TD3's target policy smoothing: std of the noise on the
+        target actor's actions (normalised action space); 0: none, DDPG's.
+    :param target_noise_clip: that noise's clip.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -124,6 +128,12 @@ class TrainConfig:
     actor_learning_rate: float | None = setting(
         None, "the actor's own learning rate, the learning rate then the critic's "
               "(unless given: the learning rate, for both)")
+    policy_delay: int = setting(TRAIN.policy_delay,
+                                "critic updates per actor and target update (TD3: 2)", low=1)
+    target_policy_noise: float = setting(
+        TRAIN.target_policy_noise, "std of the noise on the target's actions (TD3: 0.2; 0: none)")
+    target_noise_clip: float = setting(TRAIN.target_noise_clip,
+                                       "clip of the target's action noise (TD3: 0.5)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -137,7 +147,7 @@ class TrainConfig:
         for name in BY_REWARD:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
-                     "threads", "seed", "learning_starts", "checkpoint_every"):
+                     "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
@@ -147,6 +157,8 @@ class TrainConfig:
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))
+        for name in ("target_policy_noise", "target_noise_clip"):
+            set_(name, _finite(name, getattr(self, name), non_negative=True))
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:

@@ -129,6 +129,31 @@ def test_the_v1_one_liner_is_the_v1_run_with_its_recipe() -> None:
     assert given.policy.max_grad_norm is None and given.get_env().num_envs == 1
 
 
+def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
+    """TD3's delayed actor updates and target smoothing as DDPG options: the same agent from
+    paper_ddpg and TrainConfig, trained as TD3 trains, kept by a saved model."""
+    td3 = dict(policy_delay=2, target_policy_noise=0.2, target_noise_clip=0.5, **TINY)
+    model = paper_ddpg("AESFlock-v1", n_envs=1, **td3)
+    assert agent(model) == agent(build_model(TrainConfig.for_env("AESFlock-v1", n_envs=1, **td3)))
+    assert (model.policy_delay, model.target_policy_noise, model.target_noise_clip) == (2, 0.2, 0.5)
+    assert model.policy_kwargs["n_critics"] == 1  # still DDPG's one critic
+    actor = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(21)  # learning starts at 20: one critic update, no actor update (2 needed)
+    assert model._n_updates == 1
+    assert all(th.equal(a, p) for a, p in zip(actor, model.actor.parameters()))
+    model.save(tmp_path / "m.zip")
+    loaded = load_flock_model(tmp_path / "m.zip")
+    assert (loaded.policy_delay, loaded.target_policy_noise, loaded.target_noise_clip) == (2, 0.2, 0.5)
+    assert DDPG.load(tmp_path / "m.zip").policy_delay == 2
+    # The defaults are DDPG's: no delay, the target's noise clipped to nothing.
+    plain = paper_ddpg("AESFlock-v1", **TINY)
+    assert (plain.policy_delay, plain.target_noise_clip) == (1, 0.0)
+    with pytest.raises(ValueError, match="policy_delay must be an int >= 1, got 0"):
+        TrainConfig(policy_delay=0)
+    with pytest.raises(ValueError, match="target_policy_noise must be >= 0, got -0.1"):
+        paper_ddpg("AESFlock-v1", target_policy_noise=-0.1, **TINY)
+
+
 def test_bad_builder_arguments_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="optimizer must be one of 'sgd', 'adam', got 'rmsprop'"):
         paper_ddpg("AESFlock-v1", optimizer="rmsprop")
