@@ -141,7 +141,9 @@ def table(folder: Path) -> str:
         actor = train.get("actor_learning_rate") or train["learning_rate"]
         rows.append(
             f"| {path.parent.name} | {train['env']['observation']} | {train['optimizer']} | "
-            f"{train['learning_rate']:g} | {actor:g} | {train['gamma']:g} | {train['seed']} | "
+            f"{train['learning_rate']:g} | {actor:g} | {train['gamma']:g} | "
+            f"{train.get('policy_delay', 1)}, {train.get('target_policy_noise', 0.0):g} | "
+            f"{train['seed']} | "
             f"{train['total_steps']:,} | {pct(p['flocked'])} ({pct(p['interval'][0])}-"
             f"{pct(p['interval'][1])}) | {p['time_to_flock'] or float('nan'):.0f} | "
             f"{pct(p['middle_flocked'])} | {p['middle_time_to_flock']:.0f} | "
@@ -173,10 +175,11 @@ def table(folder: Path) -> str:
                  f"{pct(len(times) / len(seeds))} % ({pct(lo)}-{pct(hi)}), time "
                  f"{sum(times) / len(times):.0f}.", ""]
     head += [
-        "| probe | observation | optimiser | critic lr | actor lr | gamma | seed | env steps "
+        "| probe | observation | optimiser | critic lr | actor lr | gamma | TD3 delay, noise "
+        "| seed | env steps "
         "| flocked % (95 % CI) | time | middle % | middle time | x middle (swarms) "
         "| x best (swarms) | CPU min |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     return "\n".join(head + rows + ["", "Commands:", "", "```bash", *commands, "```", ""])
 
