@@ -143,6 +143,7 @@ def table(folder: Path) -> str:
             f"| {path.parent.name} | {train['env']['observation']} | {train['optimizer']} | "
             f"{train['learning_rate']:g} | {actor:g} | {train['gamma']:g} | "
             f"{train.get('policy_delay', 1)}, {train.get('target_policy_noise', 0.0):g} | "
+            f"{train.get('actor_saturation_penalty', 0.0):g} | "
             f"{train['seed']} | "
             f"{train['total_steps']:,} | {pct(p['flocked'])} ({pct(p['interval'][0])}-"
             f"{pct(p['interval'][1])}) | {p['time_to_flock'] or float('nan'):.0f} | "
@@ -176,10 +177,11 @@ def table(folder: Path) -> str:
                  f"{sum(times) / len(times):.0f}.", ""]
     head += [
         "| probe | observation | optimiser | critic lr | actor lr | gamma | TD3 delay, noise "
+        "| saturation penalty "
         "| seed | env steps "
         "| flocked % (95 % CI) | time | middle % | middle time | x middle (swarms) "
         "| x best (swarms) | CPU min |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     return "\n".join(head + rows + ["", "Commands:", "", "```bash", *commands, "```", ""])
 

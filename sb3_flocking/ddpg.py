@@ -230,6 +230,7 @@ def paper_ddpg(
     policy_delay: int = TRAIN.policy_delay,
     target_policy_noise: float = TRAIN.target_policy_noise,
     target_noise_clip: float = TRAIN.target_noise_clip,
+    actor_saturation_penalty: float = TRAIN.actor_saturation_penalty,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -283,6 +284,8 @@ def paper_ddpg(
         noise added to the target actor's actions in the critic's target, in the normalised
         action space [-1, 1]; 0, the default, is DDPG's none.
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -321,7 +324,8 @@ def paper_ddpg(
     kwargs.update(overrides)
     if actor_learning_rate is not None and actor_learning_rate == kwargs["learning_rate"]:
         actor_learning_rate = None  # one rate for both, SB3's own (a schedule too)
-    policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate)
+    policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate,
+                                        actor_saturation_penalty)
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
@@ -343,7 +347,8 @@ def _td3_options(model: DDPG, policy_delay: int, target_policy_noise: float,
 
 
 def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
-                        actor_learning_rate: float | None) -> dict[str, Any]:
+                        actor_learning_rate: float | None,
+                        actor_saturation_penalty: float = 0.0) -> dict[str, Any]:
     """:class:`~sb3_flocking.FlockPolicy` arguments that differ from the paper's."""
     kwargs: dict[str, Any] = {}
     if optimizer == "adam":
@@ -353,6 +358,8 @@ def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
     if actor_learning_rate is not None:
         kwargs["actor_learning_rate"] = _finite("actor_learning_rate", actor_learning_rate,
                                                 positive=True)
+    if _finite("actor_saturation_penalty", actor_saturation_penalty, non_negative=True):
+        kwargs["actor_saturation_penalty"] = float(actor_saturation_penalty)
     return kwargs
 
 
@@ -371,6 +378,7 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         device=config.device, gamma=config.gamma, policy_delay=config.policy_delay,
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip,
+        actor_saturation_penalty=config.actor_saturation_penalty,
     )
 
 

@@ -120,6 +120,51 @@ def fix_learning_rate(optimizer: th.optim.Optimizer, learning_rate: float) -> No
     optimizer.step = fixed_lr_step  # type: ignore[method-assign]
 
 
+#: Pre-tanh magnitude beyond which ``actor_saturation_penalty`` acts: tanh(3) = 0.995, so
+#: the actor can still reach within half a per cent of each bound of the box.
+SATURATION_BOUND = 3.0
+
+
+class _PenaltyGradient(th.autograd.Function):
+    """Identity forward; backward adds the gradient of
+    ``weight * mean(relu(|x| - bound) ** 2)``."""
+
+    @staticmethod
+    def forward(ctx: Any, x: th.Tensor, weight: float, bound: float) -> th.Tensor:
+        ctx.save_for_backward(x)
+        ctx.weight, ctx.bound = weight, bound
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, None, None]:
+        (x,) = ctx.saved_tensors
+        excess = (x.abs() - ctx.bound).clamp(min=0.0) * x.sign()
+        return grad + 2.0 * ctx.weight * excess / x.numel(), None, None
+
+
+class SaturationPenalty(nn.Module):
+    """Sits before the actor's tanh: the identity going forward, and going backward the
+    gradient of ``weight * mean(relu(|pre-tanh| - bound) ** 2)`` added to the actor's loss,
+    which pulls a saturated output (where tanh's gradient vanishes) back into the range where
+    the critic's gradient reaches it. No parameters, so the state dict is unchanged.
+
+    :param weight: the penalty's weight.
+    :param bound: the pre-tanh magnitude it starts at (:data:`SATURATION_BOUND`).
+    """
+
+    def __init__(self, weight: float, bound: float = SATURATION_BOUND) -> None:
+        super().__init__()
+        self.weight, self.bound = float(weight), float(bound)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if not x.requires_grad:
+            return x
+        return _PenaltyGradient.apply(x, self.weight, self.bound)
+
+    def extra_repr(self) -> str:
+        return f"weight={self.weight:g}, bound={self.bound:g}"
+
+
 class FlockCNN(BaseFeaturesExtractor):
     """The paper's convolutional feature extractor for the ``(C, rows, cols)`` swarm image.
 
@@ -239,6 +284,9 @@ class FlockPolicy(TD3Policy):
         actor, 1e-3 for the critic); ``None`` (the paper) gives both networks the
         algorithm's rate (:func:`fix_learning_rate`). Saved with the policy's arguments, so
         a loaded or resumed model keeps it.
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3 (:class:`SaturationPenalty`), added to the actor's loss; 0 (the paper)
+        adds none.
     """
 
     def __init__(
@@ -259,6 +307,7 @@ class FlockPolicy(TD3Policy):
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
         max_grad_norm: float | None = None,
         actor_learning_rate: float | None = None,
+        actor_saturation_penalty: float = 0.0,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -275,6 +324,8 @@ class FlockPolicy(TD3Policy):
         ):
             raise ValueError(f"max_grad_norm must be None or a finite number > 0, got {max_grad_norm!r}")
         self.max_grad_norm = None if max_grad_norm is None else float(max_grad_norm)
+        self.actor_saturation_penalty = finite("actor_saturation_penalty",
+                                               actor_saturation_penalty, non_negative=True)
         self.actor_learning_rate = (None if actor_learning_rate is None else
                                     finite("actor_learning_rate", actor_learning_rate,
                                            positive=True))
@@ -314,6 +365,10 @@ class FlockPolicy(TD3Policy):
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         actor = super().make_actor(features_extractor)
         _paper_init_mlp(actor.mu, self.actor_final_init)
+        if self.actor_saturation_penalty > 0:
+            *layers, tanh = actor.mu
+            actor.mu = nn.Sequential(*layers, SaturationPenalty(self.actor_saturation_penalty),
+                                     tanh)
         return actor
 
     def make_critic(
@@ -331,6 +386,7 @@ class FlockPolicy(TD3Policy):
             critic_final_init=self.critic_final_init,
             max_grad_norm=self.max_grad_norm,
             actor_learning_rate=self.actor_learning_rate,
+            actor_saturation_penalty=self.actor_saturation_penalty,
             normalize_images=self.normalize_images,
         )
         return data

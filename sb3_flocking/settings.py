@@ -55,6 +55,8 @@ class TrainDefaults:
         the critic's target (target policy smoothing), in SB3's normalised action space;
         0 is DDPG's none (TD3: 0.2).
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none, the paper's.
     """
 
     total_steps: int = 100_000
@@ -79,6 +81,7 @@ class TrainDefaults:
     policy_delay: int = 1
     target_policy_noise: float = 0.0
     target_noise_clip: float = 0.5
+    actor_saturation_penalty: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -98,6 +98,9 @@ class TrainConfig:
     :param target_policy_noise: TD3's target policy smoothing: std of the noise on the
         target actor's actions (normalised action space); 0: none, DDPG's.
     :param target_noise_clip: that noise's clip.
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3, against a saturated actor (:class:`~sb3_flocking.policies.SaturationPenalty`);
+        0: none.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -134,6 +137,9 @@ class TrainConfig:
         TRAIN.target_policy_noise, "std of the noise on the target's actions (TD3: 0.2; 0: none)")
     target_noise_clip: float = setting(TRAIN.target_noise_clip,
                                        "clip of the target's action noise (TD3: 0.5)")
+    actor_saturation_penalty: float = setting(
+        TRAIN.actor_saturation_penalty, "weight of a penalty on the actor's pre-tanh beyond "
+                                        "+-3 (0: none)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -157,7 +163,7 @@ class TrainConfig:
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))
-        for name in ("target_policy_noise", "target_noise_clip"):
+        for name in ("target_policy_noise", "target_noise_clip", "actor_saturation_penalty"):
             set_(name, _finite(name, getattr(self, name), non_negative=True))
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")

@@ -154,6 +154,30 @@ def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
         paper_ddpg("AESFlock-v1", target_policy_noise=-0.1, **TINY)
 
 
+def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> None:
+    """The penalty adds the gradient of w * mean(relu(|pre-tanh| - 3) ** 2) to the actor's,
+    and nothing below the bound; the same agent from paper_ddpg and TrainConfig; kept by a
+    saved model."""
+    from sb3_flocking.policies import SATURATION_BOUND, SaturationPenalty
+
+    x = th.tensor([[5.0, -4.0, 1.0]], requires_grad=True)
+    SaturationPenalty(0.5)(x).sum().backward()
+    expected = th.ones(1, 3) + 2 * 0.5 * th.tensor([[2.0, -1.0, 0.0]]) / 3
+    assert th.allclose(x.grad, expected) and SATURATION_BOUND == 3.0
+    model = paper_ddpg("AESFlock-v1", actor_saturation_penalty=0.5, **TINY)
+    assert agent(model) == agent(build_model(TrainConfig.for_env(
+        "AESFlock-v1", actor_saturation_penalty=0.5, **TINY)))
+    assert isinstance(model.actor.mu[-2], SaturationPenalty) and model.actor.mu[-2].weight == 0.5
+    save_small_model(model, tmp_path / "m.zip")
+    loaded = load_flock_model(tmp_path / "m.zip")
+    assert isinstance(loaded.actor.mu[-2], SaturationPenalty) and loaded.actor.mu[-2].weight == 0.5
+    assert th.equal(loaded.actor.mu[2].weight, model.actor.mu[2].weight)
+    assert not any(isinstance(m, SaturationPenalty)
+                   for m in paper_ddpg("AESFlock-v1", **TINY).actor.modules())
+    with pytest.raises(ValueError, match="actor_saturation_penalty must be >= 0, got -1"):
+        TrainConfig(actor_saturation_penalty=-1)
+
+
 def test_bad_builder_arguments_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="optimizer must be one of 'sgd', 'adam', got 'rmsprop'"):
         paper_ddpg("AESFlock-v1", optimizer="rmsprop")
@@ -222,6 +246,7 @@ def test_the_actors_rate_holds_through_learning_saving_and_loading(tmp_path: Pat
     save_small_model(model, tmp_path / "small.zip")
     for name in ("full.zip", "small.zip"):
         loaded = load_flock_model(tmp_path / name)
+        assert loaded.policy.actor_saturation_penalty == 0.0
         assert loaded.policy.actor_learning_rate == 1e-4
         assert _rates(loaded) == (1e-4, 1e-3)
         loaded.set_env(model.get_env())
