@@ -195,6 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
     ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick")
+    ap.add_argument("--from", dest="from_", metavar="NAME",
+                    help="continue probe NAME's run (a copy, in runs/probes/<name>) to --steps; "
+                         "its --set must be the same")
     ap.add_argument("--table", action="store_true",
                     help="only write the table of the committed probes (README.md there)")
     args = ap.parse_args(argv)
@@ -215,9 +218,14 @@ def main(argv: list[str] | None = None) -> int:
     run_dir, out = run_root / args.name, out_root / args.name
     if args.quick and run_dir.exists():
         shutil.rmtree(run_dir)
+    cpu_before = 0.0
+    if args.from_:
+        shutil.copytree(run_root / args.from_, run_dir)
+        before = json.loads((out_root / args.from_ / "evaluation.json").read_text())
+        cpu_before = before["probe"]["train_cpu_s"]
     t0 = time.process_time()
-    result = run_training(config, run_dir, progress_bar=False)
-    cpu_s = time.process_time() - t0
+    result = run_training(config, run_dir, resume=bool(args.from_), progress_bar=False)
+    cpu_s = cpu_before + time.process_time() - t0
     if result.model_path is None:
         print("the run did not finish", file=sys.stderr)
         return 1
