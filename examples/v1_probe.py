@@ -43,6 +43,8 @@ from sb3_flocking.training import run_training
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = 3 * 2**20
+#: First seed of the fresh check (``--fresh``): apart from the held-out seeds that chose.
+FRESH_SEED = 2_000_000
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -142,10 +144,16 @@ def table(folder: Path) -> str:
             both = [e["time_to_flock"] / best[1][e["seed"]] for e in data["episodes"]["policy"]
                     if e["flocked"] and e["seed"] in best[1]]
             x_best = f"{sum(both) / len(both):.2f} ({len(both)})" if both else "n/a"
+        fresh = "-"
+        if (path.parent / "fresh.json").is_file():
+            f = json.loads((path.parent / "fresh.json").read_text())["probe"]
+            fresh = (f"{pct(f['flocked'])} ({pct(f['interval'][0])}-{pct(f['interval'][1])}), "
+                     f"{f['time_to_flock'] or float('nan'):.0f} vs {f['middle_time_to_flock']:.0f}")
         train = json.loads((path.parent / "config.json").read_text())["train"]
         actor = train.get("actor_learning_rate") or train["learning_rate"]
         rows.append(
-            f"| {path.parent.name} | {train['env']['observation']} | {train['optimizer']} | "
+            f"| {path.parent.name} | {train['env']['action_mode']} | "
+            f"{train['env']['observation']} | {train['optimizer']} | "
             f"{train['learning_rate']:g} | {actor:g} | {train['gamma']:g} | "
             f"{train.get('policy_delay', 1)}, {train.get('target_policy_noise', 0.0):g} | "
             f"{train.get('actor_saturation_penalty', 0.0):g} | "
@@ -154,14 +162,15 @@ def table(folder: Path) -> str:
             f"{pct(p['interval'][1])}) | {p['time_to_flock'] or float('nan'):.0f} | "
             f"{pct(p['middle_flocked'])} | {p['middle_time_to_flock']:.0f} | "
             f"{p['x_middle'] or float('nan'):.2f} ({p['paired_swarms']}) | {x_best} | "
-            f"{p['train_cpu_s'] / 60:.1f} |")
+            f"{p['train_cpu_s'] / 60:.1f} | {fresh} |")
     commands = [json.loads(p.read_text())["probe"]["command"]
                 for p in sorted(folder.glob("*/evaluation.json"))]
     head = [
-        "# DDPG probes on AESFlock-v1 (N = 25, collective)",
+        "# DDPG probes on AESFlock-v1 and AESFlockIndividual-v1 (N = 25)",
         "",
         "Written by `.venv/bin/python examples/v1_probe.py --table` from the `evaluation.json`",
-        "of each folder. Each run is `TrainConfig.for_env(\"AESFlock-v1\")` (the flocking",
+        "of each folder. Each run is `TrainConfig.for_env(\"AESFlock-v1\")` (`indiv_*`:",
+        "`AESFlockIndividual-v1`, 75 gains; the flocking",
         "recipe: w_a 0, gradient clipping at 10, 4 swarms, OU noise 0.2, batch 32, 1000 random",
         "steps first) with the changes in its command; one torch thread. Each model is judged",
         "on the 100 held-out swarms 1,000,000-1,000,099 (deterministic actions), beside the",
@@ -171,7 +180,9 @@ def table(folder: Path) -> str:
         "middle of the box's on the swarms where both flocked (their number in brackets); x best:",
         "the same against the best constant gains of `examples/v1_baselines.py`'s grid search",
         "(results/v1/baselines_n25.json). CPU: the training's CPU-minutes (the machine's 2",
-        "cores were shared with other jobs).",
+        "cores were shared with other jobs). Fresh seeds: the model judged again on swarms",
+        "2,000,000-2,000,099, which chose nothing (`--fresh NAME ...`), with the middle of the box's",
+        "time on them.",
         "",
     ]
     if best is not None:
@@ -181,12 +192,12 @@ def table(folder: Path) -> str:
                  f"{pct(len(times) / len(seeds))} % ({pct(lo)}-{pct(hi)}), time "
                  f"{sum(times) / len(times):.0f}.", ""]
     head += [
-        "| probe | observation | optimiser | critic lr | actor lr | gamma | TD3 delay, noise "
+        "| probe | mode | observation | optimiser | critic lr | actor lr | gamma | TD3 delay, noise "
         "| saturation penalty "
         "| seed | env steps "
         "| flocked % (95 % CI) | time | middle % | middle time | x middle (swarms) "
-        "| x best (swarms) | CPU min |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| x best (swarms) | CPU min | fresh seeds: flocked %, time vs middle |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     return "\n".join(head + rows + ["", "Commands:", "", "```bash", *commands, "```", ""])
 
@@ -203,9 +214,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--from", dest="from_", metavar="NAME",
                     help="continue probe NAME's run (a copy, in runs/probes/<name>) to --steps; "
                          "its --set must be the same")
+    ap.add_argument("--fresh", nargs="*", metavar="NAME", default=None,
+                    help="only evaluate these probes again on fresh seeds 2,000,000-2,000,099, "
+                         "never used to choose a setting (fresh.json in their folders)")
     ap.add_argument("--table", action="store_true",
                     help="only write the table of the committed probes (README.md there)")
     args = ap.parse_args(argv)
+    if args.fresh is not None:
+        for name in args.fresh:
+            folder = ROOT / "results" / "agents" / "probes" / name
+            ev = evaluate_model(load_flock_model(folder / "model.zip"), episodes=args.episodes,
+                                seed=FRESH_SEED)
+            summary = probe_summary(ev, math.nan)
+            del summary["train_cpu_s"]
+            (folder / "fresh.json").write_text(json.dumps(
+                {"seeds": list(ev.seeds), "probe": summary, **ev.to_dict()}, indent=1) + "\n")
+            print(name, json.dumps(summary))
+        return 0
     if args.table:
         path = ROOT / "results" / "agents" / "probes" / "README.md"
         path.write_text(table(path.parent))
