@@ -28,6 +28,7 @@ from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
 from .settings import TRAIN
+from .validation import finite
 
 #: Kernel sizes of the three convolutions (paper IV-B: "a filter size of 3 for the first
 #: convolution layer and 2 for the following").
@@ -98,6 +99,70 @@ def clip_gradients(optimizer: th.optim.Optimizer, max_norm: float) -> None:
         return step(*args, **kwargs)
 
     optimizer.step = clipped_step  # type: ignore[method-assign]
+
+
+def fix_learning_rate(optimizer: th.optim.Optimizer, learning_rate: float) -> None:
+    """Make every ``optimizer.step()`` use ``learning_rate``, whatever the algorithm set.
+
+    SB3's DDPG and TD3 have one learning rate: before each round of gradient steps they set
+    it on both optimisers (``_update_learning_rate``). This patches the one optimiser, as
+    :func:`clip_gradients` does, so that its state dict and saving stay the optimiser's own.
+    """
+    step = optimizer.step
+
+    def fixed_lr_step(*args: Any, **kwargs: Any) -> Any:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate
+        return step(*args, **kwargs)
+
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate
+    optimizer.step = fixed_lr_step  # type: ignore[method-assign]
+
+
+#: Pre-tanh magnitude beyond which ``actor_saturation_penalty`` acts: tanh(3) = 0.995, so
+#: the actor can still reach within half a per cent of each bound of the box.
+SATURATION_BOUND = 3.0
+
+
+class _PenaltyGradient(th.autograd.Function):
+    """Identity forward; backward adds the gradient of
+    ``weight * mean(relu(|x| - bound) ** 2)``."""
+
+    @staticmethod
+    def forward(ctx: Any, x: th.Tensor, weight: float, bound: float) -> th.Tensor:
+        ctx.save_for_backward(x)
+        ctx.weight, ctx.bound = weight, bound
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, None, None]:
+        (x,) = ctx.saved_tensors
+        excess = (x.abs() - ctx.bound).clamp(min=0.0) * x.sign()
+        return grad + 2.0 * ctx.weight * excess / x.numel(), None, None
+
+
+class SaturationPenalty(nn.Module):
+    """Sits before the actor's tanh: the identity going forward, and going backward the
+    gradient of ``weight * mean(relu(|pre-tanh| - bound) ** 2)`` added to the actor's loss,
+    which pulls a saturated output (where tanh's gradient vanishes) back into the range where
+    the critic's gradient reaches it. No parameters, so the state dict is unchanged.
+
+    :param weight: the penalty's weight.
+    :param bound: the pre-tanh magnitude it starts at (:data:`SATURATION_BOUND`).
+    """
+
+    def __init__(self, weight: float, bound: float = SATURATION_BOUND) -> None:
+        super().__init__()
+        self.weight, self.bound = float(weight), float(bound)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if not x.requires_grad:
+            return x
+        return _PenaltyGradient.apply(x, self.weight, self.bound)
+
+    def extra_repr(self) -> str:
+        return f"weight={self.weight:g}, bound={self.bound:g}"
 
 
 class FlockCNN(BaseFeaturesExtractor):
@@ -214,6 +279,14 @@ class FlockPolicy(TD3Policy):
     :param max_grad_norm: clip the gradient of each network to this global norm before every
         optimiser step (``torch.nn.utils.clip_grad_norm_``); ``None`` (the paper) clips
         nothing. The individual mode needs it: docs/training.md, "A stable individual mode".
+    :param actor_learning_rate: the actor's learning rate, apart from the critic's (which is
+        the algorithm's ``learning_rate``, as in Lillicrap et al.'s DDPG: 1e-4 for the
+        actor, 1e-3 for the critic); ``None`` (the paper) gives both networks the
+        algorithm's rate (:func:`fix_learning_rate`). Saved with the policy's arguments, so
+        a loaded or resumed model keeps it.
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3 (:class:`SaturationPenalty`), added to the actor's loss; 0 (the paper)
+        adds none.
     """
 
     def __init__(
@@ -233,6 +306,8 @@ class FlockPolicy(TD3Policy):
         actor_final_init: float = PAPER_ACTOR_FINAL_INIT,
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
         max_grad_norm: float | None = None,
+        actor_learning_rate: float | None = None,
+        actor_saturation_penalty: float = 0.0,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -249,6 +324,11 @@ class FlockPolicy(TD3Policy):
         ):
             raise ValueError(f"max_grad_norm must be None or a finite number > 0, got {max_grad_norm!r}")
         self.max_grad_norm = None if max_grad_norm is None else float(max_grad_norm)
+        self.actor_saturation_penalty = finite("actor_saturation_penalty",
+                                               actor_saturation_penalty, non_negative=True)
+        self.actor_learning_rate = (None if actor_learning_rate is None else
+                                    finite("actor_learning_rate", actor_learning_rate,
+                                           positive=True))
         for name, value in (("actor_final_init", actor_final_init),
                             ("critic_final_init", critic_final_init)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -279,10 +359,16 @@ class FlockPolicy(TD3Policy):
         if self.max_grad_norm is not None:
             clip_gradients(self.actor.optimizer, self.max_grad_norm)
             clip_gradients(self.critic.optimizer, self.max_grad_norm)
+        if self.actor_learning_rate is not None:
+            fix_learning_rate(self.actor.optimizer, self.actor_learning_rate)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         actor = super().make_actor(features_extractor)
         _paper_init_mlp(actor.mu, self.actor_final_init)
+        if self.actor_saturation_penalty > 0:
+            *layers, tanh = actor.mu
+            actor.mu = nn.Sequential(*layers, SaturationPenalty(self.actor_saturation_penalty),
+                                     tanh)
         return actor
 
     def make_critic(
@@ -299,6 +385,8 @@ class FlockPolicy(TD3Policy):
             actor_final_init=self.actor_final_init,
             critic_final_init=self.critic_final_init,
             max_grad_norm=self.max_grad_norm,
+            actor_learning_rate=self.actor_learning_rate,
+            actor_saturation_penalty=self.actor_saturation_penalty,
             normalize_images=self.normalize_images,
         )
         return data

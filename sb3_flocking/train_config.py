@@ -17,7 +17,7 @@ from typing import Any
 
 from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
-from .recipes import recipe
+from .recipes import BY_REWARD, with_recipe  # noqa: F401 (BY_REWARD: re-exported)
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
@@ -29,8 +29,8 @@ NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 #: Fields that may change when a run is resumed (the rest define the run).
 RESUMABLE: frozenset[str] = frozenset({"total_steps", "checkpoint_every", "device", "threads"})
-#: What the reward's recipe sets where a field is None (:mod:`sb3_flocking.recipes`).
-BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs")
+# BY_REWARD, what the reward's recipe sets where a field is None, is declared in
+# sb3_flocking.recipes and re-exported here.
 
 #: The env fields that a run's settings expose (the rest keep FlockConfig's defaults).
 ENV_FIELDS: tuple[str, ...] = ("n_robots", "action_mode", "reward_weights", "reward",
@@ -74,7 +74,8 @@ class TrainConfig:
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
-    :param learning_rate: both networks (paper: 1e-4).
+    :param learning_rate: both networks (paper: 1e-4); the critic's alone when
+        ``actor_learning_rate`` is given.
     :param batch_size: minibatch (paper: 32).
     :param buffer_size: replay buffer size.
     :param checkpoint_every: env steps between checkpoints (0: only at the end and on a
@@ -87,6 +88,19 @@ class TrainConfig:
         None: the reward's recipe (0 for the paper, 10 for flocking); see
         :class:`~sb3_flocking.FlockPolicy`.
     :param gamma: the discount factor (the paper gives none; SB3's DDPG default).
+    :param actor_learning_rate: the actor's learning rate, apart from the critic's
+        ``learning_rate`` (Lillicrap et al.: 1e-4 against 1e-3); None (the default): the
+        same as ``learning_rate``, as in the paper (:class:`~sb3_flocking.FlockPolicy`).
+        It follows ``learning_rate`` while the two are equal: :meth:`replace` with a new
+        ``learning_rate`` moves an equal actor's rate with it. A ``config.json`` written
+        before the field existed loads with the two equal.
+    :param policy_delay: critic updates per actor and target update (1: DDPG; TD3: 2).
+    :param target_policy_noise: TD3's target policy smoothing: std of the noise on the
+        target actor's actions (normalised action space); 0: none, DDPG's.
+    :param target_noise_clip: that noise's clip.
+    :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
+        beyond +-3, against a saturated actor (:class:`~sb3_flocking.policies.SaturationPenalty`);
+        0: none.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -114,6 +128,18 @@ class TrainConfig:
                           choices=OPTIMIZERS)
     max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
     gamma: float = setting(TRAIN.gamma, "discount factor")
+    actor_learning_rate: float | None = setting(
+        None, "the actor's own learning rate, the learning rate then the critic's "
+              "(unless given: the learning rate, for both)")
+    policy_delay: int = setting(TRAIN.policy_delay,
+                                "critic updates per actor and target update (TD3: 2)", low=1)
+    target_policy_noise: float = setting(
+        TRAIN.target_policy_noise, "std of the noise on the target's actions (TD3: 0.2; 0: none)")
+    target_noise_clip: float = setting(TRAIN.target_noise_clip,
+                                       "clip of the target's action noise (TD3: 0.5)")
+    actor_saturation_penalty: float = setting(
+        TRAIN.actor_saturation_penalty, "weight of a penalty on the actor's pre-tanh beyond "
+                                        "+-3 (0: none)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -122,19 +148,23 @@ class TrainConfig:
         if self.env.grid_shape[0] != self.env.grid_shape[1] or not is_square_swarm(self.env.n_robots):
             raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
         _choice("noise", self.noise, NOISE_TYPES)
-        defaults = recipe(self.env.reward)  # what the reward implies where nothing is given
+        # What the reward implies where nothing is given.
+        filled = with_recipe(self.env.reward, {n: getattr(self, n) for n in BY_REWARD})
         for name in BY_REWARD:
-            if getattr(self, name) is None:
-                set_(name, getattr(defaults, name))
+            set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
-                     "threads", "seed", "learning_starts", "checkpoint_every"):
+                     "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
+        set_("actor_learning_rate", self.learning_rate if self.actor_learning_rate is None
+             else _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         set_("max_grad_norm", _finite("max_grad_norm", self.max_grad_norm, non_negative=True))
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))
+        for name in ("target_policy_noise", "target_noise_clip", "actor_saturation_penalty"):
+            set_(name, _finite(name, getattr(self, name), non_negative=True))
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:
@@ -161,8 +191,11 @@ class TrainConfig:
 
         A new reward also brings its recipe's :data:`BY_REWARD` fields and its observation,
         unless the same call gives them: ``TrainConfig().replace(reward="flocking")`` is
-        ``TrainConfig(env=FlockConfig(reward="flocking"))``.
+        ``TrainConfig(env=FlockConfig(reward="flocking"))``. A new ``learning_rate`` also
+        sets an actor's rate equal to the old one, unless the same call gives it.
         """
+        if "learning_rate" in changes and self.actor_learning_rate == self.learning_rate:
+            changes.setdefault("actor_learning_rate", None)  # None: the learning rate
         env = {k: changes.pop(k) for k in ENV_FIELDS if k in changes}
         if env.get("reward", self.env.reward) != self.env.reward:
             for name in BY_REWARD:
