@@ -103,7 +103,8 @@ def main() -> None:
         {"seeds": [SEEDS[0], SEEDS[-1]], "gains": list(MID_GAINS), "time": 1000.0,
          "thresholds": THRESHOLDS, "setups": results}, indent=1))
 
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.2))
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.4))
+    axes = axes.ravel()
     for ax, key in zip(axes, ("sheet_area", "min_cell_area", "nearest_neighbour", "speed")):
         for label in SETUPS:
             v = np.asarray(results[label][key])
@@ -117,7 +118,7 @@ def main() -> None:
     axes[0].legend(fontsize=7, loc="upper left")
     fig.suptitle("end of 1000 time units, middle of the box, N = 25, held-out seeds")
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "figures" / "v1_criterion.png", dpi=70)  # 980 px wide
+    fig.savefig(ROOT / "docs" / "figures" / "v1_criterion.png", dpi=90)
     print("\n".join(lines))
 
 

@@ -87,20 +87,20 @@ def main() -> None:
     for env_id in ("AESFlock-v0", "AESFlock-v1"):
         f, _ = episode(env_id, 10.0)
         rows.append([f[min(len(f) - 1, t // 10)] for t in picks])
-    fig, axes = plt.subplots(2, len(picks), figsize=(2.2 * len(picks), 4.8))  # 13.2 in
+    # two rows of three frames per version, so that the figure fits the docs' column
+    fig, axes = plt.subplots(4, 3, figsize=(6.6, 9.4))
     for r, (label, row) in enumerate(zip(("v0: lattice4, Euler dt = 1", "v1: triangular, Heun "
                                           "dt = 0.25"), rows)):
         for c, (t, frame) in enumerate(zip(picks, row)):
-            ax = axes[r, c]
+            ax = axes[2 * r + c // 3, c % 3]
             ax.imshow(frame)
             ax.set_xticks([])
             ax.set_yticks([])
-            if r == 0:
-                ax.set_title(f"t = {t}")
-        axes[r, 0].set_ylabel(label)
-    fig.suptitle(f"middle of the box, N = 25, held-out seed {SEED:,}")
+            ax.set_title(f"{label.split(':')[0]}, t = {t}", fontsize=9)
+        axes[2 * r, 0].set_ylabel(label, fontsize=9)
+    fig.suptitle(f"middle of the box, N = 25, held-out seed {SEED:,}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(FIG / "v0_v1_strip.png", dpi=72)  # 950 px: the docs column
+    fig.savefig(FIG / "v0_v1_strip.png", dpi=90)
     print("wrote", FIG / "flock.gif", FIG / "v0_v1_strip.png")
 
 
