@@ -31,18 +31,28 @@ def nearest(zs):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
-def _springs(z, robot_k, link_k, first, second, rest, out, lengths):
-    """Eq. 3 at ``z`` into ``out`` (and the link lengths into ``lengths``)."""
+def _springs(z, robot_k, link_k, first, second, inv_rest, out, lengths):
+    """Eq. 3 at ``z`` into ``out`` (and the link lengths into ``lengths``); ``inv_rest`` is
+    1 / l_ij, computed once per decision."""
     out[:] = 0.0
+    # Links come sorted by their first robot: its pulls add up in a local sum, written once,
+    # so that consecutive links do not wait on each other's store to out[i].
+    current, acc = -1, 0j
     for m in range(len(first)):
         i, j = first[m], second[m]
+        if i != current:
+            if current >= 0:
+                out[current] += acc
+            current, acc = i, 0j
         r = z[i] - z[j]
         length = math.sqrt(r.real * r.real + r.imag * r.imag)
         lengths[m] = length
         if length > 0.0:  # -(|r| - l) / (l |r|) = 1 / |r| - 1 / l
-            push = (link_k[m] * (1.0 / length - 1.0 / rest[m])) * r
-            out[i] += push
+            push = (link_k[m] * (1.0 / length - inv_rest[m])) * r
+            acc += push
             out[j] -= push
+    if current >= 0:
+        out[current] += acc
     for i in range(len(out)):
         out[i] *= robot_k[i]
 
@@ -58,18 +68,32 @@ def _wrap(a):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
-def _project(f, d_r, angle, heading):
-    """g = f + D_r e (the random force), the heading vector n and g conj(n) (g . n in its
+def _project(f, d_r, angle, nh):
+    """g = f + D_r e (the random force) and g conj(n) for the heading vector n (g . n in its
     real part, g . n_perp in its imaginary part), as integrators._rates reads them."""
     g = f
     if d_r != 0.0:
         g += d_r * complex(math.cos(angle), math.sin(angle))
-    nh = complex(math.cos(heading), math.sin(heading))
-    return g, nh, g * nh.conjugate()
+    return g, g * nh.conjugate()
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
-def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt, d_r,
+def _turned(nh, delta, heading):
+    """exp(i heading) for heading = arg(nh) + delta: nh turned by delta, through the Taylor
+    series of exp(i delta) to its 13th power where |delta| < 0.25 (the remainder is below
+    1e-19: the same to rounding as cos and sin, at a third of their cost), else cos and sin."""
+    if abs(delta) < 0.25:
+        d2 = delta * delta
+        c = 1.0 - d2 / 2 * (1.0 - d2 / 12 * (1.0 - d2 / 30 * (1.0 - d2 / 56 * (
+            1.0 - d2 / 90 * (1.0 - d2 / 132)))))
+        s = delta * (1.0 - d2 / 6 * (1.0 - d2 / 20 * (1.0 - d2 / 42 * (1.0 - d2 / 72 * (
+            1.0 - d2 / 110 * (1.0 - d2 / 156))))))
+        return nh * complex(c, s)
+    return complex(math.cos(heading), math.sin(heading))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)
+def advance(z, theta, robot_k, link_k, beta, alpha, first, second, inv_rest, v0, dt, d_r,
             d_theta, code, noise_angle, noise_xi, forces, lengths):
     """``noise_xi.shape[0]`` physics steps in place on ``z`` and ``theta``; the forces and
     link lengths at the end into ``forces`` and ``lengths`` (see kernels.advance)."""
@@ -80,31 +104,38 @@ def advance(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt,
     th1 = np.empty(n)
     dz0 = np.empty_like(z)
     dth0 = np.empty(n)
-    _springs(z, robot_k, link_k, first, second, rest, forces, lengths)
+    n0 = np.empty_like(z)  # Heun: the heading vectors at the step's start
+    turn = np.empty(n)  # ... and the predictor's turn of each heading
+    _springs(z, robot_k, link_k, first, second, inv_rest, forces, lengths)
     for s in range(noise_xi.shape[0]):
         for i in range(n):
             angle = noise_angle[s, i] if d_r != 0.0 else 0.0
-            g, nh, gn = _project(forces[i], d_r, angle, theta[i])
+            nh = complex(math.cos(theta[i]), math.sin(theta[i]))
+            g, gn = _project(forces[i], d_r, angle, nh)
             kick = sigma * noise_xi[s, i]
             if code == 0:  # explicit Euler
                 z[i] = z[i] + dt * ((v0 + alpha[i] * gn.real) * nh)
                 theta[i] = _wrap(theta[i] + dt * (beta[i] * gn.imag) + kick)
             elif code == 1:  # semi-implicit: the heading first, then along the new one
-                t = theta[i] + dt * beta[i] * gn.imag + kick
-                nn = complex(math.cos(t), math.sin(t))
+                delta = dt * beta[i] * gn.imag + kick
+                t = theta[i] + delta
+                nn = _turned(nh, delta, t)
                 z[i] = z[i] + dt * (v0 + alpha[i] * (g * nn.conjugate()).real) * nn
                 theta[i] = _wrap(t)
             else:  # Heun: the predictor here, the corrector below
                 dz0[i] = (v0 + alpha[i] * gn.real) * nh
                 dth0[i] = beta[i] * gn.imag
                 z1[i] = z[i] + dt * dz0[i]
-                th1[i] = theta[i] + dt * dth0[i] + kick
+                turn[i] = dt * dth0[i] + kick
+                th1[i] = theta[i] + turn[i]
+                n0[i] = nh
         if code == 2:
-            _springs(z1, robot_k, link_k, first, second, rest, f1, lengths)
+            _springs(z1, robot_k, link_k, first, second, inv_rest, f1, lengths)
             for i in range(n):
                 angle = noise_angle[s, i] if d_r != 0.0 else 0.0
-                _, nh, gn = _project(f1[i], d_r, angle, th1[i])
+                nh = _turned(n0[i], turn[i], th1[i])
+                _, gn = _project(f1[i], d_r, angle, nh)
                 z[i] = z[i] + 0.5 * dt * (dz0[i] + (v0 + alpha[i] * gn.real) * nh)
                 theta[i] = _wrap(theta[i] + 0.5 * dt * (dth0[i] + beta[i] * gn.imag)
                                  + sigma * noise_xi[s, i])
-        _springs(z, robot_k, link_k, first, second, rest, forces, lengths)
+        _springs(z, robot_k, link_k, first, second, inv_rest, forces, lengths)

@@ -66,6 +66,6 @@ def advance(
     forces = np.empty_like(z)
     lengths = np.empty(len(first))
     z, theta = z.copy(), theta.copy()
-    kernel(z, theta, robot_k, link_k, beta, alpha, first, second, rest, v0, dt, d_r, d_theta,
+    kernel(z, theta, robot_k, link_k, beta, alpha, first, second, 1.0 / rest, v0, dt, d_r, d_theta,
            CODES[integrator], noise_angle, noise_xi, forces, lengths)
     return z, theta, forces, lengths
