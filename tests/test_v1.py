@@ -404,3 +404,14 @@ def test_the_rl_zoo3_file_trains_v1_on_its_recipe():
     assert v1["env_wrapper"][0]["sb3_flocking.zoo.action_mean_reward"]["weight"] == 0.0
     assert v1["n_envs"] == 4 and "max_grad_norm=10.0" in v1["policy_kwargs"]
     assert "n_envs" not in v0 and "policy_kwargs" not in v0
+
+
+def test_the_env_takes_a_flock_config_or_its_arguments():
+    config = FlockConfig(n_robots=9, **V1)
+    env = AESFlockEnv(config)
+    assert env.config is config and env.action_space.shape == (3,)
+    assert AESFlockEnv(n_robots=9, **V1).config == config  # the same task, from keywords
+    with pytest.raises(TypeError, match="pass either config or the FlockConfig arguments"):
+        AESFlockEnv(config, n_robots=9)
+    with pytest.raises(TypeError, match="config must be a FlockConfig"):
+        AESFlockEnv({"n_robots": 9})
