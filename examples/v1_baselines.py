@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 from sb3_flocking import FlockConfig, baselines
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_closed_loop, run_constant_gains, run_paired
+from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.feedback import FeedbackLaw, search_feedback_law
 from sb3_flocking.settings import EVAL
@@ -46,16 +46,6 @@ TRAIN_SEEDS = list(range(20))
 PHASES = 4
 #: DDPG's budget in the v0 tables: the paper's 100 training episodes.
 BUDGET = 100
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The 95 % Wilson score interval of k successes in n trials."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -71,7 +61,7 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float:
 def summary(r, ref=None) -> dict:
     f = r.flocked.ravel()
     t = r.time_to_flock.ravel()
-    lo, hi = wilson(int(f.sum()), f.size)
+    lo, hi = wilson_interval(int(f.sum()), f.size)
     out = {"flocked": float(f.mean()), "interval": [lo, hi],
            "time_to_flock": float(t[f].mean()) if f.any() else None,
            "diverged": int(r.diverged.sum()), "episodes": int(f.size),

@@ -37,6 +37,7 @@ from typing import Any
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.modelspec import load_flock_model
 from sb3_flocking.runfiles import save_small_model
+from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.settings import EVAL
 from sb3_flocking.train_config import ENV_FIELDS, TrainConfig
 from sb3_flocking.training import run_training
@@ -45,14 +46,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = 3 * 2**20
 #: First seed of the fresh check (``--fresh``): apart from the held-out seeds that chose.
 FRESH_SEED = 2_000_000
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The 95 % Wilson score interval of k successes in n trials."""
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -91,9 +84,9 @@ def probe_summary(ev: Any, cpu_s: float) -> dict[str, Any]:
     mean = lambda xs: sum(xs) / len(xs) if xs else None  # noqa: E731
     return {
         "episodes": n,
-        "flocked": k / n, "interval": list(wilson(k, n)),
+        "flocked": k / n, "interval": list(wilson_interval(k, n)),
         "time_to_flock": mean(tp),
-        "middle_flocked": kb / n, "middle_interval": list(wilson(kb, n)),
+        "middle_flocked": kb / n, "middle_interval": list(wilson_interval(kb, n)),
         "middle_time_to_flock": mean(tb),
         "paired_swarms": len(both),
         "x_middle": mean([p / b for p, b in both]),
@@ -187,7 +180,7 @@ def table(folder: Path) -> str:
     ]
     if best is not None:
         times = list(best[1].values())
-        lo, hi = wilson(len(times), len(seeds))
+        lo, hi = wilson_interval(len(times), len(seeds))
         head += [f"Best constant gains {best[0]} on the same swarms: flocked "
                  f"{pct(len(times) / len(seeds))} % ({pct(lo)}-{pct(hi)}), time "
                  f"{sum(times) / len(times):.0f}.", ""]

@@ -52,17 +52,8 @@ def spring_forces(
     """The spring forces (N,) and link lengths (M,) at ``z``: eq. 3 with robot i's gain
     k_i, or with ``per_link`` gains (:func:`link_gains`) so that f_ij = -f_ji holds for any
     per-robot k (Newton's third law: the sheet cannot push itself)."""
-    if per_link is None:
-        s = model.springs(z, topology)
-        return s.forces(k), s.lengths
-    r = z.take(topology.first) - z.take(topology.second)
-    length = np.abs(r)
-    rest = topology.rest_lengths
-    c = np.divide(rest - length, rest * length, out=np.zeros(length.shape), where=length > 0.0)
-    push = (c * per_link) * r
-    both_ends = np.concatenate((push, -push)).view(np.float64)
-    total = np.bincount(topology._scatter, weights=both_ends, minlength=2 * topology.n_total)
-    return total.view(np.complex128), length
+    s = model.springs(z, topology, per_link)
+    return (s.forces(k) if per_link is None else s.unit_forces), s.lengths
 
 
 def advance(

@@ -223,18 +223,22 @@ class Springs:
         return k * self.unit_forces
 
 
-def springs(z: np.ndarray, topology: Topology) -> Springs:
+def springs(z: np.ndarray, topology: Topology, link_gains: np.ndarray | None = None) -> Springs:
     """Eq. 3 with k = 1:  f_i / k_i = sum_j -(1/l_ij) (|r_ij| - l_ij) r_ij / |r_ij|.
 
     Each link (i, j) pushes i by c r_ij and j by -c r_ij with c = -(|r| - l) / (l |r|),
     so for equal gains f_ij = -f_ji exactly. Coincident robots (|r| = 0) have no defined
     direction; their link contributes nothing until they separate.
+
+    :param link_gains: (M,) a gain per link, which scales both of its pushes (the v1
+        individual mode: f_ij = -f_ji for any per-robot k); ``unit_forces`` are then the
+        forces themselves (robot gain 1).
     """
-    links, rest = topology.links, topology.rest_lengths
+    rest = topology.rest_lengths
     r = z.take(topology.first) - z.take(topology.second)  # take: 2x fancy indexing
     length = np.abs(r)
     c = np.divide(rest - length, rest * length, out=np.zeros(length.shape), where=length > 0.0)
-    push = c * r
+    push = c * r if link_gains is None else (c * link_gains) * r
     both_ends = np.concatenate((push, -push)).view(np.float64)  # (x, y) pairs, i's then j's
     total = np.bincount(topology._scatter, weights=both_ends, minlength=2 * topology.n_total)
     return Springs(unit_forces=total.view(np.complex128), lengths=length)

@@ -81,9 +81,8 @@ def triangular_links(rows: int, cols: int, spacing: float) -> tuple[np.ndarray, 
     else:
         cells = triangle_cells(rows, cols, "triangular")
         edges = np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]])
-        links = np.unique(np.sort(edges, axis=1), axis=0)
-    order = np.lexsort((links[:, 1], links[:, 0]))
-    links = links[order].astype(np.int64)
+        links = np.unique(np.sort(edges, axis=1), axis=0)  # sorted rows, as lexsort would
+    links = links.astype(np.int64)
     return links, np.full(len(links), float(spacing))
 
 
@@ -103,11 +102,15 @@ def signed_triangle_areas(z: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return 0.5 * ((b - a).conj() * (c - a)).imag
 
 
-def ring_area(z: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """Signed (shoelace) area inside the polygon ``z[..., ring]``, per leading index."""
+def ring_area(z: np.ndarray, ring: np.ndarray, successor: np.ndarray | None = None) -> np.ndarray:
+    """Signed (shoelace) area inside the polygon ``z[..., ring]``, per leading index.
+
+    :param successor: ``np.roll(ring, -1)``, the next robot of each, where the caller keeps it.
+    """
+    successor = np.roll(ring, -1) if successor is None else successor
     # A contiguous product, so that every row sums in the same order whatever the batch
     # size: a swarm of a batch gets a lone swarm's area to the bit.
-    terms = (z[..., ring].conj() * z[..., np.roll(ring, -1)]).imag.copy()
+    terms = (z[..., ring].conj() * z[..., successor]).imag.copy()
     return 0.5 * np.add.reduce(terms, axis=-1)
 
 
@@ -140,9 +143,8 @@ class SheetShape:
         * the smallest distance between any two robots of the swarm, in spacings.
         """
         zs = z.reshape(n_swarms, self.n)
-        if self.ring_rest > 0.0:  # ring_area, with the ring's successors precomputed
-            terms = (zs[:, self.ring].conj() * zs[:, self._ring_next]).imag.copy()
-            area = 0.5 * np.add.reduce(terms, axis=1) / self.ring_rest
+        if self.ring_rest > 0.0:
+            area = ring_area(zs, self.ring, self._ring_next) / self.ring_rest
         else:
             area = np.ones(n_swarms)
         if len(self.cells):

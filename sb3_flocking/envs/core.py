@@ -219,11 +219,12 @@ class SwarmBatch:
             if u is not None:
                 rng.random(out=u[b])
             rng.standard_normal(out=xi[b])
-        angle = None if u is None else (u * model.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
+        if u is not None:  # the uniform draws as angles in [-pi, pi), one row per physics step
+            u = (u * model.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
         with np.errstate(all="ignore"):
             self.z, self.headings, forces, lengths = integrators.advance(
                 self.z, self.headings, gains, self.topology, self.params, c.integrator,
-                angle, xi.transpose(1, 0, 2).reshape(m, -1),
+                u, xi.transpose(1, 0, 2).reshape(m, -1),
                 symmetric=c.spring_gain == "link" and c.actions.per_robot,
             )
             self._springs = model.Springs(unit_forces=forces, lengths=lengths)  # lengths only
