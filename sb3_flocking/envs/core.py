@@ -12,6 +12,7 @@ import numpy as np
 from .. import integrators, model, sheet
 from ..criterion import CRITERION, Order
 from .config import FlockConfig
+from .episodes import as_time
 from .rendering import caption
 
 #: Values reported for a swarm whose state stopped being finite, or whose mean spring force
@@ -379,8 +380,3 @@ class SwarmBatch:
         t = (self.shape_clocks if shape else self.clocks)[b].time
         return -1 if t is None else as_time(t * self.config.time_per_step)
 
-
-def as_time(t: float) -> float | int:
-    """A simulated time as an int where it is whole (every time of the v0 envs), else a float."""
-    r = round(t)
-    return int(r) if abs(t - r) < 1e-9 * max(1.0, abs(t)) else float(t)

@@ -105,10 +105,10 @@ class EpisodeResult:
             final_global_force=_float(d["final_global_force"]),
             final_alignment=_float(d["final_alignment"]),
             final_polarisation=_float(d["final_polarisation"]),
-            time_to_flock=-1 if ttf is None else _time(ttf),
+            time_to_flock=-1 if ttf is None else as_time(ttf),
             time_to_flock_shape=(None if "flocked_shape" not in d or d["flocked_shape"] is None
                                  else -1 if d.get("time_to_flock_shape") is None
-                                 else _time(d["time_to_flock_shape"])),
+                                 else as_time(d["time_to_flock_shape"])),
         )
         if "flocked" in d and bool(d["flocked"]) != episode.flocked:
             raise ValueError(
@@ -121,10 +121,12 @@ _DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_
               "time_to_flock", "return")
 
 
-def _time(x: Any) -> float | int:
-    """A time read from JSON: an int where it is whole (every v0 time), else a float."""
-    t = float(x)
-    return int(t) if t.is_integer() else t
+def as_time(t: float) -> float | int:
+    """A simulated time as an int where it is whole (every time of the v0 envs), else a float:
+    how the envs report times and how the records read them back from JSON."""
+    t = float(t)
+    r = round(t)
+    return int(r) if abs(t - r) < 1e-9 * max(1.0, abs(t)) else t
 
 
 def _float(x: Any) -> float:
