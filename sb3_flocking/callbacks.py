@@ -63,8 +63,11 @@ def count_csv_rows(path: str | os.PathLike[str]) -> int:
         return max(sum(1 for _ in csv.reader(f)) - 1, 0)
 
 
-def truncate_csv_after(path: str | os.PathLike[str], timesteps: int) -> int:
+def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
+                       fieldnames: tuple[str, ...] = CSV_FIELDS) -> int:
     """Drop the rows of episodes that ended after ``timesteps`` (for a resumed run).
+
+    :param fieldnames: the file's columns (a ``timesteps`` one among them).
 
     :return: the number of rows kept.
     """
@@ -77,7 +80,7 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int) -> int:
     if len(kept) != len(rows):
         tmp = path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(CSV_FIELDS))
+            w = csv.DictWriter(f, fieldnames=list(fieldnames))
             w.writeheader()
             w.writerows(kept)
         os.replace(tmp, path)

@@ -224,13 +224,14 @@ def paper_ddpg(
     env_kwargs: dict[str, Any] | None = None,
     threads: int | None = 1,
     max_episode_steps: int | None = None,
-    optimizer: str = TRAIN.optimizer,
+    optimizer: str | None = None,
     max_grad_norm: float | None = None,
+    learning_rate: float | None = None,
     actor_learning_rate: float | None = None,
     policy_delay: int = TRAIN.policy_delay,
     target_policy_noise: float = TRAIN.target_policy_noise,
     target_noise_clip: float = TRAIN.target_noise_clip,
-    actor_saturation_penalty: float = TRAIN.actor_saturation_penalty,
+    actor_saturation_penalty: float | None = None,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -249,11 +250,15 @@ def paper_ddpg(
     This is the one builder of the package's agent: :func:`build_model` (and so
     ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
     fields (:func:`paper_ddpg_kwargs`), so that the same settings give the same agent. The
-    settings that follow the reward (``action_weight``, ``max_grad_norm``, ``n_envs``) take
-    the recipe of the env's reward where they are None: with ``reward="paper"`` w_a = 1, no
-    clipping and one swarm (the paper's), with ``reward="flocking"`` w_a = 0, clipping at 10
-    and four swarms. ``n_envs`` follows the recipe only for an ID or a FlockConfig; an env
-    instance is one swarm, a VecEnv its own ``num_envs``.
+    settings that follow the reward (``action_weight``, ``max_grad_norm``, ``n_envs``,
+    ``optimizer``, ``learning_rate``, ``actor_learning_rate``, ``actor_saturation_penalty``)
+    take the recipe of the env's reward where they are None (:mod:`sb3_flocking.recipes`):
+    with ``reward="paper"`` w_a = 1, no clipping, one swarm, SGD at 1e-4 (the paper's); with
+    ``reward="flocking"`` (the v1 envs) w_a = 0, clipping at 10, four swarms, Adam at 1e-3
+    for the critic and 1e-4 for the actor, and the saturation penalty at 1. ``n_envs``
+    follows the recipe only for an ID or a FlockConfig; an env instance is one swarm, a
+    VecEnv its own ``num_envs``. The run's length and the model selection
+    (``total_steps``, ``select_every``) belong to :func:`~sb3_flocking.training.run_training`.
 
     :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
@@ -273,11 +278,15 @@ def paper_ddpg(
         coordinating than computing (the README's 300-step one-liner takes about 40 s on two
         cores instead of 2 s).
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
-    :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"`` (torch's defaults).
+    :param optimizer: ``"sgd"`` (the paper's, momentum 0.3) or ``"adam"`` (torch's defaults);
+        None: the reward's recipe.
     :param max_grad_norm: clip each network's gradient norm (:class:`FlockPolicy`); 0: no
         clipping; None: the reward's recipe.
-    :param actor_learning_rate: the actor's own learning rate; None, or the same as
-        ``learning_rate``: one rate for both networks (the paper's).
+    :param learning_rate: both networks' learning rate, or the critic's when
+        ``actor_learning_rate`` differs; None: the reward's recipe.
+    :param actor_learning_rate: the actor's own learning rate; the same as
+        ``learning_rate``: one rate for both networks (the paper's); None: the reward's
+        recipe.
     :param policy_delay: critic updates per update of the actor and the target networks
         (TD3's delayed actor updates: 2); 1, the default, is DDPG's.
     :param target_policy_noise: TD3's target policy smoothing: the std of the Gaussian
@@ -285,17 +294,26 @@ def paper_ddpg(
         action space [-1, 1]; 0, the default, is DDPG's none.
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
-        beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none.
+        beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none; None: the
+        reward's recipe.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
-        paper's (``learning_rate``, ``batch_size``, ``learning_starts``, ``policy_kwargs``,
+        paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
         ``actor_learning_rate``, ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
     if threads is not None:
         th.set_num_threads(_positive_int("threads", threads))
-    _choice("optimizer", optimizer, OPTIMIZERS)
     own = with_recipe(_env_config(env, env_kwargs).reward, dict(
-        action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs))
+        action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
+        optimizer=optimizer, learning_rate=learning_rate,
+        actor_learning_rate=actor_learning_rate,
+        actor_saturation_penalty=actor_saturation_penalty))
+    optimizer = _choice("optimizer", own["optimizer"], OPTIMIZERS)
+    learning_rate = own["learning_rate"]  # a float, or SB3's schedule (a callable)
+    if not callable(learning_rate):
+        learning_rate = _finite("learning_rate", learning_rate, positive=True)
+    actor_learning_rate, actor_saturation_penalty = (own["actor_learning_rate"],
+                                                     own["actor_saturation_penalty"])
     if n_envs is None and not isinstance(env, (str, FlockConfig)):
         own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
     max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
@@ -308,7 +326,7 @@ def paper_ddpg(
     )
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
     kwargs: dict[str, Any] = dict(
-        learning_rate=PAPER_LEARNING_RATE,
+        learning_rate=learning_rate,
         batch_size=PAPER_BATCH_SIZE,
         buffer_size=DEFAULT_BUFFER_SIZE,
         learning_starts=DEFAULT_LEARNING_STARTS,

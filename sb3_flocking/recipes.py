@@ -13,6 +13,18 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   (docs/training.md, "A stable individual mode").
 - ``n_envs`` 4: four swarms per step and one gradient step per four transitions, a 100,000-step
   run in a quarter of the paper's gradient steps (docs/performance.md).
+- ``optimizer="adam"``, ``learning_rate`` 1e-3 (the critic's) and ``actor_learning_rate``
+  1e-4: Lillicrap et al.'s DDPG rates. With the paper's SGD at 1e-4 the v1 agents flock but
+  take twice the best constant gains' time; with one Adam rate for both networks the actor's
+  tanh runs into a corner of the box and some seeds never leave it (docs/training.md,
+  "DDPG on v1").
+- ``actor_saturation_penalty`` 1: a penalty on the actor's pre-tanh outputs beyond +-3,
+  against the same saturation (the probes: 99, 84 % flocked over two seeds without it at
+  30,000 steps, 99 and 97 % with it at 60,000).
+- ``total_steps`` 60,000 and ``select_every`` 5,000: the v1 agents reach their best within
+  60,000 steps and then drift (seed 0: 99 % flocked at 60,000, 94 % at 100,000), so the run
+  is shorter and keeps the policy that did best on validation swarms
+  (:mod:`sb3_flocking.selection`), as ``best_model.zip``.
 
 :class:`~sb3_flocking.training.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
@@ -24,6 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .envs.config import OBSERVATION_OF_REWARD, REWARDS
+from .settings import TRAIN
 from .validation import choice
 
 
@@ -35,12 +48,24 @@ class Recipe:
     :param observation: ``"paper"`` or ``"relative"`` (see :class:`~sb3_flocking.AESFlockEnv`).
     :param max_grad_norm: clip each network's gradient to this norm; 0 clips nothing.
     :param n_envs: swarms stepped together in training.
+    :param optimizer: ``"sgd"`` (with momentum) or ``"adam"``.
+    :param learning_rate: both networks', or the critic's when ``actor_learning_rate`` is given.
+    :param actor_learning_rate: the actor's; None: ``learning_rate``.
+    :param actor_saturation_penalty: weight of the penalty on a saturated actor; 0: none.
+    :param total_steps: training length in env steps.
+    :param select_every: env steps between judgements on validation swarms; 0: none.
     """
 
     action_weight: float
     observation: str
     max_grad_norm: float
     n_envs: int
+    optimizer: str = TRAIN.optimizer
+    learning_rate: float = TRAIN.learning_rate
+    actor_learning_rate: float | None = None
+    actor_saturation_penalty: float = TRAIN.actor_saturation_penalty
+    total_steps: int = TRAIN.total_steps
+    select_every: int = TRAIN.select_every
 
 
 #: The paper's set-up (section IV).
@@ -48,13 +73,17 @@ PAPER_RECIPE = Recipe(action_weight=1.0, observation=OBSERVATION_OF_REWARD["pape
                       max_grad_norm=0.0, n_envs=1)
 #: This package's recipe for ``reward="flocking"`` (the module docstring says why).
 FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["flocking"],
-                         max_grad_norm=10.0, n_envs=4)
+                         max_grad_norm=10.0, n_envs=4, optimizer="adam", learning_rate=1e-3,
+                         actor_learning_rate=1e-4, actor_saturation_penalty=1.0,
+                         total_steps=60_000, select_every=5_000)
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS
 #: The training settings that the reward's recipe sets where they are None (the observation
 #: is the env's, :class:`~sb3_flocking.FlockConfig`).
-BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs")
+BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs", "optimizer",
+                               "learning_rate", "actor_learning_rate",
+                               "actor_saturation_penalty", "total_steps", "select_every")
 
 
 def recipe(reward: str) -> Recipe:

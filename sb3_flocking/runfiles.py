@@ -113,6 +113,10 @@ def _umask() -> int:
 CHECKPOINT_DIR = "checkpoints"
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
+#: The policy that did best on validation swarms (:mod:`sb3_flocking.selection`).
+BEST_MODEL_FILE = "best_model.zip"
+#: One row per judgement on the validation swarms.
+SELECTION_FILE = "selection.csv"
 EPISODES_FILE = "episodes.csv"
 TENSORBOARD_DIR = "tensorboard"
 #: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).

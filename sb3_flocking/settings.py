@@ -57,6 +57,12 @@ class TrainDefaults:
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none, the paper's.
+    :param select_every: env steps between judgements of the policy on validation swarms,
+        the best kept as ``best_model.zip`` (:mod:`sb3_flocking.selection`); 0: none, the
+        paper's (which keeps the last policy).
+    :param select_episodes: validation swarms of each judgement.
+    :param select_seed: first validation seed: apart from training's small seeds, from
+        ``sb3-flocking evaluate``'s held-out range (:data:`EVAL`) and from the sweep's.
     """
 
     total_steps: int = 100_000
@@ -82,6 +88,9 @@ class TrainDefaults:
     target_policy_noise: float = 0.0
     target_noise_clip: float = 0.5
     actor_saturation_penalty: float = 0.0
+    select_every: int = 0
+    select_episodes: int = 50
+    select_seed: int = 3_000_000
 
 
 @dataclass(frozen=True)

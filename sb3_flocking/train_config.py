@@ -64,7 +64,8 @@ class TrainConfig:
     :param env: the task, a :class:`~sb3_flocking.FlockConfig` of a square swarm; a run
         sets its ``n_robots``, ``action_mode``, ``reward_weights``, ``reward`` and
         ``observation`` (the observation defaults to the reward's).
-    :param total_steps: total env steps over all parallel envs (paper: 100,000).
+    :param total_steps: total env steps over all parallel envs (paper: 100,000); None: the
+        reward's recipe (100,000 for the paper, 60,000 for flocking).
     :param seed: seed of everything; sub-env i uses ``seed + i``.
     :param action_weight: w_a of eq. 6's action term (paper: 1 to 3); None: the reward's
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
@@ -75,7 +76,8 @@ class TrainConfig:
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
     :param learning_rate: both networks (paper: 1e-4); the critic's alone when
-        ``actor_learning_rate`` is given.
+        ``actor_learning_rate`` is given; None: the reward's recipe (1e-4 for the paper,
+        1e-3 for flocking).
     :param batch_size: minibatch (paper: 32).
     :param buffer_size: replay buffer size.
     :param checkpoint_every: env steps between checkpoints (0: only at the end and on a
@@ -83,14 +85,15 @@ class TrainConfig:
     :param device: torch device (``"cpu"``, ``"cuda"``, ``"auto"``).
     :param threads: torch CPU threads (small networks train fastest on 1).
     :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
-        defaults).
+        defaults); None: the reward's recipe (SGD for the paper, Adam for flocking).
     :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping;
         None: the reward's recipe (0 for the paper, 10 for flocking); see
         :class:`~sb3_flocking.FlockPolicy`.
     :param gamma: the discount factor (the paper gives none; SB3's DDPG default).
     :param actor_learning_rate: the actor's learning rate, apart from the critic's
         ``learning_rate`` (Lillicrap et al.: 1e-4 against 1e-3); None (the default): the
-        same as ``learning_rate``, as in the paper (:class:`~sb3_flocking.FlockPolicy`).
+        reward's recipe: the same as ``learning_rate`` for the paper, 1e-4 for flocking
+        (:class:`~sb3_flocking.FlockPolicy`).
         It follows ``learning_rate`` while the two are equal: :meth:`replace` with a new
         ``learning_rate`` moves an equal actor's rate with it. A ``config.json`` written
         before the field existed loads with the two equal.
@@ -100,7 +103,12 @@ class TrainConfig:
     :param target_noise_clip: that noise's clip.
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3, against a saturated actor (:class:`~sb3_flocking.policies.SaturationPenalty`);
-        0: none.
+        0: none; None: the reward's recipe (0 for the paper, 1 for flocking).
+    :param select_every: env steps between judgements of the deterministic policy on
+        ``select_episodes`` validation swarms, the best kept as ``best_model.zip``
+        (:class:`~sb3_flocking.selection.SelectBest`); 0: none; None: the reward's recipe
+        (0 for the paper, 5,000 for flocking).
+    :param select_episodes: validation swarms per judgement.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -108,7 +116,7 @@ class TrainConfig:
     """
 
     env: FlockConfig = field(default_factory=FlockConfig)
-    total_steps: int = setting(TRAIN.total_steps, "total env steps", low=1)
+    total_steps: int | None = setting(None, "total env steps", low=1)
     seed: int = setting(TRAIN.seed, "seed of everything", low=0)
     action_weight: float | None = setting(None, "w_a of eq. 6's action term")
     noise: str = setting(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
@@ -117,29 +125,32 @@ class TrainConfig:
     n_envs: int | None = setting(None, "parallel swarms", low=1)
     episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
-    learning_rate: float = setting(TRAIN.learning_rate, "learning rate")
+    learning_rate: float | None = setting(None, "learning rate")
     batch_size: int = setting(TRAIN.batch_size, "minibatch", low=1)
     buffer_size: int = setting(TRAIN.buffer_size, "replay buffer", low=1)
     checkpoint_every: int = setting(TRAIN.checkpoint_every,
                                  "env steps between checkpoints; 0: end only", low=0)
     device: str = setting(TRAIN.device, "torch device")
     threads: int = setting(TRAIN.threads, "torch CPU threads", low=1)
-    optimizer: str = setting(TRAIN.optimizer, "sgd: the paper's, with momentum; adam: torch's Adam",
-                          choices=OPTIMIZERS)
+    optimizer: str | None = setting(None, "sgd: the paper's, with momentum; adam: torch's Adam",
+                                    choices=OPTIMIZERS)
     max_grad_norm: float | None = setting(None, "clip each network's gradient norm; 0: no clipping")
     gamma: float = setting(TRAIN.gamma, "discount factor")
     actor_learning_rate: float | None = setting(
-        None, "the actor's own learning rate, the learning rate then the critic's "
-              "(unless given: the learning rate, for both)")
+        None, "the actor's own learning rate, the learning rate then the critic's")
     policy_delay: int = setting(TRAIN.policy_delay,
                                 "critic updates per actor and target update (TD3: 2)", low=1)
     target_policy_noise: float = setting(
         TRAIN.target_policy_noise, "std of the noise on the target's actions (TD3: 0.2; 0: none)")
     target_noise_clip: float = setting(TRAIN.target_noise_clip,
                                        "clip of the target's action noise (TD3: 0.5)")
-    actor_saturation_penalty: float = setting(
-        TRAIN.actor_saturation_penalty, "weight of a penalty on the actor's pre-tanh beyond "
-                                        "+-3 (0: none)")
+    actor_saturation_penalty: float | None = setting(
+        None, "weight of a penalty on the actor's pre-tanh beyond +-3 (0: none)")
+    select_every: int | None = setting(
+        None, "env steps between judgements on validation swarms, the best kept as "
+              "best_model.zip (0: none)", low=0)
+    select_episodes: int = setting(TRAIN.select_episodes, "validation swarms per judgement",
+                                   low=1)
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -153,7 +164,8 @@ class TrainConfig:
         for name in BY_REWARD:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
-                     "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay"):
+                     "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay",
+                     "select_every", "select_episodes"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
@@ -231,11 +243,23 @@ class TrainConfig:
             if "w_force" in legacy or "w_align" in legacy:
                 w_f, w_psi = env.get("reward_weights", TRAIN.reward_weights)
                 env["reward_weights"] = (legacy.get("w_force", w_f), legacy.get("w_align", w_psi))
+        # A field that a config.json lacks was not there when it was written: the run had
+        # what the field's absence meant then, not today's recipe.
+        for name, absent in _ABSENT.items():
+            d.setdefault(name, absent)
+        d.setdefault("actor_learning_rate", d["learning_rate"])  # one rate for both
         only_fields(cls, {**d, "env": env}, "train options")
         if isinstance(env, dict):
             env = FlockConfig.from_dict(env)
         return cls(env=env, **d) if env is not None else cls(**d)
 
+
+#: What a field's absence from a ``config.json`` means: the run's setting before the field
+#: (or the recipe's value of it) existed. ``actor_learning_rate``: ``learning_rate``'s.
+_ABSENT: dict[str, Any] = {
+    "optimizer": TRAIN.optimizer, "learning_rate": TRAIN.learning_rate,
+    "total_steps": TRAIN.total_steps, "actor_saturation_penalty": 0.0, "select_every": 0,
+}
 
 #: Names of the flat ``config.json`` of versions up to 0.1 -> today's (env fields included).
 _LEGACY: dict[str, str] = {

@@ -85,6 +85,7 @@ from .runfiles import (  # noqa: F401
     save_small_model,
     write_checkpoint,
 )
+from .envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from .settings import TRAIN
 from .train_config import OPTIMIZERS, RESUMABLE, TrainConfig  # noqa: F401
 from .version import __version__
@@ -259,10 +260,13 @@ def load_run_config(run_dir: Path) -> TrainConfig:
 
 def _notes(config: TrainConfig, log: Callable[[str], None]) -> None:
     """What a user should know of the training that is about to run."""
-    if config.episode_steps != PAPER_EPISODE_STEPS:
+    env_id = registered_id(config.env)
+    registered = EPISODE_STEPS[env_id] if env_id else PAPER_EPISODE_STEPS
+    if config.episode_steps != registered:
         log(
-            f"note: episodes are truncated at {config.episode_steps} steps "
-            f"(the paper and the registered envs use {PAPER_EPISODE_STEPS})"
+            f"note: episodes are truncated at {config.episode_steps} steps ("
+            + (f"{env_id} uses {registered})" if env_id and env_id in V1_IDS else
+               f"the paper and the registered envs use {registered})")
         )
     if config.total_steps <= config.learning_starts:
         log(
@@ -352,6 +356,10 @@ def run_training(
     callbacks: list[BaseCallback] = [metrics, stop]
     if config.checkpoint_every > 0:
         callbacks.append(_CheckpointEvery(config.checkpoint_every, save))
+    if config.select_every > 0:
+        from .selection import SelectBest
+
+        callbacks.append(SelectBest(config.select_every, config.select_episodes, run_dir))
     previous = {}
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     if handle_signals:

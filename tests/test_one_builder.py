@@ -172,8 +172,12 @@ def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> 
     loaded = load_flock_model(tmp_path / "m.zip")
     assert isinstance(loaded.actor.mu[-2], SaturationPenalty) and loaded.actor.mu[-2].weight == 0.5
     assert th.equal(loaded.actor.mu[2].weight, model.actor.mu[2].weight)
+    # The paper's reward has none; the flocking recipe (the v1 envs) brings one of weight 1.
     assert not any(isinstance(m, SaturationPenalty)
-                   for m in paper_ddpg("AESFlock-v1", **TINY).actor.modules())
+                   for m in paper_ddpg("AESFlock-v0", **TINY).actor.modules())
+    assert paper_ddpg("AESFlock-v1", **TINY).actor.mu[-2].weight == 1.0
+    assert not any(isinstance(m, SaturationPenalty) for m in paper_ddpg(
+        "AESFlock-v1", actor_saturation_penalty=0, **TINY).actor.modules())
     with pytest.raises(ValueError, match="actor_saturation_penalty must be >= 0, got -1"):
         TrainConfig(actor_saturation_penalty=-1)
 
@@ -199,7 +203,7 @@ def test_actor_learning_rate_round_trips_and_old_configs_load() -> None:
     d.pop("actor_learning_rate")  # a config.json written before the field existed
     old = TrainConfig.from_dict(d)
     assert old.actor_learning_rate == old.learning_rate == 1e-3
-    assert old == c.replace(actor_learning_rate=None)
+    assert old == c.replace(actor_learning_rate=1e-3)
     # One rate for both builds the agent of before: no patched actor optimiser.
     assert agent(build_model(old.replace(**TINY)))["actor_learning_rate"] is None
     # The actor's rate follows a new learning rate while the two are equal, not once apart.
@@ -246,7 +250,7 @@ def test_the_actors_rate_holds_through_learning_saving_and_loading(tmp_path: Pat
     save_small_model(model, tmp_path / "small.zip")
     for name in ("full.zip", "small.zip"):
         loaded = load_flock_model(tmp_path / name)
-        assert loaded.policy.actor_saturation_penalty == 0.0
+        assert loaded.policy.actor_saturation_penalty == 1.0  # the v1 recipe's
         assert loaded.policy.actor_learning_rate == 1e-4
         assert _rates(loaded) == (1e-4, 1e-3)
         loaded.set_env(model.get_env())

@@ -86,13 +86,16 @@ json.dump({"train": TrainConfig().to_dict(), "sweep": SweepSettings().to_dict(),
     # config.json is TrainConfig.to_dict() (sb3_flocking.training.run_training), so the run
     # folder of a default run records the new values: the dict above.
     help_text = " ".join(out["train_help"].split())
-    for shown in ("learning rate (default 3e-4)", "default 64", "replay buffer (default 5000)",
-                  "random steps first (default 77)", "(default 0.3)",
-                  "total env steps (default 1234", "w_F of eq. 6 (default 12)",
+    # The learning rate and the training length follow the reward: the paper's recipe reads
+    # them from settings.
+    for shown in ("learning rate (default 3e-4 with --reward paper", "default 64",
+                  "replay buffer (default 5000)", "random steps first (default 77)",
+                  "(default 0.3)", "total env steps (default 1234 with --reward paper",
+                  "w_F of eq. 6 (default 12)",
                   "episode length (default 500)"):
         assert shown in help_text, shown
     sweep_help = " ".join(out["sweep_help"].split())
-    for shown in ("(default 4321)", "(default 7)", "(default other)", "(default 3e-4)"):
+    for shown in ("(default 4321)", "(default 7)", "(default other)", "(default 3e-4 with"):
         assert shown in sweep_help, shown
 
 

@@ -74,7 +74,7 @@ def _add_sweep_parser(sub: Any) -> None:
         "noise_sigma": "noise scale when not tuned",
         "learning_rate": "learning rate when not tuned",
         "seed": "training seed of every trial",
-    })
+    }, own=("total_steps",))
     own = opts.dataclass_options(SweepSettings, exclude={"train"})
     defaults = SweepSettings()
     opts.add_options(w, own, {o.field: str(getattr(defaults, o.field)) for o in own

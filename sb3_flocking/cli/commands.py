@@ -338,7 +338,10 @@ def sweep_settings(args: argparse.Namespace) -> Any:
     if getattr(args, "env", None) is not None:
         base = base_config(args.env, total_steps=base.total_steps,
                            checkpoint_every=base.checkpoint_every)
-    train = opts.with_options(base, opts.given(args, opts.train_options(SEARCHED_FIELDS)))
+    given = opts.given(args, opts.train_options(SEARCHED_FIELDS))
+    # A trial's length is the sweep's (SWEEP.steps), whatever the reward's recipe says.
+    given.setdefault("total_steps", base.total_steps)
+    train = opts.with_options(base, given)
     own = opts.given(args, opts.dataclass_options(SweepSettings, {"train"}))
     return SweepSettings(train=train, **own)
 

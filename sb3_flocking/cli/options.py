@@ -91,7 +91,9 @@ def by_reward(name: str) -> str:
     """``"1 with --reward paper, 0 with --reward flocking"``: a default that follows the
     reward (:mod:`sb3_flocking.recipes`)."""
     def fmt(value: object) -> str:
-        return f"{value:g}" if isinstance(value, float) else str(value)
+        if value is None:  # the actor's rate: the same as the learning rate
+            return "the learning rate's"
+        return num(value) if isinstance(value, float) else str(value)
 
     return ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
                      for reward, r in RECIPES.items())
@@ -169,9 +171,10 @@ def get(config: TrainConfig, field: str) -> Any:
     return getattr(config.env if field in ENV_FIELDS else config, field)
 
 
-def default_text(config: TrainConfig, option: ConfigOption) -> str:
-    """The default of ``option`` in ``config`` as its help shows it."""
-    if option.field in BY_REWARD or option.field == "observation":
+def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] = ()) -> str:
+    """The default of ``option`` in ``config`` as its help shows it; a field in ``own`` shows
+    ``config``'s value even where the reward's recipe sets it."""
+    if (option.field in BY_REWARD or option.field == "observation") and option.field not in own:
         return by_reward(option.field)
     value = get(config, option.field)
     return num(value) if isinstance(value, float) else str(value)
@@ -193,10 +196,13 @@ def add_options(parser: argparse.ArgumentParser, options: list[ConfigOption],
 
 
 def add_train_options(parser: argparse.ArgumentParser, defaults: TrainConfig,
-                      exclude: Iterable[str] = (), help: dict[str, str] | None = None) -> None:
-    """Add an option per field of a run (:func:`train_options`), defaults from ``defaults``."""
+                      exclude: Iterable[str] = (), help: dict[str, str] | None = None,
+                      own: Iterable[str] = ()) -> None:
+    """Add an option per field of a run (:func:`train_options`), defaults from ``defaults``
+    (``own``: fields whose default is ``defaults``' whatever the reward)."""
     options = train_options(exclude)
-    add_options(parser, options, {o.field: default_text(defaults, o) for o in options}, help)
+    add_options(parser, options, {o.field: default_text(defaults, o, own) for o in options},
+                help)
 
 
 def given(args: argparse.Namespace, options: list[ConfigOption]) -> dict[str, Any]:

@@ -51,6 +51,17 @@ EPISODE_STEPS: dict[str, int] = {
 ENTRY_POINT = "sb3_flocking.envs:AESFlockEnv"
 
 
+def registered_id(config: Any) -> str | None:
+    """The registered id whose arguments ``config`` (a FlockConfig) has, None if none: a
+    config that differs only in the reward's weights, its observation or its strengths
+    belongs to the id of its physics, swarm and mode."""
+    for env_id, kw in ENV_KWARGS.items():
+        if all(getattr(config, k) == v for k, v in kw.items()) and (
+                env_id in V1_IDS or config.decision_interval is None):
+            return env_id
+    return None
+
+
 def env_kwargs(env_id: str) -> dict[str, Any]:
     """The arguments of a registered id (a copy); ``ValueError`` naming the ids otherwise."""
     if env_id not in ENV_KWARGS:

@@ -1,0 +1,122 @@
+"""Model selection during training: judge the policy on fixed validation swarms, keep the best.
+
+SB3's :class:`~stable_baselines3.common.callbacks.EvalCallback` keeps the model of the best
+mean return over episodes of an env that it keeps resetting, so each judgement meets other
+swarms. A flocking run is judged by what the package reports instead, on the same swarms
+every time: every ``every`` env steps, :class:`SelectBest` runs the deterministic policy on
+``episodes`` validation swarms (seeds from :data:`~sb3_flocking.settings.TrainDefaults.select_seed`,
+apart from training's small seeds and from ``sb3-flocking evaluate``'s held-out range) and
+scores it by its **mean time to flock, a swarm that never flocks counting the whole episode
+plus one decision**, the cost by which ``examples/v1_baselines.py`` picks the best constant
+gains. The policy of the lowest cost so far is saved to ``best_model.zip`` (small: no replay
+buffer); one row per judgement goes to ``selection.csv`` and TensorBoard (``select/``).
+
+Why: a DDPG policy on the v1 task reaches its best within 30,000 to 60,000 steps and may
+then drift (docs/training.md, "DDPG on v1"); the judgement keeps the best one without
+looking at the held-out swarms.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from .runfiles import BEST_MODEL_FILE, SELECTION_FILE
+from .settings import TRAIN
+
+#: Columns of ``selection.csv``.
+SELECTION_FIELDS: tuple[str, ...] = ("timesteps", "flocked", "mean_time_to_flock", "cost",
+                                     "best_cost")
+
+
+def selection_cost(times: np.ndarray, never: float) -> float:
+    """Mean time to flock of a set of episodes, ``never`` for each one that did not flock
+    (a time < 0)."""
+    t = np.asarray(times, dtype=np.float64)
+    return float(np.where(t >= 0, t, never).mean())
+
+
+def read_best_cost(csv_path: Path) -> float:
+    """The lowest cost in ``selection.csv`` (a resumed run keeps its best); inf if none."""
+    if not csv_path.is_file():
+        return math.inf
+    with open(csv_path, newline="") as f:
+        return min((float(r["cost"]) for r in csv.DictReader(f)), default=math.inf)
+
+
+class SelectBest(BaseCallback):
+    """Judge the policy on fixed validation swarms every ``every`` env steps; keep the best.
+
+    :param every: env steps (all swarms together) between judgements, > 0.
+    :param episodes: validation swarms, one episode each, all run at once.
+    :param run_dir: where ``best_model.zip`` and ``selection.csv`` go.
+    :param seed: the first validation seed.
+    """
+
+    def __init__(self, every: int, episodes: int, run_dir: str | os.PathLike[str],
+                 seed: int = TRAIN.select_seed, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.every, self.episodes, self.seed = int(every), int(episodes), int(seed)
+        self.run_dir = Path(run_dir)
+        self.csv_path = self.run_dir / SELECTION_FILE
+        self.best_path = self.run_dir / BEST_MODEL_FILE
+        self.best_cost = math.inf
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        from .callbacks import truncate_csv_after
+
+        t = self.num_timesteps
+        # A resumed run drops the judgements after its checkpoint, as the episodes' CSV does.
+        truncate_csv_after(self.csv_path, t, SELECTION_FIELDS)
+        self.best_cost = read_best_cost(self.csv_path)
+        self._next = (t // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+            self.judge()
+        return True
+
+    def judge(self) -> dict[str, Any]:
+        """Run the validation swarms now; save the model if it is the best so far."""
+        from .evaluation import evaluate_model
+        from .runfiles import save_small_model
+
+        ev = evaluate_model(self.model, episodes=self.episodes, seed=self.seed, baseline=False)
+        spec = ev.spec.config
+        never = (ev.episode_steps + 1) * spec.time_per_step
+        times = np.array([e.time_to_flock for e in ev.policy], dtype=np.float64)
+        flocked = times >= 0
+        row = {
+            "timesteps": int(self.num_timesteps),
+            "flocked": float(flocked.mean()),
+            "mean_time_to_flock": float(times[flocked].mean()) if flocked.any() else math.nan,
+            "cost": selection_cost(times, never),
+        }
+        if row["cost"] < self.best_cost:
+            self.best_cost = row["cost"]
+            save_small_model(self.model, self.best_path)
+        row["best_cost"] = self.best_cost
+        self._write(row)
+        for key in ("flocked", "mean_time_to_flock", "cost"):
+            self.logger.record(f"select/{key}", row[key])
+        if self.verbose:
+            print(f"select at {row['timesteps']}: flocked {row['flocked']:.0%}, "
+                  f"cost {row['cost']:.1f} (best {self.best_cost:.1f})")
+        return row
+
+    def _write(self, row: dict[str, Any]) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        new = not self.csv_path.is_file() or self.csv_path.stat().st_size == 0
+        with open(self.csv_path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(SELECTION_FIELDS))
+            if new:
+                w.writeheader()
+            w.writerow(row)
