@@ -65,3 +65,22 @@ def test_time_to_flock_on_the_flocking_reward(tmp_path, capsys):
     assert "reward='flocking'" in table and "target: 50% flocked" in table
     bench.main(["--summarise", str(log), "--flocked-fraction", "0.5"])
     assert "| 50% flocked at |" in capsys.readouterr().out
+
+
+def test_time_to_policy_checks_every_interval_and_stops_at_its_budget(tmp_path, capsys):
+    bench = load("bench_time_to_policy")
+    out = tmp_path / "ttp.json"
+    bench.main(["--quick", "--json", str(out)])
+    import json
+
+    rows = json.loads(out.read_text())
+    assert [r["n_envs"] for r in rows] == [1, 4]
+    for r in rows:
+        steps = [c["env_steps"] for c in r["checks"]]
+        # a check every 40 env steps (a step of n swarms is n env steps)
+        assert steps == sorted(steps) and all(s % 40 < r["n_envs"] for s in steps)
+        # the budget (1 CPU-s) ends a run whose target was not met at its last check
+        assert r["met"] is None or r["met"]["flocked"] >= 0.95
+        assert r["met"] is not None or r["checks"][-1]["train_cpu_s"] >= 1.0
+    table = capsys.readouterr().out
+    assert "| n_envs | seed | CPU-min to target |" in table and "\n| 4 | 0 | " in table

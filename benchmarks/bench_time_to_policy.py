@@ -1,0 +1,124 @@
+"""Time to a flocking policy on v1: CPU-minutes of DDPG training until 95 % of the held-out
+swarms flock, for n_envs in {1, 4, 16} (docs/performance.md).
+
+    .venv/bin/python benchmarks/bench_time_to_policy.py              # up to 45 CPU-minutes
+    .venv/bin/python benchmarks/bench_time_to_policy.py --quick      # seconds: the logic only
+
+Each run is the recipe's (``TrainConfig.for_env("AESFlock-v1", n_envs=n, seed=s)``, built by
+:func:`sb3_flocking.training.build_model`: Adam, critic 1e-3, actor 1e-4, the saturation
+penalty, one gradient step per step of the n swarms) with one torch thread. Every
+``--check-every`` env steps the clock stops and the deterministic policy runs the 100
+held-out swarms of ``sb3-flocking evaluate`` (seeds 1,000,000-1,000,099, v1's episodes and
+criterion); the first check at or above ``--target`` ends the run. The table gives the
+training's CPU time (the process's, evaluations excluded) to that check, and its ratio to
+n_envs = 4's, the recipe's, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.settings import EVAL
+from sb3_flocking.train_config import TrainConfig
+from sb3_flocking.training import build_model
+
+ENV_ID = "AESFlock-v1"
+
+
+def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budget_s: float,
+                   episodes: int, **changes: Any) -> dict[str, Any]:
+    """Train until ``target`` of ``episodes`` held-out swarms flock or ``budget_s`` CPU
+    seconds of training pass; the checks, and the first one that met the target."""
+    config = TrainConfig.for_env(ENV_ID, n_envs=n_envs, seed=seed, total_steps=10**9,
+                                 **changes)
+    th.set_num_threads(config.threads)
+    model = build_model(config)
+    checks: list[dict[str, Any]] = []
+
+    class Check(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.cpu0, self.paused, self.next = time.process_time(), 0.0, check_every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps < self.next:
+                return True
+            self.next += check_every
+            train_cpu = time.process_time() - self.cpu0 - self.paused
+            c0 = time.process_time()
+            ev = evaluate_model(self.model, episodes=episodes, seed=EVAL.seed, baseline=False)
+            self.paused += time.process_time() - c0
+            flocked = sum(e.flocked for e in ev.policy) / episodes
+            times = [e.time_to_flock for e in ev.policy if e.flocked]
+            checks.append({"env_steps": self.num_timesteps, "train_cpu_s": round(train_cpu, 1),
+                           "gradient_steps": int(self.model._n_updates), "flocked": flocked,
+                           "time_to_flock": sum(times) / len(times) if times else None})
+            print(f"  n_envs={n_envs:2d} {train_cpu:6.0f} CPU-s {self.num_timesteps:6d} steps: "
+                  f"flocked {flocked:.0%}", file=sys.stderr, flush=True)
+            return flocked < target and train_cpu < budget_s
+
+    model.learn(total_timesteps=config.total_steps, callback=Check())
+    met = next((c for c in checks if c["flocked"] >= target), None)
+    return {"n_envs": n_envs, "seed": seed, "met": met, "checks": checks}
+
+
+def table(rows: list[dict[str, Any]], target: float, episodes: int) -> str:
+    base = next((r for r in rows if r["n_envs"] == 4 and r["met"]), None)
+    out = [f"DDPG on {ENV_ID} (the flocking recipe), one torch thread; target: {target:.0%} of "
+           f"{episodes} held-out swarms flocked\n",
+           "| n_envs | seed | CPU-min to target | env steps | gradient steps | flocked | "
+           "mean time to flock | x n_envs = 4 |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        m = r["met"]
+        if m is None:
+            last = r["checks"][-1]
+            out.append(f"| {r['n_envs']} | {r['seed']} | not within {last['train_cpu_s'] / 60:.1f} "
+                       f"| {last['env_steps']} | {last['gradient_steps']} | "
+                       f"{last['flocked']:.0%} | - | - |")
+            continue
+        ratio = (f"{m['train_cpu_s'] / base['met']['train_cpu_s']:.2f}"
+                 if base and r["seed"] == base["seed"] else "-")
+        ttf = "-" if m["time_to_flock"] is None else f"{m['time_to_flock']:.0f}"
+        out.append(f"| {r['n_envs']} | {r['seed']} | {m['train_cpu_s'] / 60:.1f} | "
+                   f"{m['env_steps']} | {m['gradient_steps']} | {m['flocked']:.0%} | {ttf} | "
+                   f"{ratio} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-envs", type=int, nargs="+", default=[1, 4, 16])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--target", type=float, default=0.95)
+    ap.add_argument("--check-every", type=int, default=2500, help="env steps between checks")
+    ap.add_argument("--budget", type=float, default=900.0, help="CPU seconds per run")
+    ap.add_argument("--episodes", type=int, default=100, help="held-out swarms per check")
+    ap.add_argument("--json", type=Path, default=None, help="also write the checks here")
+    ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing")
+    args = ap.parse_args(argv)
+    changes: dict[str, Any] = {}
+    if args.quick:
+        args.n_envs, args.check_every, args.budget, args.episodes = [1, 4], 40, 1.0, 2
+        changes = dict(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4)
+    print(f"# {platform.processor() or platform.machine()}, torch {th.__version__}",
+          file=sys.stderr)
+    rows = [time_to_policy(n, args.seed, args.target, args.check_every, args.budget,
+                           args.episodes, **changes) for n in args.n_envs]
+    print(table(rows, args.target, args.episodes))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
