@@ -17,7 +17,8 @@ package's defaults and not a tuned variant:
    optimiser state), ``config.json``, ``episodes.csv``, ``selection.csv``, ``evaluation.json``
    and ``train.json`` (the command and its CPU time).
 
-``<name>`` is ``n25_collective_s0`` and so on.
+``<name>`` is ``n25_collective_s0`` and so on; a comparison row with other train options is
+named by its ``--tag`` (``--tag order --observation order``: ``n25_collective_order_s0``).
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ def child_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_agent(n: int, mode: str, seed: int, extra: list[str]) -> Path:
-    name = f"n{n}_{mode}_s{seed}"
+def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> Path:
+    name = f"n{n}_{mode}{'_' + tag if tag else ''}_s{seed}"
     env_id = IDS[(n, mode)]
     run_dir = ROOT / "runs" / "agents" / name
     out = ROOT / "results" / "agents" / name
@@ -85,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, choices=(25, 100), default=25)
     ap.add_argument("--mode", choices=("collective", "individual"), default="collective")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tag", default="", help="a comparison row: its name's extra part "
+                    "(n25_collective_<tag>_s0), with the train options that follow")
     ap.add_argument("--table", action="store_true", help="write results/agents/README.md")
     args, extra = ap.parse_known_args(argv)
     if args.table:
@@ -92,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
 
         write_table(ROOT)
         return 0
-    print(run_agent(args.robots, args.mode, args.seed, extra))
+    if extra and not args.tag:
+        ap.error(f"train options {extra} change the recipe: give the run a --tag")
+    print(run_agent(args.robots, args.mode, args.seed, extra, args.tag))
     return 0
 
 

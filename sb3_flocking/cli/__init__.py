@@ -162,9 +162,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser(
         "demo", help="train briefly, evaluate, and write model, metrics, plot and GIF",
-        description=f"Train N=25 collective for {commands.DEMO_STEPS} steps in {commands.DEMO_EPISODE_STEPS}-step "
-        f"episodes (shorter than the paper's {TRAIN.episode_steps}, said in the output), evaluate on "
-        f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps, plot and render.",
+        description=f"Train on {commands.DEMO_ENV} (the v1 task, N=25 collective) for "
+        f"{commands.DEMO_STEPS} steps in {commands.DEMO_EPISODE_STEPS}-step episodes with the "
+        f"flocking recipe, keep the policy that did best on validation swarms, evaluate it on "
+        f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps "
+        "beside the middle of the box, plot and render.",
     )
     d.add_argument("--out", metavar="DIR", help="folder (default runs/demo-<date>-<time>)")
     d.add_argument("--steps", type=opts.POS, default=commands.DEMO_STEPS,

@@ -18,20 +18,25 @@ from typing import Any
 
 import numpy as np
 
+from ..envs.registry import EPISODE_STEPS
 from ..settings import SWEEP, TRAIN
 from ..train_config import RESUMABLE, TrainConfig
 from . import options as opts
 
-#: Defaults of ``sb3-flocking demo``: about 20 s of training on two cores (reward="flocking"
-#: trains four swarms at a time), then a few seconds of evaluation and rendering.
-DEMO_STEPS = 6000
-DEMO_EPISODE_STEPS = 250
-DEMO_EVAL_EPISODES = 3
-DEMO_EVAL_EPISODE_STEPS = TRAIN.episode_steps
-#: The demo's reward: ``"flocking"`` (docs/environment.md), which a short run can learn from.
-#: Its training learns after the first episode, or half of ``--steps`` if that is sooner, so
-#: that a short demo trains too (learning_starts is not an option of the demo).
+#: The demo's task: the v1 task (real flocks), N = 25, collective gains, its flocking reward.
+DEMO_ENV = "AESFlock-v1"
+#: Defaults of ``sb3-flocking demo``: under 2 minutes of training on one core (the recipe's
+#: four swarms at a time, one decision per 10 time units), judged on validation swarms every
+#: quarter, then the 100 held-out swarms of ``sb3-flocking evaluate``, a few seconds.
+DEMO_STEPS = 20_000
+DEMO_EPISODE_STEPS = EPISODE_STEPS[DEMO_ENV]
+DEMO_EVAL_EPISODES = 100
+DEMO_EVAL_EPISODE_STEPS = EPISODE_STEPS[DEMO_ENV]
+#: The reward of the demo's task (``--reward flocking`` of ``train``).
 DEMO_REWARD = "flocking"
+#: The committed agent that the demo shows beside its own short run when that one does not
+#: beat the middle of the box (results/agents/README.md), relative to the working directory.
+COMMITTED_AGENT = Path("results") / "agents" / "n25_collective_s0" / "model.zip"
 #: ``train``'s options that are not settings of the run: library argument -> option.
 TRAIN_ARGS = {"out": "out", "resume": "resume"}
 
@@ -255,17 +260,16 @@ def _check_writable_file(path: str, option: str) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ..envs import FlockConfig
     from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
     from ..evaluation import save_gif, versus_baseline
-    from ..training import EPISODES_FILE, MODEL_FILE, RunExistsError, check_no_run
-    from ..training import prepare_run_dir, run_training
+    from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
+    from ..training import RunExistsError, check_no_run, prepare_run_dir, run_training
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
-    config = TrainConfig(
-        env=FlockConfig(n_robots=25, action_mode="collective", reward=DEMO_REWARD),
-        total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
+    config = TrainConfig.for_env(
+        DEMO_ENV, total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
         learning_starts=min(args.episode_steps, args.steps // 2), checkpoint_every=0,
+        select_every=max(1, args.steps // 4),
     )
     # The library's notes name its fields; the demo says them as its options.
     say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
@@ -275,11 +279,15 @@ def _demo(args: argparse.Namespace) -> int:
         raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); choose another "
                        f"--out (to train that run further: {_program('sb3-flocking')} train "
                        f"--resume {e.run_dir})") from None
+    c = config.env
     say(
-        f"demo: DDPG with the paper's network and hyper-parameters on N=25 robots, collective "
-        f"gains, {config.total_steps} env steps (the paper trains 100,000), with the reward that "
-        f"scores flocking (--reward {DEMO_REWARD} of '{_program('sb3-flocking')} train'; the "
-        "paper's eq. 6 is best served by switching the springs off)"
+        f"demo: DDPG on {DEMO_ENV}, the v1 task (N={c.n_robots} robots on a triangular sheet, "
+        f"collective gains, one decision every {c.time_per_step:g} time units, a swarm "
+        f"flocked when it is aligned, relaxed and keeps its shape), with the flocking recipe "
+        f"of '{_program('sb3-flocking')} train --env {DEMO_ENV}', for {config.total_steps} "
+        f"env steps (the recipe trains {TrainConfig.for_env(DEMO_ENV).total_steps}); the "
+        f"policy is judged every {config.select_every} steps on {config.select_episodes} "
+        "validation swarms and the best one kept"
     )
     t0 = time.perf_counter()
     result = run_training(config, out, progress_bar=not args.no_progress, log=say)
@@ -292,30 +300,52 @@ def _demo(args: argparse.Namespace) -> int:
         plot_learning_curve(out / EPISODES_FILE, out / "learning_curve.png")
     else:
         say(f"demo: no training episode finished in {config.total_steps} steps, so no learning curve")
-    model = load_flock_model(out / MODEL_FILE)
+    kept = out / BEST_MODEL_FILE if (out / BEST_MODEL_FILE).is_file() else out / MODEL_FILE
     say(
-        f"demo: evaluating on {args.eval_episodes} unseen seed"
-        f"{'s' if args.eval_episodes != 1 else ''} with "
-        f"{DEMO_EVAL_EPISODE_STEPS}-step episodes, beside the constant mid-gain baseline"
+        f"demo: evaluating {kept.name} on {args.eval_episodes} held-out swarm"
+        f"{'s' if args.eval_episodes != 1 else ''} ({DEMO_EVAL_EPISODE_STEPS} decisions, "
+        f"{DEMO_EVAL_EPISODE_STEPS * c.time_per_step:g} time units each), beside the middle of "
+        "the box on the same swarms"
     )
     frames: list[np.ndarray] = []
-    ev = evaluate_model(model, episodes=args.eval_episodes,
-                        episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=10)
+    ev = evaluate_model(load_flock_model(kept), episodes=args.eval_episodes,
+                        episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=1)
     table = _report(ev, format_table, versus_baseline)
     (out / "evaluation.md").write_text(table + "\n")
     (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
-    save_gif(frames, out / "episode.gif")
+    save_gif(frames, out / "episode.gif", fps=5)
     print(table)
+    if not versus_baseline(ev).startswith("verdict: the policy beats"):
+        _demo_committed(ev, args.eval_episodes, say)
     say(
         f"\ndemo: done in {time.perf_counter() - t0:.0f} s. Everything is in {out}/:\n"
         f"  {'  '.join(sorted(p.name for p in out.iterdir() if not p.name.startswith('.')))}\n"
         f"  evaluate again (the table above): {_program('sb3-flocking')} evaluate "
-        f"{out / MODEL_FILE} --episodes {args.eval_episodes} "
-        f"--episode-steps {DEMO_EVAL_EPISODE_STEPS}\n"
+        f"{kept} --episodes {args.eval_episodes}\n"
         f"  TensorBoard: {_program('tensorboard')} --logdir {out / 'tensorboard'}"
     )
     print(out)
     return 0
+
+
+def _demo_committed(ev: Any, episodes: int, say: Any) -> None:
+    """Say that the short run did not beat the middle of the box, and show the committed
+    agent on the same swarms (when the working directory holds it: a clone of the
+    repository)."""
+    from ..evaluation import evaluate_model, format_table, load_flock_model, versus_baseline
+
+    say(f"\ndemo: this run of {ev.spec.config.n_robots} robots did not beat the middle of the "
+        "box in its short training.")
+    if not COMMITTED_AGENT.is_file():
+        say(f"demo: the committed agent ({COMMITTED_AGENT}, in a clone of the repository) is "
+            "not here to show beside it")
+        return
+    say(f"demo: the committed agent {COMMITTED_AGENT} (the recipe's full run) on the same "
+        "swarms:")
+    committed = evaluate_model(load_flock_model(COMMITTED_AGENT), episodes=episodes,
+                               seed=ev.seeds[0])
+    print("\n" + _report(committed, format_table, versus_baseline).replace(
+        "verdict: the policy", "verdict: the committed agent"))
 
 
 #: ``demo``'s options that are arguments of the library: library argument -> option.
