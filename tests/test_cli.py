@@ -289,7 +289,14 @@ def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
     for name in ("model.zip", "config.json", "episodes.csv", "learning_curve.png",
                  "evaluation.md", "evaluation.json", "episode.gif"):
         assert (out / name).is_file(), name
-    assert json.loads((out / "evaluation.json").read_text())["episode_steps"] == 1000
+    from sb3_flocking.cli.commands import DEMO_EVAL_EPISODE_STEPS
+
+    # The held-out episodes are v1's registered ones (100 decisions), whatever it trained on;
+    # the policy kept is the one judged best on validation swarms.
+    assert json.loads((out / "evaluation.json").read_text())["episode_steps"] == \
+        DEMO_EVAL_EPISODE_STEPS == 100
+    assert (out / "best_model.zip").is_file() and (out / "selection.csv").is_file()
+    assert "demo: evaluating best_model.zip on 1 held-out swarm" in err
     assert str(out) in err
 
 
@@ -645,3 +652,26 @@ def test_simulate_prints_the_gains_without_float32_noise(capsys) -> None:
     assert "constant gains (k, beta, alpha) = (1, 1.5, 0.035), reward='paper'" in out
     rc, out, _ = run_cli(["simulate", "--steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
     assert "(k, beta, alpha) = (0.3, 2.25, 0.0123)" in out
+
+
+def test_a_demo_that_loses_shows_the_committed_agent_on_the_same_swarms(
+        tmp_path: Path, capsys, monkeypatch) -> None:
+    """Issue 19 item 7: when the short run does not beat the middle of the box, the demo says
+    so and shows the committed agent beside it (or says it is not there)."""
+    from sb3_flocking import paper_ddpg
+    from sb3_flocking.cli import commands
+    from sb3_flocking.evaluation import evaluate_model
+
+    model = paper_ddpg("AESFlock-v1", n_envs=1, buffer_size=100, learning_starts=10)
+    ev = evaluate_model(model, episodes=1, seed=1_000_004, episode_steps=3)
+    said: list[str] = []
+    monkeypatch.setattr(commands, "COMMITTED_AGENT", tmp_path / "missing.zip")
+    commands._demo_committed(ev, 1, said.append)
+    assert "did not beat the middle of the box" in said[0] and "is not here" in said[1]
+    model.save(tmp_path / "agent.zip")
+    monkeypatch.setattr(commands, "COMMITTED_AGENT", tmp_path / "agent.zip")
+    capsys.readouterr()
+    commands._demo_committed(ev, 1, said.append)
+    shown = capsys.readouterr().out
+    assert "seeds 1000004..1000004" in shown or "seeds 1000004" in shown
+    assert "verdict: the committed agent " in shown and "verdict: the policy" not in shown

@@ -321,7 +321,7 @@ def _demo(args: argparse.Namespace) -> int:
         f"\ndemo: done in {time.perf_counter() - t0:.0f} s. Everything is in {out}/:\n"
         f"  {'  '.join(sorted(p.name for p in out.iterdir() if not p.name.startswith('.')))}\n"
         f"  evaluate again (the table above): {_program('sb3-flocking')} evaluate "
-        f"{kept} --episodes {args.eval_episodes}\n"
+        f"{kept} --episodes {args.eval_episodes} --episode-steps {DEMO_EVAL_EPISODE_STEPS}\n"
         f"  TensorBoard: {_program('tensorboard')} --logdir {out / 'tensorboard'}"
     )
     print(out)
