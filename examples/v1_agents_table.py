@@ -1,0 +1,120 @@
+"""The committed v1 agents against every v1 baseline, on the same 100 held-out swarms.
+
+    .venv/bin/python examples/v1_agents_table.py     # results/agents/README.md, docs/data/v1_agents_n*.md
+
+Reads each ``results/agents/<name>/evaluation.json`` (``sb3-flocking evaluate ... --seed
+1000000 --episodes 100 --json``: the policy's and the middle of the box's episodes) and the
+baselines that ``examples/v1_baselines.py`` found (results/v1/baselines_n<N>.json), which
+are run again here on the same held-out swarms (seconds), so that every ratio is paired:
+this row's mean time to flock over the other row's, on the swarms where both flocked (their
+number in brackets). The agents are not trained again.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sb3_flocking import FlockConfig
+from sb3_flocking.envs.actions import MID_GAINS
+from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
+from sb3_flocking.envs.episodes import wilson_interval
+from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
+from sb3_flocking.feedback import FeedbackLaw
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
+BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
+
+
+def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
+    """Per-swarm times (-1: never) of every baseline of ``examples/v1_baselines.py``, run
+    again on ``seeds``: the constants, the schedule and the feedback law it found."""
+    env_id = ENV_OF[n]
+    stored = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
+    found = stored["searches"]
+    config, steps = FlockConfig(**ENV_KWARGS[env_id]), EPISODE_STEPS[env_id]
+    out = {"middle of the box": run_constant_gains(config, np.atleast_2d(MID_GAINS), seeds,
+                                                   steps).time_to_flock[0],
+           BEST: run_constant_gains(config, np.atleast_2d(found["grid"]["gains"]), seeds,
+                                    steps).time_to_flock[0]}
+    for name, value in found.items():
+        if name in ("grid", "feedback law"):
+            continue
+        g = np.asarray(value["gains"])
+        out[name] = (run_paired(config, np.repeat(g[None], len(seeds), 0), seeds, steps)
+                     if g.ndim == 2 else run_constant_gains(config, g[None], seeds, steps)
+                     ).time_to_flock.ravel()
+    out[LAW] = FeedbackLaw.from_dict(found["feedback law"]["law"]).rollout(
+        config, seeds, steps).time_to_flock
+    return out
+
+
+def paired(t: np.ndarray, ref: np.ndarray) -> str:
+    """Mean time over the reference's mean time, on the swarms where both flocked."""
+    both = (t >= 0) & (ref >= 0)
+    return f"{t[both].mean() / ref[both].mean():.2f} ({both.sum()})" if both.any() else "-"
+
+
+def agent_rows(n: int) -> list[dict]:
+    rows = []
+    for d in sorted((ROOT / "results" / "agents").glob(f"n{n}_*")):
+        ev = json.loads((d / "evaluation.json").read_text())
+        train = json.loads((d / "train.json").read_text()) if (d / "train.json").is_file() else {}
+        seeds = [e["seed"] for e in ev["episodes"]["policy"]]
+        t = np.array([e["time_to_flock"] for e in ev["episodes"]["policy"]], float)
+        rows.append({"name": f"DDPG `{d.name}`", "observation": ev["env"]["observation"],
+                     "seeds": seeds, "t": t, "cpu_min": train.get("cpu_s", math.nan) / 60})
+    return rows
+
+
+def table(n: int) -> str:
+    agents = agent_rows(n)
+    if not agents:
+        return f"(no committed agents at N = {n})"
+    seeds = agents[0]["seeds"]
+    assert all(a["seeds"] == seeds for a in agents), "the agents met other swarms"
+    refs = references(n, seeds)
+    rows = agents + [{"name": name, "observation": "(numbers)", "t": t, "cpu_min": math.nan}
+                     for name, t in refs.items()]
+    lines = [f"{ENV_OF[n]}, {len(seeds)} held-out swarms (seeds {seeds[0]:,}-{seeds[-1]:,}), "
+             f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
+             "criterion. Time: mean time to flock in time units over the flocked swarms; "
+             "x: this row's mean time over the other's, on the swarms where both flocked "
+             "(their number). The baselines are run again here on the same swarms.",
+             "", "| policy | observation | flocked (95 % interval) | time to flock | "
+             "x best constant | x feedback law | x middle | training CPU-min |",
+             "|---|---|---|---|---|---|---|---|"]
+    for a in rows:
+        t, k = a["t"], int((a["t"] >= 0).sum())
+        lo, hi = wilson_interval(k, len(t))
+        mean = f"{t[t >= 0].mean():.0f}" if k else "never"
+        cpu = "" if math.isnan(a["cpu_min"]) else f"{a['cpu_min']:.1f}"
+        lines.append(f"| {a['name']} | {a['observation']} | {k / len(t):.0%} "
+                     f"({lo:.0%}-{hi:.0%}) | {mean} | {paired(t, refs[BEST])} | "
+                     f"{paired(t, refs[LAW])} | {paired(t, refs['middle of the box'])} | "
+                     f"{cpu} |")
+    return "\n".join(lines)
+
+
+def write_table(root: Path = ROOT) -> None:
+    parts = ["# The committed DDPG agents on v1", "",
+             "Written by `.venv/bin/python examples/v1_agents_table.py`; each folder by "
+             "`.venv/bin/python examples/v1_agents.py --robots N --mode M --seed S` (its "
+             "`train.json` has the commands and the CPU time). docs/v1_agents.md says what the "
+             "numbers mean.", ""]
+    for n in (25, 100):
+        text = table(n)
+        (root / "docs" / "data" / f"v1_agents_n{n}.md").write_text(text + "\n")
+        parts += [f"## N = {n}", "", text, ""]
+    (root / "results" / "agents" / "README.md").write_text("\n".join(parts))
+    print("\n".join(parts))
+
+
+if __name__ == "__main__":
+    write_table()
+    sys.exit(0)
