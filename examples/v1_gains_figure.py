@@ -1,0 +1,94 @@
+"""The gains a committed v1 agent sets over one episode, beside the feedback law's and the best
+constant gains (docs/figures/v1_gains.png, docs/v1_agents.md).
+
+    .venv/bin/python examples/v1_gains_figure.py [--agent results/agents/n25_collective_s0] [--seed 1000000]
+
+Each policy runs the same held-out swarm in ``gym.make("AESFlock-v1")`` (deterministic
+actions); the panels show k, beta and alpha at each decision and the polarisation, with a
+mark where each policy's swarm counts as flocked (v1's criterion); the first 400 time
+units of 1000, each axis zoomed to what the policies set. Seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_flocking  # noqa: F401  (registers the ids)
+from sb3_flocking.feedback import FeedbackLaw
+from sb3_flocking.modelspec import load_flock_model
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def episode(env_id: str, seed: int, act) -> dict:
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    gains, pol, t = [], [], []
+    done = False
+    while not done:
+        a = act(obs, info)
+        obs, _, term, trunc, info = env.step(a)
+        gains.append(np.asarray(a, np.float64).reshape(-1, 3).mean(axis=0))  # the action is the gains
+        pol.append(info["polarisation"])
+        t.append(info["time"])
+        done = term or trunc
+    return {"t": np.array(t), "gains": np.array(gains).reshape(len(t), 3),
+            "polarisation": np.array(pol), "flocked_at": info["time_to_flock"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_collective_s0")
+    ap.add_argument("--seed", type=int, default=1_000_000)
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "v1_gains.png")
+    args = ap.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import torch
+
+    torch.set_num_threads(1)
+    env_id = "AESFlock-v1"
+    found = json.loads((ROOT / "results" / "v1" / "baselines_n25.json").read_text())["searches"]
+    law = FeedbackLaw.from_dict(found["feedback law"]["law"])
+    best = np.asarray(found["grid"]["gains"], np.float32)
+    model = load_flock_model(args.agent / "model.zip")
+    runs = {
+        f"DDPG ({args.agent.name})": episode(
+            env_id, args.seed, lambda obs, info: model.predict(obs, deterministic=True)[0]),
+        "feedback law": episode(env_id, args.seed, lambda obs, info: law.act(info)),
+        "best constant": episode(env_id, args.seed, lambda obs, info: best),
+    }
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5.6), sharex=True)
+    names = ["k (spring)", "beta (turning)", "alpha (moving)", "polarisation"]
+    for (label, r), style in zip(runs.items(), ("-", "--", ":")):
+        series = [r["gains"][:, 0], r["gains"][:, 1], r["gains"][:, 2], r["polarisation"]]
+        for ax, y, name in zip(axes.flat, series, names):
+            line, = ax.step(r["t"], y, style, where="post", label=label)
+            if r["flocked_at"] >= 0:
+                ax.axvline(r["flocked_at"], color=line.get_color(), lw=0.8, alpha=0.6)
+            ax.set_title(name, fontsize=10)
+    for ax in axes[1]:
+        ax.set_xlabel("time (time units); a vertical line: flocked from then on")
+    axes[0, 0].set_xlim(0, 400)  # the gains barely move after t = 400
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"AESFlock-v1, held-out swarm {args.seed}: the gains of one episode", fontsize=11)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=100)
+    for label, r in runs.items():
+        print(f"{label}: flocked at {r['flocked_at']}")
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
