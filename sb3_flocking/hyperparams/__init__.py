@@ -42,7 +42,8 @@ _HEADER = """\
 #   python -m rl_zoo3.enjoy --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \\
 #       -f logs/ --no-render -n 1000
 #
-# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path.
+# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path;
+#   the v1 ids add the flocking recipe's policy_kwargs (Adam, the actor's own rate, ...).
 # env_wrapper: sb3_flocking.zoo.action_mean_reward adds eq. 6's w_a * mean(a_norm) term *inside*
 #   rl-zoo3's Monitor (a plain ActionMeanReward there would sit outside it, and the logged
 #   returns would miss the term the agent trains on).
@@ -55,7 +56,9 @@ _HEADER = """\
 def ddpg_hyperparams() -> dict[str, Any]:
     """The file's contents: every env id with the paper's set-up, from the settings, and the
     recipe of the id's reward (:mod:`sb3_flocking.recipes`: the v1 ids train on
-    ``reward="flocking"`` with w_a 0, gradient clipping and four swarms)."""
+    ``reward="flocking"`` with w_a 0, gradient clipping, four swarms, Adam at 1e-3 with the
+    actor at 1e-4 and the saturation penalty, for 60,000 steps; rl-zoo3 has its own
+    evaluation callback in place of the recipe's model selection)."""
     return {env_id: _hyperparams(ENV_KWARGS[env_id].get("reward", "paper"),
                                  ENV_KWARGS[env_id].get("criterion") == "shape")
             for env_id in ENV_IDS}
@@ -65,9 +68,9 @@ def _hyperparams(reward: str, shape: bool) -> dict[str, Any]:
     r = recipe(reward)
     keywords = MONITOR_INFO_KEYWORDS + (SHAPE_INFO_KEYWORDS if shape else ())
     hp: dict[str, Any] = {
-        "n_timesteps": float(TRAIN.total_steps),
+        "n_timesteps": float(r.total_steps),
         "policy": "sb3_flocking.policies.FlockPolicy",
-        "learning_rate": TRAIN.learning_rate,
+        "learning_rate": r.learning_rate,
         "batch_size": TRAIN.batch_size,
         "buffer_size": TRAIN.buffer_size,
         "learning_starts": TRAIN.learning_starts,
@@ -82,8 +85,19 @@ def _hyperparams(reward: str, shape: bool) -> dict[str, Any]:
     }
     if r.n_envs != 1:
         hp["n_envs"] = r.n_envs
+    # FlockPolicy's arguments for the recipe's deviations (rl-zoo3 evaluates the text with
+    # torch as ``th``), as sb3_flocking.ddpg.flock_policy_kwargs gives them to paper_ddpg.
+    policy = []
+    if r.optimizer == "adam":
+        policy.append("optimizer_class=th.optim.Adam")
     if r.max_grad_norm:
-        hp["policy_kwargs"] = f"dict(max_grad_norm={r.max_grad_norm!r})"
+        policy.append(f"max_grad_norm={r.max_grad_norm!r}")
+    if r.actor_learning_rate is not None and r.actor_learning_rate != r.learning_rate:
+        policy.append(f"actor_learning_rate={r.actor_learning_rate!r}")
+    if r.actor_saturation_penalty:
+        policy.append(f"actor_saturation_penalty={r.actor_saturation_penalty!r}")
+    if policy:
+        hp["policy_kwargs"] = f"dict({', '.join(policy)})"
     return hp
 
 

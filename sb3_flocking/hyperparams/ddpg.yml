@@ -8,7 +8,8 @@
 #   python -m rl_zoo3.enjoy --algo ddpg --env AESFlock-v0 --gym-packages sb3_flocking \
 #       -f logs/ --no-render -n 1000
 #
-# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path.
+# policy: FlockPolicy (paper CNN, paper init, SGD with momentum), loaded by its dotted path;
+#   the v1 ids add the flocking recipe's policy_kwargs (Adam, the actor's own rate, ...).
 # env_wrapper: sb3_flocking.zoo.action_mean_reward adds eq. 6's w_a * mean(a_norm) term *inside*
 #   rl-zoo3's Monitor (a plain ActionMeanReward there would sit outside it, and the logged
 #   returns would miss the term the agent trains on).
@@ -81,9 +82,9 @@ AESFlock100Individual-v0:
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
 
 AESFlock-v1:
-  n_timesteps: 100000.0
+  n_timesteps: 60000.0
   policy: "sb3_flocking.policies.FlockPolicy"
-  learning_rate: 0.0001
+  learning_rate: 0.001
   batch_size: 32
   buffer_size: 100000
   learning_starts: 1000
@@ -96,12 +97,12 @@ AESFlock-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(max_grad_norm=10.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
 AESFlockIndividual-v1:
-  n_timesteps: 100000.0
+  n_timesteps: 60000.0
   policy: "sb3_flocking.policies.FlockPolicy"
-  learning_rate: 0.0001
+  learning_rate: 0.001
   batch_size: 32
   buffer_size: 100000
   learning_starts: 1000
@@ -114,12 +115,12 @@ AESFlockIndividual-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(max_grad_norm=10.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
 AESFlock100-v1:
-  n_timesteps: 100000.0
+  n_timesteps: 60000.0
   policy: "sb3_flocking.policies.FlockPolicy"
-  learning_rate: 0.0001
+  learning_rate: 0.001
   batch_size: 32
   buffer_size: 100000
   learning_starts: 1000
@@ -132,12 +133,12 @@ AESFlock100-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(max_grad_norm=10.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
 AESFlock100Individual-v1:
-  n_timesteps: 100000.0
+  n_timesteps: 60000.0
   policy: "sb3_flocking.policies.FlockPolicy"
-  learning_rate: 0.0001
+  learning_rate: 0.001
   batch_size: 32
   buffer_size: 100000
   learning_starts: 1000
@@ -150,4 +151,4 @@ AESFlock100Individual-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(max_grad_norm=10.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
