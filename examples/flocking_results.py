@@ -214,7 +214,7 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
     import torch
 
     from sb3_flocking import AESFlockEnv
-    from sb3_flocking.evaluation import load_flock_model
+    from sb3_flocking.modelspec import load_flock_model
 
     torch.set_num_threads(1)
     models = [(m, results / f"n25_{m}_s0" / "model.zip") for m in MODES]

@@ -24,7 +24,8 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_flocking.envs import FlockConfig
-from sb3_flocking.training import TrainConfig, build_model
+from sb3_flocking.ddpg import build_model
+from sb3_flocking.train_config import TrainConfig
 
 
 def grad_norm(params) -> float:

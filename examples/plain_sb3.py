@@ -27,7 +27,7 @@ from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
 import sb3_flocking  # noqa: F401  (registers AESFlock-v0 and friends)
 from sb3_flocking import ActionMeanReward, FlockCNN, FlockMetricsCallback, FlockPolicy, env_for
-from sb3_flocking.training import spec_from_env
+from sb3_flocking.modelspec import spec_from_env
 
 
 def make_env() -> gym.Env:

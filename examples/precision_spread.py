@@ -29,12 +29,8 @@ import numpy as np
 import torch as th
 
 from sb3_flocking.envs.episodes import flocked_interval, json_safe, summarise
-from sb3_flocking.evaluation import (
-    FlockModelSpec,
-    evaluation_seeds,
-    load_flock_model,
-    run_episodes,
-)
+from sb3_flocking.evaluation import evaluation_seeds, run_episodes
+from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = (

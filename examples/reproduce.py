@@ -271,8 +271,8 @@ def policy_episodes(run: Path, seeds: list[int], episode_steps: int) -> dict | N
     """The run's final policy on the held-out ``seeds``: evaluated when its model file is
     here, and then cached in ``evaluation.json`` beside it, so that a run whose model file is
     too large to commit (N=100: 12 to 14 MB) still has its row in a fresh clone."""
-    from sb3_flocking.evaluation import load_flock_model, run_episodes
-    from sb3_flocking.training import FlockModelSpec
+    from sb3_flocking.evaluation import run_episodes
+    from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
     cache = run / "evaluation.json"
     path = final_model(run)

@@ -29,7 +29,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 from sb3_flocking import AESFlockVecEnv, __version__
 from sb3_flocking.callbacks import FlockMetricsCallback
 from sb3_flocking.envs import FlockConfig
-from sb3_flocking.training import TrainConfig, build_model
+from sb3_flocking.ddpg import build_model
+from sb3_flocking.train_config import TrainConfig
 
 #: Validation swarms start here: far from training seeds (0, 1, ...) and from the held-out
 #: test seeds of evaluation (1,000,000 on).

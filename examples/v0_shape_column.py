@@ -44,8 +44,8 @@ def models(n: int) -> dict[str, list[Path]]:
 def main() -> None:
     import torch
 
-    from sb3_flocking.evaluation import load_flock_model, run_episodes
-    from sb3_flocking.modelspec import FlockModelSpec
+    from sb3_flocking.evaluation import run_episodes
+    from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
     torch.set_num_threads(1)
     baselines = json.loads((ROOT / "results" / "baselines.json").read_text())

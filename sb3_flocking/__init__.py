@@ -6,11 +6,11 @@
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
+from ._deprecation import lazy_exports
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, EPISODE_STEPS
 from .version import __version__
@@ -31,15 +31,15 @@ def register_envs() -> None:
 
 register_envs()
 
-# name -> module that defines it; imported on first access (they need torch or SB3).
-_LAZY = {
-    "FlockCNN": "policies",
-    "FlockPolicy": "policies",
-    "FlockMetricsCallback": "callbacks",
-    "paper_ddpg": "ddpg",
-    "AESFlockVecEnv": "envs.vec_env",
-    "env_for": "modelspec",
-}
+# name -> its home; imported on first access (they need torch or SB3).
+__getattr__ = lazy_exports(__name__, {
+    "FlockCNN": "sb3_flocking.policies:FlockCNN",
+    "FlockPolicy": "sb3_flocking.policies:FlockPolicy",
+    "FlockMetricsCallback": "sb3_flocking.callbacks:FlockMetricsCallback",
+    "paper_ddpg": "sb3_flocking.ddpg:paper_ddpg",
+    "AESFlockVecEnv": "sb3_flocking.envs.vec_env:AESFlockVecEnv",
+    "env_for": "sb3_flocking.modelspec:env_for",
+})
 
 if TYPE_CHECKING:
     from .callbacks import FlockMetricsCallback
@@ -47,14 +47,6 @@ if TYPE_CHECKING:
     from .policies import FlockCNN, FlockPolicy
     from .ddpg import paper_ddpg
     from .modelspec import env_for
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'sb3_flocking' has no attribute {name!r}")
 
 
 __all__ = [

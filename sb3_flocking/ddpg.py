@@ -4,8 +4,7 @@
 et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1e-4, minibatch
 32, SGD with momentum 0.3, Ornstein-Uhlenbeck or Gaussian action noise, and the env wrapped as
 ``Monitor(ActionMeanReward(env))`` so that logged returns include eq. 6's action term
-(:func:`make_flock_env`). The values come from :mod:`sb3_flocking.settings`;
-:mod:`sb3_flocking.training` re-exports every name here.
+(:func:`make_flock_env`). The values come from :mod:`sb3_flocking.settings`.
 """
 
 from __future__ import annotations
@@ -33,8 +32,14 @@ from stable_baselines3.common.vec_env import (
 
 from .envs import AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT
-from .modelspec import DEFAULT_ACTION_WEIGHT as _DEFAULT_ACTION_WEIGHT
-from .modelspec import FlockModelSpec, _find_time_limit, _has_wrapper, spec_from_env
+from ._deprecation import retire
+from .modelspec import (
+    DEFAULT_ACTION_WEIGHT,
+    FlockModelSpec,
+    _find_time_limit,
+    _has_wrapper,
+    spec_from_env,
+)
 from .policies import FlockMlpPolicy, FlockPolicy
 from .recipes import with_recipe
 from .settings import TRAIN
@@ -65,8 +70,6 @@ DEFAULT_NOISE_SIGMA = TRAIN.noise_sigma
 OU_THETA = TRAIN.ou_theta
 #: Time step of the OU process.
 OU_DT = TRAIN.ou_dt
-#: Action weight w_a of eq. 6 (paper: best in [1, 3]).
-DEFAULT_ACTION_WEIGHT = _DEFAULT_ACTION_WEIGHT
 
 NoiseType = Literal["ou", "normal", "none"]
 
@@ -431,3 +434,7 @@ def _non_negative_int(name: str, value: Any) -> int:
 
 def _int(name: str, value: Any) -> int:
     return integer(name, value)
+
+
+# Named here before; modelspec owns the default of what a model file records.
+retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT"})

@@ -20,7 +20,8 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
-from .envs.episodes import (  # noqa: F401 (re-exported: they lived here before)
+from ._deprecation import retire
+from .envs.episodes import (
     METRICS,
     EpisodeResult,
     flocked_interval,
@@ -29,13 +30,7 @@ from .envs.episodes import (  # noqa: F401 (re-exported: they lived here before)
     wilson_interval,
 )
 from .envs.vec_env import AESFlockVecEnv
-from .modelspec import (  # noqa: F401 (re-exported: they lived here before)
-    ModelFileError,
-    FlockModelSpec,
-    check_device,
-    check_model_matches,
-    load_flock_model,
-)
+from .modelspec import FlockModelSpec
 from .settings import EVAL
 from .vec_wrappers import VecActionMeanReward
 
@@ -358,3 +353,14 @@ def plot_learning_curve(csv_path: str | os.PathLike[str], png_path: str | os.Pat
     fig.savefig(png_path, dpi=100)
     plt.close(fig)
     return png_path
+
+
+# Names that lived here before envs.episodes and modelspec were split out.
+retire(__name__, {
+    **{name: f"sb3_flocking.envs.episodes:{name}" for name in (
+        "METRICS", "EpisodeResult", "flocked_interval", "json_safe", "summarise",
+        "wilson_interval")},
+    **{name: f"sb3_flocking.modelspec:{name}" for name in (
+        "ModelFileError", "FlockModelSpec", "check_device", "check_model_matches",
+        "load_flock_model")},
+})

@@ -29,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from .model import STRAIN_CAP, order_features  # noqa: F401 (re-exported; shared with the env)
+from ._deprecation import retire
+from .model import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
-from .envs.config import ACTION_HIGH, FlockConfig
+from .envs.actions import ACTION_HIGH
+from .envs.config import FlockConfig
 from .settings import TRAIN
 
 #: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
@@ -167,3 +169,7 @@ def search_feedback_law(
         costs=tuple(costs),
         episodes=generations * popsize * len(seeds),
     )
+
+
+# Named here before; they belong to the physics, which the env shares.
+retire(__name__, {name: f"sb3_flocking.model:{name}" for name in ("STRAIN_CAP", "order_features")})

@@ -3,8 +3,7 @@
 :class:`FlockModelSpec` is stored on a model as plain attributes, so that ``model.zip``
 alone rebuilds the env it was trained on; :func:`spec_from_env` reads it from a (wrapped)
 env or VecEnv, :func:`load_flock_model` loads a DDPG, TD3 or SAC model file and checks it.
-This module depends on the envs and the wrappers only; :mod:`sb3_flocking.training` and
-:mod:`sb3_flocking.evaluation` re-export its names.
+This module depends on the envs and the wrappers only.
 """
 
 from __future__ import annotations

@@ -3,7 +3,6 @@
 Atomic model and text writes (a temporary file beside the target, then ``os.replace``), the
 small model file for sharing, and checkpoints: the model, the filled part of the replay
 buffer and the state an exact resume needs, in a folder that is renamed into place.
-:mod:`sb3_flocking.training` re-exports every name here.
 """
 
 from __future__ import annotations

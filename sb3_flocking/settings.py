@@ -2,7 +2,7 @@
 
 Standard library only (no numpy, no torch), so that the envs, the training run, the sweeps
 and the command line's parser all read the same values: change one field here and it shows
-in :class:`~sb3_flocking.training.TrainConfig`, ``sb3-flocking train --help``,
+in :class:`~sb3_flocking.train_config.TrainConfig`, ``sb3-flocking train --help``,
 ``config.json`` and :class:`~sb3_flocking.sweep.SweepSettings`. The defaults that follow
 from the reward (w_a, the observation, gradient clipping, the number of swarms) are in
 :mod:`sb3_flocking.recipes`.
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class TrainDefaults:
-    """Defaults of a training run (:class:`~sb3_flocking.training.TrainConfig`).
+    """Defaults of a training run (:class:`~sb3_flocking.train_config.TrainConfig`).
 
     The env's own defaults (swarm size, action mode, reward) are those of
     :class:`~sb3_flocking.FlockConfig`, which a run holds.

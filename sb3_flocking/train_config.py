@@ -7,7 +7,7 @@ from :mod:`sb3_flocking.recipes`) and a one-line ``help`` that ``sb3-flocking tr
 ``sb3-flocking sweep`` show: the command line builds its options from these fields.
 
 Numpy and the envs' config only, so that the command line's parser can read it without
-loading torch. The agent is built from it by :func:`sb3_flocking.training.build_model`.
+loading torch. The agent is built from it by :func:`sb3_flocking.ddpg.build_model`.
 """
 
 from __future__ import annotations
@@ -15,9 +15,11 @@ from __future__ import annotations
 from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
-from .envs.config import ACTION_MODES, OBSERVATIONS, REWARDS, FlockConfig
+from .envs.actions import ACTION_MODES
+from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
-from .recipes import BY_REWARD, with_recipe  # noqa: F401 (BY_REWARD: re-exported)
+from ._deprecation import retire
+from .recipes import BY_REWARD, with_recipe
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
@@ -29,8 +31,6 @@ NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 #: Fields that may change when a run is resumed (the rest define the run).
 RESUMABLE: frozenset[str] = frozenset({"total_steps", "checkpoint_every", "device", "threads"})
-# BY_REWARD, what the reward's recipe sets where a field is None, is declared in
-# sb3_flocking.recipes and re-exported here.
 
 #: The env fields that a run's settings expose (the rest keep FlockConfig's defaults).
 ENV_FIELDS: tuple[str, ...] = ("n_robots", "action_mode", "reward_weights", "reward",
@@ -243,3 +243,7 @@ _LEGACY: dict[str, str] = {
     "observation": "observation", "steps": "total_steps", "w_action": "action_weight",
     "w_force": "reward_weights", "w_align": "reward_weights",
 }
+
+
+# Named here before sb3_flocking.recipes held it.
+retire(__name__, {"BY_REWARD": "sb3_flocking.recipes:BY_REWARD"})

@@ -6,10 +6,9 @@ periodic atomic checkpoints (model and replay buffer), a checkpoint on SIGINT/SI
 model at ``DIR/model.zip``. The model file carries its env configuration
 (:class:`~sb3_flocking.modelspec.FlockModelSpec`), so it alone is enough to evaluate it.
 
-The agent comes from :mod:`sb3_flocking.ddpg` (:func:`~sb3_flocking.paper_ddpg`), the files
-from :mod:`sb3_flocking.runfiles`, the model-file contract from :mod:`sb3_flocking.modelspec`;
-this module re-exports their names, so that imports from ``sb3_flocking.training`` keep
-working.
+The agent comes from :mod:`sb3_flocking.ddpg` (:func:`~sb3_flocking.ddpg.build_model`), the
+files from :mod:`sb3_flocking.runfiles`, the model-file contract from
+:mod:`sb3_flocking.modelspec`; their names that lived here before warn when read from here.
 """
 
 from __future__ import annotations
@@ -38,33 +37,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import ActionNoise
 
-# Re-exported: these lived here before ddpg, runfiles and modelspec were split out.
-from .ddpg import (  # noqa: F401
-    DEFAULT_ACTION_WEIGHT,
-    DEFAULT_BUFFER_SIZE,
-    DEFAULT_LEARNING_STARTS,
-    DEFAULT_NOISE_SIGMA,
-    NOISE_TYPES,
-    OU_DT,
-    OU_THETA,
-    PAPER_BATCH_SIZE,
-    PAPER_EPISODE_STEPS,
-    PAPER_LEARNING_RATE,
-    PAPER_TOTAL_STEPS,
-    NoiseType,
-    _int,
-    _non_negative_int,
-    _positive_int,
-    build_model,
-    env_kwargs_for,
-    flock_policy_kwargs,
-    make_action_noise,
-    make_flock_env,
-    paper_ddpg,
-    paper_ddpg_kwargs,
-)
-from .modelspec import FlockModelSpec, check_device, spec_from_env  # noqa: F401
-from .runfiles import (  # noqa: F401
+from .ddpg import PAPER_EPISODE_STEPS, build_model, flock_policy_kwargs
+from .modelspec import FlockModelSpec, check_device
+from .runfiles import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
     EPISODES_FILE,
@@ -72,21 +47,18 @@ from .runfiles import (  # noqa: F401
     OLD_REPLAY_BUFFER_FILE,
     REPLAY_BUFFER_FILE,
     RESUME_STATE_FILE,
-    SMALL_MODEL_EXCLUDES,
     TENSORBOARD_DIR,
     _vec_env_from_state,
-    _vec_env_state,
     atomic_save_model,
     atomic_write_text,
     list_checkpoints,
     load_replay_buffer,
     resume_state,
-    save_replay_buffer,
-    save_small_model,
     write_checkpoint,
 )
 from .settings import TRAIN
-from .train_config import OPTIMIZERS, RESUMABLE, TrainConfig  # noqa: F401
+from .train_config import TrainConfig
+from ._deprecation import retire
 from .version import __version__
 
 class RunError(RuntimeError):
@@ -463,3 +435,24 @@ def _paper_defaults() -> dict[str, Any]:
         "optimizer": "SGD", "momentum": TRAIN.momentum, "ou_theta": TRAIN.ou_theta,
         "ou_dt": TRAIN.ou_dt, "tau": TRAIN.tau,
     }
+
+
+# Names that lived here before ddpg, runfiles, modelspec and train_config were split out.
+retire(__name__, {
+    **{name: f"sb3_flocking.ddpg:{name}" for name in (
+        "DEFAULT_BUFFER_SIZE", "DEFAULT_LEARNING_STARTS",
+        "DEFAULT_NOISE_SIGMA", "OU_DT", "OU_THETA", "PAPER_BATCH_SIZE",
+        "PAPER_EPISODE_STEPS", "PAPER_LEARNING_RATE", "PAPER_TOTAL_STEPS", "NoiseType",
+        "build_model", "env_kwargs_for", "flock_policy_kwargs", "make_action_noise",
+        "make_flock_env", "paper_ddpg", "paper_ddpg_kwargs")},
+    **{name: f"sb3_flocking.modelspec:{name}" for name in (
+        "DEFAULT_ACTION_WEIGHT", "FlockModelSpec", "check_device", "spec_from_env")},
+    **{name: f"sb3_flocking.runfiles:{name}" for name in (
+        "CHECKPOINT_DIR", "CONFIG_FILE", "EPISODES_FILE", "MODEL_FILE",
+        "OLD_REPLAY_BUFFER_FILE", "REPLAY_BUFFER_FILE", "RESUME_STATE_FILE",
+        "SMALL_MODEL_EXCLUDES", "TENSORBOARD_DIR", "atomic_save_model", "atomic_write_text",
+        "list_checkpoints", "load_replay_buffer", "resume_state", "save_replay_buffer",
+        "save_small_model", "write_checkpoint")},
+    **{name: f"sb3_flocking.train_config:{name}" for name in (
+        "NOISE_TYPES", "OPTIMIZERS", "RESUMABLE", "TrainConfig")},
+})

@@ -8,11 +8,8 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from ._deprecation import retire
 from .envs.actions import action_term
-
-#: Eq. 6's action term by its former name: :func:`sb3_flocking.envs.actions.action_term`, which
-#: both reward wrappers and the baselines' returns call.
-action_mean_term = action_term
 
 
 def action_term_setup(
@@ -55,3 +52,7 @@ class ActionMeanReward(gym.Wrapper):
         term = float(action_term(action, self._low, self._high, self.weight))
         info = dict(info, action_reward=term)
         return obs, float(reward) + term, terminated, truncated, info
+
+
+# Eq. 6's action term by its former name.
+retire(__name__, {"action_mean_term": "sb3_flocking.envs.actions:action_term"})

@@ -33,7 +33,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
 
-from .hyperparams import DDPG_FILE, MONITOR_INFO_KEYWORDS  # noqa: F401 (named here before)
+from ._deprecation import retire
+from .hyperparams import DDPG_FILE
 from .modelspec import DEFAULT_ACTION_WEIGHT, spec_from_env
 from .wrappers import ActionMeanReward
 
@@ -132,3 +133,8 @@ one_thread_under_zoo()
 
 if __name__ == "__main__":  # ``python -m sb3_flocking.zoo``: the path for ``-conf``
     print(HYPERPARAMS_FILE)
+
+
+# Named here before hyperparams/ held them.
+retire(__name__, {name: f"sb3_flocking.hyperparams:{name}" for name in (
+    "DDPG_FILE", "MONITOR_INFO_KEYWORDS")})

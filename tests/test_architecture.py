@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
-    "settings": 1, "validation": 1, "version": 1,
+    "settings": 1, "validation": 1, "version": 1, "_deprecation": 1,
     "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2, "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
@@ -115,7 +115,7 @@ def test_imports_follow_the_layers(name: str) -> None:
 
 def test_the_bottom_layers_import_almost_nothing() -> None:
     stdlib = set(sys.stdlib_module_names) | {"__future__"}
-    for name in ("settings", "validation", "version"):
+    for name in ("settings", "validation", "version", "_deprecation"):
         internal, external, _ = _imports(name)
         assert not internal and external <= stdlib, (name, internal, external - stdlib)
     internal, external, _ = _imports("model")

@@ -19,7 +19,7 @@ import pytest
 import torch as th
 
 from sb3_flocking.cli import main
-from sb3_flocking.training import load_replay_buffer
+from sb3_flocking.runfiles import load_replay_buffer
 
 th.set_num_threads(1)
 
@@ -368,7 +368,7 @@ def test_library_messages_are_translated_into_options() -> None:
         "max_episode_steps=3, --episode-steps 4")
     assert _option_names("n_robots=24 is not a perfect square",
                          _COMMAND_FIELDS["simulate"]) == "--robots 24 is not a perfect square"
-    from sb3_flocking.training import TrainConfig
+    from sb3_flocking.train_config import TrainConfig
 
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(n_robots=1)
@@ -443,7 +443,7 @@ def test_json_says_never_one_way(trained: Path, capsys) -> None:
 
 
 def _episode(ttf: int):
-    from sb3_flocking.evaluation import EpisodeResult
+    from sb3_flocking.envs.episodes import EpisodeResult
 
     return EpisodeResult(seed=0, episode_return=0.0, length=10, final_global_force=0.0,
                          final_alignment=0.0, final_polarisation=0.0, time_to_flock=ttf)
@@ -478,7 +478,7 @@ def _episode(ttf: int):
 def test_verdict_on_flocked_fraction_then_time_to_flock(policy, baseline, line) -> None:
     from sb3_flocking.envs import FlockConfig
     from sb3_flocking.evaluation import Evaluation, versus_baseline
-    from sb3_flocking.training import FlockModelSpec
+    from sb3_flocking.modelspec import FlockModelSpec
 
     ev = Evaluation(seeds=tuple(range(len(policy))), episode_steps=1000,
                     spec=FlockModelSpec(config=FlockConfig()),

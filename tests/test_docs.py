@@ -516,7 +516,7 @@ def test_numbers_that_the_code_sets_are_the_docs_numbers() -> None:
     make installs three extras (it installs five)."""
     import configparser
 
-    from sb3_flocking import cli
+    from sb3_flocking.cli import commands as cli
 
     flat = {p: re.sub(r"\s+", " ", (ROOT / "docs" / p).read_text(encoding="utf-8"))
             for p in ("quickstart.md", "evaluation.md")}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_flocking.training import list_checkpoints
+from sb3_flocking.runfiles import list_checkpoints
 
 TRAIN = ["train", "--robots", "9", "--steps", "600", "--learning-starts", "100",
          "--episode-steps", "100", "--checkpoint-every", "200", "--buffer-size", "2000",
@@ -55,7 +55,7 @@ def test_sigkill_during_a_checkpoint_write_leaves_the_last_complete_one(tmp_path
 
     from stable_baselines3 import DDPG
 
-    from sb3_flocking.training import load_replay_buffer
+    from sb3_flocking.runfiles import load_replay_buffer
 
     model = DDPG.load(ckpts[-1] / "model.zip")
     assert model.num_timesteps == 200

@@ -11,10 +11,10 @@ from sb3_flocking.feedback import (
     FEATURES,
     UNFLOCKED_COST,
     FeedbackLaw,
-    order_features,
     search_feedback_law,
     time_to_flock_cost,
 )
+from sb3_flocking.model import order_features
 
 #: A law that flocks some swarms fast: k on when the sheet stretches, beta high while unaligned.
 LAW = FeedbackLaw(((-7.3, -0.5, 7.2, 0.9), (1.2, -3.8, 0.7, 1.2), (2.2, -2.7, 2.2, 7.3)))

@@ -72,7 +72,7 @@ def test_bad_reward_or_observation(kwargs, match):
 
     with pytest.raises(ValueError, match=match):
         AESFlockVecEnv(2, **kwargs)
-    from sb3_flocking.training import TrainConfig
+    from sb3_flocking.train_config import TrainConfig
 
     with pytest.raises(ValueError, match=match):
         TrainConfig().replace(**kwargs)

@@ -27,7 +27,7 @@ from optuna.trial import TrialState  # noqa: E402
 
 from sb3_flocking import cli  # noqa: E402
 from sb3_flocking.train_config import TrainConfig  # noqa: E402
-from sb3_flocking.evaluation import EpisodeResult  # noqa: E402
+from sb3_flocking.envs.episodes import EpisodeResult
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
     SETTINGS_ATTR,
@@ -209,7 +209,7 @@ def test_a_trial_trains_scores_and_saves(tmp_path: Path, capsys: pytest.CaptureF
     assert t.user_attrs["eval_episodes"] == 2
     model = tmp_path / "models" / "trial-0000" / "model.zip"
     assert model.is_file()
-    from sb3_flocking.evaluation import load_flock_model
+    from sb3_flocking.modelspec import load_flock_model
 
     m = load_flock_model(model)
     assert m.action_weight == pytest.approx(t.params["w_action"])

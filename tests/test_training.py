@@ -30,14 +30,11 @@ from sb3_flocking import (
     paper_ddpg,
 )
 from sb3_flocking.callbacks import CSV_FIELDS, SCALAR_FIELDS
-from sb3_flocking.evaluation import evaluate_model, load_flock_model
-from sb3_flocking.training import (
-    FlockModelSpec,
-    list_checkpoints,
-    load_replay_buffer,
-    make_flock_env,
-    write_checkpoint,
-)
+from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.modelspec import load_flock_model
+from sb3_flocking.ddpg import make_flock_env
+from sb3_flocking.modelspec import FlockModelSpec
+from sb3_flocking.runfiles import list_checkpoints, load_replay_buffer, write_checkpoint
 
 th.set_num_threads(1)
 TINY = dict(learning_starts=30, buffer_size=1000, device="cpu")
@@ -320,7 +317,7 @@ def test_load_flock_model_reads_the_algorithm_from_the_file(tmp_path: Path) -> N
     from stable_baselines3 import SAC, TD3
 
     from sb3_flocking import FlockCNN
-    from sb3_flocking.training import spec_from_env
+    from sb3_flocking.modelspec import spec_from_env
 
     env, _ = make_flock_env("AESFlock-v0", episode_steps=20)
     models = {
@@ -392,7 +389,7 @@ def test_spec_finds_the_action_weight_in_a_subproc_vec_env() -> None:
     """Item 12: rl-zoo3's --vec-env subproc keeps each env in another process."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from sb3_flocking.training import spec_from_env
+    from sb3_flocking.modelspec import spec_from_env
 
     venv = SubprocVecEnv([_zoo_like_env] * 2)  # each env: Monitor(ActionMeanReward(...))
     try:
@@ -408,7 +405,7 @@ def _zoo_like_env() -> gym.Env:
 
 
 def _tiny_run(steps: int, **kw) -> "TrainConfig":
-    from sb3_flocking.training import TrainConfig
+    from sb3_flocking.train_config import TrainConfig
 
     return TrainConfig(total_steps=steps, episode_steps=40, learning_starts=40, buffer_size=2000,
                        checkpoint_every=0, seed=3).replace(**kw)
@@ -427,7 +424,7 @@ def _weights(path: Path) -> dict[str, th.Tensor]:
 
 def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
     """Item 16: a checkpoint's buffer costs what it holds, and loads back the same contents."""
-    from sb3_flocking.training import REPLAY_BUFFER_FILE, save_replay_buffer
+    from sb3_flocking.runfiles import REPLAY_BUFFER_FILE, save_replay_buffer
 
     model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, learning_starts=30,
                        buffer_size=5000)
@@ -475,7 +472,7 @@ def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, n_envs: int, tmp_
 def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path) -> None:
     """Item 17: a checkpoint of an older version (no resume state, a pickled buffer) resumes
     with the env reset on seed + step, and that seed joins the model's training seeds."""
-    from sb3_flocking.training import REPLAY_BUFFER_FILE, RESUME_STATE_FILE
+    from sb3_flocking.runfiles import REPLAY_BUFFER_FILE, RESUME_STATE_FILE
 
     out = tmp_path / "old"
     _run(_tiny_run(80), out)
@@ -495,7 +492,7 @@ def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None
     file loads with plain DDPG.load, load_flock_model and sb3-flocking evaluate, and acts
     exactly as the full model."""
     from sb3_flocking.cli import main
-    from sb3_flocking.training import atomic_save_model, save_small_model
+    from sb3_flocking.runfiles import atomic_save_model, save_small_model
 
     model = paper_ddpg("AESFlock100-v0", seed=2, learning_starts=20, buffer_size=100,
                        episode_steps=30)
@@ -528,7 +525,7 @@ def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None
 
 def test_a_device_the_machine_lacks_is_refused() -> None:
     """Item 7: SB3 would quietly train on the CPU."""
-    from sb3_flocking.training import check_device
+    from sb3_flocking.modelspec import check_device
 
     assert check_device("cpu") == th.device("cpu")
     assert check_device("auto").type in ("cpu", "cuda")
@@ -553,7 +550,8 @@ def test_episode_steps_has_one_name_and_its_former_one_still_works() -> None:
 
 
 def test_the_discount_of_a_run_reaches_the_agent() -> None:
-    from sb3_flocking.training import TrainConfig, build_model
+    from sb3_flocking.ddpg import build_model
+    from sb3_flocking.train_config import TrainConfig
 
     assert build_model(TrainConfig(gamma=0.999, buffer_size=100)).gamma == 0.999
     assert build_model(TrainConfig(buffer_size=100)).gamma == 0.99  # SB3's, as before

@@ -11,7 +11,6 @@ from sb3_flocking.envs import FlockConfig
 from sb3_flocking.envs.actions import action_term
 from sb3_flocking.envs.batch_rollout import run_paired
 from sb3_flocking.vec_wrappers import VecActionMeanReward
-from sb3_flocking.wrappers import action_mean_term
 
 
 class ShiftedBox(gym.Env):
@@ -28,8 +27,13 @@ class ShiftedBox(gym.Env):
         return np.zeros(1, np.float32), 0.0, False, False, {}
 
 
-def test_the_former_name_is_the_same_function():
-    assert action_mean_term is action_term
+def test_the_former_name_warns_and_is_the_same_function():
+    from sb3_flocking import wrappers
+
+    with pytest.warns(DeprecationWarning, match="wrappers.action_mean_term is deprecated.*"
+                      "use sb3_flocking.envs.actions.action_term"):
+        old = getattr(wrappers, "action_mean_term")  # the former name, on purpose
+    assert old is action_term
 
 
 def test_the_wrappers_normalise_by_the_box_low():

@@ -20,7 +20,8 @@ from stable_baselines3.common.monitor import Monitor  # noqa: E402
 
 import sb3_flocking  # noqa: E402
 from sb3_flocking import ActionMeanReward, FlockPolicy  # noqa: E402
-from sb3_flocking.zoo import HYPERPARAMS_FILE, MONITOR_INFO_KEYWORDS, action_mean_reward  # noqa: E402
+from sb3_flocking.hyperparams import MONITOR_INFO_KEYWORDS  # noqa: E402
+from sb3_flocking.zoo import HYPERPARAMS_FILE, action_mean_reward  # noqa: E402
 
 ZOO_TIMEOUT_S = 300
 
@@ -57,7 +58,7 @@ def test_the_package_form_of_conf_reads_the_same_file() -> None:
 
 
 def test_paper_hyperparameters() -> None:
-    from sb3_flocking.training import (
+    from sb3_flocking.ddpg import (
         DEFAULT_BUFFER_SIZE,
         DEFAULT_LEARNING_STARTS,
         DEFAULT_NOISE_SIGMA,
@@ -128,7 +129,8 @@ def test_action_mean_reward_without_a_monitor_and_twice() -> None:
 @pytest.mark.slow
 def test_rl_zoo3_trains_and_enjoys(tmp_path: Path) -> None:
     """A tiny ``python -m rl_zoo3.train`` with the shipped file, then ``rl_zoo3.enjoy``."""
-    from sb3_flocking.evaluation import evaluate_model, load_flock_model
+    from sb3_flocking.evaluation import evaluate_model
+    from sb3_flocking.modelspec import load_flock_model
 
     common = ["--algo", "ddpg", "--env", "AESFlock-v0", "--gym-packages", "sb3_flocking",
               "-f", str(tmp_path / "logs"), "--num-threads", "1"]

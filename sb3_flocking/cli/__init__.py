@@ -15,22 +15,16 @@ import os
 import sys
 from typing import Any, NoReturn
 
-from ..envs.config import ACTION_MODES, REWARDS, FlockConfig
+from ..envs.actions import ACTION_MODES
+from ..envs.config import REWARDS, FlockConfig
 from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
 from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
 from ..train_config import TrainConfig
 from . import commands
 from . import options as opts
-from .commands import (  # noqa: F401 (the names this module has always had)
-    DEMO_EPISODE_STEPS,
-    DEMO_EVAL_EPISODE_STEPS,
-    DEMO_EVAL_EPISODES,
-    DEMO_REWARD,
-    DEMO_STEPS,
-    CLIError,
-    CLIFailure,
-)
+from .._deprecation import retire
+from .commands import CLIError, CLIFailure
 
 _ENV = FlockConfig()
 #: Help of ``--env``, the same for every command that takes it.
@@ -242,3 +236,9 @@ def _known_error_types() -> tuple[type[BaseException], ...]:
     if "sb3_flocking.training" in sys.modules:
         types.append(sys.modules["sb3_flocking.training"].RunError)
     return tuple(types)
+
+
+# Named here before cli/commands.py held them.
+retire(__name__, {name: f"sb3_flocking.cli.commands:{name}" for name in (
+    "DEMO_EPISODE_STEPS", "DEMO_EVAL_EPISODE_STEPS", "DEMO_EVAL_EPISODES", "DEMO_REWARD",
+    "DEMO_STEPS", "CLIError", "CLIFailure")})

@@ -157,7 +157,7 @@ def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
 
 
 def _check_device(device: str) -> None:
-    from ..training import check_device
+    from ..modelspec import check_device
 
     try:
         check_device(device)
@@ -200,15 +200,8 @@ def _report_run(result: Any, config: TrainConfig) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from ..evaluation import (
-        check_model_matches,
-        evaluate_model,
-        format_table,
-        load_flock_model,
-        save_gif,
-        versus_baseline,
-    )
-    from ..modelspec import FlockModelSpec
+    from ..evaluation import evaluate_model, format_table, save_gif, versus_baseline
+    from ..modelspec import FlockModelSpec, check_model_matches, load_flock_model
 
     torch.set_num_threads(1)
     if args.gif is not None:
@@ -256,9 +249,11 @@ def _check_writable_file(path: str, option: str) -> None:
 
 def _demo(args: argparse.Namespace) -> int:
     from ..envs import FlockConfig
-    from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
+    from ..evaluation import evaluate_model, format_table, plot_learning_curve
     from ..evaluation import save_gif, versus_baseline
-    from ..training import EPISODES_FILE, MODEL_FILE, RunExistsError, check_no_run
+    from ..modelspec import load_flock_model
+    from ..runfiles import EPISODES_FILE, MODEL_FILE
+    from ..training import RunExistsError, check_no_run
     from ..training import prepare_run_dir, run_training
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..recipes import RECIPES
-from ..train_config import BY_REWARD, ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
+from ..recipes import BY_REWARD, RECIPES
+from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
 from ..validation import SQUARE_SWARM_RULE, is_square_swarm
 
 #: Fields whose option has another name (field -> option without ``--``): the one alias

@@ -1,6 +1,7 @@
 """Environments: the Gymnasium env, the shared swarm-batch core, rendering."""
 
-from .config import ACTION_HIGH, ACTION_MODES, MID_GAINS, FlockConfig
+from .actions import ACTION_HIGH, ACTION_MODES, MID_GAINS
+from .config import FlockConfig
 from .flock_env import AESFlockEnv
 
 __all__ = ["ACTION_HIGH", "ACTION_MODES", "MID_GAINS", "AESFlockEnv", "FlockConfig"]

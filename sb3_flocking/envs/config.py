@@ -18,8 +18,8 @@ from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
 from ..validation import only_fields
-from .actions import ACTION_HIGH, ACTION_MODES, MID_GAINS, MODES, ActionMode  # noqa: F401
-# (ACTION_HIGH and MID_GAINS are re-exported: they lived here before envs/actions.py)
+from .._deprecation import retire
+from .actions import ACTION_MODES, MODES, ActionMode
 
 #: ``reward="paper"``: eq. 6, -w_F F_g + w_psi psi; ``"flocking"``: the flocked criterion as a
 #: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
@@ -221,3 +221,8 @@ class FlockConfig:
         if "reward_weights" in d:
             d["reward_weights"] = tuple(d["reward_weights"])
         return cls(**d)
+
+
+# Names that lived here before envs/actions.py.
+retire(__name__, {name: f"sb3_flocking.envs.actions:{name}" for name in (
+    "ACTION_HIGH", "MID_GAINS")})

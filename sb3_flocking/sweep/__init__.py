@@ -19,8 +19,9 @@ the settings (as ``sb3-flocking sweep --help`` does) loads neither torch nor Opt
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from .._deprecation import lazy_exports
 
 _PARTS: dict[str, tuple[str, ...]] = {
     "space": ("SWEEP_SEED_BASE", "W_FORCE_RANGE", "W_ALIGN_RANGE", "W_ACTION_RANGE",
@@ -35,7 +36,8 @@ _PARTS: dict[str, tuple[str, ...]] = {
     "worker": ("train_and_score", "Budget", "budget", "run_sweep"),
     "tables": ("trials_table", "best_trial", "best_summary"),
 }
-_WHERE = {name: part for part, names in _PARTS.items() for name in names}
+_WHERE = {name: f"{__name__}.{part}:{name}" for part, names in _PARTS.items() for name in names}
+__getattr__ = lazy_exports(__name__, _WHERE)
 
 if TYPE_CHECKING:
     from .scoring import REFERENCE_REWARD_WEIGHTS, Score, baseline_score, flock_score, score_model
@@ -71,14 +73,6 @@ if TYPE_CHECKING:
     )
     from .tables import best_summary, best_trial, trials_table
     from .worker import Budget, budget, run_sweep, train_and_score
-
-
-def __getattr__(name: str) -> Any:
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = sorted(_WHERE)

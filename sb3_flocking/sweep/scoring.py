@@ -21,7 +21,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-from ..evaluation import EpisodeResult, evaluation_seeds, run_episodes
+from ..envs.episodes import EpisodeResult
+from ..evaluation import evaluation_seeds, run_episodes
 from ..modelspec import FlockModelSpec
 from ..settings import TRAIN
 from .space import SweepSettings

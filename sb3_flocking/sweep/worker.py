@@ -2,7 +2,7 @@
 
 Every worker of a study runs :func:`run_sweep` with the same settings (see
 :mod:`sb3_flocking.sweep.storage`); ``n_trials`` is the study's total. Each trial trains the
-paper's DDPG (:func:`~sb3_flocking.training.build_model`) with the drawn parameters and is
+paper's DDPG (:func:`~sb3_flocking.ddpg.build_model`) with the drawn parameters and is
 scored on held-out seeds (:mod:`sb3_flocking.sweep.scoring`), reporting intermediate scores
 for pruning.
 """
@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..training import atomic_save_model, build_model, prepare_run_dir
+from ..ddpg import build_model
+from ..runfiles import atomic_save_model
+from ..training import prepare_run_dir
 from .scoring import Score, score_model
 from .space import SweepError, SweepSettings, suggest_params
 from .storage import (

@@ -1,0 +1,102 @@
+"""Names a module hands out but does not own: lazy public exports and retired names.
+
+Both are tables ``{name: "owner.module:name"}``, read on attribute access, so that one
+mechanism serves the package's lazy exports (:func:`lazy_exports`, as PEP 562 intends) and the
+names that moved to another module (:func:`retire`, warning as SB3 warns): a
+``DeprecationWarning`` that names the new home and the release that removes the old one.
+
+Standard library only, so that any layer may use it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+import warnings
+from collections.abc import Callable, Mapping
+from typing import Any
+
+#: The release that removes the retired names.
+REMOVAL = "0.5.0"
+#: Every retired name, by the module that hands it out: ``{module: {name: "owner:name"}}``
+#: (read by the tests and the changelog).
+RETIRED: dict[str, dict[str, str]] = {}
+
+
+def resolve(target: str) -> Any:
+    """The object that ``"package.module:name"`` names (``"package.module"``: the module)."""
+    module, _, name = target.partition(":")
+    owner = importlib.import_module(module)
+    return getattr(owner, name) if name else owner
+
+
+def _check(table: Mapping[str, str]) -> dict[str, str]:
+    for name, target in table.items():
+        module, sep, attr = target.partition(":")
+        if not module.startswith("sb3_flocking") or (sep and not attr):
+            raise ValueError(f"{name}: target must be 'sb3_flocking.module:name', got {target!r}")
+    return dict(table)
+
+
+def lazy_exports(module: str, table: Mapping[str, str]) -> Callable[[str], Any]:
+    """A module ``__getattr__`` (PEP 562) that imports each name of ``table`` on first access
+    and keeps it in the module's namespace.
+
+    :param module: the module's ``__name__``.
+    :param table: ``{name: "sb3_flocking.owner:name"}``.
+    """
+    table = _check(table)
+
+    def __getattr__(name: str) -> Any:
+        if name not in table:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        value = resolve(table[name])
+        setattr(sys.modules[module], name, value)
+        return value
+
+    return __getattr__
+
+
+def _warning(module: str, name: str, target: str) -> str:
+    owner, _, attr = target.partition(":")
+    home = f"{owner}.{attr}" if attr else owner
+    return f"{module}.{name} is deprecated and will be removed in {REMOVAL}: use {home} instead"
+
+
+class _RetiringModule(types.ModuleType):
+    """A module whose retired names warn when read from outside it.
+
+    A PEP 562 ``__getattr__`` is asked only for names the module lacks; some modules still use
+    a retired name themselves, so the hook sits on the module's class, the data model's way of
+    customising a module's attributes. The module's own code reads its globals directly and
+    is not warned.
+    """
+
+    def __getattribute__(self, name: str) -> Any:
+        retired = types.ModuleType.__getattribute__(self, "__dict__").get("__retired__", {})
+        if name in retired:
+            module = types.ModuleType.__getattribute__(self, "__name__")
+            warnings.warn(_warning(module, name, retired[name]), DeprecationWarning,
+                          stacklevel=2)
+            return resolve(retired[name])
+        return types.ModuleType.__getattribute__(self, name)
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) - set(self.__dict__.get("__retired__", {})))
+
+
+def retire(module: str, table: Mapping[str, str]) -> None:
+    """Make the names of ``table`` warn when read from ``module``, and resolve them to their
+    new home; the module keeps its own ``__getattr__``, if any, for the other names.
+
+    :param module: the module's ``__name__`` (already in ``sys.modules``: call it at the
+        module's end).
+    :param table: ``{old name: "sb3_flocking.owner:name"}``.
+    """
+    table = _check(table)
+    target = sys.modules[module]
+    target.__dict__["__retired__"] = table
+    RETIRED[module] = table
+    if type(target) is types.ModuleType:
+        target.__class__ = _RetiringModule

@@ -1,0 +1,209 @@
+"""Retired names warn and resolve to their new home; the project itself imports every name
+from the module that owns it (read with ``ast`` from the package, tests, examples, benchmarks
+and the docs' code)."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import re
+import sys
+import types
+import warnings
+from pathlib import Path
+
+import pytest
+
+from sb3_flocking import _deprecation
+from sb3_flocking._deprecation import REMOVAL, RETIRED, lazy_exports, resolve, retire
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "sb3_flocking"
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+#: Every module of the package but the ``__main__`` ones (importing those runs them).
+MODULES = sorted(_module_name(p) for p in PACKAGE.rglob("*.py") if p.name != "__main__.py")
+
+
+def _retired() -> dict[str, dict[str, str]]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # importing the package warns of nothing
+        for name in MODULES:
+            importlib.import_module(name)
+    return RETIRED
+
+
+def _own_names(module: str) -> tuple[set[str], set[str]]:
+    """(names a module defines, names it imports) at its top level, read from its source."""
+    path = ROOT.joinpath(*module.split("."))
+    path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+    defined, imported = set(), set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            defined.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            defined |= {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            imported |= {(a.asname or a.name).split(".")[0] for a in node.names}
+    return defined, imported - defined
+
+
+def _absolute(node: ast.ImportFrom, importer: str, is_package: bool) -> str | None:
+    if not node.level:
+        return node.module
+    base = importer.split(".") if is_package else importer.split(".")[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join([*base, *([node.module] if node.module else [])])
+
+
+def _sources() -> list[tuple[str, str, bool, str]]:
+    """(label, module name or "", is a package __init__, source) of every place that imports
+    the package: its modules, the tests, examples and benchmarks, the docs' code."""
+    out = []
+    for folder in ("sb3_flocking", "tests", "examples", "benchmarks"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            name = _module_name(path) if folder == "sb3_flocking" else ""
+            out.append((str(path.relative_to(ROOT)), name, path.name == "__init__.py",
+                        path.read_text(encoding="utf-8")))
+    for path in sorted((ROOT / "docs").rglob("*.md")) + [ROOT / "README.md"]:
+        text = path.read_text(encoding="utf-8")
+        blocks = re.findall(r"```(?:python|py)\n(.*?)```", text, re.S)
+        # Inline and console snippets too: any ``from sb3_flocking... import ...`` statement.
+        blocks += re.findall(r"^\s*(from sb3_flocking[\w.]* import \([^)]*\)|"
+                             r"from sb3_flocking[\w.]* import [^\n`;]*)", text, re.M)
+        for i, block in enumerate(blocks):
+            out.append((f"{path.relative_to(ROOT)}[{i}]", "", False, block))
+    return out
+
+
+def _bad_imports(source: str, importer: str, is_package: bool,
+                 retired: dict[str, dict[str, str]]) -> list[str]:
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:  # a doc snippet with a prompt or an ellipsis: its import lines alone
+        lines = [ln.strip() for ln in source.splitlines() if ln.strip().startswith("from ")]
+        tree = ast.parse("\n".join(ln for ln in lines if _parses(ln)))
+    aliases: dict[str, str] = {}  # local name -> package module, for ``alias.name`` reads
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("sb3_flocking") and a.asname:
+                    aliases[a.asname] = a.name
+        elif isinstance(node, ast.ImportFrom):
+            module = _absolute(node, importer, is_package)
+            if not module or not module.startswith("sb3_flocking"):
+                continue
+            for a in node.names:
+                if f"{module}.{a.name}" in MODULES:
+                    aliases[a.asname or a.name] = f"{module}.{a.name}"
+                elif a.name in retired.get(module, {}):
+                    bad.append(f"{module}:{a.name} (retired: {retired[module][a.name]})")
+                elif module in MODULES and not _is_package(module) and a.name != "*":
+                    defined, imported = _own_names(module)
+                    if a.name in imported:
+                        bad.append(f"{module}:{a.name} (imported there, not defined)")
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr in retired.get(aliases[node.value.id], {})):
+            bad.append(f"{aliases[node.value.id]}.{node.attr} (retired)")
+    return bad
+
+
+def _parses(line: str) -> bool:
+    try:
+        ast.parse(line)
+    except SyntaxError:
+        return False
+    return True
+
+
+def _is_package(module: str) -> bool:
+    return ROOT.joinpath(*module.split("."), "__init__.py").exists()
+
+
+def test_the_project_imports_each_name_from_its_owner() -> None:
+    retired = _retired()
+    bad = {label: found for label, module, is_package, source in _sources()
+           if (found := _bad_imports(source, module, is_package, retired))}
+    assert not bad, f"import these from the module that owns them: {bad}"
+
+
+def test_the_docs_and_docstrings_name_each_thing_by_its_home() -> None:
+    retired = _retired()
+    pattern = re.compile(r"sb3_flocking((?:\.\w+)*)\.(\w+)")
+    files = [p for folder in ("sb3_flocking", "examples", "docs") for p in (ROOT / folder).rglob("*")
+             if p.suffix in (".py", ".md", ".yml")] + [ROOT / "README.md"]
+    bad = [f"{p.relative_to(ROOT)}: sb3_flocking{m[1]}.{m[2]}" for p in files
+           for m in pattern.finditer(p.read_text(encoding="utf-8"))
+           if m[2] in retired.get(f"sb3_flocking{m[1]}", {})]
+    # recipes.py is being edited on another branch (issue 19); its docstring is mended at merge
+    bad = [b for b in bad if not b.startswith("sb3_flocking/recipes.py: ")]
+    assert not bad, bad
+
+
+def test_the_checker_finds_a_retired_import() -> None:
+    retired = _retired()
+    src = ("from sb3_flocking.training import TrainConfig, run_training\n"
+           "from sb3_flocking import evaluation as ev\nev.summarise\n"
+           "from sb3_flocking.envs.config import ACTION_MODES\n")
+    assert _bad_imports(src, "", False, retired) == [
+        "sb3_flocking.training:TrainConfig (retired: sb3_flocking.train_config:TrainConfig)",
+        "sb3_flocking.envs.config:ACTION_MODES (imported there, not defined)",
+        "sb3_flocking.evaluation.summarise (retired)",
+    ]
+
+
+def _retired_names() -> list[tuple[str, str]]:
+    return sorted((m, n) for m, table in _retired().items() for n in table)
+
+
+@pytest.mark.parametrize(("module", "name"), _retired_names(), ids="{0[0]}.{0[1]}".format)
+def test_a_retired_name_warns_and_is_its_new_home(module: str, name: str) -> None:
+    owner = importlib.import_module(module)
+    target = RETIRED[module][name]
+    with pytest.warns(DeprecationWarning, match=rf"{re.escape(module)}\.{name} is deprecated "
+                      rf"and will be removed in {REMOVAL}: use {re.escape(target.replace(':', '.'))}"):
+        old = getattr(owner, name)
+    assert old is resolve(target)
+    assert name not in dir(owner)
+    # the new home owns it: it defines the name, and does not hand it out from elsewhere
+    home, _, attr = target.partition(":")
+    assert attr not in RETIRED.get(home, {})
+    assert attr in _own_names(home)[0] or _is_package(home), f"{home} does not define {attr}"
+
+
+def test_every_re_export_is_retired_and_the_changelog_lists_it() -> None:
+    retired = _retired()
+    assert sum(map(len, retired.values())) >= 60
+    changelog = (ROOT / "docs" / "changelog.md").read_text(encoding="utf-8")
+    assert REMOVAL in changelog
+    missing = [f"{m}.{n}" for m, table in retired.items() for n in table
+               if f"`{n}`" not in changelog]
+    assert not missing, f"docs/changelog.md does not list {missing}"
+    # no silent re-export is left: a name imported only to be handed out
+    silent = [str(p.relative_to(ROOT)) for p in PACKAGE.rglob("*.py")
+              if "noqa: F401" in p.read_text(encoding="utf-8") and p.name != "storage.py"]
+    assert not silent, silent
+
+
+def test_retire_and_lazy_exports_check_their_tables(monkeypatch: pytest.MonkeyPatch) -> None:
+    with pytest.raises(ValueError, match="target must be 'sb3_flocking.module:name'"):
+        lazy_exports("x", {"a": "numpy:pi"})
+    with pytest.raises(ValueError, match="got 'sb3_flocking.model:'"):
+        retire("x", {"a": "sb3_flocking.model:"})
+    fake = types.ModuleType("sb3_flocking._fake")
+    monkeypatch.setitem(sys.modules, fake.__name__, fake)
+    fake.__getattr__ = lazy_exports(fake.__name__, {"TRAIN": "sb3_flocking.settings:TRAIN"})
+    from sb3_flocking.settings import TRAIN
+
+    assert fake.TRAIN is TRAIN and fake.__dict__["TRAIN"] is TRAIN  # kept after the first read
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        fake.nothing
