@@ -89,35 +89,31 @@ def _paper_init_mlp(layers: nn.Module, final_bound: float) -> None:
 
 def clip_gradients(optimizer: th.optim.Optimizer, max_norm: float) -> None:
     """Make every ``optimizer.step()`` first clip the global norm of its parameters'
-    gradients to ``max_norm``. It patches this one optimiser, whatever its class, so that
-    its state dict, learning-rate updates and saving are those of the optimiser itself."""
+    gradients to ``max_norm``: a step pre-hook of this one optimiser (torch's own hook,
+    whatever its class), so that its state dict, learning-rate updates and saving are those
+    of the optimiser itself."""
     params = [p for group in optimizer.param_groups for p in group["params"]]
-    step = optimizer.step
 
-    def clipped_step(*args: Any, **kwargs: Any) -> Any:
+    def clip(opt: th.optim.Optimizer, args: Any, kwargs: Any) -> None:
         th.nn.utils.clip_grad_norm_(params, max_norm)
-        return step(*args, **kwargs)
 
-    optimizer.step = clipped_step  # type: ignore[method-assign]
+    optimizer.register_step_pre_hook(clip)
 
 
 def fix_learning_rate(optimizer: th.optim.Optimizer, learning_rate: float) -> None:
     """Make every ``optimizer.step()`` use ``learning_rate``, whatever the algorithm set.
 
     SB3's DDPG and TD3 have one learning rate: before each round of gradient steps they set
-    it on both optimisers (``_update_learning_rate``). This patches the one optimiser, as
-    :func:`clip_gradients` does, so that its state dict and saving stay the optimiser's own.
+    it on both optimisers (``_update_learning_rate``). A step pre-hook of the one optimiser,
+    as in :func:`clip_gradients`, sets it back before each step.
     """
-    step = optimizer.step
 
-    def fixed_lr_step(*args: Any, **kwargs: Any) -> Any:
-        for group in optimizer.param_groups:
+    def set_rate(opt: th.optim.Optimizer, args: Any = None, kwargs: Any = None) -> None:
+        for group in opt.param_groups:
             group["lr"] = learning_rate
-        return step(*args, **kwargs)
 
-    for group in optimizer.param_groups:
-        group["lr"] = learning_rate
-    optimizer.step = fixed_lr_step  # type: ignore[method-assign]
+    set_rate(optimizer)
+    optimizer.register_step_pre_hook(set_rate)
 
 
 #: Pre-tanh magnitude beyond which ``actor_saturation_penalty`` acts: tanh(3) = 0.995, so
@@ -277,8 +273,10 @@ class FlockPolicy(TD3Policy):
     :param actor_final_init: half-width of the uniform init of the actor's last layer.
     :param critic_final_init: half-width of the uniform init of the critic's last layer.
     :param max_grad_norm: clip the gradient of each network to this global norm before every
-        optimiser step (``torch.nn.utils.clip_grad_norm_``); ``None`` (the paper) clips
-        nothing. The individual mode needs it: docs/training.md, "A stable individual mode".
+        optimiser step (``torch.nn.utils.clip_grad_norm_``); 0 (the paper) clips nothing, as
+        ``TrainConfig.max_grad_norm``. ``None``, its former spelling, is still read (model
+        files saved before hold it). The individual mode needs it: docs/training.md, "A
+        stable individual mode".
     :param actor_learning_rate: the actor's learning rate, apart from the critic's (which is
         the algorithm's ``learning_rate``, as in Lillicrap et al.'s DDPG: 1e-4 for the
         actor, 1e-3 for the critic); ``None`` (the paper) gives both networks the
@@ -305,7 +303,7 @@ class FlockPolicy(TD3Policy):
         share_features_extractor: bool = False,
         actor_final_init: float = PAPER_ACTOR_FINAL_INIT,
         critic_final_init: float = PAPER_CRITIC_FINAL_INIT,
-        max_grad_norm: float | None = None,
+        max_grad_norm: float | None = 0.0,
         actor_learning_rate: float | None = None,
         actor_saturation_penalty: float = 0.0,
         **unsupported: Any,
@@ -318,23 +316,15 @@ class FlockPolicy(TD3Policy):
                 "policy_kwargs=dict(features_extractor_class=FlockCNN, net_arch=[200], "
                 "normalize_images=False)"
             )
-        if max_grad_norm is not None and not (
-            isinstance(max_grad_norm, (int, float)) and not isinstance(max_grad_norm, bool)
-            and math.isfinite(max_grad_norm) and max_grad_norm > 0
-        ):
-            raise ValueError(f"max_grad_norm must be None or a finite number > 0, got {max_grad_norm!r}")
-        self.max_grad_norm = None if max_grad_norm is None else float(max_grad_norm)
+        self.max_grad_norm = (0.0 if max_grad_norm is None else
+                              finite("max_grad_norm", max_grad_norm, non_negative=True))
         self.actor_saturation_penalty = finite("actor_saturation_penalty",
                                                actor_saturation_penalty, non_negative=True)
         self.actor_learning_rate = (None if actor_learning_rate is None else
                                     finite("actor_learning_rate", actor_learning_rate,
                                            positive=True))
-        for name, value in (("actor_final_init", actor_final_init),
-                            ("critic_final_init", critic_final_init)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        self.actor_final_init = float(actor_final_init)
-        self.critic_final_init = float(critic_final_init)
+        self.actor_final_init = finite("actor_final_init", actor_final_init, positive=True)
+        self.critic_final_init = finite("critic_final_init", critic_final_init, positive=True)
         if net_arch is None:
             net_arch = [PAPER_FEATURES_DIM]
         if optimizer_kwargs is None and optimizer_class is th.optim.SGD:
@@ -356,7 +346,7 @@ class FlockPolicy(TD3Policy):
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
-        if self.max_grad_norm is not None:
+        if self.max_grad_norm > 0:
             clip_gradients(self.actor.optimizer, self.max_grad_norm)
             clip_gradients(self.critic.optimizer, self.max_grad_norm)
         if self.actor_learning_rate is not None:

@@ -184,8 +184,13 @@ def test_max_grad_norm_clips_every_optimiser_step_and_is_saved(tmp_path):
     model.learn(30)
     model.save(tmp_path / "m.zip")
     assert DDPG.load(tmp_path / "m.zip").policy.max_grad_norm == 2.0
-    with pytest.raises(ValueError, match="max_grad_norm must be None or a finite number > 0"):
-        DDPG(FlockPolicy, AESFlockEnv(), policy_kwargs=dict(max_grad_norm=0.0))
+    with pytest.raises(ValueError, match="max_grad_norm must be >= 0, got -1"):
+        DDPG(FlockPolicy, AESFlockEnv(), policy_kwargs=dict(max_grad_norm=-1))
+    # 0 clips nothing, as in TrainConfig; None, its spelling in older model files, reads as 0
+    for off in (0, None):
+        policy = DDPG(FlockPolicy, AESFlockEnv(), policy_kwargs=dict(max_grad_norm=off)).policy
+        assert policy.max_grad_norm == 0.0
+        assert not policy.actor.optimizer._optimizer_step_pre_hooks  # nothing clips
 
 
 def test_frames_carry_the_time_and_the_polarisation():

@@ -103,7 +103,7 @@ def test_paper_ddpg_the_config_and_the_command_line_build_the_same_agent(
     a = ways[0]
     assert a["action_weight"] == recipe.action_weight
     assert a["num_envs"] == recipe.n_envs
-    assert a["max_grad_norm"] == (recipe.max_grad_norm or None)
+    assert a["max_grad_norm"] == recipe.max_grad_norm
     assert a["device"] == "cpu"
 
 
@@ -126,7 +126,7 @@ def test_the_v1_one_liner_is_the_v1_run_with_its_recipe() -> None:
     given = paper_ddpg("AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)
     assert agent(given) == agent(build_model(TrainConfig.for_env(
         "AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)))
-    assert given.policy.max_grad_norm is None and given.get_env().num_envs == 1
+    assert given.policy.max_grad_norm == 0 and given.get_env().num_envs == 1
 
 
 def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:

@@ -208,7 +208,8 @@ def test_paper_ddpg_learns_saves_loads_and_evaluates(optimizer: str, tmp_path: P
     assert FlockModelSpec.from_model(loaded).config.observation == "order"
     for net in (loaded.policy.actor, loaded.policy.critic):
         assert type(net.optimizer) is opt_class
-        assert net.optimizer.step.__name__ == "clipped_step"  # policies.clip_gradients
+        hooks = [h.__name__ for h in net.optimizer._optimizer_step_pre_hooks.values()]
+        assert hooks == ["clip"]  # policies.clip_gradients, torch's step pre-hook
         if optimizer == "sgd":
             assert net.optimizer.param_groups[0]["momentum"] == PAPER_MOMENTUM
     linears = [layer for layer in loaded.policy.actor.mu if isinstance(layer, th.nn.Linear)]
