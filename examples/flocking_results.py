@@ -92,15 +92,15 @@ def run_searches(n: int, budget: int, steps: int, cache: Path, popsize: int | No
     stored = json.loads(cache.read_text()) if cache.is_file() else {}
     found = stored.setdefault(str(n), {})
     searches = {
-        "CMA-ES, DDPG's budget": lambda: baselines.cma_es(config, budget, w_action=0.0, episode_steps=steps),
+        "CMA-ES, DDPG's budget": lambda: baselines.cma_es(config, budget, action_weight=0.0, episode_steps=steps),
         f"CMA-ES, {large}x budget": lambda: baselines.cma_es(
-            config, large * budget, w_action=0.0, episode_steps=steps, popsize=popsize),
+            config, large * budget, action_weight=0.0, episode_steps=steps, popsize=popsize),
         "random search, DDPG's budget": lambda: baselines.random_search(
-            config, budget, w_action=0.0, episode_steps=steps),
+            config, budget, action_weight=0.0, episode_steps=steps),
         f"CMA-ES schedule ({PHASES} phases), DDPG's budget": lambda: baselines.cma_es_schedule(
-            config, budget, phases=PHASES, w_action=0.0, episode_steps=steps),
+            config, budget, phases=PHASES, action_weight=0.0, episode_steps=steps),
         f"CMA-ES schedule ({PHASES} phases), {large}x budget": lambda: baselines.cma_es_schedule(
-            config, large * budget, phases=PHASES, w_action=0.0, episode_steps=steps, popsize=popsize),
+            config, large * budget, phases=PHASES, action_weight=0.0, episode_steps=steps, popsize=popsize),
     }
     for name, search in searches.items():
         if name in found:

@@ -130,14 +130,14 @@ def main(argv: list[str] | None = None) -> int:
         save()
         log(f"grid: {found['grid']}")
     searches = {
-        "CMA-ES, DDPG's budget": lambda: baselines.cma_es(config, BUDGET, w_action=0.0,
+        "CMA-ES, DDPG's budget": lambda: baselines.cma_es(config, BUDGET, action_weight=0.0,
                                                            episode_steps=steps),
         f"CMA-ES, {large}x budget": lambda: baselines.cma_es(
-            config, large * BUDGET, w_action=0.0, episode_steps=steps, popsize=12),
+            config, large * BUDGET, action_weight=0.0, episode_steps=steps, popsize=12),
         "random search, DDPG's budget": lambda: baselines.random_search(
-            config, BUDGET, w_action=0.0, episode_steps=steps),
+            config, BUDGET, action_weight=0.0, episode_steps=steps),
         f"CMA-ES schedule ({PHASES} phases), {large}x budget": lambda: baselines.cma_es_schedule(
-            config, large * BUDGET, phases=PHASES, w_action=0.0, episode_steps=steps,
+            config, large * BUDGET, phases=PHASES, action_weight=0.0, episode_steps=steps,
             popsize=12),
     }
     for name, search in searches.items():

@@ -5,17 +5,19 @@ mechanism serves the package's lazy exports (:func:`lazy_exports`, as PEP 562 in
 names that moved to another module (:func:`retire`, warning as SB3 warns): a
 ``DeprecationWarning`` that names the new home and the release that removes the old one.
 
-Standard library only, so that any layer may use it.
+A keyword argument that was renamed is still taken by its former name, with the same
+warning (:func:`renamed`). Standard library only, so that any layer may use it.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import sys
 import types
 import warnings
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, TypeVar
 
 #: The release that removes the retired names.
 REMOVAL = "0.5.0"
@@ -100,3 +102,38 @@ def retire(module: str, table: Mapping[str, str]) -> None:
     RETIRED[module] = table
     if type(target) is types.ModuleType:
         target.__class__ = _RetiringModule
+
+
+#: Every renamed keyword argument, by function: ``{"module.function": {old: new}}``.
+RENAMED: dict[str, dict[str, str]] = {}
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def renamed(**old_to_new: str) -> Callable[[_F], _F]:
+    """A decorator: the function still takes each keyword argument by its former name,
+    with a ``DeprecationWarning`` that names the new one.
+
+    :param old_to_new: ``old_name="new_name"`` for each renamed argument.
+    """
+
+    def decorate(func: _F) -> _F:
+        where = f"{func.__module__}.{func.__qualname__}"
+        RENAMED[where] = dict(old_to_new)
+
+        @functools.wraps(func)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            for old, new in old_to_new.items():
+                if old not in kwargs:
+                    continue
+                if new in kwargs:
+                    raise TypeError(f"{func.__qualname__}() got {new!r} and its former name "
+                                    f"{old!r}; give {new!r} only")
+                warnings.warn(f"{where}({old}=...) is deprecated and will be removed in "
+                              f"{REMOVAL}: use {new}=...", DeprecationWarning, stacklevel=2)
+                kwargs[new] = kwargs.pop(old)
+            return func(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._deprecation import renamed
 from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
@@ -51,8 +52,9 @@ class SearchResult:
     history: list[tuple[int, float]] = field(default_factory=list)
 
 
+@renamed(w_action="action_weight")
 def with_action_term(
-    r: RolloutResult, gains: np.ndarray, w_action: float
+    r: RolloutResult, gains: np.ndarray, action_weight: float
 ) -> np.ndarray:
     """Eq. 6 returns: the env's return plus the ``ActionMeanReward`` term of constant gains.
 
@@ -62,22 +64,23 @@ def with_action_term(
 
     :param r: the rollout of ``gains``, of shape (G,) or (G, S).
     :param gains: (G, 3) constant triples or (G, P, 3) schedules.
-    :param w_action: ``w_a``.
+    :param action_weight: ``w_a`` of eq. 6 (formerly ``w_action``).
     """
-    per_step = action_term(np.atleast_2d(np.asarray(gains, dtype=np.float64)), LOW, HIGH, w_action)
+    per_step = action_term(np.atleast_2d(np.asarray(gains, dtype=np.float64)), LOW, HIGH, action_weight)
     if per_step.ndim == 2:  # a schedule: one term per phase
         per_step = per_step.mean(axis=1)
     per_step = per_step.reshape(per_step.shape + (1,) * (r.steps.ndim - 1))
     return r.episode_return + per_step * r.steps
 
 
+@renamed(w_action="action_weight")
 def evaluate_gains(
-    config: FlockConfig, gains: np.ndarray, seeds: list[int], w_action: float = 1.0,
+    config: FlockConfig, gains: np.ndarray, seeds: list[int], action_weight: float = 1.0,
     episode_steps: int = TRAIN.episode_steps,
 ) -> tuple[np.ndarray, RolloutResult]:
     """Returns (G, S) of constant gains on every seed, and the rollout."""
     r = run_constant_gains(config, gains, seeds, episode_steps)
-    return with_action_term(r, gains, w_action), r
+    return with_action_term(r, gains, action_weight), r
 
 
 def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
@@ -85,8 +88,9 @@ def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
     return SearchResult(name=name, gains=np.asarray(gains, dtype=np.float64))
 
 
+@renamed(w_action="action_weight")
 def random_search(
-    config: FlockConfig, budget_episodes: int, seed: int = 0, w_action: float = 1.0,
+    config: FlockConfig, budget_episodes: int, seed: int = 0, action_weight: float = 1.0,
     episode_steps: int = TRAIN.episode_steps, batch: int = 50,
 ) -> SearchResult:
     """Uniform random triples in the action box, each scored on one episode; keeps the best."""
@@ -95,15 +99,16 @@ def random_search(
     best = -np.inf
     while res.episodes < budget_episodes:
         g = rng.uniform(0.0, 1.0, size=(min(batch, budget_episodes - res.episodes), 3)) * HIGH
-        ret, roll = _score(config, g, res, seed, w_action, episode_steps)
+        ret, roll = _score(config, g, res, seed, action_weight, episode_steps)
         if ret.max() > best:
             best, res.gains = float(ret.max()), g[int(ret.argmax())]
         res.history.append((res.episodes, best))
     return res
 
 
+@renamed(w_action="action_weight")
 def cma_es(
-    config: FlockConfig, budget_episodes: int, seed: int = 0, w_action: float = 1.0,
+    config: FlockConfig, budget_episodes: int, seed: int = 0, action_weight: float = 1.0,
     episode_steps: int = TRAIN.episode_steps, popsize: int | None = None, sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over the normalised box [0, 1]^3 from its centre, one episode per candidate.
@@ -113,15 +118,16 @@ def cma_es(
     :param popsize: candidates per generation (default: cma's, 7 in three dimensions).
     :param sigma0: initial step size in the normalised box.
     """
-    res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, w_action, episode_steps,
+    res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, action_weight, episode_steps,
                       popsize, sigma0)
     res.gains = res.gains[0]  # the one phase: a constant triple
     return res
 
 
+@renamed(w_action="action_weight")
 def cma_es_schedule(
     config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
-    w_action: float = 1.0, episode_steps: int = TRAIN.episode_steps, popsize: int | None = None,
+    action_weight: float = 1.0, episode_steps: int = TRAIN.episode_steps, popsize: int | None = None,
     sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over open-loop schedules: ``phases`` constant triples of equal length.
@@ -135,12 +141,12 @@ def cma_es_schedule(
     if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= episode_steps:
         raise ValueError(f"phases must be an int in [1, episode_steps={episode_steps}], got {phases!r}")
     return _cma_search(f"CMA-ES schedule ({phases} phases)", config, budget_episodes, phases,
-                       seed, w_action, episode_steps, popsize, sigma0)
+                       seed, action_weight, episode_steps, popsize, sigma0)
 
 
 def _cma_search(
     name: str, config: FlockConfig, budget_episodes: int, phases: int, seed: int,
-    w_action: float, episode_steps: int, popsize: int | None, sigma0: float,
+    action_weight: float, episode_steps: int, popsize: int | None, sigma0: float,
 ) -> SearchResult:
     """CMA-ES over schedules of ``phases`` triples in the normalised box, from its centre;
     ``gains`` of the result is the best-ever candidate, shape (phases, 3). A one-phase
@@ -156,7 +162,7 @@ def _cma_search(
     while res.episodes < budget_episodes and not es.stop():
         xs = es.ask()[: budget_episodes - res.episodes]
         g = np.clip(np.asarray(xs), 0.0, 1.0).reshape(len(xs), phases, 3) * HIGH
-        ret, _ = _score(config, g, res, seed, w_action, episode_steps)
+        ret, _ = _score(config, g, res, seed, action_weight, episode_steps)
         if len(xs) == es.popsize:
             es.tell(xs, list(-ret))  # cma minimises
         if ret.max() > best:
@@ -165,10 +171,10 @@ def _cma_search(
     return res
 
 
-def _score(config, gains, res, seed, w_action, episode_steps):
+def _score(config, gains, res, seed, action_weight, episode_steps):
     """One episode per candidate, each on a fresh search seed; charges the steps to ``res``."""
     seeds = [SEARCH_SEED_BASE + 100_000 * seed + res.episodes + i for i in range(len(gains))]
     r = run_paired(config, gains, seeds, episode_steps)
     res.episodes += len(gains)
     res.env_steps += int(r.steps.sum())
-    return with_action_term(r, gains, w_action), r
+    return with_action_term(r, gains, action_weight), r

@@ -22,6 +22,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 
+from ._deprecation import renamed
 from .envs import FlockConfig
 from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
@@ -329,18 +330,26 @@ def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
     return DDPG
 
 
+@renamed(robots="n_robots", mode="action_mode")
 def check_model_matches(
-    spec: FlockModelSpec, robots: int | None = None, mode: str | None = None,
+    spec: FlockModelSpec, n_robots: int | None = None, action_mode: str | None = None,
     model_name: str = "the model",
 ) -> None:
-    """Raise ``ValueError`` naming both sides if ``robots`` or ``mode`` contradict the model."""
-    if robots is not None and robots != spec.config.n_robots:
+    """Raise ``ValueError`` naming both sides if ``n_robots`` or ``action_mode`` contradict
+    the model.
+
+    :param spec: the model's spec.
+    :param n_robots: the swarm size asked for (None: any); formerly ``robots``.
+    :param action_mode: the action mode asked for (None: any); formerly ``mode``.
+    :param model_name: how the message names the model.
+    """
+    if n_robots is not None and n_robots != spec.config.n_robots:
         raise ValueError(
             f"{model_name} was trained with N={spec.config.n_robots} robots, "
-            f"but n_robots {robots} was asked for"
+            f"but n_robots {n_robots} was asked for"
         )
-    if mode is not None and mode != spec.config.action_mode:
+    if action_mode is not None and action_mode != spec.config.action_mode:
         raise ValueError(
             f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
-            f"but action_mode {mode} was asked for"
+            f"but action_mode {action_mode} was asked for"
         )

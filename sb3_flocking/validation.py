@@ -51,6 +51,41 @@ def is_square_swarm(n: Any) -> bool:
     return math.isqrt(n) ** 2 == n
 
 
+def square_swarm(name: str, value: Any) -> int:
+    """``value`` if it is a swarm size of :data:`SQUARE_SWARM_RULE`, else ``ValueError``."""
+    if not is_square_swarm(value):
+        raise ValueError(f"{name} must be {SQUARE_SWARM_RULE}, got {value!r}")
+    return int(value)
+
+
+def integer_text(name: str, text: str, low: int | None = None) -> int:
+    """An int read from text (the command line) by :func:`integer`'s rule."""
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        rule = "an int" if low is None else f"an int >= {low}"
+        raise ValueError(f"{name} must be {rule}, got {text!r}") from None
+    return integer(name, value, low)
+
+
+def finite_text(name: str, text: str) -> float:
+    """A finite float read from text (the command line) by :func:`finite`'s rule."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {text!r}") from None
+    return finite(name, value)
+
+
+def square_swarm_text(name: str, text: str) -> int:
+    """A swarm size read from text (the command line) by :func:`square_swarm`'s rule."""
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {SQUARE_SWARM_RULE}, got {text!r}") from None
+    return square_swarm(name, value)
+
+
 def choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     """``value`` if it is one of ``allowed``, else ``ValueError`` listing them."""
     if value not in allowed:

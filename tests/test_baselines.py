@@ -23,7 +23,7 @@ def test_budget_is_respected_and_counted(search):
 
 def test_returns_include_the_action_term_like_the_wrapper():
     gains = np.array([[1.0, 1.5, 0.035]], np.float32).astype(np.float64)
-    ret, _ = bl.evaluate_gains(CFG, gains, [5], w_action=2.0, episode_steps=30)
+    ret, _ = bl.evaluate_gains(CFG, gains, [5], action_weight=2.0, episode_steps=30)
     env = ActionMeanReward(AESFlockEnv(n_robots=9), weight=2.0)
     env.reset(seed=5)
     total = sum(env.step(gains[0].astype(np.float32))[1] for _ in range(30))

@@ -322,7 +322,8 @@ def test_train_on_a_missing_device_is_one_error(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize(
     "args,needles",
     [
-        (["simulate", "--steps", "-3"], ["argument --steps", ">= 1, got -3"]),
+        (["simulate", "--episode-steps", "-3"], ["argument --episode-steps", ">= 1, got -3"]),
+        (["evaluate", "m.zip", "--robots", "24"], ["argument --robots", "a perfect square"]),
         (["simulate", "--every", "0"], ["argument --every", ">= 1, got 0"]),
         (["simulate", "--seed", "-1"], ["argument --seed", ">= 0"]),
         (["simulate", "--gains", "5", "5", "5"],
@@ -640,8 +641,19 @@ def test_exit_status_1_is_a_failure_while_running(tmp_path: Path, capsys, monkey
 
 def test_simulate_prints_the_gains_without_float32_noise(capsys) -> None:
     """Item 10: it printed alpha 0.03500000014901161."""
-    rc, out, err = run_cli(["simulate", "--steps", "1"], capsys)
+    rc, out, err = run_cli(["simulate", "--episode-steps", "1"], capsys)
     assert rc == 0, err
     assert "constant gains (k, beta, alpha) = (1, 1.5, 0.035), reward='paper'" in out
-    rc, out, _ = run_cli(["simulate", "--steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
+    rc, out, _ = run_cli(["simulate", "--episode-steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
     assert "(k, beta, alpha) = (0.3, 2.25, 0.0123)" in out
+
+
+def test_simulate_steps_is_the_former_name_of_episode_steps(capsys) -> None:
+    """Issue 20: ``simulate --steps`` was an episode length where ``train --steps`` is a
+    training length; it still works, with a warning that names --episode-steps."""
+    with pytest.warns(DeprecationWarning, match="--steps is deprecated.*use --episode-steps"):
+        rc, out, err = run_cli(["simulate", "--steps", "2", "--every", "1"], capsys)
+    assert rc == 0, err
+    assert "--steps is deprecated; use --episode-steps" in err
+    steps = [line.split()[0] for line in out.splitlines()[2:] if line.split()[0].isdigit()]
+    assert steps == ["1", "2"]

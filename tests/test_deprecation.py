@@ -207,3 +207,32 @@ def test_retire_and_lazy_exports_check_their_tables(monkeypatch: pytest.MonkeyPa
     assert fake.TRAIN is TRAIN and fake.__dict__["TRAIN"] is TRAIN  # kept after the first read
     with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
         fake.nothing
+
+
+def test_a_renamed_argument_is_still_taken_with_a_warning() -> None:
+    from sb3_flocking.baselines import evaluate_gains
+    from sb3_flocking.envs.config import FlockConfig
+    from sb3_flocking.modelspec import FlockModelSpec, check_model_matches
+
+    config = FlockConfig(n_robots=9)
+    gains = [[1.0, 1.5, 0.035]]
+    new, _ = evaluate_gains(config, gains, [0], action_weight=2.0, episode_steps=5)
+    with pytest.warns(DeprecationWarning, match=r"evaluate_gains\(w_action=...\) is deprecated "
+                      rf"and will be removed in {REMOVAL}: use action_weight="):
+        old, _ = evaluate_gains(config, gains, [0], w_action=2.0, episode_steps=5)
+    assert old.tolist() == new.tolist()
+    spec = FlockModelSpec(config=config)
+    with pytest.warns(DeprecationWarning, match=r"check_model_matches\(robots=...\)"):
+        with pytest.raises(ValueError, match="but n_robots 25 was asked for"):
+            check_model_matches(spec, robots=25)
+    with pytest.raises(TypeError, match="got 'action_mode' and its former name 'mode'"):
+        check_model_matches(spec, mode="individual", action_mode="individual")
+
+
+def test_the_changelog_lists_every_renamed_argument() -> None:
+    _retired()
+    changelog = (ROOT / "docs" / "changelog.md").read_text(encoding="utf-8")
+    missing = [f"{where}({old})" for where, table in _deprecation.RENAMED.items()
+               for old, new in table.items()
+               if f"`{where.rsplit('.', 1)[1]}`" not in changelog or f"`{old}`" not in changelog]
+    assert not missing, missing

@@ -29,7 +29,8 @@ Policy
       resumed run has something to continue), ``--episodes`` and ``--eval-episodes`` (at most
       2), ``--n-trials`` (at most 2), ``--timeout`` (at most 30) and ``--checkpoint-every`` (at
       most 100) are lowered, and added where a subcommand's default is large
-      (``sb3-flocking train``/``demo``/``simulate``/``sweep`` get ``--steps``, ``evaluate``
+      (``sb3-flocking train``/``demo``/``sweep`` get ``--steps``, ``simulate``
+      ``--episode-steps`` (also at most 300), ``evaluate``
       ``--episodes``, ``demo`` and ``sweep`` ``--eval-episodes``, ``sweep`` ``--n-trials``); a
       new ``train`` run and a ``sweep`` get ``--learning-starts`` of at most 100. A script of
       ``examples/`` or ``benchmarks/`` that has a ``--quick`` flag runs with it, with ``--out``
@@ -86,6 +87,7 @@ COMMAND_PREFIXES = (".venv/bin/", "python", "sb3-flocking", "make ")
 #: option -> largest value a docs test runs with.
 CAPS = {
     "--steps": 300,
+    "--episode-steps": 300,
     "--episodes": 2,
     "--eval-episodes": 2,
     "--n-trials": 2,
@@ -98,7 +100,7 @@ LEARNING_STARTS_CAP = 100
 ADDED_WHEN_ABSENT = {
     "train": ("--steps",),
     "demo": ("--steps", "--eval-episodes"),
-    "simulate": ("--steps",),
+    "simulate": ("--episode-steps",),
     "evaluate": ("--episodes",),
     "sweep": ("--steps", "--n-trials", "--eval-episodes"),
 }

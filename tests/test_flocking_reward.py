@@ -243,7 +243,7 @@ def test_simulate_takes_the_reward(capsys):
 
     from sb3_flocking.cli import main
 
-    assert main(["simulate", "--reward", "flocking", "--steps", "5", "--every", "5"]) == 0
+    assert main(["simulate", "--reward", "flocking", "--episode-steps", "5", "--every", "5"]) == 0
     out = capsys.readouterr().out
     assert "reward='flocking'" in out
     total = json.loads(out.strip().splitlines()[-1])["return"]

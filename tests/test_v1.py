@@ -297,7 +297,7 @@ def test_per_robot_gains_in_the_box_are_stable():
 def test_simulate_takes_an_env_id(capsys):
     from sb3_flocking.cli import main
 
-    assert main(["simulate", "--env", "AESFlock-v1", "--steps", "3", "--every", "1"]) == 0
+    assert main(["simulate", "--env", "AESFlock-v1", "--episode-steps", "3", "--every", "1"]) == 0
     out = capsys.readouterr().out
     assert "AESFlock-v1: N=25" in out and "10 time units per step" in out
     assert "     3      30 " in out  # step 3 is time 30

@@ -103,9 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robots", type=opts.robots, default=None,
                    help=f"swarm size N, a perfect square (default: the env's; {_ENV.n_robots} "
                    "without --env)")
-    s.add_argument("--steps", type=opts.POS, default=None,
+    s.add_argument("--episode-steps", type=opts.POS, default=None,
                    help=f"episode length in env steps (default: the env's; "
                    f"{TRAIN.episode_steps} without --env)")
+    s.add_argument("--steps", type=opts.POS, dest="episode_steps", action=opts.Deprecated,
+                   help=argparse.SUPPRESS)  # the former name of --episode-steps
     s.add_argument("--seed", type=opts.NONNEG, default=0, help="env seed (default 0)")
     s.add_argument("--every", type=opts.POS, default=100,
                    help="print every this many steps (default 100)")
@@ -143,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"first seed (default {EVAL.seed})")
     e.add_argument("--episode-steps", type=opts.POS, default=None,
                    help="episode length (default: the model's training episodes)")
-    e.add_argument("--robots", type=opts.POS, help="check that the model is for this N")
+    e.add_argument("--robots", type=opts.robots,
+                   help="check that the model is for this N, a perfect square")
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
     e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")

@@ -84,7 +84,7 @@ def _simulate(args: argparse.Namespace) -> int:
         kwargs["n_robots"] = args.robots
     if args.reward is not None:
         kwargs["reward"] = args.reward
-    steps = EPISODE_STEPS[env_id] if args.steps is None else args.steps
+    steps = EPISODE_STEPS[env_id] if args.episode_steps is None else args.episode_steps
     env = AESFlockEnv(**kwargs)
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
@@ -216,7 +216,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"N={spec.config.n_robots} {spec.config.action_mode} and w_a={spec.action_weight}",
             file=sys.stderr,
         )
-    check_model_matches(spec, args.robots, args.mode, model_name=str(args.model))
+    check_model_matches(spec, n_robots=args.robots, action_mode=args.mode,
+                        model_name=str(args.model))
     frames: list[np.ndarray] | None = [] if args.gif is not None else None
     ev = evaluate_model(
         model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,

@@ -13,16 +13,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import re
 import shlex
-from collections.abc import Iterable
+import sys
+import warnings
+from collections.abc import Callable, Iterable
 from typing import Any
 
-import numpy as np
-
+from .._deprecation import REMOVAL
 from ..recipes import BY_REWARD, RECIPES
 from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
-from ..validation import SQUARE_SWARM_RULE, is_square_swarm
+from ..validation import finite_text, integer_text, square_swarm_text
 
 #: Fields whose option has another name (field -> option without ``--``): the one alias
 #: table. ``reward_weights[i]`` is element i of the env's ``(w_F, w_psi)``.
@@ -40,43 +42,50 @@ _HOW_KEPT = frozenset({"checkpoint_every", "threads"})
 # ---------------------------------------------------------------------------- value types
 
 
-def int_at_least(low: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an int >= {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be an int >= {low}, got {value}")
-        return value
+def argparse_type(check: Callable[[str, str], Any], label: str) -> Callable[[str], Any]:
+    """An argparse ``type`` that reads its text with ``check``, one of
+    :mod:`~sb3_flocking.validation`'s text checks, and says its error as argparse does
+    (``argument --x: must be ...``).
 
-    parse.__name__ = f"int >= {low}"
+    :param check: ``check(name, text)``, raising ``ValueError`` or ``TypeError``.
+    :param label: what argparse calls the type.
+    """
+
+    def parse(text: str) -> Any:
+        try:
+            return check("", text)
+        except (TypeError, ValueError) as e:
+            raise argparse.ArgumentTypeError(str(e).strip()) from None
+
+    parse.__name__ = label
     return parse
 
 
-def finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not np.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an int >= ``low``."""
+    return argparse_type(functools.partial(integer_text, low=low), f"int >= {low}")
 
 
-def robots(text: str) -> int:
-    """A swarm size on a square lattice, the one rule of every subcommand's ``--robots``."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {text!r}") from None
-    if not is_square_swarm(value):
-        raise argparse.ArgumentTypeError(f"must be {SQUARE_SWARM_RULE}, got {value}")
-    return value
-
-
-robots.__name__ = "swarm size"
+#: An argparse ``type``: a finite number.
+finite_float = argparse_type(finite_text, "finite number")
+#: An argparse ``type``: a swarm size on a square lattice, the one rule of every subcommand's
+#: ``--robots``.
+robots = argparse_type(square_swarm_text, "swarm size")
 POS, NONNEG = int_at_least(1), int_at_least(0)
+
+
+class Deprecated(argparse.Action):
+    """An option's former name: it stores as the new one (its ``dest``) and warns, naming
+    the new option, the way the library warns of a former keyword argument."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        new = "--" + self.dest.replace("_", "-")
+        warnings.warn(f"{option_string} is deprecated and will be removed in {REMOVAL}: use "
+                      f"{new}", DeprecationWarning, stacklevel=2)
+        print(f"{parser.prog}: warning: {option_string} is deprecated; use {new}",
+              file=sys.stderr)
+        setattr(namespace, self.dest, values)
 
 
 def num(value: float) -> str:
