@@ -18,6 +18,8 @@ from typing import Any
 import gymnasium as gym
 import torch as th
 from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.save_util import json_to_data
+from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
@@ -105,9 +107,12 @@ class FlockModelSpec:
 
         ``env_id`` (the registered id, or None) is written for readers of the file that do
         not have this package; this package reads the env from ``env_config`` alone.
+        ``algorithm``, the class's name (``"DDPG"``, ``"TD3"``, ``"SAC"``), tells
+        :func:`load_flock_model` which ``load`` to call: DDPG and TD3 save the same data.
         """
         model.env_config = self.config.to_dict()
         model.env_id = self.env_id
+        model.algorithm = type(model).__name__  # read back by load_flock_model
         model.action_weight = float(self.action_weight)
         model.max_episode_steps = int(self.max_episode_steps)
         model.train_seeds = [int(s) for s in self.train_seeds]
@@ -287,8 +292,10 @@ _ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
 def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseAlgorithm:
     """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
 
-    The algorithm is read from the file (SAC by its policy, TD3 by its policy delay, else
-    DDPG), then loaded with plain ``<Algorithm>.load`` and no custom objects.
+    The algorithm is the one the file records (``algorithm``, written with the spec); a file
+    saved without it is read by SB3's own deserialisation of its data (SAC by its policy
+    class, TD3 by a policy delay or target-noise clip DDPG does not have, else DDPG). Then it
+    is loaded with plain ``<Algorithm>.load`` and no custom objects.
 
     :raises ModelFileError: if the file is missing, not an SB3 model, or not a flocking model.
     :raises ValueError: if ``device`` is not one this machine has (SB3 would quietly use the
@@ -321,9 +328,13 @@ def _reason(e: BaseException) -> str:
 
 
 def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
-    policy = data.get("policy_class", {})
-    text = json.dumps(policy) if not isinstance(policy, str) else policy
-    if "SACPolicy" in text or "sac.policies" in text:
+    """The algorithm of a model file's ``data`` (its JSON, as read from the zip)."""
+    recorded = data.get("algorithm")
+    if recorded in _ALGOS:
+        return _ALGOS[recorded]
+    policy = json_to_data(json.dumps({"policy_class": data.get("policy_class")}))
+    policy_class = policy.get("policy_class")
+    if isinstance(policy_class, type) and issubclass(policy_class, SACPolicy):
         return SAC
     if data.get("policy_delay", 1) not in (1, None) or data.get("target_noise_clip", 0.0) != 0.0:
         return TD3

@@ -111,3 +111,26 @@ def test_env_for_refuses_what_is_not_a_flocking_model(tmp_path):
 
     with pytest.raises(ModelFileError, match="model file not found"):
         env_for(tmp_path / "missing.zip")
+
+
+def test_the_file_records_its_algorithm_which_the_loader_reads(tmp_path) -> None:
+    """Issue 20: the algorithm was guessed from the data's text, and a DDPG with TD3's
+    policy delay (issue 19's option) read as a TD3."""
+    import warnings
+
+    from stable_baselines3 import DDPG, TD3
+
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.modelspec import _algorithm_of, load_flock_model
+
+    model = paper_ddpg("AESFlock-v0", policy_delay=2, learning_starts=10, buffer_size=100,
+                       batch_size=8, episode_steps=20)
+    assert model.algorithm == "DDPG"
+    model.save(tmp_path / "m.zip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        loaded = load_flock_model(tmp_path / "m.zip")
+    assert type(loaded) is DDPG and loaded.policy_delay == 2
+    # A file without the record (saved before, or by plain SB3) falls back to its data.
+    assert _algorithm_of({"policy_delay": 2}) is TD3
+    assert _algorithm_of({"policy_delay": 1, "target_noise_clip": 0.0}) is DDPG

@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from ..settings import TRAIN
+from ..validation import integer
 from .core import SwarmBatch
 from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
 from .rendering import show_frame
@@ -162,9 +163,9 @@ class AESFlockVecEnv(VecEnv):
         self, num_envs: int, max_episode_steps: int | None = TRAIN.episode_steps,
         track_shape: bool | None = None, **env_kwargs: Any
     ) -> None:
-        num_envs = _positive_int("num_envs", num_envs)
+        num_envs = integer("num_envs", num_envs, 1)
         if max_episode_steps is not None:
-            max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
+            max_episode_steps = integer("max_episode_steps", max_episode_steps, 1)
         if env_kwargs.get("render_mode") == "human":
             raise ValueError(
                 "AESFlockVecEnv supports render_mode=None or 'rgb_array'; with 'rgb_array', "
@@ -290,17 +291,12 @@ class AESFlockVecEnv(VecEnv):
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
-        """Whether each sub-env is wrapped in ``wrapper_class``: never, in practice, since the
-        sub-envs are bare (the time limit is the VecEnv's own)."""
+        """Whether each sub-env is wrapped in ``wrapper_class`` (SB3's ``is_wrapped`` of each):
+        the sub-envs are bare, the time limit being the VecEnv's own, so it is False unless
+        a caller wrapped one."""
         from stable_baselines3.common.env_util import is_wrapped
 
         return [is_wrapped(env, wrapper_class) for env in self._get_target_envs(indices)]
 
     def _get_target_envs(self, indices: VecEnvIndices) -> list[FlockSubEnv]:
         return [self.envs[i] for i in self._get_indices(indices)]
-
-
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-    return int(value)
