@@ -18,7 +18,7 @@ import numpy as np
 
 from sb3_flocking import AESFlockEnv
 from sb3_flocking.envs import ACTION_MODES
-from sb3_flocking import model as m
+from sb3_flocking import physics as m
 
 SIZES = (25, 100, 400, 1600, 10000)
 NAIVE_MAX_N = 1600  # N x N x 2 float64 at N = 10000 is 1.6 GB per temporary

@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 from gymnasium.utils.seeding import np_random
 
-from sb3_flocking import model
+from sb3_flocking import physics
 from sb3_flocking.envs.config import FlockConfig
 from sb3_flocking.envs.core import DIVERGED_FORCE, SwarmBatch
 
@@ -45,9 +45,9 @@ CANDIDATES: dict[str, Callable[[Metrics], np.ndarray]] = {
     "flocked (0/1)": lambda m: m["flocked"],
     "polarisation - 10 x strain": lambda m: m["phi"] - 10.0 * m["strain"],
     "polarisation + flocked": lambda m: m["phi"] + m["flocked"],
-    "progress: min(1, phi/0.95, 0.05/strain)": lambda m: model.flock_progress(m["phi"], m["strain"]),
-    "progress + flocked (chosen)": lambda m: model.flocking_reward(m["phi"], m["strain"]),
-    "progress + 3 x flocked": lambda m: model.flocking_reward(m["phi"], m["strain"], bonus=3.0),
+    "progress: min(1, phi/0.95, 0.05/strain)": lambda m: physics.flock_progress(m["phi"], m["strain"]),
+    "progress + flocked (chosen)": lambda m: physics.flocking_reward(m["phi"], m["strain"]),
+    "progress + 3 x flocked": lambda m: physics.flocking_reward(m["phi"], m["strain"], bonus=3.0),
 }
 
 
@@ -81,7 +81,7 @@ def rollout(config: FlockConfig, gains: np.ndarray, seeds: list[int], steps: int
     alive = np.ones(G * S, bool)
     for _ in range(steps):
         m = batch.step(per_robot, rngs)
-        unit = model.per_swarm_mean(np.abs(batch._springs.unit_forces), G * S)
+        unit = physics.per_swarm_mean(np.abs(batch._springs.unit_forces), G * S)
         metrics = {
             "force": m.global_force, "psi": m.alignment, "phi": m.polarisation,
             # a diverged swarm scores as the env scores it: strain 100, no order

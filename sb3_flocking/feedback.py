@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ._deprecation import retire
-from .model import order_features
+from .physics import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.actions import ACTION_HIGH
 from .envs.config import FlockConfig
@@ -172,4 +172,4 @@ def search_feedback_law(
 
 
 # Named here before; they belong to the physics, which the env shares.
-retire(__name__, {name: f"sb3_flocking.model:{name}" for name in ("STRAIN_CAP", "order_features")})
+retire(__name__, {name: f"sb3_flocking.physics:{name}" for name in ("STRAIN_CAP", "order_features")})

@@ -22,14 +22,14 @@ import math
 
 import numpy as np
 
-from . import kernels, model
+from . import kernels, physics
 
 INTEGRATORS = ("euler", "semi_implicit", "heun")
 
 
 def _rates(
     forces: np.ndarray, n: np.ndarray, beta: np.ndarray, alpha: np.ndarray,
-    params: model.AESParams, noise_angle: np.ndarray | None,
+    params: physics.AESParams, noise_angle: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """dz/dt and dtheta/dt of eq. 1 and 2 (without the heading noise)."""
     g = forces + params.d_r * np.exp(1j * noise_angle) if params.d_r else forces
@@ -37,7 +37,7 @@ def _rates(
     return (params.v0 + alpha * g_n.real) * n, beta * g_n.imag
 
 
-def link_gains(k: np.ndarray, topology: model.Topology) -> np.ndarray | None:
+def link_gains(k: np.ndarray, topology: physics.Topology) -> np.ndarray | None:
     """Each link's gain, the mean of its two robots' k, where the robots' k differ (the
     individual mode); None where one k is shared (then k_i f_i is the same force)."""
     k = np.asarray(k)
@@ -47,12 +47,12 @@ def link_gains(k: np.ndarray, topology: model.Topology) -> np.ndarray | None:
 
 
 def spring_forces(
-    z: np.ndarray, topology: model.Topology, k: np.ndarray, per_link: np.ndarray | None
+    z: np.ndarray, topology: physics.Topology, k: np.ndarray, per_link: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The spring forces (N,) and link lengths (M,) at ``z``: eq. 3 with robot i's gain
     k_i, or with ``per_link`` gains (:func:`link_gains`) so that f_ij = -f_ji holds for any
     per-robot k (Newton's third law: the sheet cannot push itself)."""
-    s = model.springs(z, topology, per_link)
+    s = physics.springs(z, topology, per_link)
     return (s.forces(k) if per_link is None else s.unit_forces), s.lengths
 
 
@@ -60,8 +60,8 @@ def advance(
     z: np.ndarray,
     theta: np.ndarray,
     gains: tuple[np.ndarray, np.ndarray, np.ndarray],
-    topology: model.Topology,
-    params: model.AESParams,
+    topology: physics.Topology,
+    params: physics.AESParams,
     integrator: str,
     noise_angle: np.ndarray | None,
     noise_xi: np.ndarray,
@@ -96,8 +96,8 @@ def advance_numpy(
     z: np.ndarray,
     theta: np.ndarray,
     gains: tuple[np.ndarray, np.ndarray, np.ndarray],
-    topology: model.Topology,
-    params: model.AESParams,
+    topology: physics.Topology,
+    params: physics.AESParams,
     integrator: str,
     noise_angle: np.ndarray | None,
     noise_xi: np.ndarray,
@@ -140,6 +140,6 @@ def advance_numpy(
             theta = theta + 0.5 * dt * (dth0 + dth1) + kick
         else:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        theta = model.wrap_angle(theta)
+        theta = physics.wrap_angle(theta)
         f, lengths = spring_forces(z, topology, k, per_link)
     return z, theta, f, lengths

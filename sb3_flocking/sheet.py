@@ -1,5 +1,5 @@
 """The sheet's geometry: its lattices, its unit cells and outer ring, and the shape metrics
-that tell a flock from a collapsed or folded sheet. numpy only, like :mod:`sb3_flocking.model`.
+that tell a flock from a collapsed or folded sheet. numpy only, like :mod:`sb3_flocking.physics`.
 
 Robot i always keeps its grid spot ``(row, col) = divmod(i, cols)`` (the row and column of
 the observation grid). Three layouts place it in the plane:

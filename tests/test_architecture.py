@@ -17,7 +17,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
     "settings": 1, "validation": 1, "version": 1, "_deprecation": 1,
-    "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2, "_kernel_loops": 2,
+    "physics": 2, "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2,
+    "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
     "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep.space": 3,
@@ -118,11 +119,13 @@ def test_the_bottom_layers_import_almost_nothing() -> None:
     for name in ("settings", "validation", "version", "_deprecation"):
         internal, external, _ = _imports(name)
         assert not internal and external <= stdlib, (name, internal, external - stdlib)
-    internal, external, _ = _imports("model")
+    internal, external, _ = _imports("physics")
     assert not internal and external <= stdlib | {"numpy"}, external - stdlib
-    for name in ("sheet", "integrators", "criterion", "kernels"):  # the model's other modules
+    # model.py, the former name of physics.py, is only the alias
+    assert _imports("model")[0] == {"physics", "_deprecation"}
+    for name in ("sheet", "integrators", "criterion", "kernels"):  # the physics' other modules
         internal, external, _ = _imports(name)
-        assert internal <= {"model", "kernels", "_kernel_loops"}, (name, internal)
+        assert internal <= {"physics", "kernels", "_kernel_loops"}, (name, internal)
         assert external <= stdlib | {"numpy"}, (name, external - stdlib)
     _, external, _ = _imports("_kernel_loops")  # the compiled loops: numba, loaded on use
     assert external <= stdlib | {"numpy", "numba"}, external - stdlib

@@ -28,13 +28,16 @@ def _module_name(path: Path) -> str:
 
 #: Every module of the package but the ``__main__`` ones (importing those runs them).
 MODULES = sorted(_module_name(p) for p in PACKAGE.rglob("*.py") if p.name != "__main__.py")
+#: Modules that are themselves retired: importing one warns.
+RETIRED_MODULES = {"sb3_flocking.model": "sb3_flocking.physics"}
 
 
 def _retired() -> dict[str, dict[str, str]]:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # importing the package warns of nothing
         for name in MODULES:
-            importlib.import_module(name)
+            if name not in RETIRED_MODULES:
+                importlib.import_module(name)
     return RETIRED
 
 
@@ -93,6 +96,7 @@ def _bad_imports(source: str, importer: str, is_package: bool,
     bad = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
+            bad += [f"{a.name} (retired)" for a in node.names if a.name in RETIRED_MODULES]
             for a in node.names:
                 if a.name.startswith("sb3_flocking") and a.asname:
                     aliases[a.asname] = a.name
@@ -100,7 +104,11 @@ def _bad_imports(source: str, importer: str, is_package: bool,
             module = _absolute(node, importer, is_package)
             if not module or not module.startswith("sb3_flocking"):
                 continue
+            if module in RETIRED_MODULES:
+                bad.append(f"{module} (retired: {RETIRED_MODULES[module]})")
             for a in node.names:
+                if f"{module}.{a.name}" in RETIRED_MODULES:
+                    bad.append(f"{module}.{a.name} (retired: {RETIRED_MODULES[f'{module}.{a.name}']})")
                 if f"{module}.{a.name}" in MODULES:
                     aliases[a.asname or a.name] = f"{module}.{a.name}"
                 elif a.name in retired.get(module, {}):
@@ -197,8 +205,8 @@ def test_every_re_export_is_retired_and_the_changelog_lists_it() -> None:
 def test_retire_and_lazy_exports_check_their_tables(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ValueError, match="target must be 'sb3_flocking.module:name'"):
         lazy_exports("x", {"a": "numpy:pi"})
-    with pytest.raises(ValueError, match="got 'sb3_flocking.model:'"):
-        retire("x", {"a": "sb3_flocking.model:"})
+    with pytest.raises(ValueError, match="got 'sb3_flocking.physics:'"):
+        retire("x", {"a": "sb3_flocking.physics:"})
     fake = types.ModuleType("sb3_flocking._fake")
     monkeypatch.setitem(sys.modules, fake.__name__, fake)
     fake.__getattr__ = lazy_exports(fake.__name__, {"TRAIN": "sb3_flocking.settings:TRAIN"})
@@ -236,3 +244,19 @@ def test_the_changelog_lists_every_renamed_argument() -> None:
                for old, new in table.items()
                if f"`{where.rsplit('.', 1)[1]}`" not in changelog or f"`{old}`" not in changelog]
     assert not missing, missing
+
+
+def test_the_physics_former_module_name_warns_and_is_the_physics() -> None:
+    import subprocess
+
+    code = ("import warnings, sb3_flocking.physics as p\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    from sb3_flocking.model import AESParams, _sorted_links\n"
+            "    import sb3_flocking.model as m\n"
+            "assert m is p and AESParams is p.AESParams, m\n"
+            "print(w[0].category.__name__, w[0].message)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.startswith(f"DeprecationWarning sb3_flocking.model is deprecated and will be "
+                          f"removed in {REMOVAL}: use sb3_flocking.physics")

@@ -14,7 +14,7 @@ from sb3_flocking.feedback import (
     search_feedback_law,
     time_to_flock_cost,
 )
-from sb3_flocking.model import order_features
+from sb3_flocking.physics import order_features
 
 #: A law that flocks some swarms fast: k on when the sheet stretches, beta high while unaligned.
 LAW = FeedbackLaw(((-7.3, -0.5, 7.2, 0.9), (1.2, -3.8, 0.7, 1.2), (2.2, -2.7, 2.2, 7.3)))

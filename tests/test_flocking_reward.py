@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sb3_flocking import ENV_IDS, AESFlockEnv, model
+from sb3_flocking import ENV_IDS, AESFlockEnv, physics
 from sb3_flocking.envs import FlockConfig
 from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
 
@@ -42,9 +42,9 @@ def test_flocking_reward_is_the_progress_plus_the_flocked_bonus(mode):
 def test_flock_progress_is_one_exactly_when_flocked():
     phi = np.array([0.5, 0.95, 0.99, 0.99, 1.0])
     strain = np.array([0.01, 0.05, 0.2, 0.0, 0.05])
-    progress = model.flock_progress(phi, strain)
+    progress = physics.flock_progress(phi, strain)
     np.testing.assert_allclose(progress, [0.5 / 0.95, 1.0, 0.25, 1.0, 1.0])
-    np.testing.assert_array_equal(progress == 1.0, model.is_flocked(phi, strain))
+    np.testing.assert_array_equal(progress == 1.0, physics.is_flocked(phi, strain))
 
 
 def test_paper_reward_is_still_the_default_and_unchanged():
@@ -110,7 +110,7 @@ def test_relative_observation_keeps_the_scale():
     """Aligned headings look aligned, and a stretched lattice looks stretched (z-scores hide
     both)."""
     env = AESFlockEnv(observation="relative")
-    pos = model.lattice_positions(5, 5, 0.2)
+    pos = physics.lattice_positions(5, 5, 0.2)
     env.reset(options={"positions": pos, "headings": np.full(25, 3.1)})
     obs = env.reset(options={"positions": pos, "headings": np.full(25, 3.1) + 0.01 * np.arange(25)})[0]
     assert np.abs(obs[2]).max() < 0.05  # within 0.12 rad of the mean heading, over pi
@@ -200,7 +200,7 @@ def test_frames_carry_the_time_and_the_polarisation():
     assert caption(250, 0.9712, True) == "TIME 250  POL 0.97  FLOCKED"
     assert caption(2.5, 0.5, False) == "TIME 2.5  POL 0.50"
     env = AESFlockEnv(render_mode="rgb_array", d_theta=0.0)
-    env.reset(seed=0, options={"positions": model.lattice_positions(5, 5, 0.2),
+    env.reset(seed=0, options={"positions": physics.lattice_positions(5, 5, 0.2),
                                "headings": np.zeros(25)})
     assert env._swarm.caption(0) == "TIME 0  POL 1.00"  # no step yet: its speed is unknown
     env.step(np.array([1.0, 1.5, 0.035]))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sb3_flocking import model as m
+from sb3_flocking import physics as m
 from sb3_flocking.envs import AESFlockEnv
 
 

@@ -15,7 +15,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_flocking import ENV_IDS, AESFlockEnv, AESFlockVecEnv, model
+from sb3_flocking import ENV_IDS, AESFlockEnv, AESFlockVecEnv, physics
 from sb3_flocking.envs import FlockConfig
 
 th.set_num_threads(1)
@@ -66,7 +66,7 @@ def test_values_are_the_info_s_order(kwargs: dict[str, Any]) -> None:
     obs, info = env.reset(seed=3)
     assert np.array_equal(obs, order_of(info, after_step=False)) and obs[2] == 0.0
     # phi of the state, independently of the env's metrics
-    phi = model.polarisation(np.exp(1j * env.headings))[0]
+    phi = physics.polarisation(np.exp(1j * env.headings))[0]
     assert obs[0] == np.float32(phi)
     rng = np.random.default_rng(0)
     strains = []
@@ -77,7 +77,7 @@ def test_values_are_the_info_s_order(kwargs: dict[str, Any]) -> None:
         assert np.array_equal(obs, order_of(info)), (obs, info)
         assert env.observation_space.contains(obs)
         strains.append(info["mean_strain"])
-    assert obs[0] == np.float32(model.polarisation(np.exp(1j * env.headings))[0])
+    assert obs[0] == np.float32(physics.polarisation(np.exp(1j * env.headings))[0])
     obs, info = env.reset(seed=4)  # psi starts again at 0
     assert np.array_equal(obs, order_of(info, after_step=False))
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import sb3_flocking  # noqa: F401  (registers the ids)
-from sb3_flocking import AESFlockEnv, FlockConfig, integrators, model, sheet
+from sb3_flocking import AESFlockEnv, FlockConfig, integrators, physics, sheet
 from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_constant_gains
@@ -60,8 +60,8 @@ def test_robot_keeps_its_grid_spot_on_the_triangular_lattice():
 def test_cells_are_counter_clockwise_and_tile_the_ring(layout):
     rows, cols = 4, 5
     pos = (sheet.triangular_positions(rows, cols, 0.2) if layout == "triangular"
-           else model.lattice_positions(rows, cols, 0.2))
-    z = model.to_complex(pos)
+           else physics.lattice_positions(rows, cols, 0.2))
+    z = physics.to_complex(pos)
     cells = sheet.triangle_cells(rows, cols, layout)
     areas = sheet.signed_triangle_areas(z, cells)
     assert (areas > 0).all()

@@ -13,7 +13,7 @@ from typing import Any
 
 from ..criterion import CRITERIA
 from ..integrators import INTEGRATORS
-from ..model import FORCE_METRICS, NEIGHBOURS, AESParams
+from ..physics import FORCE_METRICS, NEIGHBOURS, AESParams
 from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite

@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import integrators, model, sheet
+from .. import integrators, physics, sheet
 from ..criterion import CRITERION, Order
 from .config import FlockConfig
 from .episodes import as_time
@@ -70,7 +70,7 @@ def step_noise(rngs: list[np.random.Generator], n: int) -> tuple[np.ndarray, np.
     for b, rng in enumerate(rngs):
         rng.random(out=u[b])
         rng.standard_normal(out=xi[b])
-    return u.reshape(-1) * model.TWO_PI - math.pi, xi.reshape(-1)
+    return u.reshape(-1) * physics.TWO_PI - math.pi, xi.reshape(-1)
 
 
 class SwarmBatch:
@@ -98,11 +98,11 @@ class SwarmBatch:
             self._base = sheet.triangular_positions(c.rows, c.cols, c.spacing)
             self._lattice = sheet.triangular_links(c.rows, c.cols, c.spacing)
         else:
-            self._base = model.lattice_positions(c.rows, c.cols, c.spacing)
-            self._lattice = None if c.neighbours == "radius" else model.lattice_links(
+            self._base = physics.lattice_positions(c.rows, c.cols, c.spacing)
+            self._lattice = None if c.neighbours == "radius" else physics.lattice_links(
                 c.rows, c.cols, c.spacing, diagonals=c.neighbours == "lattice8"
             )
-        self.shape = sheet.SheetShape(model.to_complex(self._base), "triangular" if triangular
+        self.shape = sheet.SheetShape(physics.to_complex(self._base), "triangular" if triangular
                                       else "square", c.rows, c.cols, c.spacing)
         # The paper's step (one Euler step per decision) keeps its own code path, so that
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
@@ -112,16 +112,16 @@ class SwarmBatch:
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
         self._per_swarm = [self._lattice] * n_swarms
         total = n_swarms * self.n
-        self.z = np.zeros(total, np.complex128)  # positions as x + iy (see model.py)
+        self.z = np.zeros(total, np.complex128)  # positions as x + iy (see physics.py)
         self.headings = np.zeros(total)
         self.gains = Gains(np.zeros(total), np.zeros(total), np.zeros(total))
         self._n: np.ndarray | None = None  # heading vectors exp(i theta), cached per state
-        self.topology: model.Topology | None = None
-        self._springs: model.Springs | None = None
-        self.clocks = [model.FlockClock(c.hold_steps) for _ in range(n_swarms)]
+        self.topology: physics.Topology | None = None
+        self._springs: physics.Springs | None = None
+        self.clocks = [physics.FlockClock(c.hold_steps) for _ in range(n_swarms)]
         # The shape criterion's clocks (the same as ``clocks`` under criterion="shape").
         self.shape_clocks = (self.clocks if c.criterion == "shape"
-                             else [model.FlockClock(c.hold_steps) for _ in range(n_swarms)])
+                             else [physics.FlockClock(c.hold_steps) for _ in range(n_swarms)])
         self._centre = np.zeros(n_swarms, np.complex128)  # each swarm's centroid
         self._speed = np.zeros(n_swarms)  # its speed over the last step, in units of v0
         # Each swarm's alignment psi after its last step (0 from reset: no gains yet), which
@@ -143,13 +143,13 @@ class SwarmBatch:
         jitter = rng.normal(0.0, c.position_noise, size=(n, 2))
         theta = rng.uniform(-math.pi, math.pi, size=n)
         xy = self._base + jitter if positions is None else positions
-        self.z[sl] = model.to_complex(xy)
-        self.headings[sl] = theta if headings is None else model.wrap_angle(headings)
+        self.z[sl] = physics.to_complex(xy)
+        self.headings[sl] = theta if headings is None else physics.wrap_angle(headings)
         if self._lattice is None:  # radius links depend on where the robots start
-            self._per_swarm[b] = model.radius_links(np.asarray(xy, float), c.sensing_radius)
+            self._per_swarm[b] = physics.radius_links(np.asarray(xy, float), c.sensing_radius)
             self.topology = None
         if self.topology is None and all(p is not None for p in self._per_swarm):
-            self.topology = model.Topology.stack(self._per_swarm, n)
+            self.topology = physics.Topology.stack(self._per_swarm, n)
         self.clocks[b].reset()
         self.shape_clocks[b].reset()
         self._centre[b] = self.z[sl].mean()
@@ -159,7 +159,7 @@ class SwarmBatch:
     @property
     def positions(self) -> np.ndarray:
         """(B * n, 2) float64 view of the positions."""
-        return model.to_xy(self.z)
+        return physics.to_xy(self.z)
 
     def swarm_links(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Links (local indices, i < j) and rest lengths of swarm b."""
@@ -196,15 +196,15 @@ class SwarmBatch:
             return self._fused_step(gains, rngs)
         n = self.n
         if self._springs is None:
-            self._springs = model.springs(self.z, self.topology)
+            self._springs = physics.springs(self.z, self.topology)
         angle, xi = step_noise(rngs, n)
         k = gains.k
         with np.errstate(all="ignore"):  # a diverging swarm is detected below, not warned about
-            self.z, self.headings = model.euler_step(
+            self.z, self.headings = physics.euler_step(
                 self.z, self.headings, self._springs.forces(k), gains.beta, gains.alpha,
                 self.params, angle, xi, n=self._n,
             )
-            self._springs = model.springs(self.z, self.topology)
+            self._springs = physics.springs(self.z, self.topology)
             self._n = np.exp(1j * self.headings)
             self.gains = gains
             return self._metrics(self._springs.forces(k))
@@ -221,14 +221,14 @@ class SwarmBatch:
                 rng.random(out=u[b])
             rng.standard_normal(out=xi[b])
         if u is not None:  # the uniform draws as angles in [-pi, pi), one row per physics step
-            u = (u * model.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
+            u = (u * physics.TWO_PI - math.pi).transpose(1, 0, 2).reshape(m, -1)
         with np.errstate(all="ignore"):
             self.z, self.headings, forces, lengths = integrators.advance(
                 self.z, self.headings, gains, self.topology, self.params, c.integrator,
                 u, xi.transpose(1, 0, 2).reshape(m, -1),
                 symmetric=c.spring_gain == "link" and c.actions.per_robot,
             )
-            self._springs = model.Springs(unit_forces=forces, lengths=lengths)  # lengths only
+            self._springs = physics.Springs(unit_forces=forces, lengths=lengths)  # lengths only
             self._n = np.exp(1j * self.headings)
             self.gains = gains
             return self._metrics(forces)
@@ -256,13 +256,13 @@ class SwarmBatch:
         """The state's metrics, reward and observation; called inside ``np.errstate``."""
         B, c, n = self.n_swarms, self.config, self._n
         norm = np.abs(forces)
-        f_g = model.global_force(forces, B, c.force_metric, norm=norm)
-        psi = model.alignment(forces, n, B, norm=norm)
-        phi = model.polarisation(n, B)
-        strain = model.mean_strain(self._springs.lengths, self.topology)
+        f_g = physics.global_force(forces, B, c.force_metric, norm=norm)
+        psi = physics.alignment(forces, n, B, norm=norm)
+        phi = physics.polarisation(n, B)
+        strain = physics.mean_strain(self._springs.lengths, self.topology)
         obs = self._observation((phi, strain, psi))
         speed = self._move_centre()
-        order_met = model.is_flocked(phi, strain)
+        order_met = physics.is_flocked(phi, strain)
         shape = c.criterion == "shape"
         # The shape metrics cost as much as the rest of a v0 step: a v0 env (the order
         # criterion) computes them only when it tracks the shape criterion, and then only
@@ -274,7 +274,7 @@ class SwarmBatch:
         if c.reward == "paper":
             reward = -w_f * f_g + w_psi * psi
         elif not shape:
-            reward = model.flocking_reward(phi, strain)
+            reward = physics.flocking_reward(phi, strain)
         else:  # the shape criterion as a dense score, plus 1 while it is met
             reward = CRITERION.progress(order, shape=True) + shape_flocked
         # Usable while the metrics, the reward and the observation are finite, the reward
@@ -284,7 +284,7 @@ class SwarmBatch:
         # it ends there too, so that no reward is ever below the diverged one and a learner
         # never sees the astronomically large finite forces on the way to overflow
         # (docs/training.md, "A stable individual mode").
-        mean_norm = f_g if c.force_metric == "mean_norm" else model.per_swarm_mean(norm, B)
+        mean_norm = f_g if c.force_metric == "mean_norm" else physics.per_swarm_mean(norm, B)
         ok = (
             np.isfinite(strain + psi + phi) & (mean_norm <= self.diverged_force)
             & (np.abs(reward) < FLOAT32_MAX)
@@ -316,10 +316,10 @@ class SwarmBatch:
         """Polarisation and mean strain of the current state, per swarm (no gains needed)."""
         with np.errstate(all="ignore"):  # extreme but valid sizes may overflow: reported as inf
             if self._springs is None:
-                self._springs = model.springs(self.z, self.topology)
+                self._springs = physics.springs(self.z, self.topology)
             return (
-                model.polarisation(np.exp(1j * self.headings), self.n_swarms),
-                model.mean_strain(self._springs.lengths, self.topology),
+                physics.polarisation(np.exp(1j * self.headings), self.n_swarms),
+                physics.mean_strain(self._springs.lengths, self.topology),
             )
 
     # ------------------------------------------------------------------ observation
@@ -333,13 +333,13 @@ class SwarmBatch:
         if c.observation == "order":
             if order is None:
                 order = (*self.order_and_strain(), self.last_alignment)
-            return model.order_observation(*order).astype(np.float32)
+            return physics.order_observation(*order).astype(np.float32)
         if c.observation == "relative":
-            return model.relative_observation(
+            return physics.relative_observation(
                 self.z, self.headings, self.n_swarms, c.rows, c.cols, c.spacing,
                 bound=math.sqrt(c.n_robots),
             ).astype(np.float32)
-        return model.grid_observation(
+        return physics.grid_observation(
             self.z, self.headings, self.n_swarms, c.rows, c.cols
         ).astype(np.float32)
 
