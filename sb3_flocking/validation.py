@@ -58,32 +58,28 @@ def square_swarm(name: str, value: Any) -> int:
     return int(value)
 
 
+def _read(name: str, text: str, parse: Any, rule: str) -> Any:
+    """``parse(text)``, or ``ValueError`` naming ``name``, ``rule`` and the text."""
+    try:
+        return parse(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {rule}, got {text!r}") from None
+
+
 def integer_text(name: str, text: str, low: int | None = None) -> int:
     """An int read from text (the command line) by :func:`integer`'s rule."""
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        rule = "an int" if low is None else f"an int >= {low}"
-        raise ValueError(f"{name} must be {rule}, got {text!r}") from None
-    return integer(name, value, low)
+    rule = "an int" if low is None else f"an int >= {low}"
+    return integer(name, _read(name, text, int, rule), low)
 
 
 def finite_text(name: str, text: str) -> float:
     """A finite float read from text (the command line) by :func:`finite`'s rule."""
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {text!r}") from None
-    return finite(name, value)
+    return finite(name, _read(name, text, float, "a number"))
 
 
 def square_swarm_text(name: str, text: str) -> int:
     """A swarm size read from text (the command line) by :func:`square_swarm`'s rule."""
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {SQUARE_SWARM_RULE}, got {text!r}") from None
-    return square_swarm(name, value)
+    return square_swarm(name, _read(name, text, int, SQUARE_SWARM_RULE))
 
 
 def choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
