@@ -437,7 +437,7 @@ def test_api_reference_covers_all() -> None:
     documented = set(directive.findall(text))
     missing = sorted(set(sb3_flocking.__all__) - documented)
     assert not missing, f"public names missing from docs/api.md: {missing}"
-    assert re.search(r"^\.\. automodule:: sb3_flocking\.model$", text, re.MULTILINE)
+    assert re.search(r"^\.\. automodule:: sb3_flocking\.physics$", text, re.MULTILINE)
 
 
 def test_readme_links_exist() -> None:

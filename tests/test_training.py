@@ -234,7 +234,8 @@ def test_save_then_plain_load_in_fresh_process(mode: str, tmp_path: Path) -> Non
         "print(json.dumps({'env_config': m.env_config, 'w': m.action_weight,\n"
         "                  'steps': m.max_episode_steps, 'policy': type(m.policy).__name__}))\n"
         # Evaluation from the file alone.
-        "from sb3_flocking.evaluation import load_flock_model, evaluate_model\n"
+        "from sb3_flocking.evaluation import evaluate_model\n"
+        "from sb3_flocking.modelspec import load_flock_model\n"
         f"ev = evaluate_model(load_flock_model({str(path)!r}), episodes=2, episode_steps=20)\n"
         "print(len(ev.policy), len(ev.baseline), ev.spec.config.action_mode)\n"
     )
