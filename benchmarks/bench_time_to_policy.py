@@ -30,7 +30,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.settings import EVAL
 from sb3_flocking.train_config import TrainConfig
-from sb3_flocking.training import build_model
+from sb3_flocking.ddpg import build_model
 
 ENV_ID = "AESFlock-v1"
 

@@ -3,8 +3,7 @@
 :class:`FlockModelSpec` is stored on a model as plain attributes, so that ``model.zip``
 alone rebuilds the env it was trained on; :func:`spec_from_env` reads it from a (wrapped)
 env or VecEnv, :func:`load_flock_model` loads a DDPG, TD3 or SAC model file and checks it.
-This module depends on the envs and the wrappers only; :mod:`sb3_flocking.training` and
-:mod:`sb3_flocking.evaluation` re-export its names.
+This module depends on the envs and the wrappers only.
 """
 
 from __future__ import annotations
@@ -19,10 +18,13 @@ from typing import Any
 import gymnasium as gym
 import torch as th
 from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.save_util import json_to_data
+from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 
+from ._deprecation import renamed
 from .envs import FlockConfig
 from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
@@ -105,9 +107,12 @@ class FlockModelSpec:
 
         ``env_id`` (the registered id, or None) is written for readers of the file that do
         not have this package; this package reads the env from ``env_config`` alone.
+        ``algorithm``, the class's name (``"DDPG"``, ``"TD3"``, ``"SAC"``), tells
+        :func:`load_flock_model` which ``load`` to call: DDPG and TD3 save the same data.
         """
         model.env_config = self.config.to_dict()
         model.env_id = self.env_id
+        model.algorithm = type(model).__name__  # read back by load_flock_model
         model.action_weight = float(self.action_weight)
         model.max_episode_steps = int(self.max_episode_steps)
         model.train_seeds = [int(s) for s in self.train_seeds]
@@ -287,8 +292,10 @@ _ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
 def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseAlgorithm:
     """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
 
-    The algorithm is read from the file (SAC by its policy, TD3 by its policy delay, else
-    DDPG), then loaded with plain ``<Algorithm>.load`` and no custom objects.
+    The algorithm is the one the file records (``algorithm``, written with the spec); a file
+    saved without it is read by SB3's own deserialisation of its data (SAC by its policy
+    class, TD3 by a policy delay or target-noise clip DDPG does not have, else DDPG). Then it
+    is loaded with plain ``<Algorithm>.load`` and no custom objects.
 
     :raises ModelFileError: if the file is missing, not an SB3 model, or not a flocking model.
     :raises ValueError: if ``device`` is not one this machine has (SB3 would quietly use the
@@ -321,27 +328,39 @@ def _reason(e: BaseException) -> str:
 
 
 def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
-    policy = data.get("policy_class", {})
-    text = json.dumps(policy) if not isinstance(policy, str) else policy
-    if "SACPolicy" in text or "sac.policies" in text:
+    """The algorithm of a model file's ``data`` (its JSON, as read from the zip)."""
+    recorded = data.get("algorithm")
+    if recorded in _ALGOS:
+        return _ALGOS[recorded]
+    policy = json_to_data(json.dumps({"policy_class": data.get("policy_class")}))
+    policy_class = policy.get("policy_class")
+    if isinstance(policy_class, type) and issubclass(policy_class, SACPolicy):
         return SAC
     if data.get("policy_delay", 1) not in (1, None) or data.get("target_noise_clip", 0.0) != 0.0:
         return TD3
     return DDPG
 
 
+@renamed(robots="n_robots", mode="action_mode")
 def check_model_matches(
-    spec: FlockModelSpec, robots: int | None = None, mode: str | None = None,
+    spec: FlockModelSpec, n_robots: int | None = None, action_mode: str | None = None,
     model_name: str = "the model",
 ) -> None:
-    """Raise ``ValueError`` naming both sides if ``robots`` or ``mode`` contradict the model."""
-    if robots is not None and robots != spec.config.n_robots:
+    """Raise ``ValueError`` naming both sides if ``n_robots`` or ``action_mode`` contradict
+    the model.
+
+    :param spec: the model's spec.
+    :param n_robots: the swarm size asked for (None: any); formerly ``robots``.
+    :param action_mode: the action mode asked for (None: any); formerly ``mode``.
+    :param model_name: how the message names the model.
+    """
+    if n_robots is not None and n_robots != spec.config.n_robots:
         raise ValueError(
             f"{model_name} was trained with N={spec.config.n_robots} robots, "
-            f"but n_robots {robots} was asked for"
+            f"but n_robots {n_robots} was asked for"
         )
-    if mode is not None and mode != spec.config.action_mode:
+    if action_mode is not None and action_mode != spec.config.action_mode:
         raise ValueError(
             f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
-            f"but action_mode {mode} was asked for"
+            f"but action_mode {action_mode} was asked for"
         )

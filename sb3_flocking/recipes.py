@@ -26,7 +26,7 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   is shorter and keeps the policy that did best on validation swarms
   (:mod:`sb3_flocking.selection`), as ``best_model.zip``.
 
-:class:`~sb3_flocking.training.TrainConfig` takes each of these from the reward's recipe
+:class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
 """
 

@@ -19,7 +19,7 @@ import pytest
 import torch as th
 
 from sb3_flocking.cli import main
-from sb3_flocking.training import load_replay_buffer
+from sb3_flocking.runfiles import load_replay_buffer
 
 th.set_num_threads(1)
 
@@ -329,7 +329,8 @@ def test_train_on_a_missing_device_is_one_error(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize(
     "args,needles",
     [
-        (["simulate", "--steps", "-3"], ["argument --steps", ">= 1, got -3"]),
+        (["simulate", "--episode-steps", "-3"], ["argument --episode-steps", ">= 1, got -3"]),
+        (["evaluate", "m.zip", "--robots", "24"], ["argument --robots", "a perfect square"]),
         (["simulate", "--every", "0"], ["argument --every", ">= 1, got 0"]),
         (["simulate", "--seed", "-1"], ["argument --seed", ">= 0"]),
         (["simulate", "--gains", "5", "5", "5"],
@@ -375,7 +376,7 @@ def test_library_messages_are_translated_into_options() -> None:
         "max_episode_steps=3, --episode-steps 4")
     assert _option_names("n_robots=24 is not a perfect square",
                          _COMMAND_FIELDS["simulate"]) == "--robots 24 is not a perfect square"
-    from sb3_flocking.training import TrainConfig
+    from sb3_flocking.train_config import TrainConfig
 
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(n_robots=1)
@@ -450,7 +451,7 @@ def test_json_says_never_one_way(trained: Path, capsys) -> None:
 
 
 def _episode(ttf: int):
-    from sb3_flocking.evaluation import EpisodeResult
+    from sb3_flocking.envs.episodes import EpisodeResult
 
     return EpisodeResult(seed=0, episode_return=0.0, length=10, final_global_force=0.0,
                          final_alignment=0.0, final_polarisation=0.0, time_to_flock=ttf)
@@ -485,7 +486,7 @@ def _episode(ttf: int):
 def test_verdict_on_flocked_fraction_then_time_to_flock(policy, baseline, line) -> None:
     from sb3_flocking.envs import FlockConfig
     from sb3_flocking.evaluation import Evaluation, versus_baseline
-    from sb3_flocking.training import FlockModelSpec
+    from sb3_flocking.modelspec import FlockModelSpec
 
     ev = Evaluation(seeds=tuple(range(len(policy))), episode_steps=1000,
                     spec=FlockModelSpec(config=FlockConfig()),
@@ -647,10 +648,10 @@ def test_exit_status_1_is_a_failure_while_running(tmp_path: Path, capsys, monkey
 
 def test_simulate_prints_the_gains_without_float32_noise(capsys) -> None:
     """Item 10: it printed alpha 0.03500000014901161."""
-    rc, out, err = run_cli(["simulate", "--steps", "1"], capsys)
+    rc, out, err = run_cli(["simulate", "--episode-steps", "1"], capsys)
     assert rc == 0, err
     assert "constant gains (k, beta, alpha) = (1, 1.5, 0.035), reward='paper'" in out
-    rc, out, _ = run_cli(["simulate", "--steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
+    rc, out, _ = run_cli(["simulate", "--episode-steps", "1", "--gains", "0.3", "2.25", "0.0123"], capsys)
     assert "(k, beta, alpha) = (0.3, 2.25, 0.0123)" in out
 
 
@@ -675,3 +676,14 @@ def test_a_demo_that_loses_shows_the_committed_agent_on_the_same_swarms(
     shown = capsys.readouterr().out
     assert "seeds 1000004..1000004" in shown or "seeds 1000004" in shown
     assert "verdict: the committed agent " in shown and "verdict: the policy" not in shown
+
+
+def test_simulate_steps_is_the_former_name_of_episode_steps(capsys) -> None:
+    """Issue 20: ``simulate --steps`` was an episode length where ``train --steps`` is a
+    training length; it still works, with a warning that names --episode-steps."""
+    with pytest.warns(DeprecationWarning, match="--steps is deprecated.*use --episode-steps"):
+        rc, out, err = run_cli(["simulate", "--steps", "2", "--every", "1"], capsys)
+    assert rc == 0, err
+    assert "--steps is deprecated; use --episode-steps" in err
+    steps = [line.split()[0] for line in out.splitlines()[2:] if line.split()[0].isdigit()]
+    assert steps == ["1", "2"]

@@ -29,7 +29,8 @@ Policy
       resumed run has something to continue), ``--episodes`` and ``--eval-episodes`` (at most
       2), ``--n-trials`` (at most 2), ``--timeout`` (at most 30) and ``--checkpoint-every`` (at
       most 100) are lowered, and added where a subcommand's default is large
-      (``sb3-flocking train``/``demo``/``simulate``/``sweep`` get ``--steps``, ``evaluate``
+      (``sb3-flocking train``/``demo``/``sweep`` get ``--steps``, ``simulate``
+      ``--episode-steps`` (also at most 300), ``evaluate``
       ``--episodes``, ``demo`` and ``sweep`` ``--eval-episodes``, ``sweep`` ``--n-trials``); a
       new ``train`` run and a ``sweep`` get ``--learning-starts`` of at most 100. A script of
       ``examples/`` or ``benchmarks/`` that has a ``--quick`` flag runs with it, with ``--out``
@@ -86,6 +87,7 @@ COMMAND_PREFIXES = (".venv/bin/", "python", "sb3-flocking", "make ")
 #: option -> largest value a docs test runs with.
 CAPS = {
     "--steps": 300,
+    "--episode-steps": 300,
     "--episodes": 2,
     "--eval-episodes": 2,
     "--n-trials": 2,
@@ -98,7 +100,7 @@ LEARNING_STARTS_CAP = 100
 ADDED_WHEN_ABSENT = {
     "train": ("--steps",),
     "demo": ("--steps", "--eval-episodes"),
-    "simulate": ("--steps",),
+    "simulate": ("--episode-steps",),
     "evaluate": ("--episodes",),
     "sweep": ("--steps", "--n-trials", "--eval-episodes"),
 }
@@ -435,7 +437,7 @@ def test_api_reference_covers_all() -> None:
     documented = set(directive.findall(text))
     missing = sorted(set(sb3_flocking.__all__) - documented)
     assert not missing, f"public names missing from docs/api.md: {missing}"
-    assert re.search(r"^\.\. automodule:: sb3_flocking\.model$", text, re.MULTILINE)
+    assert re.search(r"^\.\. automodule:: sb3_flocking\.physics$", text, re.MULTILINE)
 
 
 def test_readme_links_exist() -> None:
@@ -516,7 +518,7 @@ def test_numbers_that_the_code_sets_are_the_docs_numbers() -> None:
     make installs three extras (it installs five)."""
     import configparser
 
-    from sb3_flocking import cli
+    from sb3_flocking.cli import commands as cli
 
     flat = {p: re.sub(r"\s+", " ", (ROOT / "docs" / p).read_text(encoding="utf-8"))
             for p in ("quickstart.md", "evaluation.md")}

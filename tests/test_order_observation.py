@@ -15,7 +15,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_flocking import ENV_IDS, AESFlockEnv, AESFlockVecEnv, model
+from sb3_flocking import ENV_IDS, AESFlockEnv, AESFlockVecEnv, physics
 from sb3_flocking.envs import FlockConfig
 
 th.set_num_threads(1)
@@ -66,7 +66,7 @@ def test_values_are_the_info_s_order(kwargs: dict[str, Any]) -> None:
     obs, info = env.reset(seed=3)
     assert np.array_equal(obs, order_of(info, after_step=False)) and obs[2] == 0.0
     # phi of the state, independently of the env's metrics
-    phi = model.polarisation(np.exp(1j * env.headings))[0]
+    phi = physics.polarisation(np.exp(1j * env.headings))[0]
     assert obs[0] == np.float32(phi)
     rng = np.random.default_rng(0)
     strains = []
@@ -77,7 +77,7 @@ def test_values_are_the_info_s_order(kwargs: dict[str, Any]) -> None:
         assert np.array_equal(obs, order_of(info)), (obs, info)
         assert env.observation_space.contains(obs)
         strains.append(info["mean_strain"])
-    assert obs[0] == np.float32(model.polarisation(np.exp(1j * env.headings))[0])
+    assert obs[0] == np.float32(physics.polarisation(np.exp(1j * env.headings))[0])
     obs, info = env.reset(seed=4)  # psi starts again at 0
     assert np.array_equal(obs, order_of(info, after_step=False))
 
@@ -208,7 +208,8 @@ def test_paper_ddpg_learns_saves_loads_and_evaluates(optimizer: str, tmp_path: P
     assert FlockModelSpec.from_model(loaded).config.observation == "order"
     for net in (loaded.policy.actor, loaded.policy.critic):
         assert type(net.optimizer) is opt_class
-        assert net.optimizer.step.__name__ == "clipped_step"  # policies.clip_gradients
+        hooks = [h.__name__ for h in net.optimizer._optimizer_step_pre_hooks.values()]
+        assert hooks == ["clip"]  # policies.clip_gradients, torch's step pre-hook
         if optimizer == "sgd":
             assert net.optimizer.param_groups[0]["momentum"] == PAPER_MOMENTUM
     linears = [layer for layer in loaded.policy.actor.mu if isinstance(layer, th.nn.Linear)]

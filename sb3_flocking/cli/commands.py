@@ -89,7 +89,7 @@ def _simulate(args: argparse.Namespace) -> int:
         kwargs["n_robots"] = args.robots
     if args.reward is not None:
         kwargs["reward"] = args.reward
-    steps = EPISODE_STEPS[env_id] if args.steps is None else args.steps
+    steps = EPISODE_STEPS[env_id] if args.episode_steps is None else args.episode_steps
     env = AESFlockEnv(**kwargs)
     env.reset(seed=args.seed)
     gains = np.asarray(args.gains if args.gains else MID_GAINS, dtype=np.float32)
@@ -162,7 +162,7 @@ def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
 
 
 def _check_device(device: str) -> None:
-    from ..training import check_device
+    from ..modelspec import check_device
 
     try:
         check_device(device)
@@ -205,15 +205,8 @@ def _report_run(result: Any, config: TrainConfig) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from ..evaluation import (
-        check_model_matches,
-        evaluate_model,
-        format_table,
-        load_flock_model,
-        save_gif,
-        versus_baseline,
-    )
-    from ..modelspec import FlockModelSpec
+    from ..evaluation import evaluate_model, format_table, save_gif, versus_baseline
+    from ..modelspec import FlockModelSpec, check_model_matches, load_flock_model
 
     torch.set_num_threads(1)
     if args.gif is not None:
@@ -228,7 +221,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"N={spec.config.n_robots} {spec.config.action_mode} and w_a={spec.action_weight}",
             file=sys.stderr,
         )
-    check_model_matches(spec, args.robots, args.mode, model_name=str(args.model))
+    check_model_matches(spec, n_robots=args.robots, action_mode=args.mode,
+                        model_name=str(args.model))
     frames: list[np.ndarray] | None = [] if args.gif is not None else None
     ev = evaluate_model(
         model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
@@ -260,8 +254,9 @@ def _check_writable_file(path: str, option: str) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ..evaluation import evaluate_model, format_table, load_flock_model, plot_learning_curve
+    from ..evaluation import evaluate_model, format_table, plot_learning_curve
     from ..evaluation import save_gif, versus_baseline
+    from ..modelspec import load_flock_model
     from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
     from ..training import RunExistsError, check_no_run, prepare_run_dir, run_training
 
@@ -332,7 +327,8 @@ def _demo_committed(ev: Any, episodes: int, say: Any) -> None:
     """Say that the short run did not beat the middle of the box, and show the committed
     agent on the same swarms (when the working directory holds it: a clone of the
     repository)."""
-    from ..evaluation import evaluate_model, format_table, load_flock_model, versus_baseline
+    from ..evaluation import evaluate_model, format_table, versus_baseline
+    from ..modelspec import load_flock_model
 
     say(f"\ndemo: this run of {ev.spec.config.n_robots} robots did not beat the middle of the "
         "box in its short training.")
