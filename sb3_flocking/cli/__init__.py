@@ -161,7 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
         "demo", help="train briefly, evaluate, and write model, metrics, plot and GIF",
         description=f"Train on {commands.DEMO_ENV} (the v1 task, N=25 collective) for "
         f"{commands.DEMO_STEPS} steps in {commands.DEMO_EPISODE_STEPS}-step episodes with the "
-        f"flocking recipe, keep the policy that did best on validation swarms, evaluate it on "
+        f"flocking recipe on the {commands.DEMO_OBSERVATION} observation, keep the policy that "
+        f"did best on validation swarms, evaluate it on "
         f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps "
         "beside the middle of the box, plot and render.",
     )

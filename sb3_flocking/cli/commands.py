@@ -34,9 +34,15 @@ DEMO_EVAL_EPISODES = 100
 DEMO_EVAL_EPISODE_STEPS = EPISODE_STEPS[DEMO_ENV]
 #: The reward of the demo's task (``--reward flocking`` of ``train``).
 DEMO_REWARD = "flocking"
+#: The demo's observation: the swarm's order (polarisation, strain, alignment) and an MLP,
+#: which learns in a short run what the grid's CNN needs the recipe's full 60,000 steps for
+#: (at 20,000 steps the grid agent flocked 84 % of the held-out swarms, the middle of the box
+#: 92 %; docs/v1_agents.md).
+DEMO_OBSERVATION = "order"
 #: The committed agent that the demo shows beside its own short run when that one does not
-#: beat the middle of the box (results/agents/README.md), relative to the working directory.
-COMMITTED_AGENT = Path("results") / "agents" / "n25_collective_s0" / "model.zip"
+#: beat the middle of the box (results/agents/README.md), relative to the working directory:
+#: the recipe's full run on the demo's observation.
+COMMITTED_AGENT = Path("results") / "agents" / "n25_collective_order_s0" / "model.zip"
 #: ``train``'s options that are not settings of the run: library argument -> option.
 TRAIN_ARGS = {"out": "out", "resume": "resume"}
 
@@ -264,7 +270,7 @@ def _demo(args: argparse.Namespace) -> int:
     config = TrainConfig.for_env(
         DEMO_ENV, total_steps=args.steps, seed=args.seed, episode_steps=args.episode_steps,
         learning_starts=min(args.episode_steps, args.steps // 2), checkpoint_every=0,
-        select_every=max(1, args.steps // 4),
+        select_every=max(1, args.steps // 4), observation=DEMO_OBSERVATION,
     )
     # The library's notes name its fields; the demo says them as its options.
     say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
@@ -279,7 +285,8 @@ def _demo(args: argparse.Namespace) -> int:
         f"demo: DDPG on {DEMO_ENV}, the v1 task (N={c.n_robots} robots on a triangular sheet, "
         f"collective gains, one decision every {c.time_per_step:g} time units, a swarm "
         f"flocked when it is aligned, relaxed and keeps its shape), with the flocking recipe "
-        f"of '{_program('sb3-flocking')} train --env {DEMO_ENV}', for {config.total_steps} "
+        f"of '{_program('sb3-flocking')} train --env {DEMO_ENV} --observation "
+        f"{DEMO_OBSERVATION}' (the swarm's order seen by an MLP), for {config.total_steps} "
         f"env steps (the recipe trains {TrainConfig.for_env(DEMO_ENV).total_steps}); the "
         f"policy is judged every {config.select_every} steps on {config.select_episodes} "
         "validation swarms and the best one kept"
