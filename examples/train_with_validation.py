@@ -12,6 +12,11 @@ as ``OUT/best_model.zip``. The flocking return ranks gains by their time to floc
 (docs/environment.md), so its best is the one that flocks most and soonest. Why: the held-out
 flocking of these agents peaks early in training and then falls back (docs/results.md).
 
+Since 0.3.0 a run does this itself, on the flocking criterion instead of the return and on
+the same validation swarms at every judgement: ``TrainConfig.select_every``
+(``sb3-flocking train --select-every``, on by default for ``reward="flocking"``;
+:mod:`sb3_flocking.selection`). This script stays as the example of SB3's own callback.
+
 Writes ``OUT/model.zip`` (the last policy), ``OUT/best_model.zip``, ``OUT/evaluations.npz``
 (SB3's validation log: steps, returns), ``OUT/episodes.csv`` and ``OUT/config.json``.
 """
