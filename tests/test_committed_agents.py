@@ -1,0 +1,54 @@
+"""The committed v1 agents (results/agents/): each loads as the run that made it, and its
+evaluation is on held-out swarms that neither its training nor its selection saw."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sb3_flocking.envs.registry import EPISODE_STEPS
+from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.settings import EVAL, TRAIN
+from sb3_flocking.train_config import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENTS = sorted(p for p in (ROOT / "results" / "agents").glob("n*_*_s*") if p.is_dir())
+IDS = {(25, "collective"): "AESFlock-v1", (25, "individual"): "AESFlockIndividual-v1",
+       (100, "collective"): "AESFlock100-v1", (100, "individual"): "AESFlock100Individual-v1"}
+
+
+def test_there_are_agents_of_every_case_the_docs_show() -> None:
+    names = {p.name for p in AGENTS}
+    for name in ("n25_collective_s0", "n25_collective_s1", "n25_collective_s2",
+                 "n25_collective_order_s0", "n25_individual_s0", "n100_collective_s0"):
+        assert name in names, name
+
+
+@pytest.mark.parametrize("folder", AGENTS, ids=[p.name for p in AGENTS])
+def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Path) -> None:
+    config = TrainConfig.from_dict(json.loads((folder / "config.json").read_text())["train"])
+    n, mode = config.env.n_robots, config.env.action_mode
+    env_id = IDS[(n, mode)]
+    # The run is the recipe of its id, but for what its name's tag says.
+    recipe = TrainConfig.for_env(env_id, seed=config.seed)
+    if "_order_" in folder.name:
+        recipe = recipe.replace(observation="order")
+    assert config == recipe, folder.name
+    model = load_flock_model(folder / "model.zip")
+    spec = FlockModelSpec.from_model(model)
+    assert spec.config == config.env and spec.max_episode_steps == EPISODE_STEPS[env_id]
+    assert model.num_timesteps <= config.total_steps  # the selected policy, not later
+    ev = json.loads((folder / "evaluation.json").read_text())
+    seeds = [e["seed"] for e in ev["episodes"]["policy"]]
+    assert seeds == list(range(EVAL.seed, EVAL.seed + 100))
+    assert ev["episode_steps"] == EPISODE_STEPS[env_id]
+    assert not set(seeds) & set(range(config.seed, config.seed + config.n_envs))
+    validation = range(TRAIN.select_seed, TRAIN.select_seed + config.select_episodes)
+    assert not set(seeds) & set(validation)
+    # model.zip is the selected policy: the judgement of lowest cost in selection.csv
+    rows = (folder / "selection.csv").read_text().splitlines()[1:]
+    costs = {int(r.split(",")[0]): float(r.split(",")[3]) for r in rows}
+    assert model.num_timesteps == min(costs, key=lambda t: (costs[t], t))
+    assert (folder / "model.zip").stat().st_size < 5 * 2**20  # small: no buffer, no optimiser
