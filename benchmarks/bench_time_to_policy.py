@@ -2,6 +2,7 @@
 swarms flock, for n_envs in {1, 4, 16} (docs/performance.md).
 
     .venv/bin/python benchmarks/bench_time_to_policy.py              # up to 45 CPU-minutes
+    .venv/bin/python benchmarks/bench_time_to_policy.py --observation order --budget 300
     .venv/bin/python benchmarks/bench_time_to_policy.py --quick      # seconds: the logic only
 
 Each run is the recipe's (``TrainConfig.for_env("AESFlock-v1", n_envs=n, seed=s)``, built by
@@ -71,10 +72,11 @@ def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budg
     return {"n_envs": n_envs, "seed": seed, "met": met, "checks": checks}
 
 
-def table(rows: list[dict[str, Any]], target: float, episodes: int) -> str:
+def table(rows: list[dict[str, Any]], target: float, episodes: int,
+          observation: str = "relative") -> str:
     base = next((r for r in rows if r["n_envs"] == 4 and r["met"]), None)
-    out = [f"DDPG on {ENV_ID} (the flocking recipe), one torch thread; target: {target:.0%} of "
-           f"{episodes} held-out swarms flocked\n",
+    out = [f"DDPG on {ENV_ID} (the flocking recipe, observation={observation!r}), one torch "
+           f"thread; target: {target:.0%} of {episodes} held-out swarms flocked\n",
            "| n_envs | seed | CPU-min to target | env steps | gradient steps | flocked | "
            "mean time to flock | x n_envs = 4 |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
@@ -103,17 +105,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=float, default=900.0, help="CPU seconds per run")
     ap.add_argument("--episodes", type=int, default=100, help="held-out swarms per check")
     ap.add_argument("--json", type=Path, default=None, help="also write the checks here")
+    ap.add_argument("--observation", choices=("relative", "order"), default="relative",
+                    help="the env's observation (relative: the recipe's grid and CNN)")
     ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing")
     args = ap.parse_args(argv)
-    changes: dict[str, Any] = {}
+    changes: dict[str, Any] = {"observation": args.observation}
     if args.quick:
         args.n_envs, args.check_every, args.budget, args.episodes = [1, 4], 40, 1.0, 2
-        changes = dict(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4)
+        changes.update(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4)
     print(f"# {platform.processor() or platform.machine()}, torch {th.__version__}",
           file=sys.stderr)
     rows = [time_to_policy(n, args.seed, args.target, args.check_every, args.budget,
                            args.episodes, **changes) for n in args.n_envs]
-    print(table(rows, args.target, args.episodes))
+    print(table(rows, args.target, args.episodes, args.observation))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
