@@ -504,8 +504,9 @@ def test_demo_prints_commands_that_run_and_reproduce_its_table(tmp_path: Path, c
     rc, stdout, err = run_cli(["demo", "--out", str(out), "--steps", "60", "--episode-steps",
                                "20", "--eval-episodes", "2", "--no-progress"], capsys)
     assert rc == 0, err
-    report = stdout.rsplit(str(out), 1)[0].strip()
-    assert report == (out / "evaluation.md").read_text().strip()
+    # The demo's own table first (then, if it lost, the committed agent's on the same swarms).
+    report = (out / "evaluation.md").read_text().strip()
+    assert stdout.strip().startswith(report)
     assert report.splitlines()[-1].startswith("verdict: the policy ")
     assert json.loads((out / "config.json").read_text())["train"]["env"]["reward"] == "flocking"
     (again,) = [line for line in err.splitlines() if "evaluate again" in line]
