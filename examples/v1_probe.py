@@ -101,13 +101,12 @@ def pct(x: float) -> str:
 def best_constant(env_id: str, seeds: list[int]) -> tuple[list[float], dict[int, float]] | None:
     """The best constant gains of ``examples/v1_baselines.py`` (its grid search, in
     results/v1/baselines_n25.json) on ``seeds``, run as the probes' evaluation runs the middle
-    of the box (:func:`sb3_flocking.evaluation.run_episodes`): the gains and seed -> time to
+    of the box (:func:`sb3_flocking.evaluation.baseline_episodes`): the gains and seed -> time to
     flock of the swarms that flocked; None before that search has run."""
-    import numpy as np
 
     from sb3_flocking import FlockConfig
     from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
-    from sb3_flocking.evaluation import run_episodes
+    from sb3_flocking.evaluation import baseline_episodes
     from sb3_flocking.modelspec import FlockModelSpec
 
     cache = ROOT / "results" / "v1" / "baselines_n25.json"
@@ -117,9 +116,7 @@ def best_constant(env_id: str, seeds: list[int]) -> tuple[list[float], dict[int,
     gains = found["grid"]["gains"]
     spec = FlockModelSpec(config=FlockConfig(**ENV_KWARGS[env_id]), action_weight=0.0,
                           max_episode_steps=EPISODE_STEPS[env_id])
-    action = spec.config.actions.action(np.asarray(gains, dtype=np.float32), spec.config.n_robots)
-    episodes = run_episodes(lambda obs: np.tile(action, (len(obs), 1)), spec, seeds,
-                            spec.max_episode_steps)
+    episodes = baseline_episodes(spec, seeds, spec.max_episode_steps, gains)
     return gains, {e.seed: float(e.time_to_flock) for e in episodes if e.flocked}
 
 

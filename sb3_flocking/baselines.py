@@ -27,6 +27,7 @@ from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
 from .settings import TRAIN
+from .validation import integer
 
 # The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
 # normalise the action term, as ActionMeanReward sees them.
@@ -138,7 +139,7 @@ def cma_es_schedule(
     one episode of a fresh search seed, as :func:`cma_es` does. ``gains`` of the result has
     shape (phases, 3).
     """
-    if isinstance(phases, bool) or not isinstance(phases, int) or not 1 <= phases <= episode_steps:
+    if not 1 <= integer("phases", phases) <= episode_steps:
         raise ValueError(f"phases must be an int in [1, episode_steps={episode_steps}], got {phases!r}")
     return _cma_search(f"CMA-ES schedule ({phases} phases)", config, budget_episodes, phases,
                        seed, action_weight, episode_steps, popsize, sigma0)

@@ -117,7 +117,7 @@ def make_flock_env(
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
     """
-    n_envs = _positive_int("n_envs", n_envs)
+    n_envs = integer("n_envs", n_envs, 1)
     max_episode_steps = _episode_steps(episode_steps, max_episode_steps)
     if isinstance(env, (str, FlockConfig)):
         if isinstance(env, str):
@@ -305,7 +305,7 @@ def paper_ddpg(
         ``actor_learning_rate``, ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
     if threads is not None:
-        th.set_num_threads(_positive_int("threads", threads))
+        th.set_num_threads(integer("threads", threads, 1))
     own = with_recipe(_env_config(env, env_kwargs).reward, dict(
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
         optimizer=optimizer, learning_rate=learning_rate,
@@ -320,7 +320,7 @@ def paper_ddpg(
     if n_envs is None and not isinstance(env, (str, FlockConfig)):
         own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
     max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
-    policy_delay = _positive_int("policy_delay", policy_delay)
+    policy_delay = integer("policy_delay", policy_delay, 1)
     target_policy_noise = _finite("target_policy_noise", target_policy_noise, non_negative=True)
     target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
     wrapped, spec = make_flock_env(
@@ -439,15 +439,7 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
             raise ValueError("episode_steps and max_episode_steps (its former name) are both "
                              "given; give episode_steps only")
         episode_steps = max_episode_steps
-    return None if episode_steps is None else _positive_int("episode_steps", episode_steps)
-
-
-def _positive_int(name: str, value: Any) -> int:
-    return integer(name, value, 1)
-
-
-def _non_negative_int(name: str, value: Any) -> int:
-    return integer(name, value, 0)
+    return None if episode_steps is None else integer("episode_steps", episode_steps, 1)
 
 
 def _int(name: str, value: Any) -> int:

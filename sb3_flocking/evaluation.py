@@ -26,12 +26,14 @@ from .envs.episodes import (
     EpisodeResult,
     flocked_interval,
     json_safe,
+    run_batch,
     summarise,
     wilson_interval,
 )
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import FlockModelSpec
 from .settings import EVAL
+from .validation import integer
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
@@ -121,47 +123,76 @@ def run_episodes(
         AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, **kwargs),
         spec.action_weight
     )
-    returns = np.zeros(n)
-    length = np.zeros(n, dtype=np.int64)
-    final: list[dict[str, Any]] = [{} for _ in range(n)]
-    running = np.ones(n, dtype=bool)
     # Each sub-env reset with its own seed, as AESFlockEnv.reset(seed=s) would be.
     obs = np.stack([
         venv.env_method("reset", seed=int(s), indices=[i])[0][0] for i, s in enumerate(seeds)
     ])
     if frames is not None:
         frames.append(venv.env_method("render", indices=[0])[0])
-    for t in range(1, episode_steps + 1):
+
+    def step(t: int, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        nonlocal obs
         obs, rewards, dones, infos = venv.step(act(obs))
-        returns[running] += rewards[running]
-        length[running] += 1
-        for i in np.flatnonzero(running):
-            final[i] = infos[i]
-        if frames is not None and running[0] and not dones[0] and t % frame_every == 0:
+        if frames is not None and running[0] and not dones[0] and (t + 1) % frame_every == 0:
             frames.append(venv.env_method("render", indices=[0])[0])
-        running &= ~dones
-        if not running.any():
-            break
+        # Object arrays: the infos' values as they are (time_to_flock may be an int).
+        return rewards, dones, {key: np.array([info[key] for info in infos], dtype=object)
+                                for key in _FINAL_KEYS}
+
+    done = run_batch(step, n, episode_steps)
     venv.close()
+    last = done.last
     return tuple(
         EpisodeResult(
             seed=int(seeds[i]),
-            episode_return=float(returns[i]),
-            length=int(length[i]),
-            final_global_force=float(final[i]["global_force"]),
-            final_alignment=float(final[i]["alignment"]),
-            final_polarisation=float(final[i]["polarisation"]),
-            time_to_flock=final[i]["time_to_flock"],
-            time_to_flock_shape=final[i]["time_to_flock_shape"],
+            episode_return=float(done.returns[i]),
+            length=int(done.steps[i]),
+            final_global_force=float(last["global_force"][i]),
+            final_alignment=float(last["alignment"][i]),
+            final_polarisation=float(last["polarisation"][i]),
+            time_to_flock=last["time_to_flock"][i],
+            time_to_flock_shape=last["time_to_flock_shape"][i],
         )
         for i in range(n)
     )
 
 
-def constant_gains(spec: FlockModelSpec) -> np.ndarray:
-    """The baseline's action: the middle of the action box for every robot, float32."""
+#: The step infos an episode's record keeps from its last step.
+_FINAL_KEYS = ("global_force", "alignment", "polarisation", "time_to_flock",
+               "time_to_flock_shape")
+
+
+def constant_gains(
+    spec: FlockModelSpec, gains: Sequence[float] | np.ndarray = MID_GAINS
+) -> np.ndarray:
+    """The action that holds ``gains`` for every robot, float32 (by default the baseline's:
+    the middle of the action box).
+
+    :param spec: the env (its action mode and swarm size shape the action).
+    :param gains: the ``(k, beta, alpha)`` every robot holds.
+    """
     c = spec.config
-    return c.actions.action(np.asarray(MID_GAINS, dtype=np.float32), c.n_robots)
+    return c.actions.action(np.asarray(gains, dtype=np.float32), c.n_robots)
+
+
+def baseline_episodes(
+    spec: FlockModelSpec, seeds: Sequence[int], episode_steps: int,
+    gains: Sequence[float] | np.ndarray = MID_GAINS,
+) -> tuple[EpisodeResult, ...]:
+    """The constant-gain baseline: :func:`constant_gains` held for whole episodes, run as a
+    policy is (:func:`run_episodes`: float32 actions, the action term of ``spec``), so that it
+    is compared with the policy on the same terms. ``evaluate``'s baseline, the sweep's
+    (:func:`~sb3_flocking.sweep.scoring.baseline_score`) and the examples' are this one.
+    (:func:`sb3_flocking.baselines.evaluate_gains` scores many triples in the float64 batched
+    core instead: a search's scorer, equal to this to float32 rounding.)
+
+    :param spec: the env.
+    :param seeds: one seed per episode.
+    :param episode_steps: episode length.
+    :param gains: the ``(k, beta, alpha)`` held (default: the middle of the action box).
+    """
+    action = constant_gains(spec, gains)
+    return run_episodes(lambda obs: np.tile(action, (len(obs), 1)), spec, seeds, episode_steps)
 
 
 def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = None) -> tuple[int, ...]:
@@ -169,11 +200,8 @@ def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = Non
 
     :raises ValueError: if an explicit ``seed`` range overlaps the training seeds.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
-    base = EVAL_SEED_BASE if seed is None else int(seed)
-    if base < 0:
-        raise ValueError(f"seed must be >= 0, got {seed!r}")
+    episodes = integer("episodes", episodes, 1)
+    base = EVAL_SEED_BASE if seed is None else integer("seed", seed, 0)
     seeds = tuple(range(base, base + episodes))
     used = set(spec.train_seeds) & set(seeds)
     if used:
@@ -205,8 +233,7 @@ def evaluate_model(
     """
     spec = FlockModelSpec.from_model(model)
     steps = spec.max_episode_steps if episode_steps is None else episode_steps
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"episode_steps must be an int >= 1, got {steps!r}")
+    steps = integer("episode_steps", steps, 1)
     seeds = evaluation_seeds(spec, episodes, seed)
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -215,8 +242,7 @@ def evaluate_model(
     policy = run_episodes(act, spec, seeds, steps, frames=frames, frame_every=frame_every)
     base: tuple[EpisodeResult, ...] = ()
     if baseline:
-        gains = constant_gains(spec)
-        base = run_episodes(lambda obs: np.tile(gains, (len(obs), 1)), spec, seeds, steps)
+        base = baseline_episodes(spec, seeds, steps)
     return Evaluation(seeds=seeds, episode_steps=steps, spec=spec, policy=policy, baseline=base)
 
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from ._deprecation import retire
 from .envs.actions import action_term
+from .validation import finite
 
 
 def action_term_setup(
@@ -18,13 +19,7 @@ def action_term_setup(
     """Check the action space and ``weight`` of an action-term wrapper; (weight, low, high)."""
     if not isinstance(space, gym.spaces.Box) or not space.is_bounded():
         raise ValueError(f"{owner} needs a bounded Box action space, got {space}")
-    try:
-        w = float(weight)
-    except (TypeError, ValueError):
-        raise TypeError(f"weight must be a real number, got {weight!r}") from None
-    if not np.isfinite(w):
-        raise ValueError(f"weight must be finite, got {weight!r}")
-    return w, space.low.astype(np.float64), space.high.astype(np.float64)
+    return finite("weight", weight), space.low.astype(np.float64), space.high.astype(np.float64)
 
 
 class ActionMeanReward(gym.Wrapper):

@@ -92,14 +92,14 @@ def test_rollout_rows_are_records_of_their_seeds():
 def test_a_rollout_row_is_the_evaluation_runners_episode():
     """Computed two ways: the batched core's constant gains and ``evaluate``'s runner (the
     VecEnv, action term included) give the same records."""
-    from sb3_flocking.evaluation import constant_gains, run_episodes
+    from sb3_flocking.evaluation import baseline_episodes, constant_gains
     from sb3_flocking.modelspec import FlockModelSpec
 
     config = FlockConfig(n_robots=9, action_mode="individual")
     spec = FlockModelSpec(config=config, action_weight=1.5)
     gains = constant_gains(spec)
     seeds = [5, 6]
-    runner = run_episodes(lambda obs: np.tile(gains, (len(obs), 1)), spec, seeds, 50)
+    runner = baseline_episodes(spec, seeds, 50)
     triple = gains[:3].astype(np.float64)[None]  # the same float32 triple for every robot
     ret, r = bl.evaluate_gains(spec.config, triple, seeds, w_action=1.5, episode_steps=50)
     batched = r.episodes(returns=ret)
@@ -169,3 +169,25 @@ def test_the_wilson_interval_of_the_flocked_fraction():
         wilson_interval(3, 2)
     with pytest.raises(ValueError, match="at least one episode"):
         flocked_interval([])
+
+
+def test_the_batch_loop_freezes_each_episode_at_its_end():
+    """run_batch, the loop of both batched runners: an episode that ended keeps its return,
+    length and last values while the others run on; the loop stops when all have ended."""
+    from sb3_flocking.envs.episodes import run_batch
+
+    seen = []
+
+    def step(t, running):
+        seen.append(running.copy())
+        rewards = np.array([1.0, 2.0, 3.0]) * (t + 1)
+        dones = np.array([t == 1, t == 3, False])
+        return rewards, dones, {"t": np.full(3, t)}
+
+    out = run_batch(step, 3, 4)
+    assert out.returns.tolist() == [1 + 2, 2 * (1 + 2 + 3 + 4), 3 * (1 + 2 + 3 + 4)]
+    assert out.steps.tolist() == [2, 4, 4] and out.last["t"].tolist() == [1, 3, 3]
+    assert [r.tolist() for r in seen] == [[True] * 3, [True] * 3, [False, True, True],
+                                          [False, True, True]]
+    early = run_batch(lambda t, r: (np.ones(2), np.ones(2, bool), {}), 2, 10)
+    assert early.steps.tolist() == [1, 1]

@@ -18,7 +18,7 @@ from ..settings import TRAIN
 from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
-from .episodes import EpisodeResult
+from .episodes import EpisodeResult, run_batch
 
 
 @dataclass(frozen=True)
@@ -130,25 +130,16 @@ def run_closed_loop(
         rng, _ = np_random(seed)
         batch.reset_swarm(b, rng)
         rngs.append(rng)
-    phi, strain = batch.order_and_strain()
-    psi = np.zeros(B)
-    total = np.zeros(B)
-    steps = np.zeros(B, np.int64)
-    alive = np.ones(B, bool)
-    last: dict[str, np.ndarray] = {}
-    for t in range(episode_steps):
-        gains = batch.robot_gains(batch.check_action(policy(t, phi, strain, psi), (B, 3)))
+    order = [*batch.order_and_strain(), np.zeros(B)]  # phi, strain, psi (0: no forces yet)
+
+    def step(t: int, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        gains = batch.robot_gains(batch.check_action(policy(t, *order), (B, 3)))
         m = batch.step(gains, rngs)
-        phi, strain, psi = m.polarisation, m.mean_strain, m.alignment
-        total += np.where(alive, m.reward, 0.0)
-        steps += alive
-        for key in ("global_force", "alignment", "polarisation", "mean_strain", "diverged"):
-            if key not in last:
-                last[key] = getattr(m, key).copy()
-            last[key][alive] = getattr(m, key)[alive]
-        alive &= ~m.diverged
-        if not alive.any():
-            break
+        order[:] = m.polarisation, m.mean_strain, m.alignment
+        return m.reward, m.diverged, {key: getattr(m, key) for key in _FINAL_KEYS}
+
+    done = run_batch(step, B, episode_steps)
+    total, steps, last = done.returns, done.steps, done.last
     return RolloutResult(
         episode_return=total,
         final_global_force=last["global_force"],
@@ -161,6 +152,10 @@ def run_closed_loop(
         seeds=np.array(seeds, dtype=np.int64),
         time_to_flock_shape=np.array([batch.time_to_flock(b, shape=True) for b in range(B)]),
     )
+
+
+#: The step values a rollout keeps from each episode's last step.
+_FINAL_KEYS = ("global_force", "alignment", "polarisation", "mean_strain", "diverged")
 
 
 def _check_schedule(gains: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ thing everywhere. numpy only.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,6 +115,57 @@ class EpisodeResult:
                 f"an episode with time_to_flock={ttf!r} cannot have flocked={d['flocked']!r}"
             )
         return episode
+
+
+@dataclass(frozen=True)
+class BatchEpisodes:
+    """What :func:`run_batch` kept of each of ``B`` episodes.
+
+    :param returns: (B,) float64 sums of the rewards of each episode's steps.
+    :param steps: (B,) int64 steps each episode ran.
+    :param last: each value of the steps, ``{name: (B,) array}``, as after the episode's
+        last step.
+    """
+
+    returns: np.ndarray
+    steps: np.ndarray
+    last: dict[str, np.ndarray]
+
+
+#: One step of every episode of a batch: ``step(t, running)`` steps the batch for the t-th time
+#: (0-based; ``running``: the episodes not yet over, read-only) and gives each episode's
+#: reward, whether the episode ended there, and the values to keep of the step
+#: ``{name: (B,) array}``.
+BatchStep = Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray, Mapping[str, np.ndarray]]]
+
+
+def run_batch(step: BatchStep, n: int, episode_steps: int) -> BatchEpisodes:
+    """The loop of every batched episode runner: ``n`` episodes stepped together for at most
+    ``episode_steps`` steps, each one's return, length and last values frozen at its end;
+    stops once every episode has ended. What the steps are (an
+    :class:`~sb3_flocking.envs.vec_env.AESFlockVecEnv` with a policy,
+    :func:`~sb3_flocking.envs.batch_rollout.run_closed_loop`'s batched core) is ``step``'s.
+
+    :param step: see :data:`BatchStep`.
+    :param n: the number of episodes ``B``.
+    :param episode_steps: the episode length.
+    """
+    returns = np.zeros(n)
+    steps = np.zeros(n, dtype=np.int64)
+    running = np.ones(n, dtype=bool)
+    last: dict[str, np.ndarray] = {}
+    for t in range(episode_steps):
+        rewards, dones, values = step(t, running)
+        returns[running] += rewards[running]
+        steps[running] += 1
+        for key, value in values.items():
+            if key not in last:
+                last[key] = np.array(value, copy=True)
+            last[key][running] = value[running]
+        running &= ~np.asarray(dones, dtype=bool)
+        if not running.any():
+            break
+    return BatchEpisodes(returns=returns, steps=steps, last=last)
 
 
 _DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_polarisation",

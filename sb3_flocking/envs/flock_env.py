@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..validation import integer
 from .config import FlockConfig
 from .core import StepMetrics, SwarmBatch
 from .rendering import FrameRenderer, show_frame
@@ -206,8 +207,7 @@ class AESFlockEnv(gym.Env):
             raise ValueError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
             )
-        if isinstance(render_size, bool) or not isinstance(render_size, int) or render_size < 16:
-            raise ValueError(f"render_size must be an int >= 16, got {render_size!r}")
+        integer("render_size", render_size, 16)
         self.render_mode = render_mode
         self.observation_space = observation_space(self.config)
         self.action_space = action_space(self.config)
