@@ -14,7 +14,10 @@ none, each explained beside its field.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
+
+from ._deprecation import REMOVAL
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,8 @@ class SweepDefaults:
     The training fields of a trial that are not here (episode length, buffer, noise, ...)
     default to :data:`TRAIN`'s.
 
-    :param steps: training env steps per trial.
+    :param total_steps: training env steps per trial (as :class:`TrainDefaults` names it;
+        formerly ``steps``, still read with a ``DeprecationWarning``).
     :param n_trials: finished trials of a study, all workers together.
     :param evals: evaluations per trial (all but the last feed the pruner).
     :param prune_episodes: episodes of each intermediate evaluation.
@@ -118,7 +122,7 @@ class SweepDefaults:
         sweep never looked at.
     """
 
-    steps: int = 20_000
+    total_steps: int = 20_000
     n_trials: int = 20
     evals: int = 4
     prune_episodes: int = 2
@@ -128,6 +132,13 @@ class SweepDefaults:
     study_name: str = "sb3-flocking"
     heartbeat: int = 60
     eval_seed: int = 1_100_000
+
+    @property
+    def steps(self) -> int:
+        """Deprecated: :attr:`total_steps`, the name that :class:`TrainDefaults` uses."""
+        warnings.warn(f"SweepDefaults.steps is deprecated and will be removed in {REMOVAL}: "
+                      "use SweepDefaults.total_steps", DeprecationWarning, stacklevel=2)
+        return self.total_steps
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ LAYERS: dict[str, int] = {
     "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
     "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
-    "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep.space": 3,
+    "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep_settings": 3,
+    "sweep.space": 3,  # the deprecated alias of sweep_settings
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
     "runfiles": 4, "zoo": 4, "hyperparams": 4, "hyperparams.__main__": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "feedback": 5, "sweep": 5,
@@ -120,7 +121,9 @@ def test_the_bottom_layers_import_almost_nothing() -> None:
     stdlib = set(sys.stdlib_module_names) | {"__future__"}
     for name in ("settings", "validation", "version", "_deprecation"):
         internal, external, _ = _imports(name)
-        assert not internal and external <= stdlib, (name, internal, external - stdlib)
+        # _deprecation (standard library only) is how any layer retires a name
+        allowed = set() if name == "_deprecation" else {"_deprecation"}
+        assert internal <= allowed and external <= stdlib, (name, internal, external - stdlib)
     internal, external, _ = _imports("physics")
     assert not internal and external <= stdlib | {"numpy"}, external - stdlib
     # model.py, the former name of physics.py, is only the alias

@@ -29,7 +29,8 @@ def _module_name(path: Path) -> str:
 #: Every module of the package but the ``__main__`` ones (importing those runs them).
 MODULES = sorted(_module_name(p) for p in PACKAGE.rglob("*.py") if p.name != "__main__.py")
 #: Modules that are themselves retired: importing one warns.
-RETIRED_MODULES = {"sb3_flocking.model": "sb3_flocking.physics"}
+RETIRED_MODULES = {"sb3_flocking.model": "sb3_flocking.physics",
+                   "sb3_flocking.sweep.space": "sb3_flocking.sweep_settings"}
 
 
 def _retired() -> dict[str, dict[str, str]]:
@@ -258,3 +259,29 @@ def test_the_physics_former_module_name_warns_and_is_the_physics() -> None:
                          check=True, cwd=ROOT).stdout
     assert out.startswith(f"DeprecationWarning sb3_flocking.model is deprecated and will be "
                           f"removed in {REMOVAL}: use sb3_flocking.physics")
+
+
+def test_the_sweeps_former_steps_setting_warns_and_is_its_total_steps() -> None:
+    from sb3_flocking.settings import SWEEP
+    from sb3_flocking.sweep_settings import default_trial
+
+    with pytest.warns(DeprecationWarning, match=rf"SweepDefaults.steps is deprecated and will be "
+                      rf"removed in {REMOVAL}: use SweepDefaults.total_steps"):
+        old = SWEEP.steps
+    assert old == SWEEP.total_steps == default_trial().total_steps
+
+
+def test_the_sweep_settings_former_module_warns_and_is_the_new_one() -> None:
+    import subprocess
+
+    code = ("import warnings, sb3_flocking.sweep_settings as new\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    from sb3_flocking.sweep.space import SweepSettings\n"
+            "    import sb3_flocking.sweep.space as old\n"
+            "assert old is new and SweepSettings is new.SweepSettings, old\n"
+            "print(w[0].category.__name__, w[0].message)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.startswith(f"DeprecationWarning sb3_flocking.sweep.space is deprecated and will "
+                          f"be removed in {REMOVAL}: use sb3_flocking.sweep_settings")

@@ -47,7 +47,7 @@ def test_a_default_changed_in_settings_shows_in_env_config_help_and_sweep(tmp_pa
         "reward_weights: tuple[float, float] = (10.0, 1.0)":
             "reward_weights: tuple[float, float] = (12.0, 2.0)",
         "episode_steps: int = 1000": "episode_steps: int = 500",
-        "steps: int = 20_000": "steps: int = 4321",
+        "total_steps: int = 20_000": "total_steps: int = 4321",
         "heartbeat: int = 60": "heartbeat: int = 7",
         'study_name: str = "sb3-flocking"': 'study_name: str = "other"',
     })

@@ -19,7 +19,7 @@ from ..envs.actions import ACTION_MODES
 from ..envs.config import REWARDS, FlockConfig
 from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
-from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
+from ..sweep_settings import SEARCHED_FIELDS, SweepSettings, default_trial
 from ..train_config import TrainConfig
 from . import commands
 from . import options as opts

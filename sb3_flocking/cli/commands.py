@@ -365,14 +365,14 @@ SWEEP_ARGS = {"storage": "storage", "study_name": "study_name", "n_trials": "n_t
 
 def sweep_settings(args: argparse.Namespace) -> Any:
     """The :class:`~sb3_flocking.sweep.SweepSettings` of ``sweep``'s options."""
-    from ..sweep.space import SEARCHED_FIELDS, SweepSettings, default_trial
+    from ..sweep_settings import SEARCHED_FIELDS, SweepSettings, default_trial
 
     base = default_trial()
     if getattr(args, "env", None) is not None:
         base = base_config(args.env, total_steps=base.total_steps,
                            checkpoint_every=base.checkpoint_every)
     given = opts.given(args, opts.train_options(SEARCHED_FIELDS))
-    # A trial's length is the sweep's (SWEEP.steps), whatever the reward's recipe says.
+    # A trial's length is the sweep's (SWEEP.total_steps), whatever the reward's recipe says.
     given.setdefault("total_steps", base.total_steps)
     train = opts.with_options(base, given)
     own = opts.given(args, opts.dataclass_options(SweepSettings, {"train"}))

@@ -249,7 +249,7 @@ def field_flags(extra: dict[str, str] | None = None) -> dict[str, str]:
     """field -> option of every settings field (``extra``: a command's own)."""
     flags = {o.field: o.flag for o in train_options()}
     flags["reward_weights"] = "--w-force/--w-align"
-    from ..sweep.space import SweepSettings
+    from ..sweep_settings import SweepSettings
 
     flags |= {o.field: o.flag for o in dataclass_options(SweepSettings)}
     return flags | {f: "--" + opt.replace("_", "-") for f, opt in (extra or {}).items()}

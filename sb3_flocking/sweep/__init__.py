@@ -5,7 +5,7 @@ Each trial trains the paper's DDPG with eq. 6's weights ``w_F`` in [10, 20], ``w
 and the learning rate) drawn by Optuna, and scores the trained policy on held-out seeds with
 :func:`flock_score`. Trials report intermediate scores for pruning. The parts:
 
-- :mod:`~sb3_flocking.sweep.space`: :class:`SweepSettings` (a trial's
+- :mod:`~sb3_flocking.sweep_settings`: :class:`SweepSettings` (a trial's
   :class:`~sb3_flocking.train_config.TrainConfig` and the search fields) and the search
   space; torch- and Optuna-free.
 - :mod:`~sb3_flocking.sweep.scoring`: the score of a trained policy.
@@ -23,25 +23,26 @@ from typing import TYPE_CHECKING
 
 from .._deprecation import lazy_exports
 
+# Keyed by owner module; the settings live in the layer-3 sweep_settings (no torch, no Optuna).
 _PARTS: dict[str, tuple[str, ...]] = {
-    "space": ("SWEEP_SEED_BASE", "W_FORCE_RANGE", "W_ALIGN_RANGE", "W_ACTION_RANGE",
-              "FLOCKING_W_ACTION_RANGE", "NOISE_SIGMA_RANGE", "LEARNING_RATE_RANGE",
-              "PARAM_FIELDS", "SEARCHED_FIELDS", "SweepError", "SweepSettings", "default_trial",
-              "suggest_params"),
-    "scoring": ("REFERENCE_REWARD_WEIGHTS", "Score", "flock_score", "score_model",
-                "baseline_score"),
-    "storage": ("DEFAULT_STORAGE", "STORAGE_ENV", "DEFAULT_STUDY_NAME", "DEFAULT_HEARTBEAT",
-                "MAX_RETRIES", "SETTINGS_ATTR", "storage_url", "make_storage", "open_study",
-                "sqlite_file", "study_exists", "INSTALL_SWEEP", "require_optuna"),
-    "worker": ("train_and_score", "Budget", "budget", "run_sweep"),
-    "tables": ("trials_table", "best_trial", "best_summary"),
+    "sb3_flocking.sweep_settings": (
+        "SWEEP_SEED_BASE", "W_FORCE_RANGE", "W_ALIGN_RANGE", "W_ACTION_RANGE",
+        "FLOCKING_W_ACTION_RANGE", "NOISE_SIGMA_RANGE", "LEARNING_RATE_RANGE", "PARAM_FIELDS",
+        "SEARCHED_FIELDS", "SweepError", "SweepSettings", "default_trial", "suggest_params"),
+    f"{__name__}.scoring": (
+        "REFERENCE_REWARD_WEIGHTS", "Score", "flock_score", "score_model", "baseline_score"),
+    f"{__name__}.storage": (
+        "DEFAULT_STORAGE", "STORAGE_ENV", "DEFAULT_STUDY_NAME", "DEFAULT_HEARTBEAT", "MAX_RETRIES",
+        "SETTINGS_ATTR", "storage_url", "make_storage", "open_study", "sqlite_file",
+        "study_exists", "INSTALL_SWEEP", "require_optuna"),
+    f"{__name__}.worker": ("train_and_score", "Budget", "budget", "run_sweep"),
+    f"{__name__}.tables": ("trials_table", "best_trial", "best_summary"),
 }
-_WHERE = {name: f"{__name__}.{part}:{name}" for part, names in _PARTS.items() for name in names}
+_WHERE = {name: f"{owner}:{name}" for owner, names in _PARTS.items() for name in names}
 __getattr__ = lazy_exports(__name__, _WHERE)
 
 if TYPE_CHECKING:
-    from .scoring import REFERENCE_REWARD_WEIGHTS, Score, baseline_score, flock_score, score_model
-    from .space import (
+    from ..sweep_settings import (
         FLOCKING_W_ACTION_RANGE,
         LEARNING_RATE_RANGE,
         NOISE_SIGMA_RANGE,
@@ -56,6 +57,7 @@ if TYPE_CHECKING:
         default_trial,
         suggest_params,
     )
+    from .scoring import REFERENCE_REWARD_WEIGHTS, Score, baseline_score, flock_score, score_model
     from .storage import (
         DEFAULT_HEARTBEAT,
         DEFAULT_STORAGE,

@@ -1,7 +1,7 @@
 """The score of a trained policy (maximised by a sweep): :func:`flock_score`.
 
 For ``E`` evaluation episodes of ``T`` steps, on seeds from
-:data:`~sb3_flocking.sweep.space.SWEEP_SEED_BASE`:
+:data:`~sb3_flocking.sweep_settings.SWEEP_SEED_BASE`:
 
 * ``F``: the flocked fraction (episodes whose swarm flocked, docs/physics.md, "Metrics");
 * ``S``: mean over the flocked episodes of ``1 - time_to_flock / T`` (0 if none flocked);
@@ -22,10 +22,10 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..envs.episodes import EpisodeResult
-from ..evaluation import evaluation_seeds, run_episodes
+from ..evaluation import baseline_episodes, evaluation_seeds, run_episodes
 from ..modelspec import FlockModelSpec
 from ..settings import TRAIN
-from .space import SweepSettings
+from ..sweep_settings import SweepSettings
 
 #: (w_F, w_psi) of the reference return in the score: the env's defaults, the paper's w_F = 10
 #: and w_psi = 1. The action term is left out (it rewards large gains, not a flock).
@@ -79,15 +79,8 @@ def score_model(model: Any, episodes: int, settings: SweepSettings) -> Score:
 
 def baseline_score(settings: SweepSettings) -> Score:
     """The score of the constant mid-box gains (evaluate's baseline) on the sweep's seeds."""
-    import numpy as np
-
-    from ..evaluation import constant_gains
-
     config = replace(settings.train.env, reward_weights=REFERENCE_REWARD_WEIGHTS)
     spec = FlockModelSpec(config=config, action_weight=0.0)
-    gains = constant_gains(spec)
     seeds = range(settings.eval_seed, settings.eval_seed + settings.eval_episodes)
-    results = run_episodes(lambda obs: np.tile(gains, (len(obs), 1)), spec, list(seeds),
-                           settings.eval_episode_steps)
+    results = baseline_episodes(spec, list(seeds), settings.eval_episode_steps)
     return flock_score(results, settings.eval_episode_steps)
-

@@ -1,167 +1,18 @@
-"""What every trial of a sweep shares, and the search space: :class:`SweepSettings`.
+"""Deprecated: a sweep's settings and search space are :mod:`sb3_flocking.sweep_settings`.
 
-Torch-free and Optuna-free (Optuna is imported only for type hints), so that the command
-line builds ``sb3-flocking sweep``'s options from these fields without loading either.
+Importing this module warns and gives that module itself, so that every name and every object
+is the same; it goes in release 0.5.0.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
-from typing import TYPE_CHECKING, Any
+import sys
+import warnings
 
-from ..settings import SWEEP
-from ..train_config import TrainConfig, setting
+from .. import sweep_settings
+from .._deprecation import REMOVAL
 
-if TYPE_CHECKING:
-    import optuna
-
-#: First seed of the sweep's evaluation episodes (:data:`~sb3_flocking.settings.SWEEP`).
-SWEEP_SEED_BASE = SWEEP.eval_seed
-#: The search space (paper IV-D, section V: w_F in [10, 20], w_a in [1, 3]; w_psi as w_a).
-W_FORCE_RANGE = (10.0, 20.0)
-W_ALIGN_RANGE = (1.0, 3.0)
-W_ACTION_RANGE = (1.0, 3.0)
-#: w_a with ``reward="flocking"``, the only reward weight that acts there: from off (the
-#: recipe's 0) to a term as large as the flocking score's lower half.
-FLOCKING_W_ACTION_RANGE = (0.0, 1.0)
-#: Log-uniform ranges of the optional parameters.
-NOISE_SIGMA_RANGE = (0.05, 0.5)
-LEARNING_RATE_RANGE = (1e-5, 1e-3)
-#: The TrainConfig field that each Optuna parameter sets (the parameters keep the names that
-#: stored studies hold); w_F and w_psi set the env's ``reward_weights``.
-PARAM_FIELDS: dict[str, str] = {
-    "w_force": "reward_weights[0]", "w_align": "reward_weights[1]", "w_action": "action_weight",
-    "noise_sigma": "noise_sigma", "learning_rate": "learning_rate",
-}
-#: The TrainConfig fields that the search sets or that a trial does not use: not options of
-#: a sweep (``checkpoint_every``: a trial keeps no checkpoints).
-SEARCHED_FIELDS: frozenset[str] = frozenset({"action_weight", "reward_weights",
-                                             "checkpoint_every"})
-#: Names of the flat settings of versions up to 0.1 that belong to the trial's TrainConfig.
-_LEGACY_TRAIN = ("robots", "mode", "steps", "episode_steps", "learning_starts", "buffer_size",
-                 "noise", "noise_sigma", "learning_rate", "seed", "reward")
-
-
-class SweepError(ValueError):
-    """A sweep that cannot start (a one-line reason naming the field)."""
-
-
-def default_trial() -> TrainConfig:
-    """The training run of a trial by default: :data:`~sb3_flocking.settings.SWEEP`'s steps,
-    no checkpoints (a trial is scored, not resumed)."""
-    return TrainConfig(total_steps=SWEEP.steps, checkpoint_every=0)
-
-
-def _text(r: tuple[float, float]) -> str:
-    """``[1e-5, 1e-3]``: a range as help text shows it."""
-    return "[" + ", ".join(f"{x:g}".replace("e-0", "e-") for x in r) + "]"
-
-
-@dataclass(frozen=True)
-class SweepSettings:
-    """What every trial of a study shares (stored in the study; see :mod:`sb3_flocking.sweep`).
-
-    :param train: the training run of every trial, before the drawn parameters replace its
-        ``action_weight`` (and, with ``reward="paper"``, its ``reward_weights``; optionally
-        its ``noise_sigma`` and ``learning_rate``). With ``reward="flocking"`` only w_a is
-        searched, in :data:`FLOCKING_W_ACTION_RANGE`, and the rest is the flocking recipe
-        (:mod:`sb3_flocking.recipes`). Its seed is every trial's: trials differ by their
-        parameters only.
-    :param tune_noise: also search the noise sigma in :data:`NOISE_SIGMA_RANGE`.
-    :param tune_lr: also search the learning rate in :data:`LEARNING_RATE_RANGE`.
-    :param evals: evaluations per trial; all but the last are pruning checkpoints, evenly
-        spaced in training.
-    :param prune_episodes: episodes of each intermediate evaluation.
-    :param eval_episodes: episodes of the final evaluation (E in the score).
-    :param eval_episode_steps: length of evaluation episodes (T in the score).
-    :param eval_seed: first evaluation seed.
-    """
-
-    train: TrainConfig = field(default_factory=default_trial)
-    tune_noise: bool = setting(False, f"also search sigma in {_text(NOISE_SIGMA_RANGE)}")
-    tune_lr: bool = setting(False, f"also search lr in {_text(LEARNING_RATE_RANGE)}")
-    evals: int = setting(SWEEP.evals, "evaluations per trial; all but the last feed the pruner",
-                      low=1)
-    prune_episodes: int = setting(SWEEP.prune_episodes, "episodes of each intermediate evaluation",
-                               low=1)
-    eval_episodes: int = setting(SWEEP.eval_episodes, "episodes of the final evaluation", low=1)
-    eval_episode_steps: int = setting(default_trial().episode_steps,
-                                   "length of evaluation episodes", low=1)
-    eval_seed: int = setting(SWEEP_SEED_BASE, "first evaluation seed", low=0)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.train, TrainConfig):
-            raise SweepError(f"train must be a TrainConfig, got {self.train!r}")
-        for f in fields(self):
-            low = f.metadata.get("low")
-            v = getattr(self, f.name)
-            if low is not None and (isinstance(v, bool) or not isinstance(v, int) or v < low):
-                raise SweepError(f"{f.name} must be an int >= {low}, got {v!r}")
-        if self.evals > self.train.total_steps:
-            raise SweepError(f"evals={self.evals} cannot exceed total_steps="
-                             f"{self.train.total_steps}")
-        if self.tune_noise and self.train.noise == "none":
-            raise SweepError("tune_noise needs noise 'ou' or 'normal', not 'none'")
-        last = self.eval_seed + max(self.eval_episodes, self.prune_episodes) - 1
-        if self.eval_seed <= self.train.seed <= last:
-            raise SweepError(f"evaluation seeds {self.eval_seed}..{last} include the training "
-                             f"seed={self.train.seed}; choose another seed")
-
-    @property
-    def reward(self) -> str:
-        """The reward of every trial (``train.env.reward``)."""
-        return self.train.env.reward
-
-    def train_config(self, params: dict[str, float]) -> TrainConfig:
-        """The :class:`~sb3_flocking.train_config.TrainConfig` of one trial with ``params``
-        (Optuna's names, :data:`PARAM_FIELDS`)."""
-        unknown = set(params) - set(PARAM_FIELDS)
-        if unknown:
-            raise SweepError(f"unknown parameters {sorted(unknown)}; allowed: "
-                             f"{sorted(PARAM_FIELDS)}")
-        w_f, w_psi = self.train.env.reward_weights
-        changes: dict[str, Any] = {PARAM_FIELDS[k]: v for k, v in params.items()
-                                   if not k.startswith(("w_force", "w_align"))}
-        if "w_force" in params or "w_align" in params:
-            changes["reward_weights"] = (params.get("w_force", w_f), params.get("w_align", w_psi))
-        try:
-            return self.train.replace(**changes)
-        except ValueError as e:
-            raise SweepError(str(e)) from None
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["train"] = self.train.to_dict()
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> SweepSettings:
-        """The settings of :meth:`to_dict`, or the flat ones of an earlier version's study."""
-        d = dict(d)
-        legacy = {k: d.pop(k) for k in _LEGACY_TRAIN if k in d}
-        train = d.pop("train", None)
-        if legacy:
-            train = TrainConfig.from_dict({**legacy, "checkpoint_every": 0})
-        elif isinstance(train, dict):
-            train = TrainConfig.from_dict(train)
-        known = {f.name for f in fields(cls)}
-        kwargs = {k: v for k, v in d.items() if k in known}
-        return cls(train=train, **kwargs) if train is not None else cls(**kwargs)
-
-
-def suggest_params(trial: optuna.Trial, settings: SweepSettings) -> dict[str, float]:
-    """Draw one trial's parameters from the search space."""
-    if settings.reward == "flocking":  # w_F and w_psi do not enter the flocking reward
-        params = {"w_action": trial.suggest_float("w_action", *FLOCKING_W_ACTION_RANGE)}
-    else:
-        params = {
-            "w_force": trial.suggest_float("w_force", *W_FORCE_RANGE),
-            "w_align": trial.suggest_float("w_align", *W_ALIGN_RANGE),
-            "w_action": trial.suggest_float("w_action", *W_ACTION_RANGE),
-        }
-    if settings.tune_noise:
-        params["noise_sigma"] = trial.suggest_float("noise_sigma", *NOISE_SIGMA_RANGE, log=True)
-    if settings.tune_lr:
-        params["learning_rate"] = trial.suggest_float(
-            "learning_rate", *LEARNING_RATE_RANGE, log=True)
-    return params
+warnings.warn(f"sb3_flocking.sweep.space is deprecated and will be removed in {REMOVAL}: use "
+              "sb3_flocking.sweep_settings (a layer-3 module, torch- and Optuna-free)",
+              DeprecationWarning, stacklevel=2)
+sys.modules[__name__] = sweep_settings

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..settings import SWEEP
-from .space import SweepError, SweepSettings
+from ..sweep_settings import SweepError, SweepSettings
 
 if TYPE_CHECKING:
     import optuna

@@ -6,7 +6,7 @@ import json
 from typing import TYPE_CHECKING
 
 from ..train_config import TrainConfig
-from .space import SweepSettings
+from ..sweep_settings import SweepSettings
 from .storage import SETTINGS_ATTR
 
 if TYPE_CHECKING:

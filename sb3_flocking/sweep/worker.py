@@ -23,7 +23,7 @@ from ..ddpg import build_model
 from ..runfiles import atomic_save_model
 from ..training import prepare_run_dir
 from .scoring import Score, score_model
-from .space import SweepError, SweepSettings, suggest_params
+from ..sweep_settings import SweepError, SweepSettings, suggest_params, sweep_integer
 from .storage import (
     DEFAULT_HEARTBEAT,
     DEFAULT_STORAGE,
@@ -131,8 +131,7 @@ def run_sweep(
     require_optuna()
     import optuna
 
-    if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 0:
-        raise SweepError(f"n_trials must be an int >= 0, got {n_trials!r}")
+    sweep_integer("n_trials", n_trials, 0)
     if n_trials == 0 and not study_exists(storage, study_name):
         raise SweepError(
             f"n_trials=0 runs no trial and only reads a study, but study {study_name!r} is not "
