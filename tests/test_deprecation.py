@@ -245,20 +245,26 @@ def test_the_changelog_lists_every_renamed_argument() -> None:
     assert not missing, missing
 
 
-def test_the_physics_former_module_name_warns_and_is_the_physics() -> None:
+@pytest.mark.parametrize(("old", "name"), [
+    ("sb3_flocking.model", "AESParams, _sorted_links"),
+    ("sb3_flocking.sweep.space", "SweepSettings"),
+])
+def test_a_retired_module_warns_and_is_its_new_home(old: str, name: str) -> None:
     import subprocess
 
-    code = ("import warnings, sb3_flocking.physics as p\n"
+    new = RETIRED_MODULES[old]
+    first = name.split(",")[0]
+    code = (f"import warnings, {new} as new\n"
             "with warnings.catch_warnings(record=True) as w:\n"
             "    warnings.simplefilter('always')\n"
-            "    from sb3_flocking.model import AESParams, _sorted_links\n"
-            "    import sb3_flocking.model as m\n"
-            "assert m is p and AESParams is p.AESParams, m\n"
+            f"    from {old} import {name}\n"
+            f"    import {old} as old\n"
+            f"assert old is new and {first} is new.{first}, old\n"
             "print(w[0].category.__name__, w[0].message)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=ROOT).stdout
-    assert out.startswith(f"DeprecationWarning sb3_flocking.model is deprecated and will be "
-                          f"removed in {REMOVAL}: use sb3_flocking.physics")
+    assert out.startswith(f"DeprecationWarning {old} is deprecated and will be "
+                          f"removed in {REMOVAL}: use {new}")
 
 
 def test_the_sweeps_former_steps_setting_warns_and_is_its_total_steps() -> None:
@@ -269,19 +275,3 @@ def test_the_sweeps_former_steps_setting_warns_and_is_its_total_steps() -> None:
                       rf"removed in {REMOVAL}: use SweepDefaults.total_steps"):
         old = SWEEP.steps
     assert old == SWEEP.total_steps == default_trial().total_steps
-
-
-def test_the_sweep_settings_former_module_warns_and_is_the_new_one() -> None:
-    import subprocess
-
-    code = ("import warnings, sb3_flocking.sweep_settings as new\n"
-            "with warnings.catch_warnings(record=True) as w:\n"
-            "    warnings.simplefilter('always')\n"
-            "    from sb3_flocking.sweep.space import SweepSettings\n"
-            "    import sb3_flocking.sweep.space as old\n"
-            "assert old is new and SweepSettings is new.SweepSettings, old\n"
-            "print(w[0].category.__name__, w[0].message)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=ROOT).stdout
-    assert out.startswith(f"DeprecationWarning sb3_flocking.sweep.space is deprecated and will "
-                          f"be removed in {REMOVAL}: use sb3_flocking.sweep_settings")
