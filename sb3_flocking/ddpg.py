@@ -124,17 +124,21 @@ def make_flock_env(
             kwargs, spec_steps = env_kwargs_for(env)
         else:
             kwargs, spec_steps = env.to_dict(), PAPER_EPISODE_STEPS
-        kwargs.update(env_kwargs or {})
         steps = max_episode_steps or spec_steps
-        config = FlockConfig.from_dict(kwargs)
+        # The env, its spec and the model file hold one FlockConfig: the caller's, or the
+        # one made here from an ID or from overrides.
+        if isinstance(env, FlockConfig) and not env_kwargs:
+            config = env
+        else:
+            config = FlockConfig.from_dict({**kwargs, **(env_kwargs or {})})
         if n_envs == 1:
-            inner = gym.wrappers.TimeLimit(AESFlockEnv(**kwargs), max_episode_steps=steps)
+            inner = gym.wrappers.TimeLimit(AESFlockEnv(config), max_episode_steps=steps)
             wrapped: gym.Env | VecEnv = Monitor(ActionMeanReward(inner, action_weight))
         else:
             from .envs.vec_env import AESFlockVecEnv
             from .vec_wrappers import VecActionMeanReward
 
-            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, **kwargs)
+            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, config=config)
             wrapped = VecMonitor(VecActionMeanReward(venv, action_weight))
         spec = FlockModelSpec(config=config, action_weight=float(action_weight),
                               max_episode_steps=steps)

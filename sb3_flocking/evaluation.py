@@ -116,11 +116,10 @@ def run_episodes(
     :param render_size: frame side in pixels.
     """
     n = len(seeds)
-    kwargs = spec.config.to_dict()
-    if frames is not None:
-        kwargs.update(render_mode="rgb_array", render_size=render_size)
+    render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}
     venv = VecActionMeanReward(
-        AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, **kwargs),
+        AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, config=spec.config,
+                       **render),
         spec.action_weight
     )
     # Each sub-env reset with its own seed, as AESFlockEnv.reset(seed=s) would be.

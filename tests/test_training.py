@@ -314,6 +314,19 @@ def test_make_flock_env_wraps_an_instance_once() -> None:
         make_flock_env(Monitor(AESFlockEnv()))
 
 
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_make_flock_env_gives_the_env_and_the_spec_one_config(n_envs: int) -> None:
+    """The walk: the FlockConfig is made once, and the env holds that object, not a rebuild."""
+    from sb3_flocking.envs.config import FlockConfig
+
+    env, spec = make_flock_env(FlockConfig(n_robots=9), n_envs=n_envs, env_kwargs={"dt": 2.0})
+    held = env.unwrapped.config if n_envs == 1 else env.get_attr("config")
+    assert (held if n_envs == 1 else held[0]) is spec.config
+    assert spec.config == FlockConfig(n_robots=9, dt=2.0)
+    given = FlockConfig(n_robots=9)
+    assert make_flock_env(given, n_envs=n_envs)[1].config is given
+
+
 def test_load_flock_model_reads_the_algorithm_from_the_file(tmp_path: Path) -> None:
     from stable_baselines3 import SAC, TD3
 

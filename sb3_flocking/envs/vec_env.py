@@ -154,7 +154,8 @@ class AESFlockVecEnv(VecEnv):
     :param track_shape: follow the shape criterion (``info["flocked_shape"]``,
         ``info["time_to_flock_shape"]``) in a v0 env too (v1 envs always do; see
         :class:`~sb3_flocking.envs.core.SwarmBatch`).
-    :param env_kwargs: the arguments of :class:`AESFlockEnv` (``n_robots``, ``action_mode``,
+    :param env_kwargs: the arguments of :class:`AESFlockEnv`: ``config``, a
+        :class:`FlockConfig` (held as it is), or its fields (``n_robots``, ``action_mode``,
         ``reward_weights``, ...); ``render_mode`` may be ``None`` or ``"rgb_array"``
         (``render(mode="human")`` then shows the tiled frames in a matplotlib window).
     """
