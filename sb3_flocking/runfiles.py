@@ -7,6 +7,7 @@ buffer and the state an exact resume needs, in a folder that is renamed into pla
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import random
@@ -71,12 +72,12 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
         if head.endswith("_target") and online in policy and policy[online].shape == policy[key].shape:
             policy[key] = policy[online]  # one storage: torch.save writes it once
     path = Path(path)
-    model.get_parameters = lambda: params  # type: ignore[method-assign] # read by model.save
-    try:
-        with _atomic_file(path) as f:
-            model.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
-    finally:
-        del model.get_parameters
+    # SB3's save writes what get_parameters gives and has no hook for it: a shallow copy of the
+    # model (the same networks) gives these, and the caller's model is left as it was.
+    small = copy.copy(model)
+    small.get_parameters = lambda: params  # type: ignore[method-assign]
+    with _atomic_file(path) as f:
+        small.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
     return path
 
 

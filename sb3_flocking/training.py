@@ -278,11 +278,12 @@ def run_training(
     result = RunResult(run_dir=run_dir, num_timesteps=0)
     model: DDPG | None = None
     episodes_in_progress = None
+    keep_noise: BaseCallback | None = None
     # Refusals first, then notes about the training that will run, and only if some will.
     if resume:
         ckpts = list_checkpoints(run_dir)
         if ckpts:
-            model, episodes_in_progress = _load_checkpoint(config, ckpts[-1])
+            model, episodes_in_progress, keep_noise = _load_checkpoint(config, ckpts[-1])
     else:
         check_no_run(run_dir)
     done = model is not None and model.num_timesteps >= config.total_steps
@@ -326,6 +327,8 @@ def run_training(
     stop = _StopOnSignal(save)
 
     callbacks: list[BaseCallback] = [metrics, stop]
+    if keep_noise is not None:
+        callbacks.insert(0, keep_noise)
     if config.checkpoint_every > 0:
         callbacks.append(_CheckpointEvery(config.checkpoint_every, save))
     if config.select_every > 0:
@@ -385,8 +388,12 @@ def _signals_ignored(enabled: bool) -> Iterator[None]:
             signal.signal(s, h)
 
 
-def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
-    """The model of a checkpoint, ready to continue, and the episodes in progress (if saved).
+def _load_checkpoint(
+    config: TrainConfig, ckpt: Path
+) -> tuple[DDPG, Any, BaseCallback | None]:
+    """The model of a checkpoint, ready to continue, the episodes in progress (if saved) and
+    the callback that keeps the action noise through ``learn``'s start (:class:`_KeepNoise`;
+    None without a saved state or noise).
 
     With ``resume_state.pkl`` the run continues exactly: the same env, generators and buffer
     as at the checkpoint. An older checkpoint (without it) resets the env with seeds
@@ -423,19 +430,28 @@ def _load_checkpoint(config: TrainConfig, ckpt: Path) -> tuple[DDPG, Any]:
         th.set_rng_state(state["torch"])
         random.setstate(state["random"])
         model.action_space.np_random.bit_generator.state = state["action_space"]
-        if model.action_noise is not None:
-            _keep_through_next_reset(model.action_noise)
-    return model, (state or {}).get("episodes_in_progress")
+    keep = (_KeepNoise(model.action_noise)
+            if state is not None and model.action_noise is not None else None)
+    return model, (state or {}).get("episodes_in_progress"), keep
 
 
-def _keep_through_next_reset(noise: ActionNoise) -> None:
-    """Make the noise's next ``reset()`` do nothing: ``learn`` resets the action noise when
-    it starts, which would cut an OU process in the middle of an episode on resume."""
+class _KeepNoise(BaseCallback):
+    """Puts back the action noise as it was at the checkpoint when training starts: ``learn``
+    resets the noise first (SB3's ``_setup_learn``), which would cut an OU process in the
+    middle of an episode on resume.
 
-    def skip(*args: Any, **kwargs: Any) -> None:
-        del noise.reset  # back to the class's reset from the next call on
+    :param noise: the checkpoint's noise (a copy is kept: the model's own is the one reset).
+    """
 
-    noise.reset = skip  # type: ignore[method-assign]
+    def __init__(self, noise: ActionNoise) -> None:
+        super().__init__()
+        self.noise = copy.deepcopy(noise)
+
+    def _on_training_start(self) -> None:
+        self.model.action_noise = self.noise
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def _paper_defaults() -> dict[str, Any]:
