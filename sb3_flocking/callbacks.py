@@ -34,7 +34,7 @@ CSV_FIELDS: tuple[str, ...] = (
     "length",
     "return",
     "action_reward",
-    *(f"mean_{m}" if m != "mean_strain" else m for m in STEP_METRICS),
+    *(f"mean_{m}" for m in STEP_METRICS),
     *(f"final_{m}" for m in STEP_METRICS),
     "time_to_flock",
     "flocked",
@@ -42,6 +42,10 @@ CSV_FIELDS: tuple[str, ...] = (
 )
 #: The columns that also go to TensorBoard, as ``episode/<column>``.
 SCALAR_FIELDS: tuple[str, ...] = CSV_FIELDS[3:]
+#: Columns renamed since 0.2, ``{former name: name}``: the episode mean of the step metric
+#: ``mean_strain`` is ``mean_mean_strain``, as every other step metric's is ``mean_<metric>``.
+#: A resumed run appends to its file under the file's header; the columns keep their places.
+OLD_CSV_FIELDS: dict[str, str] = {"mean_strain": "mean_mean_strain"}
 
 
 @dataclass
@@ -63,11 +67,19 @@ def count_csv_rows(path: str | os.PathLike[str]) -> int:
         return max(sum(1 for _ in csv.reader(f)) - 1, 0)
 
 
+def read_episodes_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """The rows of an ``episodes.csv``, by :data:`CSV_FIELDS`' names: the columns of files
+    written before 0.3 are renamed (:data:`OLD_CSV_FIELDS`)."""
+    with open(path, newline="") as f:
+        return [{OLD_CSV_FIELDS.get(k, k): v for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
-                       fieldnames: tuple[str, ...] = CSV_FIELDS) -> int:
+                       fieldnames: tuple[str, ...] | None = None) -> int:
     """Drop the rows of episodes that ended after ``timesteps`` (for a resumed run).
 
-    :param fieldnames: the file's columns (a ``timesteps`` one among them).
+    :param fieldnames: the file's columns (a ``timesteps`` one among them; default: the
+        file's own header, so that a file of an earlier version keeps its column names).
 
     :return: the number of rows kept.
     """
@@ -75,12 +87,14 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
     if not path.is_file():
         return 0
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        header = tuple(reader.fieldnames or CSV_FIELDS)
     kept = [r for r in rows if int(float(r["timesteps"])) <= timesteps]
     if len(kept) != len(rows):
         tmp = path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(fieldnames))
+            w = csv.DictWriter(f, fieldnames=list(fieldnames or header))
             w.writeheader()
             w.writerows(kept)
         os.replace(tmp, path)
@@ -185,7 +199,7 @@ class FlockMetricsCallback(BaseCallback):
             "action_reward": ep.action_reward,
         }
         for m in STEP_METRICS:
-            row[f"mean_{m}" if m != "mean_strain" else m] = ep.sums[m] / ep.length
+            row[f"mean_{m}"] = ep.sums[m] / ep.length
         for m in STEP_METRICS:
             row[f"final_{m}"] = float(ep.last.get(m, math.nan))
         row["time_to_flock"] = ttf

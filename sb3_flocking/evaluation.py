@@ -353,15 +353,14 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: in
 
 def plot_learning_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str]) -> Path:
     """Figure 3 (a)-(c) of a run: return, mean global force and Q-value per episode."""
-    import csv
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(csv_path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    from .callbacks import read_episodes_csv
+
+    rows = read_episodes_csv(csv_path)
     if not rows:
         raise ValueError(f"{csv_path} has no episodes to plot")
     ep = [int(r["episode"]) for r in rows]

@@ -164,7 +164,7 @@ def test_tiny_learn_logs_every_scalar(mode: str, tmp_path: Path) -> None:
     q = [e.value for e in acc.Scalars("episode/q_value")]
     np.testing.assert_allclose(q, [float(r["q_value"]) for r in rows], rtol=1e-5)
     for name in ("return", "mean_global_force", "mean_alignment", "mean_polarisation",
-                 "mean_strain", "time_to_flock"):
+                 "mean_mean_strain", "time_to_flock"):
         assert f"episode/{name}" in tags
 
 
@@ -569,3 +569,27 @@ def test_the_discount_of_a_run_reaches_the_agent() -> None:
 
     assert build_model(TrainConfig(gamma=0.999, buffer_size=100)).gamma == 0.999
     assert build_model(TrainConfig(buffer_size=100)).gamma == 0.99  # SB3's, as before
+
+
+def test_an_episodes_csv_of_an_earlier_version_still_reads_truncates_and_plots(tmp_path: Path) -> None:
+    """Before 0.3 the episode mean of the step metric ``mean_strain`` was the column
+    ``mean_strain``; it is ``mean_mean_strain`` now, and the old files still work."""
+    import csv
+
+    from sb3_flocking.callbacks import OLD_CSV_FIELDS, read_episodes_csv, truncate_csv_after
+    from sb3_flocking.evaluation import plot_learning_curve
+
+    old_header = [{v: k for k, v in OLD_CSV_FIELDS.items()}.get(n, n) for n in CSV_FIELDS]
+    assert "mean_strain" in old_header and "mean_mean_strain" in CSV_FIELDS
+    path = tmp_path / "episodes.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(old_header)
+        for episode, steps in ((1, 100), (2, 200), (3, 300)):
+            w.writerow([episode, steps] + ["0.5"] * (len(old_header) - 2))
+    assert truncate_csv_after(path, 200) == 2
+    assert path.read_text().splitlines()[0] == ",".join(old_header)  # its own header kept
+    rows = read_episodes_csv(path)
+    assert [r["episode"] for r in rows] == ["1", "2"] and rows[0]["mean_mean_strain"] == "0.5"
+    assert "mean_strain" not in rows[0]
+    assert plot_learning_curve(path, tmp_path / "curve.png").stat().st_size > 0

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ..validation import integer
+
 #: Summary metrics, in table order: (key, label).
 METRICS: tuple[tuple[str, str], ...] = (
     ("return", "return"),
@@ -225,9 +227,8 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
     :raises ValueError: unless ``0 <= successes <= n`` and ``n >= 1`` are ints.
     """
-    for name, v in (("successes", successes), ("n", n)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise ValueError(f"{name} must be an int, got {v!r}")
+    integer("successes", successes)
+    integer("n", n)
     if n < 1 or not 0 <= successes <= n:
         raise ValueError(f"wilson_interval needs 0 <= successes <= n and n >= 1, got "
                          f"successes={successes}, n={n}")
