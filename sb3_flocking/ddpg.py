@@ -117,24 +117,28 @@ def make_flock_env(
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
     """
-    n_envs = _positive_int("n_envs", n_envs)
+    n_envs = integer("n_envs", n_envs, 1)
     max_episode_steps = _episode_steps(episode_steps, max_episode_steps)
     if isinstance(env, (str, FlockConfig)):
         if isinstance(env, str):
             kwargs, spec_steps = env_kwargs_for(env)
         else:
             kwargs, spec_steps = env.to_dict(), PAPER_EPISODE_STEPS
-        kwargs.update(env_kwargs or {})
         steps = max_episode_steps or spec_steps
-        config = FlockConfig.from_dict(kwargs)
+        # The env, its spec and the model file hold one FlockConfig: the caller's, or the
+        # one made here from an ID or from overrides.
+        if isinstance(env, FlockConfig) and not env_kwargs:
+            config = env
+        else:
+            config = FlockConfig.from_dict({**kwargs, **(env_kwargs or {})})
         if n_envs == 1:
-            inner = gym.wrappers.TimeLimit(AESFlockEnv(**kwargs), max_episode_steps=steps)
+            inner = gym.wrappers.TimeLimit(AESFlockEnv(config), max_episode_steps=steps)
             wrapped: gym.Env | VecEnv = Monitor(ActionMeanReward(inner, action_weight))
         else:
             from .envs.vec_env import AESFlockVecEnv
             from .vec_wrappers import VecActionMeanReward
 
-            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, **kwargs)
+            venv = AESFlockVecEnv(n_envs, max_episode_steps=steps, config=config)
             wrapped = VecMonitor(VecActionMeanReward(venv, action_weight))
         spec = FlockModelSpec(config=config, action_weight=float(action_weight),
                               max_episode_steps=steps)
@@ -305,7 +309,7 @@ def paper_ddpg(
         ``actor_learning_rate``, ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
     if threads is not None:
-        th.set_num_threads(_positive_int("threads", threads))
+        th.set_num_threads(integer("threads", threads, 1))
     own = with_recipe(_env_config(env, env_kwargs).reward, dict(
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
         optimizer=optimizer, learning_rate=learning_rate,
@@ -320,7 +324,7 @@ def paper_ddpg(
     if n_envs is None and not isinstance(env, (str, FlockConfig)):
         own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
     max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
-    policy_delay = _positive_int("policy_delay", policy_delay)
+    policy_delay = integer("policy_delay", policy_delay, 1)
     target_policy_noise = _finite("target_policy_noise", target_policy_noise, non_negative=True)
     target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
     wrapped, spec = make_flock_env(
@@ -439,15 +443,7 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
             raise ValueError("episode_steps and max_episode_steps (its former name) are both "
                              "given; give episode_steps only")
         episode_steps = max_episode_steps
-    return None if episode_steps is None else _positive_int("episode_steps", episode_steps)
-
-
-def _positive_int(name: str, value: Any) -> int:
-    return integer(name, value, 1)
-
-
-def _non_negative_int(name: str, value: Any) -> int:
-    return integer(name, value, 0)
+    return None if episode_steps is None else integer("episode_steps", episode_steps, 1)
 
 
 def _int(name: str, value: Any) -> int:

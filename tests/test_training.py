@@ -164,7 +164,7 @@ def test_tiny_learn_logs_every_scalar(mode: str, tmp_path: Path) -> None:
     q = [e.value for e in acc.Scalars("episode/q_value")]
     np.testing.assert_allclose(q, [float(r["q_value"]) for r in rows], rtol=1e-5)
     for name in ("return", "mean_global_force", "mean_alignment", "mean_polarisation",
-                 "mean_strain", "time_to_flock"):
+                 "mean_mean_strain", "time_to_flock"):
         assert f"episode/{name}" in tags
 
 
@@ -312,6 +312,19 @@ def test_make_flock_env_wraps_an_instance_once() -> None:
     assert spec.max_episode_steps == 1000
     with pytest.raises(ValueError, match="Monitor without ActionMeanReward"):
         make_flock_env(Monitor(AESFlockEnv()))
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_make_flock_env_gives_the_env_and_the_spec_one_config(n_envs: int) -> None:
+    """The walk: the FlockConfig is made once, and the env holds that object, not a rebuild."""
+    from sb3_flocking.envs.config import FlockConfig
+
+    env, spec = make_flock_env(FlockConfig(n_robots=9), n_envs=n_envs, env_kwargs={"dt": 2.0})
+    held = env.unwrapped.config if n_envs == 1 else env.get_attr("config")
+    assert (held if n_envs == 1 else held[0]) is spec.config
+    assert spec.config == FlockConfig(n_robots=9, dt=2.0)
+    given = FlockConfig(n_robots=9)
+    assert make_flock_env(given, n_envs=n_envs)[1].config is given
 
 
 def test_load_flock_model_reads_the_algorithm_from_the_file(tmp_path: Path) -> None:
@@ -556,3 +569,27 @@ def test_the_discount_of_a_run_reaches_the_agent() -> None:
 
     assert build_model(TrainConfig(gamma=0.999, buffer_size=100)).gamma == 0.999
     assert build_model(TrainConfig(buffer_size=100)).gamma == 0.99  # SB3's, as before
+
+
+def test_an_episodes_csv_of_an_earlier_version_still_reads_truncates_and_plots(tmp_path: Path) -> None:
+    """Before 0.3 the episode mean of the step metric ``mean_strain`` was the column
+    ``mean_strain``; it is ``mean_mean_strain`` now, and the old files still work."""
+    import csv
+
+    from sb3_flocking.callbacks import OLD_CSV_FIELDS, read_episodes_csv, truncate_csv_after
+    from sb3_flocking.evaluation import plot_learning_curve
+
+    old_header = [{v: k for k, v in OLD_CSV_FIELDS.items()}.get(n, n) for n in CSV_FIELDS]
+    assert "mean_strain" in old_header and "mean_mean_strain" in CSV_FIELDS
+    path = tmp_path / "episodes.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(old_header)
+        for episode, steps in ((1, 100), (2, 200), (3, 300)):
+            w.writerow([episode, steps] + ["0.5"] * (len(old_header) - 2))
+    assert truncate_csv_after(path, 200) == 2
+    assert path.read_text().splitlines()[0] == ",".join(old_header)  # its own header kept
+    rows = read_episodes_csv(path)
+    assert [r["episode"] for r in rows] == ["1", "2"] and rows[0]["mean_mean_strain"] == "0.5"
+    assert "mean_strain" not in rows[0]
+    assert plot_learning_curve(path, tmp_path / "curve.png").stat().st_size > 0
