@@ -206,10 +206,13 @@ def test_paper_ddpg_learns_saves_loads_and_evaluates(optimizer: str, tmp_path: P
     loaded = load_flock_model(tmp_path / "m.zip")
     assert type(loaded.policy) is FlockMlpPolicy and loaded.policy.max_grad_norm == 10.0
     assert FlockModelSpec.from_model(loaded).config.observation == "order"
-    for net in (loaded.policy.actor, loaded.policy.critic):
+    # policies.clip_gradients, torch's step pre-hook, on both; the flocking recipe's actor has
+    # its own rate (1e-4, the critic's 1e-3), set by a second hook
+    for net, expected in ((loaded.policy.actor, ["clip", "set_rate"]),
+                          (loaded.policy.critic, ["clip"])):
         assert type(net.optimizer) is opt_class
         hooks = [h.__name__ for h in net.optimizer._optimizer_step_pre_hooks.values()]
-        assert hooks == ["clip"]  # policies.clip_gradients, torch's step pre-hook
+        assert hooks == expected
         if optimizer == "sgd":
             assert net.optimizer.param_groups[0]["momentum"] == PAPER_MOMENTUM
     linears = [layer for layer in loaded.policy.actor.mu if isinstance(layer, th.nn.Linear)]
