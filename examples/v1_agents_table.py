@@ -79,8 +79,8 @@ def table(n: int) -> str:
     seeds = agents[0]["seeds"]
     assert all(a["seeds"] == seeds for a in agents), "the agents met other swarms"
     refs = references(n, seeds)
-    rows = agents + [{"name": name, "observation": "(numbers)", "t": t, "cpu_min": math.nan}
-                     for name, t in refs.items()]
+    rows = agents + [{"name": name, "observation": "order" if name == LAW else "none (open loop)",
+                      "t": t, "cpu_min": math.nan} for name, t in refs.items()]
     lines = [f"{ENV_OF[n]}, {len(seeds)} held-out swarms (seeds {seeds[0]:,}-{seeds[-1]:,}), "
              f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
              "criterion. Time: mean time to flock in time units over the flocked swarms; "
