@@ -70,8 +70,8 @@ def with_action_term(
     per_step = action_term(np.atleast_2d(np.asarray(gains, dtype=np.float64)), LOW, HIGH, action_weight)
     if per_step.ndim == 2:  # a schedule: one term per phase
         per_step = per_step.mean(axis=1)
-    per_step = per_step.reshape(per_step.shape + (1,) * (r.steps.ndim - 1))
-    return r.episode_return + per_step * r.steps
+    per_step = per_step.reshape(per_step.shape + (1,) * (r.length.ndim - 1))
+    return r.episode_return + per_step * r.length
 
 
 @renamed(w_action="action_weight")
@@ -177,5 +177,5 @@ def _score(config, gains, res, seed, action_weight, episode_steps):
     seeds = [SEARCH_SEED_BASE + 100_000 * seed + res.episodes + i for i in range(len(gains))]
     r = run_paired(config, gains, seeds, episode_steps)
     res.episodes += len(gains)
-    res.env_steps += int(r.steps.sum())
+    res.env_steps += int(r.length.sum())
     return with_action_term(r, gains, action_weight), r

@@ -145,7 +145,7 @@ def run_episodes(
         EpisodeResult(
             seed=int(seeds[i]),
             episode_return=float(done.returns[i]),
-            length=int(done.steps[i]),
+            length=int(done.length[i]),
             final_global_force=float(last["global_force"][i]),
             final_alignment=float(last["alignment"][i]),
             final_polarisation=float(last["polarisation"][i]),

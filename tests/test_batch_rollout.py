@@ -26,9 +26,18 @@ def test_rows_equal_single_env_episodes():
 
 def test_diverged_swarms_stop_counting():
     r = run_constant_gains(FlockConfig(n_robots=9, dt=80.0), np.array([[2.0, 0.0, 0.07]]), [0], 200)
-    assert r.diverged[0, 0] and r.steps[0, 0] < 200 and np.isfinite(r.episode_return).all()
+    assert r.diverged[0, 0] and r.length[0, 0] < 200 and np.isfinite(r.episode_return).all()
 
 
 def test_bad_gains_shape():
     with pytest.raises(ValueError, match=r"gains must have shape \(G, 3\)"):
         run_constant_gains(FlockConfig(), np.zeros((2, 4)), [0])
+
+
+def test_a_rollouts_former_steps_is_its_length_with_a_warning() -> None:
+    """Issue 20: ``RolloutResult.steps`` was ``EpisodeResult.length`` under another name."""
+    r = run_constant_gains(FlockConfig(), np.array([[1.0, 1.5, 0.035]]), [0], 3)
+    assert r.length.tolist() == [[3]]
+    with pytest.warns(DeprecationWarning, match="RolloutResult.steps is deprecated.*use "
+                                                "RolloutResult.length"):
+        assert r.steps is r.length

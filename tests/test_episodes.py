@@ -80,7 +80,7 @@ def test_rollout_rows_are_records_of_their_seeds():
     episodes = r.episodes()
     assert [e.seed for e in episodes] == seeds * 2
     for (g, s), e in zip(np.ndindex(2, 3), episodes):
-        assert e.episode_return == r.episode_return[g, s] and e.length == r.steps[g, s]
+        assert e.episode_return == r.episode_return[g, s] and e.length == r.length[g, s]
         assert e.time_to_flock == r.time_to_flock[g, s]
         assert e.final_polarisation == r.final_polarisation[g, s]
     ret, r = bl.evaluate_gains(FlockConfig(n_robots=9), gains, seeds, w_action=2.0, episode_steps=60)
@@ -186,8 +186,8 @@ def test_the_batch_loop_freezes_each_episode_at_its_end():
 
     out = run_batch(step, 3, 4)
     assert out.returns.tolist() == [1 + 2, 2 * (1 + 2 + 3 + 4), 3 * (1 + 2 + 3 + 4)]
-    assert out.steps.tolist() == [2, 4, 4] and out.last["t"].tolist() == [1, 3, 3]
+    assert out.length.tolist() == [2, 4, 4] and out.last["t"].tolist() == [1, 3, 3]
     assert [r.tolist() for r in seen] == [[True] * 3, [True] * 3, [False, True, True],
                                           [False, True, True]]
     early = run_batch(lambda t, r: (np.ones(2), np.ones(2, bool), {}), 2, 10)
-    assert early.steps.tolist() == [1, 1]
+    assert early.length.tolist() == [1, 1]

@@ -8,12 +8,14 @@ the :class:`~sb3_flocking.envs.episodes.EpisodeResult` records that every runner
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from gymnasium.utils.seeding import np_random
 
+from .._deprecation import REMOVAL
 from ..settings import TRAIN
 from .actions import COLLECTIVE
 from .config import FlockConfig
@@ -31,7 +33,7 @@ class RolloutResult:
     final_polarisation: np.ndarray
     final_mean_strain: np.ndarray
     time_to_flock: np.ndarray  # -1 for never
-    steps: np.ndarray  # steps run (< max when the swarm diverged)
+    length: np.ndarray  # steps run (< max when the swarm diverged), EpisodeResult's length
     diverged: np.ndarray
     seeds: np.ndarray  # the reset seed of each episode
     time_to_flock_shape: np.ndarray  # by the shape criterion (v1's); -1 for never
@@ -39,6 +41,13 @@ class RolloutResult:
     @property
     def flocked(self) -> np.ndarray:
         return self.time_to_flock >= 0
+
+    @property
+    def steps(self) -> np.ndarray:
+        """Deprecated: :attr:`length`, the name of :class:`EpisodeResult` and the records."""
+        warnings.warn("RolloutResult.steps is deprecated and will be removed in "
+                      f"{REMOVAL}: use RolloutResult.length", DeprecationWarning, stacklevel=2)
+        return self.length
 
     def episodes(self, returns: np.ndarray | None = None) -> tuple[EpisodeResult, ...]:
         """Every episode as an :class:`EpisodeResult`, in row-major order (gains, then seed).
@@ -56,7 +65,7 @@ class RolloutResult:
                 f"got {total.shape}"
             )
         columns = zip(
-            self.seeds.ravel().tolist(), total.ravel().tolist(), self.steps.ravel().tolist(),
+            self.seeds.ravel().tolist(), total.ravel().tolist(), self.length.ravel().tolist(),
             self.final_global_force.ravel().tolist(), self.final_alignment.ravel().tolist(),
             self.final_polarisation.ravel().tolist(), self.time_to_flock.ravel().tolist(),
             self.time_to_flock_shape.ravel().tolist(),
@@ -139,7 +148,7 @@ def run_closed_loop(
         return m.reward, m.diverged, {key: getattr(m, key) for key in _FINAL_KEYS}
 
     done = run_batch(step, B, episode_steps)
-    total, steps, last = done.returns, done.steps, done.last
+    total, length, last = done.returns, done.length, done.last
     return RolloutResult(
         episode_return=total,
         final_global_force=last["global_force"],
@@ -147,7 +156,7 @@ def run_closed_loop(
         final_polarisation=last["polarisation"],
         final_mean_strain=last["mean_strain"],
         time_to_flock=np.array([batch.time_to_flock(b) for b in range(B)]),
-        steps=steps,
+        length=length,
         diverged=last["diverged"],
         seeds=np.array(seeds, dtype=np.int64),
         time_to_flock_shape=np.array([batch.time_to_flock(b, shape=True) for b in range(B)]),

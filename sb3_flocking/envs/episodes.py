@@ -124,13 +124,13 @@ class BatchEpisodes:
     """What :func:`run_batch` kept of each of ``B`` episodes.
 
     :param returns: (B,) float64 sums of the rewards of each episode's steps.
-    :param steps: (B,) int64 steps each episode ran.
+    :param length: (B,) int64 steps each episode ran (its length, as :class:`EpisodeResult`'s).
     :param last: each value of the steps, ``{name: (B,) array}``, as after the episode's
         last step.
     """
 
     returns: np.ndarray
-    steps: np.ndarray
+    length: np.ndarray
     last: dict[str, np.ndarray]
 
 
@@ -167,7 +167,7 @@ def run_batch(step: BatchStep, n: int, episode_steps: int) -> BatchEpisodes:
         running &= ~np.asarray(dones, dtype=bool)
         if not running.any():
             break
-    return BatchEpisodes(returns=returns, steps=steps, last=last)
+    return BatchEpisodes(returns=returns, length=steps, last=last)
 
 
 _DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_polarisation",
