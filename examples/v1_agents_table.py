@@ -20,38 +20,22 @@ from pathlib import Path
 import numpy as np
 
 from sb3_flocking import FlockConfig
-from sb3_flocking.envs.actions import MID_GAINS
-from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
 from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
-from sb3_flocking.feedback import FeedbackLaw
+from v1_baselines import BEST, LAW, baseline_rows, rollout  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
-BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
 
 
 def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
-    """Per-swarm times (-1: never) of every baseline of ``examples/v1_baselines.py``, run
-    again on ``seeds``: the constants, the schedule and the feedback law it found."""
+    """Per-swarm times (-1: never) of every baseline row of ``examples/v1_baselines.py``,
+    run again on ``seeds`` by its own :func:`rollout`."""
     env_id = ENV_OF[n]
     stored = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
-    found = stored["searches"]
     config, steps = FlockConfig(**ENV_KWARGS[env_id]), EPISODE_STEPS[env_id]
-    out = {"middle of the box": run_constant_gains(config, np.atleast_2d(MID_GAINS), seeds,
-                                                   steps).time_to_flock[0],
-           BEST: run_constant_gains(config, np.atleast_2d(found["grid"]["gains"]), seeds,
-                                    steps).time_to_flock[0]}
-    for name, value in found.items():
-        if name in ("grid", "feedback law"):
-            continue
-        g = np.asarray(value["gains"])
-        out[name] = (run_paired(config, np.repeat(g[None], len(seeds), 0), seeds, steps)
-                     if g.ndim == 2 else run_constant_gains(config, g[None], seeds, steps)
-                     ).time_to_flock.ravel()
-    out[LAW] = FeedbackLaw.from_dict(found["feedback law"]["law"]).rollout(
-        config, seeds, steps).time_to_flock
-    return out
+    return {name: rollout(config, kind, value, seeds, steps).time_to_flock.ravel()
+            for name, (kind, value) in baseline_rows(stored["searches"]).items()}
 
 
 def paired(t: np.ndarray, ref: np.ndarray) -> str:

@@ -34,8 +34,8 @@ import numpy as np
 
 from sb3_flocking import FlockConfig, baselines
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
-from sb3_flocking.envs.batch_rollout import run_closed_loop, run_constant_gains, run_paired
-from sb3_flocking.envs.episodes import wilson_interval
+from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
+from sb3_flocking.envs.episodes import selection_cost, wilson_interval
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.feedback import FeedbackLaw, search_feedback_law
 from sb3_flocking.settings import EVAL
@@ -88,6 +88,33 @@ def chunks(config, gains, seeds, steps, size=2000):
             ("episode_return", "time_to_flock", "diverged")}
 
 
+#: The names of the rows that the other rows are measured against.
+BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
+
+
+def baseline_rows(found: dict) -> dict[str, tuple[str, object]]:
+    """Every baseline row of the held-out table, name -> (kind, value), from the searches'
+    cache (``baselines_n<N>.json``'s ``searches``): the middle of the box, the best constant
+    of the grid, each search's gains (a schedule's phases for a schedule) and the law."""
+    rows: dict[str, tuple[str, object]] = {"middle of the box": ("constant", list(MID_GAINS)),
+                                           BEST: ("constant", found["grid"]["gains"])}
+    for name, value in found.items():
+        if name not in ("grid", "feedback law"):
+            rows[name] = ("schedule" if "schedule" in name else "constant", value["gains"])
+    rows[LAW] = ("law", found["feedback law"]["law"])
+    return rows
+
+
+def rollout(config: FlockConfig, kind: str, value, seeds: list[int], steps: int):
+    """The episodes of one row of :func:`baseline_rows` on ``seeds``."""
+    if kind == "constant":
+        return run_constant_gains(config, np.atleast_2d(value), seeds, steps)
+    if kind == "schedule":
+        return run_paired(config, np.repeat(np.asarray(value)[None], len(seeds), 0), seeds,
+                          steps)
+    return FeedbackLaw.from_dict(value).rollout(config, seeds, steps)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, choices=(25, 100), default=25)
@@ -122,8 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     if "grid" not in found:
         t0 = time.process_time()
         g = chunks(config, G, train[:grid_seeds], steps)
-        cost = np.where(g["time_to_flock"] >= 0, g["time_to_flock"],
-                        (steps + 1) * config.time_per_step).mean(axis=1)
+        cost = selection_cost(g["time_to_flock"], (steps + 1) * config.time_per_step, axis=1)
         found["grid"] = {"gains": G[int(np.argmin(cost))].tolist(),
                          "episodes": int(g["time_to_flock"].size),
                          "cpu_s": time.process_time() - t0}
@@ -158,31 +184,14 @@ def main(argv: list[str] | None = None) -> int:
         save()
 
     # ---- every row on the held-out swarms
-    rows = {"middle of the box": ("constant", list(MID_GAINS)),
-            "best constant (grid, training seeds)": ("constant", found["grid"]["gains"])}
-    for name in searches:
-        kind = "schedule" if "schedule" in name else "constant"
-        rows[name] = (kind, found[name]["gains"])
-    rows["feedback law (CMA-ES, searched on v1)"] = ("law", found["feedback law"]["law"])
+    rows = baseline_rows(found)
     results = {}
-
-    def rollout(kind, value):
-        if kind == "constant":
-            return run_constant_gains(config, np.atleast_2d(value), held, steps)
-        if kind == "schedule":
-            return run_paired(config, np.repeat(np.asarray(value)[None], len(held), 0), held,
-                              steps)
-        law = FeedbackLaw.from_dict(value)
-        return run_closed_loop(config, lambda t, phi, s, psi: law.gains(phi, s, psi).astype(
-            np.float32), held, steps)
-
-    best = rollout(*rows["best constant (grid, training seeds)"])
+    best = rollout(config, *rows[BEST], held, steps)
     for name, (kind, value) in rows.items():
-        key = {"best constant (grid, training seeds)": "grid",
-               "feedback law (CMA-ES, searched on v1)": "feedback law"}.get(name, name)
+        key = {BEST: "grid", LAW: "feedback law"}.get(name, name)
         results[name] = {"gains": value if kind != "law" else "closed loop",
                          "search_episodes": found.get(key, {}).get("episodes"),
-                         **summary(rollout(kind, value), best)}
+                         **summary(rollout(config, kind, value, held, steps), best)}
         log(f"{name}: {results[name]}")
     stored["held_out"] = {"seeds": [held[0], held[-1]], "rows": results}
     save()
