@@ -27,19 +27,13 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from .envs.episodes import selection_cost
 from .runfiles import BEST_MODEL_FILE, SELECTION_FILE
 from .settings import TRAIN
 
 #: Columns of ``selection.csv``.
 SELECTION_FIELDS: tuple[str, ...] = ("timesteps", "flocked", "mean_time_to_flock", "cost",
                                      "best_cost")
-
-
-def selection_cost(times: np.ndarray, never: float) -> float:
-    """Mean time to flock of a set of episodes, ``never`` for each one that did not flock
-    (a time < 0)."""
-    t = np.asarray(times, dtype=np.float64)
-    return float(np.where(t >= 0, t, never).mean())
 
 
 def read_best_cost(csv_path: Path) -> float:

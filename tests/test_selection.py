@@ -12,7 +12,8 @@ import pytest
 
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.modelspec import load_flock_model
-from sb3_flocking.selection import SELECTION_FIELDS, read_best_cost, selection_cost
+from sb3_flocking.envs.episodes import selection_cost
+from sb3_flocking.selection import SELECTION_FIELDS, read_best_cost
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 from sb3_flocking.training import run_training
@@ -29,6 +30,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def test_the_cost_counts_a_swarm_that_never_flocks_as_the_whole_episode() -> None:
     assert selection_cost(np.array([100.0, -1.0]), never=1010.0) == pytest.approx(555.0)
     assert selection_cost(np.array([-1, -1]), never=60.0) == 60.0
+    # along an axis: one cost per row, as the grid of constant gains is ranked
+    assert selection_cost(np.array([[100, -1], [20, 40]]), 1010.0, axis=1).tolist() == [555.0, 30.0]
 
 
 def test_the_validation_seeds_are_apart_from_training_evaluation_and_the_sweep() -> None:

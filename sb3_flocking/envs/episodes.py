@@ -174,6 +174,16 @@ _DICT_KEYS = ("seed", "length", "final_global_force", "final_alignment", "final_
               "time_to_flock", "return")
 
 
+def selection_cost(times: Any, never: float, axis: int | None = None) -> Any:
+    """The mean time to flock, ``never`` for each episode that did not flock (a time < 0):
+    the cost by which a policy is chosen (the best constant gains of a grid,
+    :class:`~sb3_flocking.selection.SelectBest`'s best checkpoint). ``never`` is the episode's
+    time plus one decision. A float, or an array of the means along ``axis``."""
+    t = np.asarray(times, dtype=np.float64)
+    cost = np.where(t >= 0, t, never).mean(axis=axis)
+    return float(cost) if axis is None else cost
+
+
 def as_time(t: float) -> float | int:
     """A simulated time as an int where it is whole (every time of the v0 envs), else a float:
     how the envs report times and how the records read them back from JSON."""
