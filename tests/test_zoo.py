@@ -262,3 +262,25 @@ def test_under_rl_zoo3_torch_gets_one_thread_unless_the_user_chose(capsys) -> No
         assert one_thread_under_zoo([], {}, {"rl_zoo3.enjoy": SimpleNamespace(), **mine})
     finally:
         th.set_num_threads(before)
+
+
+def test_the_files_policy_kwargs_are_the_recipes_as_paper_ddpg_builds_them() -> None:
+    """ddpg.yml writes the recipe's FlockPolicy arguments as text (rl-zoo3 evaluates it with
+    torch as ``th``); they must be those that paper_ddpg gives FlockPolicy
+    (sb3_flocking.ddpg.flock_policy_kwargs), id by id."""
+    import torch as th
+
+    from sb3_flocking.ddpg import flock_policy_kwargs
+    from sb3_flocking.envs.registry import ENV_IDS, ENV_KWARGS
+    from sb3_flocking.hyperparams import ddpg_hyperparams
+    from sb3_flocking.recipes import recipe
+
+    for env_id, hp in ddpg_hyperparams().items():
+        r = recipe(ENV_KWARGS[env_id].get("reward", "paper"))
+        actor_rate = None if r.actor_learning_rate in (None, r.learning_rate) else \
+            r.actor_learning_rate
+        expected = flock_policy_kwargs(r.optimizer, r.max_grad_norm, actor_rate,
+                                       r.actor_saturation_penalty)
+        written = eval(hp["policy_kwargs"], {"th": th}) if "policy_kwargs" in hp else {}
+        assert written == expected, env_id
+    assert set(ddpg_hyperparams()) == set(ENV_IDS)
