@@ -281,38 +281,54 @@ def format_table(ev: Evaluation) -> str:
     return head + "\n\n" + "\n".join(lines)
 
 
-def versus_baseline(ev: Evaluation) -> str:
-    """One line: whether the policy beats the baseline, on the flocked fraction, then (when
-    equal) the mean time to flock of the flocked episodes, lower being better.
+def _flocked_times(ev: Evaluation) -> tuple[list[float], list[float]]:
+    """The times to flock of the policy's and of the baseline's flocked episodes."""
+    if not ev.baseline:
+        raise ValueError("the evaluation has no baseline episodes (baseline=False)")
+    return ([e.time_to_flock for e in ev.policy if e.flocked],
+            [e.time_to_flock for e in ev.baseline if e.flocked])
+
+
+def beats_baseline(ev: Evaluation) -> bool:
+    """Whether the policy beats the baseline: it flocked in more episodes, or in as many (at
+    least one) and sooner on average.
 
     :raises ValueError: if ``ev`` has no baseline episodes.
     """
-    if not ev.baseline:
-        raise ValueError("the evaluation has no baseline episodes (baseline=False)")
+    pol, base = _flocked_times(ev)
+    if len(pol) != len(base):
+        return len(pol) > len(base)
+    return bool(pol) and sum(pol) / len(pol) < sum(base) / len(base)
+
+
+def versus_baseline(ev: Evaluation, who: str = "the policy") -> str:
+    """One line: whether the policy (``who``) beats the baseline (:func:`beats_baseline`),
+    on the flocked fraction, then (when equal) the mean time to flock of the flocked
+    episodes, lower being better.
+
+    :raises ValueError: if ``ev`` has no baseline episodes.
+    """
+    pol, base = _flocked_times(ev)
+    beats = beats_baseline(ev)
     n = len(ev.policy)
-    pol = [e.time_to_flock for e in ev.policy if e.flocked]
-    base = [e.time_to_flock for e in ev.baseline if e.flocked]
     of_n = "the one episode" if n == 1 else f"{{}} of {n} episodes"
     if len(pol) != len(base):
-        beats = len(pol) > len(base)
         if n == 1:
             why = ("it flocked in the one episode, the baseline did not" if beats else
                    "it did not flock in the one episode, the baseline did")
         else:
             why = f"it flocked in {of_n.format(len(pol))}, the baseline in {len(base)}"
     elif not pol:
-        beats = False
         why = f"a tie: neither flocked in {'the one episode' if n == 1 else f'any of the {n} episodes'}"
     else:
         tp, tb = sum(pol) / len(pol), sum(base) / len(base)
-        beats = tp < tb
         mean = "" if len(pol) == 1 else " on average"
-        why = (f"both flocked in {of_n.format(len(pol))}, the policy after {tp:.0f} time units"
+        why = (f"both flocked in {of_n.format(len(pol))}, {who} after {tp:.0f} time units"
                f"{mean}, the baseline after {tb:.0f}")
         if tp == tb:
             why = f"a tie: both flocked in {of_n.format(len(pol))}, after {tp:.0f} time units{mean}"
     verdict = "beats" if beats else "does not beat"
-    return f"verdict: the policy {verdict} the mid-gain baseline ({why})"
+    return f"verdict: {who} {verdict} the mid-gain baseline ({why})"
 
 
 def _fmt_fraction(episodes: Sequence[EpisodeResult]) -> str:

@@ -485,13 +485,14 @@ def _episode(ttf: int):
 )
 def test_verdict_on_flocked_fraction_then_time_to_flock(policy, baseline, line) -> None:
     from sb3_flocking.envs import FlockConfig
-    from sb3_flocking.evaluation import Evaluation, versus_baseline
+    from sb3_flocking.evaluation import Evaluation, beats_baseline, versus_baseline
     from sb3_flocking.modelspec import FlockModelSpec
 
     ev = Evaluation(seeds=tuple(range(len(policy))), episode_steps=1000,
                     spec=FlockModelSpec(config=FlockConfig()),
                     policy=tuple(map(_episode, policy)), baseline=tuple(map(_episode, baseline)))
     assert versus_baseline(ev) == f"verdict: the policy {line}"
+    assert beats_baseline(ev) is line.startswith("beats")  # the decision the demo reads
 
 
 def test_demo_prints_commands_that_run_and_reproduce_its_table(tmp_path: Path, capsys) -> None:

@@ -261,7 +261,7 @@ def _check_writable_file(path: str, option: str) -> None:
 
 def _demo(args: argparse.Namespace) -> int:
     from ..evaluation import evaluate_model, format_table, plot_learning_curve
-    from ..evaluation import save_gif, versus_baseline
+    from ..evaluation import beats_baseline, save_gif, versus_baseline
     from ..modelspec import load_flock_model
     from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
     from ..training import RunExistsError, check_no_run, prepare_run_dir, run_training
@@ -317,7 +317,7 @@ def _demo(args: argparse.Namespace) -> int:
     (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
     save_gif(frames, out / "episode.gif", fps=5)
     print(table)
-    if not versus_baseline(ev).startswith("verdict: the policy beats"):
+    if not beats_baseline(ev):
         _demo_committed(ev, args.eval_episodes, say)
     say(
         f"\ndemo: done in {time.perf_counter() - t0:.0f} s. Everything is in {out}/:\n"
@@ -347,8 +347,8 @@ def _demo_committed(ev: Any, episodes: int, say: Any) -> None:
         "swarms:")
     committed = evaluate_model(load_flock_model(COMMITTED_AGENT), episodes=episodes,
                                seed=ev.seeds[0])
-    print("\n" + _report(committed, format_table, versus_baseline).replace(
-        "verdict: the policy", "verdict: the committed agent"))
+    print("\n" + _report(committed, format_table,
+                         lambda e: versus_baseline(e, who="the committed agent")))
 
 
 #: ``demo``'s options that are arguments of the library: library argument -> option.
