@@ -71,10 +71,9 @@ def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> 
         shutil.copy2(run_dir / f, out / f)
     shutil.copy2(run_dir / "best_model.zip", out / "model.zip")
     if cpu is not None:
+        # The commands as a user types them from the repository root.
         rel = lambda cmd: " ".join(  # noqa: E731
-            "runs/agents/" + name if a == str(run_dir) else
-            a.replace(str(BIN) + "/", "").replace(str(run_dir), "runs/agents/" + name)
-            for a in cmd)
+            a.replace(str(BIN) + "/", "").replace(str(run_dir), f"runs/agents/{name}") for a in cmd)
         (out / "train.json").write_text(json.dumps(
             {"train": rel(train), "evaluate": rel(evaluate) + f" > results/agents/{name}/evaluation.json",
              "cpu_s": round(cpu, 1), "wall_s": round(wall, 1)}, indent=1) + "\n")

@@ -8,15 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from sb3_flocking.envs.registry import EPISODE_STEPS
+from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = sorted(p for p in (ROOT / "results" / "agents").glob("n*_*_s*") if p.is_dir())
-IDS = {(25, "collective"): "AESFlock-v1", (25, "individual"): "AESFlockIndividual-v1",
-       (100, "collective"): "AESFlock100-v1", (100, "individual"): "AESFlock100Individual-v1"}
 
 
 def test_there_are_agents_of_every_case_the_docs_show() -> None:
@@ -29,8 +27,8 @@ def test_there_are_agents_of_every_case_the_docs_show() -> None:
 @pytest.mark.parametrize("folder", AGENTS, ids=[p.name for p in AGENTS])
 def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Path) -> None:
     config = TrainConfig.from_dict(json.loads((folder / "config.json").read_text())["train"])
-    n, mode = config.env.n_robots, config.env.action_mode
-    env_id = IDS[(n, mode)]
+    env_id = registered_id(config.env)
+    assert env_id in V1_IDS, folder.name
     # The run is the recipe of its id, but for what its name's tag says.
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
     if "_order_" in folder.name:
