@@ -239,6 +239,7 @@ def paper_ddpg(
     target_policy_noise: float = TRAIN.target_policy_noise,
     target_noise_clip: float = TRAIN.target_noise_clip,
     actor_saturation_penalty: float | None = None,
+    robot_head: int | None = None,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -303,6 +304,10 @@ def paper_ddpg(
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none; None: the
         reward's recipe.
+    :param robot_head: hidden units of the individual mode's per-robot head, which every
+        robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's
+        Linear layer to the 3N gains; None: the reward's recipe in the individual mode on a
+        grid observation, else 0.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -310,11 +315,11 @@ def paper_ddpg(
     """
     if threads is not None:
         th.set_num_threads(integer("threads", threads, 1))
-    own = with_recipe(_env_config(env, env_kwargs).reward, dict(
+    own = with_recipe(_env_config(env, env_kwargs), dict(
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
         optimizer=optimizer, learning_rate=learning_rate,
         actor_learning_rate=actor_learning_rate,
-        actor_saturation_penalty=actor_saturation_penalty))
+        actor_saturation_penalty=actor_saturation_penalty, robot_head=robot_head))
     optimizer = _choice("optimizer", own["optimizer"], OPTIMIZERS)
     learning_rate = own["learning_rate"]  # a float, or SB3's schedule (a callable)
     if not callable(learning_rate):
@@ -350,7 +355,7 @@ def paper_ddpg(
     if actor_learning_rate is not None and actor_learning_rate == kwargs["learning_rate"]:
         actor_learning_rate = None  # one rate for both, SB3's own (a schedule too)
     policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate,
-                                        actor_saturation_penalty)
+                                        actor_saturation_penalty, own["robot_head"])
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
@@ -373,7 +378,8 @@ def _td3_options(model: DDPG, policy_delay: int, target_policy_noise: float,
 
 def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
                         actor_learning_rate: float | None,
-                        actor_saturation_penalty: float = 0.0) -> dict[str, Any]:
+                        actor_saturation_penalty: float = 0.0,
+                        robot_head: int = 0) -> dict[str, Any]:
     """:class:`~sb3_flocking.FlockPolicy` arguments that differ from the paper's."""
     kwargs: dict[str, Any] = {}
     if optimizer == "adam":
@@ -385,6 +391,8 @@ def flock_policy_kwargs(optimizer: str, max_grad_norm: float,
                                                 positive=True)
     if _finite("actor_saturation_penalty", actor_saturation_penalty, non_negative=True):
         kwargs["actor_saturation_penalty"] = float(actor_saturation_penalty)
+    if integer("robot_head", robot_head, 0):
+        kwargs["robot_head"] = int(robot_head)
     return kwargs
 
 
@@ -404,6 +412,7 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip,
         actor_saturation_penalty=config.actor_saturation_penalty,
+        robot_head=config.robot_head,
     )
 
 

@@ -21,14 +21,15 @@ from typing import Any
 
 import gymnasium as gym
 import torch as th
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
+from stable_baselines3.common.torch_layers import (BaseFeaturesExtractor, FlattenExtractor,
+                                                   create_mlp)
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
 from .settings import TRAIN
-from .validation import finite
+from .validation import finite, integer
 
 #: Kernel sizes of the three convolutions (paper IV-B: "a filter size of 3 for the first
 #: convolution layer and 2 for the following").
@@ -241,6 +242,84 @@ class FlockCNN(BaseFeaturesExtractor):
         return self.linear(self.cnn(observations))
 
 
+class RobotHeadActor(Actor):
+    """The individual mode's actor with one head that every robot shares.
+
+    The paper's individual actor ends in one Linear layer to 3N outputs, a separate weight
+    row for each robot's gains, which a critic's gradient reaches only through that robot's
+    share of the swarm's return, a signal N times weaker than the swarm's. Here the robots
+    share their parameters: the hidden layers after the extractor (as :class:`FlockPolicy`'s)
+    give the swarm's latent ``h``, and robot i's pre-tanh gains are
+
+        ``collective(h) + robot([h, x_i, y_i, theta_i])``
+
+    with ``collective`` a Linear layer to one shared triple and ``robot`` an MLP (one hidden
+    layer of ``robot_head`` units) of the swarm's latent and robot i's own cell of the
+    observation grid, the same weights for every robot. The gradient of each shared weight
+    sums over the robots, so the swarm-wide part learns as the collective mode's actor does,
+    and the per-robot part from what the robots' cells show. Both last layers start in
+    +-``final_init``, so the untrained actor gives every robot nearly the same gains.
+
+    :param observation_space: the ``(C, rows, cols)`` grid; robot i is cell i, row-major.
+    :param action_space: the per-robot box, ``(3 * rows * cols,)``, robot-major.
+    :param net_arch: hidden layers after the extractor.
+    :param features_extractor: the extractor (:class:`FlockCNN`).
+    :param features_dim: its output width.
+    :param robot_head: hidden units of the shared per-robot MLP (>= 1).
+    :param activation_fn: activation of every hidden layer.
+    :param normalize_images: as SB3's ``Actor``.
+    :param final_init: half-width of the uniform init of both last layers.
+    :param saturation_penalty: weight of :class:`SaturationPenalty` before the tanh; 0: none.
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Box,
+        action_space: gym.spaces.Box,
+        net_arch: list[int],
+        features_extractor: nn.Module,
+        features_dim: int,
+        robot_head: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        final_init: float = PAPER_ACTOR_FINAL_INIT,
+        saturation_penalty: float = 0.0,
+    ) -> None:
+        super().__init__(observation_space, action_space, net_arch, features_extractor,
+                         features_dim, activation_fn, normalize_images)
+        shape = observation_space.shape
+        cells = math.prod(shape[1:]) if len(shape) == 3 else 0
+        if not cells or action_space.shape != (3 * cells,):
+            raise ValueError(
+                "robot_head needs the individual mode's actions, 3 per cell of a (C, rows, "
+                f"cols) observation grid; got observations {shape} and actions "
+                f"{action_space.shape}: use robot_head=0 for the collective mode or a 1-D "
+                "observation")
+        latent = net_arch[-1] if net_arch else features_dim
+        # mu is the shared trunk here: the extractor's features to the swarm's latent.
+        self.mu = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        self.collective = nn.Linear(latent, 3)
+        self.robot = nn.Sequential(nn.Linear(latent + shape[0], robot_head), activation_fn(),
+                                   nn.Linear(robot_head, 3))
+        squash: list[nn.Module] = [nn.Tanh()]
+        if saturation_penalty > 0:
+            squash.insert(0, SaturationPenalty(saturation_penalty))
+        self.squash = nn.Sequential(*squash)
+        for layer in self.mu:
+            if isinstance(layer, nn.Linear):
+                uniform_init_(layer)
+        uniform_init_(self.robot[0])
+        uniform_init_(self.collective, final_init)
+        uniform_init_(self.robot[-1], final_init)
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        h = self.mu(self.extract_features(obs, self.features_extractor))
+        cells = obs.float().flatten(2).transpose(1, 2)  # (B, N, C): robot i's x, y, theta
+        swarm = h.unsqueeze(1).expand(-1, cells.shape[1], -1)
+        pre = self.collective(h).unsqueeze(1) + self.robot(th.cat([swarm, cells], dim=2))
+        return self.squash(pre.flatten(1))  # robot-major (k, beta, alpha) per robot
+
+
 class FlockPolicy(TD3Policy):
     """The paper's DDPG actor and critic (IV-B, IV-C, IV-D), for SB3's DDPG and TD3.
 
@@ -285,6 +364,9 @@ class FlockPolicy(TD3Policy):
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3 (:class:`SaturationPenalty`), added to the actor's loss; 0 (the paper)
         adds none.
+    :param robot_head: hidden units of a per-robot head that every robot shares
+        (:class:`RobotHeadActor`), for the individual mode on the grid; 0 (the paper) ends
+        the actor in one Linear layer to the 3N gains.
     """
 
     def __init__(
@@ -306,6 +388,7 @@ class FlockPolicy(TD3Policy):
         max_grad_norm: float | None = 0.0,
         actor_learning_rate: float | None = None,
         actor_saturation_penalty: float = 0.0,
+        robot_head: int = 0,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -324,6 +407,7 @@ class FlockPolicy(TD3Policy):
                                     finite("actor_learning_rate", actor_learning_rate,
                                            positive=True))
         self.actor_final_init = finite("actor_final_init", actor_final_init, positive=True)
+        self.robot_head = integer("robot_head", robot_head, 0)
         self.critic_final_init = finite("critic_final_init", critic_final_init, positive=True)
         if net_arch is None:
             net_arch = [PAPER_FEATURES_DIM]
@@ -353,6 +437,12 @@ class FlockPolicy(TD3Policy):
             fix_learning_rate(self.actor.optimizer, self.actor_learning_rate)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        if self.robot_head:
+            kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+            return RobotHeadActor(**kwargs, robot_head=self.robot_head,
+                                  final_init=self.actor_final_init,
+                                  saturation_penalty=self.actor_saturation_penalty
+                                  ).to(self.device)
         actor = super().make_actor(features_extractor)
         _paper_init_mlp(actor.mu, self.actor_final_init)
         if self.actor_saturation_penalty > 0:
@@ -377,6 +467,7 @@ class FlockPolicy(TD3Policy):
             max_grad_norm=self.max_grad_norm,
             actor_learning_rate=self.actor_learning_rate,
             actor_saturation_penalty=self.actor_saturation_penalty,
+            robot_head=self.robot_head,
             normalize_images=self.normalize_images,
         )
         return data

@@ -35,7 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .envs.config import OBSERVATION_OF_REWARD, REWARDS
+from .envs.config import OBSERVATION_OF_REWARD, REWARDS, FlockConfig
 from .settings import TRAIN
 from .validation import choice
 
@@ -54,6 +54,9 @@ class Recipe:
     :param actor_saturation_penalty: weight of the penalty on a saturated actor; 0: none.
     :param total_steps: training length in env steps.
     :param select_every: env steps between judgements on validation swarms; 0: none.
+    :param robot_head: hidden units of the individual mode's per-robot head, shared by the
+        robots (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's flat 3N
+        outputs. Only the individual mode on a grid observation has one.
     """
 
     action_weight: float
@@ -66,6 +69,7 @@ class Recipe:
     actor_saturation_penalty: float = TRAIN.actor_saturation_penalty
     total_steps: int = TRAIN.total_steps
     select_every: int = TRAIN.select_every
+    robot_head: int = 0
 
 
 #: The paper's set-up (section IV).
@@ -83,7 +87,8 @@ assert tuple(RECIPES) == REWARDS
 #: is the env's, :class:`~sb3_flocking.FlockConfig`).
 BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs", "optimizer",
                                "learning_rate", "actor_learning_rate",
-                               "actor_saturation_penalty", "total_steps", "select_every")
+                               "actor_saturation_penalty", "total_steps", "select_every",
+                               "robot_head")
 
 
 def recipe(reward: str) -> Recipe:
@@ -91,14 +96,23 @@ def recipe(reward: str) -> Recipe:
     return RECIPES[choice("reward", reward, REWARDS)]
 
 
-def with_recipe(reward: str, values: dict[str, Any]) -> dict[str, Any]:
-    """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from
-    ``reward``'s recipe: the one place where a training setting follows the reward, for
+def has_robot_head(config: FlockConfig) -> bool:
+    """Whether ``config``'s actor can have a per-robot head: one triple of gains per robot
+    and a grid observation, whose cell i is robot i."""
+    return config.actions.per_robot and config.observation != "order"
+
+
+def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from the
+    recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false):
+    the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
     alike."""
-    defaults = recipe(reward)
+    defaults = recipe(config.reward)
     out = dict(values)
     for name in BY_REWARD:
         if out.get(name) is None:
             out[name] = getattr(defaults, name)
+    if values.get("robot_head") is None and not has_robot_head(config):
+        out["robot_head"] = 0
     return out

@@ -19,7 +19,7 @@ from .envs.actions import ACTION_MODES
 from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
 from ._deprecation import retire
-from .recipes import BY_REWARD, with_recipe
+from .recipes import BY_REWARD, has_robot_head, with_recipe
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
@@ -109,6 +109,10 @@ class TrainConfig:
         (:class:`~sb3_flocking.selection.SelectBest`); 0: none; None: the reward's recipe
         (0 for the paper, 5,000 for flocking).
     :param select_episodes: validation swarms per judgement.
+    :param robot_head: hidden units of the individual mode's per-robot head, which every
+        robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's Linear
+        layer to the 3N gains; None: the reward's recipe (0 for the paper, 64 for flocking)
+        in the individual mode on a grid observation, else 0.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -151,6 +155,9 @@ class TrainConfig:
               "best_model.zip (0: none)", low=0)
     select_episodes: int = setting(TRAIN.select_episodes, "validation swarms per judgement",
                                    low=1)
+    robot_head: int | None = setting(
+        None, "hidden units of the individual mode's per-robot head, shared by the robots "
+              "(0: the paper's 3N outputs)", low=0)
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -160,12 +167,12 @@ class TrainConfig:
             raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
         _choice("noise", self.noise, NOISE_TYPES)
         # What the reward implies where nothing is given.
-        filled = with_recipe(self.env.reward, {n: getattr(self, n) for n in BY_REWARD})
+        filled = with_recipe(self.env, {n: getattr(self, n) for n in BY_REWARD})
         for name in BY_REWARD:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay",
-                     "select_every", "select_episodes"):
+                     "select_every", "select_episodes", "robot_head"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
@@ -177,6 +184,11 @@ class TrainConfig:
         set_("gamma", _finite("gamma", self.gamma, non_negative=True))
         for name in ("target_policy_noise", "target_noise_clip", "actor_saturation_penalty"):
             set_(name, _finite(name, getattr(self, name), non_negative=True))
+        if self.robot_head and not has_robot_head(self.env):
+            raise ValueError(
+                f"robot_head must be 0 for action_mode={self.env.action_mode!r} with "
+                f"observation={self.env.observation!r}, got {self.robot_head!r}: a per-robot "
+                "head needs action_mode='individual' and a grid observation")
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:
@@ -213,6 +225,8 @@ class TrainConfig:
             for name in BY_REWARD:
                 changes.setdefault(name, None)  # None: the reward's recipe
             env.setdefault("observation", None)  # None: the reward's observation
+        if {"action_mode", "observation"} & set(env):  # whether there is a head changes
+            changes.setdefault("robot_head", None)
         if "n_robots" in env:  # the lattice follows the swarm size
             env["grid_shape"] = None
         if env:
@@ -259,6 +273,7 @@ class TrainConfig:
 _ABSENT: dict[str, Any] = {
     "optimizer": TRAIN.optimizer, "learning_rate": TRAIN.learning_rate,
     "total_steps": TRAIN.total_steps, "actor_saturation_penalty": 0.0, "select_every": 0,
+    "robot_head": 0,
 }
 
 #: Names of the flat ``config.json`` of versions up to 0.1 -> today's (env fields included).

@@ -90,7 +90,8 @@ class RunExistsError(RunSetupError):
 def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
     """:class:`~sb3_flocking.FlockPolicy` arguments of a run that differ from the paper's."""
     return flock_policy_kwargs(config.optimizer, config.max_grad_norm,
-                               config.actor_learning_rate, config.actor_saturation_penalty)
+                               config.actor_learning_rate, config.actor_saturation_penalty,
+                               config.robot_head)
 
 
 # Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped

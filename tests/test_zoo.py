@@ -271,16 +271,15 @@ def test_the_files_policy_kwargs_are_the_recipes_as_paper_ddpg_builds_them() -> 
     import torch as th
 
     from sb3_flocking.ddpg import flock_policy_kwargs
-    from sb3_flocking.envs.registry import ENV_IDS, ENV_KWARGS
+    from sb3_flocking.envs.registry import ENV_IDS
     from sb3_flocking.hyperparams import ddpg_hyperparams
-    from sb3_flocking.recipes import recipe
+    from sb3_flocking.train_config import TrainConfig
 
     for env_id, hp in ddpg_hyperparams().items():
-        r = recipe(ENV_KWARGS[env_id].get("reward", "paper"))
-        actor_rate = None if r.actor_learning_rate in (None, r.learning_rate) else \
-            r.actor_learning_rate
-        expected = flock_policy_kwargs(r.optimizer, r.max_grad_norm, actor_rate,
-                                       r.actor_saturation_penalty)
+        c = TrainConfig.for_env(env_id)
+        actor_rate = None if c.actor_learning_rate == c.learning_rate else c.actor_learning_rate
+        expected = flock_policy_kwargs(c.optimizer, c.max_grad_norm, actor_rate,
+                                       c.actor_saturation_penalty, c.robot_head)
         written = eval(hp["policy_kwargs"], {"th": th}) if "policy_kwargs" in hp else {}
         assert written == expected, env_id
     assert set(ddpg_hyperparams()) == set(ENV_IDS)

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from ..envs.registry import ENV_IDS, ENV_KWARGS
-from ..recipes import recipe
+from ..envs.config import FlockConfig
+from ..recipes import recipe, with_recipe
 from ..settings import TRAIN
 
 #: The DDPG hyperparameter file.
@@ -59,13 +60,13 @@ def ddpg_hyperparams() -> dict[str, Any]:
     ``reward="flocking"`` with w_a 0, gradient clipping, four swarms, Adam at 1e-3 with the
     actor at 1e-4 and the saturation penalty, for 60,000 steps; rl-zoo3 has its own
     evaluation callback in place of the recipe's model selection)."""
-    return {env_id: _hyperparams(ENV_KWARGS[env_id].get("reward", "paper"),
-                                 ENV_KWARGS[env_id].get("criterion") == "shape")
-            for env_id in ENV_IDS}
+    return {env_id: _hyperparams(FlockConfig(**ENV_KWARGS[env_id])) for env_id in ENV_IDS}
 
 
-def _hyperparams(reward: str, shape: bool) -> dict[str, Any]:
-    r = recipe(reward)
+def _hyperparams(config: FlockConfig) -> dict[str, Any]:
+    r = recipe(config.reward)
+    shape = config.criterion == "shape"
+    robot_head = with_recipe(config, {})["robot_head"]
     keywords = MONITOR_INFO_KEYWORDS + (SHAPE_INFO_KEYWORDS if shape else ())
     hp: dict[str, Any] = {
         "n_timesteps": float(r.total_steps),
@@ -96,6 +97,8 @@ def _hyperparams(reward: str, shape: bool) -> dict[str, Any]:
         policy.append(f"actor_learning_rate={r.actor_learning_rate!r}")
     if r.actor_saturation_penalty:
         policy.append(f"actor_saturation_penalty={r.actor_saturation_penalty!r}")
+    if robot_head:
+        policy.append(f"robot_head={robot_head!r}")
     if policy:
         hp["policy_kwargs"] = f"dict({', '.join(policy)})"
     return hp
