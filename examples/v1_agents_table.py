@@ -3,7 +3,8 @@
     .venv/bin/python examples/v1_agents_table.py     # results/agents/README.md, docs/data/v1_agents_n*.md
 
 Reads each ``results/agents/<name>/evaluation.json`` (``sb3-flocking evaluate ... --seed
-1000000 --episodes 100 --json``: the policy's and the middle of the box's episodes) and the
+1000000 --episodes 100 --json``: the policy's and the middle of the box's episodes) of the
+DDPG agents and of the TD3 and SAC comparison rows (``examples/v1_comparison.py``), and the
 baselines that ``examples/v1_baselines.py`` found (results/v1/baselines_n<N>.json), which
 are run again here on the same held-out swarms (seconds), so that every ratio is paired:
 this row's mean time to flock over the other row's, on the swarms where both flocked (their
@@ -26,6 +27,9 @@ from v1_baselines import BEST, LAW, baseline_rows, rollout  # examples/ is on sy
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
+#: The comparison rows (``examples/v1_comparison.py``): the tag of their folders' names and
+#: their label.
+COMPARISONS = {"td3": "TD3 (comparison)", "sac": "SAC (comparison)"}
 
 
 def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
@@ -44,14 +48,29 @@ def paired(t: np.ndarray, ref: np.ndarray) -> str:
     return f"{t[both].mean() / ref[both].mean():.2f} ({both.sum()})" if both.any() else "-"
 
 
+def comparison_of(name: str) -> str | None:
+    """The algorithm tag (``"td3"``, ``"sac"``) of a comparison row's folder name, else None
+    (a DDPG agent)."""
+    return next((tag for tag in COMPARISONS if f"_{tag}_" in name), None)
+
+
+def label(name: str) -> str:
+    """A row's name: ``DDPG `<folder>` `` or ``TD3 (comparison) `<folder>` ``."""
+    tag = comparison_of(name)
+    return f"{COMPARISONS[tag] if tag else 'DDPG'} `{name}`"
+
+
 def agent_rows(n: int) -> list[dict]:
+    """The committed agents at N = ``n``, DDPG's first and the comparison rows after them."""
     rows = []
-    for d in sorted((ROOT / "results" / "agents").glob(f"n{n}_*")):
+    folders = sorted((ROOT / "results" / "agents").glob(f"n{n}_*"),
+                     key=lambda d: (comparison_of(d.name) is not None, d.name))
+    for d in folders:
         ev = json.loads((d / "evaluation.json").read_text())
         train = json.loads((d / "train.json").read_text()) if (d / "train.json").is_file() else {}
         seeds = [e["seed"] for e in ev["episodes"]["policy"]]
         t = np.array([e["time_to_flock"] for e in ev["episodes"]["policy"]], float)
-        rows.append({"name": f"DDPG `{d.name}`", "observation": ev["env"]["observation"],
+        rows.append({"name": label(d.name), "observation": ev["env"]["observation"],
                      "seeds": seeds, "t": t, "cpu_min": train.get("cpu_s", math.nan) / 60})
     return rows
 
@@ -88,9 +107,10 @@ def table(n: int) -> str:
 def write_table(root: Path = ROOT) -> None:
     parts = ["# The committed DDPG agents on v1", "",
              "Written by `.venv/bin/python examples/v1_agents_table.py`; each folder by "
-             "`.venv/bin/python examples/v1_agents.py --robots N --mode M --seed S` (its "
-             "`train.json` has the commands and the CPU time). docs/v1_agents.md says what the "
-             "numbers mean.", ""]
+             "`.venv/bin/python examples/v1_agents.py --robots N --mode M --seed S`, the "
+             "comparison rows (TD3 and SAC on DDPG's recipe) by `.venv/bin/python "
+             "examples/v1_comparison.py --algo A --seed S` (each `train.json` has the commands "
+             "and the CPU time). docs/v1_agents.md says what the numbers mean.", ""]
     for n in (25, 100):
         text = table(n)
         (root / "docs" / "data" / f"v1_agents_n{n}.md").write_text(text + "\n")

@@ -67,8 +67,6 @@ from v1_agents import BIN, HELD_OUT_EPISODES, HELD_OUT_SEED, ROOT  # examples/ i
 
 ENV_ID = "AESFlock-v1"
 ALGOS: dict[str, type[BaseAlgorithm]] = {"td3": TD3, "sac": SAC}
-#: How examples/v1_agents_table.py labels each algorithm's rows.
-LABELS = {"td3": "TD3 (comparison)", "sac": "SAC (comparison)"}
 #: TD3's own settings (Fujimoto et al. 2018, SB3's defaults): critic updates per actor
 #: update, the target smoothing noise and its clip, in the normalised action space.
 TD3_SETTINGS: dict[str, Any] = dict(policy_delay=2, target_policy_noise=0.2,

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from stable_baselines3 import SAC, TD3
 
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
@@ -14,7 +15,19 @@ from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-AGENTS = sorted(p for p in (ROOT / "results" / "agents").glob("n*_*_s*") if p.is_dir())
+#: The comparison rows' algorithms (examples/v1_comparison.py), by the tag of their folders.
+COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
+
+
+def _comparison(folder: Path) -> str | None:
+    return next((tag for tag in COMPARISON_ALGOS if f"_{tag}_" in folder.name), None)
+
+
+_FOLDERS = sorted(p for p in (ROOT / "results" / "agents").glob("n*_*_s*") if p.is_dir())
+#: The DDPG agents, runs of ``sb3-flocking train``.
+AGENTS = [p for p in _FOLDERS if _comparison(p) is None]
+#: TD3 and SAC on DDPG's recipe: their config.json records the recipe and the algorithm.
+COMPARISONS = [p for p in _FOLDERS if _comparison(p) is not None]
 
 
 def test_there_are_agents_of_every_case_the_docs_show() -> None:
@@ -34,6 +47,26 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     if "_order_" in folder.name:
         recipe = recipe.replace(observation="order")
     assert config == recipe, folder.name
+    _check_judged(folder, config, env_id)
+
+
+@pytest.mark.parametrize("folder", COMPARISONS, ids=[p.name for p in COMPARISONS])
+def test_a_comparison_row_is_its_algorithm_on_the_recipe_judged_on_unseen_swarms(
+        folder: Path) -> None:
+    saved = json.loads((folder / "config.json").read_text())
+    config = TrainConfig.from_dict(saved["train"])
+    env_id = registered_id(config.env)
+    assert env_id in V1_IDS, folder.name
+    assert config == TrainConfig.for_env(env_id, seed=config.seed), folder.name
+    algo = COMPARISON_ALGOS[_comparison(folder)]
+    assert saved["algorithm"]["algorithm"] == algo.__name__
+    model = _check_judged(folder, config, env_id)
+    assert type(model) is algo and model.n_envs == config.n_envs
+
+
+def _check_judged(folder: Path, config: TrainConfig, env_id: str):
+    """The checks every committed run passes: its model file is its run's env and its
+    selected policy, judged on held-out swarms; returns the model."""
     model = load_flock_model(folder / "model.zip")
     spec = FlockModelSpec.from_model(model)
     assert spec.config == config.env and spec.max_episode_steps == EPISODE_STEPS[env_id]
@@ -50,3 +83,4 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     costs = {int(r.split(",")[0]): float(r.split(",")[3]) for r in rows}
     assert model.num_timesteps == min(costs, key=lambda t: (costs[t], t))
     assert (folder / "model.zip").stat().st_size < 5 * 2**20  # small: no buffer, no optimiser
+    return model

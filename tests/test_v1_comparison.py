@@ -1,0 +1,90 @@
+"""examples/v1_comparison.py: TD3 and SAC on the v1 task with DDPG's recipe (issue 19's
+comparison rows). The builder's settings, and a tiny run whose selected policy loads from its
+file alone and evaluates."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch as th
+from stable_baselines3 import SAC, TD3
+
+from sb3_flocking import FlockCNN, FlockPolicy
+from sb3_flocking.envs.vec_env import AESFlockVecEnv
+from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.policies import SaturationPenalty
+from sb3_flocking.train_config import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        yield importlib.import_module("v1_comparison")
+    finally:
+        sys.path.remove(str(ROOT / "examples"))
+
+
+def test_the_recipe_is_ddpgs_run_of_the_v1_task(comparison) -> None:
+    config = comparison.recipe(3)
+    assert config == TrainConfig.for_env("AESFlock-v1", seed=3)
+    assert (config.n_envs, config.total_steps, config.select_every, config.select_episodes,
+            config.batch_size, config.buffer_size, config.learning_starts,
+            config.gamma) == (4, 60_000, 5_000, 50, 32, 100_000, 1000, 0.99)
+
+
+def test_td3_has_the_papers_networks_with_the_recipes_optimiser(comparison) -> None:
+    model = comparison.build("td3", comparison.recipe(0))
+    assert type(model) is TD3 and isinstance(model.policy, FlockPolicy)
+    assert model.n_envs == 4 and isinstance(model.get_env().unwrapped, AESFlockVecEnv)
+    assert len(model.critic.q_networks) == 2
+    assert (model.policy_delay, model.target_policy_noise, model.target_noise_clip) == (2, 0.2, 0.5)
+    assert (model.learning_rate, model.batch_size, model.buffer_size, model.learning_starts,
+            model.gamma, model.tau) == (1e-3, 32, 100_000, 1000, 0.99, 0.005)
+    assert isinstance(model.actor.optimizer, th.optim.Adam)
+    assert model.policy.max_grad_norm == 10 and model.policy.actor_learning_rate == 1e-4
+    assert any(isinstance(m, SaturationPenalty) for m in model.actor.modules())
+    assert isinstance(model.actor.features_extractor, FlockCNN)
+    assert model.action_noise is not None  # the recipe's OU noise, one per swarm
+    spec = FlockModelSpec.from_model(model)
+    assert spec.config == comparison.recipe(0).env and spec.train_seeds == (0, 1, 2, 3)
+    assert spec.action_weight == 0.0 and spec.max_episode_steps == 100
+    assert th.get_num_threads() == 1
+
+
+def test_sac_has_the_papers_extractor_and_its_own_rate(comparison) -> None:
+    model = comparison.build("sac", comparison.recipe(1))
+    assert type(model) is SAC and model.n_envs == 4
+    assert isinstance(model.actor.features_extractor, FlockCNN)
+    assert isinstance(model.critic.features_extractor, FlockCNN)
+    assert model.actor.features_extractor is not model.critic.features_extractor
+    assert model.learning_rate == comparison.SAC_LEARNING_RATE
+    assert (model.batch_size, model.buffer_size, model.learning_starts, model.gamma,
+            model.tau) == (32, 100_000, 1000, 0.99, 0.005)
+    assert model.policy.normalize_images is False and model.action_noise is None
+    assert FlockModelSpec.from_model(model).train_seeds == (1, 2, 3, 4)
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_a_tiny_runs_selected_policy_loads_from_its_file_and_evaluates(
+        comparison, algo: str, tmp_path: Path) -> None:
+    config = comparison.recipe(0, total_steps=40, learning_starts=20, select_every=20,
+                               select_episodes=1)
+    times = comparison.train(algo, config, tmp_path)
+    assert times["cpu_s"] > 0
+    rows = (tmp_path / "selection.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [20, 40]
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["algorithm"]["algorithm"] == comparison.ALGOS[algo].__name__
+    assert TrainConfig.from_dict(saved["train"]) == config
+    model = load_flock_model(tmp_path / "best_model.zip")
+    assert type(model) is comparison.ALGOS[algo]
+    ev = evaluate_model(model, episodes=1, seed=1_000_000, baseline=False)
+    assert ev.spec.config == config.env and len(ev.policy) == 1
