@@ -153,7 +153,7 @@ def settings(model: BaseAlgorithm, config: TrainConfig) -> dict[str, Any]:
     if isinstance(model, TD3):
         own.update({k: getattr(model, k) for k in TD3_SETTINGS})
     else:
-        own.update(ent_coef="auto", target_entropy=float(model.target_entropy))
+        own.update(ent_coef=model.ent_coef, target_entropy=float(model.target_entropy))
     return {"algorithm": own, "train": config.to_dict(), "version": __version__,
             "note": "train: the DDPG recipe's run (env, length, selection, seeds); "
                     "algorithm: what this run used of it, as the model holds it"}
