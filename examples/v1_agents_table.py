@@ -63,8 +63,9 @@ def label(name: str) -> str:
 def agent_rows(n: int) -> list[dict]:
     """The committed agents at N = ``n``, DDPG's first and the comparison rows after them."""
     rows = []
+    rank = {None: 0, **{tag: i + 1 for i, tag in enumerate(COMPARISONS)}}
     folders = sorted((ROOT / "results" / "agents").glob(f"n{n}_*"),
-                     key=lambda d: (comparison_of(d.name) is not None, d.name))
+                     key=lambda d: (rank[comparison_of(d.name)], d.name))
     for d in folders:
         ev = json.loads((d / "evaluation.json").read_text())
         train = json.loads((d / "train.json").read_text()) if (d / "train.json").is_file() else {}

@@ -3,6 +3,7 @@
     .venv/bin/python examples/v1_comparison.py --algo td3 --seed 0
     .venv/bin/python examples/v1_comparison.py --algo sac --seed 0
     .venv/bin/python examples/v1_comparison.py --algo td3 --quick   # 200 steps, under runs/
+    .venv/bin/python examples/v1_comparison.py --gains    # the committed agents' mean gains
 
 The product is DDPG with the reward's recipe (``sb3-flocking train --env AESFlock-v1``,
 :mod:`sb3_flocking.recipes`). This trains SB3's TD3 and SAC on the same task with the same
@@ -50,12 +51,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch as th
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_flocking import FlockCNN, FlockMetricsCallback, FlockPolicy
 from sb3_flocking.ddpg import make_action_noise, make_flock_env
+from sb3_flocking.modelspec import load_flock_model
 from sb3_flocking.runfiles import (BEST_MODEL_FILE, CONFIG_FILE, EPISODES_FILE, MODEL_FILE,
                                    SELECTION_FILE, atomic_write_text, save_small_model)
 from sb3_flocking.selection import SelectBest
@@ -192,16 +195,52 @@ def evaluate(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> str:
     return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
 
 
+def mean_gains(folder: Path, seeds: range = range(HELD_OUT_SEED, HELD_OUT_SEED + 5)
+               ) -> tuple[int, np.ndarray]:
+    """The selected step of a committed agent and its mean gains (k, beta, alpha) over every
+    decision of the held-out swarms ``seeds`` (``examples/v1_gains_figure.py``'s episodes).
+
+    :param folder: ``results/agents/<name>``.
+    :param seeds: the swarms (default the first five held-out ones).
+    """
+    from v1_gains_figure import episode
+
+    model = load_flock_model(folder / MODEL_FILE)
+    act = lambda obs, info: model.predict(obs, deterministic=True)[0]  # noqa: E731
+    gains = [episode(ENV_ID, s, act)["gains"].mean(axis=0) for s in seeds]
+    return int(model.num_timesteps), np.mean(gains, axis=0)
+
+
+def print_gains() -> None:
+    """:func:`mean_gains` of the N = 25 collective grid agents: DDPG's and the comparison
+    rows."""
+    th.set_num_threads(1)
+    agents = ROOT / "results" / "agents"
+    for folder in sorted(agents.glob("n25_collective_s[0-9]*")) + [
+            f for algo in ALGOS for f in sorted(agents.glob(f"n25_collective_{algo}_s*"))]:
+        step, (k, beta, alpha) = mean_gains(folder)
+        print(f"{folder.name}: selected at {step:,} steps, mean gains (k, beta, alpha) = "
+              f"({k:.2f}, {beta:.2f}, {alpha:.3f})")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--algo", choices=tuple(ALGOS), required=True)
+    ap.add_argument("--algo", choices=tuple(ALGOS))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None,
                     help="the run's folder (default runs/agents/n25_collective_<algo>_s<S>)")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: 200 steps, 2 validation and 2 held-out swarms, "
                          "nothing copied into results/")
+    ap.add_argument("--gains", action="store_true",
+                    help="print the committed N = 25 grid agents' mean gains on five held-out "
+                         "swarms (DDPG's and the comparison rows'), train nothing")
     args = ap.parse_args(argv)
+    if args.gains:
+        print_gains()
+        return 0
+    if args.algo is None:
+        ap.error("--algo is required (or --gains)")
     name = run_name(args.algo, args.seed)
     if args.quick:
         config = recipe(args.seed, total_steps=200, learning_starts=100, select_every=100,
