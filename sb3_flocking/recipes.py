@@ -25,6 +25,11 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   60,000 steps and then drift (seed 0: 99 % flocked at 60,000, 94 % at 100,000), so the run
   is shorter and keeps the policy that did best on validation swarms
   (:mod:`sb3_flocking.selection`), as ``best_model.zip``.
+- ``robot_head`` 64, in the individual mode: the robots share one actor head
+  (:class:`~sb3_flocking.policies.RobotHeadActor`) instead of the paper's 3N separate outputs,
+  each of which only that robot's small share of the swarm's return trains (N = 25, seeds 0
+  and 1, 100 held-out swarms: 97 and 87 % flocked, against 3 and 13 % with the paper's
+  outputs; docs/v1_agents.md).
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
@@ -79,7 +84,7 @@ PAPER_RECIPE = Recipe(action_weight=1.0, observation=OBSERVATION_OF_REWARD["pape
 FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["flocking"],
                          max_grad_norm=10.0, n_envs=4, optimizer="adam", learning_rate=1e-3,
                          actor_learning_rate=1e-4, actor_saturation_penalty=1.0,
-                         total_steps=60_000, select_every=5_000)
+                         total_steps=60_000, select_every=5_000, robot_head=64)
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS

@@ -115,7 +115,7 @@ AESFlockIndividual-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
 
 AESFlock100-v1:
   n_timesteps: 60000.0
@@ -151,4 +151,4 @@ AESFlock100Individual-v1:
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
   n_envs: 4
-  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
+  policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
