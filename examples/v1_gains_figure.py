@@ -2,11 +2,15 @@
 constant gains (docs/figures/v1_gains.png, docs/v1_agents.md).
 
     .venv/bin/python examples/v1_gains_figure.py [--agent results/agents/n25_collective_s0] [--seed 1000000]
+    .venv/bin/python examples/v1_gains_figure.py --agent results/agents/n25_individual_s0 \
+        --out docs/figures/v1_gains_individual.png
 
-Each policy runs the same held-out swarm in ``gym.make("AESFlock-v1")`` (deterministic
-actions); the panels show k, beta and alpha at each decision and the polarisation, with a
-mark where each policy's swarm counts as flocked (v1's criterion); the first 400 time
-units of 1000, each axis zoomed to what the policies set. Seconds.
+Each policy runs the same held-out swarm (deterministic actions): the agent in its own id
+(``AESFlock-v1``, or ``AESFlockIndividual-v1`` for an individual agent: the same swarm, the
+same seed), the baselines in ``AESFlock-v1``. The panels show k, beta and alpha at each
+decision (an individual agent's mean over the robots, with the band from its lowest to its
+highest robot) and the polarisation, with a mark where each policy's swarm counts as flocked
+(v1's criterion); the first 400 time units of 1000. Seconds.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import numpy as np
 
 import sb3_flocking  # noqa: F401  (registers the ids)
 from sb3_flocking.feedback import FeedbackLaw
-from sb3_flocking.modelspec import load_flock_model
+from sb3_flocking.envs.registry import registered_id
+from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,11 +39,12 @@ def episode(env_id: str, seed: int, act) -> dict:
     while not done:
         a = act(obs, info)
         obs, _, term, trunc, info = env.step(a)
-        gains.append(np.asarray(a, np.float64).reshape(-1, 3).mean(axis=0))  # the action is the gains
+        gains.append(np.asarray(a, np.float64).reshape(-1, 3))  # the action is the gains
         pol.append(info["polarisation"])
         t.append(info["time"])
         done = term or trunc
-    return {"t": np.array(t), "gains": np.array(gains).reshape(len(t), 3),
+    g = np.array(gains)  # (decisions, robots or 1, 3)
+    return {"t": np.array(t), "gains": g.mean(axis=1), "low": g.min(axis=1), "high": g.max(axis=1),
             "polarisation": np.array(pol), "flocked_at": info["time_to_flock"]}
 
 
@@ -61,9 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     law = FeedbackLaw.from_dict(found["feedback law"]["law"])
     best = np.asarray(found["grid"]["gains"], np.float32)
     model = load_flock_model(args.agent / "model.zip")
+    agent_id = registered_id(FlockModelSpec.from_model(model).config)
     runs = {
         f"DDPG ({args.agent.name})": episode(
-            env_id, args.seed, lambda obs, info: model.predict(obs, deterministic=True)[0]),
+            agent_id, args.seed, lambda obs, info: model.predict(obs, deterministic=True)[0]),
         "feedback law": episode(env_id, args.seed, lambda obs, info: law.act(info)),
         "best constant": episode(env_id, args.seed, lambda obs, info: best),
     }
@@ -71,8 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     names = ["k (spring)", "beta (turning)", "alpha (moving)", "polarisation"]
     for (label, r), style in zip(runs.items(), ("-", "--", ":")):
         series = [r["gains"][:, 0], r["gains"][:, 1], r["gains"][:, 2], r["polarisation"]]
-        for ax, y, name in zip(axes.flat, series, names):
+        for i, (ax, y, name) in enumerate(zip(axes.flat, series, names)):
             line, = ax.step(r["t"], y, style, where="post", label=label)
+            if i < 3 and (r["high"][:, i] > r["low"][:, i]).any():  # robots of their own
+                ax.fill_between(r["t"], r["low"][:, i], r["high"][:, i], step="post",
+                                color=line.get_color(), alpha=0.25, lw=0,
+                                label="its robots, lowest to highest" if i == 0 else None)
             if r["flocked_at"] >= 0:
                 ax.axvline(r["flocked_at"], color=line.get_color(), lw=0.8, alpha=0.6)
             ax.set_title(name, fontsize=10)

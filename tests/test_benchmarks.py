@@ -84,3 +84,13 @@ def test_time_to_policy_checks_every_interval_and_stops_at_its_budget(tmp_path, 
         assert r["met"] is not None or r["checks"][-1]["train_cpu_s"] >= 1.0
     table = capsys.readouterr().out
     assert "| n_envs | seed | CPU-min to target |" in table and "\n| 4 | 0 | " in table
+
+
+def test_robot_head_benchmark_times_both_actors_of_both_sizes(capsys):
+    bench = load("bench_robot_head")
+    bench.main(["--quick"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| N=")]
+    assert [r.split(" | ")[0] for r in rows] == ["| N=25 individual"] * 2 + ["| N=100 individual"] * 2
+    assert "the paper's" in rows[0] and rows[0].endswith("| 1.00x |")
+    assert "shared robot head (64)" in rows[1]
+    assert float(rows[1].split(" | ")[2]) > 0
