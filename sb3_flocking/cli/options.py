@@ -104,8 +104,11 @@ def by_reward(name: str) -> str:
             return "the learning rate's"
         return num(value) if isinstance(value, float) else str(value)
 
-    return ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
+    text = ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
                      for reward, r in RECIPES.items())
+    if name == "robot_head":  # recipes.has_robot_head: only there is there a head
+        text += " in --mode individual on a grid observation, else 0"
+    return text
 
 
 # ---------------------------------------------------------------------------- the options
