@@ -14,6 +14,9 @@ from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
+#: A comparison row's tag (``n25_individual_<tag>_s0``) and the train options it changes
+#: (examples/v1_agents.py --tag).
+TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_sigma": 0.3}}
 AGENTS = sorted(p for p in (ROOT / "results" / "agents").glob("n*_*_s*") if p.is_dir())
 
 
@@ -31,8 +34,9 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     assert env_id in V1_IDS, folder.name
     # The run is the recipe of its id, but for what its name's tag says.
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
-    if "_order_" in folder.name:
-        recipe = recipe.replace(observation="order")
+    for tag, changes in TAGS.items():
+        if f"_{tag}_" in folder.name:
+            recipe = recipe.replace(**changes)
     assert config == recipe, folder.name
     model = load_flock_model(folder / "model.zip")
     spec = FlockModelSpec.from_model(model)
