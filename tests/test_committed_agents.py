@@ -15,7 +15,10 @@ from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The comparison rows' algorithms (examples/v1_comparison.py), by the tag of their folders.
+#: A comparison row's tag (``n25_individual_<tag>_s0``) and the train options it changes
+#: (examples/v1_agents.py --tag).
+TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_sigma": 0.3}}
+#: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
 
@@ -44,8 +47,9 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     assert env_id in V1_IDS, folder.name
     # The run is the recipe of its id, but for what its name's tag says.
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
-    if "_order_" in folder.name:
-        recipe = recipe.replace(observation="order")
+    for tag, changes in TAGS.items():
+        if f"_{tag}_" in folder.name:
+            recipe = recipe.replace(**changes)
     assert config == recipe, folder.name
     _check_judged(folder, config, env_id)
 
