@@ -50,16 +50,21 @@ def best_policy():
     return name, lambda info, t: g
 
 
-def episode(env_id: str, every_time: float, size: int = 320, policy=None):
+def episode(env_id: str, every_time: float, size: int = 320, policy=None, seed: int = SEED,
+            model=None):
+    """Frames every ``every_time`` time units of one episode, and the infos after them:
+    ``policy(info, t)`` sets the gains, or ``model`` (a trained agent, deterministic) does,
+    else the middle of the box."""
     env = gym.make(env_id, render_mode="rgb_array", render_size=size)
-    _, info = env.reset(seed=SEED)
+    obs, info = env.reset(seed=seed)
     frames, infos = [env.render()], []
     act = policy or (lambda info, t: np.asarray(MID_GAINS, np.float32))
     interval = env.unwrapped.config.time_per_step
     every = max(1, round(every_time / interval))
     t, done = 0, False
     while not done:
-        _, _, term, trunc, info = env.step(act(info, t))
+        action = model.predict(obs, deterministic=True)[0] if model is not None else act(info, t)
+        obs, _, term, trunc, info = env.step(action)
         t += 1
         done = term or trunc
         if t % every == 0:
