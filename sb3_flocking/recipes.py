@@ -27,9 +27,9 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   (:mod:`sb3_flocking.selection`), as ``best_model.zip``.
 - ``robot_head`` 64, in the individual mode: the robots share one actor head
   (:class:`~sb3_flocking.policies.RobotHeadActor`) instead of the paper's 3N separate outputs,
-  each of which only that robot's small share of the swarm's return trains (N = 25, seeds 0
-  and 1, 100 held-out swarms: 97 and 87 % flocked, against 3 and 13 % with the paper's
-  outputs; docs/v1_agents.md).
+  each of which only that robot's small share of the swarm's return trains (100 held-out
+  swarms: N = 25, seeds 0 / 1 / 2, 97 / 87 / 88 % flocked, against 3 / 13 / 0 % with the
+  paper's outputs; N = 100, seeds 0 / 1, 90 / 77 % against 0 / 0 %; docs/v1_agents.md).
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
