@@ -37,10 +37,12 @@ class TrainDefaults:
     :param buffer_size: replay buffer; the paper gives none, this holds all 100,000 steps.
     :param learning_starts: uniformly random steps before learning; the paper gives none,
         one episode of random gains fills the buffer with varied transitions.
-    :param noise: exploration noise, ``"ou"``, ``"normal"`` or ``"none"``.
+    :param noise: exploration noise, ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``.
     :param noise_sigma: noise scale in SB3's normalised action space [-1, 1], i.e. 10 % of
         each gain's range (0.2, 0.3 and 0.007 for k, beta, alpha); the paper gives none, 0.2
         is Lillicrap et al.'s.
+    :param noise_robot_sigma: ``noise="swarm"``'s per-robot part in the individual mode, on
+        top of the draw that every robot shares (of ``noise_sigma``).
     :param ou_theta: mean reversion of the Ornstein-Uhlenbeck noise (Lillicrap et al., which
         the paper follows).
     :param ou_dt: time step of the OU process (SB3's default): its correlation time is
@@ -78,6 +80,7 @@ class TrainDefaults:
     learning_starts: int = 1000
     noise: str = "ou"
     noise_sigma: float = 0.2
+    noise_robot_sigma: float = 0.0
     ou_theta: float = 0.15
     ou_dt: float = 1e-2
     checkpoint_every: int = 10_000

@@ -26,7 +26,7 @@ from .validation import choice as _choice
 from .validation import finite as _finite
 
 #: Exploration noises of ``TrainConfig.noise``.
-NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "none")
+NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "swarm", "none")
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (with momentum) or Adam.
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 #: Fields that may change when a run is resumed (the rest define the run).
@@ -70,8 +70,10 @@ class TrainConfig:
     :param action_weight: w_a of eq. 6's action term (paper: 1 to 3); None: the reward's
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
         ``"flocking"``).
-    :param noise: ``"ou"``, ``"normal"`` or ``"none"``.
+    :param noise: ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``
+        (:func:`~sb3_flocking.ddpg.make_action_noise`).
     :param noise_sigma: noise scale in the normalised action space (default 0.2).
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part in the individual mode.
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
@@ -126,6 +128,8 @@ class TrainConfig:
     noise: str = setting(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
     noise_sigma: float = setting(TRAIN.noise_sigma,
                               "noise scale in the normalised action space [-1, 1]")
+    noise_robot_sigma: float = setting(
+        TRAIN.noise_robot_sigma, "per-robot part of the swarm noise in the individual mode")
     n_envs: int | None = setting(None, "parallel swarms", low=1)
     episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
@@ -176,6 +180,11 @@ class TrainConfig:
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
+        set_("noise_robot_sigma", _finite("noise_robot_sigma", self.noise_robot_sigma,
+                                          non_negative=True))
+        if self.noise_robot_sigma and self.noise != "swarm":
+            raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got "
+                             f"{self.noise_robot_sigma!r} with noise={self.noise!r}")
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
         set_("actor_learning_rate", self.learning_rate if self.actor_learning_rate is None
              else _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
