@@ -216,10 +216,10 @@ class SwarmActionNoise(ActionNoise):
 
     def __call__(self) -> np.ndarray:
         shared = np.random.normal(0.0, self.sigma, size=3)
-        if self.n_robots == 1:
-            return shared
+        if self.n_robots == 1:  # float32, as SB3's noises: NormalActionNoise's very draws
+            return shared.astype(np.float32)
         own = np.random.normal(0.0, self.robot_sigma, size=(self.n_robots, 3))
-        return (own + shared).reshape(-1)
+        return (own + shared).reshape(-1).astype(np.float32)
 
     def __repr__(self) -> str:
         return f"SwarmActionNoise(sigma={self.sigma}, robot_sigma={self.robot_sigma})"
