@@ -86,7 +86,7 @@ def test_paper_ddpg_defaults_and_wrapping() -> None:
 
 
 def test_paper_ddpg_bad_arguments() -> None:
-    with pytest.raises(ValueError, match="noise must be one of 'ou', 'normal', 'none'"):
+    with pytest.raises(ValueError, match="noise must be one of 'ou', 'normal', 'swarm', 'none'"):
         paper_ddpg("AESFlock-v0", noise="pink", buffer_size=10)
     with pytest.raises(ValueError, match="unknown env ID 'Nope-v0'"):
         paper_ddpg("Nope-v0")

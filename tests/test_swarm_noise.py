@@ -1,0 +1,70 @@
+"""``noise="swarm"``: Gaussian exploration that the robots share, with a per-robot part."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+from sb3_flocking.ddpg import SwarmActionNoise, make_action_noise, paper_ddpg
+from sb3_flocking.train_config import TrainConfig
+
+
+def _draws(noise: SwarmActionNoise, n: int, seed: int = 0) -> np.ndarray:
+    np.random.seed(seed)
+    return np.array([noise() for _ in range(n)])
+
+
+def test_the_robots_share_one_draw_and_differ_by_their_own() -> None:
+    x = _draws(SwarmActionNoise(3 * 25, sigma=0.3, robot_sigma=0.1), 4000).reshape(4000, 25, 3)
+    assert x.dtype == np.float32
+    swarm = x.mean(axis=1)  # the swarm's mean gains move as the shared draw does
+    np.testing.assert_allclose(swarm.std(axis=0), np.hypot(0.3, 0.1 / 5), rtol=0.05)
+    own = x - swarm[:, None, :]
+    np.testing.assert_allclose(own.std(), 0.1 * np.sqrt(24 / 25), rtol=0.05)
+    # k, beta and alpha are drawn apart: no correlation between them
+    assert abs(np.corrcoef(swarm[:, 0], swarm[:, 2])[0, 1]) < 0.05
+
+
+def test_without_a_robot_part_every_robot_gets_the_same_noise() -> None:
+    x = _draws(SwarmActionNoise(3 * 4, sigma=0.2), 10).reshape(10, 4, 3)
+    assert np.array_equal(x, np.repeat(x[:, :1], 4, axis=1))
+    assert x.std() > 0.1
+
+
+def test_one_triple_is_normal_noise_draw_for_draw() -> None:
+    a = _draws(SwarmActionNoise(3, sigma=0.3, robot_sigma=0.5), 20, seed=7)
+    np.random.seed(7)
+    b = np.array([NormalActionNoise(np.zeros(3), np.full(3, 0.3))() for _ in range(20)])
+    assert np.array_equal(a, b)
+
+
+def test_the_noise_is_seeded_by_the_model() -> None:
+    def first(seed: int) -> np.ndarray:
+        model = paper_ddpg("AESFlockIndividual-v1", noise="swarm", noise_sigma=0.3,
+                           noise_robot_sigma=0.1, seed=seed, buffer_size=10)
+        assert isinstance(model.action_noise, VectorizedActionNoise)  # four swarms
+        return np.array(model.action_noise())
+
+    assert first(0).shape == (4, 75)
+    assert np.array_equal(first(0), first(0))
+    assert not np.array_equal(first(0), first(1))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(action_dim=7, sigma=0.1), "action_dim must be 3 per robot, got 7"),
+    (dict(action_dim=6, sigma=-0.1), "noise_sigma must be >= 0"),
+    (dict(action_dim=6, sigma=0.1, robot_sigma=float("nan")), "noise_robot_sigma"),
+])
+def test_bad_arguments_are_refused_by_name(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        SwarmActionNoise(**kwargs)
+
+
+def test_a_robot_part_needs_the_swarm_noise() -> None:
+    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+        make_action_noise("normal", 6, 0.2, robot_sigma=0.1)
+    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+        TrainConfig.for_env("AESFlockIndividual-v1", noise="ou", noise_robot_sigma=0.1)
+    config = TrainConfig.for_env("AESFlockIndividual-v1", noise="swarm", noise_robot_sigma=0.1)
+    assert TrainConfig.from_dict(config.to_dict()) == config
