@@ -267,12 +267,12 @@ def make_action_noise(
 
 def paper_ddpg(
     env: str | gym.Env | VecEnv | FlockConfig,
-    noise: NoiseType = "ou",
+    noise: NoiseType | None = None,
     seed: int | None = 0,
     *,
     action_weight: float | None = None,
-    noise_sigma: float = DEFAULT_NOISE_SIGMA,
-    noise_robot_sigma: float = TRAIN.noise_robot_sigma,
+    noise_sigma: float | None = None,
+    noise_robot_sigma: float | None = None,
     n_envs: int | None = None,
     episode_steps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
@@ -318,12 +318,17 @@ def paper_ddpg(
     :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
     :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian),
-        ``"swarm"`` (Gaussian, shared by the robots: :class:`SwarmActionNoise`) or ``"none"``.
+        ``"swarm"`` (Gaussian, shared by the robots: :class:`SwarmActionNoise`) or ``"none"``;
+        None: the reward's recipe (the paper's OU; ``"swarm"`` for ``"flocking"``).
     :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
     :param action_weight: ``w_a`` of eq. 6; None: the reward's recipe (1 for the paper's,
         who found 1 to 3 best; 0 for ``"flocking"``).
-    :param noise_sigma: noise scale in the normalised action space [-1, 1] (default 0.2).
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part (:class:`SwarmActionNoise`).
+    :param noise_sigma: noise scale in the normalised action space [-1, 1]; None: the
+        recipe's with the recipe's noise (0.2 for the paper's, 0.3 for ``"flocking"``), else
+        0.2.
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part (:class:`SwarmActionNoise`);
+        None: the recipe's in the individual mode with the recipe's noise (0.1 for
+        ``"flocking"``), else 0.
     :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
     :param episode_steps: episode length (default: the ID's, 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
@@ -367,7 +372,9 @@ def paper_ddpg(
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
         optimizer=optimizer, learning_rate=learning_rate,
         actor_learning_rate=actor_learning_rate,
-        actor_saturation_penalty=actor_saturation_penalty, robot_head=robot_head))
+        actor_saturation_penalty=actor_saturation_penalty, robot_head=robot_head,
+        noise=noise, noise_sigma=noise_sigma, noise_robot_sigma=noise_robot_sigma))
+    noise = _choice("noise", own["noise"], NOISE_TYPES)
     optimizer = _choice("optimizer", own["optimizer"], OPTIMIZERS)
     learning_rate = own["learning_rate"]  # a float, or SB3's schedule (a callable)
     if not callable(learning_rate):
@@ -393,8 +400,8 @@ def paper_ddpg(
         tau=TRAIN.tau,
         gamma=TRAIN.gamma,
         action_noise=make_action_noise(
-            noise, spec.config.action_size, noise_sigma, n_envs=num_envs,
-            robot_sigma=noise_robot_sigma),
+            noise, spec.config.action_size, own["noise_sigma"], n_envs=num_envs,
+            robot_sigma=own["noise_robot_sigma"]),
         device=TRAIN.device,
         seed=seed,
     )

@@ -30,6 +30,13 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   each of which only that robot's small share of the swarm's return trains (100 held-out
   swarms: N = 25, seeds 0 / 1 / 2, 97 / 87 / 88 % flocked, against 3 / 13 / 0 % with the
   paper's outputs; N = 100, seeds 0 / 1, 90 / 77 % against 0 / 0 %; docs/v1_agents.md).
+- ``noise="swarm"``, ``noise_sigma`` 0.3, ``noise_robot_sigma`` 0.1: Gaussian exploration
+  drawn afresh at every decision, one triple shared by the robots plus 0.1 per robot
+  (:class:`~sb3_flocking.ddpg.SwarmActionNoise`; in the collective mode it is Gaussian noise
+  of 0.3), in place of the paper's OU process. The OU process is close to one offset held
+  for a whole episode, so it explores constant gains, and the agents learned the α corner of
+  the box, where sheets that turn in place are never answered; noise at every decision lets
+  the critic learn what each state calls for (docs/v1_agents.md, "Exploration").
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
@@ -62,6 +69,10 @@ class Recipe:
     :param robot_head: hidden units of the individual mode's per-robot head, shared by the
         robots (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's flat 3N
         outputs. Only the individual mode on a grid observation has one.
+    :param noise: the exploration noise (``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``).
+    :param noise_sigma: its scale in the normalised action space [-1, 1].
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part, in the per-robot action
+        modes only.
     """
 
     action_weight: float
@@ -75,6 +86,9 @@ class Recipe:
     total_steps: int = TRAIN.total_steps
     select_every: int = TRAIN.select_every
     robot_head: int = 0
+    noise: str = TRAIN.noise
+    noise_sigma: float = TRAIN.noise_sigma
+    noise_robot_sigma: float = TRAIN.noise_robot_sigma
 
 
 #: The paper's set-up (section IV).
@@ -84,7 +98,8 @@ PAPER_RECIPE = Recipe(action_weight=1.0, observation=OBSERVATION_OF_REWARD["pape
 FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["flocking"],
                          max_grad_norm=10.0, n_envs=4, optimizer="adam", learning_rate=1e-3,
                          actor_learning_rate=1e-4, actor_saturation_penalty=1.0,
-                         total_steps=60_000, select_every=5_000, robot_head=64)
+                         total_steps=60_000, select_every=5_000, robot_head=64,
+                         noise="swarm", noise_sigma=0.3, noise_robot_sigma=0.1)
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS
@@ -93,7 +108,10 @@ assert tuple(RECIPES) == REWARDS
 BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs", "optimizer",
                                "learning_rate", "actor_learning_rate",
                                "actor_saturation_penalty", "total_steps", "select_every",
-                               "robot_head")
+                               "robot_head", "noise", "noise_sigma", "noise_robot_sigma")
+#: The noise's settings: the recipe's only where the noise is the recipe's, else their
+#: defaults (``noise="ou"`` alone is the paper's OU process, sigma 0.2).
+NOISE_SETTINGS: tuple[str, ...] = ("noise_sigma", "noise_robot_sigma")
 
 
 def recipe(reward: str) -> Recipe:
@@ -120,4 +138,11 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
             out[name] = getattr(defaults, name)
     if values.get("robot_head") is None and not has_robot_head(config):
         out["robot_head"] = 0
+    if out["noise"] != defaults.noise:  # another noise: its own defaults, not the recipe's
+        for name in NOISE_SETTINGS:
+            if values.get(name) is None:
+                out[name] = getattr(TRAIN, name)
+    if values.get("noise_robot_sigma") is None and (
+            out["noise"] != "swarm" or not config.actions.per_robot):
+        out["noise_robot_sigma"] = 0.0  # one triple, or a noise without robots
     return out

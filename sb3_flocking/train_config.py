@@ -19,7 +19,7 @@ from .envs.actions import ACTION_MODES
 from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
 from ._deprecation import retire
-from .recipes import BY_REWARD, has_robot_head, with_recipe
+from .recipes import BY_REWARD, NOISE_SETTINGS, has_robot_head, with_recipe
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
@@ -71,9 +71,11 @@ class TrainConfig:
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
         ``"flocking"``).
     :param noise: ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``
-        (:func:`~sb3_flocking.ddpg.make_action_noise`).
-    :param noise_sigma: noise scale in the normalised action space (default 0.2).
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part in the individual mode.
+        (:func:`~sb3_flocking.ddpg.make_action_noise`); None: the reward's recipe.
+    :param noise_sigma: noise scale in the normalised action space; None: the recipe's with
+        the recipe's noise, else 0.2.
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part in the individual mode;
+        None: the recipe's there, with the recipe's noise, else 0.
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
@@ -125,11 +127,10 @@ class TrainConfig:
     total_steps: int | None = setting(None, "total env steps", low=1)
     seed: int = setting(TRAIN.seed, "seed of everything", low=0)
     action_weight: float | None = setting(None, "w_a of eq. 6's action term")
-    noise: str = setting(TRAIN.noise, "exploration noise", choices=NOISE_TYPES)
-    noise_sigma: float = setting(TRAIN.noise_sigma,
-                              "noise scale in the normalised action space [-1, 1]")
-    noise_robot_sigma: float = setting(
-        TRAIN.noise_robot_sigma, "per-robot part of the swarm noise in the individual mode")
+    noise: str | None = setting(None, "exploration noise", choices=NOISE_TYPES)
+    noise_sigma: float | None = setting(None, "noise scale in the normalised action space [-1, 1]")
+    noise_robot_sigma: float | None = setting(
+        None, "per-robot part of the swarm noise in the individual mode")
     n_envs: int | None = setting(None, "parallel swarms", low=1)
     episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
@@ -169,7 +170,8 @@ class TrainConfig:
             raise TypeError(f"env must be a FlockConfig, got {self.env!r}")
         if self.env.grid_shape[0] != self.env.grid_shape[1] or not is_square_swarm(self.env.n_robots):
             raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
-        _choice("noise", self.noise, NOISE_TYPES)
+        if self.noise is not None:  # before the recipe reads it
+            _choice("noise", self.noise, NOISE_TYPES)
         # What the reward implies where nothing is given.
         filled = with_recipe(self.env, {n: getattr(self, n) for n in BY_REWARD})
         for name in BY_REWARD:
@@ -236,6 +238,11 @@ class TrainConfig:
             env.setdefault("observation", None)  # None: the reward's observation
         if {"action_mode", "observation"} & set(env):  # whether there is a head changes
             changes.setdefault("robot_head", None)
+        if "action_mode" in env:  # whether the robots have a noise of their own changes
+            changes.setdefault("noise_robot_sigma", None)
+        if "noise" in changes:  # a noise brings its own scales, unless given
+            for name in NOISE_SETTINGS:
+                changes.setdefault(name, None)
         if "n_robots" in env:  # the lattice follows the swarm size
             env["grid_shape"] = None
         if env:
@@ -282,7 +289,8 @@ class TrainConfig:
 _ABSENT: dict[str, Any] = {
     "optimizer": TRAIN.optimizer, "learning_rate": TRAIN.learning_rate,
     "total_steps": TRAIN.total_steps, "actor_saturation_penalty": 0.0, "select_every": 0,
-    "robot_head": 0,
+    "robot_head": 0, "noise": TRAIN.noise, "noise_sigma": TRAIN.noise_sigma,
+    "noise_robot_sigma": 0.0,
 }
 
 #: Names of the flat ``config.json`` of versions up to 0.1 -> today's (env fields included).

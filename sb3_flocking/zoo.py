@@ -29,6 +29,7 @@ from pathlib import Path
 from types import ModuleType
 
 import gymnasium as gym
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
@@ -116,6 +117,35 @@ class FlockSpecCallback(BaseCallback):
         seed = getattr(self.model, "seed", None)
         seeds = () if seed is None else tuple(range(int(seed), int(seed) + venv.num_envs))
         replace(spec, train_seeds=seeds).attach(self.model)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class ExplorationNoise(BaseCallback):
+    """Give the model the recipe's exploration noise as :func:`~sb3_flocking.paper_ddpg`
+    builds it (:func:`~sb3_flocking.ddpg.make_action_noise`: one process per swarm), for a
+    noise that rl-zoo3's ``noise_type`` cannot name (``"swarm"``, the v1 ids' recipe).
+
+    :param noise: the noise's name (:data:`~sb3_flocking.train_config.NOISE_TYPES`).
+    :param sigma: its scale in the normalised action space [-1, 1].
+    :param robot_sigma: ``"swarm"`` noise's per-robot part.
+    """
+
+    def __init__(self, noise: str, sigma: float, robot_sigma: float = 0.0) -> None:
+        from .ddpg import make_action_noise
+
+        super().__init__()
+        make_action_noise(noise, 3, sigma, robot_sigma=robot_sigma)  # bad arguments fail here
+        self.noise, self.sigma, self.robot_sigma = noise, sigma, robot_sigma
+
+    def _on_training_start(self) -> None:
+        from .ddpg import make_action_noise
+
+        dim = int(np.prod(self.model.action_space.shape))
+        self.model.action_noise = make_action_noise(
+            self.noise, dim, self.sigma, n_envs=self.training_env.num_envs,
+            robot_sigma=self.robot_sigma)
 
     def _on_step(self) -> bool:
         return True

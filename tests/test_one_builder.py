@@ -32,8 +32,8 @@ def _noise(noise: Any) -> Any:
         return None
     inner = getattr(noise, "base_noise", noise)
     return (type(noise).__name__, type(inner).__name__, getattr(noise, "n_envs", 1),
-            inner._mu.tolist(), inner._sigma.tolist(), getattr(inner, "_theta", None),
-            getattr(inner, "_dt", None))
+            {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in vars(inner).items()
+             if k != "noise_prev"})
 
 
 def _chain(env: VecEnv) -> list[Any]:

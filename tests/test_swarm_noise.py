@@ -68,3 +68,39 @@ def test_a_robot_part_needs_the_swarm_noise() -> None:
         TrainConfig.for_env("AESFlockIndividual-v1", noise="ou", noise_robot_sigma=0.1)
     config = TrainConfig.for_env("AESFlockIndividual-v1", noise="swarm", noise_robot_sigma=0.1)
     assert TrainConfig.from_dict(config.to_dict()) == config
+
+
+@pytest.mark.parametrize("env_id, noise, sigma, robot_sigma", [
+    ("AESFlock-v0", "ou", 0.2, 0.0),  # the paper's OU process
+    ("AESFlockIndividual-v0", "ou", 0.2, 0.0),
+    ("AESFlock-v1", "swarm", 0.3, 0.0),  # one triple: Gaussian noise of 0.3
+    ("AESFlockIndividual-v1", "swarm", 0.3, 0.1),
+    ("AESFlock100Individual-v1", "swarm", 0.3, 0.1),
+])
+def test_the_noise_follows_the_reward_recipe(env_id: str, noise: str, sigma: float,
+                                             robot_sigma: float) -> None:
+    config = TrainConfig.for_env(env_id)
+    assert (config.noise, config.noise_sigma, config.noise_robot_sigma) == (
+        noise, sigma, robot_sigma)
+    model = paper_ddpg(env_id, buffer_size=10)  # the one-liner explores as the CLI does
+    from sb3_flocking.ddpg import build_model
+
+    assert repr(build_model(config.replace(buffer_size=10)).action_noise) == repr(
+        model.action_noise)
+
+
+def test_another_noise_brings_its_own_scales() -> None:
+    individual = TrainConfig.for_env("AESFlockIndividual-v1")
+    ou = individual.replace(noise="ou")
+    assert (ou.noise, ou.noise_sigma, ou.noise_robot_sigma) == ("ou", 0.2, 0.0)
+    normal = individual.replace(noise="normal", noise_sigma=0.3)
+    assert (normal.noise_sigma, normal.noise_robot_sigma) == (0.3, 0.0)
+    collective = individual.replace(action_mode="collective")
+    assert (collective.noise, collective.noise_robot_sigma) == ("swarm", 0.0)
+    assert collective.replace(action_mode="individual").noise_robot_sigma == 0.1
+    # a config.json written before the field: its run had no per-robot part
+    saved = individual.replace(noise="ou").to_dict()
+    del saved["noise_robot_sigma"]
+    assert TrainConfig.from_dict(saved).noise_robot_sigma == 0.0
+    assert paper_ddpg("AESFlockIndividual-v1", noise="ou", buffer_size=10).action_noise \
+        .base_noise._sigma.tolist() == [0.2] * 75

@@ -283,3 +283,44 @@ def test_the_files_policy_kwargs_are_the_recipes_as_paper_ddpg_builds_them() -> 
         written = eval(hp["policy_kwargs"], {"th": th}) if "policy_kwargs" in hp else {}
         assert written == expected, env_id
     assert set(ddpg_hyperparams()) == set(ENV_IDS)
+
+
+def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
+    """Each id's exploration noise from ddpg.yml (rl-zoo3's ``noise_type``, or the
+    ExplorationNoise callback for the v1 ids' ``"swarm"``) draws what paper_ddpg's does."""
+    from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
+
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.hyperparams import ddpg_hyperparams
+    from sb3_flocking.zoo import ExplorationNoise
+
+    for env_id, hp in ddpg_hyperparams().items():
+        model = paper_ddpg(env_id, buffer_size=10)
+        callbacks = [c for c in hp["callback"] if isinstance(c, dict)]
+        if "noise_type" in hp:
+            assert not callbacks, env_id
+            assert hp["noise_type"] == "ornstein-uhlenbeck", env_id
+            assert isinstance(model.action_noise, OrnsteinUhlenbeckActionNoise), env_id
+            np.testing.assert_allclose(model.action_noise._sigma, hp["noise_std"])
+            continue
+        (entry,) = callbacks
+        ((name, kwargs),) = entry.items()
+        assert get_class_by_name(name) is ExplorationNoise, env_id
+        callback = ExplorationNoise(**kwargs)
+        zoo = paper_ddpg(env_id, buffer_size=10, noise="none")
+        callback.init_callback(zoo)
+        callback.on_training_start({}, {})
+        np.random.seed(4)
+        drawn = zoo.action_noise()
+        np.random.seed(4)
+        assert np.array_equal(drawn, model.action_noise()), env_id
+        assert repr(zoo.action_noise) == repr(model.action_noise), env_id
+
+
+def test_the_noise_callback_refuses_bad_arguments() -> None:
+    from sb3_flocking.zoo import ExplorationNoise
+
+    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+        ExplorationNoise("normal", 0.3, robot_sigma=0.1)
+    with pytest.raises(ValueError, match="noise must be one of"):
+        ExplorationNoise("pink", 0.3)

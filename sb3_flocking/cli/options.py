@@ -108,6 +108,10 @@ def by_reward(name: str) -> str:
                      for reward, r in RECIPES.items())
     if name == "robot_head":  # recipes.has_robot_head: only there is there a head
         text += " in --mode individual on a grid observation, else 0"
+    elif name == "noise_robot_sigma":  # only robots with gains of their own have one
+        text += " in --mode individual with --noise swarm, else 0"
+    elif name == "noise_sigma":  # recipes.NOISE_SETTINGS: the recipe's noise's scale
+        text += ", 0.2 with another --noise"
     return text
 
 

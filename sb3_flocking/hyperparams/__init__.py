@@ -50,7 +50,9 @@ _HEADER = """\
 #   returns would miss the term the agent trains on).
 # env_kwargs: reward_weights = (w_F, w_psi) of eq. 6 (paper: w_F in [10, 20], w_psi = 1).
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
-#   normalised action space [-1, 1].
+#   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
+#   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
+#   of training as paper_ddpg does (one draw per swarm and decision).
 """
 
 
@@ -66,7 +68,8 @@ def ddpg_hyperparams() -> dict[str, Any]:
 def _hyperparams(config: FlockConfig) -> dict[str, Any]:
     r = recipe(config.reward)
     shape = config.criterion == "shape"
-    robot_head = with_recipe(config, {})["robot_head"]
+    own = with_recipe(config, {})
+    robot_head = own["robot_head"]
     keywords = MONITOR_INFO_KEYWORDS + (SHAPE_INFO_KEYWORDS if shape else ())
     hp: dict[str, Any] = {
         "n_timesteps": float(r.total_steps),
@@ -77,13 +80,17 @@ def _hyperparams(config: FlockConfig) -> dict[str, Any]:
         "learning_starts": TRAIN.learning_starts,
         "tau": TRAIN.tau,
         "gamma": TRAIN.gamma,
-        "noise_type": _NOISE[TRAIN.noise],
-        "noise_std": TRAIN.noise_sigma,
         "env_wrapper": [{"sb3_flocking.zoo.action_mean_reward": {"weight": r.action_weight}}],
         "env_kwargs": {"reward_weights": list(TRAIN.reward_weights)},
         "monitor_kwargs": f"dict(info_keywords={keywords!r})",
         "callback": ["sb3_flocking.zoo.FlockSpecCallback"],
     }
+    if own["noise"] in _NOISE:  # one that rl-zoo3 names
+        hp["noise_type"], hp["noise_std"] = _NOISE[own["noise"]], own["noise_sigma"]
+    elif own["noise"] != "none":  # built as paper_ddpg builds it, by a callback
+        hp["callback"].append({"sb3_flocking.zoo.ExplorationNoise": {
+            "noise": own["noise"], "sigma": own["noise_sigma"],
+            "robot_sigma": own["noise_robot_sigma"]}})
     if r.n_envs != 1:
         hp["n_envs"] = r.n_envs
     # FlockPolicy's arguments for the recipe's deviations (rl-zoo3 evaluates the text with

@@ -15,7 +15,9 @@
 #   returns would miss the term the agent trains on).
 # env_kwargs: reward_weights = (w_F, w_psi) of eq. 6 (paper: w_F in [10, 20], w_psi = 1).
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
-#   normalised action space [-1, 1].
+#   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
+#   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
+#   of training as paper_ddpg does (one draw per swarm and decision).
 
 AESFlock-v0:
   n_timesteps: 100000.0
@@ -26,12 +28,12 @@ AESFlock-v0:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
 
 AESFlockIndividual-v0:
   n_timesteps: 100000.0
@@ -42,12 +44,12 @@ AESFlockIndividual-v0:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
 
 AESFlock100-v0:
   n_timesteps: 100000.0
@@ -58,12 +60,12 @@ AESFlock100-v0:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
 
 AESFlock100Individual-v0:
   n_timesteps: 100000.0
@@ -74,12 +76,12 @@ AESFlock100Individual-v0:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 1.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward'))"
   callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  noise_type: "ornstein-uhlenbeck"
+  noise_std: 0.2
 
 AESFlock-v1:
   n_timesteps: 60000.0
@@ -90,12 +92,10 @@ AESFlock-v1:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
@@ -108,12 +108,10 @@ AESFlockIndividual-v1:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
 
@@ -126,12 +124,10 @@ AESFlock100-v1:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
@@ -144,11 +140,9 @@ AESFlock100Individual-v1:
   learning_starts: 1000
   tau: 0.005
   gamma: 0.99
-  noise_type: "ornstein-uhlenbeck"
-  noise_std: 0.2
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback"]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
