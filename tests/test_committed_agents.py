@@ -18,7 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 #: A comparison row's tag (``n25_individual_<tag>_s0``) and the train options it changes
 #: (examples/v1_agents.py --tag).
 TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_sigma": 0.3},
-        "normal02": {"noise": "normal", "noise_sigma": 0.2}}
+        "normal02": {"noise": "normal", "noise_sigma": 0.2},
+        "swarm": {"noise": "swarm", "noise_sigma": 0.3, "noise_robot_sigma": 0.1}}
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
