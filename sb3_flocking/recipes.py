@@ -28,15 +28,18 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
 - ``robot_head`` 64, in the individual mode: the robots share one actor head
   (:class:`~sb3_flocking.policies.RobotHeadActor`) instead of the paper's 3N separate outputs,
   each of which only that robot's small share of the swarm's return trains (100 held-out
-  swarms: N = 25, seeds 0 / 1 / 2, 97 / 87 / 88 % flocked, against 3 / 13 / 0 % with the
-  paper's outputs; N = 100, seeds 0 / 1, 90 / 77 % against 0 / 0 %; docs/v1_agents.md).
+  swarms, with the OU noise of the time: N = 25, seeds 0 / 1 / 2, 97 / 87 / 88 % flocked,
+  against 3 / 13 / 0 % with the paper's outputs; N = 100, seeds 0 / 1, 90 / 77 % against
+  0 / 0 %; docs/v1_agents.md).
 - ``noise="swarm"``, ``noise_sigma`` 0.3, ``noise_robot_sigma`` 0.1: Gaussian exploration
   drawn afresh at every decision, one triple shared by the robots plus 0.1 per robot
   (:class:`~sb3_flocking.ddpg.SwarmActionNoise`; in the collective mode it is Gaussian noise
   of 0.3), in place of the paper's OU process. The OU process is close to one offset held
   for a whole episode, so it explores constant gains, and the agents learned the α corner of
   the box, where sheets that turn in place are never answered; noise at every decision lets
-  the critic learn what each state calls for (docs/v1_agents.md, "Exploration").
+  the critic learn what each state calls for. The same seeds, 100 held-out swarms at
+  N = 25: 96 / 98 / 99 % flocked (collective) and 99 / 97 / 98 % (individual), against OU's
+  93 / 95 / 92 % and 97 / 87 / 88 % (docs/v1_agents.md, "Exploration").
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
