@@ -90,7 +90,8 @@ json.dump({"train": TrainConfig().to_dict(), "sweep": SweepSettings().to_dict(),
     # them from settings.
     for shown in ("learning rate (default 3e-4 with --reward paper", "default 64",
                   "replay buffer (default 5000)", "random steps first (default 77)",
-                  "(default 0.3)", "total env steps (default 1234 with --reward paper",
+                  "[-1, 1] (default 0.3 with --reward paper", "0.3 with another --noise",
+                  "total env steps (default 1234 with --reward paper",
                   "w_F of eq. 6 (default 12)",
                   "episode length (default 500)"):
         assert shown in help_text, shown

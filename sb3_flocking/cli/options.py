@@ -23,6 +23,7 @@ from typing import Any
 
 from .._deprecation import REMOVAL
 from ..recipes import BY_REWARD, RECIPES
+from ..settings import TRAIN
 from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
 from ..validation import finite_text, integer_text, square_swarm_text
 
@@ -111,7 +112,7 @@ def by_reward(name: str) -> str:
     elif name == "noise_robot_sigma":  # only robots with gains of their own have one
         text += " in --mode individual with --noise swarm, else 0"
     elif name == "noise_sigma":  # recipes.NOISE_SETTINGS: the recipe's noise's scale
-        text += ", 0.2 with another --noise"
+        text += f", {num(TRAIN.noise_sigma)} with another --noise"
     return text
 
 
