@@ -2,7 +2,7 @@
 one it does not (docs/figures/v1_individual_strip.png, docs/v1_agents.md).
 
     .venv/bin/python examples/v1_agent_strip.py [--agent results/agents/n25_individual_s0] \
-        [--seeds 1000000 1000074] [--out docs/figures/v1_individual_strip.png]
+        [--seeds 1000000 1000071] [--out docs/figures/v1_individual_strip.png]
 
 Two rows of three frames per held-out swarm, at simulated times 0, 100, 200, 300, 500 and 1000,
 each captioned with the time, the polarisation and FLOCKED while v1's shape criterion holds
@@ -26,7 +26,7 @@ PICKS = (0, 100, 200, 300, 500, 1000)  # simulated times
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_individual_s0")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_074])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_071])
     ap.add_argument("--out", type=Path,
                     default=ROOT / "docs" / "figures" / "v1_individual_strip.png")
     args = ap.parse_args(argv)
