@@ -38,9 +38,10 @@ COMPARISONS = [p for p in _FOLDERS if _comparison(p) is not None]
 
 def test_there_are_agents_of_every_case_the_docs_show() -> None:
     names = {p.name for p in AGENTS}
-    for name in ("n25_collective_s0", "n25_collective_s1", "n25_collective_s2",
-                 "n25_collective_order_s0", "n25_individual_s0", "n100_collective_s0"):
-        assert name in names, name
+    for n, mode, seeds in ((25, "collective", 3), (25, "collective_order", 3),
+                           (25, "individual", 3), (100, "collective", 2), (100, "individual", 2)):
+        for seed in range(seeds):  # issue 19: 3 training seeds at N = 25, 2 at N = 100
+            assert f"n{n}_{mode}_s{seed}" in names, (n, mode, seed)
 
 
 @pytest.mark.parametrize("folder", AGENTS, ids=[p.name for p in AGENTS])
