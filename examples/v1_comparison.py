@@ -57,7 +57,8 @@ from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_flocking import FlockCNN, FlockMetricsCallback, FlockPolicy
-from sb3_flocking.ddpg import make_action_noise, make_flock_env
+from sb3_flocking.ddpg import make_flock_env
+from sb3_flocking.noise import make_action_noise
 from sb3_flocking.modelspec import load_flock_model
 from sb3_flocking.runfiles import (BEST_MODEL_FILE, CONFIG_FILE, EPISODES_FILE, MODEL_FILE,
                                    SELECTION_FILE, atomic_write_text, save_small_model)

@@ -10,19 +10,13 @@ et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import DDPG
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.noise import (
-    ActionNoise,
-    NormalActionNoise,
-    OrnsteinUhlenbeckActionNoise,
-    VectorizedActionNoise,
-)
 from stable_baselines3.common.vec_env import (
     VecEnv,
     VecMonitor,
@@ -33,6 +27,7 @@ from stable_baselines3.common.vec_env import (
 from .envs import AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT
 from ._deprecation import retire
+from .noise import NoiseType, make_action_noise
 from .modelspec import (
     DEFAULT_ACTION_WEIGHT,
     FlockModelSpec,
@@ -71,7 +66,6 @@ OU_THETA = TRAIN.ou_theta
 #: Time step of the OU process.
 OU_DT = TRAIN.ou_dt
 
-NoiseType = Literal["ou", "normal", "swarm", "none"]
 
 
 
@@ -189,82 +183,6 @@ def make_flock_env(
     return env, spec_from_env(env, max_episode_steps)
 
 
-class SwarmActionNoise(ActionNoise):
-    """Gaussian exploration noise drawn afresh at every decision, one triple that every robot
-    shares plus each robot's own: robot i's noise on (k, beta, alpha) is eps + eta_i, with
-    eps ~ N(0, sigma^2) once per decision and eta_i ~ N(0, robot_sigma^2) per robot.
-
-    Independent per-robot noise (``"normal"`` in the individual mode) moves the swarm's mean
-    gains by only sigma / sqrt(N), so the swarm explores N times less than the collective
-    mode does at the same sigma; the shared draw gives the swarm the collective mode's
-    exploration and ``robot_sigma`` the robots' differences. With one triple (the collective
-    mode) it is ``NormalActionNoise(sigma)``. Drawn from numpy's global RNG, as SB3's
-    ``NormalActionNoise`` is (seeded by the model's seed).
-
-    :param action_dim: size of the action, 3 per robot (robot-major: k, beta, alpha).
-    :param sigma: scale of the shared draw.
-    :param robot_sigma: scale of each robot's own draw (ignored with one triple).
-    """
-
-    def __init__(self, action_dim: int, sigma: float, robot_sigma: float = 0.0) -> None:
-        if action_dim % 3:
-            raise ValueError(f"action_dim must be 3 per robot, got {action_dim!r}")
-        self.n_robots = action_dim // 3
-        self.sigma = _finite("noise_sigma", sigma, non_negative=True)
-        self.robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
-        super().__init__()
-
-    def __call__(self) -> np.ndarray:
-        shared = np.random.normal(0.0, self.sigma, size=3)
-        if self.n_robots == 1:  # float32, as SB3's noises: NormalActionNoise's very draws
-            return shared.astype(np.float32)
-        own = np.random.normal(0.0, self.robot_sigma, size=(self.n_robots, 3))
-        return (own + shared).reshape(-1).astype(np.float32)
-
-    def __repr__(self) -> str:
-        return f"SwarmActionNoise(sigma={self.sigma}, robot_sigma={self.robot_sigma})"
-
-
-def make_action_noise(
-    noise: NoiseType,
-    action_dim: int,
-    sigma: float = DEFAULT_NOISE_SIGMA,
-    n_envs: int = 1,
-    theta: float = OU_THETA,
-    robot_sigma: float = TRAIN.noise_robot_sigma,
-) -> ActionNoise | None:
-    """Exploration noise in SB3's normalised action space [-1, 1].
-
-    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15, dt 1e-2), ``"normal"`` (Gaussian,
-        independent in every action), ``"swarm"`` (Gaussian, a draw shared by the robots plus
-        each robot's own: :class:`SwarmActionNoise`) or ``"none"``.
-    :param action_dim: size of the action.
-    :param sigma: noise scale (default 0.2, i.e. 10 % of each gain's range); of the shared
-        draw for ``"swarm"``.
-    :param n_envs: wraps the noise in ``VectorizedActionNoise`` when > 1.
-    :param theta: OU mean reversion.
-    :param robot_sigma: ``"swarm"``'s per-robot scale; 0 for every other noise.
-    """
-    if noise not in NOISE_TYPES:
-        raise ValueError(f"noise must be one of {', '.join(map(repr, NOISE_TYPES))}, got {noise!r}")
-    sigma = _finite("noise_sigma", sigma, non_negative=True)
-    robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
-    if robot_sigma and noise != "swarm":
-        raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got "
-                         f"{robot_sigma!r} with noise={noise!r}")
-    if noise == "none":
-        return None
-    mean, scale = np.zeros(action_dim), np.full(action_dim, sigma)
-    base: ActionNoise
-    if noise == "ou":
-        base = OrnsteinUhlenbeckActionNoise(mean, scale, theta=_finite("theta", theta), dt=OU_DT)
-    elif noise == "swarm":
-        base = SwarmActionNoise(action_dim, sigma, robot_sigma)
-    else:
-        base = NormalActionNoise(mean, scale)
-    return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
-
-
 def paper_ddpg(
     env: str | gym.Env | VecEnv | FlockConfig,
     noise: NoiseType | None = None,
@@ -318,7 +236,7 @@ def paper_ddpg(
     :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
     :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian),
-        ``"swarm"`` (Gaussian, shared by the robots: :class:`SwarmActionNoise`) or ``"none"``;
+        ``"swarm"`` (Gaussian, shared by the robots: :class:`~sb3_flocking.noise.SwarmActionNoise`) or ``"none"``;
         None: the reward's recipe (the paper's OU; ``"swarm"`` for ``"flocking"``).
     :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
     :param action_weight: ``w_a`` of eq. 6; None: the reward's recipe (1 for the paper's,
@@ -326,7 +244,7 @@ def paper_ddpg(
     :param noise_sigma: noise scale in the normalised action space [-1, 1]; None: the
         recipe's with the recipe's noise (0.2 for the paper's, 0.3 for ``"flocking"``), else
         0.2.
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part (:class:`SwarmActionNoise`);
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part (:class:`~sb3_flocking.noise.SwarmActionNoise`);
         None: the recipe's in the individual mode with the recipe's noise (0.1 for
         ``"flocking"``), else 0.
     :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
@@ -516,4 +434,6 @@ def _int(name: str, value: Any) -> int:
 
 
 # Named here before; modelspec owns the default of what a model file records.
-retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT"})
+retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT",
+                  "make_action_noise": "sb3_flocking.noise:make_action_noise",
+                  "NoiseType": "sb3_flocking.noise:NoiseType"})

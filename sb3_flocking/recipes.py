@@ -33,7 +33,7 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   0 / 0 %; docs/v1_agents.md).
 - ``noise="swarm"``, ``noise_sigma`` 0.3, ``noise_robot_sigma`` 0.1: Gaussian exploration
   drawn afresh at every decision, one triple shared by the robots plus 0.1 per robot
-  (:class:`~sb3_flocking.ddpg.SwarmActionNoise`; in the collective mode it is Gaussian noise
+  (:class:`~sb3_flocking.noise.SwarmActionNoise`; in the collective mode it is Gaussian noise
   of 0.3), in place of the paper's OU process. The OU process is close to one offset held
   for a whole episode, so it explores constant gains, and the agents learned the α corner of
   the box, where sheets that turn in place are never answered; noise at every decision lets

@@ -71,7 +71,7 @@ class TrainConfig:
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
         ``"flocking"``).
     :param noise: ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``
-        (:func:`~sb3_flocking.ddpg.make_action_noise`); None: the reward's recipe.
+        (:func:`~sb3_flocking.noise.make_action_noise`); None: the reward's recipe.
     :param noise_sigma: noise scale in the normalised action space; None: the recipe's with
         the recipe's noise, else 0.2.
     :param noise_robot_sigma: ``"swarm"`` noise's per-robot part in the individual mode;

@@ -467,9 +467,10 @@ retire(__name__, {
     **{name: f"sb3_flocking.ddpg:{name}" for name in (
         "DEFAULT_BUFFER_SIZE", "DEFAULT_LEARNING_STARTS",
         "DEFAULT_NOISE_SIGMA", "OU_DT", "OU_THETA", "PAPER_BATCH_SIZE",
-        "PAPER_EPISODE_STEPS", "PAPER_LEARNING_RATE", "PAPER_TOTAL_STEPS", "NoiseType",
-        "build_model", "env_kwargs_for", "flock_policy_kwargs", "make_action_noise",
+        "PAPER_EPISODE_STEPS", "PAPER_LEARNING_RATE", "PAPER_TOTAL_STEPS",
+        "build_model", "env_kwargs_for", "flock_policy_kwargs",
         "make_flock_env", "paper_ddpg", "paper_ddpg_kwargs")},
+    **{name: f"sb3_flocking.noise:{name}" for name in ("NoiseType", "make_action_noise")},
     **{name: f"sb3_flocking.modelspec:{name}" for name in (
         "DEFAULT_ACTION_WEIGHT", "FlockModelSpec", "check_device", "spec_from_env")},
     **{name: f"sb3_flocking.runfiles:{name}" for name in (

@@ -124,7 +124,7 @@ class FlockSpecCallback(BaseCallback):
 
 class ExplorationNoise(BaseCallback):
     """Give the model the recipe's exploration noise as :func:`~sb3_flocking.paper_ddpg`
-    builds it (:func:`~sb3_flocking.ddpg.make_action_noise`: one process per swarm), for a
+    builds it (:func:`~sb3_flocking.noise.make_action_noise`: one process per swarm), for a
     noise that rl-zoo3's ``noise_type`` cannot name (``"swarm"``, the v1 ids' recipe).
 
     :param noise: the noise's name (:data:`~sb3_flocking.train_config.NOISE_TYPES`).
@@ -133,14 +133,14 @@ class ExplorationNoise(BaseCallback):
     """
 
     def __init__(self, noise: str, sigma: float, robot_sigma: float = 0.0) -> None:
-        from .ddpg import make_action_noise
+        from .noise import make_action_noise
 
         super().__init__()
         make_action_noise(noise, 3, sigma, robot_sigma=robot_sigma)  # bad arguments fail here
         self.noise, self.sigma, self.robot_sigma = noise, sigma, robot_sigma
 
     def _on_training_start(self) -> None:
-        from .ddpg import make_action_noise
+        from .noise import make_action_noise
 
         dim = int(np.prod(self.model.action_space.shape))
         self.model.action_noise = make_action_noise(

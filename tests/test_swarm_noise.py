@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
 
-from sb3_flocking.ddpg import SwarmActionNoise, make_action_noise, paper_ddpg
+from sb3_flocking.ddpg import paper_ddpg
+from sb3_flocking.noise import SwarmActionNoise, make_action_noise
 from sb3_flocking.train_config import TrainConfig
 
 

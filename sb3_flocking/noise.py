@@ -1,0 +1,101 @@
+"""Exploration noise of the agent, in SB3's normalised action space [-1, 1]: the paper's
+Ornstein-Uhlenbeck process, Gaussian noise, and :class:`SwarmActionNoise`, Gaussian noise that
+the robots share (the flocking recipe's, :mod:`sb3_flocking.recipes`). SB3 glue (layer 4), so
+that both :func:`~sb3_flocking.paper_ddpg` and rl-zoo3's callback
+(:class:`~sb3_flocking.zoo.ExplorationNoise`) build the same noise.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from stable_baselines3.common.noise import (
+    ActionNoise,
+    NormalActionNoise,
+    OrnsteinUhlenbeckActionNoise,
+    VectorizedActionNoise,
+)
+
+from .settings import TRAIN
+from .train_config import NOISE_TYPES
+from .validation import finite as _finite
+
+NoiseType = Literal["ou", "normal", "swarm", "none"]
+
+
+class SwarmActionNoise(ActionNoise):
+    """Gaussian exploration noise drawn afresh at every decision, one triple that every robot
+    shares plus each robot's own: robot i's noise on (k, beta, alpha) is eps + eta_i, with
+    eps ~ N(0, sigma^2) once per decision and eta_i ~ N(0, robot_sigma^2) per robot.
+
+    Independent per-robot noise (``"normal"`` in the individual mode) moves the swarm's mean
+    gains by only sigma / sqrt(N), so the swarm explores N times less than the collective
+    mode does at the same sigma; the shared draw gives the swarm the collective mode's
+    exploration and ``robot_sigma`` the robots' differences. With one triple (the collective
+    mode) it is ``NormalActionNoise(sigma)``. Drawn from numpy's global RNG, as SB3's
+    ``NormalActionNoise`` is (seeded by the model's seed).
+
+    :param action_dim: size of the action, 3 per robot (robot-major: k, beta, alpha).
+    :param sigma: scale of the shared draw.
+    :param robot_sigma: scale of each robot's own draw (ignored with one triple).
+    """
+
+    def __init__(self, action_dim: int, sigma: float, robot_sigma: float = 0.0) -> None:
+        if action_dim % 3:
+            raise ValueError(f"action_dim must be 3 per robot, got {action_dim!r}")
+        self.n_robots = action_dim // 3
+        self.sigma = _finite("noise_sigma", sigma, non_negative=True)
+        self.robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
+        super().__init__()
+
+    def __call__(self) -> np.ndarray:
+        shared = np.random.normal(0.0, self.sigma, size=3)
+        if self.n_robots == 1:  # float32, as SB3's noises: NormalActionNoise's very draws
+            return shared.astype(np.float32)
+        own = np.random.normal(0.0, self.robot_sigma, size=(self.n_robots, 3))
+        return (own + shared).reshape(-1).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"SwarmActionNoise(sigma={self.sigma}, robot_sigma={self.robot_sigma})"
+
+
+def make_action_noise(
+    noise: NoiseType,
+    action_dim: int,
+    sigma: float = TRAIN.noise_sigma,
+    n_envs: int = 1,
+    theta: float = TRAIN.ou_theta,
+    robot_sigma: float = TRAIN.noise_robot_sigma,
+) -> ActionNoise | None:
+    """Exploration noise in SB3's normalised action space [-1, 1].
+
+    :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15, dt 1e-2), ``"normal"`` (Gaussian,
+        independent in every action), ``"swarm"`` (Gaussian, a draw shared by the robots plus
+        each robot's own: :class:`SwarmActionNoise`) or ``"none"``.
+    :param action_dim: size of the action.
+    :param sigma: noise scale (default 0.2, i.e. 10 % of each gain's range); of the shared
+        draw for ``"swarm"``.
+    :param n_envs: wraps the noise in ``VectorizedActionNoise`` when > 1.
+    :param theta: OU mean reversion.
+    :param robot_sigma: ``"swarm"``'s per-robot scale; 0 for every other noise.
+    """
+    if noise not in NOISE_TYPES:
+        raise ValueError(f"noise must be one of {', '.join(map(repr, NOISE_TYPES))}, got {noise!r}")
+    sigma = _finite("noise_sigma", sigma, non_negative=True)
+    robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
+    if robot_sigma and noise != "swarm":
+        raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got "
+                         f"{robot_sigma!r} with noise={noise!r}")
+    if noise == "none":
+        return None
+    mean, scale = np.zeros(action_dim), np.full(action_dim, sigma)
+    base: ActionNoise
+    if noise == "ou":
+        base = OrnsteinUhlenbeckActionNoise(mean, scale, theta=_finite("theta", theta),
+                                            dt=TRAIN.ou_dt)
+    elif noise == "swarm":
+        base = SwarmActionNoise(action_dim, sigma, robot_sigma)
+    else:
+        base = NormalActionNoise(mean, scale)
+    return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
