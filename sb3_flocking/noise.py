@@ -18,7 +18,8 @@ from stable_baselines3.common.noise import (
 )
 
 from .settings import TRAIN
-from .train_config import NOISE_TYPES
+from .train_config import NOISE_TYPES, check_noise_robot_sigma
+from .validation import choice
 from .validation import finite as _finite
 
 NoiseType = Literal["ou", "normal", "swarm", "none"]
@@ -30,8 +31,8 @@ class SwarmActionNoise(ActionNoise):
     eps ~ N(0, sigma^2) once per decision and eta_i ~ N(0, robot_sigma^2) per robot.
 
     Independent per-robot noise (``"normal"`` in the individual mode) moves the swarm's mean
-    gains by only sigma / sqrt(N), so the swarm explores N times less than the collective
-    mode does at the same sigma; the shared draw gives the swarm the collective mode's
+    gains by only sigma / sqrt(N), so the swarm explores sqrt(N) times less than the
+    collective mode does at the same sigma; the shared draw gives the swarm the collective mode's
     exploration and ``robot_sigma`` the robots' differences. With one triple (the collective
     mode) it is ``NormalActionNoise(sigma)``. Drawn from numpy's global RNG, as SB3's
     ``NormalActionNoise`` is (seeded by the model's seed).
@@ -80,13 +81,9 @@ def make_action_noise(
     :param theta: OU mean reversion.
     :param robot_sigma: ``"swarm"``'s per-robot scale; 0 for every other noise.
     """
-    if noise not in NOISE_TYPES:
-        raise ValueError(f"noise must be one of {', '.join(map(repr, NOISE_TYPES))}, got {noise!r}")
+    noise = choice("noise", noise, NOISE_TYPES)
     sigma = _finite("noise_sigma", sigma, non_negative=True)
-    robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
-    if robot_sigma and noise != "swarm":
-        raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got "
-                         f"{robot_sigma!r} with noise={noise!r}")
+    robot_sigma = check_noise_robot_sigma(noise, robot_sigma)
     if noise == "none":
         return None
     mean, scale = np.zeros(action_dim), np.full(action_dim, sigma)

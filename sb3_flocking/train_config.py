@@ -27,6 +27,18 @@ from .validation import finite as _finite
 
 #: Exploration noises of ``TrainConfig.noise``.
 NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "swarm", "none")
+
+
+def check_noise_robot_sigma(noise: str, value: Any) -> float:
+    """``value`` as the per-robot part of ``noise``: finite, >= 0, and 0 unless the noise is
+    ``"swarm"`` (the one noise with a part per robot); ``ValueError`` naming it otherwise."""
+    value = _finite("noise_robot_sigma", value, non_negative=True)
+    if value and noise != "swarm":
+        raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got {value!r} "
+                         f"with noise={noise!r}")
+    return value
+
+
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (with momentum) or Adam.
 OPTIMIZERS: tuple[str, ...] = ("sgd", "adam")
 #: Fields that may change when a run is resumed (the rest define the run).
@@ -182,11 +194,7 @@ class TrainConfig:
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
-        set_("noise_robot_sigma", _finite("noise_robot_sigma", self.noise_robot_sigma,
-                                          non_negative=True))
-        if self.noise_robot_sigma and self.noise != "swarm":
-            raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got "
-                             f"{self.noise_robot_sigma!r} with noise={self.noise!r}")
+        set_("noise_robot_sigma", check_noise_robot_sigma(self.noise, self.noise_robot_sigma))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
         set_("actor_learning_rate", self.learning_rate if self.actor_learning_rate is None
              else _finite("actor_learning_rate", self.actor_learning_rate, positive=True))
