@@ -234,17 +234,18 @@ def paper_ddpg(
     :param env: a registered ID (``"AESFlock-v0"``, ``"AESFlock100Individual-v0"``, ...), a
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
     :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian),
-        ``"swarm"`` (Gaussian, shared by the robots: :class:`~sb3_flocking.noise.SwarmActionNoise`) or ``"none"``;
-        None: the reward's recipe (the paper's OU; ``"swarm"`` for ``"flocking"``).
+        ``"swarm"`` (Gaussian, shared by the robots:
+        :class:`~sb3_flocking.noise.SwarmActionNoise`) or ``"none"``; None: the reward's
+        recipe (the paper's OU; ``"swarm"`` for ``"flocking"``).
     :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
     :param action_weight: ``w_a`` of eq. 6; None: the reward's recipe (1 for the paper's,
         who found 1 to 3 best; 0 for ``"flocking"``).
     :param noise_sigma: noise scale in the normalised action space [-1, 1]; None: the
         recipe's with the recipe's noise (0.2 for the paper's, 0.3 for ``"flocking"``), else
         0.2.
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part (:class:`~sb3_flocking.noise.SwarmActionNoise`);
-        None: the recipe's in the individual mode with the recipe's noise (0.1 for
-        ``"flocking"``), else 0.
+    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part
+        (:class:`~sb3_flocking.noise.SwarmActionNoise`); None: the recipe's in the individual
+        mode with the recipe's noise (0.1 for ``"flocking"``), else 0.
     :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
     :param episode_steps: episode length (default: the ID's, 1000 as in the paper).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
