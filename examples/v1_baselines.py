@@ -1,7 +1,7 @@
 """The v1 baselines and the reward study on v1 (docs/v1.md, "Baselines" and "The reward").
 
     .venv/bin/python examples/v1_baselines.py --robots 25     # about 20 CPU-minutes
-    .venv/bin/python examples/v1_baselines.py --robots 100    # about 40 CPU-minutes
+    .venv/bin/python examples/v1_baselines.py --robots 100    # about 25 CPU-minutes
     .venv/bin/python examples/v1_baselines.py --quick         # seconds, a smoke run in runs/
 
 Every searched policy is searched on training seeds (0-19, or the searches' own seeds) and
@@ -46,6 +46,11 @@ TRAIN_SEEDS = list(range(20))
 PHASES = 4
 #: DDPG's budget in the v0 tables: the paper's 100 training episodes.
 BUDGET = 100
+#: The searches' sizes, the same for both swarm sizes: the large budget in units of
+#: :data:`BUDGET`, grid points per gain, the feedback law's CMA-ES generations and training
+#: seeds, the grid's training seeds. (Smaller N = 100 searches, a 4-point grid on 10 seeds,
+#: picked the top corner of the box, 88 % flocked, where alpha 0.047 flocks 95 %.)
+SEARCH_SIZES = (100, 6, 42, 20, 20)
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -125,8 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     config = FlockConfig(**ENV_KWARGS[env_id])
     steps = EPISODE_STEPS[env_id]
     held, train = HELD_OUT, TRAIN_SEEDS
-    large, points, law_gens, law_seeds, grid_seeds = (100, 6, 42, 20, 20) if n == 25 else \
-        (10, 4, 20, 10, 10)
+    large, points, law_gens, law_seeds, grid_seeds = SEARCH_SIZES
     out_dir, data = ROOT / "results" / "v1", ROOT / "docs" / "data"
     if args.quick:
         held, train, large, points, law_gens, law_seeds, grid_seeds = (
