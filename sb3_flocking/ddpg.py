@@ -318,7 +318,7 @@ def paper_ddpg(
         gamma=TRAIN.gamma,
         action_noise=make_action_noise(
             noise, spec.config.action_size, own["noise_sigma"], n_envs=num_envs,
-            robot_sigma=own["noise_robot_sigma"]),
+            robot_sigma=own["noise_robot_sigma"], horizon=spec.max_episode_steps),
         device=TRAIN.device,
         seed=seed,
     )

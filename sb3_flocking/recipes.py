@@ -55,6 +55,10 @@ from .settings import TRAIN
 from .validation import choice
 
 
+#: The noises with a part per robot (:class:`~sb3_flocking.noise.SwarmActionNoise`).
+SWARM_NOISES: tuple[str, ...] = ("swarm", "pink")
+
+
 @dataclass(frozen=True)
 class Recipe:
     """Training defaults that follow from the reward.
@@ -146,6 +150,6 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
             if values.get(name) is None:
                 out[name] = getattr(TRAIN, name)
     if values.get("noise_robot_sigma") is None and (
-            out["noise"] != "swarm" or not config.actions.per_robot):
+            out["noise"] not in SWARM_NOISES or not config.actions.per_robot):
         out["noise_robot_sigma"] = 0.0  # one triple, or a noise without robots
     return out

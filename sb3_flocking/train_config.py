@@ -19,23 +19,24 @@ from .envs.actions import ACTION_MODES
 from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
 from ._deprecation import retire
-from .recipes import BY_REWARD, NOISE_SETTINGS, has_robot_head, with_recipe
+from .recipes import BY_REWARD, NOISE_SETTINGS, SWARM_NOISES, has_robot_head, with_recipe
 from .settings import TRAIN
 from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
 from .validation import finite as _finite
 
 #: Exploration noises of ``TrainConfig.noise``.
-NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "swarm", "none")
+NOISE_TYPES: tuple[str, ...] = ("ou", "normal", "swarm", "pink", "none")
 
 
 def check_noise_robot_sigma(noise: str, value: Any) -> float:
     """``value`` as the per-robot part of ``noise``: finite, >= 0, and 0 unless the noise is
-    ``"swarm"`` (the one noise with a part per robot); ``ValueError`` naming it otherwise."""
+    one of :data:`SWARM_NOISES` (the noises with a part per robot); ``ValueError`` naming it
+    otherwise."""
     value = _finite("noise_robot_sigma", value, non_negative=True)
-    if value and noise != "swarm":
-        raise ValueError(f"noise_robot_sigma must be 0 unless noise='swarm', got {value!r} "
-                         f"with noise={noise!r}")
+    if value and noise not in SWARM_NOISES:
+        raise ValueError(f"noise_robot_sigma must be 0 unless noise is one of {SWARM_NOISES}, "
+                         f"got {value!r} with noise={noise!r}")
     return value
 
 
