@@ -63,9 +63,10 @@ def test_bad_arguments_are_refused_by_name(kwargs: dict, message: str) -> None:
 
 
 def test_a_robot_part_needs_the_swarm_noise() -> None:
-    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+    refused = r"noise_robot_sigma must be 0 unless noise is one of \('swarm', 'pink'\)"
+    with pytest.raises(ValueError, match=refused):
         make_action_noise("normal", 6, 0.2, robot_sigma=0.1)
-    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+    with pytest.raises(ValueError, match=refused):
         TrainConfig.for_env("AESFlockIndividual-v1", noise="ou", noise_robot_sigma=0.1)
     config = TrainConfig.for_env("AESFlockIndividual-v1", noise="swarm", noise_robot_sigma=0.1)
     assert TrainConfig.from_dict(config.to_dict()) == config
@@ -105,3 +106,36 @@ def test_another_noise_brings_its_own_scales() -> None:
     assert TrainConfig.from_dict(saved).noise_robot_sigma == 0.0
     assert paper_ddpg("AESFlockIndividual-v1", noise="ou", buffer_size=10).action_noise \
         .base_noise._sigma.tolist() == [0.2] * 75
+
+
+def test_pink_noise_holds_a_change_for_a_while_and_is_new_each_episode() -> None:
+    noise = SwarmActionNoise(3 * 4, sigma=0.3, robot_sigma=0.0, colour=1.0, horizon=100)
+    np.random.seed(3)
+    episodes = []
+    for _ in range(200):
+        episodes.append([noise() for _ in range(100)])
+        noise.reset()  # SB3 resets a swarm's noise at the end of its episode
+    x = np.array(episodes).reshape(200, 100, 4, 3)
+    assert x.dtype == np.float32
+    assert np.array_equal(x, np.repeat(x[:, :, :1], 4, axis=2))  # shared by the robots
+    k = x[:, :, 0, 0]
+    np.testing.assert_allclose(k.std(), 0.3, rtol=0.1)  # unit variance times sigma
+
+    def lag(d: int) -> float:
+        return float(np.mean([np.corrcoef(e[:-d], e[d:])[0, 1] for e in k]))
+
+    # pink: correlated over a few decisions (white noise: 0), fading over the episode
+    assert 0.4 < lag(1) < 0.8 and 0.1 < lag(10) < lag(1) and lag(50) < lag(10)
+    assert abs(np.corrcoef(k[:-1, -1], k[1:, 0])[0, 1]) < 0.15  # a new series per episode
+
+
+def test_pink_noise_is_seeded_by_the_model_and_refills_past_its_horizon() -> None:
+    def draws(seed: int) -> np.ndarray:
+        model = paper_ddpg("AESFlock-v1", noise="pink", noise_sigma=0.3, seed=seed,
+                           buffer_size=10)
+        return np.array([model.action_noise() for _ in range(150)])  # past 100 decisions
+
+    assert draws(0).shape == (150, 4, 3)
+    assert np.array_equal(draws(0), draws(0))
+    assert not np.array_equal(draws(0), draws(1))
+    assert not np.array_equal(draws(0)[:, 0], draws(0)[:, 1])  # a series per swarm
