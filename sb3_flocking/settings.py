@@ -37,7 +37,8 @@ class TrainDefaults:
     :param buffer_size: replay buffer; the paper gives none, this holds all 100,000 steps.
     :param learning_starts: uniformly random steps before learning; the paper gives none,
         one episode of random gains fills the buffer with varied transitions.
-    :param noise: exploration noise, ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``.
+    :param noise: exploration noise, ``"ou"``, ``"normal"``, ``"swarm"``, ``"pink"`` or
+        ``"none"``.
     :param noise_sigma: noise scale in SB3's normalised action space [-1, 1], i.e. 10 % of
         each gain's range (0.2, 0.3 and 0.007 for k, beta, alpha); the paper gives none, 0.2
         is Lillicrap et al.'s.

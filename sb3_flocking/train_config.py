@@ -83,11 +83,12 @@ class TrainConfig:
     :param action_weight: w_a of eq. 6's action term (paper: 1 to 3); None: the reward's
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
         ``"flocking"``).
-    :param noise: ``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``
+    :param noise: ``"ou"``, ``"normal"``, ``"swarm"``, ``"pink"`` or ``"none"``
         (:func:`~sb3_flocking.noise.make_action_noise`); None: the reward's recipe.
     :param noise_sigma: noise scale in the normalised action space; None: the recipe's with
         the recipe's noise, else 0.2.
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part in the individual mode;
+    :param noise_robot_sigma: the per-robot part of ``"swarm"`` (and ``"pink"``) noise in the
+        individual mode;
         None: the recipe's there, with the recipe's noise, else 0.
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).

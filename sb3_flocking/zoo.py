@@ -125,11 +125,12 @@ class FlockSpecCallback(BaseCallback):
 class ExplorationNoise(BaseCallback):
     """Give the model the recipe's exploration noise as :func:`~sb3_flocking.paper_ddpg`
     builds it (:func:`~sb3_flocking.noise.make_action_noise`: one process per swarm), for a
-    noise that rl-zoo3's ``noise_type`` cannot name (``"swarm"``, the v1 ids' recipe).
+    noise that rl-zoo3's ``noise_type`` cannot name (``"swarm"``, the v1 ids' recipe, or
+    ``"pink"``).
 
     :param noise: the noise's name (:data:`~sb3_flocking.train_config.NOISE_TYPES`).
     :param sigma: its scale in the normalised action space [-1, 1].
-    :param robot_sigma: ``"swarm"`` noise's per-robot part.
+    :param robot_sigma: the per-robot part of ``"swarm"`` and ``"pink"`` noise.
     """
 
     def __init__(self, noise: str, sigma: float, robot_sigma: float = 0.0) -> None:
@@ -143,9 +144,10 @@ class ExplorationNoise(BaseCallback):
         from .noise import make_action_noise
 
         dim = int(np.prod(self.model.action_space.shape))
+        horizon = spec_from_env(self.training_env).max_episode_steps  # a pink series' length
         self.model.action_noise = make_action_noise(
             self.noise, dim, self.sigma, n_envs=self.training_env.num_envs,
-            robot_sigma=self.robot_sigma)
+            robot_sigma=self.robot_sigma, horizon=horizon)
 
     def _on_step(self) -> bool:
         return True

@@ -152,7 +152,7 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["train", "--out", "{tmp}/r", "--robots", "7"], ["--robots", "perfect square"]),
         (["train", "--out", "{tmp}/r", "--mode", "swarm"], ["--mode", "collective"]),
         (["train", "--out", "{tmp}/r", "--n-envs", "0"], ["--n-envs", ">= 1"]),
-        (["train", "--out", "{tmp}/r", "--noise", "pink"], ["--noise", "'ou'"]),
+        (["train", "--out", "{tmp}/r", "--noise", "brown"], ["--noise", "'ou'"]),
         (["train", "--out", "{tmp}/r", "--w-force", "nan"], ["--w-force", "finite"]),
         (["train", "--out", "{tmp}/r", "--steps", "ten"], ["--steps"]),
         (["train", "--steps", "10"], ["--out"]),

@@ -57,7 +57,7 @@ def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
     (dict(total_steps=0), "total_steps must be an int >= 1, got 0"),
     (dict(seed=-1), "seed must be an int >= 0, got -1"),
     (dict(total_steps=2.5), "total_steps must be an int, got 2.5"),
-    (dict(noise="pink"), "noise must be one of 'ou', 'normal', 'swarm', 'none', got 'pink'"),
+    (dict(noise="brown"), "noise must be one of 'ou', 'normal', 'swarm', 'pink', 'none', got 'brown'"),
     (dict(optimizer="rmsprop"), "optimizer must be one of 'sgd', 'adam'"),
     (dict(learning_rate=0.0), "learning_rate must be > 0"),
     (dict(action_weight=float("nan")), "action_weight must be a finite number"),

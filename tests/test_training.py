@@ -86,8 +86,8 @@ def test_paper_ddpg_defaults_and_wrapping() -> None:
 
 
 def test_paper_ddpg_bad_arguments() -> None:
-    with pytest.raises(ValueError, match="noise must be one of 'ou', 'normal', 'swarm', 'none'"):
-        paper_ddpg("AESFlock-v0", noise="pink", buffer_size=10)
+    with pytest.raises(ValueError, match="noise must be one of 'ou', 'normal', 'swarm', 'pink', 'none'"):
+        paper_ddpg("AESFlock-v0", noise="brown", buffer_size=10)
     with pytest.raises(ValueError, match="unknown env ID 'Nope-v0'"):
         paper_ddpg("Nope-v0")
     with pytest.raises(ValueError, match="not a flocking env"):

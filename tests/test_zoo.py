@@ -320,7 +320,24 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
 def test_the_noise_callback_refuses_bad_arguments() -> None:
     from sb3_flocking.zoo import ExplorationNoise
 
-    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise='swarm'"):
+    with pytest.raises(ValueError, match="noise_robot_sigma must be 0 unless noise is one of"):
         ExplorationNoise("normal", 0.3, robot_sigma=0.1)
     with pytest.raises(ValueError, match="noise must be one of"):
-        ExplorationNoise("pink", 0.3)
+        ExplorationNoise("brown", 0.3)
+
+
+def test_the_noise_callback_gives_pink_noise_over_the_envs_episodes() -> None:
+    """``"pink"``'s series is one episode long: the callback reads the length from the env."""
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.zoo import ExplorationNoise
+
+    model = paper_ddpg("AESFlock-v1", noise="pink", noise_sigma=0.3, buffer_size=10)
+    zoo = paper_ddpg("AESFlock-v1", noise="none", buffer_size=10)
+    callback = ExplorationNoise("pink", 0.3)
+    callback.init_callback(zoo)
+    callback.on_training_start({}, {})
+    assert zoo.action_noise.noises[0].horizon == model.action_noise.noises[0].horizon == 100
+    np.random.seed(5)
+    drawn = [zoo.action_noise() for _ in range(150)]
+    np.random.seed(5)
+    assert np.array_equal(drawn, [model.action_noise() for _ in range(150)])
