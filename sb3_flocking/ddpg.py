@@ -198,6 +198,7 @@ def paper_ddpg(
     max_grad_norm: float | None = None,
     learning_rate: float | None = None,
     actor_learning_rate: float | None = None,
+    n_steps: int = TRAIN.n_steps,
     policy_delay: int = TRAIN.policy_delay,
     target_policy_noise: float = TRAIN.target_policy_noise,
     target_noise_clip: float = TRAIN.target_noise_clip,
@@ -265,6 +266,9 @@ def paper_ddpg(
     :param actor_learning_rate: the actor's own learning rate; the same as
         ``learning_rate``: one rate for both networks (the paper's); None: the reward's
         recipe.
+    :param n_steps: n-step returns: the critic's target sums this many rewards (discounted)
+        before it bootstraps, from SB3's ``NStepReplayBuffer``; 1, the default, is DDPG's
+        one-step target.
     :param policy_delay: critic updates per update of the actor and the target networks
         (TD3's delayed actor updates: 2); 1, the default, is DDPG's.
     :param target_policy_noise: TD3's target policy smoothing: the std of the Gaussian
@@ -301,6 +305,7 @@ def paper_ddpg(
     if n_envs is None and not isinstance(env, (str, FlockConfig)):
         own["n_envs"] = env.num_envs if isinstance(env, VecEnv) else 1
     max_grad_norm = _finite("max_grad_norm", own["max_grad_norm"], non_negative=True)
+    n_steps = integer("n_steps", n_steps, 1)
     policy_delay = integer("policy_delay", policy_delay, 1)
     target_policy_noise = _finite("target_policy_noise", target_policy_noise, non_negative=True)
     target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
@@ -316,6 +321,7 @@ def paper_ddpg(
         learning_starts=DEFAULT_LEARNING_STARTS,
         tau=TRAIN.tau,
         gamma=TRAIN.gamma,
+        n_steps=n_steps,
         action_noise=make_action_noise(
             noise, spec.config.action_size, own["noise_sigma"], n_envs=num_envs,
             robot_sigma=own["noise_robot_sigma"], horizon=spec.max_episode_steps),
@@ -381,7 +387,8 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         actor_learning_rate=config.actor_learning_rate,
         learning_rate=config.learning_rate, batch_size=config.batch_size,
         buffer_size=config.buffer_size, learning_starts=config.learning_starts,
-        device=config.device, gamma=config.gamma, policy_delay=config.policy_delay,
+        device=config.device, gamma=config.gamma, n_steps=config.n_steps,
+        policy_delay=config.policy_delay,
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip,
         actor_saturation_penalty=config.actor_saturation_penalty,

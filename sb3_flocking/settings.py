@@ -55,6 +55,8 @@ class TrainDefaults:
     :param momentum: SGD momentum of both networks (paper IV-D).
     :param tau: soft target update; the paper gives none, SB3's DDPG default.
     :param gamma: discount; the paper gives none, SB3's DDPG default.
+    :param n_steps: n-step returns: the critic's target sums this many rewards before it
+        bootstraps (SB3's ``n_steps``, its ``NStepReplayBuffer``); 1 is DDPG's one-step target.
     :param policy_delay: critic updates per update of the actor and the targets; 1 is DDPG's
         (TD3, Fujimoto et al. 2018: 2).
     :param target_policy_noise: std of the Gaussian noise on the target actor's actions in
@@ -91,6 +93,7 @@ class TrainDefaults:
     momentum: float = 0.3
     tau: float = 0.005
     gamma: float = 0.99
+    n_steps: int = 1
     policy_delay: int = 1
     target_policy_noise: float = 0.0
     target_noise_clip: float = 0.5

@@ -115,6 +115,8 @@ class TrainConfig:
         It follows ``learning_rate`` while the two are equal: :meth:`replace` with a new
         ``learning_rate`` moves an equal actor's rate with it. A ``config.json`` written
         before the field existed loads with the two equal.
+    :param n_steps: n-step returns, the rewards summed before the critic's target bootstraps
+        (1: DDPG's one-step target).
     :param policy_delay: critic updates per actor and target update (1: DDPG; TD3: 2).
     :param target_policy_noise: TD3's target policy smoothing: std of the noise on the
         target actor's actions (normalised action space); 0: none, DDPG's.
@@ -161,6 +163,8 @@ class TrainConfig:
     gamma: float = setting(TRAIN.gamma, "discount factor")
     actor_learning_rate: float | None = setting(
         None, "the actor's own learning rate, the learning rate then the critic's")
+    n_steps: int = setting(TRAIN.n_steps, "n-step returns: rewards summed before the critic's "
+                           "target bootstraps (1: DDPG's one step)", low=1)
     policy_delay: int = setting(TRAIN.policy_delay,
                                 "critic updates per actor and target update (TD3: 2)", low=1)
     target_policy_noise: float = setting(
@@ -191,7 +195,8 @@ class TrainConfig:
         for name in BY_REWARD:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
-                     "threads", "seed", "learning_starts", "checkpoint_every", "policy_delay",
+                     "threads", "seed", "learning_starts", "checkpoint_every", "n_steps",
+                     "policy_delay",
                      "select_every", "select_episodes", "robot_head"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))

@@ -66,7 +66,8 @@ def agent(model: DDPG) -> dict[str, Any]:
         "policy": type(model.policy).__name__,
         **{k: getattr(model, k) for k in (
             "learning_rate", "batch_size", "buffer_size", "learning_starts", "tau", "gamma",
-            "gradient_steps", "policy_delay", "target_policy_noise", "target_noise_clip",
+            "gradient_steps", "n_steps", "policy_delay", "target_policy_noise",
+            "target_noise_clip",
             "seed", "train_seeds", "action_weight", "max_episode_steps", "env_config")},
         "train_freq": (model.train_freq.frequency, str(model.train_freq.unit)),
         "device": str(model.device),
@@ -152,6 +153,27 @@ def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
         TrainConfig(policy_delay=0)
     with pytest.raises(ValueError, match="target_policy_noise must be >= 0, got -0.1"):
         paper_ddpg("AESFlock-v1", target_policy_noise=-0.1, **TINY)
+
+
+def test_n_step_returns_build_and_learn_alike(tmp_path: Path) -> None:
+    """``n_steps``: SB3's n-step returns, the same agent from paper_ddpg and TrainConfig,
+    whose critic's target sums n discounted rewards (SB3's NStepReplayBuffer)."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
+
+    model = paper_ddpg("AESFlock-v1", n_envs=1, n_steps=5, **TINY)
+    assert agent(model) == agent(build_model(TrainConfig.for_env("AESFlock-v1", n_envs=1,
+                                                                 n_steps=5, **TINY)))
+    assert isinstance(model.replay_buffer, NStepReplayBuffer)
+    assert (model.replay_buffer.n_steps, model.replay_buffer.gamma) == (5, model.gamma)
+    model.learn(30)
+    batch = model.replay_buffer.sample(4)
+    # the discount of the bootstrap is gamma ** (the rewards summed), 5 inside an episode
+    assert th.allclose(batch.discounts, th.full_like(batch.discounts, model.gamma ** 5))
+    assert type(paper_ddpg("AESFlock-v1", **TINY).replay_buffer) is ReplayBuffer  # 1: DDPG's
+    with pytest.raises(ValueError, match="n_steps must be an int >= 1, got 0"):
+        TrainConfig(n_steps=0)
+    with pytest.raises(ValueError, match="n_steps must be an int >= 1, got 0"):
+        paper_ddpg("AESFlock-v1", n_steps=0, **TINY)
 
 
 def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> None:
