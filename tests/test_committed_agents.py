@@ -22,7 +22,9 @@ TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_
         "ou": {"noise": "ou", "noise_sigma": 0.2},  # the recipe's noise until "swarm"
         "shared": {"noise_robot_sigma": 0.0},  # the swarm noise without a per-robot part
         "sigma02": {"noise_sigma": 0.2},  # the swarm noise at sigma 0.2
-        "pink": {"noise": "pink", "noise_sigma": 0.3}}  # its shared draw pink
+        "pink": {"noise": "pink", "noise_sigma": 0.3},  # its shared draw pink
+        "nstep10": {"n_steps": 10},  # n-step returns
+        "long": {"total_steps": 120_000}}  # twice the recipe's training
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
