@@ -15,6 +15,8 @@ from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
+#: In :data:`TAGS`: the recipe's own value of the setting for the row's case.
+RECIPE_VALUE = object()
 #: A comparison row's tag (``n25_individual_<tag>_s0``) and the train options it changes
 #: (examples/v1_agents.py --tag).
 TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_sigma": 0.3},
@@ -22,7 +24,8 @@ TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_
         "ou": {"noise": "ou", "noise_sigma": 0.2},  # the recipe's noise until "swarm"
         "shared": {"noise_robot_sigma": 0.0},  # the swarm noise without a per-robot part
         "sigma02": {"noise_sigma": 0.2},  # the swarm noise at sigma 0.2
-        "pink": {"noise": "pink", "noise_sigma": 0.3},  # its shared draw pink
+        # its shared draw pink, with the recipe's per-robot part (0.1 in the individual mode)
+        "pink": {"noise": "pink", "noise_sigma": 0.3, "noise_robot_sigma": RECIPE_VALUE},
         "nstep10": {"n_steps": 10},  # n-step returns
         "long": {"total_steps": 120_000}}  # twice the recipe's training
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
@@ -57,7 +60,8 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
     for tag, changes in TAGS.items():
         if f"_{tag}_" in folder.name:
-            recipe = recipe.replace(**changes)
+            recipe = recipe.replace(**{k: getattr(recipe, k) if v is RECIPE_VALUE else v
+                                       for k, v in changes.items()})
     assert config == recipe, folder.name
     _check_judged(folder, config, env_id)
 
