@@ -28,7 +28,7 @@ DECISIONS = (0, 10, 25)
 ALPHAS = np.linspace(0.0, 0.07, 8)
 
 
-def q_of_alpha(model, obs: np.ndarray, action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
+def q_of_alpha(model, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
     """Q(obs, the action with alpha replaced by each of :data:`ALPHAS`) (every robot's alpha)."""
     import torch as th
 
@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     model = load_flock_model(args.agent / "model.zip")
-    env_id = registered_id(FlockModelSpec.from_model(model).config)
+    config = FlockModelSpec.from_model(model).config
+    env_id = registered_id(config)
     lines = [f"`{args.agent.name}` in {env_id}: Q of one decision's alpha, the policy's k and "
              "beta, the policy after it.", "",
              "| held-out swarm | decision (time) | polarisation | policy's alpha | "
@@ -63,15 +64,16 @@ def main(argv: list[str] | None = None) -> int:
         while not done:
             action = model.predict(obs, deterministic=True)[0]
             if step in DECISIONS:
-                q = q_of_alpha(model, obs, action, env.action_space)
-                rows.append((step, info["polarisation"], float(np.mean(action.reshape(-1, 3)[:, 2])), q))
+                q = q_of_alpha(model, obs, action)
+                alpha = float(np.mean(action.reshape(-1, 3)[:, 2]))
+                rows.append((step, info["polarisation"], alpha, q))
             obs, _, term, trunc, info = env.step(action)
             step += 1
             done = term or trunc
         flocked = info["time_to_flock"]
         for step, phi, alpha, q in rows:
             lines.append(
-                f"| {seed:,} | {step} ({step * 10}) | {phi:.2f} | {alpha:.3f} | {q[0]:.1f} | "
+                f"| {seed:,} | {step} ({step * config.time_per_step:g}) | {phi:.2f} | {alpha:.3f} | {q[0]:.1f} | "
                 f"{np.interp(0.035, ALPHAS, q):.1f} | {q[-1]:.1f} | "
                 f"{(q.max() - q.min()) / abs(q.mean()):.1%} | "
                 f"{'never' if flocked < 0 else flocked} |")

@@ -236,8 +236,9 @@ def paper_ddpg(
         :class:`FlockConfig`, or an env instance (see :func:`make_flock_env`).
     :param noise: ``"ou"`` (Ornstein-Uhlenbeck, theta 0.15), ``"normal"`` (Gaussian),
         ``"swarm"`` (Gaussian, shared by the robots:
-        :class:`~sb3_flocking.noise.SwarmActionNoise`) or ``"none"``; None: the reward's
-        recipe (the paper's OU; ``"swarm"`` for ``"flocking"``).
+        :class:`~sb3_flocking.noise.SwarmActionNoise`), ``"pink"`` (the same with a pink
+        shared draw over each episode) or ``"none"``; None: the reward's recipe (the paper's
+        OU; ``"swarm"`` for ``"flocking"``).
     :param seed: seed of torch, numpy, the env (sub-env i gets ``seed + i``) and the noise.
     :param action_weight: ``w_a`` of eq. 6; None: the reward's recipe (1 for the paper's,
         who found 1 to 3 best; 0 for ``"flocking"``).

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+import colorednoise
 import numpy as np
 from stable_baselines3.common.noise import (
     ActionNoise,
@@ -17,6 +18,7 @@ from stable_baselines3.common.noise import (
     VectorizedActionNoise,
 )
 
+from .recipes import SWARM_NOISES
 from .settings import TRAIN
 from .train_config import NOISE_TYPES, check_noise_robot_sigma
 from .validation import choice, integer
@@ -72,8 +74,6 @@ class SwarmActionNoise(ActionNoise):
         if not self.colour:
             return np.random.normal(0.0, self.sigma, size=3)
         if self._next >= self._series.shape[1]:
-            import colorednoise
-
             # seeded from numpy's global RNG, as the white draws are (the model's seed)
             self._series = colorednoise.powerlaw_psd_gaussian(
                 self.colour, (3, self.horizon), random_state=np.random.randint(2**31))
@@ -126,7 +126,7 @@ def make_action_noise(
     if noise == "ou":
         base = OrnsteinUhlenbeckActionNoise(mean, scale, theta=_finite("theta", theta),
                                             dt=TRAIN.ou_dt)
-    elif noise in ("swarm", "pink"):
+    elif noise in SWARM_NOISES:
         base = SwarmActionNoise(action_dim, sigma, robot_sigma, colour=float(noise == "pink"),
                                 horizon=horizon)
     else:

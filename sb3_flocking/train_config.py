@@ -88,8 +88,7 @@ class TrainConfig:
     :param noise_sigma: noise scale in the normalised action space; None: the recipe's with
         the recipe's noise, else 0.2.
     :param noise_robot_sigma: the per-robot part of ``"swarm"`` (and ``"pink"``) noise in the
-        individual mode;
-        None: the recipe's there, with the recipe's noise, else 0.
+        individual mode; None: the recipe's there, with the recipe's noise, else 0.
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
     :param episode_steps: episode length (paper and registered envs: 1000).
     :param learning_starts: random-action steps before learning.
