@@ -41,3 +41,40 @@ def test_a_rollouts_former_steps_is_its_length_with_a_warning() -> None:
     with pytest.warns(DeprecationWarning, match="RolloutResult.steps is deprecated.*use "
                                                 "RolloutResult.length"):
         assert r.steps is r.length
+
+
+@pytest.mark.parametrize("env_id", ["AESFlock-v0", "AESFlock-v1"])
+def test_loaded_states_step_as_their_source(env_id: str) -> None:
+    """A batch put in another's state (a lookahead's branches) steps as that batch does, for
+    the same noise: every swarm, every metric, the reward."""
+    from sb3_flocking.envs.core import SwarmBatch
+    from sb3_flocking.envs.registry import ENV_KWARGS
+
+    config = FlockConfig(**{**ENV_KWARGS[env_id], "n_robots": 16})
+    source = SwarmBatch(config, n_swarms=2, track_shape=True)
+    for b in range(2):
+        source.reset_swarm(b, np.random.default_rng(b))
+    gains = source.robot_gains(np.array([[2.0, 3.0, 0.03], [1.0, 1.5, 0.05]]))
+    warm = [np.random.default_rng(10 + b) for b in range(2)]
+    for _ in range(3):  # away from the start, with a speed of its own
+        source.step(gains, warm)
+    branch = SwarmBatch(config, n_swarms=2, track_shape=True)
+    branch.load_states(source.z, source.headings)
+    assert np.array_equal(branch.positions, source.positions)
+    # The source's clocks and centroid run on; a branch starts its own from here.
+    for clock in source.clocks + source.shape_clocks:
+        clock.reset()
+    for _ in range(4):
+        a = source.step(gains, [np.random.default_rng(s) for s in (5, 6)])
+        b = branch.step(gains, [np.random.default_rng(s) for s in (5, 6)])
+        assert np.array_equal(a.reward, b.reward) and np.array_equal(a.polarisation, b.polarisation)
+    np.testing.assert_array_equal(branch.z, source.z)
+    np.testing.assert_array_equal(branch.headings, source.headings)
+
+
+def test_loading_a_state_of_the_wrong_size_names_both() -> None:
+    from sb3_flocking.envs.core import SwarmBatch
+
+    batch = SwarmBatch(FlockConfig(n_robots=16), n_swarms=2)
+    with pytest.raises(ValueError, match=r"z and headings must have shape \(32,\)"):
+        batch.load_states(np.zeros(16, complex), np.zeros(16))

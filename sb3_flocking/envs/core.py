@@ -156,6 +156,31 @@ class SwarmBatch:
         self.last_alignment[b] = 0.0
         self._springs = self._n = None
 
+    def load_states(self, z: np.ndarray, headings: np.ndarray) -> None:
+        """Put every swarm in the given state at once: positions ``z`` (as x + iy) and
+        ``headings`` (in [-pi, pi), as a batch holds them), each (n_swarms * n,), swarm by
+        swarm. The clocks restart and the next
+        step's speed is measured from here, as after a reset (a branch of a lookahead starts
+        from another batch's state this way). Needs a fixed topology (not radius links)."""
+        total = self.n_swarms * self.n
+        z = np.asarray(z, dtype=np.complex128)
+        headings = np.asarray(headings, dtype=np.float64)
+        if z.shape != (total,) or headings.shape != (total,):
+            raise ValueError(f"z and headings must have shape ({total},), got {z.shape} and "
+                             f"{headings.shape}")
+        if self._lattice is None:
+            raise ValueError("load_states needs lattice links (neighbours other than 'radius')")
+        self.z = z.copy()
+        self.headings = headings.copy()  # as given: a wrap would move the last bit
+        if self.topology is None:
+            self.topology = physics.Topology.stack(self._per_swarm, self.n)
+        for clock, shape_clock in zip(self.clocks, self.shape_clocks):
+            clock.reset()
+            shape_clock.reset()
+        self._centre = np.add.reduce(self.z.reshape(self.n_swarms, -1), axis=1) / self.n
+        self.last_alignment[:] = 0.0
+        self._springs = self._n = None
+
     @property
     def positions(self) -> np.ndarray:
         """(B * n, 2) float64 view of the positions."""
