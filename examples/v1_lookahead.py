@@ -2,6 +2,7 @@
 
     .venv/bin/python examples/v1_lookahead.py --robots 25     # about 15 CPU-minutes
     .venv/bin/python examples/v1_lookahead.py --robots 100    # about 60 CPU-minutes
+    .venv/bin/python examples/v1_lookahead.py --robots 25 --decisions 0 6    # the start only
     .venv/bin/python examples/v1_lookahead.py --quick         # seconds, a smoke run in runs/
 
 The oracles of ``examples/v1_speed_limit.py`` know each swarm's future noise; no policy does.
@@ -19,7 +20,8 @@ would flock at least as well as they do.
 It runs on the held-out swarms that the agents and the baselines are judged on (seeds
 1,000,000-...), in v1's registered episodes, beside the best constant gains of
 ``examples/v1_baselines.py`` on the same swarms. Writes
-results/v1/lookahead_n<N>.json and docs/data/v1_lookahead_n<N>.md.
+results/v1/lookahead_n<N>[_d<LO>-<HI>].json, docs/data/v1_lookahead_n<N>[_d<LO>-<HI>].md
+and docs/data/v1_alpha_landscape_n<N>.md.
 """
 
 from __future__ import annotations
@@ -52,8 +54,24 @@ HOLD = 2  # decisions a choice is held (and the controller's decision interval)
 HORIZON = 20  # decisions looked ahead: 200 time units
 SAMPLES = 4  # noise draws per candidate
 SWARMS = 100
+#: The alpha grid (first, last, points) and the swarms of the landscape table.
+LANDSCAPE_ALPHA = (0.02, 0.05, 16)
+LANDSCAPE_SWARMS = 6
 #: Real swarms whose candidates share one batch of branches.
 CHUNK = 4
+
+
+def alpha_landscape(config: FlockConfig, base: np.ndarray, seeds: list[int], steps: int) -> str:
+    """A table of the time to flock of each swarm at constant (k, beta) of ``base`` and alpha
+    on a fine grid around it (-: not flocked in the episode)."""
+    alphas = np.round(np.linspace(*LANDSCAPE_ALPHA), 4)
+    gains = np.array([[base[0], base[1], a] for a in alphas])
+    t = run_constant_gains(config, gains, seeds, steps).time_to_flock
+    lines = ["| swarm | " + " | ".join(f"{a:g}" for a in alphas) + " |",
+             "|---" * (len(alphas) + 1) + "|"]
+    for s, row in zip(seeds, t.T):
+        lines.append(f"| {s:,} | " + " | ".join("-" if v < 0 else f"{v:.0f}" for v in row) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def lookahead_gains(real: SwarmBatch, active: np.ndarray, t: int, seeds: list[int],
@@ -86,7 +104,8 @@ def lookahead_gains(real: SwarmBatch, active: np.ndarray, t: int, seeds: list[in
 
 
 def run(config: FlockConfig, seeds: list[int], steps: int, candidates: np.ndarray,
-        base: np.ndarray, hold: int, horizon: int, samples: int) -> dict:
+        base: np.ndarray, hold: int, horizon: int, samples: int,
+        window: tuple[int, int]) -> dict:
     B = len(seeds)
     real = SwarmBatch(config, n_swarms=B, track_shape=True)
     rngs = []
@@ -100,9 +119,11 @@ def run(config: FlockConfig, seeds: list[int], steps: int, candidates: np.ndarra
     for t in range(steps):
         settled = np.array([real.clocks[b].time is not None for b in range(B)])
         active = np.flatnonzero(alive & ~settled)
-        if t % hold == 0 and len(active):
+        if t % hold == 0 and len(active) and window[0] <= t < window[1]:
             gains[active] = lookahead_gains(real, active, t, seeds, candidates, base, hold,
                                             horizon, samples)
+        if t >= window[1]:
+            gains[:] = base
         gains[settled] = base  # a flock whose time is known keeps the constant gains
         trace[:, t] = gains
         m = real.step(real.robot_gains(real.check_action(gains, gains.shape)), rngs)
@@ -118,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, choices=sorted(ENV_OF), default=25)
     ap.add_argument("--swarms", type=int, default=SWARMS)
+    ap.add_argument("--decisions", type=int, nargs=2, metavar=("LO", "HI"), default=None,
+                    help="choose only in decisions [LO, HI) (default: all)")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     env_id = ENV_OF[args.robots]
@@ -135,7 +158,11 @@ def main(argv: list[str] | None = None) -> int:
     candidates = np.unique(np.vstack([candidates, base]), axis=0)
     t0 = time.process_time()
     constant = run_constant_gains(config, base[None], seeds, steps).time_to_flock[0]
-    result = run(config, seeds, steps, candidates, base, HOLD, horizon, samples)
+    window = (0, steps) if args.decisions is None else tuple(args.decisions)
+    if not 0 <= window[0] < window[1] or window[0] % HOLD:
+        ap.error(f"--decisions LO HI needs 0 <= LO < HI with LO a multiple of {HOLD}, got "
+                 f"{window}")
+    result = run(config, seeds, steps, candidates, base, HOLD, horizon, samples, window)
     cpu = time.process_time() - t0
     look = np.array(result["time_to_flock"])
 
@@ -147,13 +174,17 @@ def main(argv: list[str] | None = None) -> int:
                 else None, "both": int(ok.sum())}
 
     bc = tuple(round(float(v), 3) for v in base)
+    where = ("" if args.decisions is None else
+             f", choosing in decisions {window[0]}-{window[1] - 1} only")
     rows = [row(f"best constant gains {bc}", constant),
             row(f"lookahead ({len(candidates)} candidates held {HOLD} decisions, then "
-                f"{bc}; {horizon} decisions ahead, {samples} noise draws)", look)]
+                f"{bc}; {horizon} decisions ahead, {samples} noise draws{where})", look)]
     result.update({"env": env_id, "seeds": seeds, "candidates": candidates.tolist(),
-                   "hold": HOLD, "horizon": horizon, "samples": samples, "rows": rows,
+                   "hold": HOLD, "window": list(window), "horizon": horizon, "samples": samples, "rows": rows,
                    "cpu_s": cpu, "best_constant_time_to_flock": constant.tolist()})
-    (out_dir / f"lookahead_n{args.robots}.json").write_text(json.dumps(result) + "\n")
+    name = f"lookahead_n{args.robots}" + ("" if args.decisions is None
+                                          else f"_d{window[0]}-{window[1]}")
+    (out_dir / f"{name}.json").write_text(json.dumps(result) + "\n")
     lines = [f"{env_id}, {swarms} held-out swarms (seeds {seeds[0]:,}-), {steps} decisions "
              "of 10 time units; x: mean time over the best constant gains' on the swarms "
              "both flocked (their number).", "",
@@ -162,8 +193,11 @@ def main(argv: list[str] | None = None) -> int:
         t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
         x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
         lines.append(f"| {r['name']} | {r['flocked']} of {r['swarms']} | {t} | {x} |")
-    (data / f"v1_lookahead_n{args.robots}.md").write_text("\n".join(lines) + "\n")
+    (data / f"v1_{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+    landscape = alpha_landscape(config, base, seeds[:LANDSCAPE_SWARMS], steps)
+    (data / f"v1_alpha_landscape_n{args.robots}.md").write_text(landscape)
+    print(landscape)
     print(f"{cpu:.0f} CPU-s", file=sys.stderr)
     return 0
 
