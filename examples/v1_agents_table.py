@@ -8,7 +8,9 @@ DDPG agents and of the TD3 and SAC comparison rows (``examples/v1_comparison.py`
 baselines that ``examples/v1_baselines.py`` found (results/v1/baselines_n<N>.json), which
 are run again here on the same held-out swarms (seconds), so that every ratio is paired:
 this row's mean time to flock over the other row's, on the swarms where both flocked (their
-number in brackets). The agents are not trained again.
+number in brackets). The agents are not trained again. The lookahead controller's row
+(``examples/v1_lookahead.py``, a policy that simulates the swarm; 3 to 15 CPU-minutes) is read
+from its run's file, results/v1/lookahead_n<N>.json, on the same swarms.
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ def table(n: int) -> str:
     refs = references(n, seeds)
     rows = agents + [{"name": name, "observation": "order" if name == LAW else "none (open loop)",
                       "t": t, "cpu_min": math.nan} for name, t in refs.items()]
+    rows += lookahead_row(n, seeds)
     lines = [f"{ENV_OF[n]}, {len(seeds)} held-out swarms (seeds {seeds[0]:,}-{seeds[-1]:,}), "
              f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
              "criterion. Time: mean time to flock in time units over the flocked swarms; "
@@ -103,6 +106,19 @@ def table(n: int) -> str:
                      f"{paired(t, refs[LAW])} | {paired(t, refs['middle of the box'])} | "
                      f"{cpu} |")
     return "\n".join(lines)
+
+
+def lookahead_row(n: int, seeds: list[int]) -> list[dict]:
+    """The lookahead controller's row from its committed run, if there is one (on ``seeds``)."""
+    path = ROOT / "results" / "v1" / f"lookahead_n{n}.json"
+    if not path.is_file():
+        return []
+    run = json.loads(path.read_text())
+    if run["seeds"] != seeds:
+        raise ValueError(f"{path} ran on other swarms than the agents'")
+    return [{"name": "lookahead (simulates the swarm, `examples/v1_lookahead.py`)",
+             "observation": "the state", "t": np.array(run["time_to_flock"], float),
+             "cpu_min": math.nan}]
 
 
 def write_table(root: Path = ROOT) -> None:

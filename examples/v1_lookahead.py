@@ -3,11 +3,13 @@
     .venv/bin/python examples/v1_lookahead.py --robots 25     # about 15 CPU-minutes
     .venv/bin/python examples/v1_lookahead.py --robots 100    # about 60 CPU-minutes
     .venv/bin/python examples/v1_lookahead.py --robots 25 --decisions 0 6    # the start only
+    .venv/bin/python examples/v1_lookahead.py --robots 25 --anatomy  # seconds, from the run's file
     .venv/bin/python examples/v1_lookahead.py --quick         # seconds, a smoke run in runs/
 
 The oracles of ``examples/v1_speed_limit.py`` know each swarm's future noise; no policy does.
-This controller does not: it is a policy that sees the whole state (every robot's position
-and heading) and owns the model, but not the noise to come. Every ``HOLD`` decisions it
+This controller (:class:`sb3_flocking.envs.lookahead.Lookahead`) does not: it is a policy
+that sees the whole state (every robot's position and heading) and owns the model, but not
+the noise to come. Every ``HOLD`` decisions it
 tries each candidate triple of ``CANDIDATES`` (and the best constant gains) on copies of the
 swarm (:meth:`SwarmBatch.load_states`): the candidate for ``HOLD`` decisions, then the best
 constant gains up to ``HORIZON`` decisions, on ``SAMPLES`` fresh noise draws that every
@@ -21,13 +23,12 @@ It runs on the held-out swarms that the agents and the baselines are judged on (
 1,000,000-...), in v1's registered episodes, beside the best constant gains of
 ``examples/v1_baselines.py`` on the same swarms. Writes
 results/v1/lookahead_n<N>[_d<LO>-<HI>].json, docs/data/v1_lookahead_n<N>[_d<LO>-<HI>].md
-and docs/data/v1_alpha_landscape_n<N>.md.
+and docs/data/v1_alpha_landscape_n<N>.md; ``--anatomy`` docs/data/v1_lookahead_anatomy_n<N>.md and docs/figures/v1_lookahead_n<N>.png.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 import time
@@ -38,18 +39,18 @@ import numpy as np
 from gymnasium.utils.seeding import np_random
 
 from sb3_flocking import FlockConfig
+from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import COLLECTIVE
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
+from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.settings import EVAL
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
-#: The triples tried at each choice: k and beta in the box's upper half (a sheet with weak
-#: springs or no turning orders slowly at any alpha), alpha over the whole box.
-CANDIDATES = np.array(list(itertools.product((1.0, 2.0), (1.5, 3.0),
-                                             (0.0, 0.014, 0.028, 0.042, 0.056, 0.07))))
+CANDIDATES = np.array(DEFAULT_CANDIDATES)
 HOLD = 2  # decisions a choice is held (and the controller's decision interval)
 HORIZON = 20  # decisions looked ahead: 200 time units
 SAMPLES = 4  # noise draws per candidate
@@ -57,8 +58,10 @@ SWARMS = 100
 #: The alpha grid (first, last, points) and the swarms of the landscape table.
 LANDSCAPE_ALPHA = (0.02, 0.05, 16)
 LANDSCAPE_SWARMS = 6
-#: Real swarms whose candidates share one batch of branches.
-CHUNK = 4
+#: The criterion's conditions, in CRITERION.terms' order.
+CONDITIONS = ("polarisation", "strain", "sheet area", "cell area", "nearest neighbour", "speed")
+#: The figure of ``--anatomy``: frames of the first swarm every STRIP_EVERY decisions.
+STRIP_FRAMES, STRIP_EVERY, FRAME_SIZE = 6, 3, 200
 
 
 def alpha_landscape(config: FlockConfig, base: np.ndarray, seeds: list[int], steps: int) -> str:
@@ -74,65 +77,124 @@ def alpha_landscape(config: FlockConfig, base: np.ndarray, seeds: list[int], ste
     return "\n".join(lines) + "\n"
 
 
-def lookahead_gains(real: SwarmBatch, active: np.ndarray, t: int, seeds: list[int],
-                    candidates: np.ndarray, base: np.ndarray, hold: int, horizon: int,
-                    samples: int) -> np.ndarray:
-    """The chosen triple of each active swarm (index array into ``real``), (len(active), 3)."""
-    n, K, M = real.n, len(candidates), samples
-    chosen = np.empty((len(active), 3))
-    z = real.z.reshape(real.n_swarms, n)
-    h = real.headings.reshape(real.n_swarms, n)
-    for start in range(0, len(active), CHUNK):
-        idx = active[start:start + CHUNK]
-        C = len(idx)
-        branches = SwarmBatch(real.config, n_swarms=C * K * M, track_shape=True)
-        # Branch (c, k, m): swarm idx[c], candidate k, noise draw m.
-        branches.load_states(np.repeat(z[idx], K * M, axis=0).ravel(),
-                             np.repeat(h[idx], K * M, axis=0).ravel())
-        rngs = [np.random.default_rng((seeds[i], t, m, 7)) for i in idx for _ in range(K)
-                for m in range(M)]
-        first = np.repeat(np.tile(candidates, (C, 1)), M, axis=0)
-        then = np.broadcast_to(base, first.shape)
-        total = np.zeros(C * K * M)
-        for d in range(horizon):
-            gains = branches.robot_gains(branches.check_action(first if d < hold else then,
-                                                               first.shape))
-            total += branches.step(gains, rngs).reward
-        score = total.reshape(C, K, M).mean(axis=2)
-        chosen[start:start + C] = candidates[np.argmax(score, axis=1)]
-    return chosen
-
-
-def run(config: FlockConfig, seeds: list[int], steps: int, candidates: np.ndarray,
-        base: np.ndarray, hold: int, horizon: int, samples: int,
-        window: tuple[int, int]) -> dict:
-    B = len(seeds)
-    real = SwarmBatch(config, n_swarms=B, track_shape=True)
+def replay(config: FlockConfig, seeds: list[int], trace: np.ndarray,
+           frames: tuple[int, int] | None = None) -> tuple[np.ndarray, list, list]:
+    """Each condition's fraction of its threshold after every decision of the episodes that
+    play ``trace`` (B, steps, 3) open loop, (steps, conditions, B), the times to flock, and
+    with ``frames`` = (swarm, every) a frame of that swarm every ``every`` decisions."""
+    B, steps = trace.shape[:2]
+    renderer = FrameRenderer(FRAME_SIZE, config) if frames else None
+    pictures = []
+    batch = SwarmBatch(config, n_swarms=B, track_shape=True)
     rngs = []
     for b, seed in enumerate(seeds):
-        rng, _ = np_random(seed)  # as AESFlockEnv.reset(seed=seed) seeds its own
-        real.reset_swarm(b, rng)
+        rng, _ = np_random(seed)
+        batch.reset_swarm(b, rng)
         rngs.append(rng)
-    gains = np.tile(base, (B, 1))
-    trace = np.zeros((B, steps, 3))
-    alive = np.ones(B, dtype=bool)
+    terms = []
     for t in range(steps):
-        settled = np.array([real.clocks[b].time is not None for b in range(B)])
-        active = np.flatnonzero(alive & ~settled)
-        if t % hold == 0 and len(active) and window[0] <= t < window[1]:
-            gains[active] = lookahead_gains(real, active, t, seeds, candidates, base, hold,
-                                            horizon, samples)
-        if t >= window[1]:
-            gains[:] = base
-        gains[settled] = base  # a flock whose time is known keeps the constant gains
-        trace[:, t] = gains
-        m = real.step(real.robot_gains(real.check_action(gains, gains.shape)), rngs)
-        alive &= ~m.diverged
-        if t % 10 == 9:
-            print(f"decision {t + 1}: {int(settled.sum())} of {B} flocked", file=sys.stderr,
-                  flush=True)
-    times = np.array([real.time_to_flock(b) for b in range(B)], dtype=float)
-    return {"time_to_flock": times.tolist(), "gains": trace.tolist()}
+        if renderer is not None and t % frames[1] == 0 and len(pictures) < STRIP_FRAMES:
+            b, n = frames[0], config.n_robots
+            pictures.append(renderer.draw(batch.positions[b * n:(b + 1) * n],
+                                          batch.headings[b * n:(b + 1) * n],
+                                          batch.swarm_links(b)[0], batch.caption(b)))
+        g = trace[:, t]
+        m = batch.step(batch.robot_gains(batch.check_action(g, g.shape)), rngs)
+        order = Order(m.polarisation, m.mean_strain, m.sheet_area, m.min_cell_area,
+                      m.nearest_neighbour, m.speed)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            terms.append(np.array(CRITERION.terms(order, shape=True)))
+    return np.array(terms), [batch.time_to_flock(b) for b in range(B)], pictures
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks with ties averaged (for Spearman's correlation)."""
+    order = np.argsort(x, kind="stable")
+    r = np.empty(len(x))
+    r[order] = np.arange(len(x), dtype=float)
+    for v in np.unique(x):
+        r[x == v] = r[x == v].mean()
+    return r
+
+
+def anatomy(config: FlockConfig, result: dict, base: np.ndarray, figure: Path) -> str:
+    """The table of ``--anatomy`` for a saved run (see the module docstring), and the figure:
+    frames under both controllers of the swarm whose time the lookahead cuts by the median
+    amount, and the polarisation."""
+    seeds, look = result["seeds"], np.array(result["gains"])
+    t_look = np.array(result["time_to_flock"], dtype=float)
+    t_base = np.array(result["best_constant_time_to_flock"], dtype=float)
+    both = np.flatnonzero((t_look >= 0) & (t_base >= 0))
+    cut = t_base[both] - t_look[both]
+    shown = int(both[np.argsort(cut, kind="stable")[len(both) // 2]]) if len(both) else 0
+    steps = look.shape[1]
+    lines = ["| policy | " + " | ".join(f"{c}: first met (decision)" for c in CONDITIONS)
+             + " |", "|---" * (len(CONDITIONS) + 1) + "|"]
+    strips, curves = {}, {}
+    for name, trace, times in (
+            ("best constant gains", np.broadcast_to(base, look.shape),
+             result["best_constant_time_to_flock"]),
+            ("lookahead", look, result["time_to_flock"])):
+        terms, replayed, strips[name] = replay(config, seeds, trace, (shown, STRIP_EVERY))
+        curves[name] = terms[:, 0] * CRITERION.polarisation  # from its fraction of 0.95
+        if [float(t) for t in replayed] != [float(t) for t in times]:
+            raise RuntimeError(f"the replay of {name} does not give the run's times")
+        met = terms >= 1.0
+        first = np.where(met.any(axis=0), met.argmax(axis=0), steps) + 1  # decisions from 1
+        lines.append(f"| {name} | " + " | ".join(f"{v:.1f}" for v in first.mean(axis=1)) + " |")
+    # The first choice against summaries of the start state (what a smooth policy could read).
+    batch = SwarmBatch(config, n_swarms=len(seeds), track_shape=True)
+    for b, seed in enumerate(seeds):
+        batch.reset_swarm(b, np_random(seed)[0])
+    z = batch.z.reshape(len(seeds), -1)
+    n = np.exp(1j * batch.headings.reshape(len(seeds), -1))
+    summaries = {"polarisation": np.abs(n.mean(axis=1)),
+                 "angular momentum": np.imag(np.conj(z - z.mean(axis=1, keepdims=True)) * n)
+                 .mean(axis=1),
+                 "mean heading mod 60 degrees": np.mod(np.degrees(np.angle(n.mean(axis=1))), 60)}
+    lines += ["", "| the start state's | " + " | ".join(
+        f"rank correlation with the {g} of decision 1" for g in ("k", "beta", "alpha"))
+        + " |", "|---|---|---|---|"]
+    for name, x in summaries.items():
+        rho = [np.corrcoef(ranks(x), ranks(look[:, 0, g]))[0, 1] for g in range(3)]
+        lines.append(f"| {name} | " + " | ".join(f"{r:+.2f}" for r in rho) + " |")
+    _figure(config, seeds, shown, strips, curves, figure)
+    return "\n".join(lines) + "\n"
+
+
+def _figure(config: FlockConfig, seeds: list[int], shown: int, strips: dict, curves: dict,
+            path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = max(len(v) for v in strips.values())
+    fig = plt.figure(figsize=(2.0 * cols, 2.0 * len(strips) + 2.4))
+    grid = fig.add_gridspec(len(strips) + 1, cols, height_ratios=[1.0] * len(strips) + [1.2])
+    for r, (name, frames) in enumerate(strips.items()):
+        for c, frame in enumerate(frames):
+            ax = fig.add_subplot(grid[r, c])
+            ax.imshow(frame)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c == 0:
+                ax.set_ylabel(f"{name}\nswarm {seeds[shown]:,}", fontsize=8)
+    ax = fig.add_subplot(grid[len(strips), :])
+    t = np.arange(1, len(next(iter(curves.values()))) + 1) * config.time_per_step
+    for name, phi in curves.items():
+        ax.plot(t, phi.mean(axis=1), label=f"{name}, mean of {phi.shape[1]} swarms")
+        ax.plot(t, phi[:, shown], ls=":", color=ax.lines[-1].get_color(),
+                label=f"{name}, swarm {seeds[shown]:,}")
+    ax.axhline(CRITERION.polarisation, color="grey", lw=0.8)
+    ax.set_xlim(0, 300)
+    ax.set_xlabel("simulated time")
+    ax.set_ylabel("polarisation")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--swarms", type=int, default=SWARMS)
     ap.add_argument("--decisions", type=int, nargs=2, metavar=("LO", "HI"), default=None,
                     help="choose only in decisions [LO, HI) (default: all)")
+    ap.add_argument("--anatomy", action="store_true",
+                    help="replay the saved run of --robots (see the module docstring)")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     env_id = ENV_OF[args.robots]
@@ -155,14 +219,26 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(EVAL.seed, EVAL.seed + swarms))
     base = np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{args.robots}.json")
                                .read_text())["searches"]["grid"]["gains"])
-    candidates = np.unique(np.vstack([candidates, base]), axis=0)
+    if args.anatomy:
+        source = out_dir / f"lookahead_n{args.robots}.json"
+        figures = ROOT / "docs" / "figures" if not args.quick else out_dir
+        table = anatomy(config, json.loads(source.read_text()), base,
+                        figures / f"v1_lookahead_n{args.robots}.png")
+        (data / f"v1_lookahead_anatomy_n{args.robots}.md").write_text(table)
+        print(table)
+        return 0
     t0 = time.process_time()
     constant = run_constant_gains(config, base[None], seeds, steps).time_to_flock[0]
     window = (0, steps) if args.decisions is None else tuple(args.decisions)
     if not 0 <= window[0] < window[1] or window[0] % HOLD:
         ap.error(f"--decisions LO HI needs 0 <= LO < HI with LO a multiple of {HOLD}, got "
                  f"{window}")
-    result = run(config, seeds, steps, candidates, base, HOLD, horizon, samples, window)
+    controller = Lookahead(base=tuple(base), candidates=tuple(map(tuple, candidates)),
+                           hold=HOLD, horizon=horizon, samples=samples)
+    run = controller.rollout(config, seeds, steps, window, progress=lambda t, k: print(
+        f"decision {t}: {k} of {swarms} flocked", file=sys.stderr, flush=True))
+    result = {"time_to_flock": run.time_to_flock.tolist(), "gains": run.gains.tolist()}
+    candidates = np.asarray(controller.candidates)
     cpu = time.process_time() - t0
     look = np.array(result["time_to_flock"])
 

@@ -20,7 +20,7 @@ LAYERS: dict[str, int] = {
     "physics": 2, "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2,
     "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
-    "envs.batch_rollout": 3, "envs.vec_env": 3, "recipes": 3,
+    "envs.batch_rollout": 3, "envs.lookahead": 3, "envs.vec_env": 3, "recipes": 3,
     "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep_settings": 3,
     "sweep.space": 3,  # the deprecated alias of sweep_settings
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,

@@ -1,9 +1,5 @@
-"""The lookahead controller of examples/v1_lookahead.py: it plays the candidate whose branches
-score best, on the noise draws that every candidate shares."""
-
-import importlib.util
-import sys
-from pathlib import Path
+"""The lookahead controller (sb3_flocking.envs.lookahead): it plays the candidate whose
+branches score best, on the noise draws that every candidate shares, and nothing else."""
 
 import numpy as np
 import pytest
@@ -11,59 +7,77 @@ from gymnasium.utils.seeding import np_random
 
 from sb3_flocking import FlockConfig
 from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.lookahead import BRANCH_STREAM, Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def lookahead():
-    spec = importlib.util.spec_from_file_location("v1_lookahead", ROOT / "examples" / "v1_lookahead.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["v1_lookahead"] = module
-    spec.loader.exec_module(module)
-    return module
+CONFIG = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "n_robots": 16})
+BASE = (2.0, 3.0, 0.028)
 
 
 def _swarms(seeds):
-    config = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "n_robots": 16})
-    real = SwarmBatch(config, n_swarms=len(seeds), track_shape=True)
+    real = SwarmBatch(CONFIG, n_swarms=len(seeds), track_shape=True)
     for b, s in enumerate(seeds):
         real.reset_swarm(b, np_random(s)[0])
     return real
 
 
-def test_it_plays_the_candidate_with_the_best_branches(lookahead) -> None:
+def test_it_plays_the_candidate_with_the_best_branches() -> None:
     seeds = [3, 4]
     real = _swarms(seeds)
-    candidates = np.array([[2.0, 3.0, 0.0], [2.0, 3.0, 0.07], [0.0, 0.0, 0.0]])
-    base = np.array([2.0, 3.0, 0.028])
-    chosen = lookahead.lookahead_gains(real, np.arange(2), 0, seeds, candidates, base,
-                                       hold=2, horizon=5, samples=2)
+    controller = Lookahead(base=BASE, candidates=((2.0, 3.0, 0.0), (2.0, 3.0, 0.07),
+                                                  (0.0, 0.0, 0.0)), horizon=5, samples=2)
+    assert len(controller.candidates) == 4  # the base gains are always one
+    chosen = controller.choose(real, np.arange(2), 0, seeds)
     # The same branches by hand, one candidate at a time.
     for i, s in enumerate(seeds):
         scores = []
-        for c in candidates:
-            branch = SwarmBatch(real.config, n_swarms=2, track_shape=True)
+        for c in controller.candidates:
+            branch = SwarmBatch(CONFIG, n_swarms=2, track_shape=True)
             z, h = real.z.reshape(2, -1)[i], real.headings.reshape(2, -1)[i]
             branch.load_states(np.tile(z, 2), np.tile(h, 2))
-            rngs = [np.random.default_rng((s, 0, m, 7)) for m in range(2)]
+            rngs = [np.random.default_rng((s, 0, m, BRANCH_STREAM)) for m in range(2)]
             total = np.zeros(2)
             for d in range(5):
-                g = np.tile(c if d < 2 else base, (2, 1))
+                g = np.tile(c if d < 2 else BASE, (2, 1))
                 total += branch.step(branch.robot_gains(g), rngs).reward
             scores.append(total.mean())
-        assert np.array_equal(chosen[i], candidates[int(np.argmax(scores))])
+        assert chosen[i].tolist() == list(controller.candidates[int(np.argmax(scores))])
     # Springs and turning off never order a random sheet: never the choice.
     assert not (chosen == 0.0).all(axis=1).any()
 
 
-def test_a_run_is_reproducible_and_holds_its_choices(lookahead) -> None:
-    config = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "n_robots": 16})
-    candidates = np.array([[2.0, 3.0, 0.014], [2.0, 3.0, 0.056]])
-    base = np.array([2.0, 3.0, 0.028])
-    runs = [lookahead.run(config, [5, 6], 6, candidates, base, 2, 3, 2, (0, 4)) for _ in range(2)]
-    assert runs[0] == runs[1]
-    gains = np.array(runs[0]["gains"])
+def test_a_run_is_reproducible_and_holds_its_choices() -> None:
+    controller = Lookahead(base=BASE, candidates=((2.0, 3.0, 0.014), (2.0, 3.0, 0.056)),
+                           horizon=3, samples=2)
+    runs = [controller.rollout(CONFIG, [5, 6], 6, window=(0, 4)) for _ in range(2)]
+    assert np.array_equal(runs[0].gains, runs[1].gains)
+    assert np.array_equal(runs[0].time_to_flock, runs[1].time_to_flock)
+    gains = runs[0].gains
     assert np.array_equal(gains[:, 0], gains[:, 1]) and np.array_equal(gains[:, 2], gains[:, 3])
-    assert (gains[:, 4:] == base).all()  # outside the window: the best constant gains
+    assert (gains[:, 4:] == BASE).all()  # outside the window: the base gains
+
+
+def test_with_the_base_alone_it_is_the_constant_gains() -> None:
+    from sb3_flocking.envs.batch_rollout import run_constant_gains
+
+    run = Lookahead(base=BASE, candidates=(BASE,), horizon=2, samples=1).rollout(
+        CONFIG, [7, 8], 40)
+    const = run_constant_gains(CONFIG, np.array([BASE]), [7, 8], 40)
+    assert run.time_to_flock.tolist() == const.time_to_flock[0].tolist()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(base=(2.0, 3.0, 0.5)), r"base must be \(k, beta, alpha\) triples inside the action box"),
+    (dict(candidates=((1.0, 1.0),)), r"candidates must be \(k, beta, alpha\) triples"),
+    (dict(hold=0), r"hold must be an int >= 1, got 0"),
+    (dict(samples=2.5), r"samples must be an int >= 1, got 2.5"),
+    (dict(horizon=1), r"horizon must be an int >= hold \(2\), got 1"),
+])
+def test_bad_settings_name_the_parameter(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        Lookahead(**{"base": BASE, **kwargs})
+
+
+def test_a_window_must_start_on_a_choice() -> None:
+    with pytest.raises(ValueError, match=r"window must be \(lo, hi\) .* multiple of hold \(2\)"):
+        Lookahead(base=BASE).rollout(CONFIG, [0], 10, window=(1, 5))
