@@ -92,7 +92,8 @@ def table(n: int) -> str:
              f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
              "criterion. Time: mean time to flock in time units over the flocked swarms; "
              "x: this row's mean time over the other's, on the swarms where both flocked "
-             "(their number). The baselines are run again here on the same swarms.",
+             "(their number). The baselines are run again here on the same swarms; the "
+             f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json.",
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]
