@@ -28,11 +28,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from gymnasium.utils.seeding import np_random
 
 from sb3_flocking import FlockConfig
 from sb3_flocking.envs.actions import COLLECTIVE
-from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.batch_rollout import seeded_batch
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.settings import TRAIN
@@ -67,12 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(PROBE_SEED, PROBE_SEED + swarms))
     gamma = TRAIN.gamma
     t0 = time.process_time()
-    batch = SwarmBatch(config, n_swarms=swarms, track_shape=True)
-    rngs = []
-    for b, seed in enumerate(seeds):
-        rng, _ = np_random(seed)
-        batch.reset_swarm(b, rng)
-        rngs.append(rng)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
     gains = batch.robot_gains(batch.check_action(np.tile(base, (swarms, 1)), (swarms, 3)))
     values: dict[int, list[np.ndarray]] = {h: [] for h in holds}
     for t in range(max(times) + 1):

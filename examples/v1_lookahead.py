@@ -1,7 +1,7 @@
 """Is there room for a closed-loop policy beyond the best constant gains? A lookahead controller.
 
-    .venv/bin/python examples/v1_lookahead.py --robots 25     # about 15 CPU-minutes
-    .venv/bin/python examples/v1_lookahead.py --robots 100    # about 60 CPU-minutes
+    .venv/bin/python examples/v1_lookahead.py --robots 25     # about 3 CPU-minutes
+    .venv/bin/python examples/v1_lookahead.py --robots 100    # about 15 CPU-minutes
     .venv/bin/python examples/v1_lookahead.py --robots 25 --decisions 0 6    # the start only
     .venv/bin/python examples/v1_lookahead.py --robots 25 --anatomy  # seconds, from the run's file
     .venv/bin/python examples/v1_lookahead.py --quick         # seconds, a smoke run in runs/
@@ -9,9 +9,9 @@
 The oracles of ``examples/v1_speed_limit.py`` know each swarm's future noise; no policy does.
 This controller (:class:`sb3_flocking.envs.lookahead.Lookahead`) does not: it is a policy
 that sees the whole state (every robot's position and heading) and owns the model, but not
-the noise to come. Every ``HOLD`` decisions it
-tries each candidate triple of ``CANDIDATES`` (and the best constant gains) on copies of the
-swarm (:meth:`SwarmBatch.load_states`): the candidate for ``HOLD`` decisions, then the best
+the noise to come. Every ``HOLD`` decisions it tries each candidate triple of
+``CANDIDATES`` (and the best constant gains) on copies of the swarm
+(:meth:`SwarmBatch.load_states`): the candidate for ``HOLD`` decisions, then the best
 constant gains up to ``HORIZON`` decisions, on ``SAMPLES`` fresh noise draws that every
 candidate shares (common random numbers). It plays the candidate with the highest mean
 flocking reward over the horizon (the reward of v1, whose return ranks constant gains as
@@ -23,7 +23,8 @@ It runs on the held-out swarms that the agents and the baselines are judged on (
 1,000,000-...), in v1's registered episodes, beside the best constant gains of
 ``examples/v1_baselines.py`` on the same swarms. Writes
 results/v1/lookahead_n<N>[_d<LO>-<HI>].json, docs/data/v1_lookahead_n<N>[_d<LO>-<HI>].md
-and docs/data/v1_alpha_landscape_n<N>.md; ``--anatomy`` docs/data/v1_lookahead_anatomy_n<N>.md and docs/figures/v1_lookahead_n<N>.png.
+and docs/data/v1_alpha_landscape_n<N>.md; ``--anatomy`` docs/data/v1_lookahead_anatomy_n<N>.md
+and docs/figures/v1_lookahead_n<N>.png.
 """
 
 from __future__ import annotations
@@ -36,13 +37,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from gymnasium.utils.seeding import np_random
 
 from sb3_flocking import FlockConfig
 from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import COLLECTIVE
-from sb3_flocking.envs.batch_rollout import run_constant_gains
-from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.batch_rollout import run_constant_gains, seeded_batch
 from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
@@ -60,7 +59,7 @@ LANDSCAPE_ALPHA = (0.02, 0.05, 16)
 LANDSCAPE_SWARMS = 6
 #: The criterion's conditions, in CRITERION.terms' order.
 CONDITIONS = ("polarisation", "strain", "sheet area", "cell area", "nearest neighbour", "speed")
-#: The figure of ``--anatomy``: frames of the first swarm every STRIP_EVERY decisions.
+#: The figure of ``--anatomy``: STRIP_FRAMES frames of one swarm, every STRIP_EVERY decisions.
 STRIP_FRAMES, STRIP_EVERY, FRAME_SIZE = 6, 3, 200
 
 
@@ -85,12 +84,7 @@ def replay(config: FlockConfig, seeds: list[int], trace: np.ndarray,
     B, steps = trace.shape[:2]
     renderer = FrameRenderer(FRAME_SIZE, config) if frames else None
     pictures = []
-    batch = SwarmBatch(config, n_swarms=B, track_shape=True)
-    rngs = []
-    for b, seed in enumerate(seeds):
-        rng, _ = np_random(seed)
-        batch.reset_swarm(b, rng)
-        rngs.append(rng)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
     terms = []
     for t in range(steps):
         if renderer is not None and t % frames[1] == 0 and len(pictures) < STRIP_FRAMES:
@@ -143,9 +137,7 @@ def anatomy(config: FlockConfig, result: dict, base: np.ndarray, figure: Path) -
         first = np.where(met.any(axis=0), met.argmax(axis=0), steps) + 1  # decisions from 1
         lines.append(f"| {name} | " + " | ".join(f"{v:.1f}" for v in first.mean(axis=1)) + " |")
     # The first choice against summaries of the start state (what a smooth policy could read).
-    batch = SwarmBatch(config, n_swarms=len(seeds), track_shape=True)
-    for b, seed in enumerate(seeds):
-        batch.reset_swarm(b, np_random(seed)[0])
+    batch, _ = seeded_batch(config, seeds, track_shape=True)
     z = batch.z.reshape(len(seeds), -1)
     n = np.exp(1j * batch.headings.reshape(len(seeds), -1))
     summaries = {"polarisation": np.abs(n.mean(axis=1)),

@@ -3,9 +3,9 @@ branches score best, on the noise draws that every candidate shares, and nothing
 
 import numpy as np
 import pytest
-from gymnasium.utils.seeding import np_random
 
 from sb3_flocking import FlockConfig
+from sb3_flocking.envs.batch_rollout import seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import BRANCH_STREAM, Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
@@ -15,10 +15,7 @@ BASE = (2.0, 3.0, 0.028)
 
 
 def _swarms(seeds):
-    real = SwarmBatch(CONFIG, n_swarms=len(seeds), track_shape=True)
-    for b, s in enumerate(seeds):
-        real.reset_swarm(b, np_random(s)[0])
-    return real
+    return seeded_batch(CONFIG, seeds, track_shape=True)[0]
 
 
 def test_it_plays_the_candidate_with_the_best_branches() -> None:

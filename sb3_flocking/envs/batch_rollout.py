@@ -73,6 +73,19 @@ class RolloutResult:
         return tuple(EpisodeResult(*row) for row in columns)
 
 
+def seeded_batch(config: FlockConfig, seeds: list[int] | np.ndarray,
+                 track_shape: bool | None = None) -> tuple[SwarmBatch, list[np.random.Generator]]:
+    """A batch whose swarm b starts as ``AESFlockEnv.reset(seed=seeds[b])`` starts, and the
+    swarms' generators, which its steps then draw from."""
+    batch = SwarmBatch(config, n_swarms=len(seeds), track_shape=track_shape)
+    rngs = []
+    for b, seed in enumerate(seeds):
+        rng, _ = np_random(int(seed))
+        batch.reset_swarm(b, rng)
+        rngs.append(rng)
+    return batch, rngs
+
+
 def run_constant_gains(
     config: FlockConfig,
     gains: np.ndarray,
@@ -133,12 +146,8 @@ def run_closed_loop(
     open-loop case."""
     seeds = [int(s) for s in seeds]
     B = len(seeds)
-    batch = SwarmBatch(replace(config, action_mode=COLLECTIVE.name), n_swarms=B, track_shape=True)
-    rngs = []
-    for b, seed in enumerate(seeds):
-        rng, _ = np_random(seed)
-        batch.reset_swarm(b, rng)
-        rngs.append(rng)
+    batch, rngs = seeded_batch(replace(config, action_mode=COLLECTIVE.name), seeds,
+                               track_shape=True)
     order = [*batch.order_and_strain(), np.zeros(B)]  # phi, strain, psi (0: no forces yet)
 
     def step(t: int, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:

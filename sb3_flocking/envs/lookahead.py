@@ -22,9 +22,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from gymnasium.utils.seeding import np_random
 
 from .actions import ACTION_HIGH, COLLECTIVE
+from .batch_rollout import seeded_batch
 from .config import FlockConfig
 from .core import SwarmBatch
 
@@ -144,12 +144,7 @@ class Lookahead:
                              f"hold ({self.hold}), got {window}")
         config = replace(config, action_mode=COLLECTIVE.name)
         B = len(seeds)
-        real = SwarmBatch(config, n_swarms=B, track_shape=True)
-        rngs = []
-        for b, seed in enumerate(seeds):
-            rng, _ = np_random(seed)
-            real.reset_swarm(b, rng)
-            rngs.append(rng)
+        real, rngs = seeded_batch(config, seeds, track_shape=True)
         base = np.asarray(self.base)
         gains = np.tile(base, (B, 1))
         trace = np.zeros((B, episode_steps, 3))
