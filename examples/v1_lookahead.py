@@ -162,7 +162,7 @@ def _figure(config: FlockConfig, seeds: list[int], shown: int, strips: dict, cur
     import matplotlib.pyplot as plt
 
     cols = max(len(v) for v in strips.values())
-    fig = plt.figure(figsize=(2.0 * cols, 2.0 * len(strips) + 2.4))
+    fig = plt.figure(figsize=(1.6 * cols, 1.6 * len(strips) + 2.4))
     grid = fig.add_gridspec(len(strips) + 1, cols, height_ratios=[1.0] * len(strips) + [1.2])
     for r, (name, frames) in enumerate(strips.items()):
         for c, frame in enumerate(frames):
