@@ -202,6 +202,7 @@ def paper_ddpg(
     policy_delay: int = TRAIN.policy_delay,
     target_policy_noise: float = TRAIN.target_policy_noise,
     target_noise_clip: float = TRAIN.target_noise_clip,
+    n_critics: int = TRAIN.n_critics,
     actor_saturation_penalty: float | None = None,
     robot_head: int | None = None,
     **overrides: Any,
@@ -276,6 +277,9 @@ def paper_ddpg(
         noise added to the target actor's actions in the critic's target, in the normalised
         action space [-1, 1]; 0, the default, is DDPG's none.
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
+    :param n_critics: TD3's clipped double Q-learning: this many critics, each trained on
+        the lowest of their target values, the actor following the first; 1, the default, is
+        DDPG's one critic (TD3: 2).
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none; None: the
         reward's recipe.
@@ -310,6 +314,7 @@ def paper_ddpg(
     policy_delay = integer("policy_delay", policy_delay, 1)
     target_policy_noise = _finite("target_policy_noise", target_policy_noise, non_negative=True)
     target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
+    n_critics = integer("n_critics", n_critics, 1)
     wrapped, spec = make_flock_env(
         env, n_envs=own["n_envs"], action_weight=_finite("action_weight", own["action_weight"]),
         episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
@@ -335,6 +340,8 @@ def paper_ddpg(
         actor_learning_rate = None  # one rate for both, SB3's own (a schedule too)
     policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate,
                                         actor_saturation_penalty, own["robot_head"])
+    if n_critics != 1:  # else SB3's DDPG sets its one critic itself, as in every saved file
+        policy_kwargs["n_critics"] = n_critics
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
@@ -391,7 +398,7 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         device=config.device, gamma=config.gamma, n_steps=config.n_steps,
         policy_delay=config.policy_delay,
         target_policy_noise=config.target_policy_noise,
-        target_noise_clip=config.target_noise_clip,
+        target_noise_clip=config.target_noise_clip, n_critics=config.n_critics,
         actor_saturation_penalty=config.actor_saturation_penalty,
         robot_head=config.robot_head,
     )

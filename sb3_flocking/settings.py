@@ -63,6 +63,8 @@ class TrainDefaults:
         the critic's target (target policy smoothing), in SB3's normalised action space;
         0 is DDPG's none (TD3: 0.2).
     :param target_noise_clip: that noise is clipped to +-this (TD3: 0.5).
+    :param n_critics: critics, the target the lowest of their values (clipped double
+        Q-learning); 1 is DDPG's (TD3: 2).
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3 (:class:`~sb3_flocking.policies.SaturationPenalty`); 0: none, the paper's.
     :param select_every: env steps between judgements of the policy on validation swarms,
@@ -97,6 +99,7 @@ class TrainDefaults:
     policy_delay: int = 1
     target_policy_noise: float = 0.0
     target_noise_clip: float = 0.5
+    n_critics: int = 1
     actor_saturation_penalty: float = 0.0
     select_every: int = 0
     select_episodes: int = 50

@@ -120,6 +120,8 @@ class TrainConfig:
     :param target_policy_noise: TD3's target policy smoothing: std of the noise on the
         target actor's actions (normalised action space); 0: none, DDPG's.
     :param target_noise_clip: that noise's clip.
+    :param n_critics: TD3's clipped double Q-learning: this many critics, the target the
+        lowest of their values and the actor following the first (1: DDPG; TD3: 2).
     :param actor_saturation_penalty: weight of a penalty on the actor's pre-tanh outputs
         beyond +-3, against a saturated actor (:class:`~sb3_flocking.policies.SaturationPenalty`);
         0: none; None: the reward's recipe (0 for the paper, 1 for flocking).
@@ -170,6 +172,8 @@ class TrainConfig:
         TRAIN.target_policy_noise, "std of the noise on the target's actions (TD3: 0.2; 0: none)")
     target_noise_clip: float = setting(TRAIN.target_noise_clip,
                                        "clip of the target's action noise (TD3: 0.5)")
+    n_critics: int = setting(TRAIN.n_critics, "critics, the target the lowest of their "
+                             "values (TD3: 2)", low=1)
     actor_saturation_penalty: float | None = setting(
         None, "weight of a penalty on the actor's pre-tanh beyond +-3 (0: none)")
     select_every: int | None = setting(
@@ -195,7 +199,7 @@ class TrainConfig:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every", "n_steps",
-                     "policy_delay",
+                     "policy_delay", "n_critics",
                      "select_every", "select_episodes", "robot_head"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))

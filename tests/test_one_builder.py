@@ -155,6 +155,38 @@ def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
         paper_ddpg("AESFlock-v1", target_policy_noise=-0.1, **TINY)
 
 
+def test_twin_critics_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
+    """TD3's clipped double Q-learning as a DDPG option (``n_critics``): the same agent from
+    paper_ddpg, TrainConfig and the command line, its target the lower critic's value, and
+    kept by a saved model; DDPG's one critic by default."""
+    from sb3_flocking.cli.commands import _train_config
+    from sb3_flocking.cli import build_parser
+
+    model = paper_ddpg("AESFlock-v1", n_envs=1, n_critics=2, **TINY)
+    config = TrainConfig.for_env("AESFlock-v1", n_envs=1, n_critics=2, **TINY)
+    assert agent(model) == agent(build_model(config))
+    args = build_parser().parse_args(["train", "--env", "AESFlock-v1", "--n-critics", "2",
+                                      "--out", str(tmp_path / "run")])
+    assert _train_config(args)[0].n_critics == 2
+    assert len(model.critic.q_networks) == 2 and model.policy_kwargs["n_critics"] == 2
+    assert (model.policy_delay, model.target_noise_clip) == (1, 0.0)  # nothing else of TD3
+    # Two critics of their own (different starting weights), both trained.
+    first, second = (list(q.parameters()) for q in model.critic.q_networks)
+    assert not all(th.equal(a, b) for a, b in zip(first, second))
+    before = [p.detach().clone() for p in second]
+    model.learn(21)
+    assert model._n_updates == 1
+    assert not all(th.equal(a, p) for a, p in zip(before, model.critic.q_networks[1].parameters()))
+    model.save(tmp_path / "m.zip")
+    loaded = load_flock_model(tmp_path / "m.zip")
+    assert type(loaded) is DDPG and len(loaded.critic.q_networks) == 2
+    assert paper_ddpg("AESFlock-v1", **TINY).policy_kwargs["n_critics"] == 1
+    with pytest.raises(ValueError, match="n_critics must be an int >= 1, got 0"):
+        TrainConfig(n_critics=0)
+    with pytest.raises(ValueError, match="n_critics must be an int >= 1, got 0"):
+        paper_ddpg("AESFlock-v1", n_critics=0, **TINY)
+
+
 def test_n_step_returns_build_and_learn_alike(tmp_path: Path) -> None:
     """``n_steps``: SB3's n-step returns, the same agent from paper_ddpg and TrainConfig,
     whose critic's target sums n discounted rewards (SB3's NStepReplayBuffer)."""
