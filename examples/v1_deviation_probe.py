@@ -35,9 +35,10 @@ from sb3_flocking.envs.batch_rollout import seeded_batch
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.settings import TRAIN
+from v1_agents import IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
+ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
 PROBE_SEED = 4_000_000
 SWARMS = 50
 TIMES = (0, 5, 10)  # decisions at which the states are taken

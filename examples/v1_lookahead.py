@@ -46,9 +46,10 @@ from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.settings import EVAL
+from v1_agents import IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
+ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
 CANDIDATES = np.array(DEFAULT_CANDIDATES)
 HOLD = 2  # decisions a choice is held (and the controller's decision interval)
 HORIZON = 20  # decisions looked ahead: 200 time units

@@ -67,7 +67,7 @@ def test_with_the_base_alone_it_is_the_constant_gains() -> None:
     (dict(base=(2.0, 3.0, 0.5)), r"base must be \(k, beta, alpha\) triples inside the action box"),
     (dict(candidates=((1.0, 1.0),)), r"candidates must be \(k, beta, alpha\) triples"),
     (dict(hold=0), r"hold must be an int >= 1, got 0"),
-    (dict(samples=2.5), r"samples must be an int >= 1, got 2.5"),
+    (dict(samples=2.5), r"samples must be an int, got 2.5"),
     (dict(horizon=1), r"horizon must be an int >= hold \(2\), got 1"),
 ])
 def test_bad_settings_name_the_parameter(kwargs, match) -> None:

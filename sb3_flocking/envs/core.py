@@ -159,9 +159,9 @@ class SwarmBatch:
     def load_states(self, z: np.ndarray, headings: np.ndarray) -> None:
         """Put every swarm in the given state at once: positions ``z`` (as x + iy) and
         ``headings`` (in [-pi, pi), as a batch holds them), each (n_swarms * n,), swarm by
-        swarm. The clocks restart and the next
-        step's speed is measured from here, as after a reset (a branch of a lookahead starts
-        from another batch's state this way). Needs a fixed topology (not radius links)."""
+        swarm. The clocks restart and the next step's speed is measured from here, as after a
+        reset (a branch of a lookahead starts from another batch's state this way). Needs a
+        fixed topology (not radius links)."""
         total = self.n_swarms * self.n
         z = np.asarray(z, dtype=np.complex128)
         headings = np.asarray(headings, dtype=np.float64)

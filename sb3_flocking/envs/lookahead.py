@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..validation import integer
 from .actions import ACTION_HIGH, COLLECTIVE
 from .batch_rollout import seeded_batch
 from .config import FlockConfig
@@ -71,18 +72,15 @@ class Lookahead:
         base = np.asarray(self.base, dtype=np.float64)
         cands = np.asarray(self.candidates, dtype=np.float64)
         high = np.asarray(ACTION_HIGH, dtype=np.float64)
-        for name, g in (("base", base.reshape(-1, 3) if base.size == 3 else base),
-                        ("candidates", cands)):
+        for name, g in (("base", np.atleast_2d(base)), ("candidates", cands)):
             if g.ndim != 2 or g.shape[1] != 3 or not len(g) or not np.isfinite(g).all() \
                     or (g < 0).any() or (g > high).any():
                 raise ValueError(f"{name} must be (k, beta, alpha) triples inside the action "
                                  f"box [0, {tuple(float(h) for h in high)}], got {g.tolist()}")
-        for name in ("hold", "samples", "chunk"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) \
-                or self.horizon < self.hold:
+        for name in ("hold", "samples", "chunk", "horizon"):
+            object.__setattr__(self, name, integer(name, getattr(self, name),
+                                                   None if name == "horizon" else 1))
+        if self.horizon < self.hold:
             raise ValueError(f"horizon must be an int >= hold ({self.hold}), got {self.horizon!r}")
         object.__setattr__(self, "base", tuple(float(x) for x in base))
         # The base gains are always a candidate: the controller can keep them.
