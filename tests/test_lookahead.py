@@ -54,6 +54,26 @@ def test_a_run_is_reproducible_and_holds_its_choices() -> None:
     assert (gains[:, 4:] == BASE).all()  # outside the window: the base gains
 
 
+def test_record_sees_each_choice_before_it_is_played() -> None:
+    controller = Lookahead(base=BASE, candidates=((2.0, 3.0, 0.014), (2.0, 3.0, 0.056)),
+                           horizon=3, samples=2)
+    seen = []
+
+    def record(t, batch, swarms, scores):
+        assert batch.n_swarms == 2 and scores.shape == (len(swarms), 3)
+        # The batch as it stands at decision t: its scores are those the controller plays.
+        assert np.array_equal(scores, controller.scores(batch, swarms, t, [5, 6]))
+        seen.append((t, swarms.copy(), controller.candidates, scores.argmax(axis=1)))
+
+    run = controller.rollout(CONFIG, [5, 6], 6, window=(0, 4), record=record)
+    assert [t for t, *_ in seen] == [0, 2]  # the window's choices, none outside it
+    for t, swarms, cands, best in seen:
+        assert run.gains[swarms, t].tolist() == [list(cands[i]) for i in best]
+    # Recording changes nothing.
+    plain = controller.rollout(CONFIG, [5, 6], 6, window=(0, 4))
+    assert np.array_equal(plain.gains, run.gains)
+
+
 def test_with_the_base_alone_it_is_the_constant_gains() -> None:
     from sb3_flocking.envs.batch_rollout import run_constant_gains
 

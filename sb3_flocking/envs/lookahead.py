@@ -128,12 +128,17 @@ class Lookahead:
 
     def rollout(self, config: FlockConfig, seeds: list[int] | np.ndarray, episode_steps: int,
                 window: tuple[int, int] | None = None,
-                progress: Callable[[int, int], None] | None = None) -> LookaheadRun:
+                progress: Callable[[int, int], None] | None = None,
+                record: Callable[[int, SwarmBatch, np.ndarray, np.ndarray], None] | None = None,
+                ) -> LookaheadRun:
         """The controller's episodes on ``seeds`` (reset as ``AESFlockEnv.reset(seed=s)``).
 
         :param window: choose only in decisions [lo, hi) (lo a multiple of ``hold``), and play
             the base gains elsewhere; None: every decision.
         :param progress: called as ``progress(decisions_done, swarms_flocked)`` every 10.
+        :param record: called at every choice as ``record(t, batch, swarms, scores)``, before
+            the chosen gains are played: the swarms' batch at decision t, the indices of the
+            swarms choosing and their :meth:`scores` (a demonstration's data).
         """
         seeds = [int(s) for s in seeds]
         lo, hi = (0, episode_steps) if window is None else window
@@ -151,7 +156,10 @@ class Lookahead:
             settled = np.array([real.clocks[b].time is not None for b in range(B)])
             active = np.flatnonzero(alive & ~settled)
             if t % self.hold == 0 and len(active) and lo <= t < hi:
-                gains[active] = self.choose(real, active, t, seeds)
+                scores = self.scores(real, active, t, seeds)
+                if record is not None:
+                    record(t, real, active, scores)
+                gains[active] = np.asarray(self.candidates)[np.argmax(scores, axis=1)]
             if t >= hi:
                 gains[:] = base
             gains[settled] = base  # a flock whose time is known keeps the base gains
