@@ -55,8 +55,7 @@ from sb3_flocking.envs.batch_rollout import run_constant_gains, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
-from sb3_flocking.settings import EVAL
-from v1_agents import IDS  # examples/ is on sys.path
+from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
@@ -270,7 +269,7 @@ def distill(n: int, controller: Lookahead, base: np.ndarray, swarms: int, epochs
     val = d["seed"] >= DEMO_SEED + swarms - swarms // 10
     train, va = np.flatnonzero(~val), np.flatnonzero(val)
     space = gym.make(ENV_OF[n]).observation_space
-    seeds = list(range(EVAL.seed, EVAL.seed + held_out))
+    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + held_out))
     t_base = run_constant_gains(config, base[None], seeds, steps).time_to_flock[0].astype(float)
     reference = ROOT / "results" / "v1" / f"lookahead_n{n}_d0-6.json"
     rows = []
@@ -288,7 +287,7 @@ def distill(n: int, controller: Lookahead, base: np.ndarray, swarms: int, epochs
 
     every = lambda idx, k: np.full(len(idx), k)  # noqa: E731
     held("the best constant gains", t_base, regret(every(train, ib), train), regret(every(va, ib), va))
-    if reference.is_file() and held_out == 100:
+    if reference.is_file() and held_out == HELD_OUT_EPISODES:
         ref = json.loads(reference.read_text())
         held("the lookahead, choosing in decisions 0-5", np.array(ref["time_to_flock"], float),
              regret(d["scores"][train].argmax(1), train), regret(d["scores"][va].argmax(1), va))
@@ -336,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     config, steps, base = env_config(n), EPISODE_STEPS[ENV_OF[n]], best_constant(n)
     controller = Lookahead(base=tuple(base), candidates=DEFAULT_CANDIDATES)
     data, results = ROOT / "docs" / "data", ROOT / "results" / "v1"
-    n_states, swarms, epochs, held_out = STATES[n], DEMO_SWARMS, EPOCHS, EVAL.episodes
+    n_states, swarms, epochs, held_out = STATES[n], DEMO_SWARMS, EPOCHS, HELD_OUT_EPISODES
     if args.quick:
         data = results = ROOT / "runs" / "v1_quick"
         data.mkdir(parents=True, exist_ok=True)
@@ -349,8 +348,8 @@ def main(argv: list[str] | None = None) -> int:
                         results / f"distill_n{n}.json")
         (data / f"v1_distill_n{n}.md").write_text(table)
     else:
-        seeds = list(range(EVAL.seed, EVAL.seed + held_out))
-        table = (f"{ENV_OF[n]}. Chaos: the {held_out} held-out swarms (seeds {EVAL.seed:,}-) under "
+        seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + held_out))
+        table = (f"{ENV_OF[n]}. Chaos: the {held_out} held-out swarms (seeds {HELD_OUT_SEED:,}-) under "
                  "constant gains.\n\n" + chaos(config, base, seeds, steps) +
                  f"\nSensitivity: {n_states} states at each decision (seeds {STATE_SEED:,}-, the "
                  "best constant gains until then), scored by the lookahead.\n\n" +
