@@ -98,3 +98,27 @@ def test_bad_settings_name_the_parameter(kwargs, match) -> None:
 def test_a_window_must_start_on_a_choice() -> None:
     with pytest.raises(ValueError, match=r"window must be \(lo, hi\) .* multiple of hold \(2\)"):
         Lookahead(base=BASE).rollout(CONFIG, [0], 10, window=(1, 5))
+
+
+def test_a_rigidly_turned_swarm_scores_as_the_swarm() -> None:
+    # The model, the criterion and the reward have no preferred direction: a swarm turned
+    # as a whole about its centre (positions and headings alike) is the same swarm, and the
+    # lookahead scores it the same, to rounding (docs/v1_agents.md, the sensitivity table's
+    # control). Turning the headings alone is another swarm.
+    seeds = [7, 8]
+    real = _swarms(seeds)
+    controller = Lookahead(base=BASE, candidates=((2.0, 3.0, 0.014), (1.0, 1.5, 0.056)),
+                           horizon=4, samples=2)
+    z, h = real.z.reshape(2, -1), real.headings.reshape(2, -1)
+    c = z.mean(axis=1, keepdims=True)
+
+    def scores(z, h):
+        b = SwarmBatch(CONFIG, n_swarms=2, track_shape=True)
+        b.load_states(z.ravel(), np.angle(np.exp(1j * h)).ravel())
+        return controller.scores(b, np.arange(2), 0, seeds)
+
+    original = scores(z, h)
+    turned = scores(c + (z - c) * np.exp(0.7j), h + 0.7)
+    np.testing.assert_allclose(turned, original, rtol=1e-9)
+    headings_only = scores(z, h + 0.7)
+    assert not np.allclose(headings_only, original, rtol=1e-3)
