@@ -8,7 +8,8 @@ DDPG agents and of the TD3 and SAC comparison rows (``examples/v1_comparison.py`
 baselines that ``examples/v1_baselines.py`` found (results/v1/baselines_n<N>.json), which
 are run again here on the same held-out swarms (seconds), so that every ratio is paired:
 this row's mean time to flock over the other row's, on the swarms where both flocked (their
-number in brackets). The agents are not trained again. The lookahead controller's row
+number in brackets; against the best constant gains with the 95 % interval of a paired
+bootstrap over those swarms, which says whether a row is faster or slower than them). The agents are not trained again. The lookahead controller's row
 (``examples/v1_lookahead.py``, a policy that simulates the swarm; 3 to 15 CPU-minutes) is read
 from its run's file, results/v1/lookahead_n<N>.json, on the same swarms.
 """
@@ -44,10 +45,25 @@ def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
             for name, (kind, value) in baseline_rows(stored["searches"]).items()}
 
 
-def paired(t: np.ndarray, ref: np.ndarray) -> str:
-    """Mean time over the reference's mean time, on the swarms where both flocked."""
+#: Resamples of the paired bootstrap interval of a ratio (a fixed generator: the same table).
+BOOTSTRAP = 2000
+
+
+def paired(t: np.ndarray, ref: np.ndarray, interval: bool = False) -> str:
+    """Mean time over the reference's mean time, on the swarms where both flocked; with
+    ``interval``, its 95 % paired bootstrap interval too (the swarms resampled together)."""
     both = (t >= 0) & (ref >= 0)
-    return f"{t[both].mean() / ref[both].mean():.2f} ({both.sum()})" if both.any() else "-"
+    if not both.any():
+        return "-"
+    a, b = t[both], ref[both]
+    text = f"{a.mean() / b.mean():.2f}"
+    if interval and not np.array_equal(a, b):
+        draw = np.random.default_rng(0).integers(0, len(a), size=(BOOTSTRAP, len(a)))
+        lo, hi = np.percentile(a[draw].mean(axis=1) / b[draw].mean(axis=1), [2.5, 97.5])
+        text += f" ({lo:.2f}-{hi:.2f}; {both.sum()})"
+    else:
+        text += f" ({both.sum()})"
+    return text
 
 
 def comparison_of(name: str) -> str | None:
@@ -92,7 +108,8 @@ def table(n: int) -> str:
              f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
              "criterion. Time: mean time to flock in time units over the flocked swarms; "
              "x: this row's mean time over the other's, on the swarms where both flocked "
-             "(their number). The baselines are run again here on the same swarms; the "
+             "(their number; against the best constant gains with its 95 % paired bootstrap "
+             "interval). The baselines are run again here on the same swarms; the "
              f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json.",
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
@@ -103,7 +120,7 @@ def table(n: int) -> str:
         mean = f"{t[t >= 0].mean():.0f}" if k else "never"
         cpu = "" if math.isnan(a["cpu_min"]) else f"{a['cpu_min']:.1f}"
         lines.append(f"| {a['name']} | {a['observation']} | {k / len(t):.0%} "
-                     f"({lo:.0%}-{hi:.0%}) | {mean} | {paired(t, refs[BEST])} | "
+                     f"({lo:.0%}-{hi:.0%}) | {mean} | {paired(t, refs[BEST], interval=True)} | "
                      f"{paired(t, refs[LAW])} | {paired(t, refs['middle of the box'])} | "
                      f"{cpu} |")
     return "\n".join(lines)
