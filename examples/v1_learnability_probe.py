@@ -3,6 +3,7 @@
     .venv/bin/python examples/v1_learnability_probe.py --robots 25            # about 6 CPU-minutes
     .venv/bin/python examples/v1_learnability_probe.py --robots 100           # about 12
     .venv/bin/python examples/v1_learnability_probe.py --robots 25 --distill  # about 25, 2 cores
+    .venv/bin/python examples/v1_learnability_probe.py --robots 25 --figure   # seconds
     .venv/bin/python examples/v1_learnability_probe.py --quick                # seconds, in runs/
 
 The lookahead (:class:`~sb3_flocking.envs.lookahead.Lookahead`) flocks v1's swarms in two
@@ -33,14 +34,20 @@ value of those choices is a function of the state that it can learn. Three measu
    (then the best constant gains) on the 100 held-out swarms of the agents, beside the
    lookahead restricted the same way (``results/v1/lookahead_n25_d0-6.json``).
 
-Writes docs/data/v1_learnability_n<N>.md, and with ``--distill`` docs/data/v1_distill_n25.md
-and results/v1/distill_n25.json.
+``--figure`` draws what the sensitivity means for one swarm: each of the first
+``FIGURE_SWARMS`` held-out swarms and its twin, every robot moved by ``FIGURE_MOVE`` at the
+start, under the best constant gains and the very same noise; the pair whose times differ
+most, as frame strips with both polarisations.
+
+Writes docs/data/v1_learnability_n<N>.md, with ``--distill`` docs/data/v1_distill_n25.md and
+results/v1/distill_n25.json, with ``--figure`` docs/figures/v1_chaos_n<N>.png.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -50,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_flocking import FlockConfig
+from sb3_flocking.criterion import CRITERION
 from sb3_flocking.envs.actions import ACTION_HIGH, COLLECTIVE
 from sb3_flocking.envs.batch_rollout import run_constant_gains, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
@@ -75,6 +83,9 @@ PERTURBATIONS = (
     ("each position, Gaussian per coordinate", "position", 0.01),
 )
 EPOCHS, BATCH, LR = 60, 64, 1e-3
+#: The figure of ``--figure``: the held-out swarms it picks from, the move of every robot
+#: and the frames of each strip.
+FIGURE_SWARMS, FIGURE_MOVE, FIGURE_FRAMES, FRAME_SIZE = 20, 0.001, 6, 200
 
 
 def env_config(n: int) -> FlockConfig:
@@ -162,6 +173,79 @@ def sensitivity(controller: Lookahead, config: FlockConfig, base: np.ndarray, n_
             if progress:
                 print(lines[-1], file=sys.stderr, flush=True)
     return "\n".join(lines) + "\n"
+
+
+def twins(config: FlockConfig, base: np.ndarray, seed: int, move: float, steps: int,
+          every: int | None = None) -> tuple[list[float], np.ndarray, list[list[np.ndarray]]]:
+    """Swarm ``seed`` and its twin, every robot moved by ``move`` (Gaussian per coordinate,
+    generator 0) at the start, under the base gains and the very same noise: both times to
+    flock, both polarisations after every decision (2, steps), and with ``every`` a frame
+    of each every ``every`` decisions."""
+    from sb3_flocking.envs.rendering import FrameRenderer
+
+    pair = [seeded_batch(config, [seed], track_shape=True) for _ in range(2)]
+    z, h = pair[1][0].z.copy(), pair[1][0].headings.copy()
+    z, h = perturb(z[None], h[None], "position", move, np.random.default_rng(0))
+    pair[1][0].load_states(z.ravel(), h.ravel())
+    renderer = FrameRenderer(FRAME_SIZE, config) if every else None
+    frames: list[list[np.ndarray]] = [[], []]
+    phi = np.zeros((2, steps))
+    g = base[None]
+    for t in range(steps):
+        for i, (batch, rngs) in enumerate(pair):
+            if renderer is not None and t % every == 0 and len(frames[i]) < FIGURE_FRAMES:
+                frames[i].append(renderer.draw(batch.positions, batch.headings,
+                                               batch.swarm_links(0)[0], batch.caption(0)))
+            phi[i, t] = batch.step(batch.robot_gains(g), rngs).polarisation[0]
+    return [float(b.time_to_flock(0)) for b, _ in pair], phi, frames
+
+
+def chaos_figure(config: FlockConfig, base: np.ndarray, steps: int, path: Path) -> str:
+    """Frames of the held-out swarm (of the first FIGURE_SWARMS) whose time moves most when
+    every robot moves by FIGURE_MOVE, and of its twin, with both polarisations."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seeds = range(HELD_OUT_SEED, HELD_OUT_SEED + FIGURE_SWARMS)
+    never = steps * config.time_per_step
+    gap = {s: abs(np.subtract(*[never if t < 0 else t for t in twins(config, base, s,
+                                                                     FIGURE_MOVE, steps)[0]]))
+           for s in seeds}
+    seed = max(gap, key=gap.get)
+    times, _, _ = twins(config, base, seed, FIGURE_MOVE, steps)
+    last = max(never if t < 0 else t for t in times) / config.time_per_step
+    every = max(1, int(math.ceil(last / (FIGURE_FRAMES - 1))))
+    times, phi, frames = twins(config, base, seed, FIGURE_MOVE, steps, every)
+    names = ["the swarm", f"every robot moved by {FIGURE_MOVE:g}"]
+    fig = plt.figure(figsize=(1.6 * FIGURE_FRAMES, 1.6 * 2 + 2.2))
+    grid = fig.add_gridspec(3, FIGURE_FRAMES, height_ratios=[1.0, 1.0, 1.1])
+    for r, row in enumerate(frames):
+        for c, frame in enumerate(row):
+            ax = fig.add_subplot(grid[r, c])
+            ax.imshow(frame)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c == 0:
+                ax.set_ylabel(f"{names[r]}\nswarm {seed:,}", fontsize=8)
+    ax = fig.add_subplot(grid[2, :])
+    t = np.arange(1, steps + 1) * config.time_per_step
+    for name, p, tf in zip(names, phi, times):
+        ax.plot(t, p, label=f"{name}: " + ("never flocks" if tf < 0 else f"flocks at {tf:.0f}"))
+    ax.axhline(CRITERION.polarisation, color="grey", lw=0.8)
+    ax.set_xlim(0, min(never, (last + 10) * config.time_per_step))
+    ax.set_xlabel("simulated time")
+    ax.set_ylabel("polarisation")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    moved = sum(v > 0 for v in gap.values())
+    return (f"Swarm {seed:,} flocks at {times[0]:.0f} and its twin at {times[1]:.0f}; "
+            f"{moved} of the first {FIGURE_SWARMS} held-out swarms flock at another time "
+            f"when every robot is moved by {FIGURE_MOVE:g}.")
 
 
 # ---------------------------------------------------------------- distillation
@@ -328,6 +412,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, choices=sorted(ENV_OF), default=25)
     ap.add_argument("--distill", action="store_true", help="part 3 (see the docstring)")
+    ap.add_argument("--figure", action="store_true",
+                    help="docs/figures/v1_chaos_n<N>.png: a swarm and its twin moved by 0.001")
     ap.add_argument("--jobs", type=int, default=2, help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
@@ -343,6 +429,10 @@ def main(argv: list[str] | None = None) -> int:
                                samples=2)
         n_states, swarms, epochs, held_out, steps = 3, 20, 1, 3, 20
     t0 = time.process_time()
+    if args.figure:
+        figures = ROOT / "docs" / "figures" if not args.quick else data
+        print(chaos_figure(config, base, steps, figures / f"v1_chaos_n{n}.png"))
+        return 0
     if args.distill:
         table = distill(n, controller, base, swarms, epochs, args.jobs, held_out,
                         results / f"distill_n{n}.json")
