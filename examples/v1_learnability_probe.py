@@ -248,6 +248,44 @@ def chaos_figure(config: FlockConfig, base: np.ndarray, steps: int, path: Path) 
             f"when every robot is moved by {FIGURE_MOVE:g}.")
 
 
+def divergence(config: FlockConfig, base: np.ndarray, seeds: list[int], move: float,
+               steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The swarms of ``seeds`` and their twins (every robot moved by ``move`` at the start, as
+    :func:`twins`), under the base gains and the very same noise: the RMS difference of the
+    twins' headings after every decision, (steps, B), and both times to flock, (2, B)."""
+    pair = [seeded_batch(config, seeds, track_shape=True) for _ in range(2)]
+    B = len(seeds)
+    z, h = pair[1][0].z.reshape(B, -1), pair[1][0].headings.reshape(B, -1)
+    z, h = perturb(z, h, "position", move, np.random.default_rng(0))
+    pair[1][0].load_states(z.ravel(), h.ravel())
+    g = np.tile(base, (B, 1))
+    gap = np.zeros((steps, B))
+    for t in range(steps):
+        for batch, rngs in pair:
+            batch.step(batch.robot_gains(g), rngs)
+        d = np.angle(np.exp(1j * (pair[0][0].headings - pair[1][0].headings)))
+        gap[t] = np.sqrt((d.reshape(B, -1) ** 2).mean(axis=1))
+    return gap, np.array([[b.time_to_flock(i) for i in range(B)] for b, _ in pair], float)
+
+
+def divergence_table(config: FlockConfig, base: np.ndarray, steps: int) -> str:
+    """How fast twins part, for moves from 1e-3 to 1e-9 and at half the time step."""
+    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + FIGURE_SWARMS))
+    at = [t for t in (1, 5, 10, 20, 40) if t <= steps]
+    lines = ["| time step | move | " + " | ".join(f"heading gap at t = {t * 10}" for t in at)
+             + " | growth per 10 time units, t = 10-50 | swarms flocking at another time |",
+             "|---|---|" + "---|" * (len(at) + 2)]
+    for dt in (config.dt, config.dt / 2):
+        c = replace(config, dt=dt)
+        for move in (1e-3, 1e-6, 1e-9):
+            gap, times = divergence(c, base, seeds, move, steps)
+            geo = np.exp(np.log(np.maximum(gap, 1e-300)).mean(axis=1))  # geometric mean
+            rate = (geo[min(4, steps - 1)] / geo[0]) ** (1 / max(1, min(4, steps - 1)))
+            lines.append(f"| {dt:g} | {move:g} | " + " | ".join(f"{geo[t - 1]:.1e}" for t in at)
+                         + f" | x{rate:.1f} | {(times[0] != times[1]).sum()} of {len(seeds)} |")
+    return "\n".join(lines) + "\n"
+
+
 # ---------------------------------------------------------------- distillation
 
 def _demos(args: tuple[int, list[int], dict]) -> dict[str, np.ndarray]:
@@ -432,6 +470,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.figure:
         figures = ROOT / "docs" / "figures" if not args.quick else data
         print(chaos_figure(config, base, steps, figures / f"v1_chaos_n{n}.png"))
+        table = (f"{ENV_OF[n]}: the first {FIGURE_SWARMS} held-out swarms and their twins, "
+                 "every robot moved by the given amount at the start (Gaussian per "
+                 "coordinate), under the best constant gains and the very same noise; the "
+                 "twins' RMS heading difference in radians (geometric mean over the swarms) "
+                 "after t time units, at v1's time step and at half of it.\n\n"
+                 + divergence_table(config, base, steps))
+        (data / f"v1_divergence_n{n}.md").write_text(table)
+        print(table)
         return 0
     if args.distill:
         table = distill(n, controller, base, swarms, epochs, args.jobs, held_out,
