@@ -111,7 +111,8 @@ def chaos(config: FlockConfig, base: np.ndarray, seeds: list[int], steps: int) -
              "|---|---|---|---|---|"]
     for name, row in zip(names, t):
         moved = np.flatnonzero(row != t[0])
-        big = np.abs(np.where(row < 0, steps * 10, row) - np.where(t[0] < 0, steps * 10, t[0]))
+        never = steps * config.time_per_step  # an episode that does not flock: its length
+        big = np.abs(np.where(row < 0, never, row) - np.where(t[0] < 0, never, t[0]))
         lines.append(f"| {name} | {(row >= 0).sum()} | {row[row >= 0].mean():.1f} | "
                      f"{len(moved)} | {big.max():.0f} |")
     return "\n".join(lines) + "\n"
@@ -129,6 +130,7 @@ def states_at(config: FlockConfig, base: np.ndarray, seeds: list[int], t: int
 
 def perturb(z: np.ndarray, h: np.ndarray, what: str, size: float,
             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """States (B, n) moved as a row of PERTURBATIONS says (``"noise"``: unchanged)."""
     if what == "rigid":
         c = z.mean(axis=1, keepdims=True)
         z, h = c + (z - c) * np.exp(1j * size), h + size
