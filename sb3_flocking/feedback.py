@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,8 +120,8 @@ class LawSearch:
     :param episodes: training episodes run.
     """
 
-    law: FeedbackLaw
-    best: tuple[FeedbackLaw, float]
+    law: Any  # a FeedbackLaw, or a LocalFeedbackLaw of search_local_law
+    best: tuple[Any, float]
     costs: tuple[float, ...]
     episodes: int
 
@@ -140,19 +140,30 @@ def search_feedback_law(
 
     :param log: called with one line per generation, if given.
     """
+    return cma_search(lambda w, env=None: FeedbackLaw(w, env=env),
+                      np.zeros((3, len(FEATURES))), config, seeds, generations, popsize, seed,
+                      episode_steps, log, "search_feedback_law")
+
+
+def cma_search(make: Callable[..., Any], x0: np.ndarray, config: FlockConfig,
+               seeds: Sequence[int], generations: int, popsize: int, seed: int,
+               episode_steps: int, log: Any, caller: str) -> LawSearch:
+    """The CMA-ES loop of both laws' searches: ``make(W, env=...)`` builds a law of weights
+    W (the shape of ``x0``, the start), scored by :func:`time_to_flock_cost` of its
+    ``rollout`` on ``seeds``; ``caller`` names the search in its error message."""
     import cma  # the ``results`` extra
 
     seeds = [int(s) for s in seeds]
     if not seeds or generations < 1 or popsize < 2:
-        raise ValueError("search_feedback_law needs seeds, generations >= 1 and popsize >= 2")
-    es = cma.CMAEvolutionStrategy([0.0] * 3 * len(FEATURES), 1.0,
+        raise ValueError(f"{caller} needs seeds, generations >= 1 and popsize >= 2")
+    shape = np.shape(x0)
+    es = cma.CMAEvolutionStrategy(np.ravel(x0).tolist(), 1.0,
                                   {"popsize": popsize, "seed": seed + 1, "verbose": -9})
-    shape = (3, len(FEATURES))
-    best: tuple[np.ndarray, float] = (np.zeros(shape), float("inf"))
+    best: tuple[np.ndarray, float] = (np.asarray(x0, dtype=float), float("inf"))
     costs = []
     for g in range(generations):
         xs = es.ask()
-        vals = [time_to_flock_cost(FeedbackLaw(np.reshape(x, shape)).rollout(
+        vals = [time_to_flock_cost(make(np.reshape(x, shape)).rollout(
             config, seeds, episode_steps), episode_steps * config.time_per_step)
             for x in xs]
         es.tell(xs, vals)
@@ -164,8 +175,8 @@ def search_feedback_law(
             log(f"generation {g + 1}/{generations}: best {vals[i]:.1f}, so far {best[1]:.1f}")
     env = config.to_dict()
     return LawSearch(
-        law=FeedbackLaw(np.reshape(es.result.xfavorite, shape), env=env),
-        best=(FeedbackLaw(best[0], env=env), best[1]),
+        law=make(np.reshape(es.result.xfavorite, shape), env=env),
+        best=(make(best[0], env=env), best[1]),
         costs=tuple(costs),
         episodes=generations * popsize * len(seeds),
     )

@@ -26,7 +26,7 @@ LAYERS: dict[str, int] = {
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
     "runfiles": 4, "noise": 4, "zoo": 4, "hyperparams": 4, "hyperparams.__main__": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "feedback": 5, "sweep": 5,
-    "selection": 5,
+    "selection": 5, "local_feedback": 5,
     "sweep.scoring": 5, "sweep.storage": 5, "sweep.worker": 5, "sweep.tables": 5,
     "cli": 6, "cli.options": 6, "cli.commands": 6, "cli.__main__": 6,
     "": 6,  # "" is the package's __init__
@@ -36,7 +36,7 @@ _SWEEP = {"ddpg", "training", "evaluation"}
 ORCHESTRATION = {
     "ddpg": set(), "training": {"ddpg", "selection"}, "evaluation": set(), "baselines": set(),
     "selection": {"evaluation"},
-    "feedback": set(),
+    "feedback": set(), "local_feedback": {"feedback"},
     "sweep": _SWEEP, "sweep.scoring": _SWEEP, "sweep.storage": set(),
     "sweep.tables": {"sweep.storage"}, "sweep.worker": _SWEEP | {"sweep.scoring", "sweep.storage",
                                                                   "sweep.tables"},

@@ -20,7 +20,7 @@ from ..settings import TRAIN
 from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
-from .episodes import EpisodeResult, run_batch
+from .episodes import BatchEpisodes, EpisodeResult, run_batch
 
 
 @dataclass(frozen=True)
@@ -156,16 +156,44 @@ def run_closed_loop(
         order[:] = m.polarisation, m.mean_strain, m.alignment
         return m.reward, m.diverged, {key: getattr(m, key) for key in _FINAL_KEYS}
 
-    done = run_batch(step, B, episode_steps)
-    total, length, last = done.returns, done.length, done.last
+    return _result(batch, seeds, run_batch(step, B, episode_steps))
+
+
+#: Actions that look at the whole state: ``policy(t, batch)`` gives the (B, action size)
+#: actions of step t, in ``config``'s action mode, from the batch as it stands.
+StatePolicy = Callable[[int, SwarmBatch], np.ndarray]
+
+
+def run_state_feedback(
+    config: FlockConfig,
+    policy: StatePolicy,
+    seeds: list[int] | np.ndarray,
+    episode_steps: int = TRAIN.episode_steps,
+) -> RolloutResult:
+    """As :func:`run_closed_loop`, with actions (per robot in the individual mode) from every
+    robot's state: ``policy`` reads the batch (headings, positions, links) before each step."""
+    seeds = [int(s) for s in seeds]
+    B = len(seeds)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
+    shape = (B, config.actions.size(config.n_robots))
+
+    def step(t: int, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        m = batch.step(batch.robot_gains(batch.check_action(policy(t, batch), shape)), rngs)
+        return m.reward, m.diverged, {key: getattr(m, key) for key in _FINAL_KEYS}
+
+    return _result(batch, seeds, run_batch(step, B, episode_steps))
+
+
+def _result(batch: SwarmBatch, seeds: list[int], done: BatchEpisodes) -> RolloutResult:
+    B, last = len(seeds), done.last
     return RolloutResult(
-        episode_return=total,
+        episode_return=done.returns,
         final_global_force=last["global_force"],
         final_alignment=last["alignment"],
         final_polarisation=last["polarisation"],
         final_mean_strain=last["mean_strain"],
         time_to_flock=np.array([batch.time_to_flock(b) for b in range(B)]),
-        length=length,
+        length=done.length,
         diverged=last["diverged"],
         seeds=np.array(seeds, dtype=np.int64),
         time_to_flock_shape=np.array([batch.time_to_flock(b, shape=True) for b in range(B)]),

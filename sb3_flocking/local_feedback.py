@@ -1,0 +1,159 @@
+"""Gains per robot without deep RL: a local feedback law of each robot's alignment, by CMA-ES.
+
+The individual mode's counterpart of :class:`~sb3_flocking.feedback.FeedbackLaw`. Robot i's
+gains are
+
+    (k_i, beta_i, alpha_i) = high * sigmoid(W @ f_i),
+    f_i = [1, phi, phi_i, cos(theta_i - Theta), cos(theta_i - Theta_i)]
+
+with phi the swarm's polarisation and Theta its mean heading, phi_i and Theta_i the
+polarisation and mean heading of robot i with its linked neighbours (the sheet's springs),
+``high`` the top of the action box and W a 3 x 5 matrix: 15 numbers, the same for every
+robot (docs/v1_agents.md, "A local feedback law"). It reads every robot's heading and the
+links, all of which the observation grid shows; it does not simulate the swarm.
+:func:`search_local_law` finds W by CMA-ES on training seeds, each candidate scored as the
+collective law is (:func:`~sb3_flocking.feedback.time_to_flock_cost`).
+
+Numpy only (``cma`` is imported on use, the ``results`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .envs.actions import ACTION_HIGH, INDIVIDUAL
+from .envs.batch_rollout import RolloutResult, run_state_feedback
+from .envs.config import FlockConfig
+from .envs.core import SwarmBatch
+from .feedback import LawSearch, cma_search
+from .settings import TRAIN
+
+#: The law's inputs per robot, in order.
+LOCAL_FEATURES: tuple[str, ...] = ("bias", "polarisation", "local polarisation",
+                                   "alignment with the swarm", "alignment with the neighbours")
+
+
+def local_features(headings: np.ndarray, links: np.ndarray, n_swarms: int) -> np.ndarray:
+    """(B * n, 5): each robot's :data:`LOCAL_FEATURES`, from the (B * n,) headings of
+    ``n_swarms`` swarms of n robots each (swarm by swarm) and their (M, 2) links on those
+    flat indices. A robot's neighbourhood is itself and the robots it is linked to."""
+    headings = np.asarray(headings, dtype=np.float64)
+    links = np.asarray(links).reshape(-1, 2)
+    if headings.ndim != 1 or n_swarms < 1 or headings.size % n_swarms:
+        raise ValueError(f"headings must be (n_swarms * n,) with n_swarms={n_swarms}, got "
+                         f"{headings.shape}")
+    if links.size and (links.min() < 0 or links.max() >= headings.size):
+        raise ValueError(f"links must index the {headings.size} robots, got indices "
+                         f"{links.min()} to {links.max()}")
+    n = headings.size // n_swarms
+    u = np.exp(1j * headings)
+    near = u.copy()  # each robot's own heading and its neighbours'
+    np.add.at(near, links[:, 0], u[links[:, 1]])
+    np.add.at(near, links[:, 1], u[links[:, 0]])
+    count = 1.0 + np.bincount(links.ravel(), minlength=headings.size)
+    mean = np.repeat(u.reshape(n_swarms, n).mean(axis=1), n)
+    return np.stack([np.ones(headings.size), np.abs(mean), np.abs(near) / count,
+                     np.cos(headings - np.angle(mean)), np.cos(headings - np.angle(near))],
+                    axis=1)
+
+
+@dataclass(frozen=True)
+class LocalFeedbackLaw:
+    """Gains per robot as a function of its alignment (see the module docstring).
+
+    :param weights: W, 3 rows (k, beta, alpha) of :data:`LOCAL_FEATURES` weights.
+    :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    env: dict[str, Any] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weights, dtype=np.float64)
+        if w.shape != (3, len(LOCAL_FEATURES)) or not np.isfinite(w).all():
+            raise ValueError(f"weights must be 3 rows of {len(LOCAL_FEATURES)} finite numbers "
+                             f"({', '.join(LOCAL_FEATURES)}), got shape {w.shape}")
+        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
+
+    @classmethod
+    def constant(cls, gains: Sequence[float], margin: float = 0.02) -> LocalFeedbackLaw:
+        """The law that gives every robot ``gains`` (each moved ``margin`` of the box inside
+        it, where a sigmoid reaches): a search's start."""
+        high = np.asarray(ACTION_HIGH)
+        frac = np.clip(np.asarray(gains, dtype=np.float64) / high, margin, 1 - margin)
+        w = np.zeros((3, len(LOCAL_FEATURES)))
+        w[:, 0] = np.log(frac / (1 - frac))
+        return cls(w)
+
+    def gains(self, features: np.ndarray) -> np.ndarray:
+        """(R, 3) gains (k, beta, alpha) inside the action box, from (R, 5) features."""
+        z = np.asarray(features, dtype=np.float64) @ np.asarray(self.weights).T
+        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+
+    def act_batch(self, batch: SwarmBatch) -> np.ndarray:
+        """(B, 3n) individual actions (robot-major) of every swarm of ``batch``."""
+        f = local_features(batch.headings, batch.topology.links, batch.n_swarms)
+        return self.gains(f).reshape(batch.n_swarms, -1)
+
+    def act(self, env: Any) -> np.ndarray:
+        """The individual action for an env's swarm as it stands (``env.unwrapped``'s
+        ``headings`` and ``links``), float32 as its action space."""
+        e = getattr(env, "unwrapped", env)
+        return self.gains(local_features(e.headings, e.links, 1)).ravel().astype(np.float32)
+
+    def rollout(self, config: FlockConfig, seeds: Sequence[int],
+                episode_steps: int = TRAIN.episode_steps) -> RolloutResult:
+        """The law's episodes on ``seeds`` in the individual mode of ``config``, all at once
+        in the batched core (float32 actions, as the env's action space)."""
+        config = replace(config, action_mode=INDIVIDUAL.name)
+        return run_state_feedback(
+            config, lambda t, batch: self.act_batch(batch).astype(np.float32), seeds,
+            episode_steps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"features": list(LOCAL_FEATURES), "weights": [list(r) for r in self.weights],
+                "env": self.env}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> LocalFeedbackLaw:
+        if list(d.get("features", LOCAL_FEATURES)) != list(LOCAL_FEATURES):
+            raise ValueError(f"a law of features {d.get('features')}; this version reads "
+                             f"{list(LOCAL_FEATURES)}")
+        return cls(weights=tuple(tuple(r) for r in d["weights"]), env=d.get("env"))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> LocalFeedbackLaw:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def search_local_law(
+    config: FlockConfig,
+    seeds: Sequence[int],
+    start: LocalFeedbackLaw | None = None,
+    generations: int = 40,
+    popsize: int = 12,
+    seed: int = 0,
+    episode_steps: int = TRAIN.episode_steps,
+    log: Any = None,
+) -> LawSearch:
+    """CMA-ES over W (step size 1) from ``start`` (None: W = 0, the middle of the box), each
+    candidate run on every seed of ``seeds`` (training seeds: keep the evaluation's apart);
+    a :class:`~sb3_flocking.feedback.LawSearch` of local laws.
+
+    :param log: called with one line per generation, if given.
+    """
+    x0 = np.zeros((3, len(LOCAL_FEATURES))) if start is None else np.asarray(start.weights)
+    return cma_search(lambda w, env=None: LocalFeedbackLaw(w, env=env), x0, config, seeds,
+                      generations, popsize, seed, episode_steps, log, "search_local_law")
