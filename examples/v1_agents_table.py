@@ -9,9 +9,11 @@ baselines that ``examples/v1_baselines.py`` found (results/v1/baselines_n<N>.jso
 are run again here on the same held-out swarms (seconds), so that every ratio is paired:
 this row's mean time to flock over the other row's, on the swarms where both flocked (their
 number in brackets; against the best constant gains with the 95 % interval of a paired
-bootstrap over those swarms, which says whether a row is faster or slower than them). The agents are not trained again. The lookahead controller's row
+bootstrap over those swarms, which says whether a row is faster or slower than them). The
+agents are not trained again. The lookahead controller's row
 (``examples/v1_lookahead.py``, a policy that simulates the swarm; 3 to 15 CPU-minutes) is read
-from its run's file, results/v1/lookahead_n<N>.json, on the same swarms.
+from its run's file, results/v1/lookahead_n<N>.json, on the same swarms, and so is the local
+feedback law's (``examples/v1_local_law.py``, gains per robot; results/v1/local_law.json).
 """
 
 from __future__ import annotations
@@ -103,14 +105,15 @@ def table(n: int) -> str:
     refs = references(n, seeds)
     rows = agents + [{"name": name, "observation": "order" if name == LAW else "none (open loop)",
                       "t": t, "cpu_min": math.nan} for name, t in refs.items()]
-    rows += lookahead_row(n, seeds)
+    rows += local_law_row(n, seeds) + lookahead_row(n, seeds)
     lines = [f"{ENV_OF[n]}, {len(seeds)} held-out swarms (seeds {seeds[0]:,}-{seeds[-1]:,}), "
              f"{EPISODE_STEPS[ENV_OF[n]]} decisions of 10 time units, flocked by v1's "
              "criterion. Time: mean time to flock in time units over the flocked swarms; "
              "x: this row's mean time over the other's, on the swarms where both flocked "
              "(their number; against the best constant gains with its 95 % paired bootstrap "
              "interval). The baselines are run again here on the same swarms; the "
-             f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json.",
+             f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json, and the "
+             "local law's from results/v1/local_law.json.",
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]
@@ -137,6 +140,20 @@ def lookahead_row(n: int, seeds: list[int]) -> list[dict]:
     return [{"name": "lookahead (simulates the swarm, `examples/v1_lookahead.py`)",
              "observation": "the state", "t": np.array(run["time_to_flock"], float),
              "cpu_min": math.nan}]
+
+
+def local_law_row(n: int, seeds: list[int]) -> list[dict]:
+    """The local feedback law's row (``examples/v1_local_law.py``, gains per robot; searched at
+    N = 25) from its committed run, if there is one (on ``seeds``)."""
+    path = ROOT / "results" / "v1" / "local_law.json"
+    if not path.is_file():
+        return []
+    run = json.loads(path.read_text())
+    if run["seeds"] != seeds:
+        raise ValueError(f"{path} ran on other swarms than the agents'")
+    return [{"name": "local feedback law (per robot, CMA-ES at N = 25, "
+                     "`examples/v1_local_law.py`)", "observation": "each robot's alignment",
+             "t": np.array(run[f"n{n}"]["local_law"], float), "cpu_min": math.nan}]
 
 
 def write_table(root: Path = ROOT) -> None:

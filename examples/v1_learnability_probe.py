@@ -170,7 +170,8 @@ def sensitivity(controller: Lookahead, config: FlockConfig, base: np.ndarray, n_
             c1, c2 = s1 - s1.mean(1, keepdims=True), s2 - s2.mean(1, keepdims=True)
             room = (s2.max(axis=1) - s2[:, ib]).mean()
             kept = f"{(s2[r, a1] - s2[:, ib]).mean() / room:.2f}" if room > 0 else "-"
-            lines.append(f"| {t} | {name} | {size:g} | {np.corrcoef(c1.ravel(), c2.ravel())[0, 1]:.2f} "
+            corr = np.corrcoef(c1.ravel(), c2.ravel())[0, 1]
+            lines.append(f"| {t} | {name} | {size:g} | {corr:.2f} "
                          f"| {(s2.argmax(axis=1) == a1).mean():.2f} | {kept} |")
             if progress:
                 print(lines[-1], file=sys.stderr, flush=True)
@@ -407,10 +408,12 @@ def distill(n: int, controller: Lookahead, base: np.ndarray, swarms: int, epochs
         rows.append({"name": name, "regret_train": tr, "regret_val": vr,
                      "flocked": int((t >= 0).sum()), "swarms": len(t),
                      "time_to_flock": float(t[t >= 0].mean()),
-                     "x_best_constant": float(t[ok].mean() / t_base[ok].mean()), "both": int(ok.sum())})
+                     "x_best_constant": float(t[ok].mean() / t_base[ok].mean()),
+                     "both": int(ok.sum())})
 
     every = lambda idx, k: np.full(len(idx), k)  # noqa: E731
-    held("the best constant gains", t_base, regret(every(train, ib), train), regret(every(va, ib), va))
+    held("the best constant gains", t_base, regret(every(train, ib), train),
+         regret(every(va, ib), va))
     if reference.is_file() and held_out == HELD_OUT_EPISODES:
         ref = json.loads(reference.read_text())
         held("the lookahead, choosing in decisions 0-5", np.array(ref["time_to_flock"], float),
@@ -444,7 +447,8 @@ def distill(n: int, controller: Lookahead, base: np.ndarray, swarms: int, epochs
                      f"({r['both']}) |")
     if out_json is not None:
         out_json.write_text(json.dumps({"rows": rows, "swarms": swarms, "epochs": epochs,
-                                        "collect_wall_s": collect_s, "regret_random_val": rand}, indent=1) + "\n")
+                                        "collect_wall_s": collect_s,
+                                        "regret_random_val": rand}, indent=1) + "\n")
     return "\n".join(lines) + "\n"
 
 
@@ -487,8 +491,9 @@ def main(argv: list[str] | None = None) -> int:
         (data / f"v1_distill_n{n}.md").write_text(table)
     else:
         seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + held_out))
-        table = (f"{ENV_OF[n]}. Chaos: the {held_out} held-out swarms (seeds {HELD_OUT_SEED:,}-) under "
-                 "constant gains.\n\n" + chaos(config, base, seeds, steps) +
+        table = (f"{ENV_OF[n]}. Chaos: the {held_out} held-out swarms (seeds "
+                 f"{HELD_OUT_SEED:,}-) under constant gains.\n\n"
+                 + chaos(config, base, seeds, steps) +
                  f"\nSensitivity: {n_states} states at each decision (seeds {STATE_SEED:,}-, the "
                  "best constant gains until then), scored by the lookahead.\n\n" +
                  sensitivity(controller, config, base, n_states))
