@@ -21,6 +21,7 @@ import gymnasium as gym
 import sb3_flocking  # noqa: F401
 from sb3_flocking.ddpg import paper_ddpg
 from sb3_flocking.local_feedback import LocalFeedbackLaw
+from sb3_flocking.runfiles import save_small_model
 from sb3_flocking.selection import SelectBest
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -49,9 +50,9 @@ for epoch in range(40):
         b = perm[i:i + 64]
         loss = ((model.actor(X[b]) - Y[b]) ** 2).mean()
         opt.zero_grad(); loss.backward(); opt.step()
-    losses.append(float(loss))
+    losses.append(float(loss.detach()))
 model.actor_target.load_state_dict(model.actor.state_dict())
-model.save(OUT / "cloned.zip", exclude=["replay_buffer"])
+save_small_model(model, OUT / "cloned.zip")  # no replay buffer or optimiser state
 
 def evaluate(path):
     cmd = [str(Path(sys.executable).parent / "sb3-flocking"), "evaluate", str(path), "--seed",
