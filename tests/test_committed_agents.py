@@ -27,7 +27,8 @@ TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_
         # its shared draw pink, with the recipe's per-robot part (0.1 in the individual mode)
         "pink": {"noise": "pink", "noise_sigma": 0.3, "noise_robot_sigma": RECIPE_VALUE},
         "nstep10": {"n_steps": 10},  # n-step returns
-        "long": {"total_steps": 120_000}}  # twice the recipe's training
+        "long": {"total_steps": 120_000},  # twice the recipe's training
+        "robotsigma03": {"noise_robot_sigma": 0.3}}  # the per-robot part of the noise at 0.3
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
