@@ -30,7 +30,9 @@ th.manual_seed(0)
 t0 = time.process_time()
 law = LocalFeedbackLaw.from_dict(json.loads((ROOT / "results/v1/local_law.json").read_text())["law"])
 env = gym.make(ENV)
-model = DDPG.load(OUT / "cloned.zip", env=sb3_flocking.ddpg.paper_ddpg(ENV, seed=0).get_env())
+recipe = sb3_flocking.ddpg.paper_ddpg(ENV, seed=0)
+model = DDPG.load(OUT / "cloned.zip", env=recipe.get_env())
+model.action_noise = recipe.action_noise  # a small model file keeps no noise: the recipe's
 obs_l, act_l = [], []
 for s in range(8_000_000, 8_000_300):  # the observations that cloned it
     obs, _ = env.reset(seed=s)
