@@ -25,7 +25,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -42,23 +42,56 @@ FEATURES: tuple[str, ...] = ("bias", "polarisation", "strain", "alignment")
 UNFLOCKED_COST = 1.5
 
 
+class WeightedLaw:
+    """What both feedback laws share: W, 3 rows (k, beta, alpha) of weights over the law's
+    ``FEATURE_NAMES``, checked on construction, and the law's file (``to_dict``, ``save``,
+    ``load``). A subclass is a frozen dataclass of ``weights`` and ``env``."""
+
+    FEATURE_NAMES: ClassVar[tuple[str, ...]] = ()
+    weights: tuple[tuple[float, ...], ...]
+    env: dict[str, Any] | None
+
+    def __post_init__(self) -> None:
+        names = self.FEATURE_NAMES
+        w = np.asarray(self.weights, dtype=np.float64)
+        if w.shape != (3, len(names)) or not np.isfinite(w).all():
+            raise ValueError(f"weights must be 3 rows of {len(names)} finite numbers "
+                             f"({', '.join(names)}), got shape {w.shape}")
+        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"features": list(self.FEATURE_NAMES),
+                "weights": [list(r) for r in self.weights], "env": self.env}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Any:
+        names = list(cls.FEATURE_NAMES)
+        if list(d.get("features", names)) != names:
+            raise ValueError(f"a law of features {d.get('features')}; this version reads "
+                             f"{names}")
+        return cls(weights=tuple(tuple(r) for r in d["weights"]), env=d.get("env"))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Any:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
 @dataclass(frozen=True)
-class FeedbackLaw:
+class FeedbackLaw(WeightedLaw):
     """Shared gains as a function of the swarm's order (see the module docstring).
 
     :param weights: W, 3 rows (k, beta, alpha) of :data:`FEATURES` weights.
     :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
     """
 
+    FEATURE_NAMES: ClassVar[tuple[str, ...]] = FEATURES
     weights: tuple[tuple[float, ...], ...]
     env: dict[str, Any] | None = field(default=None, compare=False)
-
-    def __post_init__(self) -> None:
-        w = np.asarray(self.weights, dtype=np.float64)
-        if w.shape != (3, len(FEATURES)) or not np.isfinite(w).all():
-            raise ValueError(f"weights must be 3 rows of {len(FEATURES)} finite numbers "
-                             f"({', '.join(FEATURES)}), got shape {w.shape}")
-        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
 
     def gains(self, polarisation: np.ndarray, mean_strain: np.ndarray,
               alignment: np.ndarray) -> np.ndarray:
@@ -79,26 +112,6 @@ class FeedbackLaw:
         return run_closed_loop(
             config, lambda t, phi, s, psi: self.gains(phi, s, psi).astype(np.float32), seeds,
             episode_steps)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"features": list(FEATURES), "weights": [list(r) for r in self.weights],
-                "env": self.env}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> FeedbackLaw:
-        if list(d.get("features", FEATURES)) != list(FEATURES):
-            raise ValueError(f"a law of features {d.get('features')}; this version reads "
-                             f"{list(FEATURES)}")
-        return cls(weights=tuple(tuple(r) for r in d["weights"]), env=d.get("env"))
-
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> FeedbackLaw:
-        return cls.from_dict(json.loads(Path(path).read_text()))
 
 
 def time_to_flock_cost(result: RolloutResult, episode_time: float) -> float:

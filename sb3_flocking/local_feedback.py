@@ -19,12 +19,9 @@ Numpy only (``cma`` is imported on use, the ``results`` extra).
 
 from __future__ import annotations
 
-import json
-import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -32,7 +29,7 @@ from .envs.actions import ACTION_HIGH, INDIVIDUAL
 from .envs.batch_rollout import RolloutResult, run_state_feedback
 from .envs.config import FlockConfig
 from .envs.core import SwarmBatch
-from .feedback import LawSearch, cma_search
+from .feedback import LawSearch, WeightedLaw, cma_search
 from .settings import TRAIN
 
 #: The law's inputs per robot, in order.
@@ -65,22 +62,16 @@ def local_features(headings: np.ndarray, links: np.ndarray, n_swarms: int) -> np
 
 
 @dataclass(frozen=True)
-class LocalFeedbackLaw:
+class LocalFeedbackLaw(WeightedLaw):
     """Gains per robot as a function of its alignment (see the module docstring).
 
     :param weights: W, 3 rows (k, beta, alpha) of :data:`LOCAL_FEATURES` weights.
     :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
     """
 
+    FEATURE_NAMES: ClassVar[tuple[str, ...]] = LOCAL_FEATURES
     weights: tuple[tuple[float, ...], ...]
     env: dict[str, Any] | None = field(default=None, compare=False)
-
-    def __post_init__(self) -> None:
-        w = np.asarray(self.weights, dtype=np.float64)
-        if w.shape != (3, len(LOCAL_FEATURES)) or not np.isfinite(w).all():
-            raise ValueError(f"weights must be 3 rows of {len(LOCAL_FEATURES)} finite numbers "
-                             f"({', '.join(LOCAL_FEATURES)}), got shape {w.shape}")
-        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
 
     @classmethod
     def constant(cls, gains: Sequence[float], margin: float = 0.02) -> LocalFeedbackLaw:
@@ -116,26 +107,6 @@ class LocalFeedbackLaw:
         return run_state_feedback(
             config, lambda t, batch: self.act_batch(batch).astype(np.float32), seeds,
             episode_steps)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"features": list(LOCAL_FEATURES), "weights": [list(r) for r in self.weights],
-                "env": self.env}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> LocalFeedbackLaw:
-        if list(d.get("features", LOCAL_FEATURES)) != list(LOCAL_FEATURES):
-            raise ValueError(f"a law of features {d.get('features')}; this version reads "
-                             f"{list(LOCAL_FEATURES)}")
-        return cls(weights=tuple(tuple(r) for r in d["weights"]), env=d.get("env"))
-
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> LocalFeedbackLaw:
-        return cls.from_dict(json.loads(Path(path).read_text()))
 
 
 def search_local_law(
