@@ -37,16 +37,12 @@ from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.local_feedback import LocalFeedbackLaw, search_local_law
 from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
+from v1_learnability_probe import best_constant
 from v1_lookahead import FRAME_SIZE, STRIP_EVERY, STRIP_FRAMES, _figure
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_SEED, TRAIN_SWARMS = 7_000_000, 50
 GENERATIONS, POPSIZE = 40, 12
-
-
-def best_constant(n: int) -> np.ndarray:
-    return np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json")
-                               .read_text())["searches"]["grid"]["gains"])
 
 
 def config_of(n: int, mode: str) -> FlockConfig:
