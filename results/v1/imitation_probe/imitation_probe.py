@@ -2,6 +2,7 @@
 and does DDPG keep it? A probe (not a package feature), run from the repository root:
 
     .venv/bin/python results/v1/imitation_probe/imitation_probe.py          # ~8 CPU-minutes
+    .venv/bin/python results/v1/imitation_probe/imitation_probe.py 100      # N = 100, clone only
 
 1. The recipe's agent, ``paper_ddpg("AESFlockIndividual-v1", seed=0)`` (the one-liner, the
    same agent as ``sb3-flocking train``).
@@ -26,7 +27,9 @@ from sb3_flocking.selection import SelectBest
 
 ROOT = Path(__file__).resolve().parents[3]
 OUT = Path(__file__).resolve().parent
-ENV = "AESFlockIndividual-v1"
+N = int(sys.argv[1]) if len(sys.argv) > 1 else 25
+ENV = {25: "AESFlockIndividual-v1", 100: "AESFlock100Individual-v1"}[N]
+SUFFIX = "" if N == 25 else f"_n{N}"  # the N = 25 files keep their names
 th.manual_seed(0)
 t0 = time.process_time()
 law = LocalFeedbackLaw.from_dict(json.loads((ROOT / "results/v1/local_law.json").read_text())["law"])
@@ -52,7 +55,7 @@ for epoch in range(40):
         opt.zero_grad(); loss.backward(); opt.step()
     losses.append(float(loss.detach()))
 model.actor_target.load_state_dict(model.actor.state_dict())
-save_small_model(model, OUT / "cloned.zip")  # no replay buffer or optimiser state
+save_small_model(model, OUT / f"cloned{SUFFIX}.zip")  # no replay buffer or optimiser state
 
 def evaluate(path):
     cmd = [str(Path(sys.executable).parent / "sb3-flocking"), "evaluate", str(path), "--seed",
@@ -61,9 +64,14 @@ def evaluate(path):
     t = np.array([e["time_to_flock"] for e in ev["episodes"]["policy"]], float)
     return ev, {"flocked": int((t >= 0).sum()), "time_to_flock": float(t[t >= 0].mean()) if (t >= 0).any() else None}
 
-ev, cloned = evaluate(OUT / "cloned.zip")
-(OUT / "cloned_evaluation.json").write_text(json.dumps(ev) + "\n")
+ev, cloned = evaluate(OUT / f"cloned{SUFFIX}.zip")
+(OUT / f"cloned{SUFFIX}_evaluation.json").write_text(json.dumps(ev) + "\n")
 print("cloned", cloned, flush=True)
+if N != 25:  # the clone only: imitation_term_probe.py continues from it
+    (OUT / f"result{SUFFIX}.json").write_text(json.dumps({
+        "states": len(X), "bc_final_loss": losses[-1], "cloned": cloned,
+        "cpu_s": round(time.process_time() - t0, 1)}, indent=1) + "\n")
+    sys.exit(0)
 run = ROOT / "runs" / "imitation_probe"
 run.mkdir(parents=True, exist_ok=True)
 model.learn(30_000, callback=SelectBest(5_000, 50, run))

@@ -2,6 +2,7 @@
 package feature), run from the repository root:
 
     .venv/bin/python results/v1/imitation_probe/imitation_term_probe.py W   # W: 1, 10
+    .venv/bin/python results/v1/imitation_probe/imitation_term_probe.py 10 100   # N = 100
 
 From ``cloned.zip`` (``imitation_probe.py``: the recipe's individual agent, its actor cloned
 from the local law), 30,000 env steps of the recipe's DDPG in which every actor step also
@@ -24,14 +25,16 @@ from sb3_flocking.selection import SelectBest
 
 ROOT = Path(__file__).resolve().parents[3]
 OUT = Path(__file__).resolve().parent
-ENV = "AESFlockIndividual-v1"
 w = float(sys.argv[1])
+N = int(sys.argv[2]) if len(sys.argv) > 2 else 25
+ENV = {25: "AESFlockIndividual-v1", 100: "AESFlock100Individual-v1"}[N]
+SUFFIX = "" if N == 25 else f"_n{N}"  # the N = 25 files keep their names
 th.manual_seed(0)
 t0 = time.process_time()
 law = LocalFeedbackLaw.from_dict(json.loads((ROOT / "results/v1/local_law.json").read_text())["law"])
 env = gym.make(ENV)
 recipe = sb3_flocking.ddpg.paper_ddpg(ENV, seed=0)
-model = DDPG.load(OUT / "cloned.zip", env=recipe.get_env())
+model = DDPG.load(OUT / f"cloned{SUFFIX}.zip", env=recipe.get_env())
 model.action_noise = recipe.action_noise  # a small model file keeps no noise: the recipe's
 obs_l, act_l = [], []
 for s in range(8_000_000, 8_000_300):  # the observations that cloned it
@@ -65,7 +68,7 @@ class SelectFromStart(SelectBest):
 
 
 model.actor.optimizer.register_step_pre_hook(imitate)
-run = ROOT / "runs" / f"imitation_term_w{sys.argv[1]}"
+run = ROOT / "runs" / f"imitation_term_w{sys.argv[1]}{SUFFIX}"
 run.mkdir(parents=True, exist_ok=True)
 select = SelectFromStart(5_000, 50, run)
 model.learn(30_000, callback=select, reset_num_timesteps=True)
@@ -82,6 +85,6 @@ def evaluate(path):
 
 res = {"weight": w, "noise": repr(model.action_noise), "held_out": evaluate(run / "best_model.zip"),
        "cpu_s": round(time.process_time() - t0, 1)}
-(OUT / f"term_w{sys.argv[1]}.json").write_text(json.dumps(res, indent=1) + "\n")
-(OUT / f"term_w{sys.argv[1]}_selection.csv").write_text((run / "selection.csv").read_text())
+(OUT / f"term_w{sys.argv[1]}{SUFFIX}.json").write_text(json.dumps(res, indent=1) + "\n")
+(OUT / f"term_w{sys.argv[1]}{SUFFIX}_selection.csv").write_text((run / "selection.csv").read_text())
 print(res)
