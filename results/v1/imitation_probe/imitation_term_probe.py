@@ -3,6 +3,7 @@ package feature), run from the repository root:
 
     .venv/bin/python results/v1/imitation_probe/imitation_term_probe.py W   # W: 1, 10
     .venv/bin/python results/v1/imitation_probe/imitation_term_probe.py 10 100   # N = 100
+    .venv/bin/python results/v1/imitation_probe/imitation_term_probe.py 10 25 1  # DDPG seed 1
 
 From ``cloned.zip`` (``imitation_probe.py``: the recipe's individual agent, its actor cloned
 from the local law), 30,000 env steps of the recipe's DDPG in which every actor step also
@@ -28,13 +29,16 @@ OUT = Path(__file__).resolve().parent
 w = float(sys.argv[1])
 N = int(sys.argv[2]) if len(sys.argv) > 2 else 25
 ENV = {25: "AESFlockIndividual-v1", 100: "AESFlock100Individual-v1"}[N]
-SUFFIX = "" if N == 25 else f"_n{N}"  # the N = 25 files keep their names
-th.manual_seed(0)
+SEED = int(sys.argv[3]) if len(sys.argv) > 3 else 0  # DDPG's: its noise and minibatches
+SUFFIX = ("" if N == 25 else f"_n{N}") + ("" if SEED == 0 else f"_s{SEED}")  # seed 0: as ran
+th.manual_seed(SEED)
 t0 = time.process_time()
 law = LocalFeedbackLaw.from_dict(json.loads((ROOT / "results/v1/local_law.json").read_text())["law"])
 env = gym.make(ENV)
-recipe = sb3_flocking.ddpg.paper_ddpg(ENV, seed=0)
-model = DDPG.load(OUT / f"cloned{SUFFIX}.zip", env=recipe.get_env())
+recipe = sb3_flocking.ddpg.paper_ddpg(ENV, seed=SEED)
+model = DDPG.load(OUT / ("cloned.zip" if N == 25 else f"cloned_n{N}.zip"), env=recipe.get_env())
+if SEED:
+    model.set_random_seed(SEED)  # seed 0's runs ran without this call
 model.action_noise = recipe.action_noise  # a small model file keeps no noise: the recipe's
 obs_l, act_l = [], []
 for s in range(8_000_000, 8_000_300):  # the observations that cloned it
@@ -46,7 +50,7 @@ for s in range(8_000_000, 8_000_300):  # the observations that cloned it
         if term or trunc:
             break
 X = th.tensor(np.array(obs_l), dtype=th.float32); Y = th.tensor(np.array(act_l), dtype=th.float32)
-gen = th.Generator().manual_seed(1)
+gen = th.Generator().manual_seed(1 + SEED)
 
 
 def imitate(opt, args, kwargs):
