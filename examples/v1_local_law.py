@@ -37,6 +37,7 @@ from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.local_feedback import LocalFeedbackLaw, search_local_law
 from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
+from v1_agents_table import paired
 from v1_learnability_probe import best_constant
 from v1_lookahead import FRAME_SIZE, STRIP_EVERY, STRIP_FRAMES, _figure
 
@@ -66,11 +67,6 @@ def watch(config: FlockConfig, act, seeds: list[int], steps: int, shown: int
         phi[t] = batch.step(batch.robot_gains(batch.check_action(a, a.shape)),
                             rngs).polarisation
     return [batch.time_to_flock(b) for b in range(B)], phi, frames
-
-
-def paired(t: np.ndarray, ref: np.ndarray) -> str:
-    both = (t >= 0) & (ref >= 0)
-    return f"{t[both].mean() / ref[both].mean():.2f} ({both.sum()})" if both.any() else "-"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,6 +59,12 @@ class WeightedLaw:
                              f"({', '.join(names)}), got shape {w.shape}")
         object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
 
+    def squash(self, features: np.ndarray) -> np.ndarray:
+        """(R, 3) gains (k, beta, alpha) inside the action box: high * sigmoid(W f) of each
+        row f of the (R, len(FEATURE_NAMES)) ``features``."""
+        z = np.asarray(features, dtype=np.float64) @ np.asarray(self.weights).T
+        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+
     def to_dict(self) -> dict[str, Any]:
         return {"features": list(self.FEATURE_NAMES),
                 "weights": [list(r) for r in self.weights], "env": self.env}
@@ -96,8 +102,7 @@ class FeedbackLaw(WeightedLaw):
     def gains(self, polarisation: np.ndarray, mean_strain: np.ndarray,
               alignment: np.ndarray) -> np.ndarray:
         """(B, 3) gains (k, beta, alpha) inside the action box."""
-        z = order_features(polarisation, mean_strain, alignment) @ np.asarray(self.weights).T
-        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+        return self.squash(order_features(polarisation, mean_strain, alignment))
 
     def act(self, info: Mapping[str, Any]) -> np.ndarray:
         """The collective action for an env's last ``info`` (reset's has no alignment: 0)."""

@@ -85,8 +85,7 @@ class LocalFeedbackLaw(WeightedLaw):
 
     def gains(self, features: np.ndarray) -> np.ndarray:
         """(R, 3) gains (k, beta, alpha) inside the action box, from (R, 5) features."""
-        z = np.asarray(features, dtype=np.float64) @ np.asarray(self.weights).T
-        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+        return self.squash(features)
 
     def act_batch(self, batch: SwarmBatch) -> np.ndarray:
         """(B, 3n) individual actions (robot-major) of every swarm of ``batch``."""

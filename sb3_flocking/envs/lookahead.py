@@ -91,8 +91,11 @@ class Lookahead:
                seeds: list[int]) -> np.ndarray:
         """The chosen triple of each of ``swarms`` (indices into ``batch``) at decision ``t``,
         (len(swarms), 3); ``seeds[b]`` names swarm b's branch noise."""
-        cands = np.asarray(self.candidates)
-        return cands[np.argmax(self.scores(batch, swarms, t, seeds), axis=1)]
+        return self._best(self.scores(batch, swarms, t, seeds))
+
+    def _best(self, scores: np.ndarray) -> np.ndarray:
+        """The candidate of the highest score in each row of ``scores``."""
+        return np.asarray(self.candidates)[np.argmax(scores, axis=1)]
 
     def scores(self, batch: SwarmBatch, swarms: np.ndarray, t: int, seeds: list[int],
                discount: float = 1.0) -> np.ndarray:
@@ -159,7 +162,7 @@ class Lookahead:
                 scores = self.scores(real, active, t, seeds)
                 if record is not None:
                     record(t, real, active, scores)
-                gains[active] = np.asarray(self.candidates)[np.argmax(scores, axis=1)]
+                gains[active] = self._best(scores)
             if t >= hi:
                 gains[:] = base
             gains[settled] = base  # a flock whose time is known keeps the base gains
