@@ -9,6 +9,7 @@ et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from typing import Any
 
@@ -35,10 +36,13 @@ from .modelspec import (
     _has_wrapper,
     spec_from_env,
 )
+from .imitation import Imitation, clone_actor
+from .local_feedback import LocalFeedbackLaw
 from .policies import FlockMlpPolicy, FlockPolicy
 from .recipes import with_recipe
 from .settings import TRAIN
-from .train_config import NOISE_TYPES, OPTIMIZERS, TrainConfig
+from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation,
+                           check_imitation_env)
 from .validation import choice as _choice
 from .validation import finite as _finite
 from .validation import integer
@@ -205,6 +209,10 @@ def paper_ddpg(
     n_critics: int = TRAIN.n_critics,
     actor_saturation_penalty: float | None = None,
     robot_head: int | None = None,
+    imitation_law: str | os.PathLike[str] | LocalFeedbackLaw | None = TRAIN.imitation_law,
+    imitation_weight: float = TRAIN.imitation_weight,
+    clone_epochs: int = TRAIN.clone_epochs,
+    clone_swarms: int = TRAIN.clone_swarms,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -287,6 +295,18 @@ def paper_ddpg(
         robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's
         Linear layer to the 3N gains; None: the reward's recipe in the individual mode on a
         grid observation, else 0.
+    :param imitation_law: a local feedback law for the actor to imitate
+        (:mod:`sb3_flocking.imitation`), or its file (``LocalFeedbackLaw.save``'s, or a
+        search's results file with it under ``"law"``): the actor is first cloned from the
+        law's episodes (``clone_swarms`` swarms from seed ``TRAIN.clone_seed``, their first
+        ``TRAIN.clone_decisions`` decisions, ``clone_epochs`` epochs; the target actor
+        starts as the clone), then every actor step adds ``imitation_weight`` times the mean
+        squared distance of its actions to the law's on the minibatch. The individual mode
+        on the relative observation only; None (the default): none, the paper's DDPG.
+    :param imitation_weight: W of the imitation term (the probes of docs/v1_agents.md: 10
+        held the law, 1 drifted); 0: the cloning only.
+    :param clone_epochs: epochs of the cloning (0: none, the term only).
+    :param clone_swarms: swarms of the law's episodes that the actor is cloned on.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -342,12 +362,45 @@ def paper_ddpg(
                                         actor_saturation_penalty, own["robot_head"])
     if n_critics != 1:  # else SB3's DDPG sets its one critic itself, as in every saved file
         policy_kwargs["n_critics"] = n_critics
+    law = None
+    if imitation_law is not None:
+        law = _imitation_law(spec.config, imitation_law)
+        policy_kwargs["imitation"] = Imitation(law.weights, tuple(map(tuple, _links(spec.config))),
+                                               imitation_weight)
+    clone_epochs, clone_swarms = integer("clone_epochs", clone_epochs, 0), integer(
+        "clone_swarms", clone_swarms, 1)
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
+    if law is not None and clone_epochs:
+        seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + clone_swarms)
+        obs = law.demonstrations(spec.config, seeds, TRAIN.clone_decisions)
+        clone_actor(model.actor, obs, model.policy.imitation.targets(obs), clone_epochs,
+                    seed=0 if seed is None else int(seed))
+        model.actor_target.load_state_dict(model.actor.state_dict())
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
+    """``imitation_law`` as a :class:`LocalFeedbackLaw` for an actor on ``config``: the law
+    itself, or read from its file; errors name ``imitation_law``."""
+    if isinstance(law, LocalFeedbackLaw):
+        check_imitation_env(config)
+        return law
+    path = check_imitation(config, law)
+    try:
+        return LocalFeedbackLaw.load(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"imitation_law: no law file {path}") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"imitation_law: {path} is not a local feedback law's file ({e})") from None
+
+
+def _links(config: FlockConfig) -> np.ndarray:
+    """The sheet's (M, 2) links of ``config`` (fixed: lattice links)."""
+    return AESFlockEnv(config).links
 
 
 def _td3_options(model: DDPG, policy_delay: int, target_policy_noise: float,
@@ -400,7 +453,9 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip, n_critics=config.n_critics,
         actor_saturation_penalty=config.actor_saturation_penalty,
-        robot_head=config.robot_head,
+        robot_head=config.robot_head, imitation_law=config.imitation_law,
+        imitation_weight=config.imitation_weight, clone_epochs=config.clone_epochs,
+        clone_swarms=config.clone_swarms,
     )
 
 

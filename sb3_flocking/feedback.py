@@ -32,7 +32,7 @@ import numpy as np
 from ._deprecation import retire
 from .physics import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
-from .envs.actions import ACTION_HIGH
+from .envs.actions import sigmoid_gains
 from .envs.config import FlockConfig
 from .settings import TRAIN
 
@@ -62,8 +62,7 @@ class WeightedLaw:
     def squash(self, features: np.ndarray) -> np.ndarray:
         """(R, 3) gains (k, beta, alpha) inside the action box: high * sigmoid(W f) of each
         row f of the (R, len(FEATURE_NAMES)) ``features``."""
-        z = np.asarray(features, dtype=np.float64) @ np.asarray(self.weights).T
-        return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+        return sigmoid_gains(features, self.weights)
 
     def to_dict(self) -> dict[str, Any]:
         return {"features": list(self.FEATURE_NAMES),
@@ -71,6 +70,10 @@ class WeightedLaw:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Any:
+        """The law of :meth:`to_dict`, or of a search's results file that holds it under
+        ``"law"`` (``examples/v1_local_law.py``'s ``results/v1/local_law.json``)."""
+        if "weights" not in d and isinstance(d.get("law"), Mapping):
+            d = d["law"]
         names = list(cls.FEATURE_NAMES)
         if list(d.get("features", names)) != names:
             raise ValueError(f"a law of features {d.get('features')}; this version reads "

@@ -29,37 +29,10 @@ from .envs.actions import ACTION_HIGH, INDIVIDUAL
 from .envs.batch_rollout import RolloutResult, run_state_feedback
 from .envs.config import FlockConfig
 from .envs.core import SwarmBatch
+from .envs.flock_env import AESFlockEnv
 from .feedback import LawSearch, WeightedLaw, cma_search
+from .physics import LOCAL_FEATURES, local_features
 from .settings import TRAIN
-
-#: The law's inputs per robot, in order.
-LOCAL_FEATURES: tuple[str, ...] = ("bias", "polarisation", "local polarisation",
-                                   "alignment with the swarm", "alignment with the neighbours")
-
-
-def local_features(headings: np.ndarray, links: np.ndarray, n_swarms: int) -> np.ndarray:
-    """(B * n, 5): each robot's :data:`LOCAL_FEATURES`, from the (B * n,) headings of
-    ``n_swarms`` swarms of n robots each (swarm by swarm) and their (M, 2) links on those
-    flat indices. A robot's neighbourhood is itself and the robots it is linked to."""
-    headings = np.asarray(headings, dtype=np.float64)
-    links = np.asarray(links).reshape(-1, 2)
-    if headings.ndim != 1 or n_swarms < 1 or headings.size % n_swarms:
-        raise ValueError(f"headings must be (n_swarms * n,) with n_swarms={n_swarms}, got "
-                         f"{headings.shape}")
-    if links.size and (links.min() < 0 or links.max() >= headings.size):
-        raise ValueError(f"links must index the {headings.size} robots, got indices "
-                         f"{links.min()} to {links.max()}")
-    n = headings.size // n_swarms
-    u = np.exp(1j * headings)
-    near = u.copy()  # each robot's own heading and its neighbours'
-    np.add.at(near, links[:, 0], u[links[:, 1]])
-    np.add.at(near, links[:, 1], u[links[:, 0]])
-    count = 1.0 + np.bincount(links.ravel(), minlength=headings.size)
-    mean = np.repeat(u.reshape(n_swarms, n).mean(axis=1), n)
-    return np.stack([np.ones(headings.size), np.abs(mean), np.abs(near) / count,
-                     np.cos(headings - np.angle(mean)), np.cos(headings - np.angle(near))],
-                    axis=1)
-
 
 @dataclass(frozen=True)
 class LocalFeedbackLaw(WeightedLaw):
@@ -97,6 +70,22 @@ class LocalFeedbackLaw(WeightedLaw):
         ``headings`` and ``links``), float32 as its action space."""
         e = getattr(env, "unwrapped", env)
         return self.gains(local_features(e.headings, e.links, 1)).ravel().astype(np.float32)
+
+    def demonstrations(self, config: FlockConfig, seeds: Sequence[int],
+                       decisions: int = TRAIN.clone_decisions) -> np.ndarray:
+        """The observations of the law's episodes on ``seeds`` in the individual mode of
+        ``config``: each episode's first ``decisions`` states (fewer if it ends), seed by
+        seed, stacked; what an actor is cloned on (:mod:`sb3_flocking.imitation`)."""
+        env = AESFlockEnv(replace(config, action_mode=INDIVIDUAL.name))
+        out = []
+        for s in seeds:
+            obs, _ = env.reset(seed=int(s))
+            for _ in range(int(decisions)):
+                out.append(obs)
+                obs, _, terminated, truncated, _ = env.step(self.act(env))
+                if terminated or truncated:
+                    break
+        return np.array(out, dtype=np.float32)
 
     def rollout(self, config: FlockConfig, seeds: Sequence[int],
                 episode_steps: int = TRAIN.episode_steps) -> RolloutResult:

@@ -444,6 +444,35 @@ def order_features(
     return np.stack([np.ones_like(phi), phi, strain, np.asarray(alignment, np.float64)], axis=1)
 
 
+#: The local feedback law's inputs per robot, in order (:mod:`sb3_flocking.local_feedback`).
+LOCAL_FEATURES: tuple[str, ...] = ("bias", "polarisation", "local polarisation",
+                                   "alignment with the swarm", "alignment with the neighbours")
+
+
+def local_features(headings: np.ndarray, links: np.ndarray, n_swarms: int) -> np.ndarray:
+    """(B * n, 5): each robot's :data:`LOCAL_FEATURES`, from the (B * n,) headings of
+    ``n_swarms`` swarms of n robots each (swarm by swarm) and their (M, 2) links on those
+    flat indices. A robot's neighbourhood is itself and the robots it is linked to."""
+    headings = np.asarray(headings, dtype=np.float64)
+    links = np.asarray(links).reshape(-1, 2)
+    if headings.ndim != 1 or n_swarms < 1 or headings.size % n_swarms:
+        raise ValueError(f"headings must be (n_swarms * n,) with n_swarms={n_swarms}, got "
+                         f"{headings.shape}")
+    if links.size and (links.min() < 0 or links.max() >= headings.size):
+        raise ValueError(f"links must index the {headings.size} robots, got indices "
+                         f"{links.min()} to {links.max()}")
+    n = headings.size // n_swarms
+    u = np.exp(1j * headings)
+    near = u.copy()  # each robot's own heading and its neighbours'
+    np.add.at(near, links[:, 0], u[links[:, 1]])
+    np.add.at(near, links[:, 1], u[links[:, 0]])
+    count = 1.0 + np.bincount(links.ravel(), minlength=headings.size)
+    mean = np.repeat(u.reshape(n_swarms, n).mean(axis=1), n)
+    return np.stack([np.ones(headings.size), np.abs(mean), np.abs(near) / count,
+                     np.cos(headings - np.angle(mean)), np.cos(headings - np.angle(near))],
+                    axis=1)
+
+
 def order_observation(
     polarisation: np.ndarray, mean_strain: np.ndarray, alignment: np.ndarray
 ) -> np.ndarray:

@@ -28,6 +28,7 @@ from stable_baselines3.td3.policies import Actor, TD3Policy
 from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
+from .imitation import Imitation, attach
 from .settings import TRAIN
 from .validation import finite, integer
 
@@ -367,6 +368,10 @@ class FlockPolicy(TD3Policy):
     :param robot_head: hidden units of a per-robot head that every robot shares
         (:class:`RobotHeadActor`), for the individual mode on the grid; 0 (the paper) ends
         the actor in one Linear layer to the 3N gains.
+    :param imitation: a local feedback law that the actor imitates, and the weight of the
+        imitation term added to its loss (:class:`~sb3_flocking.imitation.Imitation`);
+        None (the paper): none. Saved with the policy's arguments, so a loaded or resumed
+        model keeps the term.
     """
 
     def __init__(
@@ -389,6 +394,7 @@ class FlockPolicy(TD3Policy):
         actor_learning_rate: float | None = None,
         actor_saturation_penalty: float = 0.0,
         robot_head: int = 0,
+        imitation: Imitation | None = None,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -408,6 +414,9 @@ class FlockPolicy(TD3Policy):
                                            positive=True))
         self.actor_final_init = finite("actor_final_init", actor_final_init, positive=True)
         self.robot_head = integer("robot_head", robot_head, 0)
+        if imitation is not None and not isinstance(imitation, Imitation):
+            raise TypeError(f"imitation must be an Imitation or None, got {imitation!r}")
+        self.imitation = imitation
         self.critic_final_init = finite("critic_final_init", critic_final_init, positive=True)
         if net_arch is None:
             net_arch = [PAPER_FEATURES_DIM]
@@ -435,6 +444,8 @@ class FlockPolicy(TD3Policy):
             clip_gradients(self.critic.optimizer, self.max_grad_norm)
         if self.actor_learning_rate is not None:
             fix_learning_rate(self.actor.optimizer, self.actor_learning_rate)
+        if self.imitation is not None:  # the actor only: the target actor acts without grad
+            attach(self.actor, self.imitation)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         if self.robot_head:
@@ -468,6 +479,7 @@ class FlockPolicy(TD3Policy):
             actor_learning_rate=self.actor_learning_rate,
             actor_saturation_penalty=self.actor_saturation_penalty,
             robot_head=self.robot_head,
+            imitation=self.imitation,
             normalize_images=self.normalize_images,
         )
         return data

@@ -51,12 +51,17 @@ class SelectBest(BaseCallback):
     :param episodes: validation swarms, one episode each, all run at once.
     :param run_dir: where ``best_model.zip`` and ``selection.csv`` go.
     :param seed: the first validation seed.
+    :param judge_start: judge the policy before its first step too (a run from step 0
+        only): a policy that starts as a clone of a law (:mod:`sb3_flocking.imitation`) may
+        be the best of its run.
     """
 
     def __init__(self, every: int, episodes: int, run_dir: str | os.PathLike[str],
-                 seed: int = TRAIN.select_seed, verbose: int = 0) -> None:
+                 seed: int = TRAIN.select_seed, verbose: int = 0,
+                 judge_start: bool = False) -> None:
         super().__init__(verbose)
         self.every, self.episodes, self.seed = int(every), int(episodes), int(seed)
+        self.judge_start = bool(judge_start)
         self.run_dir = Path(run_dir)
         self.csv_path = self.run_dir / SELECTION_FILE
         self.best_path = self.run_dir / BEST_MODEL_FILE
@@ -71,6 +76,8 @@ class SelectBest(BaseCallback):
         truncate_csv_after(self.csv_path, t, SELECTION_FIELDS)
         self.best_cost = read_best_cost(self.csv_path)
         self._next = (t // self.every + 1) * self.every
+        if self.judge_start and t == 0:
+            self.judge()
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:

@@ -73,6 +73,22 @@ class TrainDefaults:
     :param select_episodes: validation swarms of each judgement.
     :param select_seed: first validation seed: apart from training's small seeds, from
         ``sb3-flocking evaluate``'s held-out range (:data:`EVAL`) and from the sweep's.
+    :param imitation_law: a local feedback law's file
+        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`) that the actor imitates
+        (:mod:`sb3_flocking.imitation`); None: none, the paper's DDPG.
+    :param imitation_weight: W of the imitation term, W times the mean squared distance of
+        the actor's actions to the law's (in the normalised action space) added to every
+        actor loss (TD3+BC's form, Fujimoto & Gu 2021, with a fixed weight); the probes of
+        docs/v1_agents.md: W = 10 held the law on 3 seeds of 3, W = 1 drifted.
+    :param clone_epochs: epochs of behaviour cloning of the law before training (0: none).
+    :param clone_swarms: swarms of the law's episodes that the actor is cloned on.
+    :param clone_decisions: decisions of each of those episodes (the start, where the law
+        differs most from constant gains).
+    :param clone_seed: first seed of those swarms: apart from training's, the validation's,
+        the held-out and the law search's seeds.
+    :param clone_learning_rate: Adam's rate of the cloning (its own optimiser, not the
+        actor's).
+    :param clone_batch_size: minibatch of the cloning.
     """
 
     total_steps: int = 100_000
@@ -104,6 +120,14 @@ class TrainDefaults:
     select_every: int = 0
     select_episodes: int = 50
     select_seed: int = 3_000_000
+    imitation_law: str | None = None
+    imitation_weight: float = 10.0
+    clone_epochs: int = 40
+    clone_swarms: int = 300
+    clone_decisions: int = 20
+    clone_seed: int = 8_000_000
+    clone_learning_rate: float = 1e-3
+    clone_batch_size: int = 64
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ loading torch. The agent is built from it by :func:`sb3_flocking.ddpg.build_mode
 
 from __future__ import annotations
 
+import os
 from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -38,6 +39,31 @@ def check_noise_robot_sigma(noise: str, value: Any) -> float:
         raise ValueError(f"noise_robot_sigma must be 0 unless noise is one of {SWARM_NOISES}, "
                          f"got {value!r} with noise={noise!r}")
     return value
+
+
+def check_imitation_env(config: FlockConfig) -> None:
+    """That an actor on ``config`` can imitate a local feedback law: the law reads each
+    robot's heading from the relative observation and the sheet's fixed links, so only the
+    individual mode on ``observation="relative"`` with lattice links can; ``ValueError``
+    naming ``imitation_law`` otherwise."""
+    if (config.action_mode != "individual" or config.observation != "relative"
+            or config.neighbours == "radius"):
+        raise ValueError(
+            "imitation_law needs action_mode='individual', observation='relative' and lattice "
+            f"links; got action_mode={config.action_mode!r}, observation="
+            f"{config.observation!r}, neighbours={config.neighbours!r}")
+
+
+def check_imitation(config: FlockConfig, law: Any) -> str:
+    """``law``, a file name, as the law that an actor on ``config`` imitates
+    (:func:`check_imitation_env`); ``TypeError`` naming ``imitation_law`` for a law that is
+    not a file name."""
+    if isinstance(law, os.PathLike):
+        law = os.fspath(law)
+    if not isinstance(law, str) or not law:
+        raise TypeError(f"imitation_law must be a law's file name, got {law!r}")
+    check_imitation_env(config)
+    return law
 
 
 #: Optimisers of ``TrainConfig.optimizer``: the paper's SGD (with momentum) or Adam.
@@ -138,6 +164,16 @@ class TrainConfig:
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
     ``w_align``, ``w_action``).
+    :param imitation_law: the file of a local feedback law
+        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`, or a search's results file
+        that holds one under ``"law"``) that the actor imitates: cloned from the law's
+        episodes before training, then W times the distance to the law's actions added to
+        every actor loss (:mod:`sb3_flocking.imitation`); the individual mode on the
+        relative observation only. None (the default): none.
+    :param imitation_weight: W of the imitation term (0: the cloning only).
+    :param clone_epochs: epochs of cloning the actor from the law's episodes (0: none).
+    :param clone_swarms: swarms of those episodes (each its first
+        :data:`~sb3_flocking.settings.TRAIN`'s ``clone_decisions`` decisions).
     """
 
     env: FlockConfig = field(default_factory=FlockConfig)
@@ -184,6 +220,15 @@ class TrainConfig:
     robot_head: int | None = setting(
         None, "hidden units of the individual mode's per-robot head, shared by the robots "
               "(0: the paper's 3N outputs)", low=0)
+    imitation_law: str | None = setting(
+        TRAIN.imitation_law, "a local feedback law's file for the actor to imitate: cloned, "
+                             "then held by an imitation term (individual mode)")
+    imitation_weight: float = setting(TRAIN.imitation_weight,
+                                      "W of the imitation term in the actor's loss")
+    clone_epochs: int = setting(TRAIN.clone_epochs, "epochs of cloning the actor from the "
+                                "law's episodes before training (0: none)", low=0)
+    clone_swarms: int = setting(TRAIN.clone_swarms, "swarms of the law's episodes that the "
+                                "actor is cloned on", low=1)
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -200,7 +245,8 @@ class TrainConfig:
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every", "n_steps",
                      "policy_delay", "n_critics",
-                     "select_every", "select_episodes", "robot_head"):
+                     "select_every", "select_episodes", "robot_head", "clone_epochs",
+                     "clone_swarms"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
@@ -218,6 +264,10 @@ class TrainConfig:
                 f"robot_head must be 0 for action_mode={self.env.action_mode!r} with "
                 f"observation={self.env.observation!r}, got {self.robot_head!r}: a per-robot "
                 "head needs action_mode='individual' and a grid observation")
+        set_("imitation_weight", _finite("imitation_weight", self.imitation_weight,
+                                         non_negative=True))
+        if self.imitation_law is not None:
+            set_("imitation_law", check_imitation(self.env, self.imitation_law))
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:

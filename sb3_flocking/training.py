@@ -335,7 +335,8 @@ def run_training(
     if config.select_every > 0:
         from .selection import SelectBest
 
-        callbacks.append(SelectBest(config.select_every, config.select_episodes, run_dir))
+        callbacks.append(SelectBest(config.select_every, config.select_episodes, run_dir,
+                                    judge_start=config.imitation_law is not None))
     previous = {}
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     if handle_signals:
@@ -403,7 +404,8 @@ def _load_checkpoint(
     """
     import cloudpickle
 
-    fresh = build_model(config)  # the env, wrappers and noise of this run
+    # The env, wrappers and noise of this run (the checkpoint has the actor: no cloning).
+    fresh = build_model(replace(config, clone_epochs=0))
     try:
         state_file = ckpt / RESUME_STATE_FILE
         state = cloudpickle.loads(state_file.read_bytes()) if state_file.is_file() else None

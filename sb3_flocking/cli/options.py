@@ -246,6 +246,8 @@ def train_command(config: TrainConfig, program: str, out: str) -> str:
     words = [program, "train"]
     for o in train_options(exclude=_HOW_KEPT):
         value = get(config, o.field)
+        if value is None:  # an option left out (no imitation_law): its default
+            continue
         words += [o.flag, repr(value) if isinstance(value, float) else str(value)]
     return " ".join(map(shlex.quote, [*words, "--out", out]))
 

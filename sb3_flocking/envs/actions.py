@@ -86,6 +86,14 @@ MODES: dict[str, ActionMode] = {m.name: m for m in (COLLECTIVE, INDIVIDUAL)}
 ACTION_MODES: tuple[str, ...] = tuple(MODES)
 
 
+def sigmoid_gains(features: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(R, 3) gains (k, beta, alpha) inside the box ``[0, ACTION_HIGH]``: high * sigmoid(W f)
+    of each row f of the (R, F) ``features``, W the (3, F) ``weights`` (the form of both
+    feedback laws, :mod:`sb3_flocking.feedback`)."""
+    z = np.asarray(features, dtype=np.float64) @ np.asarray(weights, dtype=np.float64).T
+    return np.asarray(ACTION_HIGH) / (1.0 + np.exp(-z))
+
+
 def mode_of_size(size: int, n_robots: int) -> ActionMode | None:
     """The mode whose actions for ``n_robots`` have ``size`` components; None if none has."""
     return next((m for m in MODES.values() if m.size(n_robots) == size), None)
