@@ -7,7 +7,8 @@ constant gains (docs/figures/v1_gains.png, docs/v1_agents.md).
 
 Each policy runs the same held-out swarm (deterministic actions): the agent in its own id
 (``AESFlock-v1``, or ``AESFlockIndividual-v1`` for an individual agent: the same swarm, the
-same seed), the baselines in ``AESFlock-v1``. The panels show k, beta and alpha at each
+same seed), the baselines in ``AESFlock-v1``; beside an individual agent, the local feedback
+law too (results/v1/local_law.json, gains per robot, in the agent's id). The panels show k, beta and alpha at each
 decision (an individual agent's mean over the robots, with the band from its lowest to its
 highest robot) and the polarisation, with a mark where each policy's swarm counts as flocked
 (v1's criterion); the first 400 time units of 1000. Seconds.
@@ -25,6 +26,7 @@ import numpy as np
 
 import sb3_flocking  # noqa: F401  (registers the ids)
 from sb3_flocking.feedback import FeedbackLaw
+from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.envs.registry import registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
@@ -37,7 +39,7 @@ def episode(env_id: str, seed: int, act) -> dict:
     gains, pol, t = [], [], []
     done = False
     while not done:
-        a = act(obs, info)
+        a = act(obs, info, env)
         obs, _, term, trunc, info = env.step(a)
         gains.append(np.asarray(a, np.float64).reshape(-1, 3))  # the action is the gains
         pol.append(info["polarisation"])
@@ -70,13 +72,17 @@ def main(argv: list[str] | None = None) -> int:
     agent_id = registered_id(FlockModelSpec.from_model(model).config)
     runs = {
         f"DDPG ({args.agent.name})": episode(
-            agent_id, args.seed, lambda obs, info: model.predict(obs, deterministic=True)[0]),
-        "feedback law": episode(env_id, args.seed, lambda obs, info: law.act(info)),
-        "best constant": episode(env_id, args.seed, lambda obs, info: best),
+            agent_id, args.seed, lambda obs, info, env: model.predict(obs, deterministic=True)[0]),
+        "feedback law": episode(env_id, args.seed, lambda obs, info, env: law.act(info)),
+        "best constant": episode(env_id, args.seed, lambda obs, info, env: best),
     }
+    if model.action_space.shape[0] > 3:  # gains per robot: the local law is their rival
+        local = LocalFeedbackLaw.load(ROOT / "results" / "v1" / "local_law.json")
+        runs["local feedback law"] = episode(agent_id, args.seed,
+                                             lambda obs, info, env: local.act(env))
     fig, axes = plt.subplots(2, 2, figsize=(9, 5.6), sharex=True)
     names = ["k (spring)", "beta (turning)", "alpha (moving)", "polarisation"]
-    for (label, r), style in zip(runs.items(), ("-", "--", ":")):
+    for (label, r), style in zip(runs.items(), ("-", "--", ":", "-.")):
         series = [r["gains"][:, 0], r["gains"][:, 1], r["gains"][:, 2], r["polarisation"]]
         for i, (ax, y, name) in enumerate(zip(axes.flat, series, names)):
             line, = ax.step(r["t"], y, style, where="post", label=label)

@@ -10,12 +10,8 @@ import pytest
 from sb3_flocking import AESFlockEnv
 from sb3_flocking.envs import ACTION_HIGH, FlockConfig
 from sb3_flocking.envs.registry import ENV_KWARGS
-from sb3_flocking.local_feedback import (
-    LOCAL_FEATURES,
-    LocalFeedbackLaw,
-    local_features,
-    search_local_law,
-)
+from sb3_flocking.local_feedback import LocalFeedbackLaw, search_local_law
+from sb3_flocking.physics import LOCAL_FEATURES, local_features
 
 CONFIG = FlockConfig(**{**ENV_KWARGS["AESFlockIndividual-v1"], "n_robots": 16})
 #: Misaligned robots turn hard, aligned ones hold their heading (the sign of the law found).
