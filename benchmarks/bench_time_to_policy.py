@@ -4,6 +4,8 @@ swarms flock, for n_envs in {1, 4, 16} (docs/performance.md).
     .venv/bin/python benchmarks/bench_time_to_policy.py              # up to 45 CPU-minutes
     .venv/bin/python benchmarks/bench_time_to_policy.py --observation order --budget 300
     .venv/bin/python benchmarks/bench_time_to_policy.py --quick      # seconds: the logic only
+    .venv/bin/python benchmarks/bench_time_to_policy.py --env AESFlockIndividual-v1 \
+        --imitation-law results/v1/local_law.json                   # the actor imitates the law
 
 Each run is the recipe's (``TrainConfig.for_env("AESFlock-v1", n_envs=n, seed=s)``, built by
 :func:`sb3_flocking.training.build_model`: Adam, critic 1e-3, actor 1e-4, the saturation
@@ -11,8 +13,10 @@ penalty, one gradient step per step of the n swarms) with one torch thread. Ever
 ``--check-every`` env steps the clock stops and the deterministic policy runs the 100
 held-out swarms of ``sb3-flocking evaluate`` (seeds 1,000,000-1,000,099, v1's episodes and
 criterion); the first check at or above ``--target`` ends the run. The table gives the
-training's CPU time (the process's, evaluations excluded) to that check, and its ratio to
-n_envs = 4's, the recipe's, measured in the same run.
+CPU time (the process's, evaluations excluded) from building the agent to that check, and its
+ratio to n_envs = 4's, the recipe's, measured in the same run. With ``--imitation-law`` the
+build clones the actor from the law (:mod:`sb3_flocking.imitation`), and the clone is checked
+before the first step.
 """
 
 from __future__ import annotations
@@ -37,23 +41,28 @@ ENV_ID = "AESFlock-v1"
 
 
 def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budget_s: float,
-                   episodes: int, **changes: Any) -> dict[str, Any]:
+                   episodes: int, env_id: str = ENV_ID, **changes: Any) -> dict[str, Any]:
     """Train until ``target`` of ``episodes`` held-out swarms flock or ``budget_s`` CPU
     seconds of training pass; the checks, and the first one that met the target."""
-    config = TrainConfig.for_env(ENV_ID, n_envs=n_envs, seed=seed, total_steps=10**9,
+    config = TrainConfig.for_env(env_id, n_envs=n_envs, seed=seed, total_steps=10**9,
                                  **changes)
     th.set_num_threads(config.threads)
-    model = build_model(config)
+    cpu0 = time.process_time()
+    model = build_model(config)  # the clone, when imitating, is part of the training
     checks: list[dict[str, Any]] = []
 
     class Check(BaseCallback):
         def _on_training_start(self) -> None:
-            self.cpu0, self.paused, self.next = time.process_time(), 0.0, check_every
+            self.cpu0, self.paused, self.next = cpu0, 0.0, check_every
+            self.stop = config.imitation_law is not None and not self._check()
 
         def _on_step(self) -> bool:
-            if self.num_timesteps < self.next:
-                return True
+            if self.stop or self.num_timesteps < self.next:
+                return not self.stop
             self.next += check_every
+            return self._check()
+
+        def _check(self) -> bool:
             train_cpu = time.process_time() - self.cpu0 - self.paused
             c0 = time.process_time()
             ev = evaluate_model(self.model, episodes=episodes, seed=EVAL.seed, baseline=False)
@@ -73,10 +82,12 @@ def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budg
 
 
 def table(rows: list[dict[str, Any]], target: float, episodes: int,
-          observation: str = "relative") -> str:
+          observation: str = "relative", env_id: str = ENV_ID, imitation_law: str | None = None
+          ) -> str:
     base = next((r for r in rows if r["n_envs"] == 4 and r["met"]), None)
-    out = [f"DDPG on {ENV_ID} (the flocking recipe, observation={observation!r}), one torch "
-           f"thread; target: {target:.0%} of {episodes} held-out swarms flocked\n",
+    imitating = f", the actor imitating {imitation_law}" if imitation_law else ""
+    out = [f"DDPG on {env_id} (the flocking recipe, observation={observation!r}{imitating}), "
+           f"one torch thread; target: {target:.0%} of {episodes} held-out swarms flocked\n",
            "| n_envs | seed | CPU-min to target | env steps | gradient steps | flocked | "
            "mean time to flock | x n_envs = 4 |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
@@ -107,17 +118,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the checks here")
     ap.add_argument("--observation", choices=("relative", "order"), default="relative",
                     help="the env's observation (relative: the recipe's grid and CNN)")
+    ap.add_argument("--env", default=ENV_ID, help="the v1 id to train on")
+    ap.add_argument("--imitation-law", default=None,
+                    help="a local feedback law's file for the actor to imitate (individual ids)")
     ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing")
     args = ap.parse_args(argv)
     changes: dict[str, Any] = {"observation": args.observation}
+    if args.imitation_law:
+        changes["imitation_law"] = args.imitation_law
     if args.quick:
         args.n_envs, args.check_every, args.budget, args.episodes = [1, 4], 40, 1.0, 2
         changes.update(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4)
     print(f"# {platform.processor() or platform.machine()}, torch {th.__version__}",
           file=sys.stderr)
     rows = [time_to_policy(n, args.seed, args.target, args.check_every, args.budget,
-                           args.episodes, **changes) for n in args.n_envs]
-    print(table(rows, args.target, args.episodes, args.observation))
+                           args.episodes, args.env, **changes) for n in args.n_envs]
+    print(table(rows, args.target, args.episodes, args.observation, args.env,
+                args.imitation_law))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1) + "\n")

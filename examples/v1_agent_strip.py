@@ -2,9 +2,11 @@
 one it does not (docs/figures/v1_individual_strip.png, docs/v1_agents.md).
 
     .venv/bin/python examples/v1_agent_strip.py [--agent results/agents/n25_individual_s0] \
-        [--seeds 1000000 1000071] [--out docs/figures/v1_individual_strip.png]
+        [--seeds 1000000 1000071] [--out docs/figures/v1_individual_strip.png] \
+        [--times 0 100 200 300 500 1000]
 
-Two rows of three frames per held-out swarm, at simulated times 0, 100, 200, 300, 500 and 1000,
+Two rows of three frames per held-out swarm, at six simulated times (default 0, 100, 200, 300,
+500 and 1000),
 each captioned with the time, the polarisation and FLOCKED while v1's shape criterion holds
 (the env's own rendering, as the README's GIF). Seconds.
 """
@@ -29,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_071])
     ap.add_argument("--out", type=Path,
                     default=ROOT / "docs" / "figures" / "v1_individual_strip.png")
+    ap.add_argument("--times", type=int, nargs=6, default=list(PICKS),
+                    help="the six simulated times shown, multiples of 10")
     args = ap.parse_args(argv)
     import matplotlib
 
@@ -48,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarm {seed}: flocked {bool(last['flocked_shape'])} "
               f"(at {last['time_to_flock_shape']}), final polarisation "
               f"{last['polarisation']:.2f}, smallest cell area {last['min_cell_area']:.2f}")
-        for c, t in enumerate(PICKS):
+        for c, t in enumerate(args.times):
             ax = axes[2 * i + c // 3, c % 3]
             ax.imshow(frames[min(len(frames) - 1, t // 10)])
             ax.set_xticks([])

@@ -10,6 +10,7 @@ import pytest
 from stable_baselines3 import SAC, TD3
 
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
+from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
@@ -66,7 +67,14 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
             recipe = recipe.replace(**{k: getattr(recipe, k) if v is RECIPE_VALUE else v
                                        for k, v in changes.items()})
     assert config == recipe, folder.name
-    _check_judged(folder, config, env_id)
+    model = _check_judged(folder, config, env_id)
+    if config.imitation_law is not None:  # it imitated, and still carries, that very law
+        law = LocalFeedbackLaw.load(ROOT / config.imitation_law)
+        assert model.policy.imitation.weights == law.weights
+        assert model.policy.imitation.weight == config.imitation_weight
+        clone_seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + config.clone_swarms)
+        held_out = range(EVAL.seed, EVAL.seed + 100)
+        assert not set(clone_seeds) & set(held_out)
 
 
 @pytest.mark.parametrize("folder", COMPARISONS, ids=[p.name for p in COMPARISONS])
