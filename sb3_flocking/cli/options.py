@@ -194,6 +194,8 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     if (option.field in BY_REWARD or option.field == "observation") and option.field not in own:
         return by_reward(option.field)
     value = get(config, option.field)
+    if value is None:  # an optional setting left out (no imitation_law)
+        return "none"
     return num(value) if isinstance(value, float) else str(value)
 
 
