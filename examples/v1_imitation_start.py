@@ -1,0 +1,86 @@
+"""What DDPG adds to its start: each committed imitating agent's clone judged on the held-out
+swarms beside the agent itself (docs/v1_agents.md, "DDPG that imitates the local law").
+
+    .venv/bin/python examples/v1_imitation_start.py     # about 2 CPU-minutes per agent
+
+A run that imitates a law starts from the actor cloned from it (:mod:`sb3_flocking.imitation`),
+which its ``model.zip`` no longer holds. The clone is rebuilt here from the run's own
+``config.json`` (``build_model``: the same seed, the same law's episodes, the same cloning, so
+the same actor), checked against the run's judgement of it at step 0 (the first row of its
+``selection.csv``, on the 50 validation swarms), then judged on the 100 held-out swarms by
+``sb3-flocking evaluate``, as the agent was. Writes results/v1/imitation_start.json and
+docs/data/v1_imitation_start.md.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch as th
+
+from sb3_flocking.ddpg import build_model
+from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.runfiles import save_small_model
+from sb3_flocking.settings import TRAIN
+from sb3_flocking.train_config import TrainConfig
+from v1_agents import BIN, HELD_OUT_EPISODES, HELD_OUT_SEED, ROOT  # examples/ is on sys.path
+from v1_agents_table import paired
+
+th.set_num_threads(1)
+
+
+def times(ev: dict) -> np.ndarray:
+    """Per held-out swarm, its time to flock (-1: never) of an ``evaluate --json`` output."""
+    return np.array([-1.0 if e["time_to_flock"] is None else e["time_to_flock"]
+                     for e in ev["episodes"]["policy"]])
+
+
+def start_of(folder: Path) -> dict:
+    config = TrainConfig.from_dict(json.loads((folder / "config.json").read_text())["train"])
+    model = build_model(config)  # the clone, the run's start
+    first = next(csv.DictReader(open(folder / "selection.csv")))
+    assert int(first["timesteps"]) == 0, f"{folder.name} did not judge its start"
+    check = evaluate_model(model, episodes=config.select_episodes, seed=TRAIN.select_seed,
+                           baseline=False)
+    t = np.array([e.time_to_flock for e in check.policy if e.flocked])
+    assert (len(t) / config.select_episodes, t.mean()) == (
+        float(first["flocked"]), float(first["mean_time_to_flock"])), f"{folder.name}: another start"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = save_small_model(model, Path(tmp) / "clone.zip")
+        out = subprocess.run([str(BIN / "sb3-flocking"), "evaluate", str(path), "--seed",
+                              str(HELD_OUT_SEED), "--episodes", str(HELD_OUT_EPISODES),
+                              "--json"], check=True, capture_output=True, text=True).stdout
+    clone = times(json.loads(out))
+    agent = times(json.loads((folder / "evaluation.json").read_text()))
+    return {"agent": folder.name, "clone": clone.tolist(), "trained": agent.tolist(),
+            "validation_start": float(first["mean_time_to_flock"])}
+
+
+def row(r: dict) -> str:
+    c, a = np.array(r["clone"]), np.array(r["trained"])
+    fmt = lambda t: f"{(t >= 0).mean():.0%} in {t[t >= 0].mean():.0f}"  # noqa: E731
+    return f"| `{r['agent']}` | {fmt(c)} | {fmt(a)} | {paired(a, c, interval=True)} |"
+
+
+def main() -> int:
+    folders = sorted((ROOT / "results" / "agents").glob("n*_individual_imitation_s*"))
+    rows = []
+    for folder in folders:
+        rows.append(start_of(folder))
+        print(row(rows[-1]), flush=True)
+    (ROOT / "results" / "v1" / "imitation_start.json").write_text(json.dumps(rows) + "\n")
+    table = ["| agent | its clone (step 0) | the agent (selected) | agent's time / clone's "
+             "(95 % interval; swarms) |", "|---|---|---|---|", *map(row, rows)]
+    (ROOT / "docs" / "data" / "v1_imitation_start.md").write_text("\n".join(table) + "\n")
+    print("\n".join(table))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
