@@ -160,10 +160,6 @@ class TrainConfig:
         robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's Linear
         layer to the 3N gains; None: the reward's recipe (0 for the paper, 64 for flocking)
         in the individual mode on a grid observation, else 0.
-
-    A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
-    flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
-    ``w_align``, ``w_action``).
     :param imitation_law: the file of a local feedback law
         (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`, or a search's results file
         that holds one under ``"law"``) that the actor imitates: cloned from the law's
@@ -174,6 +170,10 @@ class TrainConfig:
     :param clone_epochs: epochs of cloning the actor from the law's episodes (0: none).
     :param clone_swarms: swarms of those episodes (each its first
         :data:`~sb3_flocking.settings.TRAIN`'s ``clone_decisions`` decisions).
+
+    A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
+    flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
+    ``w_align``, ``w_action``).
     """
 
     env: FlockConfig = field(default_factory=FlockConfig)
