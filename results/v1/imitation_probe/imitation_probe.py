@@ -14,6 +14,9 @@ and does DDPG keep it? A probe (not a package feature), run from the repository 
    recipe's DDPG from it, the actor target set to it, the best of 6 judgements on the 50
    validation swarms kept (``SelectBest``, as every run's).
 Writes results/v1/imitation_probe/result.json and the two models' evaluation files.
+
+Superseded by the package's option, ``--imitation-law`` (:mod:`sb3_flocking.imitation`),
+whose committed runs are results/agents/*_imitation_*; kept as it ran.
 """
 import json, subprocess, sys, time
 from pathlib import Path

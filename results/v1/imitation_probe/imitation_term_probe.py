@@ -14,6 +14,9 @@ that cloned it: the actor's loss is DDPG's plus W times that, as TD3+BC's (Fujim
 gradient. The start is judged too (step 0), then every 5,000 steps on the 50 validation
 swarms (``SelectBest``); the best is judged on the 100 held-out swarms.
 Writes results/v1/imitation_probe/term_w<W>.json and term_w<W>_selection.csv.
+
+Superseded by the package's option, ``--imitation-law`` (:mod:`sb3_flocking.imitation`),
+whose committed runs are results/agents/*_imitation_*; kept as it ran.
 """
 import json, subprocess, sys, time
 from pathlib import Path
