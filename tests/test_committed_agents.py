@@ -32,7 +32,9 @@ TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_
         "robotsigma03": {"noise_robot_sigma": 0.3},  # the per-robot part of the noise at 0.3
         # the actor imitates the committed local feedback law (sb3_flocking.imitation)
         "imitation": {"imitation_law": "results/v1/local_law.json"},
-        "imitationw3": {"imitation_law": "results/v1/local_law.json", "imitation_weight": 3.0}}
+        "imitationw3": {"imitation_law": "results/v1/local_law.json", "imitation_weight": 3.0},
+        # the same with the paper's Linear layer to the 3N gains in place of the shared head
+        "imitationflat": {"imitation_law": "results/v1/local_law.json", "robot_head": 0}}
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
