@@ -69,7 +69,7 @@ def row(r: dict) -> str:
 
 
 def main() -> int:
-    folders = sorted((ROOT / "results" / "agents").glob("n*_individual_imitation_s*"))
+    folders = sorted((ROOT / "results" / "agents").glob("n*_individual_imitation*_s*"))
     rows = []
     for folder in folders:
         rows.append(start_of(folder))
