@@ -32,7 +32,7 @@ import numpy as np
 from ._deprecation import retire
 from .physics import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
-from .envs.actions import sigmoid_gains
+from .envs.actions import law_weights, sigmoid_gains
 from .envs.config import FlockConfig
 from .settings import TRAIN
 
@@ -52,12 +52,7 @@ class WeightedLaw:
     env: dict[str, Any] | None
 
     def __post_init__(self) -> None:
-        names = self.FEATURE_NAMES
-        w = np.asarray(self.weights, dtype=np.float64)
-        if w.shape != (3, len(names)) or not np.isfinite(w).all():
-            raise ValueError(f"weights must be 3 rows of {len(names)} finite numbers "
-                             f"({', '.join(names)}), got shape {w.shape}")
-        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in row) for row in w))
+        object.__setattr__(self, "weights", law_weights(self.weights, self.FEATURE_NAMES))
 
     def squash(self, features: np.ndarray) -> np.ndarray:
         """(R, 3) gains (k, beta, alpha) inside the action box: high * sigmoid(W f) of each

@@ -31,7 +31,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from .envs.actions import ACTION_HIGH, sigmoid_gains
+from .envs.actions import ACTION_HIGH, law_weights, sigmoid_gains
 from .physics import LOCAL_FEATURES, local_features
 from .settings import TRAIN
 from .validation import finite, integer
@@ -55,14 +55,11 @@ class Imitation:
     weight: float = TRAIN.imitation_weight
 
     def __post_init__(self) -> None:
-        w = np.asarray(self.weights, dtype=np.float64)
-        if w.shape != (3, len(LOCAL_FEATURES)) or not np.isfinite(w).all():
-            raise ValueError(f"imitation weights must be 3 rows of {len(LOCAL_FEATURES)} finite "
-                             f"numbers ({', '.join(LOCAL_FEATURES)}), got shape {w.shape}")
+        weights = law_weights(self.weights, LOCAL_FEATURES, "imitation weights")
         links = np.asarray(self.links)
         if links.size == 0 or links.ndim != 2 or links.shape[1] != 2 or links.min() < 0:
             raise ValueError(f"imitation links must be (M, 2) robot indices, got {links.shape}")
-        object.__setattr__(self, "weights", tuple(tuple(float(x) for x in r) for r in w))
+        object.__setattr__(self, "weights", weights)
         object.__setattr__(self, "links", tuple((int(i), int(j)) for i, j in links))
         object.__setattr__(self, "weight", finite("imitation_weight", self.weight,
                                                   non_negative=True))

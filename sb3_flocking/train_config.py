@@ -46,7 +46,7 @@ def check_imitation_env(config: FlockConfig) -> None:
     robot's heading from the relative observation and the sheet's fixed links, so only the
     individual mode on ``observation="relative"`` with lattice links can; ``ValueError``
     naming ``imitation_law`` otherwise."""
-    if (config.action_mode != "individual" or config.observation != "relative"
+    if (not config.actions.per_robot or config.observation != "relative"
             or config.neighbours == "radius"):
         raise ValueError(
             "imitation_law needs action_mode='individual', observation='relative' and lattice "

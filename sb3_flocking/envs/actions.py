@@ -86,6 +86,18 @@ MODES: dict[str, ActionMode] = {m.name: m for m in (COLLECTIVE, INDIVIDUAL)}
 ACTION_MODES: tuple[str, ...] = tuple(MODES)
 
 
+def law_weights(weights: Any, features: tuple[str, ...],
+                name: str = "weights") -> tuple[tuple[float, ...], ...]:
+    """``weights`` as W of a law of :func:`sigmoid_gains`: 3 rows (k, beta, alpha) of one
+    finite number per name of ``features``, as tuples of floats; ``ValueError`` naming
+    ``name`` otherwise."""
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (3, len(features)) or not np.isfinite(w).all():
+        raise ValueError(f"{name} must be 3 rows of {len(features)} finite numbers "
+                         f"({', '.join(features)}), got shape {w.shape}")
+    return tuple(tuple(float(x) for x in row) for row in w)
+
+
 def sigmoid_gains(features: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """(R, 3) gains (k, beta, alpha) inside the box ``[0, ACTION_HIGH]``: high * sigmoid(W f)
     of each row f of the (R, F) ``features``, W the (3, F) ``weights`` (the form of both
