@@ -36,6 +36,7 @@ from .modelspec import (
     _has_wrapper,
     spec_from_env,
 )
+from .fold_repair import FoldRepair
 from .imitation import Imitation, clone_actor
 from .local_feedback import LocalFeedbackLaw
 from .policies import FlockMlpPolicy, FlockPolicy
@@ -213,6 +214,7 @@ def paper_ddpg(
     imitation_weight: float = TRAIN.imitation_weight,
     clone_epochs: int = TRAIN.clone_epochs,
     clone_swarms: int = TRAIN.clone_swarms,
+    fold_repair: bool = TRAIN.fold_repair,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -307,6 +309,10 @@ def paper_ddpg(
         held the law, 1 drifted); 0: the cloning only.
     :param clone_epochs: epochs of the cloning (0: none, the term only).
     :param clone_swarms: swarms of the law's episodes that the actor is cloned on.
+    :param fold_repair: the corners of a turned-over cell of an aligned swarm get
+        ``TRAIN.fold_repair_gains`` in place of the actor's gains whenever the policy acts
+        (:mod:`sb3_flocking.fold_repair`); the individual mode on the relative observation
+        only. False (the default): none, the paper's DDPG.
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -367,6 +373,10 @@ def paper_ddpg(
         law = _imitation_law(spec.config, imitation_law)
         policy_kwargs["imitation"] = Imitation(law.weights, tuple(map(tuple, _links(spec.config))),
                                                imitation_weight)
+    if not isinstance(fold_repair, bool):
+        raise TypeError(f"fold_repair must be True or False, got {fold_repair!r}")
+    if fold_repair:
+        policy_kwargs["fold_repair"] = FoldRepair.for_config(spec.config)
     clone_epochs, clone_swarms = integer("clone_epochs", clone_epochs, 0), integer(
         "clone_swarms", clone_swarms, 1)
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
@@ -455,7 +465,7 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         actor_saturation_penalty=config.actor_saturation_penalty,
         robot_head=config.robot_head, imitation_law=config.imitation_law,
         imitation_weight=config.imitation_weight, clone_epochs=config.clone_epochs,
-        clone_swarms=config.clone_swarms,
+        clone_swarms=config.clone_swarms, fold_repair=config.fold_repair,
     )
 
 

@@ -23,11 +23,12 @@ import gymnasium as gym
 import torch as th
 from stable_baselines3.common.torch_layers import (BaseFeaturesExtractor, FlattenExtractor,
                                                    create_mlp)
-from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
+from .fold_repair import FoldRepair
 from .imitation import Imitation, attach
 from .settings import TRAIN
 from .validation import finite, integer
@@ -372,6 +373,11 @@ class FlockPolicy(TD3Policy):
         imitation term added to its loss (:class:`~sb3_flocking.imitation.Imitation`);
         None (the paper): none. Saved with the policy's arguments, so a loaded or resumed
         model keeps the term.
+    :param fold_repair: gains for the corners of a turned-over cell once the swarm is
+        aligned, set over the actor's actions whenever the policy acts (collecting and
+        evaluating; the critic and the actor's updates see the actions as the env received
+        them) (:class:`~sb3_flocking.fold_repair.FoldRepair`); None (the paper): none.
+        Saved with the policy's arguments.
     """
 
     def __init__(
@@ -395,6 +401,7 @@ class FlockPolicy(TD3Policy):
         actor_saturation_penalty: float = 0.0,
         robot_head: int = 0,
         imitation: Imitation | None = None,
+        fold_repair: FoldRepair | None = None,
         **unsupported: Any,
     ) -> None:
         if unsupported:  # e.g. SAC's and PPO's use_sde
@@ -417,6 +424,9 @@ class FlockPolicy(TD3Policy):
         if imitation is not None and not isinstance(imitation, Imitation):
             raise TypeError(f"imitation must be an Imitation or None, got {imitation!r}")
         self.imitation = imitation
+        if fold_repair is not None and not isinstance(fold_repair, FoldRepair):
+            raise TypeError(f"fold_repair must be a FoldRepair or None, got {fold_repair!r}")
+        self.fold_repair = fold_repair
         self.critic_final_init = finite("critic_final_init", critic_final_init, positive=True)
         if net_arch is None:
             net_arch = [PAPER_FEATURES_DIM]
@@ -446,6 +456,14 @@ class FlockPolicy(TD3Policy):
             fix_learning_rate(self.actor.optimizer, self.actor_learning_rate)
         if self.imitation is not None:  # the actor only: the target actor acts without grad
             attach(self.actor, self.imitation)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        actions = super()._predict(observation, deterministic)
+        if self.fold_repair is None:
+            return actions
+        fixed = self.fold_repair.apply_observation(actions.cpu().numpy(),
+                                                   th.as_tensor(observation).cpu().numpy())
+        return th.as_tensor(fixed, dtype=actions.dtype, device=actions.device)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         if self.robot_head:
@@ -480,6 +498,7 @@ class FlockPolicy(TD3Policy):
             actor_saturation_penalty=self.actor_saturation_penalty,
             robot_head=self.robot_head,
             imitation=self.imitation,
+            fold_repair=self.fold_repair,
             normalize_images=self.normalize_images,
         )
         return data

@@ -89,6 +89,12 @@ class TrainDefaults:
     :param clone_learning_rate: Adam's rate of the cloning (its own optimiser, not the
         actor's).
     :param clone_batch_size: minibatch of the cloning.
+    :param fold_repair: give the corners of a turned-over cell other gains once the swarm is
+        aligned (:mod:`sb3_flocking.fold_repair`), in the actions of a DDPG agent of the
+        individual mode; False: none, the paper's.
+    :param fold_repair_gate: the polarisation above which the repair acts.
+    :param fold_repair_gains: (k, beta, alpha) of a folded cell's corners: chosen on swarms
+        apart from every other set by ``examples/v1_fold_repair.py`` (docs/v1_agents.md).
     """
 
     total_steps: int = 100_000
@@ -128,6 +134,9 @@ class TrainDefaults:
     clone_seed: int = 8_000_000
     clone_learning_rate: float = 1e-3
     clone_batch_size: int = 64
+    fold_repair: bool = False
+    fold_repair_gate: float = 0.9
+    fold_repair_gains: tuple[float, float, float] = (0.0, 0.06, 0.035)
 
 
 @dataclass(frozen=True)

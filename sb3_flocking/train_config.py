@@ -19,6 +19,7 @@ from typing import Any
 from .envs.actions import ACTION_MODES
 from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import EPISODE_STEPS, env_kwargs
+from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
 from .recipes import BY_REWARD, NOISE_SETTINGS, SWARM_NOISES, has_robot_head, with_recipe
 from .settings import TRAIN
@@ -170,6 +171,9 @@ class TrainConfig:
     :param clone_epochs: epochs of cloning the actor from the law's episodes (0: none).
     :param clone_swarms: swarms of those episodes (each its first
         :data:`~sb3_flocking.settings.TRAIN`'s ``clone_decisions`` decisions).
+    :param fold_repair: the corners of a turned-over cell of an aligned swarm get other
+        gains whenever the policy acts (:mod:`sb3_flocking.fold_repair`); the individual
+        mode on the relative observation only. False (the default): none.
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -229,6 +233,8 @@ class TrainConfig:
                                 "law's episodes before training (0: none)", low=0)
     clone_swarms: int = setting(TRAIN.clone_swarms, "swarms of the law's episodes that the "
                                 "actor is cloned on", low=1)
+    fold_repair: bool = setting(TRAIN.fold_repair, "give the corners of a turned-over cell "
+                                "other gains once the swarm is aligned (individual mode)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -268,6 +274,10 @@ class TrainConfig:
                                          non_negative=True))
         if self.imitation_law is not None:
             set_("imitation_law", check_imitation(self.env, self.imitation_law))
+        if not isinstance(self.fold_repair, bool):
+            raise ValueError(f"fold_repair must be true or false, got {self.fold_repair!r}")
+        if self.fold_repair:
+            check_fold_repair_env(self.env)
         if self.gamma > 1:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if not isinstance(self.device, str) or not self.device:

@@ -24,6 +24,7 @@ LAYERS: dict[str, int] = {
     "envs.actions": 3, "envs.episodes": 3, "envs.registry": 3, "train_config": 3, "sweep_settings": 3,
     "sweep.space": 3,  # the deprecated alias of sweep_settings
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
+    "fold_repair": 3,
     "runfiles": 4, "noise": 4, "imitation": 4, "zoo": 4, "hyperparams": 4, "hyperparams.__main__": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "feedback": 5, "sweep": 5,
     "selection": 5, "local_feedback": 5,

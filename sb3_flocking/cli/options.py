@@ -250,6 +250,9 @@ def train_command(config: TrainConfig, program: str, out: str) -> str:
         value = get(config, o.field)
         if value is None:  # an option left out (no imitation_law): its default
             continue
+        if isinstance(value, bool):  # a flag: given when on
+            words += [o.flag] if value else []
+            continue
         words += [o.flag, repr(value) if isinstance(value, float) else str(value)]
     return " ".join(map(shlex.quote, [*words, "--out", out]))
 

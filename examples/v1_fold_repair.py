@@ -1,0 +1,136 @@
+"""Fold repair: choose its gate and gains on swarms of their own, then judge it held out.
+
+    .venv/bin/python examples/v1_fold_repair.py            # about 12 CPU-minutes
+    .venv/bin/python examples/v1_fold_repair.py --quick    # seconds, in runs/
+
+:class:`~sb3_flocking.fold_repair.FoldRepair` gives the corners of a turned-over cell other
+gains once the swarm is aligned. This script
+
+1. runs the local feedback law (results/v1/local_law.json) with each candidate repair
+   (``GATES`` x ``GAINS``, the gains as fractions of the action box) on ``SELECT_SWARMS``
+   swarms of AESFlock100Individual-v1 from seed ``SELECT_SEED``, apart from every other set,
+   and picks the one that flocks the most of them, then the fastest; the package's
+   defaults (``TRAIN.fold_repair_gate``, ``TRAIN.fold_repair_gains``) are that choice;
+2. judges the law with and without the chosen repair on the agents' 100 held-out swarms at
+   N = 25 and N = 100 (paired: the same swarms, the same noise).
+
+Writes results/v1/fold_repair.json and docs/data/v1_fold_repair.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sb3_flocking.envs.actions import ACTION_HIGH
+from sb3_flocking.envs.batch_rollout import run_state_feedback
+from sb3_flocking.fold_repair import FoldRepair
+from sb3_flocking.local_feedback import LocalFeedbackLaw
+from sb3_flocking.settings import TRAIN
+from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED  # examples/ is on sys.path
+from v1_local_law import config_of
+
+ROOT = Path(__file__).resolve().parents[1]
+SELECT_SEED, SELECT_SWARMS = 9_000_000, 200
+GATES = (0.8, 0.9, 0.95)
+GAINS = ((0.0, 0.02, 0.5), (0.0, 0.02, 1.0), (0.02, 0.02, 1.0), (0.1, 0.5, 1.0))
+
+
+def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[int]
+          ) -> np.ndarray:
+    """Time to flock of each swarm under the law (and the repair): -1 for never."""
+    config = config_of(n, "individual")
+
+    def act(t: int, batch) -> np.ndarray:
+        a = law.act_batch(batch)
+        if repair is not None:
+            shape = (batch.n_swarms, batch.n)
+            a = repair.apply(a, batch.z.reshape(shape), batch.headings.reshape(shape))
+        return a.astype(np.float32)
+
+    return np.asarray(run_state_feedback(config, act, seeds).time_to_flock, float).ravel()
+
+
+def summary(t: np.ndarray, seeds: list[int]) -> dict:
+    ok = t >= 0
+    return {"flocked": int(ok.sum()), "swarms": len(t),
+            "mean_time": float(t[ok].mean()) if ok.any() else None,
+            "unflocked": [seeds[i] for i in np.flatnonzero(~ok)],
+            "time_to_flock": t.astype(int).tolist()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    select, held = SELECT_SWARMS, HELD_OUT_EPISODES
+    gates, gains = GATES, GAINS
+    out, data = ROOT / "results" / "v1", ROOT / "docs" / "data"
+    if args.quick:
+        select, held, gates, gains = 3, 3, GATES[:1], GAINS[:2]
+        out = data = ROOT / "runs" / "fold_repair_quick"
+        out.mkdir(parents=True, exist_ok=True)
+    start = time.process_time()
+    law = LocalFeedbackLaw.load(ROOT / "results" / "v1" / "local_law.json")
+    high = np.asarray(ACTION_HIGH)
+    seeds = list(range(SELECT_SEED, SELECT_SEED + select))
+    base = summary(times(law, None, 100, seeds), seeds)
+    print(f"selection, N = 100, the law alone: {base['flocked']}/{select} in "
+          f"{base['mean_time']:.1f}", flush=True)
+    rows = []
+    for gate, frac in itertools.product(gates, gains):
+        g = tuple(float(v) for v in np.asarray(frac) * high)
+        repair = FoldRepair.for_config(config_of(100, "individual"), gate=gate, gains=g)
+        s = summary(times(law, repair, 100, seeds), seeds)
+        rows.append({"gate": gate, "gains": g, **s})
+        print(f"gate {gate}, gains {np.round(g, 4).tolist()}: {s['flocked']}/{select} in "
+              f"{s['mean_time']:.1f}", flush=True)
+    best = min(rows, key=lambda r: (-r["flocked"], r["mean_time"]))
+    chosen = {"gate": best["gate"], "gains": list(best["gains"])}
+    defaults = {"gate": TRAIN.fold_repair_gate, "gains": list(TRAIN.fold_repair_gains)}
+    print(f"chosen: {chosen}; the package's defaults: {defaults}", flush=True)
+
+    held_seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + held))
+    judged = {}
+    for n in (25, 100):
+        repair = FoldRepair.for_config(config_of(n, "individual"), gate=chosen["gate"],
+                                       gains=tuple(chosen["gains"]))
+        alone, fixed = (summary(times(law, r, n, held_seeds), held_seeds) for r in (None, repair))
+        t0, t1 = np.asarray(alone["time_to_flock"]), np.asarray(fixed["time_to_flock"])
+        judged[f"n{n}"] = {"law": alone, "law_repaired": fixed,
+                           "changed": [held_seeds[i] for i in np.flatnonzero(t0 != t1)]}
+        print(f"held out, N = {n}: the law {alone['flocked']}/{held} in "
+              f"{alone['mean_time']:.1f}, with the repair {fixed['flocked']}/{held} in "
+              f"{fixed['mean_time']:.1f}; changed {judged[f'n{n}']['changed']}", flush=True)
+    result = {"select_seed": SELECT_SEED, "select_swarms": select, "selection_law": base,
+              "candidates": rows, "chosen": chosen, "defaults": defaults,
+              "held_out_seed": HELD_OUT_SEED, "held_out": judged,
+              "cpu_s": round(time.process_time() - start, 1)}
+    (out / "fold_repair.json").write_text(json.dumps(result, indent=1) + "\n")
+    lines = ["| repair | swarms | flocked | mean time to flock |", "|---|---|---|---|",
+             f"| none (the law alone) | {select} selection | {base['flocked']} | "
+             f"{base['mean_time']:.1f} |"]
+    for r in rows:
+        mark = " (chosen)" if r is best else ""
+        lines.append(f"| gate {r['gate']}, gains {tuple(round(v, 4) for v in r['gains'])}{mark}"
+                     f" | {select} selection | {r['flocked']} | {r['mean_time']:.1f} |")
+    for n in (25, 100):
+        j = judged[f"n{n}"]
+        for name, key in (("none (the law alone)", "law"), ("the chosen", "law_repaired")):
+            s = j[key]
+            lines.append(f"| {name} | {held} held out, N = {n} | {s['flocked']} | "
+                         f"{s['mean_time']:.1f} |")
+    (data / "v1_fold_repair.md").write_text("\n".join(lines) + "\n")
+    print(f"{out / 'fold_repair.json'}, {data / 'v1_fold_repair.md'}; "
+          f"{result['cpu_s']:.0f} CPU-s")
+    return 0 if chosen == defaults or args.quick else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
