@@ -42,19 +42,25 @@ GATES = (0.8, 0.9, 0.95)
 GAINS = ((0.0, 0.02, 0.5), (0.0, 0.02, 1.0), (0.02, 0.02, 1.0), (0.1, 0.5, 1.0))
 
 
-def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[int]
-          ) -> np.ndarray:
-    """Time to flock of each swarm under the law (and the repair): -1 for never."""
+def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[int],
+          watch: FoldRepair | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Time to flock of each swarm under the law (and the repair): -1 for never; and
+    whether ``watch`` (a repair with the lowest gate) would ever have acted in it."""
     config = config_of(n, "individual")
+    acted = np.zeros(len(seeds), dtype=bool)
 
     def act(t: int, batch) -> np.ndarray:
         a = law.act_batch(batch)
+        shape = (batch.n_swarms, batch.n)
+        z, theta = batch.z.reshape(shape), batch.headings.reshape(shape)
+        if watch is not None:
+            acted[:] |= watch.robots(z, theta).any(axis=1)
         if repair is not None:
-            shape = (batch.n_swarms, batch.n)
-            a = repair.apply(a, batch.z.reshape(shape), batch.headings.reshape(shape))
+            a = repair.apply(a, z, theta)
         return a.astype(np.float32)
 
-    return np.asarray(run_state_feedback(config, act, seeds).time_to_flock, float).ravel()
+    t = np.asarray(run_state_feedback(config, act, seeds).time_to_flock, float).ravel()
+    return t, acted
 
 
 def summary(t: np.ndarray, seeds: list[int]) -> dict:
@@ -80,14 +86,25 @@ def main(argv: list[str] | None = None) -> int:
     law = LocalFeedbackLaw.load(ROOT / "results" / "v1" / "local_law.json")
     high = np.asarray(ACTION_HIGH)
     seeds = list(range(SELECT_SEED, SELECT_SEED + select))
-    base = summary(times(law, None, 100, seeds), seeds)
+    # A swarm where no repair of the lowest gate ever acts runs as under the law alone, to
+    # the bit: the candidates run only on the others.
+    watch = FoldRepair.for_config(config_of(100, "individual"), gate=min(gates))
+    t_law, acted = times(law, None, 100, seeds, watch)
+    base = summary(t_law, seeds)
+    touched = [s for s, a in zip(seeds, acted) if a]
     print(f"selection, N = 100, the law alone: {base['flocked']}/{select} in "
-          f"{base['mean_time']:.1f}", flush=True)
+          f"{base['mean_time']:.1f}; a repair of gate {min(gates)} would act in "
+          f"{len(touched)}", flush=True)
+    if touched:  # a swarm runs the same alone as in a batch: check it on these
+        assert np.array_equal(times(law, None, 100, touched)[0], t_law[acted])
     rows = []
     for gate, frac in itertools.product(gates, gains):
         g = tuple(float(v) for v in np.asarray(frac) * high)
         repair = FoldRepair.for_config(config_of(100, "individual"), gate=gate, gains=g)
-        s = summary(times(law, repair, 100, seeds), seeds)
+        t = t_law.copy()
+        if touched:
+            t[acted] = times(law, repair, 100, touched)[0]
+        s = summary(t, seeds)
         rows.append({"gate": gate, "gains": g, **s})
         print(f"gate {gate}, gains {np.round(g, 4).tolist()}: {s['flocked']}/{select} in "
               f"{s['mean_time']:.1f}", flush=True)
@@ -101,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     for n in (25, 100):
         repair = FoldRepair.for_config(config_of(n, "individual"), gate=chosen["gate"],
                                        gains=tuple(chosen["gains"]))
-        alone, fixed = (summary(times(law, r, n, held_seeds), held_seeds) for r in (None, repair))
+        alone, fixed = (summary(times(law, r, n, held_seeds)[0], held_seeds)
+                        for r in (None, repair))
         t0, t1 = np.asarray(alone["time_to_flock"]), np.asarray(fixed["time_to_flock"])
         judged[f"n{n}"] = {"law": alone, "law_repaired": fixed,
                            "changed": [held_seeds[i] for i in np.flatnonzero(t0 != t1)]}
@@ -109,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{alone['mean_time']:.1f}, with the repair {fixed['flocked']}/{held} in "
               f"{fixed['mean_time']:.1f}; changed {judged[f'n{n}']['changed']}", flush=True)
     result = {"select_seed": SELECT_SEED, "select_swarms": select, "selection_law": base,
+              "selection_touched": touched,
               "candidates": rows, "chosen": chosen, "defaults": defaults,
               "held_out_seed": HELD_OUT_SEED, "held_out": judged,
               "cpu_s": round(time.process_time() - start, 1)}
