@@ -8,7 +8,7 @@ law and the agents that imitate it leave unflocked are such sheets: aligned, wit
 folded over.
 
 Per-robot gains can undo a fold. :class:`FoldRepair` gives each corner of a turned-over cell
-the gains ``gains`` (k = 0: it stops pulling on its links; a low beta; a turning alpha)
+the gains ``gains`` (a low k and beta, the highest alpha)
 whenever the swarm's polarisation exceeds ``gate``; every other robot, and every swarm
 without such a cell, keeps its policy's gains, so a swarm that never has an aligned fold runs
 exactly as without the repair. The gate keeps it out of the start, where cells turn over

@@ -136,7 +136,7 @@ class TrainDefaults:
     clone_batch_size: int = 64
     fold_repair: bool = False
     fold_repair_gate: float = 0.9
-    fold_repair_gains: tuple[float, float, float] = (0.0, 0.06, 0.035)
+    fold_repair_gains: tuple[float, float, float] = (0.04, 0.06, 0.07)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import pytest
 from stable_baselines3 import SAC, TD3
 
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
+from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL, TRAIN
@@ -34,7 +35,9 @@ TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_
         "imitation": {"imitation_law": "results/v1/local_law.json"},
         "imitationw3": {"imitation_law": "results/v1/local_law.json", "imitation_weight": 3.0},
         # the same with the paper's Linear layer to the 3N gains in place of the shared head
-        "imitationflat": {"imitation_law": "results/v1/local_law.json", "robot_head": 0}}
+        "imitationflat": {"imitation_law": "results/v1/local_law.json", "robot_head": 0},
+        # imitation with the fold repair over the actor's gains (sb3_flocking.fold_repair)
+        "imitationrepair": {"imitation_law": "results/v1/local_law.json", "fold_repair": True}}
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
@@ -78,6 +81,10 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
         clone_seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + config.clone_swarms)
         held_out = range(EVAL.seed, EVAL.seed + 100)
         assert not set(clone_seeds) & set(held_out)
+    # a repairing agent carries the repair of its env; the others none
+    assert (getattr(model.policy, "fold_repair", None) is not None) == config.fold_repair
+    if config.fold_repair:
+        assert model.policy.fold_repair == FoldRepair.for_config(config.env)
 
 
 @pytest.mark.parametrize("folder", COMPARISONS, ids=[p.name for p in COMPARISONS])

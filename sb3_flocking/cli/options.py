@@ -196,6 +196,8 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     value = get(config, option.field)
     if value is None:  # an optional setting left out (no imitation_law)
         return "none"
+    if isinstance(value, bool):  # a flag
+        return "on" if value else "off"
     return num(value) if isinstance(value, float) else str(value)
 
 
