@@ -113,7 +113,8 @@ def table(n: int) -> str:
              "(their number; against the best constant gains with its 95 % paired bootstrap "
              "interval). The baselines are run again here on the same swarms; the "
              f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json, and the "
-             "local law's from results/v1/local_law.json.",
+             "local law's from results/v1/local_law.json (with the fold repair: "
+             "results/v1/fold_repair.json).",
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]
@@ -151,9 +152,20 @@ def local_law_row(n: int, seeds: list[int]) -> list[dict]:
     run = json.loads(path.read_text())
     if run["seeds"] != seeds:
         raise ValueError(f"{path} ran on other swarms than the agents'")
-    return [{"name": "local feedback law (per robot, CMA-ES at N = 25, "
+    rows = [{"name": "local feedback law (per robot, CMA-ES at N = 25, "
                      "`examples/v1_local_law.py`)", "observation": "each robot's alignment",
              "t": np.array(run[f"n{n}"]["local_law"], float), "cpu_min": math.nan}]
+    repaired = ROOT / "results" / "v1" / "fold_repair.json"
+    if repaired.is_file():
+        done = json.loads(repaired.read_text())
+        t = np.array(done["held_out"][f"n{n}"]["law_repaired"]["time_to_flock"], float)
+        if list(range(done["held_out_seed"], done["held_out_seed"] + len(t))) != seeds:
+            raise ValueError(f"{repaired} ran on other swarms than the agents'")
+        rows.append({"name": "local feedback law with the fold repair "
+                             "(`examples/v1_fold_repair.py`)",
+                     "observation": "each robot's alignment; the cells", "t": t,
+                     "cpu_min": math.nan})
+    return rows
 
 
 def write_table(root: Path = ROOT) -> None:
