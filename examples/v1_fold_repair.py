@@ -6,6 +6,9 @@
 :class:`~sb3_flocking.fold_repair.FoldRepair` gives the corners of a turned-over cell other
 gains once the swarm is aligned. This script
 
+0. takes the swarms of the selection set (below) that the law leaves aligned with a cell
+   turned over at decision ``HOLD_FROM`` and runs each of ``CONSTANT_GRID`` constant gains
+   (a grid over the box) from that state for ``HOLD`` decisions: does any unfold them?
 1. runs the local feedback law (results/v1/local_law.json) with each candidate repair
    (``GATES`` x ``GAINS``, the gains as fractions of the action box) on ``SELECT_SWARMS``
    swarms of AESFlock100Individual-v1 from seed ``SELECT_SEED``, apart from every other set,
@@ -14,7 +17,8 @@ gains once the swarm is aligned. This script
 2. judges the law with and without the chosen repair on the agents' 100 held-out swarms at
    N = 25 and N = 100 (paired: the same swarms, the same noise).
 
-Writes results/v1/fold_repair.json and docs/data/v1_fold_repair.md.
+Writes results/v1/fold_repair.json, docs/data/v1_fold_repair.md and
+docs/data/v1_fold_repair_constant.md.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_flocking.envs.actions import ACTION_HIGH
-from sb3_flocking.envs.batch_rollout import run_state_feedback
+from sb3_flocking.envs.batch_rollout import run_state_feedback, seeded_batch
 from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.settings import TRAIN
@@ -40,6 +44,50 @@ ROOT = Path(__file__).resolve().parents[1]
 SELECT_SEED, SELECT_SWARMS = 9_000_000, 200
 GATES = (0.8, 0.9, 0.95)
 GAINS = ((0.0, 0.02, 0.5), (0.0, 0.02, 1.0), (0.02, 0.02, 1.0), (0.1, 0.5, 1.0))
+HOLD_FROM, HOLD = 60, 40
+CONSTANT_GRID = (0.02, 0.5, 1.0)  # fractions of the box, for each of k, beta and alpha
+
+
+def constant_gains_from_folds(law: LocalFeedbackLaw, seeds: list[int], repair: FoldRepair
+                              ) -> dict:
+    """Step 0: from the state at decision ``HOLD_FROM`` of each swarm of ``seeds`` that is
+    then aligned with a cell turned over (``repair.robots``), every constant gains of the
+    grid for ``HOLD`` decisions, and the law with ``repair``: which unfold it (the smallest
+    cell area positive at the end)."""
+    config = config_of(100, "individual")
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
+    for _ in range(HOLD_FROM):
+        a = law.act_batch(batch)
+        batch.step(batch.robot_gains(batch.check_action(a, a.shape)), rngs)
+    shape = (len(seeds), batch.n)
+    folded = repair.robots(batch.z.reshape(shape), batch.headings.reshape(shape)).any(axis=1)
+    keep = np.flatnonzero(folded)
+    if not len(keep):
+        return {"swarms": [], "constant": [], "law_repaired": []}
+    z = batch.z.reshape(shape)[keep].ravel()
+    theta = batch.headings.reshape(shape)[keep].ravel()
+    high = np.asarray(ACTION_HIGH)
+
+    def unfolded(act) -> list[bool]:
+        b, r = seeded_batch(config, [seeds[i] for i in keep], track_shape=True)
+        b.load_states(z, theta)
+        for _ in range(HOLD):
+            a = act(b)
+            m = b.step(b.robot_gains(b.check_action(a, a.shape)), r)
+        return (m.min_cell_area > 0).tolist()
+
+    constant = []
+    for frac in itertools.product(CONSTANT_GRID, repeat=3):
+        g = np.tile(np.asarray(frac) * high, (len(keep), batch.n))
+        constant.append({"gains": (np.asarray(frac) * high).tolist(),
+                         "unfolded": unfolded(lambda b, g=g: g)})
+
+    def repaired(b) -> np.ndarray:
+        s = (b.n_swarms, b.n)
+        return repair.apply(law.act_batch(b), b.z.reshape(s), b.headings.reshape(s))
+
+    return {"swarms": [seeds[i] for i in keep], "constant": constant,
+            "law_repaired": unfolded(repaired)}
 
 
 def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[int],
@@ -97,6 +145,13 @@ def main(argv: list[str] | None = None) -> int:
           f"{len(touched)}", flush=True)
     if touched:  # a swarm runs the same alone as in a batch: check it on these
         assert np.array_equal(times(law, None, 100, touched)[0], t_law[acted])
+    from_folds = constant_gains_from_folds(law, touched, FoldRepair.for_config(
+        config_of(100, "individual")))
+    n_unfold = [sum(c["unfolded"]) for c in from_folds['constant']]
+    print(f"{len(from_folds['swarms'])} swarms aligned and folded at decision {HOLD_FROM}: "
+          f"{len(from_folds['constant'])} constant gains unfold at most {max(n_unfold, default=0)} "
+          f"of them in {HOLD} decisions, the law with the repair "
+          f"{sum(from_folds['law_repaired'])}", flush=True)
     rows = []
     for gate, frac in itertools.product(gates, gains):
         g = tuple(float(v) for v in np.asarray(frac) * high)
@@ -127,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{alone['mean_time']:.1f}, with the repair {fixed['flocked']}/{held} in "
               f"{fixed['mean_time']:.1f}; changed {judged[f'n{n}']['changed']}", flush=True)
     result = {"select_seed": SELECT_SEED, "select_swarms": select, "selection_law": base,
-              "selection_touched": touched,
+              "selection_touched": touched, "constant_gains_from_folds": from_folds,
               "candidates": rows, "chosen": chosen, "defaults": defaults,
               "held_out_seed": HELD_OUT_SEED, "held_out": judged,
               "cpu_s": round(time.process_time() - start, 1)}
@@ -146,6 +201,13 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(f"| {name} | {held} held out, N = {n} | {s['flocked']} | "
                          f"{s['mean_time']:.1f} |")
     (data / "v1_fold_repair.md").write_text("\n".join(lines) + "\n")
+    (data / "v1_fold_repair_constant.md").write_text(
+        f"Of the {len(from_folds['swarms'])} selection swarms aligned with a cell turned over at "
+        f"decision {HOLD_FROM} under the law, the most that any of the "
+        f"{len(from_folds['constant'])} constant gains (each of k, beta and alpha at "
+        f"{', '.join(f'{v:.0%}' for v in CONSTANT_GRID)} of the box) unfolds in {HOLD} "
+        f"decisions is {max(n_unfold, default=0)}; the law with the repair unfolds "
+        f"{sum(from_folds['law_repaired'])}.\n")
     print(f"{out / 'fold_repair.json'}, {data / 'v1_fold_repair.md'}; "
           f"{result['cpu_s']:.0f} CPU-s")
     return 0 if chosen == defaults or args.quick else 1

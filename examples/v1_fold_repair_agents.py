@@ -43,6 +43,10 @@ def agents() -> list[Path]:
     return out
 
 
+def mean_time(t: np.ndarray) -> str:
+    return f"{t[t >= 0].mean():.0f}" if (t >= 0).any() else "never"
+
+
 def fraction(t: np.ndarray) -> str:
     k = int((t >= 0).sum())
     lo, hi = wilson_interval(k, len(t))
@@ -67,10 +71,10 @@ def main() -> int:
                "after": after.astype(int).tolist(),
                "changed": [s for s, a, b in zip(seeds, after, before) if a != b]}
         rows.append(row)
+        ratio = f"{after[both].mean() / before[both].mean():.2f}" if both.any() else "-"
         print(f"{folder.name}: {fraction(before)} -> {fraction(after)}, time "
-              f"{before[before >= 0].mean():.0f} -> {after[after >= 0].mean():.0f} "
-              f"({after[both].mean() / before[both].mean():.2f} on {both.sum()} both flocked); "
-              f"changed {row['changed']}", flush=True)
+              f"{mean_time(before)} -> {mean_time(after)} ({ratio} on {both.sum()} both "
+              f"flocked); changed {row['changed']}", flush=True)
     out = ROOT / "results" / "v1" / "fold_repair_agents.json"
     out.write_text(json.dumps({"held_out_seed": HELD_OUT_SEED, "agents": rows,
                                "cpu_s": round(time.process_time() - start, 1)}, indent=1) + "\n")
@@ -79,7 +83,7 @@ def main() -> int:
     for r in rows:
         b, a = np.array(r["before"], float), np.array(r["after"], float)
         lines.append(f"| `{r['agent']}` | {fraction(b)} | {fraction(a)} | "
-                     f"{b[b >= 0].mean():.0f} | {a[a >= 0].mean():.0f} | {len(r['changed'])} |")
+                     f"{mean_time(b)} | {mean_time(a)} | {len(r['changed'])} |")
     (ROOT / "docs" / "data" / "v1_fold_repair_agents.md").write_text("\n".join(lines) + "\n")
     print(f"{out}; {time.process_time() - start:.0f} CPU-s")
     return 0
