@@ -2,18 +2,22 @@
 swarms beside the agent itself (docs/v1_agents.md, "DDPG that imitates the local law").
 
     .venv/bin/python examples/v1_imitation_start.py     # about 2 CPU-minutes per agent
+    .venv/bin/python examples/v1_imitation_start.py --again   # every agent, not only new ones
 
 A run that imitates a law starts from the actor cloned from it (:mod:`sb3_flocking.imitation`),
 which its ``model.zip`` no longer holds. The clone is rebuilt here from the run's own
 ``config.json`` (``build_model``: the same seed, the same law's episodes, the same cloning, so
 the same actor), checked against the run's judgement of it at step 0 (the first row of its
 ``selection.csv``, on the 50 validation swarms), then judged on the 100 held-out swarms by
-``sb3-flocking evaluate``, as the agent was. Writes results/v1/imitation_start.json and
+``sb3-flocking evaluate``, as the agent was (with the run's fold repair, if it has one). An
+agent already in results/v1/imitation_start.json keeps its row there (its clone is the same
+actor) unless ``--again``. Writes results/v1/imitation_start.json and
 docs/data/v1_imitation_start.md.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import subprocess
@@ -68,13 +72,19 @@ def row(r: dict) -> str:
     return f"| `{r['agent']}` | {fmt(c)} | {fmt(a)} | {paired(a, c, interval=True)} |"
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--again", action="store_true", help="judge every agent's clone anew")
+    args = ap.parse_args(argv)
+    path = ROOT / "results" / "v1" / "imitation_start.json"
+    done = {} if args.again or not path.is_file() else {
+        r["agent"]: r for r in json.loads(path.read_text())}
     folders = sorted((ROOT / "results" / "agents").glob("n*_individual_imitation*_s*"))
     rows = []
     for folder in folders:
-        rows.append(start_of(folder))
+        rows.append(done.get(folder.name) or start_of(folder))
         print(row(rows[-1]), flush=True)
-    (ROOT / "results" / "v1" / "imitation_start.json").write_text(json.dumps(rows) + "\n")
+    path.write_text(json.dumps(rows) + "\n")
     table = ["| agent | its clone (step 0) | the agent (selected) | agent's time / clone's "
              "(95 % interval; swarms) |", "|---|---|---|---|", *map(row, rows)]
     (ROOT / "docs" / "data" / "v1_imitation_start.md").write_text("\n".join(table) + "\n")
