@@ -9,7 +9,9 @@ which its ``model.zip`` no longer holds. The clone is rebuilt here from the run'
 ``config.json`` (``build_model``: the same seed, the same law's episodes, the same cloning, so
 the same actor), checked against the run's judgement of it at step 0 (the first row of its
 ``selection.csv``, on the 50 validation swarms), then judged on the 100 held-out swarms by
-``sb3-flocking evaluate``, as the agent was (with the run's fold repair, if it has one). An
+``sb3-flocking evaluate``, as the agent was (with the run's fold repair, if it has one). A
+clone that does not match that judgement (cloning on another machine can end elsewhere: the
+chaos of docs/v1_agents.md) is left out, with a message. An
 agent already in results/v1/imitation_start.json keeps its row there (its clone is the same
 actor) unless ``--again``. Writes results/v1/imitation_start.json and
 docs/data/v1_imitation_start.md.
@@ -45,7 +47,7 @@ def times(ev: dict) -> np.ndarray:
                      for e in ev["episodes"]["policy"]])
 
 
-def start_of(folder: Path) -> dict:
+def start_of(folder: Path) -> dict | None:
     config = TrainConfig.from_dict(json.loads((folder / "config.json").read_text())["train"])
     model = build_model(config)  # the clone, the run's start
     first = next(csv.DictReader(open(folder / "selection.csv")))
@@ -53,8 +55,14 @@ def start_of(folder: Path) -> dict:
     check = evaluate_model(model, episodes=config.select_episodes, seed=TRAIN.select_seed,
                            baseline=False)
     t = np.array([e.time_to_flock for e in check.policy if e.flocked])
-    assert (len(t) / config.select_episodes, t.mean()) == (
-        float(first["flocked"]), float(first["mean_time_to_flock"])), f"{folder.name}: another start"
+    recorded = (float(first["flocked"]), float(first["mean_time_to_flock"]))
+    if (len(t) / config.select_episodes, t.mean()) != recorded:
+        # Not the actor the run started from (here it was another machine's cloning): no
+        # row, rather than a comparison with another start.
+        print(f"{folder.name}: the clone rebuilt here is not the run's start (validation: "
+              f"{len(t)}/{config.select_episodes} in {t.mean():.1f}, the run's "
+              f"{recorded[0]:.0%} in {recorded[1]:.1f}); left out", file=sys.stderr)
+        return None
     with tempfile.TemporaryDirectory() as tmp:
         path = save_small_model(model, Path(tmp) / "clone.zip")
         out = subprocess.run([str(BIN / "sb3-flocking"), "evaluate", str(path), "--seed",
@@ -82,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     folders = sorted((ROOT / "results" / "agents").glob("n*_individual_imitation*_s*"))
     rows = []
     for folder in folders:
-        rows.append(done.get(folder.name) or start_of(folder))
-        print(row(rows[-1]), flush=True)
+        r = done.get(folder.name) or start_of(folder)
+        if r is not None:
+            rows.append(r)
+            print(row(r), flush=True)
     path.write_text(json.dumps(rows) + "\n")
     table = ["| agent | its clone (step 0) | the agent (selected) | agent's time / clone's "
              "(95 % interval; swarms) |", "|---|---|---|---|", *map(row, rows)]
