@@ -59,11 +59,10 @@ def constant_gains_from_folds(law: LocalFeedbackLaw, seeds: list[int], repair: F
     for _ in range(HOLD_FROM):
         a = law.act_batch(batch)
         batch.step(batch.robot_gains(batch.check_action(a, a.shape)), rngs)
-    shape = (len(seeds), batch.n)
-    folded = repair.robots(batch.z.reshape(shape), batch.headings.reshape(shape)).any(axis=1)
-    keep = np.flatnonzero(folded)
+    keep = np.flatnonzero(repair.robots_of(batch).any(axis=1))
     if not len(keep):
         return {"swarms": [], "constant": [], "law_repaired": []}
+    shape = (len(seeds), batch.n)
     z = batch.z.reshape(shape)[keep].ravel()
     theta = batch.headings.reshape(shape)[keep].ravel()
     high = np.asarray(ACTION_HIGH)
@@ -82,12 +81,8 @@ def constant_gains_from_folds(law: LocalFeedbackLaw, seeds: list[int], repair: F
         constant.append({"gains": (np.asarray(frac) * high).tolist(),
                          "unfolded": unfolded(lambda b, g=g: g)})
 
-    def repaired(b) -> np.ndarray:
-        s = (b.n_swarms, b.n)
-        return repair.apply(law.act_batch(b), b.z.reshape(s), b.headings.reshape(s))
-
     return {"swarms": [seeds[i] for i in keep], "constant": constant,
-            "law_repaired": unfolded(repaired)}
+            "law_repaired": unfolded(lambda b: repair.apply_batch(law.act_batch(b), b))}
 
 
 def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[int],
@@ -99,12 +94,10 @@ def times(law: LocalFeedbackLaw, repair: FoldRepair | None, n: int, seeds: list[
 
     def act(t: int, batch) -> np.ndarray:
         a = law.act_batch(batch)
-        shape = (batch.n_swarms, batch.n)
-        z, theta = batch.z.reshape(shape), batch.headings.reshape(shape)
         if watch is not None:
-            acted[:] |= watch.robots(z, theta).any(axis=1)
+            acted[:] |= watch.robots_of(batch).any(axis=1)
         if repair is not None:
-            a = repair.apply(a, z, theta)
+            a = repair.apply_batch(a, batch)
         return a.astype(np.float32)
 
     t = np.asarray(run_state_feedback(config, act, seeds).time_to_flock, float).ravel()

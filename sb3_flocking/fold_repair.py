@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from .envs.actions import ACTION_HIGH
 from .envs.config import FlockConfig
 from .settings import TRAIN
 from .validation import finite
+
+if TYPE_CHECKING:  # a type only: the repair needs no env module at import
+    from .envs.core import SwarmBatch
 
 #: The observations that show each robot's position and heading.
 REPAIR_OBSERVATIONS: tuple[str, ...] = ("relative",)
@@ -87,7 +90,7 @@ class FoldRepair:
         """The repair of ``config``'s sheet (its lattice's unit triangles); ``kwargs``:
         ``gate``, ``gains``."""
         check_fold_repair_env(config)
-        layout = "triangular" if config.neighbours == "triangular" else "square"
+        layout = sheet.cell_layout(config.neighbours)
         cells = sheet.triangle_cells(config.rows, config.cols, layout)
         if not len(cells):
             raise ValueError(f"fold_repair needs a sheet with cells, got grid_shape="
@@ -112,16 +115,21 @@ class FoldRepair:
         aligned = np.abs(np.exp(1j * theta).mean(axis=1)) > self.gate
         return corners & aligned[:, None]
 
+    def robots_of(self, batch: SwarmBatch) -> np.ndarray:
+        """:meth:`robots` of every swarm of ``batch`` as it stands."""
+        return self.robots(*_state(batch))
+
     def apply(self, actions: np.ndarray, positions: np.ndarray, headings: np.ndarray
               ) -> np.ndarray:
         """``actions`` (B, 3n) gains, robot-major, with the repair's robots given
         :attr:`gains` (a copy; the same values where the repair does not act)."""
         out = np.array(actions, dtype=np.float64)
-        take = self.robots(positions, headings)
-        if take.any():
-            rows = out.reshape(take.shape[0], take.shape[1], 3)
-            rows[take] = self.gains
+        _set(out, self.robots(positions, headings), self.gains)
         return out.astype(np.asarray(actions).dtype, copy=False)
+
+    def apply_batch(self, actions: np.ndarray, batch: SwarmBatch) -> np.ndarray:
+        """:meth:`apply` on the gains for every swarm of ``batch`` as it stands."""
+        return self.apply(actions, *_state(batch))
 
     def apply_observation(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
         """:meth:`apply` on actions in the normalised action space [-1, 1] (a policy's,
@@ -134,10 +142,19 @@ class FoldRepair:
         b = obs.shape[0]
         z = (obs[:, 0] + 1j * obs[:, 1]).reshape(b, -1)
         headings = math.pi * obs[:, 2].reshape(b, -1)  # about the mean: the same polarisation
-        take = self.robots(z, headings)
         out = np.array(actions, copy=True)
-        if take.any():
-            normalised = 2.0 * np.asarray(self.gains) / np.asarray(ACTION_HIGH) - 1.0
-            rows = out.reshape(b, take.shape[1], 3)
-            rows[take] = normalised
+        normalised = 2.0 * np.asarray(self.gains) / np.asarray(ACTION_HIGH) - 1.0
+        _set(out, self.robots(z, headings), normalised)
         return out
+
+
+def _state(batch: SwarmBatch) -> tuple[np.ndarray, np.ndarray]:
+    """(B, n) positions and headings of ``batch``'s swarms."""
+    shape = (batch.n_swarms, batch.n)
+    return batch.z.reshape(shape), batch.headings.reshape(shape)
+
+
+def _set(actions: np.ndarray, take: np.ndarray, gains: Any) -> None:
+    """Set the (B, 3n) robot-major ``actions`` of the (B, n) robots ``take`` to ``gains``."""
+    if take.any():
+        actions.reshape(take.shape[0], take.shape[1], 3)[take] = gains

@@ -42,6 +42,12 @@ def _grid(rows: int, cols: int) -> np.ndarray:
     return np.arange(rows * cols).reshape(rows, cols)
 
 
+def cell_layout(neighbours: str) -> str:
+    """The unit triangles of a sheet of ``neighbours`` (``FlockConfig.neighbours``):
+    ``"triangular"`` for the triangular lattice, ``"square"`` for every square one."""
+    return "triangular" if neighbours == "triangular" else "square"
+
+
 def triangle_cells(rows: int, cols: int, layout: str) -> np.ndarray:
     """(C, 3) robot indices of the sheet's unit triangles, counter-clockwise at rest.
 

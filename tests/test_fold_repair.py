@@ -93,14 +93,13 @@ def test_constant_gains_keep_a_fold_and_the_repair_undoes_it() -> None:
         a = law.act_batch(batch)
         batch.step(batch.robot_gains(batch.check_action(a, a.shape)), rngs)
     z, theta = batch.z.copy(), batch.headings.copy()
-    assert repair.robots(z.reshape(1, -1), theta.reshape(1, -1)).any()
+    assert repair.robots_of(batch).any()
     best = np.tile(np.array([2.0, 3.0, 0.028]), (1, config.n_robots))
     areas = {}
     for name in ("constant", "repaired"):
         batch.load_states(z, theta)
         for _ in range(40):
-            a = best if name == "constant" else repair.apply(
-                law.act_batch(batch), batch.z.reshape(1, -1), batch.headings.reshape(1, -1))
+            a = best if name == "constant" else repair.apply_batch(law.act_batch(batch), batch)
             m = batch.step(batch.robot_gains(batch.check_action(a, a.shape)), rngs)
         areas[name] = float(m.min_cell_area[0])
     assert areas["constant"] < 0 < areas["repaired"], areas

@@ -102,8 +102,8 @@ class SwarmBatch:
             self._lattice = None if c.neighbours == "radius" else physics.lattice_links(
                 c.rows, c.cols, c.spacing, diagonals=c.neighbours == "lattice8"
             )
-        self.shape = sheet.SheetShape(physics.to_complex(self._base), "triangular" if triangular
-                                      else "square", c.rows, c.cols, c.spacing)
+        self.shape = sheet.SheetShape(physics.to_complex(self._base),
+                                      sheet.cell_layout(c.neighbours), c.rows, c.cols, c.spacing)
         # The paper's step (one Euler step per decision) keeps its own code path, so that
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
         self._fused = c.integrator != "euler" or c.substeps != 1 or c.spring_gain != "robot"
