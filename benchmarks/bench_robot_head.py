@@ -2,7 +2,8 @@
 
 For N in {25, 100} on the v1 individual ids it builds :func:`paper_ddpg` twice, with the
 recipe's ``robot_head`` (:class:`~sb3_flocking.policies.RobotHeadActor`) and with
-``robot_head=0`` (the paper's Linear layer to the 3N gains), fills the replay buffer with
+``robot_head=0`` (the paper's Linear layer to the 3N gains), both without imitation, fills
+the replay buffer with
 ``--learning-starts`` random steps (not timed), then times ``--gradient-steps`` gradient steps
 (critic and actor, batch 32) of each, alternating the two in rounds so that both see the same
 machine. Prints a markdown table with each head's time per gradient step and its ratio to the
@@ -31,8 +32,9 @@ def time_heads(env_id: str, heads: tuple[int, ...], gradient_steps: int, learnin
     """Seconds per gradient step of each head, the best of ``rounds`` alternating rounds."""
     models = {}
     for head in heads:
+        # the actors alone: no imitation term, whose cost is the same for both heads
         model = paper_ddpg(env_id, seed=seed, robot_head=head, learning_starts=learning_starts,
-                           buffer_size=max(1000, 4 * learning_starts))
+                           buffer_size=max(1000, 4 * learning_starts), imitation=False)
         model.learn(learning_starts)  # random actions fill the buffer; no gradient step yet
         models[head] = model
     best = {head: float("inf") for head in heads}

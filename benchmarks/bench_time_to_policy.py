@@ -4,8 +4,8 @@ swarms flock, for n_envs in {1, 4, 16} (docs/performance.md).
     .venv/bin/python benchmarks/bench_time_to_policy.py              # up to 45 CPU-minutes
     .venv/bin/python benchmarks/bench_time_to_policy.py --observation order --budget 300
     .venv/bin/python benchmarks/bench_time_to_policy.py --quick      # seconds: the logic only
-    .venv/bin/python benchmarks/bench_time_to_policy.py --env AESFlockIndividual-v1 \
-        --imitation-law results/v1/local_law.json                   # the actor imitates the law
+    .venv/bin/python benchmarks/bench_time_to_policy.py --env AESFlockIndividual-v1
+        # the recipe's individual mode: the actor imitates the package's law, with the repair
 
 Each run is the recipe's (``TrainConfig.for_env("AESFlock-v1", n_envs=n, seed=s)``, built by
 :func:`sb3_flocking.training.build_model`: Adam, critic 1e-3, actor 1e-4, the saturation
@@ -14,9 +14,9 @@ penalty, one gradient step per step of the n swarms) with one torch thread. Ever
 held-out swarms of ``sb3-flocking evaluate`` (seeds 1,000,000-1,000,099, v1's episodes and
 criterion); the first check at or above ``--target`` ends the run. The table gives the
 CPU time (the process's, evaluations excluded) from building the agent to that check, and its
-ratio to n_envs = 4's, the recipe's, measured in the same run. With ``--imitation-law`` the
-build clones the actor from the law (:mod:`sb3_flocking.imitation`), and the clone is checked
-before the first step.
+ratio to n_envs = 4's, the recipe's, measured in the same run. Where the run imitates a law
+(the recipe's individual mode, or ``--imitation-law``) the build clones the actor from it
+(:mod:`sb3_flocking.imitation`), and the clone is checked before the first step.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budg
     class Check(BaseCallback):
         def _on_training_start(self) -> None:
             self.cpu0, self.paused, self.next = cpu0, 0.0, check_every
-            self.stop = config.imitation_law is not None and not self._check()
+            self.stop = config.imitation and not self._check()
 
         def _on_step(self) -> bool:
             if self.stop or self.num_timesteps < self.next:
@@ -82,10 +82,8 @@ def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budg
 
 
 def table(rows: list[dict[str, Any]], target: float, episodes: int,
-          observation: str = "relative", env_id: str = ENV_ID, imitation_law: str | None = None
-          ) -> str:
+          observation: str = "relative", env_id: str = ENV_ID, imitating: str = "") -> str:
     base = next((r for r in rows if r["n_envs"] == 4 and r["met"]), None)
-    imitating = f", the actor imitating {imitation_law}" if imitation_law else ""
     out = [f"DDPG on {env_id} (the flocking recipe, observation={observation!r}{imitating}), "
            f"one torch thread; target: {target:.0%} of {episodes} held-out swarms flocked\n",
            "| n_envs | seed | CPU-min to target | env steps | gradient steps | flocked | "
@@ -133,8 +131,11 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr)
     rows = [time_to_policy(n, args.seed, args.target, args.check_every, args.budget,
                            args.episodes, args.env, **changes) for n in args.n_envs]
-    print(table(rows, args.target, args.episodes, args.observation, args.env,
-                args.imitation_law))
+    config = TrainConfig.for_env(args.env, **changes)
+    imitating = "" if not config.imitation else (
+        f", the actor imitating {config.imitation_law or 'V1_LOCAL_LAW'}"
+        + (", the fold repair" if config.fold_repair else ""))
+    print(table(rows, args.target, args.episodes, args.observation, args.env, imitating))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1) + "\n")

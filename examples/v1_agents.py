@@ -18,7 +18,9 @@ package's defaults and not a tuned variant:
    and ``train.json`` (the command and its CPU time).
 
 ``<name>`` is ``n25_collective_s0`` and so on; a comparison row with other train options is
-named by its ``--tag`` (``--tag order --observation order``: ``n25_collective_order_s0``).
+named by its ``--tag`` (``--tag order --observation order``: ``n25_collective_order_s0``;
+``--tag noimitation --no-imitation``: the individual mode without the recipe's imitation and
+fold repair).
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ Every committed DDPG agent of the individual mode on the relative observation
 swarms twice: as committed (its evaluation.json) and with
 :class:`~sb3_flocking.fold_repair.FoldRepair`'s defaults set on its policy
 (``model.policy.fold_repair``), as ``sb3-flocking evaluate`` judges a model. What the repair
-does to a policy that never saw it; the agents trained with it are the ``imitationrepair``
-rows (``examples/v1_agents.py --tag imitationrepair ... --fold-repair``).
+does to a policy that never saw it; the agents trained with it are the recipe's own in the
+individual mode (``examples/v1_agents.py --mode individual``: imitation and the repair).
 
 Writes results/v1/fold_repair_agents.json and docs/data/v1_fold_repair_agents.md.
 """

@@ -2,7 +2,7 @@
 constant gains (docs/figures/v1_gains.png, docs/v1_agents.md).
 
     .venv/bin/python examples/v1_gains_figure.py [--agent results/agents/n25_collective_s1] [--seed 1000000]
-    .venv/bin/python examples/v1_gains_figure.py --agent results/agents/n25_individual_s0 \
+    .venv/bin/python examples/v1_gains_figure.py --agent results/agents/n25_individual_noimitation_s0 \
         --out docs/figures/v1_gains_individual.png
 
 Each policy runs the same held-out swarm (deterministic actions): the agent in its own id

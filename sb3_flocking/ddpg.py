@@ -38,7 +38,7 @@ from .modelspec import (
 )
 from .fold_repair import FoldRepair
 from .imitation import Imitation, clone_actor
-from .local_feedback import LocalFeedbackLaw
+from .local_feedback import V1_LOCAL_LAW, LocalFeedbackLaw
 from .policies import FlockMlpPolicy, FlockPolicy
 from .recipes import with_recipe
 from .settings import TRAIN
@@ -210,11 +210,12 @@ def paper_ddpg(
     n_critics: int = TRAIN.n_critics,
     actor_saturation_penalty: float | None = None,
     robot_head: int | None = None,
+    imitation: bool | None = None,
     imitation_law: str | os.PathLike[str] | LocalFeedbackLaw | None = TRAIN.imitation_law,
     imitation_weight: float = TRAIN.imitation_weight,
     clone_epochs: int = TRAIN.clone_epochs,
     clone_swarms: int = TRAIN.clone_swarms,
-    fold_repair: bool = TRAIN.fold_repair,
+    fold_repair: bool | None = None,
     **overrides: Any,
 ) -> DDPG:
     """SB3's DDPG with the paper's network, optimiser and hyper-parameters (section IV), and
@@ -297,14 +298,19 @@ def paper_ddpg(
         robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's
         Linear layer to the 3N gains; None: the reward's recipe in the individual mode on a
         grid observation, else 0.
-    :param imitation_law: a local feedback law for the actor to imitate
-        (:mod:`sb3_flocking.imitation`), or its file (``LocalFeedbackLaw.save``'s, or a
-        search's results file with it under ``"law"``): the actor is first cloned from the
-        law's episodes (``clone_swarms`` swarms from seed ``TRAIN.clone_seed``, their first
+    :param imitation: whether the actor imitates a local feedback law
+        (:mod:`sb3_flocking.imitation`): it is first cloned from the law's episodes
+        (``clone_swarms`` swarms from seed ``TRAIN.clone_seed``, their first
         ``TRAIN.clone_decisions`` decisions, ``clone_epochs`` epochs; the target actor
         starts as the clone), then every actor step adds ``imitation_weight`` times the mean
         squared distance of its actions to the law's on the minibatch. The individual mode
-        on the relative observation only; None (the default): none, the paper's DDPG.
+        on the relative observation only. None: the reward's recipe (on with
+        ``reward="flocking"`` in the individual mode on the relative observation of a
+        triangular sheet, :func:`~sb3_flocking.recipes.imitates_by_default`, and wherever
+        ``imitation_law`` is given; off for the paper's).
+    :param imitation_law: the law to imitate, or its file (``LocalFeedbackLaw.save``'s, or a
+        search's results file with it under ``"law"``); None: the package's,
+        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
     :param imitation_weight: W of the imitation term (the probes of docs/v1_agents.md: 10
         held the law, 1 drifted); 0: the cloning only.
     :param clone_epochs: epochs of the cloning (0: none, the term only).
@@ -312,7 +318,8 @@ def paper_ddpg(
     :param fold_repair: the corners of a turned-over cell of an aligned swarm get
         ``TRAIN.fold_repair_gains`` in place of the actor's gains whenever the policy acts
         (:mod:`sb3_flocking.fold_repair`); the individual mode on the relative observation
-        only. False (the default): none, the paper's DDPG.
+        only. None: the reward's recipe (on with ``reward="flocking"`` where the actor
+        imitates; off for the paper's).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -320,7 +327,11 @@ def paper_ddpg(
     """
     if threads is not None:
         th.set_num_threads(integer("threads", threads, 1))
+    for name, flag in (("imitation", imitation), ("fold_repair", fold_repair)):
+        if flag is not None and not isinstance(flag, bool):
+            raise TypeError(f"{name} must be True, False or None, got {flag!r}")
     own = with_recipe(_env_config(env, env_kwargs), dict(
+        imitation=imitation, fold_repair=fold_repair, imitation_law=imitation_law,
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,
         optimizer=optimizer, learning_rate=learning_rate,
         actor_learning_rate=actor_learning_rate,
@@ -369,24 +380,18 @@ def paper_ddpg(
     if n_critics != 1:  # else SB3's DDPG sets its one critic itself, as in every saved file
         policy_kwargs["n_critics"] = n_critics
     law = None
-    if imitation_law is not None:
+    if own["imitation"]:
         law = _imitation_law(spec.config, imitation_law)
-        policy_kwargs["imitation"] = Imitation(law.weights, tuple(map(tuple, _links(spec.config))),
-                                               imitation_weight)
-    if not isinstance(fold_repair, bool):
-        raise TypeError(f"fold_repair must be True or False, got {fold_repair!r}")
-    if fold_repair:
+        policy_kwargs["imitation"] = imitation_of(spec.config, law, imitation_weight)
+    if own["fold_repair"]:
         policy_kwargs["fold_repair"] = FoldRepair.for_config(spec.config)
     clone_epochs, clone_swarms = integer("clone_epochs", clone_epochs, 0), integer(
         "clone_swarms", clone_swarms, 1)
     kwargs["policy_kwargs"] = {**policy_kwargs, **given_policy_kwargs}
     model = DDPG(policy_for(wrapped.observation_space), wrapped, **kwargs)
     if law is not None and clone_epochs:
-        seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + clone_swarms)
-        obs = law.demonstrations(spec.config, seeds, TRAIN.clone_decisions)
-        clone_actor(model.actor, obs, model.policy.imitation.targets(obs), clone_epochs,
-                    seed=0 if seed is None else int(seed))
-        model.actor_target.load_state_dict(model.actor.state_dict())
+        clone_from_law(model, spec.config, law, clone_epochs, clone_swarms,
+                       0 if seed is None else int(seed))
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
@@ -395,7 +400,11 @@ def paper_ddpg(
 
 def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
     """``imitation_law`` as a :class:`LocalFeedbackLaw` for an actor on ``config``: the law
-    itself, or read from its file; errors name ``imitation_law``."""
+    itself, read from its file, or None: the package's (:data:`V1_LOCAL_LAW`); errors name
+    ``imitation_law`` (``imitation`` for the package's)."""
+    if law is None:
+        check_imitation_env(config, "imitation")
+        return V1_LOCAL_LAW
     if isinstance(law, LocalFeedbackLaw):
         check_imitation_env(config)
         return law
@@ -406,6 +415,24 @@ def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
         raise FileNotFoundError(f"imitation_law: no law file {path}") from None
     except (ValueError, KeyError, TypeError) as e:
         raise ValueError(f"imitation_law: {path} is not a local feedback law's file ({e})") from None
+
+
+def imitation_of(config: FlockConfig, law: LocalFeedbackLaw, weight: float) -> Imitation:
+    """The :class:`~sb3_flocking.imitation.Imitation` of ``law`` by an actor on ``config``
+    (the law reads the sheet's fixed links), with the term's weight W."""
+    return Imitation(law.weights, tuple(map(tuple, _links(config))), weight)
+
+
+def clone_from_law(model: DDPG, config: FlockConfig, law: LocalFeedbackLaw, epochs: int,
+                   swarms: int, seed: int) -> None:
+    """Clone ``model``'s actor, and its target, from ``law``'s episodes on ``config``:
+    ``swarms`` swarms from ``TRAIN.clone_seed``, their first ``TRAIN.clone_decisions``
+    decisions, ``epochs`` epochs (:func:`~sb3_flocking.imitation.clone_actor`); the targets
+    are those of the policy's imitation."""
+    seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + swarms)
+    obs = law.demonstrations(config, seeds, TRAIN.clone_decisions)
+    clone_actor(model.actor, obs, model.policy.imitation.targets(obs), epochs, seed=seed)
+    model.actor_target.load_state_dict(model.actor.state_dict())
 
 
 def _links(config: FlockConfig) -> np.ndarray:
@@ -463,7 +490,8 @@ def paper_ddpg_kwargs(config: TrainConfig) -> dict[str, Any]:
         target_policy_noise=config.target_policy_noise,
         target_noise_clip=config.target_noise_clip, n_critics=config.n_critics,
         actor_saturation_penalty=config.actor_saturation_penalty,
-        robot_head=config.robot_head, imitation_law=config.imitation_law,
+        robot_head=config.robot_head, imitation=config.imitation,
+        imitation_law=config.imitation_law,
         imitation_weight=config.imitation_weight, clone_epochs=config.clone_epochs,
         clone_swarms=config.clone_swarms, fold_repair=config.fold_repair,
     )

@@ -97,6 +97,22 @@ class LocalFeedbackLaw(WeightedLaw):
             episode_steps)
 
 
+#: The local feedback law of the recipe's individual mode: what a DDPG actor of
+#: ``reward="flocking"`` imitates unless given another (``imitation_law`` None,
+#: :mod:`sb3_flocking.recipes`). It is the search of ``examples/v1_local_law.py`` on
+#: AESFlockIndividual-v1 (50 training seeds from 7,000,000; 4 CPU-minutes of CMA-ES), whose
+#: file, ``results/v1/local_law.json``, holds these weights (a test checks it). On the 100
+#: held-out swarms it flocks 99 % at N = 25 and 97 % at N = 100, in 51 and 55 time units
+#: (docs/v1_agents.md, "A local feedback law").
+V1_LOCAL_LAW = LocalFeedbackLaw(weights=(
+    (6.609486704344136, 2.286496532533195, 3.8111781933406714, 3.472872599319547,
+     4.343697759013524),
+    (7.415239029504186, 6.597386305725874, -2.362931197187038, -9.00114472880049,
+     -4.6909614873724),
+    (3.0236336740994973, 0.49870775337071854, -0.3170307020376427, 1.520468109501466,
+     -5.431859612696793)))
+
+
 def search_local_law(
     config: FlockConfig,
     seeds: Sequence[int],

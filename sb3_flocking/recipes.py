@@ -40,6 +40,16 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   the critic learn what each state calls for. The same seeds, 100 held-out swarms at
   N = 25: 96 / 98 / 99 % flocked (collective) and 99 / 97 / 98 % (individual), against OU's
   93 / 95 / 92 % and 97 / 87 / 88 % (docs/v1_agents.md, "Exploration").
+- ``imitation`` and ``fold_repair``, in the individual mode on the relative observation of a
+  triangular sheet (where :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW` was searched):
+  the actor is cloned from that local feedback law and held near it by an imitation term
+  (:mod:`sb3_flocking.imitation`), and the corners of a turned-over cell of an aligned swarm
+  get the repair's gains (:mod:`sb3_flocking.fold_repair`). Without them DDPG flocks the
+  100 held-out swarms in 1.15 to 1.39 times the best constant gains' time at N = 25 and as
+  often as they do at N = 100; with them, 99 / 100 / 100 % in 0.37 to 0.43 times at N = 25,
+  and 100 / 99 % (the best constant gains: 97 %) in 0.25 and 0.24 times at N = 100
+  (docs/v1_agents.md, "Fold repair"). The repair follows the imitation: on the slow agents
+  trained without it, it helps some and harms others.
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.
@@ -80,6 +90,10 @@ class Recipe:
     :param noise_sigma: its scale in the normalised action space [-1, 1].
     :param noise_robot_sigma: ``"swarm"`` noise's per-robot part, in the per-robot action
         modes only.
+    :param imitation: whether the actor imitates a local feedback law, where one can
+        (:func:`imitates_by_default`).
+    :param fold_repair: whether the fold repair acts on the actor's gains, where the actor
+        imitates.
     """
 
     action_weight: float
@@ -96,6 +110,8 @@ class Recipe:
     noise: str = TRAIN.noise
     noise_sigma: float = TRAIN.noise_sigma
     noise_robot_sigma: float = TRAIN.noise_robot_sigma
+    imitation: bool = TRAIN.imitation
+    fold_repair: bool = TRAIN.fold_repair
 
 
 #: The paper's set-up (section IV).
@@ -106,7 +122,8 @@ FLOCKING_RECIPE = Recipe(action_weight=0.0, observation=OBSERVATION_OF_REWARD["f
                          max_grad_norm=10.0, n_envs=4, optimizer="adam", learning_rate=1e-3,
                          actor_learning_rate=1e-4, actor_saturation_penalty=1.0,
                          total_steps=60_000, select_every=5_000, robot_head=64,
-                         noise="swarm", noise_sigma=0.3, noise_robot_sigma=0.1)
+                         noise="swarm", noise_sigma=0.3, noise_robot_sigma=0.1,
+                         imitation=True, fold_repair=True)
 
 RECIPES: dict[str, Recipe] = {"paper": PAPER_RECIPE, "flocking": FLOCKING_RECIPE}
 assert tuple(RECIPES) == REWARDS
@@ -115,7 +132,8 @@ assert tuple(RECIPES) == REWARDS
 BY_REWARD: tuple[str, ...] = ("action_weight", "max_grad_norm", "n_envs", "optimizer",
                                "learning_rate", "actor_learning_rate",
                                "actor_saturation_penalty", "total_steps", "select_every",
-                               "robot_head", "noise", "noise_sigma", "noise_robot_sigma")
+                               "robot_head", "noise", "noise_sigma", "noise_robot_sigma",
+                               "imitation", "fold_repair")
 #: The noise's settings: the recipe's only where the noise is the recipe's, else their
 #: defaults (``noise="ou"`` alone is the paper's OU process, sigma 0.2).
 NOISE_SETTINGS: tuple[str, ...] = ("noise_sigma", "noise_robot_sigma")
@@ -132,9 +150,24 @@ def has_robot_head(config: FlockConfig) -> bool:
     return config.actions.per_robot and config.observation != "order"
 
 
+#: The lattice of the law that an actor imitates by default
+#: (:data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`, searched on v1's triangular sheet).
+LAW_NEIGHBOURS = "triangular"
+
+
+def imitates_by_default(config: FlockConfig) -> bool:
+    """Whether an actor on ``config`` imitates the package's local feedback law when the
+    recipe says so: gains per robot, the relative observation (which shows each heading)
+    and the lattice the law was searched on (:data:`LAW_NEIGHBOURS`)."""
+    return (config.actions.per_robot and config.observation == "relative"
+            and config.neighbours == LAW_NEIGHBOURS)
+
+
 def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
     """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from the
-    recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false):
+    recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false;
+    ``imitation`` true where ``values`` gives an ``imitation_law``, false where
+    :func:`imitates_by_default` is; ``fold_repair`` only with ``imitation``):
     the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
     alike."""
@@ -145,6 +178,13 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
             out[name] = getattr(defaults, name)
     if values.get("robot_head") is None and not has_robot_head(config):
         out["robot_head"] = 0
+    if values.get("imitation") is None:
+        if values.get("imitation_law") is not None:  # a law given: the actor imitates it
+            out["imitation"] = True
+        elif not imitates_by_default(config):
+            out["imitation"] = False
+    if values.get("fold_repair") is None:  # the repair belongs to an imitating actor
+        out["fold_repair"] = bool(out["fold_repair"] and out["imitation"])
     if out["noise"] != defaults.noise:  # another noise: its own defaults, not the recipe's
         for name in NOISE_SETTINGS:
             if values.get(name) is None:

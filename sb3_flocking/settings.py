@@ -73,9 +73,12 @@ class TrainDefaults:
     :param select_episodes: validation swarms of each judgement.
     :param select_seed: first validation seed: apart from training's small seeds, from
         ``sb3-flocking evaluate``'s held-out range (:data:`EVAL`) and from the sweep's.
-    :param imitation_law: a local feedback law's file
-        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`) that the actor imitates
-        (:mod:`sb3_flocking.imitation`); None: none, the paper's DDPG.
+    :param imitation: whether the actor imitates a local feedback law
+        (:mod:`sb3_flocking.imitation`); False: the paper's DDPG (the flocking recipe's:
+        :mod:`sb3_flocking.recipes`).
+    :param imitation_law: the file of the law that an imitating actor imitates
+        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`); None: the package's,
+        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
     :param imitation_weight: W of the imitation term, W times the mean squared distance of
         the actor's actions to the law's (in the normalised action space) added to every
         actor loss (TD3+BC's form, Fujimoto & Gu 2021, with a fixed weight); the probes of
@@ -91,7 +94,8 @@ class TrainDefaults:
     :param clone_batch_size: minibatch of the cloning.
     :param fold_repair: give the corners of a turned-over cell other gains once the swarm is
         aligned (:mod:`sb3_flocking.fold_repair`), in the actions of a DDPG agent of the
-        individual mode; False: none, the paper's.
+        individual mode; False: none, the paper's (the flocking recipe's:
+        :mod:`sb3_flocking.recipes`).
     :param fold_repair_gate: the polarisation above which the repair acts.
     :param fold_repair_gains: (k, beta, alpha) of a folded cell's corners: chosen on swarms
         apart from every other set by ``examples/v1_fold_repair.py`` (docs/v1_agents.md).
@@ -126,6 +130,7 @@ class TrainDefaults:
     select_every: int = 0
     select_episodes: int = 50
     select_seed: int = 3_000_000
+    imitation: bool = False
     imitation_law: str | None = None
     imitation_weight: float = 10.0
     clone_epochs: int = 40

@@ -42,15 +42,15 @@ def check_noise_robot_sigma(noise: str, value: Any) -> float:
     return value
 
 
-def check_imitation_env(config: FlockConfig) -> None:
+def check_imitation_env(config: FlockConfig, name: str = "imitation_law") -> None:
     """That an actor on ``config`` can imitate a local feedback law: the law reads each
     robot's heading from the relative observation and the sheet's fixed links, so only the
     individual mode on ``observation="relative"`` with lattice links can; ``ValueError``
-    naming ``imitation_law`` otherwise."""
+    naming ``name`` (the setting that asked for it) otherwise."""
     if (not config.actions.per_robot or config.observation != "relative"
             or config.neighbours == "radius"):
         raise ValueError(
-            "imitation_law needs action_mode='individual', observation='relative' and lattice "
+            f"{name} needs action_mode='individual', observation='relative' and lattice "
             f"links; got action_mode={config.action_mode!r}, observation="
             f"{config.observation!r}, neighbours={config.neighbours!r}")
 
@@ -161,19 +161,25 @@ class TrainConfig:
         robot shares (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's Linear
         layer to the 3N gains; None: the reward's recipe (0 for the paper, 64 for flocking)
         in the individual mode on a grid observation, else 0.
-    :param imitation_law: the file of a local feedback law
+    :param imitation: whether the actor imitates a local feedback law: cloned from the
+        law's episodes before training, then W times the distance to the law's actions added
+        to every actor loss (:mod:`sb3_flocking.imitation`); the individual mode on the
+        relative observation only. None: the reward's recipe (on with ``reward="flocking"``
+        in the individual mode on the relative observation of a triangular sheet,
+        :func:`~sb3_flocking.recipes.imitates_by_default`; on wherever an
+        ``imitation_law`` is given; else off).
+    :param imitation_law: the file of the law that the actor imitates
         (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`, or a search's results file
-        that holds one under ``"law"``) that the actor imitates: cloned from the law's
-        episodes before training, then W times the distance to the law's actions added to
-        every actor loss (:mod:`sb3_flocking.imitation`); the individual mode on the
-        relative observation only. None (the default): none.
+        that holds one under ``"law"``); None (the default): the package's,
+        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
     :param imitation_weight: W of the imitation term (0: the cloning only).
     :param clone_epochs: epochs of cloning the actor from the law's episodes (0: none).
     :param clone_swarms: swarms of those episodes (each its first
         :data:`~sb3_flocking.settings.TRAIN`'s ``clone_decisions`` decisions).
     :param fold_repair: the corners of a turned-over cell of an aligned swarm get other
         gains whenever the policy acts (:mod:`sb3_flocking.fold_repair`); the individual
-        mode on the relative observation only. False (the default): none.
+        mode on the relative observation only. None: the reward's recipe (on with
+        ``reward="flocking"`` where the actor imitates, else off).
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,
@@ -224,17 +230,19 @@ class TrainConfig:
     robot_head: int | None = setting(
         None, "hidden units of the individual mode's per-robot head, shared by the robots "
               "(0: the paper's 3N outputs)", low=0)
+    imitation: bool | None = setting(
+        None, "the actor imitates a local feedback law: cloned from it, then held near it by "
+              "an imitation term (individual mode)")
     imitation_law: str | None = setting(
-        TRAIN.imitation_law, "a local feedback law's file for the actor to imitate: cloned, "
-                             "then held by an imitation term (individual mode)")
+        TRAIN.imitation_law, "the file of the local feedback law that the actor imitates")
     imitation_weight: float = setting(TRAIN.imitation_weight,
                                       "W of the imitation term in the actor's loss")
     clone_epochs: int = setting(TRAIN.clone_epochs, "epochs of cloning the actor from the "
                                 "law's episodes before training (0: none)", low=0)
     clone_swarms: int = setting(TRAIN.clone_swarms, "swarms of the law's episodes that the "
                                 "actor is cloned on", low=1)
-    fold_repair: bool = setting(TRAIN.fold_repair, "give the corners of a turned-over cell "
-                                "other gains once the swarm is aligned (individual mode)")
+    fold_repair: bool | None = setting(None, "give the corners of a turned-over cell other "
+                                       "gains once the swarm is aligned (individual mode)")
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -245,7 +253,11 @@ class TrainConfig:
         if self.noise is not None:  # before the recipe reads it
             _choice("noise", self.noise, NOISE_TYPES)
         # What the reward implies where nothing is given.
-        filled = with_recipe(self.env, {n: getattr(self, n) for n in BY_REWARD})
+        for name in ("imitation", "fold_repair"):  # before the recipe reads them
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        filled = with_recipe(self.env, {"imitation_law": self.imitation_law,
+                                        **{n: getattr(self, n) for n in BY_REWARD}})
         for name in BY_REWARD:
             set_(name, filled[name])
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
@@ -273,9 +285,12 @@ class TrainConfig:
         set_("imitation_weight", _finite("imitation_weight", self.imitation_weight,
                                          non_negative=True))
         if self.imitation_law is not None:
+            if not self.imitation:
+                raise ValueError(f"imitation_law is given ({self.imitation_law!r}) but "
+                                 "imitation is false: give one or the other")
             set_("imitation_law", check_imitation(self.env, self.imitation_law))
-        if not isinstance(self.fold_repair, bool):
-            raise ValueError(f"fold_repair must be true or false, got {self.fold_repair!r}")
+        elif self.imitation:
+            check_imitation_env(self.env, "imitation")
         if self.fold_repair:
             check_fold_repair_env(self.env)
         if self.gamma > 1:
@@ -304,7 +319,9 @@ class TrainConfig:
 
         A new reward also brings its recipe's :data:`BY_REWARD` fields and its observation,
         unless the same call gives them: ``TrainConfig().replace(reward="flocking")`` is
-        ``TrainConfig(env=FlockConfig(reward="flocking"))``. A new ``learning_rate`` also
+        ``TrainConfig(env=FlockConfig(reward="flocking"))``. A new action mode, observation or
+        env, or a new ``imitation_law``, brings the recipe's ``imitation``, and a new
+        ``imitation`` the recipe's ``fold_repair``, unless the same call gives them. A new ``learning_rate`` also
         sets an actor's rate equal to the old one, unless the same call gives it.
         """
         if "learning_rate" in changes and self.actor_learning_rate == self.learning_rate:
@@ -316,6 +333,12 @@ class TrainConfig:
             env.setdefault("observation", None)  # None: the reward's observation
         if {"action_mode", "observation"} & set(env):  # whether there is a head changes
             changes.setdefault("robot_head", None)
+        if {"action_mode", "observation"} & set(env) or "env" in changes:
+            changes.setdefault("imitation", None)  # whether the actor can imitate changes
+        if "imitation_law" in changes:  # a law given: imitated, unless the call says not
+            changes.setdefault("imitation", None)
+        if "imitation" in changes:  # the repair follows the imitation
+            changes.setdefault("fold_repair", None)
         if "action_mode" in env:  # whether the robots have a noise of their own changes
             changes.setdefault("noise_robot_sigma", None)
         if "noise" in changes:  # a noise brings its own scales, unless given
@@ -355,6 +378,7 @@ class TrainConfig:
         # what the field's absence meant then, not today's recipe.
         for name, absent in _ABSENT.items():
             d.setdefault(name, absent)
+        d.setdefault("imitation", d.get("imitation_law") is not None)  # a law: imitated
         d.setdefault("actor_learning_rate", d["learning_rate"])  # one rate for both
         only_fields(cls, {**d, "env": env}, "train options")
         if isinstance(env, dict):
@@ -368,7 +392,7 @@ _ABSENT: dict[str, Any] = {
     "optimizer": TRAIN.optimizer, "learning_rate": TRAIN.learning_rate,
     "total_steps": TRAIN.total_steps, "actor_saturation_penalty": 0.0, "select_every": 0,
     "robot_head": 0, "noise": TRAIN.noise, "noise_sigma": TRAIN.noise_sigma,
-    "noise_robot_sigma": 0.0,
+    "noise_robot_sigma": 0.0, "fold_repair": False,
 }
 
 #: Names of the flat ``config.json`` of versions up to 0.1 -> today's (env fields included).

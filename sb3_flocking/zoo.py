@@ -153,6 +153,49 @@ class ExplorationNoise(BaseCallback):
         return True
 
 
+class Imitate(BaseCallback):
+    """Give the model the recipe's imitation of the package's local feedback law
+    (:data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`), and the fold repair, as
+    :func:`~sb3_flocking.paper_ddpg` builds them for the v1 individual ids: at the start of
+    training the actor is cloned from the law's episodes and the imitation term attached
+    (:func:`~sb3_flocking.ddpg.clone_from_law`), the repair set on the policy. Both are then
+    the policy's arguments, saved in the model; a model that has them (a resumed one) is
+    left as it is.
+
+    :param weight: W of the imitation term.
+    :param clone_epochs: epochs of the cloning (0: none).
+    :param clone_swarms: swarms of the law's episodes.
+    :param fold_repair: whether the fold repair acts on the actor's gains.
+    """
+
+    def __init__(self, weight: float, clone_epochs: int, clone_swarms: int,
+                 fold_repair: bool) -> None:
+        super().__init__()
+        self.weight, self.clone_epochs, self.clone_swarms = weight, clone_epochs, clone_swarms
+        self.fold_repair = fold_repair
+
+    def _on_training_start(self) -> None:
+        from .ddpg import clone_from_law, imitation_of
+        from .fold_repair import FoldRepair
+        from .imitation import attach
+        from .local_feedback import V1_LOCAL_LAW
+
+        config = spec_from_env(self.training_env).config
+        policy = self.model.policy
+        if policy.imitation is None:
+            policy.imitation = imitation_of(config, V1_LOCAL_LAW, self.weight)
+            attach(policy.actor, policy.imitation)
+            if self.clone_epochs:
+                seed = getattr(self.model, "seed", None)
+                clone_from_law(self.model, config, V1_LOCAL_LAW, self.clone_epochs,
+                               self.clone_swarms, 0 if seed is None else int(seed))
+        if self.fold_repair and policy.fold_repair is None:
+            policy.fold_repair = FoldRepair.for_config(config)
+
+    def _on_step(self) -> bool:
+        return True
+
+
 def zoo_train_command(env_id: str = "AESFlock-v0", *extra: str) -> list[str]:
     """The ``python -m rl_zoo3.train`` command line for ``env_id`` with the shipped file."""
     import sys

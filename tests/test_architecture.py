@@ -25,9 +25,9 @@ LAYERS: dict[str, int] = {
     "sweep.space": 3,  # the deprecated alias of sweep_settings
     "wrappers": 4, "vec_wrappers": 4, "policies": 4, "callbacks": 4, "modelspec": 4,
     "fold_repair": 3,
-    "runfiles": 4, "noise": 4, "imitation": 4, "zoo": 4, "hyperparams": 4, "hyperparams.__main__": 4,
+    "runfiles": 4, "noise": 4, "imitation": 4, "hyperparams": 4, "hyperparams.__main__": 4,
     "ddpg": 5, "training": 5, "evaluation": 5, "baselines": 5, "feedback": 5, "sweep": 5,
-    "selection": 5, "local_feedback": 5,
+    "selection": 5, "local_feedback": 5, "zoo": 5,
     "sweep.scoring": 5, "sweep.storage": 5, "sweep.worker": 5, "sweep.tables": 5,
     "cli": 6, "cli.options": 6, "cli.commands": 6, "cli.__main__": 6,
     "": 6,  # "" is the package's __init__
@@ -38,6 +38,7 @@ ORCHESTRATION = {
     "ddpg": {"local_feedback"}, "training": {"ddpg", "selection"}, "evaluation": set(), "baselines": set(),
     "selection": {"evaluation"},
     "feedback": set(), "local_feedback": {"feedback"},
+    "zoo": {"ddpg", "local_feedback"},  # the recipe's imitation, as ddpg builds it
     "sweep": _SWEEP, "sweep.scoring": _SWEEP, "sweep.storage": set(),
     "sweep.tables": {"sweep.storage"}, "sweep.worker": _SWEEP | {"sweep.scoring", "sweep.storage",
                                                                   "sweep.tables"},

@@ -11,7 +11,7 @@ from stable_baselines3 import SAC, TD3
 
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.fold_repair import FoldRepair
-from sb3_flocking.local_feedback import LocalFeedbackLaw
+from sb3_flocking.local_feedback import V1_LOCAL_LAW, LocalFeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
@@ -21,23 +21,28 @@ ROOT = Path(__file__).resolve().parents[1]
 RECIPE_VALUE = object()
 #: A comparison row's tag (``n25_individual_<tag>_s0``) and the train options it changes
 #: (examples/v1_agents.py --tag).
-TAGS = {"order": {"observation": "order"}, "normal": {"noise": "normal", "noise_sigma": 0.3},
-        "normal02": {"noise": "normal", "noise_sigma": 0.2},
-        "ou": {"noise": "ou", "noise_sigma": 0.2},  # the recipe's noise until "swarm"
-        "shared": {"noise_robot_sigma": 0.0},  # the swarm noise without a per-robot part
+TAGS = {"order": {"observation": "order"},
+        "normal": {"noise": "normal", "noise_sigma": 0.3, "imitation": False},
+        "normal02": {"noise": "normal", "noise_sigma": 0.2, "imitation": False},
+        # the recipe's noise until "swarm"
+        "ou": {"noise": "ou", "noise_sigma": 0.2, "imitation": False},
+        # the swarm noise without a per-robot part
+        "shared": {"noise_robot_sigma": 0.0, "imitation": False},
         "sigma02": {"noise_sigma": 0.2},  # the swarm noise at sigma 0.2
         # its shared draw pink, with the recipe's per-robot part (0.1 in the individual mode)
-        "pink": {"noise": "pink", "noise_sigma": 0.3, "noise_robot_sigma": RECIPE_VALUE},
+        "pink": {"noise": "pink", "noise_sigma": 0.3, "noise_robot_sigma": RECIPE_VALUE,
+                 "imitation": False},
         "nstep10": {"n_steps": 10},  # n-step returns
         "long": {"total_steps": 120_000},  # twice the recipe's training
-        "robotsigma03": {"noise_robot_sigma": 0.3},  # the per-robot part of the noise at 0.3
-        # the actor imitates the committed local feedback law (sb3_flocking.imitation)
-        "imitation": {"imitation_law": "results/v1/local_law.json"},
-        "imitationw3": {"imitation_law": "results/v1/local_law.json", "imitation_weight": 3.0},
+        # the per-robot part of the noise at 0.3
+        "robotsigma03": {"noise_robot_sigma": 0.3, "imitation": False},
+        # the recipe's individual runs until imitation and the fold repair became its own
+        "noimitation": {"imitation": False},
+        # the actor imitates the local feedback law, without the fold repair
+        "imitation": {"fold_repair": False},
+        "imitationw3": {"fold_repair": False, "imitation_weight": 3.0},
         # the same with the paper's Linear layer to the 3N gains in place of the shared head
-        "imitationflat": {"imitation_law": "results/v1/local_law.json", "robot_head": 0},
-        # imitation with the fold repair over the actor's gains (sb3_flocking.fold_repair)
-        "imitationrepair": {"imitation_law": "results/v1/local_law.json", "fold_repair": True}}
+        "imitationflat": {"fold_repair": False, "robot_head": 0}}
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.
 COMPARISON_ALGOS = {"td3": TD3, "sac": SAC}
 
@@ -68,14 +73,19 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     assert env_id in V1_IDS, folder.name
     # The run is the recipe of its id, but for what its name's tag says.
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
+    if config.imitation_law is not None:  # the package's law, from its file in results/v1
+        assert LocalFeedbackLaw.load(ROOT / config.imitation_law) == V1_LOCAL_LAW
+        recipe = recipe.replace(imitation_law=config.imitation_law)
     for tag, changes in TAGS.items():
         if f"_{tag}_" in folder.name:
             recipe = recipe.replace(**{k: getattr(recipe, k) if v is RECIPE_VALUE else v
                                        for k, v in changes.items()})
     assert config == recipe, folder.name
     model = _check_judged(folder, config, env_id)
-    if config.imitation_law is not None:  # it imitated, and still carries, that very law
-        law = LocalFeedbackLaw.load(ROOT / config.imitation_law)
+    assert (getattr(model.policy, "imitation", None) is not None) == config.imitation
+    if config.imitation:  # it imitated, and still carries, that very law
+        law = V1_LOCAL_LAW if config.imitation_law is None else LocalFeedbackLaw.load(
+            ROOT / config.imitation_law)
         assert model.policy.imitation.weights == law.weights
         assert model.policy.imitation.weight == config.imitation_weight
         clone_seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + config.clone_swarms)

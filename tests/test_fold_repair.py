@@ -107,12 +107,15 @@ def test_constant_gains_keep_a_fold_and_the_repair_undoes_it() -> None:
 
 def test_paper_ddpg_the_config_and_the_command_line_build_the_same_repairing_agent(
         tmp_path: Path) -> None:
-    one_liner = paper_ddpg(ENV, seed=3, fold_repair=True, **TINY)
-    config = TrainConfig.for_env(ENV, seed=3, fold_repair=True, **TINY)
+    # the repair alone, on an actor that does not imitate (the recipe's imitates: that
+    # agent's three ways in are tests/test_recipe_imitation.py's)
+    one_liner = paper_ddpg(ENV, seed=3, imitation=False, fold_repair=True, **TINY)
+    config = TrainConfig.for_env(ENV, seed=3, imitation=False, fold_repair=True, **TINY)
     words = shlex.split(train_command(config, "sb3-flocking", str(tmp_path)))[2:-2]
-    assert "--fold-repair" in words
+    assert "--fold-repair" in words and "--no-imitation" in words
     command = cli_config("--env", ENV, *words, out=tmp_path)
-    assert command == config and not cli_config("--env", ENV, out=tmp_path).fold_repair
+    assert command == config
+    assert not cli_config("--env", ENV, "--no-imitation", out=tmp_path).fold_repair
     ways = [agent(one_liner), agent(build_model(config)), agent(build_model(command))]
     assert ways[0] == ways[1] == ways[2]
     assert ways[0]["policy_kwargs"]["fold_repair"] == FoldRepair.for_config(CONFIG)
@@ -124,7 +127,7 @@ def test_paper_ddpg_the_config_and_the_command_line_build_the_same_repairing_age
     take = one_liner.policy.fold_repair.robots(z[None], theta[None])[0]
     np.testing.assert_allclose(action.reshape(-1, 3)[take],
                                np.tile(TRAIN.fold_repair_gains, (take.sum(), 1)), atol=1e-6)
-    plain = paper_ddpg(ENV, seed=3, **TINY)
+    plain = paper_ddpg(ENV, seed=3, imitation=False, fold_repair=False, **TINY)
     plain.policy.load_state_dict(one_liner.policy.state_dict())
     bare, _ = plain.predict(obs.astype(np.float32), deterministic=True)
     np.testing.assert_array_equal(bare.reshape(-1, 3)[~take], action.reshape(-1, 3)[~take])
@@ -142,7 +145,7 @@ def test_bad_fold_repair_settings_name_the_parameter() -> None:
         paper_ddpg(replace(CONFIG, observation="order"), fold_repair=True, **TINY)
     with pytest.raises(ValueError, match="fold_repair must be true or false, got 'yes'"):
         TrainConfig.for_env(ENV, fold_repair="yes")
-    with pytest.raises(TypeError, match="fold_repair must be True or False, got 1"):
+    with pytest.raises(TypeError, match="fold_repair must be True, False or None, got 1"):
         paper_ddpg(ENV, fold_repair=1, **TINY)
     with pytest.raises(ValueError, match=r"fold_repair_gate must be in \[0, 1\), got 1.5"):
         FoldRepair.for_config(CONFIG, gate=1.5)

@@ -121,7 +121,7 @@ def test_the_recipe_gives_the_head_only_where_there_is_one() -> None:
     del d["robot_head"]
     assert TrainConfig.from_dict(d).robot_head == 0
     # The one-liner and the config build the same actor.
-    tiny = dict(buffer_size=64, learning_starts=8)
+    tiny = dict(buffer_size=64, learning_starts=8, imitation=False)  # the head alone
     a = paper_ddpg("AESFlockIndividual-v1", **tiny).policy.robot_head
-    b = build_model(individual.replace(buffer_size=64, learning_starts=8)).policy.robot_head
+    b = build_model(individual.replace(**tiny)).policy.robot_head
     assert a == b == FLOCKING_RECIPE.robot_head

@@ -43,7 +43,7 @@ def test_one_triple_is_normal_noise_draw_for_draw() -> None:
 def test_the_noise_is_seeded_by_the_model() -> None:
     def first(seed: int) -> np.ndarray:
         model = paper_ddpg("AESFlockIndividual-v1", noise="swarm", noise_sigma=0.3,
-                           noise_robot_sigma=0.1, seed=seed, buffer_size=10)
+                           noise_robot_sigma=0.1, seed=seed, buffer_size=10, imitation=False)
         assert isinstance(model.action_noise, VectorizedActionNoise)  # four swarms
         return np.array(model.action_noise())
 
@@ -84,7 +84,8 @@ def test_the_noise_follows_the_reward_recipe(env_id: str, noise: str, sigma: flo
     config = TrainConfig.for_env(env_id)
     assert (config.noise, config.noise_sigma, config.noise_robot_sigma) == (
         noise, sigma, robot_sigma)
-    model = paper_ddpg(env_id, buffer_size=10)  # the one-liner explores as the CLI does
+    config = config.replace(imitation=False)  # the noise alone: no cloning
+    model = paper_ddpg(env_id, buffer_size=10, imitation=False)  # explores as the CLI does
     from sb3_flocking.ddpg import build_model
 
     assert repr(build_model(config.replace(buffer_size=10)).action_noise) == repr(
@@ -104,7 +105,8 @@ def test_another_noise_brings_its_own_scales() -> None:
     saved = individual.replace(noise="ou").to_dict()
     del saved["noise_robot_sigma"]
     assert TrainConfig.from_dict(saved).noise_robot_sigma == 0.0
-    assert paper_ddpg("AESFlockIndividual-v1", noise="ou", buffer_size=10).action_noise \
+    assert paper_ddpg("AESFlockIndividual-v1", noise="ou", buffer_size=10,
+                      imitation=False).action_noise \
         .base_noise._sigma.tolist() == [0.2] * 75
 
 

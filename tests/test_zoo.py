@@ -17,6 +17,7 @@ import gymnasium as gym  # noqa: E402
 from rl_zoo3.utils import get_class_by_name, get_wrapper_class  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
+import torch as th  # noqa: E402
 
 import sb3_flocking  # noqa: E402
 from sb3_flocking import ActionMeanReward, FlockPolicy  # noqa: E402
@@ -295,8 +296,9 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
     from sb3_flocking.zoo import ExplorationNoise
 
     for env_id, hp in ddpg_hyperparams().items():
-        model = paper_ddpg(env_id, buffer_size=10)
-        callbacks = [c for c in hp["callback"] if isinstance(c, dict)]
+        model = paper_ddpg(env_id, buffer_size=10, imitation=False)  # the noise alone
+        callbacks = [c for c in hp["callback"] if isinstance(c, dict)
+                     and "sb3_flocking.zoo.Imitate" not in c]
         if "noise_type" in hp:
             assert not callbacks, env_id
             assert hp["noise_type"] == "ornstein-uhlenbeck", env_id
@@ -307,7 +309,7 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
         ((name, kwargs),) = entry.items()
         assert get_class_by_name(name) is ExplorationNoise, env_id
         callback = ExplorationNoise(**kwargs)
-        zoo = paper_ddpg(env_id, buffer_size=10, noise="none")
+        zoo = paper_ddpg(env_id, buffer_size=10, noise="none", imitation=False)
         callback.init_callback(zoo)
         callback.on_training_start({}, {})
         np.random.seed(4)
@@ -315,6 +317,39 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
         np.random.seed(4)
         assert np.array_equal(drawn, model.action_noise()), env_id
         assert repr(zoo.action_noise) == repr(model.action_noise), env_id
+
+
+def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor() -> None:
+    """The v1 individual ids name the Imitate callback (and only they): on the model that
+    rl-zoo3 builds it clones the actor from the package's law and sets the term and the
+    repair, to the weights of paper_ddpg's own imitating agent."""
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.hyperparams import ddpg_hyperparams
+    from sb3_flocking.zoo import Imitate
+
+    named = {env_id: [c["sb3_flocking.zoo.Imitate"] for c in hp["callback"]
+                      if isinstance(c, dict) and "sb3_flocking.zoo.Imitate" in c]
+             for env_id, hp in ddpg_hyperparams().items()}
+    assert {e for e, c in named.items() if c} == {"AESFlockIndividual-v1",
+                                                  "AESFlock100Individual-v1"}
+    (kwargs,) = named["AESFlockIndividual-v1"]
+    assert kwargs == {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300,
+                      "fold_repair": True}
+    small = dict(kwargs, clone_epochs=1, clone_swarms=2)
+    tiny = dict(buffer_size=10, seed=3)
+    want = paper_ddpg("AESFlockIndividual-v1", clone_epochs=1, clone_swarms=2, **tiny)
+    zoo = paper_ddpg("AESFlockIndividual-v1", imitation=False, **tiny)
+    callback = Imitate(**small)
+    callback.init_callback(zoo)
+    callback.on_training_start({}, {})
+    assert zoo.policy.imitation == want.policy.imitation
+    assert zoo.policy.fold_repair == want.policy.fold_repair
+    for a, b in ((zoo.actor, want.actor), (zoo.actor_target, want.actor_target)):
+        for (k, v), w in zip(a.state_dict().items(), b.state_dict().values()):
+            assert th.equal(v, w), k
+    callback.on_training_start({}, {})  # a second start (a resumed run) clones nothing more
+    assert all(th.equal(v, w) for v, w in zip(zoo.actor.state_dict().values(),
+                                              want.actor.state_dict().values()))
 
 
 def test_the_noise_callback_refuses_bad_arguments() -> None:

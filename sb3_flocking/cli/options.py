@@ -103,14 +103,23 @@ def by_reward(name: str) -> str:
     def fmt(value: object) -> str:
         if value is None:  # the actor's rate: the same as the learning rate
             return "the learning rate's"
+        if isinstance(value, bool):
+            return "on" if value else "off"
         return num(value) if isinstance(value, float) else str(value)
 
     text = ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
                      for reward, r in RECIPES.items())
+    if name == "imitation":  # recipes.with_recipe: a law given is imitated
+        text = "on with --imitation-law; else " + text
     if name == "robot_head":  # recipes.has_robot_head: only there is there a head
         text += " in --mode individual on a grid observation, else 0"
     elif name == "noise_robot_sigma":  # only robots with gains of their own have one
         text += " in --mode individual with --noise swarm, else 0"
+    elif name == "imitation":  # recipes.imitates_by_default, and a law given
+        text += (" in --mode individual on the relative observation of a triangular sheet,"
+                 " else off")
+    elif name == "fold_repair":  # it follows the imitation
+        text += " with --imitation, else off"
     elif name == "noise_sigma":  # recipes.NOISE_SETTINGS: the recipe's noise's scale
         text += f", {num(TRAIN.noise_sigma)} with another --noise"
     return text
@@ -194,7 +203,9 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     if (option.field in BY_REWARD or option.field == "observation") and option.field not in own:
         return by_reward(option.field)
     value = get(config, option.field)
-    if value is None:  # an optional setting left out (no imitation_law)
+    if value is None and option.field == "imitation_law":
+        return "the package's, V1_LOCAL_LAW"
+    if value is None:  # an optional setting left out
         return "none"
     if isinstance(value, bool):  # a flag
         return "on" if value else "off"
@@ -209,7 +220,10 @@ def add_options(parser: argparse.ArgumentParser, options: list[ConfigOption],
         text = (help or {}).get(o.field, o.help)
         if o.field in defaults:
             text += f" (default {defaults[o.field]})"
-        if o.kind == "bool":
+        if o.kind == "bool" and o.field in BY_REWARD:  # on or off, else the recipe's
+            parser.add_argument(o.flag, dest=o.name, action=argparse.BooleanOptionalAction,
+                                default=None, help=text)
+        elif o.kind == "bool":
             parser.add_argument(o.flag, dest=o.name, action="store_true", default=None, help=text)
         else:
             parser.add_argument(o.flag, dest=o.name, type=o.argparse_type(), choices=o.choices,
@@ -250,10 +264,10 @@ def train_command(config: TrainConfig, program: str, out: str) -> str:
     words = [program, "train"]
     for o in train_options(exclude=_HOW_KEPT):
         value = get(config, o.field)
-        if value is None:  # an option left out (no imitation_law): its default
+        if value is None:  # an option left out (the package's imitation_law): its default
             continue
-        if isinstance(value, bool):  # a flag: given when on
-            words += [o.flag] if value else []
+        if isinstance(value, bool):  # a flag: --x when on, --no-x when off
+            words += [o.flag if value else "--no-" + o.flag[2:]]
             continue
         words += [o.flag, repr(value) if isinstance(value, float) else str(value)]
     return " ".join(map(shlex.quote, [*words, "--out", out]))

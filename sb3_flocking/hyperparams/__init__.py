@@ -52,7 +52,9 @@ _HEADER = """\
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
 #   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
 #   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
-#   of training as paper_ddpg does (one draw per swarm and decision).
+#   of training as paper_ddpg does (one draw per swarm and decision). The v1 individual ids
+#   imitate the package's local feedback law with the fold repair: the callback
+#   sb3_flocking.zoo.Imitate clones the actor and attaches both at the start of training.
 """
 
 
@@ -91,6 +93,10 @@ def _hyperparams(config: FlockConfig) -> dict[str, Any]:
         hp["callback"].append({"sb3_flocking.zoo.ExplorationNoise": {
             "noise": own["noise"], "sigma": own["noise_sigma"],
             "robot_sigma": own["noise_robot_sigma"]}})
+    if own["imitation"]:  # the package's law, cloned and attached by a callback
+        hp["callback"].append({"sb3_flocking.zoo.Imitate": {
+            "weight": TRAIN.imitation_weight, "clone_epochs": TRAIN.clone_epochs,
+            "clone_swarms": TRAIN.clone_swarms, "fold_repair": own["fold_repair"]}})
     if r.n_envs != 1:
         hp["n_envs"] = r.n_envs
     # FlockPolicy's arguments for the recipe's deviations (rl-zoo3 evaluates the text with

@@ -17,7 +17,9 @@
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
 #   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
 #   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
-#   of training as paper_ddpg does (one draw per swarm and decision).
+#   of training as paper_ddpg does (one draw per swarm and decision). The v1 individual ids
+#   imitate the package's local feedback law with the fold repair: the callback
+#   sb3_flocking.zoo.Imitate clones the actor and attaches both at the start of training.
 
 AESFlock-v0:
   n_timesteps: 100000.0
@@ -111,7 +113,7 @@ AESFlockIndividual-v1:
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}, {"sb3_flocking.zoo.Imitate": {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300, "fold_repair": true}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
 
@@ -143,6 +145,6 @@ AESFlock100Individual-v1:
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.1}}, {"sb3_flocking.zoo.Imitate": {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300, "fold_repair": true}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0, robot_head=64)"
