@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     path = ROOT / "results" / "v1" / "imitation_start.json"
     done = {} if args.again or not path.is_file() else {
         r["agent"]: r for r in json.loads(path.read_text())}
-    folders = [f for f in sorted((ROOT / "results" / "agents").glob("n*_individual_*_s*"))
+    folders = [f for f in sorted((ROOT / "results" / "agents").glob("n*_individual_*"))
                if TrainConfig.from_dict(json.loads((f / "config.json").read_text())["train"])
                .imitation]
     rows = []
