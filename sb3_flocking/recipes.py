@@ -167,7 +167,7 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
     """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from the
     recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false;
     ``imitation`` true where ``values`` gives an ``imitation_law``, false where
-    :func:`imitates_by_default` is; ``fold_repair`` only with ``imitation``):
+    :func:`imitates_by_default` is not; ``fold_repair`` only with ``imitation``):
     the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
     alike."""

@@ -333,7 +333,8 @@ class TrainConfig:
             env.setdefault("observation", None)  # None: the reward's observation
         if {"action_mode", "observation"} & set(env):  # whether there is a head changes
             changes.setdefault("robot_head", None)
-        if {"action_mode", "observation"} & set(env) or "env" in changes:
+        if any(env[k] != getattr(self.env, k) for k in ("action_mode", "observation")
+               if k in env) or changes.get("env", self.env) != self.env:
             changes.setdefault("imitation", None)  # whether the actor can imitate changes
         if "imitation_law" in changes:  # a law given: imitated, unless the call says not
             changes.setdefault("imitation", None)

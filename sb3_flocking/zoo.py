@@ -191,6 +191,10 @@ class Imitate(BaseCallback):
                                self.clone_swarms, 0 if seed is None else int(seed))
         if self.fold_repair and policy.fold_repair is None:
             policy.fold_repair = FoldRepair.for_config(config)
+        # the model's policy_kwargs rebuild the policy when it is loaded: there both must be
+        self.model.policy_kwargs["imitation"] = policy.imitation
+        if policy.fold_repair is not None:
+            self.model.policy_kwargs["fold_repair"] = policy.fold_repair
 
     def _on_step(self) -> bool:
         return True

@@ -45,6 +45,9 @@ def test_imitation_and_the_repair_are_the_defaults_of_the_v1_individual_ids(env_
         off = config.replace(imitation=False)
         assert (off.imitation, off.fold_repair) == (False, False)
         assert config.replace(fold_repair=False).imitation
+        # a setting given again unchanged keeps the user's choice
+        assert not off.replace(observation="relative", action_mode="individual").imitation
+        assert not off.replace(env=off.env).imitation
         # where the actor cannot imitate, the recipe's default is off, not an error
         for changes in ({"observation": "order"}, {"action_mode": "collective"}):
             other = config.replace(**changes)
@@ -59,6 +62,8 @@ def test_a_law_given_is_imitated_and_imitation_off_refuses_one(tmp_path: Path) -
     assert config.imitation and config.fold_repair
     with pytest.raises(ValueError, match="imitation_law is given .* but imitation is false"):
         TrainConfig.for_env("AESFlockIndividual-v1", imitation=False, imitation_law=str(law))
+    with pytest.raises(ValueError, match="imitation_law is given .* but imitation is false"):
+        paper_ddpg("AESFlockIndividual-v1", imitation=False, imitation_law=str(law), **TINY)
     with pytest.raises(ValueError, match="^imitation needs action_mode='individual'"):
         TrainConfig.for_env("AESFlock-v1", imitation=True)
     with pytest.raises(ValueError, match="imitation must be true or false, got 'yes'"):

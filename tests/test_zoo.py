@@ -319,12 +319,15 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
         assert repr(zoo.action_noise) == repr(model.action_noise), env_id
 
 
-def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor() -> None:
+def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor(
+        tmp_path: Path) -> None:
     """The v1 individual ids name the Imitate callback (and only they): on the model that
     rl-zoo3 builds it clones the actor from the package's law and sets the term and the
     repair, to the weights of paper_ddpg's own imitating agent."""
     from sb3_flocking.ddpg import paper_ddpg
     from sb3_flocking.hyperparams import ddpg_hyperparams
+    from stable_baselines3 import DDPG
+
     from sb3_flocking.zoo import Imitate
 
     named = {env_id: [c["sb3_flocking.zoo.Imitate"] for c in hp["callback"]
@@ -350,6 +353,19 @@ def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor() ->
     callback.on_training_start({}, {})  # a second start (a resumed run) clones nothing more
     assert all(th.equal(v, w) for v, w in zip(zoo.actor.state_dict().values(),
                                               want.actor.state_dict().values()))
+    # the saved model keeps both, and a model loaded to train on is not cloned again
+    zoo.save(tmp_path / "zoo.zip")
+    loaded = DDPG.load(tmp_path / "zoo.zip", env=zoo.get_env())
+    assert loaded.policy.imitation == want.policy.imitation
+    assert loaded.policy.fold_repair == want.policy.fold_repair
+    with th.no_grad():
+        for p in loaded.actor.parameters():
+            p.add_(1.0)  # as if trained on: a cloning would undo it
+    trained = [v.clone() for v in loaded.actor.state_dict().values()]
+    again = Imitate(**small)
+    again.init_callback(loaded)
+    again.on_training_start({}, {})
+    assert all(th.equal(v, w) for v, w in zip(loaded.actor.state_dict().values(), trained))
 
 
 def test_the_noise_callback_refuses_bad_arguments() -> None:
