@@ -92,10 +92,17 @@ def test_the_commands_of_a_run_say_each_flag_on_or_off(tmp_path: Path) -> None:
         words = shlex.split(train_command(config, "sb3-flocking", str(tmp_path)))
         assert ("--imitation" if config.imitation else "--no-imitation") in words
         assert ("--fold-repair" if config.fold_repair else "--no-fold-repair") in words
-        assert cli_config("--env", "AESFlockIndividual-v1", *words[2:-2],
-                          out=tmp_path) == config, changes
+        assert words[2:4] == ["--env", "AESFlockIndividual-v1"]  # v1's physics, not v0's
+        assert cli_config(*words[2:-2], out=tmp_path) == config, changes
     assert cli_config("--env", "AESFlockIndividual-v1", "--no-imitation",
                       out=tmp_path).fold_repair is False
+    # a resumed run keeps its flags, and the message says the flag as it was given
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"train": TrainConfig.for_env(
+        "AESFlockIndividual-v1").to_dict()}))
+    with pytest.raises(CLIError, match="^--no-fold-repair does not match the run in"):
+        cli_config("--resume", str(run), "--no-fold-repair", out=run)
 
 
 def test_the_default_individual_agent_is_the_same_through_every_way_in(tmp_path: Path) -> None:

@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from .._deprecation import REMOVAL
+from ..envs.registry import V1_IDS, registered_id
 from ..recipes import BY_REWARD, RECIPES
 from ..settings import TRAIN
 from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
@@ -262,6 +263,9 @@ def train_command(config: TrainConfig, program: str, out: str) -> str:
     """The ``train`` command that trains ``config`` again, in ``out`` (every field that it
     trains with, floats to full precision; how the run is kept is left to the defaults)."""
     words = [program, "train"]
+    env_id = registered_id(config.env)
+    if env_id in V1_IDS:  # its physics are not TrainConfig's default env's
+        words += ["--env", env_id]
     for o in train_options(exclude=_HOW_KEPT):
         value = get(config, o.field)
         if value is None:  # an option left out (the package's imitation_law): its default
