@@ -330,9 +330,6 @@ def paper_ddpg(
     for name, flag in (("imitation", imitation), ("fold_repair", fold_repair)):
         if flag is not None and not isinstance(flag, bool):
             raise TypeError(f"{name} must be True, False or None, got {flag!r}")
-    if imitation is False and imitation_law is not None:  # as TrainConfig says it
-        raise ValueError(f"imitation_law is given ({imitation_law!r}) but imitation is false: "
-                         "give one or the other")
     own = with_recipe(_env_config(env, env_kwargs), dict(
         imitation=imitation, fold_repair=fold_repair, imitation_law=imitation_law,
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,

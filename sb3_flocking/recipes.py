@@ -167,7 +167,8 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
     """``values`` with each :data:`BY_REWARD` setting that is None (or absent) taken from the
     recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false;
     ``imitation`` true where ``values`` gives an ``imitation_law``, false where
-    :func:`imitates_by_default` is not; ``fold_repair`` only with ``imitation``):
+    :func:`imitates_by_default` is not, and ``ValueError`` for a law with ``imitation``
+    false; ``fold_repair`` only with ``imitation``):
     the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
     alike."""
@@ -178,6 +179,9 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
             out[name] = getattr(defaults, name)
     if values.get("robot_head") is None and not has_robot_head(config):
         out["robot_head"] = 0
+    if values.get("imitation") is False and values.get("imitation_law") is not None:
+        raise ValueError(f"imitation_law is given ({values['imitation_law']!r}) but imitation "
+                         "is false: give one or the other")
     if values.get("imitation") is None:
         if values.get("imitation_law") is not None:  # a law given: the actor imitates it
             out["imitation"] = True

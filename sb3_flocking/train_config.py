@@ -284,10 +284,7 @@ class TrainConfig:
                 "head needs action_mode='individual' and a grid observation")
         set_("imitation_weight", _finite("imitation_weight", self.imitation_weight,
                                          non_negative=True))
-        if self.imitation_law is not None:
-            if not self.imitation:
-                raise ValueError(f"imitation_law is given ({self.imitation_law!r}) but "
-                                 "imitation is false: give one or the other")
+        if self.imitation_law is not None:  # imitated: with_recipe refused it with imitation off
             set_("imitation_law", check_imitation(self.env, self.imitation_law))
         elif self.imitation:
             check_imitation_env(self.env, "imitation")

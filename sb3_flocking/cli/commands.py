@@ -141,11 +141,8 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
             if o.field in given and o.field not in RESUMABLE \
                     and given[o.field] != opts.get(saved, o.field):
                 allowed = ", ".join(o2.flag for o2 in options if o2.field in RESUMABLE)
-                value = given[o.field]
-                said = ((o.flag if value else "--no-" + o.flag[2:]) if isinstance(value, bool)
-                        else f"{o.flag} {value}")
                 raise CLIError(
-                    f"{said} does not match the run in {run_dir} "
+                    f"{' '.join(o.words(given[o.field]))} does not match the run in {run_dir} "
                     f"({o.field}={opts.get(saved, o.field)}); only {allowed} may change on "
                     "--resume"
                 )

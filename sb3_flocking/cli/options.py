@@ -110,15 +110,13 @@ def by_reward(name: str) -> str:
 
     text = ", ".join(f"{fmt(getattr(r, name))} with --reward {reward}"
                      for reward, r in RECIPES.items())
-    if name == "imitation":  # recipes.with_recipe: a law given is imitated
-        text = "on with --imitation-law; else " + text
     if name == "robot_head":  # recipes.has_robot_head: only there is there a head
         text += " in --mode individual on a grid observation, else 0"
     elif name == "noise_robot_sigma":  # only robots with gains of their own have one
         text += " in --mode individual with --noise swarm, else 0"
-    elif name == "imitation":  # recipes.imitates_by_default, and a law given
-        text += (" in --mode individual on the relative observation of a triangular sheet,"
-                 " else off")
+    elif name == "imitation":  # recipes.with_recipe: a law given, or imitates_by_default
+        text = (f"on with --imitation-law; else {text} in --mode individual on the relative "
+                "observation of a triangular sheet, else off")
     elif name == "fold_repair":  # it follows the imitation
         text += " with --imitation, else off"
     elif name == "noise_sigma":  # recipes.NOISE_SETTINGS: the recipe's noise's scale
@@ -155,6 +153,13 @@ class ConfigOption:
     @property
     def flag(self) -> str:
         return "--" + self.name.replace("_", "-")
+
+    def words(self, value: Any) -> list[str]:
+        """The option as a command line gives ``value``: a flag on or off (``--x``,
+        ``--no-x``), else the option and the value (a float to full precision)."""
+        if isinstance(value, bool):
+            return [self.flag if value else "--no-" + self.flag[2:]]
+        return [self.flag, repr(value) if isinstance(value, float) else str(value)]
 
     def argparse_type(self) -> Any:
         if self.field == "n_robots":
@@ -270,10 +275,7 @@ def train_command(config: TrainConfig, program: str, out: str) -> str:
         value = get(config, o.field)
         if value is None:  # an option left out (the package's imitation_law): its default
             continue
-        if isinstance(value, bool):  # a flag: --x when on, --no-x when off
-            words += [o.flag if value else "--no-" + o.flag[2:]]
-            continue
-        words += [o.flag, repr(value) if isinstance(value, float) else str(value)]
+        words += o.words(value)
     return " ".join(map(shlex.quote, [*words, "--out", out]))
 
 
