@@ -38,7 +38,7 @@ from .modelspec import (
 )
 from .fold_repair import FoldRepair
 from .imitation import Imitation, clone_actor
-from .local_feedback import V1_LOCAL_LAW, LocalFeedbackLaw
+from .local_feedback import LocalFeedbackLaw, package_law
 from .policies import FlockMlpPolicy, FlockPolicy
 from .recipes import with_recipe
 from .settings import TRAIN
@@ -303,14 +303,15 @@ def paper_ddpg(
         (``clone_swarms`` swarms from seed ``TRAIN.clone_seed``, their first
         ``TRAIN.clone_decisions`` decisions, ``clone_epochs`` epochs; the target actor
         starts as the clone), then every actor step adds ``imitation_weight`` times the mean
-        squared distance of its actions to the law's on the minibatch. The individual mode
-        on the relative observation only. None: the reward's recipe (on with
-        ``reward="flocking"`` in the individual mode on the relative observation of a
+        squared distance of its actions to the law's on the minibatch (in the collective
+        mode, the law's mean gains over the robots). The relative observation only. None:
+        the reward's recipe (on with ``reward="flocking"`` on the relative observation of a
         triangular sheet, :func:`~sb3_flocking.recipes.imitates_by_default`, and wherever
         ``imitation_law`` is given; off for the paper's).
     :param imitation_law: the law to imitate, or its file (``LocalFeedbackLaw.save``'s, or a
-        search's results file with it under ``"law"``); None: the package's,
-        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
+        search's results file with it under ``"law"``); None: the package's of the action
+        mode (:func:`~sb3_flocking.local_feedback.package_law`: the local feedback law for
+        gains per robot, the best constant gains for shared ones).
     :param imitation_weight: W of the imitation term (the probes of docs/v1_agents.md: 10
         held the law, 1 drifted); 0: the cloning only.
     :param clone_epochs: epochs of the cloning (0: none, the term only).
@@ -400,11 +401,11 @@ def paper_ddpg(
 
 def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
     """``imitation_law`` as a :class:`LocalFeedbackLaw` for an actor on ``config``: the law
-    itself, read from its file, or None: the package's (:data:`V1_LOCAL_LAW`); errors name
-    ``imitation_law`` (``imitation`` for the package's)."""
+    itself, read from its file, or None: the package's of its mode (:func:`package_law`);
+    errors name ``imitation_law`` (``imitation`` for the package's)."""
     if law is None:
         check_imitation_env(config, "imitation")
-        return V1_LOCAL_LAW
+        return package_law(config.actions.per_robot)
     if isinstance(law, LocalFeedbackLaw):
         check_imitation_env(config)
         return law
@@ -420,7 +421,8 @@ def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
 def imitation_of(config: FlockConfig, law: LocalFeedbackLaw, weight: float) -> Imitation:
     """The :class:`~sb3_flocking.imitation.Imitation` of ``law`` by an actor on ``config``
     (the law reads the sheet's fixed links), with the term's weight W."""
-    return Imitation(law.weights, tuple(map(tuple, _links(config))), weight)
+    return Imitation(law.weights, tuple(map(tuple, _links(config))), weight,
+                     shared=not config.actions.per_robot)
 
 
 def clone_from_law(model: DDPG, config: FlockConfig, law: LocalFeedbackLaw, epochs: int,

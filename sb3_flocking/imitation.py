@@ -48,11 +48,14 @@ class Imitation:
         may be larger than the swarm the law was searched on).
     :param weight: W, the term's weight (:data:`~sb3_flocking.settings.TRAIN`'s
         ``imitation_weight``); 0 keeps the cloning and drops the term.
+    :param shared: the collective mode's actor, one triple for every robot: its target is
+        the robots' mean of the law's gains (for a law of constant gains, those gains).
     """
 
     weights: tuple[tuple[float, ...], ...]
     links: tuple[tuple[int, int], ...]
     weight: float = TRAIN.imitation_weight
+    shared: bool = False
 
     def __post_init__(self) -> None:
         weights = law_weights(self.weights, LOCAL_FEATURES, "imitation weights")
@@ -63,11 +66,13 @@ class Imitation:
         object.__setattr__(self, "links", tuple((int(i), int(j)) for i, j in links))
         object.__setattr__(self, "weight", finite("imitation_weight", self.weight,
                                                   non_negative=True))
+        if not isinstance(self.shared, bool):
+            raise TypeError(f"imitation shared must be true or false, got {self.shared!r}")
 
     def targets(self, observations: np.ndarray) -> np.ndarray:
         """(B, 3n) the law's actions, robot-major, in the normalised action space [-1, 1],
         for a (B, 3, rows, cols) minibatch of relative observations of n = rows * cols
-        robots."""
+        robots; (B, 3), the robots' mean gains, where ``shared``."""
         obs = np.asarray(observations, dtype=np.float64)
         if obs.ndim != 4 or obs.shape[1] != 3:
             raise ValueError(f"imitation needs (B, 3, rows, cols) relative observations, got "
@@ -79,7 +84,9 @@ class Imitation:
                              f"observation shows {n}")
         headings = math.pi * obs[:, 2].reshape(-1)  # relative to the mean: as good as absolute
         flat = (links[None] + n * np.arange(b)[:, None, None]).reshape(-1, 2)
-        gains = sigmoid_gains(local_features(headings, flat, b), self.weights)
+        gains = sigmoid_gains(local_features(headings, flat, b), self.weights).reshape(b, n, 3)
+        if self.shared:
+            gains = gains.mean(axis=1, keepdims=True)
         return (2.0 * gains / np.asarray(ACTION_HIGH) - 1.0).reshape(b, -1)  # the box is [0, high]
 
 

@@ -113,6 +113,27 @@ V1_LOCAL_LAW = LocalFeedbackLaw(weights=(
      -5.431859612696793)))
 
 
+#: The best constant gains of v1, (k, beta, alpha), at both swarm sizes: the grid of the box
+#: searched on training seeds (``examples/v1_baselines.py``; results/v1/baselines_n25.json
+#: and baselines_n100.json, ``"grid"``, hold them; a test checks it). On the 100 held-out
+#: swarms they flock 99 % in 117 time units at N = 25 and 97 % in 169 at N = 100.
+V1_BEST_CONSTANT: tuple[float, float, float] = (2.0, 3.0, 0.028)
+
+#: What a DDPG actor of the collective mode imitates unless given another law: the best
+#: constant gains as a law (:meth:`LocalFeedbackLaw.constant`, its margin small enough that
+#: the actor's tanh reaches it short of the saturation penalty's +-3: (1.99, 2.985, 0.028)).
+#: Shared gains have no reactive law faster than these (docs/v1_agents.md, "How fast can a
+#: policy flock a swarm?"); imitated, they keep DDPG from the corner of the box where sheets
+#: turn in place. results/v1/constant_law.json holds its weights (a test checks it).
+V1_CONSTANT_LAW = LocalFeedbackLaw.constant(V1_BEST_CONSTANT, margin=0.005)
+
+
+def package_law(per_robot: bool) -> LocalFeedbackLaw:
+    """The law that a DDPG actor imitates unless given another: :data:`V1_LOCAL_LAW` for
+    gains per robot, :data:`V1_CONSTANT_LAW` for gains that the robots share."""
+    return V1_LOCAL_LAW if per_robot else V1_CONSTANT_LAW
+
+
 def search_local_law(
     config: FlockConfig,
     seeds: Sequence[int],

@@ -150,17 +150,18 @@ def has_robot_head(config: FlockConfig) -> bool:
     return config.actions.per_robot and config.observation != "order"
 
 
-#: The lattice of the law that an actor imitates by default
-#: (:data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`, searched on v1's triangular sheet).
+#: The lattice of the laws that an actor imitates by default
+#: (:func:`~sb3_flocking.local_feedback.package_law`, searched on v1's triangular sheet).
 LAW_NEIGHBOURS = "triangular"
 
 
 def imitates_by_default(config: FlockConfig) -> bool:
-    """Whether an actor on ``config`` imitates the package's local feedback law when the
-    recipe says so: gains per robot, the relative observation (which shows each heading)
-    and the lattice the law was searched on (:data:`LAW_NEIGHBOURS`)."""
-    return (config.actions.per_robot and config.observation == "relative"
-            and config.neighbours == LAW_NEIGHBOURS)
+    """Whether an actor on ``config`` imitates the package's law of its mode when the
+    recipe says so (:func:`~sb3_flocking.local_feedback.package_law`: the local feedback
+    law for gains per robot, the best constant gains for shared ones): on the relative
+    observation (which shows each heading) of the lattice the laws were searched on
+    (:data:`LAW_NEIGHBOURS`)."""
+    return config.observation == "relative" and config.neighbours == LAW_NEIGHBOURS
 
 
 def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
@@ -187,8 +188,9 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
             out["imitation"] = True
         elif not imitates_by_default(config):
             out["imitation"] = False
-    if values.get("fold_repair") is None:  # the repair belongs to an imitating actor
-        out["fold_repair"] = bool(out["fold_repair"] and out["imitation"])
+    if values.get("fold_repair") is None:  # the repair belongs to an imitating actor of robots
+        out["fold_repair"] = bool(out["fold_repair"] and out["imitation"]
+                                  and config.actions.per_robot)
     if out["noise"] != defaults.noise:  # another noise: its own defaults, not the recipe's
         for name in NOISE_SETTINGS:
             if values.get(name) is None:

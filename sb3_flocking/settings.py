@@ -77,8 +77,8 @@ class TrainDefaults:
         (:mod:`sb3_flocking.imitation`); False: the paper's DDPG (the flocking recipe's:
         :mod:`sb3_flocking.recipes`).
     :param imitation_law: the file of the law that an imitating actor imitates
-        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`); None: the package's,
-        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
+        (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`); None: the package's of the
+        action mode, :func:`~sb3_flocking.local_feedback.package_law`.
     :param imitation_weight: W of the imitation term, W times the mean squared distance of
         the actor's actions to the law's (in the normalised action space) added to every
         actor loss (TD3+BC's form, Fujimoto & Gu 2021, with a fixed weight); the probes of

@@ -44,14 +44,13 @@ def check_noise_robot_sigma(noise: str, value: Any) -> float:
 
 def check_imitation_env(config: FlockConfig, name: str = "imitation_law") -> None:
     """That an actor on ``config`` can imitate a local feedback law: the law reads each
-    robot's heading from the relative observation and the sheet's fixed links, so only the
-    individual mode on ``observation="relative"`` with lattice links can; ``ValueError``
-    naming ``name`` (the setting that asked for it) otherwise."""
-    if (not config.actions.per_robot or config.observation != "relative"
-            or config.neighbours == "radius"):
+    robot's heading from the relative observation and the sheet's fixed links, so only
+    ``observation="relative"`` with lattice links can (in the collective mode the actor
+    imitates the robots' mean gains); ``ValueError`` naming ``name`` (the setting that asked
+    for it) otherwise."""
+    if config.observation != "relative" or config.neighbours == "radius":
         raise ValueError(
-            f"{name} needs action_mode='individual', observation='relative' and lattice "
-            f"links; got action_mode={config.action_mode!r}, observation="
+            f"{name} needs observation='relative' and lattice links; got observation="
             f"{config.observation!r}, neighbours={config.neighbours!r}")
 
 
@@ -163,15 +162,18 @@ class TrainConfig:
         in the individual mode on a grid observation, else 0.
     :param imitation: whether the actor imitates a local feedback law: cloned from the
         law's episodes before training, then W times the distance to the law's actions added
-        to every actor loss (:mod:`sb3_flocking.imitation`); the individual mode on the
-        relative observation only. None: the reward's recipe (on with ``reward="flocking"``
-        in the individual mode on the relative observation of a triangular sheet,
-        :func:`~sb3_flocking.recipes.imitates_by_default`; on wherever an
+        to every actor loss (:mod:`sb3_flocking.imitation`; in the collective mode the law's
+        mean gains over the robots); the relative observation only. None: the reward's
+        recipe (on with ``reward="flocking"`` on the relative observation of a triangular
+        sheet, :func:`~sb3_flocking.recipes.imitates_by_default`; on wherever an
         ``imitation_law`` is given; else off).
     :param imitation_law: the file of the law that the actor imitates
         (:class:`~sb3_flocking.local_feedback.LocalFeedbackLaw`, or a search's results file
-        that holds one under ``"law"``); None (the default): the package's,
-        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`.
+        that holds one under ``"law"``); None (the default): the package's of the action
+        mode (:func:`~sb3_flocking.local_feedback.package_law`:
+        :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW` for gains per robot,
+        :data:`~sb3_flocking.local_feedback.V1_CONSTANT_LAW`, the best constant gains, for
+        shared ones).
     :param imitation_weight: W of the imitation term (0: the cloning only).
     :param clone_epochs: epochs of cloning the actor from the law's episodes (0: none).
     :param clone_swarms: swarms of those episodes (each its first
@@ -232,7 +234,7 @@ class TrainConfig:
               "(0: the paper's 3N outputs)", low=0)
     imitation: bool | None = setting(
         None, "the actor imitates a local feedback law: cloned from it, then held near it by "
-              "an imitation term (individual mode)")
+              "an imitation term (relative observation)")
     imitation_law: str | None = setting(
         TRAIN.imitation_law, "the file of the local feedback law that the actor imitates")
     imitation_weight: float = setting(TRAIN.imitation_weight,

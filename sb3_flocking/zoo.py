@@ -154,9 +154,9 @@ class ExplorationNoise(BaseCallback):
 
 
 class Imitate(BaseCallback):
-    """Give the model the recipe's imitation of the package's local feedback law
-    (:data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW`), and the fold repair, as
-    :func:`~sb3_flocking.paper_ddpg` builds them for the v1 individual ids: at the start of
+    """Give the model the recipe's imitation of the package's law of its mode
+    (:func:`~sb3_flocking.local_feedback.package_law`), and the fold repair, as
+    :func:`~sb3_flocking.paper_ddpg` builds them for the v1 ids: at the start of
     training the actor is cloned from the law's episodes and the imitation term attached
     (:func:`~sb3_flocking.ddpg.clone_from_law`), the repair set on the policy. Both are then
     the policy's arguments, saved in the model; a model that has them (a resumed one) is
@@ -178,16 +178,17 @@ class Imitate(BaseCallback):
         from .ddpg import clone_from_law, imitation_of
         from .fold_repair import FoldRepair
         from .imitation import attach
-        from .local_feedback import V1_LOCAL_LAW
+        from .local_feedback import package_law
 
         config = spec_from_env(self.training_env).config
         policy = self.model.policy
         if policy.imitation is None:
-            policy.imitation = imitation_of(config, V1_LOCAL_LAW, self.weight)
+            law = package_law(config.actions.per_robot)
+            policy.imitation = imitation_of(config, law, self.weight)
             attach(policy.actor, policy.imitation)
             if self.clone_epochs:
                 seed = getattr(self.model, "seed", None)
-                clone_from_law(self.model, config, V1_LOCAL_LAW, self.clone_epochs,
+                clone_from_law(self.model, config, law, self.clone_epochs,
                                self.clone_swarms, 0 if seed is None else int(seed))
         if self.fold_repair and policy.fold_repair is None:
             policy.fold_repair = FoldRepair.for_config(config)

@@ -11,7 +11,7 @@ from stable_baselines3 import SAC, TD3
 
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.fold_repair import FoldRepair
-from sb3_flocking.local_feedback import V1_LOCAL_LAW, LocalFeedbackLaw
+from sb3_flocking.local_feedback import LocalFeedbackLaw, package_law
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
@@ -28,15 +28,17 @@ TAGS = {"order": {"observation": "order"},
         "ou": {"noise": "ou", "noise_sigma": 0.2, "imitation": False},
         # the swarm noise without a per-robot part
         "shared": {"noise_robot_sigma": 0.0, "imitation": False},
-        "sigma02": {"noise_sigma": 0.2},  # the swarm noise at sigma 0.2
+        "sigma02": {"noise_sigma": 0.2, "imitation": False},  # the swarm noise at sigma 0.2
         # its shared draw pink, with the recipe's per-robot part (0.1 in the individual mode)
         "pink": {"noise": "pink", "noise_sigma": 0.3, "noise_robot_sigma": RECIPE_VALUE,
                  "imitation": False},
-        "nstep10": {"n_steps": 10},  # n-step returns
-        "long": {"total_steps": 120_000},  # twice the recipe's training
+        "nstep10": {"n_steps": 10, "imitation": False},  # n-step returns
+        # twice the recipe's training
+        "long": {"total_steps": 120_000, "imitation": False},
         # the per-robot part of the noise at 0.3
         "robotsigma03": {"noise_robot_sigma": 0.3, "imitation": False},
-        # the recipe's individual runs until imitation and the fold repair became its own
+        # the recipe's runs until imitation (and, with gains per robot, the fold repair)
+        # became its own
         "noimitation": {"imitation": False},
         # the actor imitates the local feedback law, without the fold repair
         "imitation": {"fold_repair": False},
@@ -73,8 +75,9 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     assert env_id in V1_IDS, folder.name
     # The run is the recipe of its id, but for what its name's tag says.
     recipe = TrainConfig.for_env(env_id, seed=config.seed)
+    own_law = package_law(config.env.actions.per_robot)
     if config.imitation_law is not None:  # the package's law, from its file in results/v1
-        assert LocalFeedbackLaw.load(ROOT / config.imitation_law) == V1_LOCAL_LAW
+        assert LocalFeedbackLaw.load(ROOT / config.imitation_law) == own_law
         recipe = recipe.replace(imitation_law=config.imitation_law)
     for tag, changes in TAGS.items():
         if f"_{tag}_" in folder.name:
@@ -84,9 +87,10 @@ def test_an_agent_is_its_runs_recipe_and_was_judged_on_unseen_swarms(folder: Pat
     model = _check_judged(folder, config, env_id)
     assert (getattr(model.policy, "imitation", None) is not None) == config.imitation
     if config.imitation:  # it imitated, and still carries, that very law
-        law = V1_LOCAL_LAW if config.imitation_law is None else LocalFeedbackLaw.load(
+        law = own_law if config.imitation_law is None else LocalFeedbackLaw.load(
             ROOT / config.imitation_law)
         assert model.policy.imitation.weights == law.weights
+        assert model.policy.imitation.shared is not config.env.actions.per_robot
         assert model.policy.imitation.weight == config.imitation_weight
         clone_seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + config.clone_swarms)
         held_out = range(EVAL.seed, EVAL.seed + 100)
@@ -104,7 +108,8 @@ def test_a_comparison_row_is_its_algorithm_on_the_recipe_judged_on_unseen_swarms
     config = TrainConfig.from_dict(saved["train"])
     env_id = registered_id(config.env)
     assert env_id in V1_IDS, folder.name
-    assert config == TrainConfig.for_env(env_id, seed=config.seed), folder.name
+    # the recipe as it was when they ran: before the collective mode imitated
+    assert config == TrainConfig.for_env(env_id, seed=config.seed, imitation=False), folder.name
     algo = COMPARISON_ALGOS[_comparison(folder)]
     assert saved["algorithm"]["algorithm"] == algo.__name__
     model = _check_judged(folder, config, env_id)

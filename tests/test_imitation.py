@@ -16,6 +16,7 @@ import sb3_flocking  # noqa: F401 (the env ids)
 from sb3_flocking.cli.options import train_command
 from sb3_flocking.ddpg import build_model, paper_ddpg
 from sb3_flocking.envs import FlockConfig
+from sb3_flocking.envs.actions import ACTION_HIGH
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.imitation import Imitation, clone_actor, paused
 from sb3_flocking.local_feedback import LocalFeedbackLaw
@@ -58,6 +59,28 @@ def test_the_law_read_from_the_observation_is_the_law_of_the_state(n_robots: int
     batch = imitation.targets(np.stack([obs, other]))
     np.testing.assert_allclose(batch[1], imitation.targets(other[None])[0])
     assert not np.allclose(batch[0], batch[1])
+
+
+def test_a_shared_actor_imitates_the_robots_mean_gains() -> None:
+    """The collective mode's target is the mean over the robots of the law's gains (each
+    robot's gains in the box, then averaged: not the law of the mean features), and a law of
+    constant gains is those gains in every state."""
+    config = FlockConfig(**ENV_KWARGS[ENV])
+    env = sb3_flocking.AESFlockEnv(config)
+    links = tuple(map(tuple, env.links))
+    each, shared = Imitation(LAW.weights, links), Imitation(LAW.weights, links, shared=True)
+    obs = np.stack([env.reset(seed=s)[0] for s in (3, 4)])
+    assert shared.targets(obs).shape == (2, 3)
+    high = np.asarray(ACTION_HIGH)
+    gains = (each.targets(obs).reshape(2, -1, 3) + 1) / 2 * high  # back to gains
+    np.testing.assert_allclose((shared.targets(obs) + 1) / 2 * high, gains.mean(axis=1),
+                               rtol=1e-6)
+    constant = Imitation(LocalFeedbackLaw.constant((2.0, 3.0, 0.028), margin=0.005).weights,
+                         links, shared=True)
+    np.testing.assert_allclose((constant.targets(obs) + 1) / 2 * high,
+                               [[1.99, 2.985, 0.028]] * 2, rtol=1e-9)
+    with pytest.raises(TypeError, match="imitation shared must be true or false, got 1"):
+        Imitation(LAW.weights, links, shared=1)
 
 
 def test_the_term_adds_the_gradient_of_w_times_the_distance_to_the_law(law_file: Path) -> None:
@@ -150,8 +173,10 @@ def test_a_saved_and_a_resumed_model_keep_the_term(law_file: Path, tmp_path: Pat
 
 
 def test_bad_imitation_settings_name_the_parameter(law_file: Path, tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="imitation_law needs action_mode='individual'"):
-        TrainConfig.for_env("AESFlock-v1", imitation_law=str(law_file))
+    with pytest.raises(ValueError, match="imitation_law needs observation='relative' and "
+                       "lattice links; got .*neighbours='radius'"):
+        TrainConfig(env=FlockConfig(**{**ENV_KWARGS[ENV], "neighbours": "radius"}),
+                    imitation_law=str(law_file))
     with pytest.raises(ValueError, match="imitation_law needs .* got .*observation='order'"):
         paper_ddpg(FlockConfig(**{**ENV_KWARGS[ENV], "observation": "order"}),
                    imitation_law=LAW, **TINY)

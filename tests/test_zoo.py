@@ -21,6 +21,7 @@ import torch as th  # noqa: E402
 
 import sb3_flocking  # noqa: E402
 from sb3_flocking import ActionMeanReward, FlockPolicy  # noqa: E402
+from sb3_flocking.envs.registry import V1_IDS  # noqa: E402
 from sb3_flocking.hyperparams import MONITOR_INFO_KEYWORDS  # noqa: E402
 from sb3_flocking.zoo import HYPERPARAMS_FILE, action_mean_reward  # noqa: E402
 
@@ -319,11 +320,12 @@ def test_the_files_noise_is_the_recipes_as_paper_ddpg_builds_it() -> None:
         assert repr(zoo.action_noise) == repr(model.action_noise), env_id
 
 
+@pytest.mark.parametrize("env_id", ["AESFlockIndividual-v1", "AESFlock-v1"])
 def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor(
-        tmp_path: Path) -> None:
-    """The v1 individual ids name the Imitate callback (and only they): on the model that
-    rl-zoo3 builds it clones the actor from the package's law and sets the term and the
-    repair, to the weights of paper_ddpg's own imitating agent."""
+        tmp_path: Path, env_id: str) -> None:
+    """The v1 ids name the Imitate callback (and only they): on the model that rl-zoo3
+    builds it clones the actor from the package's law of the mode and sets the term and, with
+    gains per robot, the repair, to the weights of paper_ddpg's own imitating agent."""
     from sb3_flocking.ddpg import paper_ddpg
     from sb3_flocking.hyperparams import ddpg_hyperparams
     from stable_baselines3 import DDPG
@@ -333,15 +335,17 @@ def test_the_imitation_callback_gives_the_model_paper_ddpgs_imitating_actor(
     named = {env_id: [c["sb3_flocking.zoo.Imitate"] for c in hp["callback"]
                       if isinstance(c, dict) and "sb3_flocking.zoo.Imitate" in c]
              for env_id, hp in ddpg_hyperparams().items()}
-    assert {e for e, c in named.items() if c} == {"AESFlockIndividual-v1",
-                                                  "AESFlock100Individual-v1"}
-    (kwargs,) = named["AESFlockIndividual-v1"]
+    assert {e for e, c in named.items() if c} == set(V1_IDS)
+    (kwargs,) = named[env_id]
+    per_robot = "Individual" in env_id
     assert kwargs == {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300,
-                      "fold_repair": True}
+                      "fold_repair": per_robot}
     small = dict(kwargs, clone_epochs=1, clone_swarms=2)
     tiny = dict(buffer_size=10, seed=3)
-    want = paper_ddpg("AESFlockIndividual-v1", clone_epochs=1, clone_swarms=2, **tiny)
-    zoo = paper_ddpg("AESFlockIndividual-v1", imitation=False, **tiny)
+    want = paper_ddpg(env_id, clone_epochs=1, clone_swarms=2, **tiny)
+    assert want.policy.imitation.shared is not per_robot
+    assert (want.policy.fold_repair is not None) is per_robot
+    zoo = paper_ddpg(env_id, imitation=False, **tiny)
     callback = Imitate(**small)
     callback.init_callback(zoo)
     callback.on_training_start({}, {})
@@ -382,8 +386,9 @@ def test_the_noise_callback_gives_pink_noise_over_the_envs_episodes() -> None:
     from sb3_flocking.ddpg import paper_ddpg
     from sb3_flocking.zoo import ExplorationNoise
 
-    model = paper_ddpg("AESFlock-v1", noise="pink", noise_sigma=0.3, buffer_size=10)
-    zoo = paper_ddpg("AESFlock-v1", noise="none", buffer_size=10)
+    model = paper_ddpg("AESFlock-v1", noise="pink", noise_sigma=0.3, buffer_size=10,
+                       imitation=False)
+    zoo = paper_ddpg("AESFlock-v1", noise="none", buffer_size=10, imitation=False)
     callback = ExplorationNoise("pink", 0.3)
     callback.init_callback(zoo)
     callback.on_training_start({}, {})

@@ -210,7 +210,7 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
         return by_reward(option.field)
     value = get(config, option.field)
     if value is None and option.field == "imitation_law":
-        return "the package's, V1_LOCAL_LAW"
+        return "the package's: V1_LOCAL_LAW, or V1_CONSTANT_LAW for shared gains"
     if value is None:  # an optional setting left out
         return "none"
     if isinstance(value, bool):  # a flag

@@ -52,9 +52,10 @@ _HEADER = """\
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
 #   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
 #   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
-#   of training as paper_ddpg does (one draw per swarm and decision). The v1 individual ids
-#   imitate the package's local feedback law with the fold repair: the callback
-#   sb3_flocking.zoo.Imitate clones the actor and attaches both at the start of training.
+#   of training as paper_ddpg does (one draw per swarm and decision). The v1 ids imitate
+#   the package's law of their mode (the individual ids the local feedback law, with the fold
+#   repair; the collective ids the best constant gains): the callback sb3_flocking.zoo.Imitate
+#   clones the actor and attaches them at the start of training.
 """
 
 

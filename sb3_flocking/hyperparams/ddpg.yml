@@ -17,9 +17,10 @@
 # noise: OU with rl-zoo3's and SB3's theta and dt (as paper_ddpg); noise_std in SB3's
 #   normalised action space [-1, 1]. The v1 ids' recipe explores with noise="swarm", which
 #   rl-zoo3 cannot name: the callback sb3_flocking.zoo.ExplorationNoise builds it at the start
-#   of training as paper_ddpg does (one draw per swarm and decision). The v1 individual ids
-#   imitate the package's local feedback law with the fold repair: the callback
-#   sb3_flocking.zoo.Imitate clones the actor and attaches both at the start of training.
+#   of training as paper_ddpg does (one draw per swarm and decision). The v1 ids imitate
+#   the package's law of their mode (the individual ids the local feedback law, with the fold
+#   repair; the collective ids the best constant gains): the callback sb3_flocking.zoo.Imitate
+#   clones the actor and attaches them at the start of training.
 
 AESFlock-v0:
   n_timesteps: 100000.0
@@ -97,7 +98,7 @@ AESFlock-v1:
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}, {"sb3_flocking.zoo.Imitate": {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300, "fold_repair": false}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
@@ -129,7 +130,7 @@ AESFlock100-v1:
   env_wrapper: [{"sb3_flocking.zoo.action_mean_reward": {"weight": 0.0}}]
   env_kwargs: {"reward_weights": [10.0, 1.0]}
   monitor_kwargs: "dict(info_keywords=('global_force', 'alignment', 'polarisation', 'mean_strain', 'time_to_flock', 'flocked', 'action_reward', 'flocked_shape', 'time_to_flock_shape'))"
-  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}]
+  callback: ["sb3_flocking.zoo.FlockSpecCallback", {"sb3_flocking.zoo.ExplorationNoise": {"noise": "swarm", "sigma": 0.3, "robot_sigma": 0.0}}, {"sb3_flocking.zoo.Imitate": {"weight": 10.0, "clone_epochs": 40, "clone_swarms": 300, "fold_repair": false}}]
   n_envs: 4
   policy_kwargs: "dict(optimizer_class=th.optim.Adam, max_grad_norm=10.0, actor_learning_rate=0.0001, actor_saturation_penalty=1.0)"
 
