@@ -50,6 +50,13 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   and 100 / 99 % (the best constant gains: 97 %) in 0.25 and 0.24 times at N = 100
   (docs/v1_agents.md, "Fold repair"). The repair follows the imitation: on the slow agents
   trained without it, it helps some and harms others.
+- ``imitation`` in the collective mode, on the same observation and sheet: the actor is cloned
+  from the best constant gains (:data:`~sb3_flocking.local_feedback.V1_CONSTANT_LAW`) and held
+  near them. Shared gains have no reactive law faster than those (docs/v1_agents.md, "How
+  fast can a policy flock a swarm?"), and without the term DDPG leaves them for the corner
+  of the box, where some sheets turn in place: at N = 100 85 / 89 % of the held-out swarms
+  flocked against their 97 %, at N = 25 one seed of three at twice their time
+  (docs/v1_agents.md, "DDPG that imitates the best constant gains").
 
 :class:`~sb3_flocking.train_config.TrainConfig` takes each of these from the reward's recipe
 unless it is given; ``config.json`` records the values used.

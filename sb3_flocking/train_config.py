@@ -233,8 +233,9 @@ class TrainConfig:
         None, "hidden units of the individual mode's per-robot head, shared by the robots "
               "(0: the paper's 3N outputs)", low=0)
     imitation: bool | None = setting(
-        None, "the actor imitates a local feedback law: cloned from it, then held near it by "
-              "an imitation term (relative observation)")
+        None, "the actor imitates a law of the gains (the local feedback law, or in the "
+              "collective mode the best constant gains): cloned from it, then held near it by "
+              "an imitation term")
     imitation_law: str | None = setting(
         TRAIN.imitation_law, "the file of the local feedback law that the actor imitates")
     imitation_weight: float = setting(TRAIN.imitation_weight,

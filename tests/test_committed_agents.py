@@ -43,6 +43,8 @@ TAGS = {"order": {"observation": "order"},
         # the actor imitates the local feedback law, without the fold repair
         "imitation": {"fold_repair": False},
         "imitationw3": {"fold_repair": False, "imitation_weight": 3.0},
+        # the collective recipe with the term's weight at 1
+        "imitationw1": {"imitation_weight": 1.0},
         # the same with the paper's Linear layer to the 3N gains in place of the shared head
         "imitationflat": {"fold_repair": False, "robot_head": 0}}
 #: Another algorithm's comparison rows (examples/v1_comparison.py), by the tag of their folders.

@@ -115,10 +115,10 @@ def by_reward(name: str) -> str:
     elif name == "noise_robot_sigma":  # only robots with gains of their own have one
         text += " in --mode individual with --noise swarm, else 0"
     elif name == "imitation":  # recipes.with_recipe: a law given, or imitates_by_default
-        text = (f"on with --imitation-law; else {text} in --mode individual on the relative "
-                "observation of a triangular sheet, else off")
-    elif name == "fold_repair":  # it follows the imitation
-        text += " with --imitation, else off"
+        text = (f"on with --imitation-law; else {text} on the relative observation of a "
+                "triangular sheet, else off")
+    elif name == "fold_repair":  # it follows the imitation of gains per robot
+        text += " with --imitation in --mode individual, else off"
     elif name == "noise_sigma":  # recipes.NOISE_SETTINGS: the recipe's noise's scale
         text += f", {num(TRAIN.noise_sigma)} with another --noise"
     return text
