@@ -1,5 +1,6 @@
 """What DDPG adds to its start: each committed imitating agent's clone judged on the held-out
-swarms beside the agent itself (docs/v1_agents.md, "DDPG that imitates the local law").
+swarms beside the agent itself (docs/v1_agents.md, "DDPG that imitates the local law" and
+"DDPG that imitates the best constant gains").
 
     .venv/bin/python examples/v1_imitation_start.py     # about 2 CPU-minutes per agent
     .venv/bin/python examples/v1_imitation_start.py --again   # every agent, not only new ones
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     path = ROOT / "results" / "v1" / "imitation_start.json"
     done = {} if args.again or not path.is_file() else {
         r["agent"]: r for r in json.loads(path.read_text())}
-    folders = [f for f in sorted((ROOT / "results" / "agents").glob("n*_individual_*"))
+    folders = [f for f in sorted((ROOT / "results" / "agents").glob("n*_*_s*"))
                if TrainConfig.from_dict(json.loads((f / "config.json").read_text())["train"])
                .imitation]
     rows = []
