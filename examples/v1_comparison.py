@@ -95,12 +95,14 @@ def run_name(algo: str, seed: int) -> str:
 
 
 def recipe(seed: int, **changes: Any) -> TrainConfig:
-    """The DDPG recipe's run of the v1 task, whose settings the comparison rows share.
+    """The DDPG recipe's run of the v1 task, whose settings the comparison rows share: without
+    imitation, which TD3 and SAC do not take here (their rows were run before the collective
+    recipe imitated the best constant gains).
 
     :param seed: the run's seed.
     :param changes: other :class:`TrainConfig` values (a short test run).
     """
-    return TrainConfig.for_env(ENV_ID, seed=seed, **changes)
+    return TrainConfig.for_env(ENV_ID, seed=seed, **{"imitation": False, **changes})
 
 
 def build(algo: str, config: TrainConfig) -> BaseAlgorithm:
@@ -217,7 +219,7 @@ def print_gains() -> None:
     rows."""
     th.set_num_threads(1)
     agents = ROOT / "results" / "agents"
-    for folder in sorted(agents.glob("n25_collective_s[0-9]*")) + [
+    for folder in sorted(agents.glob("n25_collective_noimitation_s[0-9]*")) + [
             f for algo in ALGOS for f in sorted(agents.glob(f"n25_collective_{algo}_s*"))]:
         step, (k, beta, alpha) = mean_gains(folder)
         print(f"{folder.name}: selected at {step:,} steps, mean gains (k, beta, alpha) = "

@@ -1,7 +1,7 @@
 """What a committed v1 agent's critic says about alpha, one decision at a time
 (docs/v1_agents.md, "Why the N = 100 collective agents miss"; docs/data/v1_critic_probe.md).
 
-    .venv/bin/python examples/v1_critic_probe.py [--agent results/agents/n100_collective_s0]
+    .venv/bin/python examples/v1_critic_probe.py [--agent results/agents/n100_collective_noimitation_s0]
 
 The agent runs held-out swarms (deterministic actions) in its own id; at decisions 0, 10 and
 25 the critic is asked for Q(s, (k, beta, alpha)) with the policy's k and beta and alpha
@@ -42,7 +42,7 @@ def q_of_alpha(model, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n100_collective_s0")
+    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n100_collective_noimitation_s0")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_008, 1_000_012])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "data" / "v1_critic_probe.md")
     args = ap.parse_args(argv)

@@ -1,7 +1,7 @@
 """The gains a committed v1 agent sets over one episode, beside the feedback law's and the best
 constant gains (docs/figures/v1_gains.png, docs/v1_agents.md).
 
-    .venv/bin/python examples/v1_gains_figure.py [--agent results/agents/n25_collective_s1] [--seed 1000000]
+    .venv/bin/python examples/v1_gains_figure.py [--agent results/agents/n25_collective_noimitation_s1] [--seed 1000000]
     .venv/bin/python examples/v1_gains_figure.py --agent results/agents/n25_individual_noimitation_s0 \
         --out docs/figures/v1_gains_individual.png
 
@@ -52,7 +52,7 @@ def episode(env_id: str, seed: int, act) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_collective_s1")
+    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_collective_noimitation_s1")
     ap.add_argument("--seed", type=int, default=1_000_000)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "v1_gains.png")
     args = ap.parse_args(argv)

@@ -34,7 +34,8 @@ def comparison():
 
 def test_the_recipe_is_ddpgs_run_of_the_v1_task(comparison) -> None:
     config = comparison.recipe(3)
-    assert config == TrainConfig.for_env("AESFlock-v1", seed=3)
+    # without imitation: TD3 and SAC take no imitation term here
+    assert config == TrainConfig.for_env("AESFlock-v1", seed=3, imitation=False)
     assert (config.n_envs, config.total_steps, config.select_every, config.select_episodes,
             config.batch_size, config.buffer_size, config.learning_starts,
             config.gamma) == (4, 60_000, 5_000, 50, 32, 100_000, 1000, 0.99)
