@@ -15,7 +15,7 @@ held-out swarms of ``sb3-flocking evaluate`` (seeds 1,000,000-1,000,099, v1's ep
 criterion); the first check at or above ``--target`` ends the run. The table gives the
 CPU time (the process's, evaluations excluded) from building the agent to that check, and its
 ratio to n_envs = 4's, the recipe's, measured in the same run. Where the run imitates a law
-(the recipe's individual mode, or ``--imitation-law``) the build clones the actor from it
+(the recipe's, or ``--imitation-law``) the build clones the actor from it
 (:mod:`sb3_flocking.imitation`), and the clone is checked before the first step.
 """
 
@@ -38,6 +38,8 @@ from sb3_flocking.train_config import TrainConfig
 from sb3_flocking.ddpg import build_model
 
 ENV_ID = "AESFlock-v1"
+#: The name of the package's law of each mode (gains per robot or not), for the caption.
+PACKAGE_LAW = {True: "V1_LOCAL_LAW", False: "V1_CONSTANT_LAW"}
 
 
 def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budget_s: float,
@@ -126,14 +128,15 @@ def main(argv: list[str] | None = None) -> int:
         changes["imitation_law"] = args.imitation_law
     if args.quick:
         args.n_envs, args.check_every, args.budget, args.episodes = [1, 4], 40, 1.0, 2
-        changes.update(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4)
+        changes.update(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4,
+                       clone_epochs=1, clone_swarms=2)
     print(f"# {platform.processor() or platform.machine()}, torch {th.__version__}",
           file=sys.stderr)
     rows = [time_to_policy(n, args.seed, args.target, args.check_every, args.budget,
                            args.episodes, args.env, **changes) for n in args.n_envs]
     config = TrainConfig.for_env(args.env, **changes)
     imitating = "" if not config.imitation else (
-        f", the actor imitating {config.imitation_law or 'V1_LOCAL_LAW'}"
+        f", the actor imitating {config.imitation_law or PACKAGE_LAW[config.env.actions.per_robot]}"
         + (", the fold repair" if config.fold_repair else ""))
     print(table(rows, args.target, args.episodes, args.observation, args.env, imitating))
     if args.json is not None:

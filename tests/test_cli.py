@@ -665,7 +665,8 @@ def test_a_demo_that_loses_shows_the_committed_agent_on_the_same_swarms(
     from sb3_flocking.cli import commands
     from sb3_flocking.evaluation import evaluate_model
 
-    model = paper_ddpg("AESFlock-v1", n_envs=1, buffer_size=100, learning_starts=10)
+    model = paper_ddpg("AESFlock-v1", n_envs=1, buffer_size=100, learning_starts=10,
+                       imitation=False)
     ev = evaluate_model(model, episodes=1, seed=1_000_004, episode_steps=3)
     said: list[str] = []
     monkeypatch.setattr(commands, "COMMITTED_AGENT", tmp_path / "missing.zip")

@@ -112,7 +112,7 @@ def test_the_v1_one_liner_is_the_v1_run_with_its_recipe() -> None:
     """paper_ddpg("AESFlock-v1") takes the flocking recipe: w_a 0, clipping at 10, four swarms
     (it used to train w_a 1, unclipped, on one swarm)."""
     changes = dict(optimizer="adam", learning_rate=1e-3, actor_learning_rate=1e-4, gamma=0.95,
-                   **TINY)
+                   clone_epochs=1, clone_swarms=2, **TINY)  # the recipe's imitation, small
     one_liner = paper_ddpg("AESFlock-v1", **changes)
     run = build_model(TrainConfig.for_env("AESFlock-v1", **changes))
     a, b = agent(one_liner), agent(run)
@@ -124,9 +124,10 @@ def test_the_v1_one_liner_is_the_v1_run_with_its_recipe() -> None:
     assert a["actor_optimizer"][1][0]["lr"] == 1e-4
     assert a["critic_optimizer"][1][0]["lr"] == 1e-3
     # Given values win over the recipe's, as in TrainConfig.
-    given = paper_ddpg("AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)
+    given = paper_ddpg("AESFlock-v1", imitation=False, n_envs=1, action_weight=0.5,
+                       max_grad_norm=0, **TINY)
     assert agent(given) == agent(build_model(TrainConfig.for_env(
-        "AESFlock-v1", n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)))
+        "AESFlock-v1", imitation=False, n_envs=1, action_weight=0.5, max_grad_norm=0, **TINY)))
     assert given.policy.max_grad_norm == 0 and given.get_env().num_envs == 1
 
 
@@ -134,8 +135,9 @@ def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
     """TD3's delayed actor updates and target smoothing as DDPG options: the same agent from
     paper_ddpg and TrainConfig, trained as TD3 trains, kept by a saved model."""
     td3 = dict(policy_delay=2, target_policy_noise=0.2, target_noise_clip=0.5, **TINY)
-    model = paper_ddpg("AESFlock-v1", n_envs=1, **td3)
-    assert agent(model) == agent(build_model(TrainConfig.for_env("AESFlock-v1", n_envs=1, **td3)))
+    model = paper_ddpg("AESFlock-v1", n_envs=1, imitation=False, **td3)
+    assert agent(model) == agent(build_model(TrainConfig.for_env("AESFlock-v1", n_envs=1,
+                                                                  imitation=False, **td3)))
     assert (model.policy_delay, model.target_policy_noise, model.target_noise_clip) == (2, 0.2, 0.5)
     assert model.policy_kwargs["n_critics"] == 1  # still DDPG's one critic
     actor = [p.detach().clone() for p in model.actor.parameters()]
@@ -147,12 +149,12 @@ def test_td3_options_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
     assert (loaded.policy_delay, loaded.target_policy_noise, loaded.target_noise_clip) == (2, 0.2, 0.5)
     assert DDPG.load(tmp_path / "m.zip").policy_delay == 2
     # The defaults are DDPG's: no delay, the target's noise clipped to nothing.
-    plain = paper_ddpg("AESFlock-v1", **TINY)
+    plain = paper_ddpg("AESFlock-v1", imitation=False, **TINY)
     assert (plain.policy_delay, plain.target_noise_clip) == (1, 0.0)
     with pytest.raises(ValueError, match="policy_delay must be an int >= 1, got 0"):
         TrainConfig(policy_delay=0)
     with pytest.raises(ValueError, match="target_policy_noise must be >= 0, got -0.1"):
-        paper_ddpg("AESFlock-v1", target_policy_noise=-0.1, **TINY)
+        paper_ddpg("AESFlock-v1", imitation=False, target_policy_noise=-0.1, **TINY)
 
 
 def test_twin_critics_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
@@ -162,8 +164,8 @@ def test_twin_critics_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
     from sb3_flocking.cli.commands import _train_config
     from sb3_flocking.cli import build_parser
 
-    model = paper_ddpg("AESFlock-v1", n_envs=1, n_critics=2, **TINY)
-    config = TrainConfig.for_env("AESFlock-v1", n_envs=1, n_critics=2, **TINY)
+    model = paper_ddpg("AESFlock-v1", n_envs=1, n_critics=2, imitation=False, **TINY)
+    config = TrainConfig.for_env("AESFlock-v1", imitation=False, n_envs=1, n_critics=2, **TINY)
     assert agent(model) == agent(build_model(config))
     args = build_parser().parse_args(["train", "--env", "AESFlock-v1", "--n-critics", "2",
                                       "--out", str(tmp_path / "run")])
@@ -180,11 +182,11 @@ def test_twin_critics_on_ddpg_build_save_and_load_alike(tmp_path: Path) -> None:
     model.save(tmp_path / "m.zip")
     loaded = load_flock_model(tmp_path / "m.zip")
     assert type(loaded) is DDPG and len(loaded.critic.q_networks) == 2
-    assert paper_ddpg("AESFlock-v1", **TINY).policy_kwargs["n_critics"] == 1
+    assert paper_ddpg("AESFlock-v1", imitation=False, **TINY).policy_kwargs["n_critics"] == 1
     with pytest.raises(ValueError, match="n_critics must be an int >= 1, got 0"):
         TrainConfig(n_critics=0)
     with pytest.raises(ValueError, match="n_critics must be an int >= 1, got 0"):
-        paper_ddpg("AESFlock-v1", n_critics=0, **TINY)
+        paper_ddpg("AESFlock-v1", imitation=False, n_critics=0, **TINY)
 
 
 def test_n_step_returns_build_and_learn_alike(tmp_path: Path) -> None:
@@ -192,20 +194,21 @@ def test_n_step_returns_build_and_learn_alike(tmp_path: Path) -> None:
     whose critic's target sums n discounted rewards (SB3's NStepReplayBuffer)."""
     from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 
-    model = paper_ddpg("AESFlock-v1", n_envs=1, n_steps=5, **TINY)
-    assert agent(model) == agent(build_model(TrainConfig.for_env("AESFlock-v1", n_envs=1,
-                                                                 n_steps=5, **TINY)))
+    model = paper_ddpg("AESFlock-v1", n_envs=1, n_steps=5, imitation=False, **TINY)
+    assert agent(model) == agent(build_model(TrainConfig.for_env(
+        "AESFlock-v1", n_envs=1, imitation=False, n_steps=5, **TINY)))
     assert isinstance(model.replay_buffer, NStepReplayBuffer)
     assert (model.replay_buffer.n_steps, model.replay_buffer.gamma) == (5, model.gamma)
     model.learn(30)
     batch = model.replay_buffer.sample(4)
     # the discount of the bootstrap is gamma ** (the rewards summed), 5 inside an episode
     assert th.allclose(batch.discounts, th.full_like(batch.discounts, model.gamma ** 5))
-    assert type(paper_ddpg("AESFlock-v1", **TINY).replay_buffer) is ReplayBuffer  # 1: DDPG's
+    plain = paper_ddpg("AESFlock-v1", imitation=False, **TINY)
+    assert type(plain.replay_buffer) is ReplayBuffer  # 1: DDPG's
     with pytest.raises(ValueError, match="n_steps must be an int >= 1, got 0"):
         TrainConfig(n_steps=0)
     with pytest.raises(ValueError, match="n_steps must be an int >= 1, got 0"):
-        paper_ddpg("AESFlock-v1", n_steps=0, **TINY)
+        paper_ddpg("AESFlock-v1", imitation=False, n_steps=0, **TINY)
 
 
 def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> None:
@@ -218,9 +221,9 @@ def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> 
     SaturationPenalty(0.5)(x).sum().backward()
     expected = th.ones(1, 3) + 2 * 0.5 * th.tensor([[2.0, -1.0, 0.0]]) / 3
     assert th.allclose(x.grad, expected) and SATURATION_BOUND == 3.0
-    model = paper_ddpg("AESFlock-v1", actor_saturation_penalty=0.5, **TINY)
+    model = paper_ddpg("AESFlock-v1", actor_saturation_penalty=0.5, imitation=False, **TINY)
     assert agent(model) == agent(build_model(TrainConfig.for_env(
-        "AESFlock-v1", actor_saturation_penalty=0.5, **TINY)))
+        "AESFlock-v1", imitation=False, actor_saturation_penalty=0.5, **TINY)))
     assert isinstance(model.actor.mu[-2], SaturationPenalty) and model.actor.mu[-2].weight == 0.5
     save_small_model(model, tmp_path / "m.zip")
     loaded = load_flock_model(tmp_path / "m.zip")
@@ -229,9 +232,9 @@ def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> 
     # The paper's reward has none; the flocking recipe (the v1 envs) brings one of weight 1.
     assert not any(isinstance(m, SaturationPenalty)
                    for m in paper_ddpg("AESFlock-v0", **TINY).actor.modules())
-    assert paper_ddpg("AESFlock-v1", **TINY).actor.mu[-2].weight == 1.0
+    assert paper_ddpg("AESFlock-v1", imitation=False, **TINY).actor.mu[-2].weight == 1.0
     assert not any(isinstance(m, SaturationPenalty) for m in paper_ddpg(
-        "AESFlock-v1", actor_saturation_penalty=0, **TINY).actor.modules())
+        "AESFlock-v1", imitation=False, actor_saturation_penalty=0, **TINY).actor.modules())
     with pytest.raises(ValueError, match="actor_saturation_penalty must be >= 0, got -1"):
         TrainConfig(actor_saturation_penalty=-1)
 
@@ -240,9 +243,9 @@ def test_bad_builder_arguments_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="optimizer must be one of 'sgd', 'adam', got 'rmsprop'"):
         paper_ddpg("AESFlock-v1", optimizer="rmsprop")
     with pytest.raises(ValueError, match="actor_learning_rate must be > 0, got -0.001"):
-        paper_ddpg("AESFlock-v1", actor_learning_rate=-1e-3, **TINY)
+        paper_ddpg("AESFlock-v1", imitation=False, actor_learning_rate=-1e-3, **TINY)
     with pytest.raises(ValueError, match="max_grad_norm must be >= 0, got -1"):
-        paper_ddpg("AESFlock-v1", max_grad_norm=-1, **TINY)
+        paper_ddpg("AESFlock-v1", imitation=False, max_grad_norm=-1, **TINY)
     with pytest.raises(ValueError, match="actor_learning_rate must be > 0, got 0"):
         TrainConfig(actor_learning_rate=0)
     with pytest.raises(ValueError, match="actor_learning_rate must be a finite number"):
@@ -250,7 +253,8 @@ def test_bad_builder_arguments_name_the_parameter() -> None:
 
 
 def test_actor_learning_rate_round_trips_and_old_configs_load() -> None:
-    c = TrainConfig.for_env("AESFlock-v1", actor_learning_rate=1e-4, learning_rate=1e-3)
+    c = TrainConfig.for_env("AESFlock-v1", actor_learning_rate=1e-4, learning_rate=1e-3,
+                            imitation=False)
     d = json.loads(json.dumps(c.to_dict()))
     assert d["actor_learning_rate"] == 1e-4
     assert TrainConfig.from_dict(d) == c
@@ -289,7 +293,7 @@ def _rates(model: DDPG) -> tuple[float, float]:
 def test_the_actors_rate_holds_through_learning_saving_and_loading(tmp_path: Path) -> None:
     """SB3 sets its one learning rate on both optimisers before each update; the actor's
     step uses its own, and a saved (full or small) model keeps it."""
-    model = paper_ddpg("AESFlock-v1", optimizer="adam", learning_rate=1e-3,
+    model = paper_ddpg("AESFlock-v1", optimizer="adam", learning_rate=1e-3, imitation=False,
                        actor_learning_rate=1e-4, n_envs=1, **TINY)
     before = [p.detach().clone() for p in model.actor.parameters()]
     model.learn(60)
@@ -315,7 +319,7 @@ def test_the_actors_rate_holds_through_learning_saving_and_loading(tmp_path: Pat
 def test_a_resumed_run_keeps_the_actors_rate(tmp_path: Path) -> None:
     config = TrainConfig.for_env("AESFlock-v1", total_steps=80, checkpoint_every=40,
                                  optimizer="adam", learning_rate=1e-3, actor_learning_rate=2e-4,
-                                 **TINY)
+                                 imitation=False, **TINY)
     run_training(config.replace(total_steps=40), tmp_path / "run", progress_bar=False,
                  handle_signals=False)
     saved = json.loads((tmp_path / "run" / "config.json").read_text())["train"]

@@ -43,7 +43,7 @@ def test_the_validation_seeds_are_apart_from_training_evaluation_and_the_sweep()
 
 
 def test_a_run_keeps_the_best_policy_and_its_score_reproduces(tmp_path: Path) -> None:
-    config = TrainConfig.for_env("AESFlock-v1", **TINY)
+    config = TrainConfig.for_env("AESFlock-v1", imitation=False, **TINY)
     run_training(config, tmp_path / "run", progress_bar=False, log=lambda m: None)
     rows = _rows(tmp_path / "run" / "selection.csv")
     assert tuple(rows[0]) == SELECTION_FIELDS
@@ -63,8 +63,8 @@ def test_a_run_keeps_the_best_policy_and_its_score_reproduces(tmp_path: Path) ->
 
 
 def test_a_resumed_run_drops_judgements_after_its_checkpoint(tmp_path: Path) -> None:
-    config = TrainConfig.for_env("AESFlock-v1", **{**TINY, "checkpoint_every": 160,
-                                                   "total_steps": 160})
+    config = TrainConfig.for_env("AESFlock-v1", imitation=False,
+                                 **{**TINY, "checkpoint_every": 160, "total_steps": 160})
     run_dir = tmp_path / "run"
     run_training(config, run_dir, progress_bar=False, log=lambda m: None)
     # A judgement written after the checkpoint by a run that was then killed.

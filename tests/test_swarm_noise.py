@@ -134,7 +134,7 @@ def test_pink_noise_holds_a_change_for_a_while_and_is_new_each_episode() -> None
 def test_pink_noise_is_seeded_by_the_model_and_refills_past_its_horizon() -> None:
     def draws(seed: int) -> np.ndarray:
         model = paper_ddpg("AESFlock-v1", noise="pink", noise_sigma=0.3, seed=seed,
-                           buffer_size=10)
+                           buffer_size=10, imitation=False)
         return np.array([model.action_noise() for _ in range(150)])  # past 100 decisions
 
     assert draws(0).shape == (150, 4, 3)

@@ -311,7 +311,7 @@ def test_train_takes_an_env_id_and_a_resume_keeps_its_env(tmp_path, capsys):
     run = tmp_path / "v1"
     assert main(["train", "--env", "AESFlock-v1", "--out", str(run), "--steps", "24",
                  "--learning-starts", "12", "--n-envs", "2", "--checkpoint-every", "0",
-                 "--no-progress"]) == 0
+                 "--clone-epochs", "1", "--clone-swarms", "2", "--no-progress"]) == 0
     saved = json.loads((run / "config.json").read_text())["train"]
     assert saved["episode_steps"] == 100 and saved["env"]["neighbours"] == "triangular"
     assert saved["env"]["criterion"] == "shape" and saved["action_weight"] == 0.0
