@@ -33,13 +33,12 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_flocking.evaluation import evaluate_model
+from sb3_flocking.local_feedback import PACKAGE_LAWS
 from sb3_flocking.settings import EVAL
 from sb3_flocking.train_config import TrainConfig
 from sb3_flocking.ddpg import build_model
 
 ENV_ID = "AESFlock-v1"
-#: The name of the package's law of each mode (gains per robot or not), for the caption.
-PACKAGE_LAW = {True: "V1_LOCAL_LAW", False: "V1_CONSTANT_LAW"}
 
 
 def time_to_policy(n_envs: int, seed: int, target: float, check_every: int, budget_s: float,
@@ -120,12 +119,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="the env's observation (relative: the recipe's grid and CNN)")
     ap.add_argument("--env", default=ENV_ID, help="the v1 id to train on")
     ap.add_argument("--imitation-law", default=None,
-                    help="a local feedback law's file for the actor to imitate (individual ids)")
+                    help="a local feedback law's file for the actor to imitate")
+    ap.add_argument("--no-imitation", action="store_true",
+                    help="the recipe without imitation (the collective recipe before 0.3.0)")
     ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing")
     args = ap.parse_args(argv)
     changes: dict[str, Any] = {"observation": args.observation}
     if args.imitation_law:
         changes["imitation_law"] = args.imitation_law
+    if args.no_imitation:
+        changes["imitation"] = False
     if args.quick:
         args.n_envs, args.check_every, args.budget, args.episodes = [1, 4], 40, 1.0, 2
         changes.update(learning_starts=20, batch_size=8, buffer_size=500, episode_steps=4,
@@ -136,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                            args.episodes, args.env, **changes) for n in args.n_envs]
     config = TrainConfig.for_env(args.env, **changes)
     imitating = "" if not config.imitation else (
-        f", the actor imitating {config.imitation_law or PACKAGE_LAW[config.env.actions.per_robot]}"
+        f", the actor imitating "
+        f"{config.imitation_law or PACKAGE_LAWS[config.env.actions.per_robot][0]}"
         + (", the fold repair" if config.fold_repair else ""))
     print(table(rows, args.target, args.episodes, args.observation, args.env, imitating))
     if args.json is not None:

@@ -19,8 +19,8 @@ package's defaults and not a tuned variant:
 
 ``<name>`` is ``n25_collective_s0`` and so on; a comparison row with other train options is
 named by its ``--tag`` (``--tag order --observation order``: ``n25_collective_order_s0``;
-``--tag noimitation --no-imitation``: the individual mode without the recipe's imitation and
-fold repair).
+``--tag noimitation --no-imitation``: the recipe without its imitation, and in the
+individual mode without its fold repair).
 """
 
 from __future__ import annotations

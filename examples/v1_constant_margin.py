@@ -13,6 +13,7 @@ flock a move of half a per cent of the box costs on a rugged landscape.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -32,18 +33,25 @@ SETS = {"held out": range(EVAL.seed, EVAL.seed + 100),
         "training range": range(7_000_000, 7_000_100)}
 
 
+def grid_gains(n_robots: int) -> np.ndarray:
+    """The best constant gains as the baselines' grid found and stored them (alpha the grid's
+    float, an ulp from 0.028: the triple of the agent tables)."""
+    found = json.loads((ROOT / "results" / "v1" / f"baselines_n{n_robots}.json").read_text())
+    return np.array(found["searches"]["grid"]["gains"])
+
+
 def main() -> int:
     triples = {"best constant": np.array(V1_BEST_CONSTANT),
                "V1_CONSTANT_LAW": V1_CONSTANT_LAW.gains(BIAS)[0],
                "half its margin": LocalFeedbackLaw.constant(V1_BEST_CONSTANT,
                                                            margin=0.0025).gains(BIAS)[0]}
-    gains = np.stack(list(triples.values()))
     lines = ["| N | swarms | " + " | ".join(
                  f"{name} ({', '.join(f'{g:.4g}' for g in triple)})"
                  for name, triple in triples.items()) + " |",
              "|---|---|" + "---|" * len(triples)]
     for env_id in ("AESFlock-v1", "AESFlock100-v1"):
         config = FlockConfig(**ENV_KWARGS[env_id])
+        gains = np.stack([grid_gains(config.n_robots), *list(triples.values())[1:]])
         for set_name, seeds in SETS.items():
             t = run_constant_gains(config, gains, list(seeds),
                                    EPISODE_STEPS[env_id]).time_to_flock_shape
@@ -58,7 +66,8 @@ def main() -> int:
             print(lines[-1], flush=True)
     caption = ("Constant gains on v1's registered episodes, flocked by v1's criterion: flocked "
                "(95 % interval) in the mean time to flock (time units), and x the paired ratio "
-               "of mean times to the best constant gains' on the swarms both flocked. "
+               "of mean times to the best constant gains' on the swarms both flocked (the "
+               "grid's stored triple, alpha 0.028000000000000004, as in the agent tables). "
                "`.venv/bin/python examples/v1_constant_margin.py`.")
     out = ROOT / "docs" / "data" / "v1_constant_margin.md"
     out.write_text(caption + "\n\n" + "\n".join(lines) + "\n")

@@ -320,7 +320,7 @@ def paper_ddpg(
         ``TRAIN.fold_repair_gains`` in place of the actor's gains whenever the policy acts
         (:mod:`sb3_flocking.fold_repair`); the individual mode on the relative observation
         only. None: the reward's recipe (on with ``reward="flocking"`` where the actor
-        imitates; off for the paper's).
+        imitates gains per robot; off for the paper's).
     :param overrides: any other :class:`~stable_baselines3.DDPG` argument, overriding the
         paper's (``batch_size``, ``learning_starts``, ``policy_kwargs``,
         which are added to those of ``optimizer``, ``max_grad_norm`` and
@@ -430,7 +430,10 @@ def clone_from_law(model: DDPG, config: FlockConfig, law: LocalFeedbackLaw, epoc
     """Clone ``model``'s actor, and its target, from ``law``'s episodes on ``config``:
     ``swarms`` swarms from ``TRAIN.clone_seed``, their first ``TRAIN.clone_decisions``
     decisions, ``epochs`` epochs (:func:`~sb3_flocking.imitation.clone_actor`); the targets
-    are those of the policy's imitation."""
+    are those of the policy's imitation. The episodes are the law's own, each robot with its
+    gains: for a shared actor and a law of constant gains (the recipe's) the very episodes of
+    those gains; for a shared actor and a reactive law, states that the robots' mean gains
+    would not all reach."""
     seeds = range(TRAIN.clone_seed, TRAIN.clone_seed + swarms)
     obs = law.demonstrations(config, seeds, TRAIN.clone_decisions)
     clone_actor(model.actor, obs, model.policy.imitation.targets(obs), epochs, seed=seed)

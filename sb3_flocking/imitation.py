@@ -13,6 +13,11 @@ links (:func:`~sb3_flocking.physics.local_features`, whose features do not chang
 swarm turns): the relative observation shows the first in its theta channel (heading minus
 the mean heading, over pi; cell i is robot i), and the links are the lattice's, fixed. So
 :meth:`Imitation.targets` computes the law's actions from a minibatch of observations alone.
+An actor of the collective mode, one triple for every robot, imitates the robots' mean gains
+(``Imitation(shared=True)``); the recipe's collective law is the best constant gains
+(:data:`~sb3_flocking.local_feedback.V1_CONSTANT_LAW`), a law of its bias alone, which DDPG
+alone leaves for a corner of the box that loses sheets turning in place
+(docs/v1_agents.md, "DDPG that imitates the best constant gains").
 
 :class:`Imitation` is an argument of :class:`~sb3_flocking.FlockPolicy` (saved with the
 policy's arguments, so a loaded or resumed model keeps the term); :func:`clone_actor` is

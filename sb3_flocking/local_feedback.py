@@ -98,7 +98,7 @@ class LocalFeedbackLaw(WeightedLaw):
 
 
 #: The local feedback law of the recipe's individual mode: what a DDPG actor of
-#: ``reward="flocking"`` imitates unless given another (``imitation_law`` None,
+#: ``reward="flocking"`` with gains per robot imitates unless given another (``imitation_law`` None,
 #: :mod:`sb3_flocking.recipes`). It is the search of ``examples/v1_local_law.py`` on
 #: AESFlockIndividual-v1 (50 training seeds from 7,000,000; 4 CPU-minutes of CMA-ES), whose
 #: file, ``results/v1/local_law.json``, holds these weights (a test checks it). On the 100
@@ -115,8 +115,10 @@ V1_LOCAL_LAW = LocalFeedbackLaw(weights=(
 
 #: The best constant gains of v1, (k, beta, alpha), at both swarm sizes: the grid of the box
 #: searched on training seeds (``examples/v1_baselines.py``; results/v1/baselines_n25.json
-#: and baselines_n100.json, ``"grid"``, hold them; a test checks it). On the 100 held-out
-#: swarms they flock 99 % in 117 time units at N = 25 and 97 % in 169 at N = 100.
+#: and baselines_n100.json, ``"grid"``, hold them, alpha as the grid's float
+#: 0.028000000000000004; a test checks it). On the 100 held-out swarms the grid's triple
+#: flocks 99 % in 117 time units at N = 25 and 97 % in 169 at N = 100; this one, an ulp of
+#: alpha away, in 114 at N = 25 (the chaos of docs/v1_agents.md).
 V1_BEST_CONSTANT: tuple[float, float, float] = (2.0, 3.0, 0.028)
 
 #: What a DDPG actor of the collective mode imitates unless given another law: the best
@@ -128,10 +130,16 @@ V1_BEST_CONSTANT: tuple[float, float, float] = (2.0, 3.0, 0.028)
 V1_CONSTANT_LAW = LocalFeedbackLaw.constant(V1_BEST_CONSTANT, margin=0.005)
 
 
+#: The package's laws by whether the gains are per robot: the law's name and the law.
+PACKAGE_LAWS: dict[bool, tuple[str, LocalFeedbackLaw]] = {
+    True: ("V1_LOCAL_LAW", V1_LOCAL_LAW), False: ("V1_CONSTANT_LAW", V1_CONSTANT_LAW)}
+
+
 def package_law(per_robot: bool) -> LocalFeedbackLaw:
     """The law that a DDPG actor imitates unless given another: :data:`V1_LOCAL_LAW` for
-    gains per robot, :data:`V1_CONSTANT_LAW` for gains that the robots share."""
-    return V1_LOCAL_LAW if per_robot else V1_CONSTANT_LAW
+    gains per robot, :data:`V1_CONSTANT_LAW` for gains that the robots share
+    (:data:`PACKAGE_LAWS`, which also names them)."""
+    return PACKAGE_LAWS[bool(per_robot)][1]
 
 
 def search_local_law(

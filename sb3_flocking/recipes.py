@@ -38,7 +38,8 @@ recipe for swarms that flock, each deviation from the paper chosen by a measurem
   for a whole episode, so it explores constant gains, and the agents learned the α corner of
   the box, where sheets that turn in place are never answered; noise at every decision lets
   the critic learn what each state calls for. The same seeds, 100 held-out swarms at
-  N = 25: 96 / 98 / 99 % flocked (collective) and 99 / 97 / 98 % (individual), against OU's
+  N = 25, without imitation (the recipe of the time): 96 / 98 / 99 % flocked (collective)
+  and 99 / 97 / 98 % (individual), against OU's
   93 / 95 / 92 % and 97 / 87 / 88 % (docs/v1_agents.md, "Exploration").
 - ``imitation`` and ``fold_repair``, in the individual mode on the relative observation of a
   triangular sheet (where :data:`~sb3_flocking.local_feedback.V1_LOCAL_LAW` was searched):
@@ -100,7 +101,7 @@ class Recipe:
     :param imitation: whether the actor imitates a local feedback law, where one can
         (:func:`imitates_by_default`).
     :param fold_repair: whether the fold repair acts on the actor's gains, where the actor
-        imitates.
+        imitates gains per robot.
     """
 
     action_weight: float
@@ -176,7 +177,7 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
     recipe of ``config``'s reward (``robot_head`` 0 where :func:`has_robot_head` is false;
     ``imitation`` true where ``values`` gives an ``imitation_law``, false where
     :func:`imitates_by_default` is not, and ``ValueError`` for a law with ``imitation``
-    false; ``fold_repair`` only with ``imitation``):
+    false; ``fold_repair`` only with ``imitation`` of gains per robot):
     the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
     alike."""

@@ -181,7 +181,7 @@ class TrainConfig:
     :param fold_repair: the corners of a turned-over cell of an aligned swarm get other
         gains whenever the policy acts (:mod:`sb3_flocking.fold_repair`); the individual
         mode on the relative observation only. None: the reward's recipe (on with
-        ``reward="flocking"`` where the actor imitates, else off).
+        ``reward="flocking"`` where the actor imitates gains per robot, else off).
 
     A bad value raises ``ValueError`` naming the field. :meth:`from_dict` also reads the
     flat ``config.json`` of earlier versions (``robots``, ``mode``, ``steps``, ``w_force``,

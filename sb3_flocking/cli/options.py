@@ -23,6 +23,7 @@ from typing import Any
 
 from .._deprecation import REMOVAL
 from ..envs.registry import V1_IDS, registered_id
+from ..local_feedback import PACKAGE_LAWS
 from ..recipes import BY_REWARD, RECIPES
 from ..settings import TRAIN
 from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
@@ -210,7 +211,8 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
         return by_reward(option.field)
     value = get(config, option.field)
     if value is None and option.field == "imitation_law":
-        return "the package's: V1_LOCAL_LAW, or V1_CONSTANT_LAW for shared gains"
+        return (f"the package's: {PACKAGE_LAWS[True][0]}, or {PACKAGE_LAWS[False][0]} for "
+                "shared gains")
     if value is None:  # an optional setting left out
         return "none"
     if isinstance(value, bool):  # a flag
