@@ -321,8 +321,11 @@ class TrainConfig:
         unless the same call gives them: ``TrainConfig().replace(reward="flocking")`` is
         ``TrainConfig(env=FlockConfig(reward="flocking"))``. A new action mode, observation or
         env, or a new ``imitation_law``, brings the recipe's ``imitation``, and a new
-        ``imitation`` the recipe's ``fold_repair``, unless the same call gives them. A new ``learning_rate`` also
-        sets an actor's rate equal to the old one, unless the same call gives it.
+        ``imitation`` the recipe's ``fold_repair``, unless the same call gives them; a new
+        action mode or observation also the recipe's ``robot_head``, and a new action mode
+        its ``noise_robot_sigma``. An env field given again with its own value is no change.
+        A new ``learning_rate`` also sets an actor's rate equal to the old one, unless the
+        same call gives it.
         """
         if "learning_rate" in changes and self.actor_learning_rate == self.learning_rate:
             changes.setdefault("actor_learning_rate", None)  # None: the learning rate
@@ -331,16 +334,17 @@ class TrainConfig:
             for name in BY_REWARD:
                 changes.setdefault(name, None)  # None: the reward's recipe
             env.setdefault("observation", None)  # None: the reward's observation
-        if {"action_mode", "observation"} & set(env):  # whether there is a head changes
+        # an env field given again with its value changes nothing that follows from it
+        changed = {k for k, v in env.items() if v != getattr(self.env, k)}
+        if {"action_mode", "observation"} & changed:  # whether there is a head changes
             changes.setdefault("robot_head", None)
-        if any(env[k] != getattr(self.env, k) for k in ("action_mode", "observation")
-               if k in env) or changes.get("env", self.env) != self.env:
+        if {"action_mode", "observation"} & changed or changes.get("env", self.env) != self.env:
             changes.setdefault("imitation", None)  # whether the actor can imitate changes
         if "imitation_law" in changes:  # a law given: imitated, unless the call says not
             changes.setdefault("imitation", None)
         if "imitation" in changes:  # the repair follows the imitation
             changes.setdefault("fold_repair", None)
-        if "action_mode" in env:  # whether the robots have a noise of their own changes
+        if "action_mode" in changed:  # whether the robots have a noise of their own changes
             changes.setdefault("noise_robot_sigma", None)
         if "noise" in changes:  # a noise brings its own scales, unless given
             for name in NOISE_SETTINGS:

@@ -116,6 +116,10 @@ def test_the_recipe_gives_the_head_only_where_there_is_one() -> None:
     assert TrainConfig.for_env("AESFlock-v1").replace(
         action_mode="individual").robot_head == FLOCKING_RECIPE.robot_head
     assert individual.replace(action_mode="collective").robot_head == 0
+    # A mode given again unchanged keeps the user's head, and the robots' noise.
+    own = individual.replace(robot_head=32, noise_robot_sigma=0.2)
+    again = own.replace(action_mode="individual", observation="relative")
+    assert (again.robot_head, again.noise_robot_sigma) == (32, 0.2)
     # A config.json from before the field: the paper's flat actor.
     d = individual.to_dict()
     del d["robot_head"]

@@ -146,6 +146,28 @@ def test_settings_stored_by_earlier_versions_still_load() -> None:
         100, "individual", 500, "normal", 3, 0, True, 2)
 
 
+def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path: Path) -> None:
+    """Settings stored before a field existed (here ``imitation`` and ``fold_repair``, before
+    0.3.0) read as the run they were: a worker that gives those values joins; one with today's
+    defaults is refused, and the message names the field."""
+    db = str(tmp_path / "s.db")
+    v1 = dataclasses.replace(TINY, train=TrainConfig.for_env(
+        "AESFlock-v1", **{k: getattr(TINY.train, k) for k in (
+            "total_steps", "episode_steps", "learning_starts", "buffer_size",
+            "checkpoint_every")}))
+    assert v1.train.imitation  # today's collective recipe imitates
+    stored = {**v1.to_dict(), "heartbeat": DEFAULT_HEARTBEAT}
+    for name in ("imitation", "fold_repair"):
+        del stored["train"][name]
+    open_study(db, "v1").set_user_attr(SETTINGS_ATTR, stored)
+    with pytest.raises(SweepError, match=r"train.imitation=False there, True here"):
+        open_study(db, "v1", v1)
+    old = dataclasses.replace(v1, train=v1.train.replace(imitation=False))
+    assert open_study(db, "v1", old).study_name == "v1"  # the study's own settings join
+    assert optuna.load_study(study_name="v1", storage=storage_url(db)).user_attrs[
+        SETTINGS_ATTR] == stored  # and what it stored is left as it was
+
+
 def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:
     db = str(tmp_path / "s.db")
     open_study(db, "s", TINY)

@@ -210,6 +210,9 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
     if theirs is None:
         study.set_user_attr(SETTINGS_ATTR, mine)
         return
+    # Read the stored settings as this version reads them: a field added since (imitation,
+    # say) is what that study ran, not a difference that no worker could match.
+    theirs = {**SweepSettings.from_dict(theirs).to_dict(), "heartbeat": theirs.get("heartbeat")}
     ours, other = _flat(mine), _flat(theirs)
     diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()
             if other.get(k) != v]
