@@ -334,11 +334,17 @@ class TrainConfig:
             for name in BY_REWARD:
                 changes.setdefault(name, None)  # None: the reward's recipe
             env.setdefault("observation", None)  # None: the reward's observation
-        # an env field given again with its value changes nothing that follows from it
-        changed = {k for k, v in env.items() if v != getattr(self.env, k)}
-        if {"action_mode", "observation"} & changed:  # whether there is a head changes
+        if "n_robots" in env:  # the lattice follows the swarm size
+            env["grid_shape"] = None
+        # What really changes, in the env this call makes (an ``env=`` given too, and None
+        # resolved): a field given again with its own value changes nothing that follows it.
+        base = changes.get("env", self.env)
+        new_env = replace(base, **env) if env else base
+        changed = {k for k in ("action_mode", "observation")
+                   if getattr(new_env, k) != getattr(self.env, k)}
+        if changed:  # whether there is a head changes
             changes.setdefault("robot_head", None)
-        if {"action_mode", "observation"} & changed or changes.get("env", self.env) != self.env:
+        if changed or changes.get("env", self.env) != self.env:
             changes.setdefault("imitation", None)  # whether the actor can imitate changes
         if "imitation_law" in changes:  # a law given: imitated, unless the call says not
             changes.setdefault("imitation", None)
@@ -349,10 +355,8 @@ class TrainConfig:
         if "noise" in changes:  # a noise brings its own scales, unless given
             for name in NOISE_SETTINGS:
                 changes.setdefault(name, None)
-        if "n_robots" in env:  # the lattice follows the swarm size
-            env["grid_shape"] = None
         if env:
-            changes["env"] = replace(changes.get("env", self.env), **env)
+            changes["env"] = new_env
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import numpy as np
 import pytest
 import torch as th
@@ -120,6 +121,13 @@ def test_the_recipe_gives_the_head_only_where_there_is_one() -> None:
     own = individual.replace(robot_head=32, noise_robot_sigma=0.2)
     again = own.replace(action_mode="individual", observation="relative")
     assert (again.robot_head, again.noise_robot_sigma) == (32, 0.2)
+    # What changes is read from the env the call makes, an env given with it included.
+    order = dataclasses.replace(own.env, observation="order")
+    assert own.replace(env=order, action_mode="individual").robot_head == 0  # no head there
+    collective = dataclasses.replace(own.env, action_mode="collective")
+    moved = own.replace(env=collective, observation="relative")
+    assert (moved.robot_head, moved.noise_robot_sigma) == (0, 0.0)
+    assert own.replace(env=collective).robot_head == 0
     # A config.json from before the field: the paper's flat actor.
     d = individual.to_dict()
     del d["robot_head"]

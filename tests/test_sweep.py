@@ -166,6 +166,12 @@ def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path
     assert open_study(db, "v1", old).study_name == "v1"  # the study's own settings join
     assert optuna.load_study(study_name="v1", storage=storage_url(db)).user_attrs[
         SETTINGS_ATTR] == stored  # and what it stored is left as it was
+    # A newer version's field, which this one cannot read: the sweep's own error, named.
+    newer = {**stored, "train": {**stored["train"], "new_thing": 1}}
+    open_study(db, "newer").set_user_attr(SETTINGS_ATTR, newer)
+    with pytest.raises(SweepError, match=r"study 'newer' holds settings that this version "
+                       r"cannot read \(.*new_thing"):
+        open_study(db, "newer", old)
 
 
 def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:

@@ -212,7 +212,13 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
         return
     # Read the stored settings as this version reads them: a field added since (imitation,
     # say) is what that study ran, not a difference that no worker could match.
-    theirs = {**SweepSettings.from_dict(theirs).to_dict(), "heartbeat": theirs.get("heartbeat")}
+    try:
+        read = SweepSettings.from_dict(theirs)
+    except (ValueError, TypeError) as e:  # a newer version's fields, say
+        raise SweepError(f"study {study.study_name!r} holds settings that this version cannot "
+                         f"read ({e}); join it with the version that started it or choose "
+                         "another study_name") from None
+    theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat")}
     ours, other = _flat(mine), _flat(theirs)
     diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()
             if other.get(k) != v]
