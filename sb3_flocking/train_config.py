@@ -344,7 +344,7 @@ class TrainConfig:
                    if getattr(new_env, k) != getattr(self.env, k)}
         if changed:  # whether there is a head changes
             changes.setdefault("robot_head", None)
-        if changed or changes.get("env", self.env) != self.env:
+        if changed or base != self.env:
             changes.setdefault("imitation", None)  # whether the actor can imitate changes
         if "imitation_law" in changes:  # a law given: imitated, unless the call says not
             changes.setdefault("imitation", None)
