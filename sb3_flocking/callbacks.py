@@ -74,6 +74,27 @@ def read_episodes_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
         return [{OLD_CSV_FIELDS.get(k, k): v for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def _timesteps(row: dict[str, Any]) -> int | None:
+    """A row's ``timesteps``; None for a row that a hard kill cut off while it was written
+    (short of the header's columns)."""
+    if None in row.values():
+        return None
+    try:
+        return int(float(row["timesteps"]))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def last_csv_timesteps(path: str | os.PathLike[str]) -> int:
+    """The ``timesteps`` of the last whole row of an episode log; 0 without one."""
+    path = Path(path)
+    if not path.is_file():
+        return 0
+    with open(path, newline="") as f:
+        steps = [t for t in map(_timesteps, csv.DictReader(f)) if t is not None]
+    return max(steps, default=0)
+
+
 def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
                        fieldnames: tuple[str, ...] | None = None) -> int:
     """Drop the rows of episodes that ended after ``timesteps`` (for a resumed run).
@@ -90,7 +111,7 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
         reader = csv.DictReader(f)
         rows = list(reader)
         header = tuple(reader.fieldnames or CSV_FIELDS)
-    kept = [r for r in rows if int(float(r["timesteps"])) <= timesteps]
+    kept = [r for r in rows if (_timesteps(r) or timesteps + 1) <= timesteps]
     if len(kept) != len(rows):
         tmp = path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:

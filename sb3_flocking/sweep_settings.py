@@ -84,7 +84,8 @@ class SweepSettings:
         spaced in training.
     :param prune_episodes: episodes of each intermediate evaluation.
     :param eval_episodes: episodes of the final evaluation (E in the score).
-    :param eval_episode_steps: length of evaluation episodes (T in the score).
+    :param eval_episode_steps: length of evaluation episodes (T in the score); None: the
+        trial's ``train.episode_steps``, the episode it trains on (100 decisions on v1).
     :param eval_seed: first evaluation seed.
     """
 
@@ -96,13 +97,15 @@ class SweepSettings:
     prune_episodes: int = setting(SWEEP.prune_episodes, "episodes of each intermediate evaluation",
                                low=1)
     eval_episodes: int = setting(SWEEP.eval_episodes, "episodes of the final evaluation", low=1)
-    eval_episode_steps: int = setting(default_trial().episode_steps,
-                                   "length of evaluation episodes", low=1)
+    eval_episode_steps: int | None = setting(
+        None, "length of evaluation episodes (default: the trial's --episode-steps)", low=1)
     eval_seed: int = setting(SWEEP_SEED_BASE, "first evaluation seed", low=0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.train, TrainConfig):
             raise SweepError(f"train must be a TrainConfig, got {self.train!r}")
+        if self.eval_episode_steps is None:  # the trial's own episode, on v1 as on v0
+            object.__setattr__(self, "eval_episode_steps", self.train.episode_steps)
         for f in fields(self):
             low = f.metadata.get("low")
             v = getattr(self, f.name)

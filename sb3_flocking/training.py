@@ -58,7 +58,7 @@ from .runfiles import (
 )
 from .envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from .settings import TRAIN
-from .train_config import TrainConfig
+from .train_config import RESUMABLE, TrainConfig
 from ._deprecation import retire
 from .version import __version__
 
@@ -219,6 +219,54 @@ def check_no_run(run_dir: Path) -> None:
             raise RunExistsError(run_dir, name)
 
 
+def check_resumable(run_dir: Path, config: TrainConfig) -> None:
+    """Refuse to resume the run in ``run_dir`` with other settings than its ``config.json``
+    holds, but for :data:`~sb3_flocking.train_config.RESUMABLE`'s (a folder without one has
+    no run to compare with).
+
+    :raises RunSetupError: naming each field that differs, its value and the run's.
+    """
+    if not (run_dir / CONFIG_FILE).is_file():
+        return
+    saved, given = _flat(load_run_config(run_dir).to_dict()), _flat(config.to_dict())
+    changed = [k for k in given if k not in RESUMABLE and given[k] != saved.get(k)]
+    if changed:
+        raise RunSetupError(
+            f"resume {run_dir}: " + "; ".join(f"{k}={given[k]!r} does not match the run's "
+                                             f"{saved.get(k)!r}" for k in changed)
+            + f" ({CONFIG_FILE}); only {', '.join(sorted(RESUMABLE))} may change on resume")
+
+
+def _flat(d: dict[str, Any]) -> dict[str, Any]:
+    """A TrainConfig's dict with the env's fields as ``env.<name>``."""
+    out = {k: v for k, v in d.items() if k != "env"}
+    out.update({f"env.{k}": v for k, v in d.get("env", {}).items()})
+    return out
+
+
+def check_restartable(run_dir: Path, config: TrainConfig) -> None:
+    """Refuse to start again from step 0 a run that got further than its first checkpoint,
+    whose checkpoints are gone: the restart would overwrite what it made. A run killed
+    before its first checkpoint may restart, and makes the same files again (same seed).
+
+    :raises RunSetupError: naming the file that shows the run got further.
+    """
+    from .callbacks import last_csv_timesteps
+
+    if (run_dir / MODEL_FILE).exists():
+        found = f"{MODEL_FILE}, a finished run"
+    else:
+        last = last_csv_timesteps(run_dir / EPISODES_FILE)
+        first = config.checkpoint_every
+        if not (first > 0 and last > first):
+            return
+        found = f"{EPISODES_FILE} up to step {last}, past the first checkpoint at {first}"
+    raise RunSetupError(
+        f"resume {run_dir}: no checkpoint there to continue from, but the run went further "
+        f"({found}); starting it again from step 0 would overwrite it: train into another "
+        "folder, or move the run's files away first")
+
+
 def load_run_config(run_dir: Path) -> TrainConfig:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
@@ -282,9 +330,12 @@ def run_training(
     keep_noise: BaseCallback | None = None
     # Refusals first, then notes about the training that will run, and only if some will.
     if resume:
+        check_resumable(run_dir, config)
         ckpts = list_checkpoints(run_dir)
         if ckpts:
             model, episodes_in_progress, keep_noise = _load_checkpoint(config, ckpts[-1])
+        else:
+            check_restartable(run_dir, config)
     else:
         check_no_run(run_dir)
     done = model is not None and model.num_timesteps >= config.total_steps

@@ -98,6 +98,16 @@ def test_score_then_time_to_flock_then_return() -> None:
     assert 0 <= low < high < 1 / (2 * 3 * 100)
 
 
+def test_score_reads_time_to_flock_in_time_units() -> None:
+    # v1: 100 decisions of 10 time units; every swarm flocked at t = 600 beats one missed.
+    slow = flock_score([ep(600)] * 5, 100, time_per_step=10.0)
+    fast = flock_score([ep(100)] * 4 + [ep(-1)], 100, time_per_step=10.0)
+    assert slow.value > fast.value
+    assert slow.value == pytest.approx(1 + (1 - 600 / 1000) / 6, abs=1e-3)
+    with pytest.raises(ValueError, match="time_per_step must be a finite number > 0, got 0"):
+        flock_score([ep(10)], 100, time_per_step=0)
+
+
 def test_score_parts() -> None:
     s = flock_score([ep(20, -4.0), ep(40, -6.0), ep(-1, -8.0), ep(-1, -2.0)], 100)
     assert s.flocked == 0.5 and s.time_to_flock == 30.0 and s.reference_return == -5.0
@@ -107,6 +117,20 @@ def test_score_parts() -> None:
 
 
 # ---------------------------------------------------------------------------- settings
+
+
+def test_evaluation_episodes_default_to_the_trials_own() -> None:
+    # A v1 trial trains on 100 decisions and is scored on 100, not on v0's 1000.
+    from sb3_flocking.cli import build_parser
+    from sb3_flocking.cli.commands import sweep_settings
+
+    for env_id, steps in (("AESFlock-v0", 1000), ("AESFlock-v1", 100)):
+        args = build_parser().parse_args(["sweep", "--env", env_id, "--storage", "x.db"])
+        settings = sweep_settings(args)
+        assert (settings.train.episode_steps, settings.eval_episode_steps) == (steps, steps)
+    assert SweepSettings(eval_episode_steps=50).eval_episode_steps == 50
+    with pytest.raises(SweepError, match="eval_episode_steps must be an int >= 1, got 0"):
+        SweepSettings(eval_episode_steps=0)
 
 
 def test_settings_are_checked() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -481,6 +482,65 @@ def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, n_envs: int, tmp_
         tmp_path / "resumed" / "episodes.csv").read_text()
     for run in ("straight", "resumed"):
         assert DDPG.load(tmp_path / run / "model.zip").train_seeds == list(range(3, 3 + n_envs))
+
+
+def test_resume_refuses_to_restart_a_run_whose_checkpoints_are_gone(tmp_path: Path) -> None:
+    """A finished run (or one past its first checkpoint) without checkpoints is not trained
+    again from step 0 over its own files; a run killed before its first checkpoint is."""
+    from sb3_flocking.runfiles import CHECKPOINT_DIR
+    from sb3_flocking.training import RunSetupError
+
+    out = tmp_path / "run"
+    _run(_tiny_run(120, checkpoint_every=50), out)
+    shutil.rmtree(out / CHECKPOINT_DIR)
+    model, episodes = (out / "model.zip").read_bytes(), (out / "episodes.csv").read_text()
+    with pytest.raises(RunSetupError, match=r"no checkpoint there to continue from, but the "
+                       r"run went further \(model.zip, a finished run\)"):
+        _run(_tiny_run(200, checkpoint_every=50), out, resume=True)
+    (out / "model.zip").rename(tmp_path / "moved.zip")
+    with pytest.raises(RunSetupError, match=r"episodes.csv up to step 1[0-9][0-9], past the "
+                       r"first checkpoint at 50"):
+        _run(_tiny_run(200, checkpoint_every=50), out, resume=True)
+    assert (tmp_path / "moved.zip").read_bytes() == model
+    assert (out / "episodes.csv").read_text() == episodes
+    # Killed before its first checkpoint: its episodes end before step 50; it starts again.
+    first = tmp_path / "first"
+    _run(_tiny_run(45, checkpoint_every=0), first)
+    shutil.rmtree(first / CHECKPOINT_DIR)
+    (first / "model.zip").unlink()
+    _run(_tiny_run(120, checkpoint_every=50), first, resume=True)
+    assert DDPG.load(first / "model.zip").num_timesteps == 120
+
+
+def test_resume_refuses_other_settings_than_the_runs(tmp_path: Path) -> None:
+    """run_training itself (not only the CLI) keeps a resumed run's settings: only
+    RESUMABLE's may change, and config.json is left as it was."""
+    from sb3_flocking.training import RunSetupError
+
+    out = tmp_path / "run"
+    _run(_tiny_run(80), out)
+    saved = (out / "config.json").read_text()
+    with pytest.raises(RunSetupError, match=r"batch_size=16 does not match the run's 32; "
+                       r"env.n_robots=36 does not match the run's 25; env.grid_shape=\[6, 6\] "
+                       r"does not match the run's \[5, 5\] \(config.json\); only "
+                       r"checkpoint_every, device, threads, total_steps may change"):
+        _run(_tiny_run(120, batch_size=16, n_robots=36), out, resume=True)
+    assert (out / "config.json").read_text() == saved
+    _run(_tiny_run(120, checkpoint_every=40), out, resume=True)  # RESUMABLE's may change
+    assert DDPG.load(out / "model.zip").num_timesteps == 120
+
+
+def test_resume_skips_a_row_that_a_hard_kill_cut_off(tmp_path: Path) -> None:
+    """A torn last row of episodes.csv (killed while writing it) is dropped on resume, and the
+    run ends as the uninterrupted one."""
+    _run(_tiny_run(200), tmp_path / "straight")
+    out = tmp_path / "resumed"
+    _run(_tiny_run(80), out)
+    with open(out / "episodes.csv", "a") as f:
+        f.write("3,1")
+    _run(_tiny_run(200), out, resume=True)
+    assert (out / "episodes.csv").read_text() == (
+        tmp_path / "straight" / "episodes.csv").read_text()
 
 
 def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path) -> None:

@@ -72,7 +72,7 @@ def _add_sweep_parser(sub: Any) -> None:
     own = opts.dataclass_options(SweepSettings, exclude={"train"})
     defaults = SweepSettings()
     opts.add_options(w, own, {o.field: str(getattr(defaults, o.field)) for o in own
-                              if o.kind != "bool"})
+                              if o.kind != "bool" and o.field != "eval_episode_steps"})
     w.add_argument("--pruner", choices=("median", "none"), default="median",
                    help="median: stop trials below the median of earlier ones at the same "
                    "step (default median)")

@@ -4,7 +4,9 @@ For ``E`` evaluation episodes of ``T`` steps, on seeds from
 :data:`~sb3_flocking.sweep_settings.SWEEP_SEED_BASE`:
 
 * ``F``: the flocked fraction (episodes whose swarm flocked, docs/physics.md, "Metrics");
-* ``S``: mean over the flocked episodes of ``1 - time_to_flock / T`` (0 if none flocked);
+* ``S``: mean over the flocked episodes of ``1 - time_to_flock / (T dt)`` (0 if none
+  flocked), ``dt`` the simulated time of one step (1 on v0, a decision's 10 on v1): the
+  time to flock is in time units, the episode's length in steps;
 * ``q = 1/2 + atan(r) / pi`` with ``r`` the mean reward per step under the *reference*
   weights :data:`REFERENCE_REWARD_WEIGHTS` and no action term.
 
@@ -45,17 +47,26 @@ class Score:
                 "reference_return": self.reference_return, "eval_episodes": self.episodes}
 
 
-def flock_score(episodes: Sequence[EpisodeResult], episode_steps: int) -> Score:
+def flock_score(episodes: Sequence[EpisodeResult], episode_steps: int,
+                time_per_step: float = 1.0) -> Score:
     """The sweep's objective (see the module docstring): flocked fraction, then speed of
     flocking, then the reference return, folded into one float that orders them
-    lexicographically. ``episodes`` must have been run under the reference weights."""
+    lexicographically. ``episodes`` must have been run under the reference weights.
+
+    :param episodes: the evaluation episodes.
+    :param episode_steps: their length in env steps (T).
+    :param time_per_step: simulated time of one env step (``FlockConfig.time_per_step``):
+        ``time_to_flock`` is in time units, so S compares it with the episode's duration.
+    """
     e, t = len(episodes), int(episode_steps)
     if e < 1 or t < 1:
         raise ValueError("flock_score needs at least one episode of at least one step")
+    if not (math.isfinite(time_per_step) and time_per_step > 0):
+        raise ValueError(f"time_per_step must be a finite number > 0, got {time_per_step!r}")
     flocked = [ep for ep in episodes if ep.flocked]
     f = len(flocked) / e
     ttf = sum(ep.time_to_flock for ep in flocked) / len(flocked) if flocked else None
-    s = 1.0 - ttf / t if ttf is not None else 0.0
+    s = 1.0 - ttf / (t * time_per_step) if ttf is not None else 0.0
     ret = sum(ep.episode_return for ep in episodes) / e
     per_step = ret / t
     q = 0.5 + math.atan(per_step) / math.pi if math.isfinite(per_step) else 0.0
@@ -74,7 +85,7 @@ def score_model(model: Any, episodes: int, settings: SweepSettings) -> Score:
         return model.predict(obs, deterministic=True)[0]
 
     results = run_episodes(act, ref, seeds, settings.eval_episode_steps)
-    return flock_score(results, settings.eval_episode_steps)
+    return flock_score(results, settings.eval_episode_steps, spec.config.time_per_step)
 
 
 def baseline_score(settings: SweepSettings) -> Score:
@@ -83,4 +94,4 @@ def baseline_score(settings: SweepSettings) -> Score:
     spec = FlockModelSpec(config=config, action_weight=0.0)
     seeds = range(settings.eval_seed, settings.eval_seed + settings.eval_episodes)
     results = baseline_episodes(spec, list(seeds), settings.eval_episode_steps)
-    return flock_score(results, settings.eval_episode_steps)
+    return flock_score(results, settings.eval_episode_steps, config.time_per_step)
