@@ -111,7 +111,7 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
         reader = csv.DictReader(f)
         rows = list(reader)
         header = tuple(reader.fieldnames or CSV_FIELDS)
-    kept = [r for r in rows if (_timesteps(r) or timesteps + 1) <= timesteps]
+    kept = [r for r in rows if (t := _timesteps(r)) is not None and t <= timesteps]
     if len(kept) != len(rows):
         tmp = path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:

@@ -119,6 +119,30 @@ def test_score_parts() -> None:
 # ---------------------------------------------------------------------------- settings
 
 
+def test_a_trial_trains_as_one_learn_call(tmp_path: Path) -> None:
+    """The trial's judgements for pruning leave its training as it is: the model is the one
+    that a single ``learn`` of its TrainConfig makes (what ``sb3-flocking train`` runs), so
+    the noise is not reset at each judgement."""
+    import torch as th
+
+    from sb3_flocking.ddpg import build_model
+    from sb3_flocking.sweep import train_and_score
+
+    settings = tiny(evals=3, total_steps=90, noise="ou")
+    params = {"w_force": 12.0, "w_align": 2.0, "w_action": 1.5}
+    reported: list[int] = []
+    saved = tmp_path / "trial"
+    train_and_score(settings, params, lambda score, step: reported.append(step), saved)
+    assert reported == [30, 60]
+    alone = build_model(settings.train_config(params))
+    alone.learn(settings.train.total_steps, progress_bar=False)
+    from stable_baselines3 import DDPG
+
+    trial = DDPG.load(saved / "model.zip")
+    a, b = trial.policy.state_dict(), alone.policy.state_dict()
+    assert all(th.equal(a[k], b[k]) for k in a)
+
+
 def test_evaluation_episodes_default_to_the_trials_own() -> None:
     # A v1 trial trains on 100 decisions and is scored on 100, not on v0's 1000.
     from sb3_flocking.cli import build_parser

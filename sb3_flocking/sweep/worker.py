@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stable_baselines3.common.callbacks import BaseCallback
+
 from ..ddpg import build_model
 from ..runfiles import atomic_save_model
 from ..training import prepare_run_dir
@@ -49,28 +51,49 @@ def train_and_score(
 ) -> Score:
     """Train one trial and score it: the objective without Optuna.
 
-    Training runs in ``settings.evals`` chunks; after each chunk but the last, the policy is
-    scored on ``prune_episodes`` episodes and ``report(score, num_timesteps)`` is called
-    (which may raise to stop the trial). The last chunk ends with the full evaluation.
+    Training is one ``learn`` call, as ``sb3-flocking train`` runs it (so the trial's noise
+    runs on through the judgements: a ``learn`` call would reset it); at each of
+    ``settings.evals - 1`` evenly spaced steps, the policy is scored on ``prune_episodes``
+    episodes and ``report(score, num_timesteps)`` is called (which may raise to stop the
+    trial). The last policy, not a selected one, is then scored on the full evaluation.
     """
     import torch as th
 
     th.set_num_threads(1)
     model = build_model(settings.train_config(params))
-    done = 0
-    for k in range(1, settings.evals + 1):
-        target = settings.train.total_steps * k // settings.evals
-        model.learn(total_timesteps=target - done, reset_num_timesteps=(k == 1),
-                    progress_bar=False)
-        done = target
-        if k < settings.evals and report is not None:
+    callback = None
+    if report is not None and settings.evals > 1:
+        def judge() -> None:
             report(score_model(model, settings.prune_episodes, settings).value,
                    int(model.num_timesteps))
+
+        steps = [settings.train.total_steps * k // settings.evals
+                 for k in range(1, settings.evals)]
+        callback = _JudgeAt(steps, judge)
+    model.learn(total_timesteps=settings.train.total_steps, callback=callback,
+                progress_bar=False)
     score = score_model(model, settings.eval_episodes, settings)
     if save_to is not None:
         save_to.mkdir(parents=True, exist_ok=True)
         atomic_save_model(model, save_to / "model.zip")
     return score
+
+class _JudgeAt(BaseCallback):
+    """Calls ``judge`` once the model has trained through each of ``steps`` (at the next
+    rollout's start: SB3 trains on a step after its ``on_step``)."""
+
+    def __init__(self, steps: list[int], judge: Callable[[], None]) -> None:
+        super().__init__()
+        self.steps, self.judge = sorted(steps), judge
+
+    def _on_rollout_start(self) -> None:
+        while self.steps and self.num_timesteps >= self.steps[0]:
+            self.steps.pop(0)
+            self.judge()
+
+    def _on_step(self) -> bool:
+        return True
+
 
 @dataclass
 class Budget:
