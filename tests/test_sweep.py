@@ -294,11 +294,12 @@ def test_a_trial_trains_scores_and_saves(tmp_path: Path, capsys: pytest.CaptureF
     assert "| trial | state" in out and "COMPLETE" in out
     assert "best: trial 0" in out and "sb3-flocking train --robots 25" in out
     assert "--noise-sigma" in out and "--lr" in out
-    _run_the_printed_command(out, settings, t.params, tmp_path, capsys)
+    _run_the_printed_command(out, settings, t.params, tmp_path, capsys, trial_model=model)
 
 
 def _run_the_printed_command(out: str, settings: SweepSettings, params: dict, tmp_path: Path,
-                             capsys: pytest.CaptureFixture[str]) -> None:
+                             capsys: pytest.CaptureFixture[str],
+                             trial_model: Path | None = None) -> None:
     """Issue 13 item 18: the best trial's command, run as printed, trains with every setting
     of the trial (it used to drop the noise, sigma, lr, episode steps, learning starts,
     buffer size and seed)."""
@@ -318,6 +319,13 @@ def _run_the_printed_command(out: str, settings: SweepSettings, params: dict, tm
     for key in ("checkpoint_every", "threads"):  # how a run is kept, not what it trains
         ran.pop(key), want.pop(key)
     assert ran == want
+    if trial_model is not None:  # and it trains the trial's very agent
+        import torch as th
+        from stable_baselines3 import DDPG
+
+        a = DDPG.load(trial_model).policy.state_dict()
+        b = DDPG.load(tmp_path / "best" / "model.zip").policy.state_dict()
+        assert all(th.equal(a[k], b[k]) for k in a)
 
 
 def test_the_best_trial_of_a_normal_noise_sweep(tmp_path: Path,
@@ -526,6 +534,24 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
         assert "FAIL" in trials_table(study)
     finally:
         _cleanup(storage, name)
+
+
+def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
+    """Trial numbers start at 0 in every study: a second study in the same out would
+    overwrite the first one's trial-0000/model.zip."""
+    from sb3_flocking.sweep.worker import claim_out
+
+    out = tmp_path / "models"
+    out.mkdir()
+    claim_out(out, "a", str(tmp_path / "s.db"))
+    claim_out(out, "a", str(tmp_path / "s.db"))  # the same study: its workers share out
+    with pytest.raises(SweepError, match=r"out .*models holds the trial models of another "
+                       r"study .*'study': 'a'.*; choose another out for study 'b'"):
+        claim_out(out, "b", str(tmp_path / "s.db"))
+    unnamed = tmp_path / "old"
+    (unnamed / "trial-0000").mkdir(parents=True)
+    with pytest.raises(SweepError, match="holds trial models of a study that it does not name"):
+        claim_out(unnamed, "a", str(tmp_path / "s.db"))
 
 
 def test_an_out_that_cannot_be_written_is_refused_before_any_trial(

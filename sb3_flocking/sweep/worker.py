@@ -165,6 +165,8 @@ def run_sweep(
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
+    if out_dir is not None:
+        claim_out(out_dir, study_name, storage)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     objective = _Objective(settings, worker, out_dir, log)
     start = time.monotonic()
@@ -193,6 +195,39 @@ def run_sweep(
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
     return study
+
+
+#: The file in a sweep's ``out`` that names the study whose trial models it holds.
+OUT_STUDY_FILE = "study.json"
+
+
+def claim_out(out: Path, study_name: str, storage: str) -> None:
+    """Mark ``out`` as the folder of this study's trial models, or refuse it if it holds
+    another study's: trial numbers start at 0 in every study, so a second study would
+    overwrite the first one's ``trial-NNNN/model.zip``.
+
+    :raises SweepError: naming the folder and the study it holds.
+    """
+    import json
+
+    from ..runfiles import atomic_write_text
+
+    mine = {"study": study_name, "storage": redact(storage_url(storage))}
+    marker = out / OUT_STUDY_FILE
+    if marker.is_file():
+        try:
+            theirs = json.loads(marker.read_text())
+        except ValueError:
+            theirs = None
+        if theirs != mine:
+            raise SweepError(
+                f"out {out} holds the trial models of another study ({marker}: {theirs}); "
+                f"choose another out for study {study_name!r}")
+        return
+    if any(out.glob("trial-*")):
+        raise SweepError(f"out {out} holds trial models of a study that it does not name "
+                         f"(no {OUT_STUDY_FILE}); choose another out for study {study_name!r}")
+    atomic_write_text(marker, json.dumps(mine) + "\n")
 
 
 class _Objective:
