@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 from .envs import AESFlockEnv, FlockConfig
-from .envs.registry import ENTRY_POINT
+from .envs.registry import ENTRY_POINT, default_episode_steps
 from ._deprecation import retire
 from .noise import NoiseType, make_action_noise
 from .modelspec import (
@@ -109,7 +109,8 @@ def make_flock_env(
     :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
         must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
-    :param episode_steps: episode length (default: the ID's, else 1000 as in the paper).
+    :param episode_steps: episode length (default: the task's, 1000 on v0 and 100 on v1:
+        :func:`~sb3_flocking.envs.registry.default_episode_steps`).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
@@ -120,14 +121,16 @@ def make_flock_env(
         if isinstance(env, str):
             kwargs, spec_steps = env_kwargs_for(env)
         else:
-            kwargs, spec_steps = env.to_dict(), PAPER_EPISODE_STEPS
-        steps = max_episode_steps or spec_steps
+            kwargs, spec_steps = env.to_dict(), None
         # The env, its spec and the model file hold one FlockConfig: the caller's, or the
         # one made here from an ID or from overrides.
         if isinstance(env, FlockConfig) and not env_kwargs:
             config = env
         else:
             config = FlockConfig.from_dict({**kwargs, **(env_kwargs or {})})
+        # An ID's own length, unless overrides make another task; else the task's.
+        steps = max_episode_steps or (spec_steps if spec_steps and not env_kwargs
+                                      else default_episode_steps(config))
         if n_envs == 1:
             inner = gym.wrappers.TimeLimit(AESFlockEnv(config), max_episode_steps=steps)
             wrapped: gym.Env | VecEnv = Monitor(ActionMeanReward(inner, action_weight))
@@ -178,7 +181,8 @@ def make_flock_env(
             "the env is wrapped in Monitor without ActionMeanReward inside it: pass it unwrapped"
         )
     if _find_time_limit(env) is None:
-        env = gym.wrappers.TimeLimit(env, max_episode_steps or PAPER_EPISODE_STEPS)
+        env = gym.wrappers.TimeLimit(
+            env, max_episode_steps or default_episode_steps(env.unwrapped.config))
     if not _has_wrapper(env, ActionMeanReward):
         env = ActionMeanReward(env, action_weight)
     if not _has_wrapper(env, Monitor):
@@ -261,7 +265,8 @@ def paper_ddpg(
         (:class:`~sb3_flocking.noise.SwarmActionNoise`); None: the recipe's in the individual
         mode with the recipe's noise (0.1 for ``"flocking"``), else 0.
     :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
-    :param episode_steps: episode length (default: the ID's, 1000 as in the paper).
+    :param episode_steps: episode length (default: the ID's; for a FlockConfig its task's,
+        1000 on v0 and 100 on v1).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
         ``{"reward_weights": (20.0, 1.0)}``.
     :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this

@@ -24,7 +24,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 
-from ._deprecation import renamed
+from ._deprecation import renamed, retire
 from .envs import FlockConfig
 from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
@@ -96,11 +96,11 @@ class FlockModelSpec:
     def env_id(self) -> str | None:
         """The registered env id whose env this is (its arguments and no others), else None.
 
-        ``reward="flocking"`` models, for one, have none: ``gym.make("AESFlock-v0")`` is the
-        paper's reward and observation, which their networks fit just as well, so only
-        :func:`env_for` (or these arguments) gives their env.
+        A model trained on an id's env with other settings (``reward="flocking"`` on the v0
+        physics, the order observation, other reward weights) has none: ``gym.make`` of its
+        task's id is not its env, which only :func:`env_for` (or these arguments) gives.
         """
-        return registered_id(self.config)
+        return exact_registered_id(self.config)
 
     def attach(self, model: BaseAlgorithm) -> None:
         """Store this spec on ``model`` (plain JSON-able values, saved with it).
@@ -161,9 +161,10 @@ class FlockModelSpec:
         )
 
 
-def registered_id(config: FlockConfig) -> str | None:
+def exact_registered_id(config: FlockConfig) -> str | None:
     """The registered id (:data:`~sb3_flocking.envs.registry.ENV_IDS`) whose env has exactly
-    ``config``, else None."""
+    ``config``, else None (:func:`~sb3_flocking.envs.registry.registered_id`, by contrast,
+    gives the id of ``config``'s task, whatever its reward weights or observation)."""
     for env_id in ENV_IDS:
         if FlockConfig(**ENV_KWARGS[env_id]) == config:
             return env_id
@@ -364,3 +365,7 @@ def check_model_matches(
             f"{model_name} was trained with action mode {spec.config.action_mode!r}, "
             f"but action_mode {action_mode} was asked for"
         )
+
+
+# The former name, which the envs' registry gives another meaning (the id of a task).
+retire(__name__, {"registered_id": "sb3_flocking.modelspec:exact_registered_id"})

@@ -18,7 +18,7 @@ from typing import Any
 
 from .envs.actions import ACTION_MODES
 from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
-from .envs.registry import EPISODE_STEPS, env_kwargs
+from .envs.registry import default_episode_steps, env_kwargs
 from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
 from .recipes import BY_REWARD, NOISE_SETTINGS, SWARM_NOISES, has_robot_head, with_recipe
@@ -116,7 +116,9 @@ class TrainConfig:
     :param noise_robot_sigma: the per-robot part of ``"swarm"`` (and ``"pink"``) noise in the
         individual mode; None: the recipe's there, with the recipe's noise, else 0.
     :param n_envs: parallel swarms; None: the reward's recipe (1 for the paper).
-    :param episode_steps: episode length (paper and registered envs: 1000).
+    :param episode_steps: episode length in env steps; None: the task's
+        (:func:`~sb3_flocking.envs.registry.default_episode_steps`: 1000 on v0, as in the
+        paper, and 100 on v1).
     :param learning_starts: random-action steps before learning.
     :param learning_rate: both networks (paper: 1e-4); the critic's alone when
         ``actor_learning_rate`` is given; None: the reward's recipe (1e-4 for the paper,
@@ -197,7 +199,7 @@ class TrainConfig:
     noise_robot_sigma: float | None = setting(
         None, "per-robot part of the swarm noise in the individual mode")
     n_envs: int | None = setting(None, "parallel swarms", low=1)
-    episode_steps: int = setting(TRAIN.episode_steps, "episode length", low=1)
+    episode_steps: int | None = setting(None, "episode length", low=1)
     learning_starts: int = setting(TRAIN.learning_starts, "random steps first", low=0)
     learning_rate: float | None = setting(None, "learning rate")
     batch_size: int = setting(TRAIN.batch_size, "minibatch", low=1)
@@ -263,6 +265,8 @@ class TrainConfig:
                                         **{n: getattr(self, n) for n in BY_REWARD}})
         for name in BY_REWARD:
             set_(name, filled[name])
+        if self.episode_steps is None:
+            set_("episode_steps", default_episode_steps(self.env))
         for name in ("total_steps", "n_envs", "episode_steps", "batch_size", "buffer_size",
                      "threads", "seed", "learning_starts", "checkpoint_every", "n_steps",
                      "policy_delay", "n_critics",
@@ -306,7 +310,7 @@ class TrainConfig:
 
         :raises ValueError: for an id that is not registered (the message lists them).
         """
-        config = cls(env=FlockConfig(**env_kwargs(env_id)), episode_steps=EPISODE_STEPS[env_id])
+        config = cls(env=FlockConfig(**env_kwargs(env_id)))  # and the id's episode length
         return config.replace(**changes) if changes else config
 
     @classmethod
@@ -323,7 +327,8 @@ class TrainConfig:
         env, or a new ``imitation_law``, brings the recipe's ``imitation``, and a new
         ``imitation`` the recipe's ``fold_repair``, unless the same call gives them; a new
         action mode or observation also the recipe's ``robot_head``, and a new action mode
-        its ``noise_robot_sigma``. An env field given again with its own value is no change.
+        its ``noise_robot_sigma``; an env of another episode length (v0 to v1) brings its
+        ``episode_steps``. An env field given again with its own value is no change.
         A new ``learning_rate`` also sets an actor's rate equal to the old one, unless the
         same call gives it.
         """
@@ -350,6 +355,8 @@ class TrainConfig:
             changes.setdefault("imitation", None)
         if "imitation" in changes:  # the repair follows the imitation
             changes.setdefault("fold_repair", None)
+        if default_episode_steps(new_env) != default_episode_steps(self.env):
+            changes.setdefault("episode_steps", None)  # another task: its episode length
         if "action_mode" in changed:  # whether the robots have a noise of their own changes
             changes.setdefault("noise_robot_sigma", None)
         if "noise" in changes:  # a noise brings its own scales, unless given

@@ -37,7 +37,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import ActionNoise
 
-from .ddpg import PAPER_EPISODE_STEPS, build_model, flock_policy_kwargs
+from .ddpg import build_model, flock_policy_kwargs
 from .modelspec import FlockModelSpec, check_device
 from .runfiles import (
     CHECKPOINT_DIR,
@@ -56,7 +56,7 @@ from .runfiles import (
     resume_state,
     write_checkpoint,
 )
-from .envs.registry import EPISODE_STEPS, V1_IDS, registered_id
+from .envs.registry import V1_IDS, default_episode_steps, registered_id
 from .settings import TRAIN
 from .train_config import RESUMABLE, TrainConfig
 from ._deprecation import retire
@@ -282,12 +282,13 @@ def load_run_config(run_dir: Path) -> TrainConfig:
 def _notes(config: TrainConfig, log: Callable[[str], None]) -> None:
     """What a user should know of the training that is about to run."""
     env_id = registered_id(config.env)
-    registered = EPISODE_STEPS[env_id] if env_id else PAPER_EPISODE_STEPS
+    registered = default_episode_steps(config.env)
     if config.episode_steps != registered:
         log(
             f"note: episodes are truncated at {config.episode_steps} steps ("
             + (f"{env_id} uses {registered})" if env_id and env_id in V1_IDS else
-               f"the paper and the registered envs use {registered})")
+               f"the paper and the registered envs use {registered})" if env_id else
+               f"the paper's 1000 time units are {registered} steps of this env)")
         )
     if config.total_steps <= config.learning_starts:
         log(

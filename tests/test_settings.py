@@ -93,7 +93,7 @@ json.dump({"train": TrainConfig().to_dict(), "sweep": SweepSettings().to_dict(),
                   "[-1, 1] (default 0.3 with --reward paper", "0.3 with another --noise",
                   "total env steps (default 1234 with --reward paper",
                   "w_F of eq. 6 (default 12)",
-                  "episode length (default 500)"):
+                  "episode length (default 500; 100 with a v1 --env)"):
         assert shown in help_text, shown
     sweep_help = " ".join(out["sweep_help"].split())
     for shown in ("(default 4321)", "(default 7)", "(default other)", "(default 3e-4 with"):

@@ -16,7 +16,7 @@ from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.core import SwarmBatch
-from sb3_flocking.envs.registry import EPISODE_STEPS, V1_EPISODE_TIME, V1_IDS, V1_PHYSICS
+from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS, V1_EPISODE_TIME, V1_IDS, V1_PHYSICS
 
 V1 = dict(V1_PHYSICS, reward="flocking")
 
@@ -415,3 +415,22 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
         AESFlockEnv(config, n_robots=9)
     with pytest.raises(TypeError, match="config must be a FlockConfig"):
         AESFlockEnv({"n_robots": 9})
+
+
+def test_no_reward_is_below_the_diverged_one_on_v1_physics() -> None:
+    """A learner is never paid to blow the swarm up: on v1's step (whose divergence limit is
+    DIVERGED_FORCE_V1), the paper's reward of a swarm that has not diverged stays above the
+    diverged reward, and so does it with a negative w_F; v0's stays the paper's -w_F * 100."""
+    from sb3_flocking.envs.core import DIVERGED_FORCE, DIVERGED_FORCE_V1, diverged_reward
+
+    config = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "reward": "paper"})
+    floor = diverged_reward(config, DIVERGED_FORCE_V1)
+    assert floor == -(10.0 * DIVERGED_FORCE_V1 + 1.0)
+    env = AESFlockEnv(config)
+    env.reset(seed=0)
+    rewards = [env.step(np.array([1.0, -1.0, -1.0], np.float32))[1] for _ in range(200)]
+    assert min(rewards) < diverged_reward(config)  # below v0's floor: the old bug
+    assert min(rewards) > floor
+    assert diverged_reward(FlockConfig()) == -10.0 * DIVERGED_FORCE
+    negative = FlockConfig(reward_weights=(-10.0, 1.0))
+    assert diverged_reward(negative) == -10.0 * DIVERGED_FORCE

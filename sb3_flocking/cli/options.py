@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from .._deprecation import REMOVAL
-from ..envs.registry import V1_IDS, registered_id
+from ..envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from ..local_feedback import PACKAGE_LAWS
 from ..recipes import BY_REWARD, RECIPES
 from ..settings import TRAIN
@@ -210,6 +210,8 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     if (option.field in BY_REWARD or option.field == "observation") and option.field not in own:
         return by_reward(option.field)
     value = get(config, option.field)
+    if option.field == "episode_steps" and option.field not in own:  # follows the task
+        return f"{value}; {EPISODE_STEPS[V1_IDS[0]]} with a v1 --env"
     if value is None and option.field == "imitation_law":
         return (f"the package's: {PACKAGE_LAWS[True][0]}, or {PACKAGE_LAWS[False][0]} for "
                 "shared gains")

@@ -27,10 +27,17 @@ DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-def diverged_reward(config: FlockConfig) -> float:
+def diverged_reward(config: FlockConfig, force_limit: float = DIVERGED_FORCE) -> float:
     """The reward of a step whose swarm diverged (not finite, or its mean spring force past
-    DIVERGED_FORCE): the paper's for a force of 100, or the lowest flocking score, 0."""
-    return -config.reward_weights[0] * DIVERGED_FORCE if config.reward == "paper" else 0.0
+    ``force_limit``), below every reward of a swarm that did not: the paper's for a force of
+    100 on v0's step; on any other step, whose limit is DIVERGED_FORCE_V1, the paper's at
+    that force with the worst alignment term; the lowest flocking score, 0."""
+    if config.reward != "paper":
+        return 0.0
+    w_f, w_psi = config.reward_weights
+    if force_limit == DIVERGED_FORCE:  # v0, to the bit
+        return -abs(w_f) * DIVERGED_FORCE
+    return -(abs(w_f) * force_limit + abs(w_psi))
 
 
 class Gains(NamedTuple):
@@ -322,7 +329,7 @@ class SwarmBatch:
             psi = np.where(ok, psi, 0.0)
             phi = np.where(ok, phi, 0.0)
             strain = np.where(ok, strain, DIVERGED_STRAIN)
-            reward = np.where(ok, reward, diverged_reward(c))
+            reward = np.where(ok, reward, diverged_reward(c, self.diverged_force))
             order_met &= ok
             shape_flocked &= ok
             if shape_metrics is not None:

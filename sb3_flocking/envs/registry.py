@@ -21,6 +21,11 @@ V1_PHYSICS: dict[str, Any] = dict(
     neighbours="triangular", integrator="heun", dt=0.25, decision_interval=10.0,
     criterion="shape", spring_gain="link",
 )
+#: The same settings of every ``-v0`` env: the paper's (FlockConfig's defaults).
+V0_PHYSICS: dict[str, Any] = dict(
+    neighbours="lattice4", integrator="euler", dt=1.0, decision_interval=None,
+    criterion="order", spring_gain="robot",
+)
 #: Simulated time of a ``-v1`` episode, per swarm size: a larger sheet takes longer to order.
 V1_EPISODE_TIME: dict[int, float] = {25: 1000.0, 100: 1000.0}
 
@@ -52,14 +57,25 @@ ENTRY_POINT = "sb3_flocking.envs:AESFlockEnv"
 
 
 def registered_id(config: Any) -> str | None:
-    """The registered id whose arguments ``config`` (a FlockConfig) has, None if none: a
-    config that differs only in the reward's weights, its observation or its strengths
-    belongs to the id of its physics, swarm and mode."""
+    """The registered id of the task that ``config`` (a FlockConfig) is, None if none: a
+    config that differs from an id's only in the reward, its weights, the observation or
+    their strengths belongs to the id of its physics, swarm and mode (a ``-v0`` id: the
+    paper's physics, :data:`V0_PHYSICS`)."""
     for env_id, kw in ENV_KWARGS.items():
-        if all(getattr(config, k) == v for k, v in kw.items()) and (
-                env_id in V1_IDS or config.decision_interval is None):
+        physics = {} if env_id in V1_IDS else V0_PHYSICS
+        if all(getattr(config, k) == v for k, v in {**kw, **physics}.items()):
             return env_id
     return None
+
+
+def default_episode_steps(config: Any) -> int:
+    """The episode length of ``config``'s task, in env steps: its registered id's
+    (:data:`EPISODE_STEPS`: 1000 on v0, 100 on v1), else as many steps as last the paper's
+    1000 time units (``FlockConfig.time_per_step`` each)."""
+    env_id = registered_id(config)
+    if env_id is not None:
+        return EPISODE_STEPS[env_id]
+    return max(1, round(MAX_EPISODE_STEPS / config.time_per_step))
 
 
 def env_kwargs(env_id: str) -> dict[str, Any]:
