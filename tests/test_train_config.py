@@ -4,6 +4,7 @@ versions still loads."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -103,3 +104,23 @@ def test_every_committed_config_json_loads_as_it_was_trained() -> None:
             now = c.env.to_dict()  # an earlier version's holds fewer fields, at their defaults
             assert {k: now[k] for k in data["env"]} == data["env"], path
         assert TrainConfig.from_dict(c.to_dict()) == c, path
+
+
+def test_the_episode_length_follows_the_task() -> None:
+    """A FlockConfig of v1 physics trains on v1's 100 decisions, by every way in, as its id
+    does; v0's stay 1000; another task given to replace brings its length, a length given
+    stays."""
+    from sb3_flocking.ddpg import make_flock_env
+    from sb3_flocking.envs.registry import ENV_KWARGS, default_episode_steps
+
+    v1 = FlockConfig(**ENV_KWARGS["AESFlock-v1"])
+    assert TrainConfig(env=v1).episode_steps == TrainConfig.for_env("AESFlock-v1").episode_steps == 100
+    assert make_flock_env(v1)[1].max_episode_steps == 100
+    assert make_flock_env(FlockConfig())[1].max_episode_steps == TrainConfig().episode_steps == 1000
+    assert TrainConfig().replace(env=v1).episode_steps == 100
+    assert TrainConfig.for_env("AESFlock-v1").replace(n_robots=100).episode_steps == 100
+    assert TrainConfig(episode_steps=300).replace(n_robots=100).episode_steps == 300
+    assert TrainConfig(env=v1, episode_steps=30).episode_steps == 30
+    # A task of no id: as many steps as last the paper's 1000 time units.
+    assert default_episode_steps(FlockConfig(dt=0.5)) == 2000
+    assert default_episode_steps(replace(v1, n_robots=36, grid_shape=None)) == 100
