@@ -13,6 +13,7 @@ and how closely"); the shape column does not depend on that: no v0 swarm keeps i
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -82,4 +83,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__,  # --help, and no unknown arguments
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     main()

@@ -18,6 +18,7 @@ feedback law's (``examples/v1_local_law.py``, gains per robot; results/v1/local_
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -184,5 +185,7 @@ def write_table(root: Path = ROOT) -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__,  # --help, and no unknown arguments
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     write_table()
     sys.exit(0)

@@ -16,6 +16,7 @@ metric, split by the v0 criterion's verdict) and docs/figures/v1_criterion.png.
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -123,4 +124,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__,  # --help, and no unknown arguments
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     main()

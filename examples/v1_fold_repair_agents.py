@@ -15,6 +15,7 @@ Writes results/v1/fold_repair_agents.json and docs/data/v1_fold_repair_agents.md
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
@@ -90,4 +91,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__,  # --help, and no unknown arguments
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     sys.exit(main())

@@ -12,6 +12,7 @@ simulated time, the polarisation and FLOCKED while the shape criterion holds.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import gymnasium as gym
@@ -110,4 +111,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__,  # --help, and no unknown arguments
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     main()

@@ -63,6 +63,7 @@ alone first runs the blocks before it.
 
 from __future__ import annotations
 
+import ast
 import os
 import re
 import shlex
@@ -667,3 +668,14 @@ def test_the_scalars_said_to_be_in_tensorboard_are_there(tmp_path: Path) -> None
     (progress,) = out.glob("tensorboard/**/progress.csv")
     with open(progress, newline="") as f:
         assert only_csv <= set(csv_module.DictReader(f).fieldnames)
+
+
+@pytest.mark.parametrize("script", sorted(p.relative_to(ROOT).as_posix() for d in (
+    "examples", "benchmarks") for p in (ROOT / d).glob("*.py") if "__main__" in p.read_text()))
+def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
+    """``--help`` answers with a usage line and an unknown argument is refused, rather than
+    starting the script's job (some of which rewrite committed results)."""
+    tree = ast.parse((ROOT / script).read_text())
+    calls = {n.func.attr for n in ast.walk(tree)
+             if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)}
+    assert "parse_args" in calls or "parse_known_args" in calls, script
