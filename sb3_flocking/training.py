@@ -341,7 +341,19 @@ def run_training(
         check_no_run(run_dir)
     done = model is not None and model.num_timesteps >= config.total_steps
     if model is None:
-        model = build_model(config)
+        if config.imitation and config.clone_epochs > 0:
+            from .local_feedback import PACKAGE_LAWS
+
+            law = config.imitation_law or PACKAGE_LAWS[config.env.action_mode == "individual"][0]
+            log(f"cloning the actor from {law} on "
+                f"{config.clone_swarms} swarms' episodes before the first step (the "
+                "recipe's imitation; --no-imitation leaves it out)")
+        try:
+            model = build_model(config)
+        except KeyboardInterrupt:
+            log(f"interrupted before the first step: {run_dir} holds nothing to resume; "
+                "run the same command again")
+            raise
     check_free_space(run_dir, model, steps=config.total_steps)
     if not done:
         if resume:
@@ -356,8 +368,9 @@ def run_training(
                     "paper_defaults": _paper_defaults()}, indent=2) + "\n",
     )
     result.num_timesteps = model.num_timesteps
-    if done:
-        result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
+    if done:  # the model is the final checkpoint's; written unless it is there
+        path = run_dir / MODEL_FILE
+        result.model_path = path if path.is_file() else atomic_save_model(model, path)
         log(f"the run in {run_dir} already has {model.num_timesteps} steps and "
             f"total_steps={config.total_steps} asks for no more; nothing to do")
         return result

@@ -570,6 +570,18 @@ def test_the_demo_speaks_in_its_own_options(tmp_path: Path, capsys) -> None:
     for word in ("total_steps", "learning_starts", "warning", "docs/", "resume=True"):
         assert word not in err, (word, err)
     assert json.loads((out / "config.json").read_text())["train"]["learning_starts"] == 10
+    # The same demo again (as an interrupted one's message says): it goes on from its run.
+    model = (out / "model.zip").read_bytes()
+    rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--episode-steps", "20",
+                          "--eval-episodes", "1", "--no-progress"], capsys)
+    assert rc == 0, err
+    assert f"demo: {out} holds this demo's run; it goes on from there" in err
+    assert (out / "model.zip").read_bytes() == model and (out / "evaluation.md").is_file()
+    from sb3_flocking.cli.commands import _demo_command
+    from sb3_flocking.cli import build_parser
+
+    args = build_parser().parse_args(["demo", "--steps", "20", "--seed", "0"])
+    assert _demo_command(args, out).endswith(f"demo --out {out} --steps 20")
     rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--no-progress"], capsys)
     assert_one_line_error(rc, err, f"--out {out} already holds a run", "choose another --out",
                           "train --resume")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import signal
 import sys
 import time
@@ -264,7 +265,14 @@ def _demo(args: argparse.Namespace) -> int:
     from ..evaluation import beats_baseline, save_gif, versus_baseline
     from ..modelspec import load_flock_model
     from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
-    from ..training import RunExistsError, check_no_run, prepare_run_dir, run_training
+    from ..training import (
+        RunExistsError,
+        RunSetupError,
+        check_no_run,
+        check_resumable,
+        prepare_run_dir,
+        run_training,
+    )
 
     out = Path(args.out) if args.out else Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
     config = TrainConfig.for_env(
@@ -274,12 +282,18 @@ def _demo(args: argparse.Namespace) -> int:
     )
     # The library's notes name its fields; the demo says them as its options.
     say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
+    resume = False
     try:  # the refusals first
         check_no_run(prepare_run_dir(out))
     except RunExistsError as e:
-        raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); choose another "
-                       f"--out (to train that run further: {_program('sb3-flocking')} train "
-                       f"--resume {e.run_dir})") from None
+        try:  # this very demo, interrupted (or done): it goes on from its checkpoint
+            check_resumable(e.run_dir, config)
+            resume = True
+        except RunSetupError:
+            raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}) of other "
+                           "settings than this demo's; choose another --out (to train that "
+                           f"run further: {_program('sb3-flocking')} train --resume "
+                           f"{e.run_dir})") from None
     c = config.env
     say(
         f"demo: DDPG on {DEMO_ENV}, the v1 task (N={c.n_robots} robots on a triangular sheet, "
@@ -292,9 +306,16 @@ def _demo(args: argparse.Namespace) -> int:
         "validation swarms and the best one kept"
     )
     t0 = time.perf_counter()
-    result = run_training(config, out, progress_bar=not args.no_progress, log=say)
+    if resume:
+        say(f"demo: {out} holds this demo's run; it goes on from there")
+    result = run_training(config, out, resume=resume, progress_bar=not args.no_progress,
+                          log=say)
     if result.signal is not None:
-        return _report_run(result, config)
+        name = signal.Signals(result.signal).name
+        say(f"demo: interrupted ({name}) at step {result.num_timesteps} of "
+            f"{config.total_steps}; checkpoint written to {result.checkpoint}; continue the "
+            f"demo with: {_demo_command(args, out)}")
+        return 128 + int(result.signal)
     say(f"demo: trained in {time.perf_counter() - t0:.0f} s")
     from ..callbacks import count_csv_rows
 
@@ -310,8 +331,13 @@ def _demo(args: argparse.Namespace) -> int:
         "the box on the same swarms"
     )
     frames: list[np.ndarray] = []
-    ev = evaluate_model(load_flock_model(kept), episodes=args.eval_episodes,
-                        episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=1)
+    try:
+        ev = evaluate_model(load_flock_model(kept), episodes=args.eval_episodes,
+                            episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=1)
+    except KeyboardInterrupt:
+        say(f"demo: interrupted while evaluating; the trained policy is kept ({kept}); "
+            f"evaluate it with the same command: {_demo_command(args, out)}")
+        return 130
     table = _report(ev, format_table, versus_baseline)
     (out / "evaluation.md").write_text(table + "\n")
     (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
@@ -328,6 +354,18 @@ def _demo(args: argparse.Namespace) -> int:
     )
     print(out)
     return 0
+
+
+def _demo_command(args: argparse.Namespace, out: Path) -> str:
+    """The ``demo`` command of ``args`` in ``out``: it continues that demo."""
+    words = [_program("sb3-flocking"), "demo", "--out", str(out)]
+    for flag, value, default in (("--steps", args.steps, DEMO_STEPS),
+                                 ("--episode-steps", args.episode_steps, DEMO_EPISODE_STEPS),
+                                 ("--eval-episodes", args.eval_episodes, DEMO_EVAL_EPISODES),
+                                 ("--seed", args.seed, 0)):
+        if value != default:
+            words += [flag, str(value)]
+    return " ".join(map(shlex.quote, words))
 
 
 def _demo_committed(ev: Any, episodes: int, say: Any) -> None:
