@@ -304,6 +304,11 @@ def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseA
     """
     check_device(device)
     path = Path(path)
+    if path.is_dir():  # a run folder: say which of its files to give
+        inside = [n for n in ("best_model.zip", "model.zip") if (path / n).is_file()]
+        raise ModelFileError(
+            f"{path} is a folder, not a model file; give "
+            + (" or ".join(str(path / n) for n in inside) if inside else "the model's .zip file"))
     if not path.is_file():
         raise ModelFileError(f"model file not found: {path}")
     try:

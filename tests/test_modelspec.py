@@ -111,6 +111,15 @@ def test_env_for_refuses_what_is_not_a_flocking_model(tmp_path):
 
     with pytest.raises(ModelFileError, match="model file not found"):
         env_for(tmp_path / "missing.zip")
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.raises(ModelFileError, match="is a folder, not a model file; give the model's"):
+        env_for(run)
+    (run / "model.zip").write_bytes(b"")
+    (run / "best_model.zip").write_bytes(b"")
+    with pytest.raises(ModelFileError, match=f"give {run / 'best_model.zip'} or "
+                                             f"{run / 'model.zip'}$"):
+        env_for(run)
 
 
 def test_the_file_records_its_algorithm_which_the_loader_reads(tmp_path) -> None:
