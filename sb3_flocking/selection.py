@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,8 @@ from .envs.episodes import selection_cost
 from .runfiles import BEST_MODEL_FILE, SELECTION_FILE
 from .settings import TRAIN
 
+#: Where a resumed run keeps a ``best_model.zip`` judged after its checkpoint.
+BEST_MODEL_ASIDE_FILE = "best_model.before-resume.zip"
 #: Columns of ``selection.csv``.
 SELECTION_FIELDS: tuple[str, ...] = ("timesteps", "flocked", "mean_time_to_flock", "cost",
                                      "best_cost")
@@ -73,8 +76,16 @@ class SelectBest(BaseCallback):
 
         t = self.num_timesteps
         # A resumed run drops the judgements after its checkpoint, as the episodes' CSV does.
+        judged = read_best_cost(self.csv_path)
         truncate_csv_after(self.csv_path, t, SELECTION_FIELDS)
         self.best_cost = read_best_cost(self.csv_path)
+        if judged < self.best_cost and self.best_path.is_file():
+            # best_model.zip is a dropped judgement's policy, which no row names any more:
+            # kept aside, so that best_model.zip is only ever the best of selection.csv.
+            aside = self.best_path.with_name(BEST_MODEL_ASIDE_FILE)
+            os.replace(self.best_path, aside)
+            warnings.warn(f"{self.best_path} was judged after the checkpoint that this run "
+                          f"resumes from; it is now {aside}", stacklevel=2)
         self._next = (t // self.every + 1) * self.every
         if self.judge_start and t == 0:
             self.judge()

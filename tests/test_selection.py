@@ -72,11 +72,18 @@ def test_a_resumed_run_drops_judgements_after_its_checkpoint(tmp_path: Path) -> 
         csv.DictWriter(f, fieldnames=list(SELECTION_FIELDS)).writerow(
             {"timesteps": 200, "flocked": 1.0, "mean_time_to_flock": 10.0, "cost": -5.0,
              "best_cost": -5.0})
-    run_training(config.replace(total_steps=240), run_dir, resume=True, progress_bar=False,
-                 log=lambda m: None)
+    (run_dir / "best_model.zip").write_bytes(b"the policy judged at 200")  # its best_model
+    with pytest.warns(UserWarning, match="judged after the checkpoint"):
+        run_training(config.replace(total_steps=240), run_dir, resume=True,
+                     progress_bar=False, log=lambda m: None)
     rows = _rows(run_dir / "selection.csv")
     assert [int(r["timesteps"]) for r in rows] == [80, 160, 240]
     assert all(float(r["cost"]) >= 0 for r in rows)
+    # Kept aside, not lost; best_model.zip is, if any, the best of the rows kept.
+    aside = run_dir / "best_model.before-resume.zip"
+    assert aside.read_bytes() == b"the policy judged at 200"
+    if (run_dir / "best_model.zip").is_file():
+        assert float(rows[-1]["cost"]) == min(float(r["cost"]) for r in rows)
 
 
 def test_selection_is_off_for_the_paper_and_bad_values_are_refused() -> None:
