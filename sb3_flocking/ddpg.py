@@ -10,6 +10,7 @@ et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -27,7 +28,7 @@ from stable_baselines3.common.vec_env import (
 
 from .envs import AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT, default_episode_steps
-from ._deprecation import retire
+from ._deprecation import REMOVAL, retire
 from .noise import NoiseType, make_action_noise
 from .modelspec import (
     DEFAULT_ACTION_WEIGHT,
@@ -537,11 +538,14 @@ def policy_for(observation_space: gym.spaces.Space) -> type[FlockPolicy]:
 
 
 def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> int | None:
-    """``episode_steps``, or its former name ``max_episode_steps``; not both."""
+    """``episode_steps``, or its former name ``max_episode_steps`` (with SB3's warning before
+    a name goes); not both."""
     if max_episode_steps is not None:
         if episode_steps is not None:
             raise ValueError("episode_steps and max_episode_steps (its former name) are both "
                              "given; give episode_steps only")
+        warnings.warn(f"max_episode_steps=... is deprecated and will be removed in {REMOVAL}: "
+                      "use episode_steps=...", DeprecationWarning, stacklevel=3)
         episode_steps = max_episode_steps
     return None if episode_steps is None else integer("episode_steps", episode_steps, 1)
 

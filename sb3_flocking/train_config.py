@@ -253,8 +253,11 @@ class TrainConfig:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
         if not isinstance(self.env, FlockConfig):
             raise TypeError(f"env must be a FlockConfig, got {self.env!r}")
-        if self.env.grid_shape[0] != self.env.grid_shape[1] or not is_square_swarm(self.env.n_robots):
+        if not is_square_swarm(self.env.n_robots):
             raise ValueError(f"n_robots must be {SQUARE_SWARM_RULE}, got {self.env.n_robots}")
+        if self.env.grid_shape[0] != self.env.grid_shape[1]:
+            raise ValueError("grid_shape must be square (rows == cols) for a training run (the "
+                             f"observation grid of the paper's CNN), got {self.env.grid_shape}")
         if self.noise is not None:  # before the recipe reads it
             _choice("noise", self.noise, NOISE_TYPES)
         # What the reward implies where nothing is given.

@@ -124,3 +124,12 @@ def test_the_episode_length_follows_the_task() -> None:
     # A task of no id: as many steps as last the paper's 1000 time units.
     assert default_episode_steps(FlockConfig(dt=0.5)) == 2000
     assert default_episode_steps(replace(v1, n_robots=36, grid_shape=None)) == 100
+
+
+def test_a_grid_shape_is_a_pair_of_ints_and_a_training_grid_is_square() -> None:
+    for bad in ("55", (2.7, 10), (True, 25), (5, 5, 1)):
+        with pytest.raises(ValueError, match=r"grid_shape must be a pair of ints \(rows, cols\)"):
+            FlockConfig(grid_shape=bad)
+    with pytest.raises(ValueError, match=r"grid_shape must be square \(rows == cols\) for a "
+                                         r"training run .*got \(4, 25\)"):
+        TrainConfig(env=FlockConfig(n_robots=100, grid_shape=(4, 25)))

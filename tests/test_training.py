@@ -126,7 +126,7 @@ def test_tiny_learn_logs_every_scalar(mode: str, tmp_path: Path) -> None:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     raw = RecordRaw(AESFlockEnv(n_robots=25, action_mode=mode))
-    model = paper_ddpg(raw, seed=1, max_episode_steps=50, action_weight=2.0,
+    model = paper_ddpg(raw, seed=1, episode_steps=50, action_weight=2.0,
                        tensorboard_log=str(tmp_path / "tb"), **TINY)
     csv_path = tmp_path / "episodes.csv"
     cb = FlockMetricsCallback(csv_path=csv_path)
@@ -616,7 +616,9 @@ def test_episode_steps_has_one_name_and_its_former_one_still_works() -> None:
     from sb3_flocking.modelspec import FlockModelSpec
 
     new = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30)
-    old = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30)
+    with pytest.warns(DeprecationWarning, match=r"max_episode_steps=\.\.\. is deprecated and "
+                      r"will be removed in 0\.5\.0: use episode_steps="):
+        old = paper_ddpg("AESFlock-v0", seed=0, max_episode_steps=30)
     assert FlockModelSpec.from_model(new) == FlockModelSpec.from_model(old)
     assert FlockModelSpec.from_model(new).max_episode_steps == 30
     with pytest.raises(ValueError, match="episode_steps and max_episode_steps"):

@@ -7,6 +7,7 @@ enough to rebuild the env it was trained on.
 from __future__ import annotations
 
 import math
+import numbers
 import operator
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -104,12 +105,13 @@ class FlockConfig:
                 )
             set_("grid_shape", (side, side))
         else:
-            try:
-                rows, cols = (int(v) for v in self.grid_shape)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"grid_shape must be a pair of ints (rows, cols), got {self.grid_shape!r}"
-                ) from None
+            pair = self.grid_shape
+            if isinstance(pair, (str, bytes)) or not (
+                    hasattr(pair, "__len__") and len(pair) == 2
+                    and all(isinstance(v, numbers.Integral) and not isinstance(v, bool)
+                            for v in pair)):
+                raise ValueError(f"grid_shape must be a pair of ints (rows, cols), got {pair!r}")
+            rows, cols = (int(v) for v in pair)
             if rows < 1 or cols < 1 or rows * cols != n:
                 raise ValueError(
                     f"grid_shape must be (rows, cols) with rows, cols >= 1 and rows * cols == "
