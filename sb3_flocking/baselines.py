@@ -26,7 +26,7 @@ from ._deprecation import renamed
 from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
-from .settings import TRAIN
+from .settings import EVAL, TRAIN
 from .validation import integer
 
 # The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
@@ -34,6 +34,27 @@ from .validation import integer
 LOW, HIGH = (bound.astype(np.float64) for bound in COLLECTIVE.box(1, np.float32))
 #: Search episodes use seeds from here on; evaluation uses others (evaluation.EVAL_SEED_BASE).
 SEARCH_SEED_BASE = 0
+#: Search seeds of one ``seed``: SEARCH_SEED_BASE + SEARCH_SEED_STRIDE * seed + k.
+SEARCH_SEED_STRIDE = 100_000
+
+
+def check_search_seeds(seed: int, budget_episodes: int) -> None:
+    """Refuse a search whose episodes' seeds would reach the held-out ones (``EVAL.seed`` on)
+    or another search seed's range, on which the searched gains would then be judged.
+
+    :raises ValueError: naming ``seed`` or ``budget_episodes`` and what is allowed.
+    """
+    integer("seed", seed, 0)
+    integer("budget_episodes", budget_episodes, 1)
+    if budget_episodes > SEARCH_SEED_STRIDE:
+        raise ValueError(f"budget_episodes must be at most {SEARCH_SEED_STRIDE:,} (the seeds "
+                         f"of one search seed), got {budget_episodes:,}")
+    last = SEARCH_SEED_BASE + SEARCH_SEED_STRIDE * seed + budget_episodes - 1
+    if last >= EVAL.seed:
+        top = (EVAL.seed - SEARCH_SEED_BASE - budget_episodes) // SEARCH_SEED_STRIDE
+        raise ValueError(f"seed must be at most {top} with budget_episodes={budget_episodes:,}: "
+                         f"the search's seeds would reach the held-out ones from "
+                         f"{EVAL.seed:,} (got seed={seed}, last search seed {last:,})")
 
 
 @dataclass
@@ -95,6 +116,7 @@ def random_search(
     episode_steps: int = TRAIN.episode_steps, batch: int = 50,
 ) -> SearchResult:
     """Uniform random triples in the action box, each scored on one episode; keeps the best."""
+    check_search_seeds(seed, budget_episodes)
     rng = np.random.default_rng(seed)
     res = SearchResult("random search", HIGH / 2)
     best = -np.inf
@@ -152,6 +174,7 @@ def _cma_search(
     """CMA-ES over schedules of ``phases`` triples in the normalised box, from its centre;
     ``gains`` of the result is the best-ever candidate, shape (phases, 3). A one-phase
     schedule is a constant triple (the batched core runs it exactly as one)."""
+    check_search_seeds(seed, budget_episodes)
     import cma  # the ``results`` extra
 
     opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
@@ -174,7 +197,8 @@ def _cma_search(
 
 def _score(config, gains, res, seed, action_weight, episode_steps):
     """One episode per candidate, each on a fresh search seed; charges the steps to ``res``."""
-    seeds = [SEARCH_SEED_BASE + 100_000 * seed + res.episodes + i for i in range(len(gains))]
+    seeds = [SEARCH_SEED_BASE + SEARCH_SEED_STRIDE * seed + res.episodes + i
+             for i in range(len(gains))]
     r = run_paired(config, gains, seeds, episode_steps)
     res.episodes += len(gains)
     res.env_steps += int(r.length.sum())
