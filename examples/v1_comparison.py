@@ -60,8 +60,9 @@ from sb3_flocking import FlockCNN, FlockMetricsCallback, FlockPolicy
 from sb3_flocking.ddpg import make_flock_env
 from sb3_flocking.noise import make_action_noise
 from sb3_flocking.modelspec import load_flock_model
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.runfiles import (BEST_MODEL_FILE, CONFIG_FILE, EPISODES_FILE, MODEL_FILE,
-                                   SELECTION_FILE, atomic_write_text, save_small_model)
+                                   SELECTION_FILE, save_small_model)
 from sb3_flocking.selection import SelectBest
 from sb3_flocking.settings import TRAIN
 from sb3_flocking.train_config import TrainConfig

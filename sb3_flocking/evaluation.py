@@ -21,6 +21,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from .envs import MID_GAINS
 from ._deprecation import retire
+from .atomic import atomic_file
 from .envs.episodes import (
     METRICS,
     EpisodeResult,
@@ -360,10 +361,11 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: in
     if path.suffix.lower() != ".gif":
         raise ValueError(f"a GIF's file name must end in .gif, got {str(path)!r}")
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    images[0].save(
-        path, format="GIF", save_all=True, append_images=images[1:],
-        duration=max(1, round(1000 / fps)), loop=0, optimize=False,
-    )
+    with atomic_file(path) as f:  # a GIF there before is replaced whole, never torn
+        images[0].save(
+            f, format="GIF", save_all=True, append_images=images[1:],
+            duration=max(1, round(1000 / fps)), loop=0, optimize=False,
+        )
     return path
 
 
@@ -390,7 +392,8 @@ def plot_learning_curve(csv_path: str | os.PathLike[str], png_path: str | os.Pat
         ax.grid(alpha=0.3)
     fig.tight_layout()
     png_path = Path(png_path)
-    fig.savefig(png_path, dpi=100)
+    with atomic_file(png_path) as f:
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
     return png_path
 

@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ._deprecation import retire
+from .atomic import atomic_write_text
 from .physics import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.actions import law_weights, sigmoid_gains
@@ -77,7 +78,7 @@ class WeightedLaw:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
         return path
 
     @classmethod

@@ -13,8 +13,6 @@ import os
 import random
 import shutil
 import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +21,16 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from ._deprecation import retire
+from .atomic import atomic_file, fsync_dir
+
 # ---------------------------------------------------------------------------- atomic files
 
 
 def atomic_save_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
     """``model.save`` to a temporary file beside ``path``, then ``os.replace`` it into place."""
     path = Path(path)
-    with _atomic_file(path) as f:
+    with atomic_file(path) as f:
         model.save(f)
     return path
 
@@ -76,36 +77,9 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
     # model (the same networks) gives these, and the caller's model is left as it was.
     small = copy.copy(model)
     small.get_parameters = lambda: params  # type: ignore[method-assign]
-    with _atomic_file(path) as f:
+    with atomic_file(path) as f:
         small.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
     return path
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    with _atomic_file(Path(path)) as f:
-        f.write(text.encode())
-
-
-@contextmanager
-def _atomic_file(path: Path) -> Iterator[Any]:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; give it the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 # ---------------------------------------------------------------------------- checkpoints
@@ -243,6 +217,7 @@ def write_checkpoint(
         if final.exists():
             shutil.rmtree(final)
         os.replace(tmp, final)
+        fsync_dir(root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -257,3 +232,7 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
     if not root.is_dir():
         return []
     return sorted(p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file())
+
+
+# Written here before sb3_flocking.atomic, which every layer can use, held it.
+retire(__name__, {"atomic_write_text": "sb3_flocking.atomic:atomic_write_text"})

@@ -37,6 +37,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import ActionNoise
 
+from .atomic import atomic_write_text
 from .ddpg import build_model, flock_policy_kwargs
 from .modelspec import FlockModelSpec, check_device
 from .runfiles import (
@@ -50,7 +51,6 @@ from .runfiles import (
     TENSORBOARD_DIR,
     _vec_env_from_state,
     atomic_save_model,
-    atomic_write_text,
     list_checkpoints,
     load_replay_buffer,
     resume_state,
@@ -543,9 +543,10 @@ retire(__name__, {
     **{name: f"sb3_flocking.runfiles:{name}" for name in (
         "CHECKPOINT_DIR", "CONFIG_FILE", "EPISODES_FILE", "MODEL_FILE",
         "OLD_REPLAY_BUFFER_FILE", "REPLAY_BUFFER_FILE", "RESUME_STATE_FILE",
-        "SMALL_MODEL_EXCLUDES", "TENSORBOARD_DIR", "atomic_save_model", "atomic_write_text",
+        "SMALL_MODEL_EXCLUDES", "TENSORBOARD_DIR", "atomic_save_model",
         "list_checkpoints", "load_replay_buffer", "resume_state", "save_replay_buffer",
         "save_small_model", "write_checkpoint")},
     **{name: f"sb3_flocking.train_config:{name}" for name in (
         "NOISE_TYPES", "OPTIMIZERS", "RESUMABLE", "TrainConfig")},
+    "atomic_write_text": "sb3_flocking.atomic:atomic_write_text",
 })

@@ -155,3 +155,20 @@ def test_diverged_networks_are_reported_not_crashed(tmp_path):
     assert out.returncode != 0 and "Traceback" not in out.stderr
     last = out.stderr.strip().splitlines()[-1]
     assert "training diverged at step 200" in last and str(ckpt) in last
+
+
+def test_an_atomic_write_that_fails_leaves_the_file_as_it_was(tmp_path):
+    """A crash while a user's file is written (a law, a table, a GIF) leaves the old file
+    whole and no temporary beside it."""
+    from sb3_flocking.atomic import atomic_file, atomic_write_text
+
+    path = tmp_path / "law.json"
+    atomic_write_text(path, "the old law\n")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_file(path) as f:
+            f.write(b"half of the new")
+            raise KeyboardInterrupt
+    assert path.read_text() == "the old law\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["law.json"]
+    atomic_write_text(path, "the new law\n")
+    assert path.read_text() == "the new law\n" and oct(path.stat().st_mode & 0o777) != "0o600"

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_write_text
 from ..envs.registry import EPISODE_STEPS
 from ..settings import SWEEP, TRAIN
 from ..train_config import RESUMABLE, TrainConfig
@@ -339,8 +340,8 @@ def _demo(args: argparse.Namespace) -> int:
             f"evaluate it with the same command: {_demo_command(args, out)}")
         return 130
     table = _report(ev, format_table, versus_baseline)
-    (out / "evaluation.md").write_text(table + "\n")
-    (out / "evaluation.json").write_text(json.dumps(ev.to_dict(), indent=2) + "\n")
+    atomic_write_text(out / "evaluation.md", table + "\n")
+    atomic_write_text(out / "evaluation.json", json.dumps(ev.to_dict(), indent=2) + "\n")
     save_gif(frames, out / "episode.gif", fps=5)
     print(table)
     if not beats_baseline(ev):

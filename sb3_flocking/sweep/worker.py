@@ -210,7 +210,7 @@ def claim_out(out: Path, study_name: str, storage: str) -> None:
     """
     import json
 
-    from ..runfiles import atomic_write_text
+    from ..atomic import atomic_write_text
 
     mine = {"study": study_name, "storage": redact(storage_url(storage))}
     marker = out / OUT_STUDY_FILE

@@ -1,0 +1,63 @@
+"""Files written whole or not at all: a crash or an interrupt while one is written leaves the
+file that was there before (or none), never a torn one.
+
+Standard library only, so that every layer writes its files (a law, a table, a GIF, a run's
+``config.json``) this way.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO
+
+
+@contextmanager
+def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
+    """A binary file to write ``path`` through: written beside it under a temporary name,
+    synced to disk, and renamed onto ``path`` only when the block ends without an error
+    (the rename is atomic on POSIX and Windows within one file system)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; give it the usual mode
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_file`."""
+    with atomic_file(path) as f:
+        f.write(text.encode())
+
+
+def fsync_dir(folder: str | os.PathLike[str]) -> None:
+    """Sync a folder's entries to disk, so that a rename into it survives a power cut (POSIX;
+    elsewhere a folder cannot be opened, and this does nothing)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
