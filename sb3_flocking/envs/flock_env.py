@@ -92,7 +92,13 @@ class AESFlockEnv(gym.Env):
     Bezcioglu, Lennox and Arvin (ICARA 2021). Robots are linked to their lattice neighbours
     by springs of rest length ``spacing``; the spring force f_i (eq. 3) pushes robot i along
     its heading with gain ``alpha`` (eq. 1) and turns it with gain ``beta`` (eq. 2); ``k``
-    scales the springs. One step is one explicit Euler step of length ``dt``.
+    scales the springs. One step is one decision: the gains are held for
+    ``decision_interval`` time units (default: one physics step), integrated by
+    ``integrator`` in physics steps of ``dt``. The registered ids fix these
+    (:mod:`sb3_flocking.envs.registry`): ``-v0`` is the paper's set-up (the 4-neighbour
+    lattice, one explicit Euler step of dt = 1, the order criterion, 1000 steps);
+    ``-v1`` a flock that keeps its shape (the triangular lattice, Heun's method at dt = 0.25,
+    a decision every 10 time units, the shape criterion, ``reward="flocking"``, 100 steps).
 
     ## Action space
 
@@ -107,16 +113,14 @@ class AESFlockEnv(gym.Env):
     ``Box(-sqrt(N), sqrt(N), (3, rows, cols), float32)``: channels x, y and theta of robot i
     at its grid cell ``(i // cols, i % cols)``, each channel normalised over the robots to
     zero mean and unit population variance (std floored at 1e-8), as in the paper.
-    ``observation="relative"``: the same box and grid, but x and y are measured from the
-    swarm's centroid in units of ``spacing`` (clipped to +-sqrt(N)) and theta from the mean
-    heading, divided by pi; unlike z-scores these show how aligned and how stretched the
-    swarm is (docs/environment.md).
+    ``observation="relative"`` (the default with ``reward="flocking"``, so on v1): the same
+    box and grid, but x and y are measured from the swarm's centroid in units of ``spacing``
+    (clipped to +-sqrt(N)) and theta from the mean heading, divided by pi; unlike z-scores
+    these show how aligned and how stretched the swarm is (docs/environment.md).
     ``observation="order"``: ``Box(0, 1, (3,), float32)``, the swarm's order alone:
     ``[phi, min(mean_strain / 0.05, 4) / 4, psi]``, the polarisation and mean strain of the
     state and the alignment psi of the last step (``info``'s; 0 after reset, before any
-    gains). These are what the flocked criterion and ``reward="flocking"`` read, and a
-    feedback law of them alone (:mod:`sb3_flocking.feedback`) flocks more swarms than any
-    constant gains. A 1-D observation: :func:`~sb3_flocking.paper_ddpg` gives it an MLP.
+    gains). A 1-D observation: :func:`~sb3_flocking.paper_ddpg` gives it an MLP.
 
     ## Reward
 
@@ -126,9 +130,11 @@ class AESFlockEnv(gym.Env):
     alignment (eq. 4, 5), both of the state after the step. Its optimum switches the springs
     off, a swarm that never flocks (docs/results.md).
 
-    ``reward="flocking"``: ``min(1, phi / 0.95, 0.05 / strain) + flocked``, in [0, 2]: the
-    flocked criterion (polarisation phi >= 0.95 and mean strain <= 0.05) as a dense score,
-    plus 1 on each flocked step (docs/environment.md has the study that chose it).
+    ``reward="flocking"``: the flocked criterion as a dense score, plus 1 on each flocked
+    step, in [0, 2]. With ``criterion="order"``: ``min(1, phi / 0.95, 0.05 / strain) +
+    flocked``. With ``criterion="shape"`` (v1): the worst of the shape criterion's
+    conditions as a fraction of its threshold, clipped to [0, 1]
+    (:meth:`~sb3_flocking.criterion.FlockCriterion.progress`), plus ``flocked_shape``.
     ``reward_weights`` and ``force_metric`` then only affect ``info``.
 
     ## Starting state
@@ -140,32 +146,41 @@ class AESFlockEnv(gym.Env):
 
     ## Episode end
 
-    Truncated after ``max_episode_steps=1000`` (set at registration). Terminated, with
-    ``info["diverged"] = True``, a finite reward (``-w_F * 100``, or 0 with
-    ``reward="flocking"``) and a zero observation, if the state stops being finite.
+    Truncated by the registered ``TimeLimit``: 1000 steps on v0, 100 decisions (1000 time
+    units) on v1. Terminated, with ``info["diverged"] = True``, a zero observation and a
+    finite reward below every other (``-w_F * 100`` on v0's step; 0 with
+    ``reward="flocking"``), if the state stops being finite or its mean spring force passes
+    the divergence limit (100 on v0's step, 1e6 on any other).
 
     ## Info
 
     ``global_force``, ``alignment``, ``polarisation`` (|mean_i n_i|), ``mean_strain`` (mean
-    relative spring extension), ``flocked`` (polarisation >= 0.95 and mean strain <= 0.05),
-    ``diverged`` and ``time_to_flock`` (first step of the first run of 100 flocked steps, -1
-    until there is one).
+    relative spring extension), ``flocked`` (by the env's ``criterion``: ``"order"``,
+    polarisation >= 0.95 and mean strain <= 0.05; ``"shape"``, that and the sheet's shape:
+    its area, its smallest cell, the nearest neighbour and the centre's speed,
+    docs/physics.md), ``diverged``, ``time`` (simulated time units so far) and
+    ``time_to_flock``: in time units, the start of the first run of ``flock_hold`` flocked
+    time, -1 until there is one. Where the shape is tracked (``criterion="shape"``, or
+    ``track_shape=True``) also ``flocked_shape``, ``time_to_flock_shape`` and the shape's
+    metrics ``sheet_area``, ``min_cell_area``, ``nearest_neighbour`` and ``speed``.
 
     ## Arguments
 
-    Lengths, speeds, noise strengths and ``dt`` must be finite and at most 1e6 (far beyond
-    any physics; it keeps the float64 state from overflowing). A bad value raises
-    ``ValueError`` (``TypeError`` for a wrong type) that names the argument.
+    Either a :class:`~sb3_flocking.FlockConfig` as ``config`` or its fields as keyword
+    arguments, not both. Lengths, speeds, noise strengths and ``dt`` must be finite and at
+    most 1e6 (far beyond any physics; it keeps the float64 state from overflowing). A bad
+    value raises ``ValueError`` (``TypeError`` for a wrong type) that names the argument.
 
+    :param config: every argument below at once, validated.
     :param n_robots: swarm size N (paper: 25 or 100).
     :param grid_shape: ``(rows, cols)`` of the lattice and the observation; square by default.
-    :param neighbours: ``"lattice4"``, ``"lattice8"`` or ``"radius"`` (their links and rest
-        lengths: docs/physics.md, "Links").
+    :param neighbours: ``"lattice4"``, ``"lattice8"``, ``"triangular"`` (v1) or ``"radius"``
+        (their links and rest lengths: docs/physics.md, "Links").
     :param spacing: lattice spacing and spring rest length l_ij (paper: 0.2).
     :param sensing_radius: link radius for ``neighbours="radius"`` (default 1.5 * spacing).
     :param position_noise: std of the initial jitter.
     :param v0: self-propulsion speed (eq. 1).
-    :param dt: Euler step.
+    :param dt: the physics step.
     :param d_r: D_r, strength of the random force added to f_i (eq. 1, 2).
     :param d_theta: D_theta, heading noise (eq. 2).
     :param action_mode: ``"collective"`` (3 actions) or ``"individual"`` (3N actions).
@@ -179,9 +194,19 @@ class AESFlockEnv(gym.Env):
         over pi) or ``"order"`` (phi, strain, psi; see the observation space above).
         Default: the reward's, ``"paper"`` with ``reward="paper"`` and ``"relative"`` with
         ``"flocking"``.
+    :param integrator: ``"euler"`` (the paper's), ``"semi_implicit"`` or ``"heun"`` (v1).
+    :param decision_interval: time units the gains are held for, a whole number of physics
+        steps (default: one step of ``dt``; v1: 10).
+    :param criterion: ``"order"`` (the paper's) or ``"shape"`` (v1: a flock keeps its shape).
+    :param flock_hold: time a swarm must stay flocked for its run's start to be its
+        ``time_to_flock`` (default 100 time units).
+    :param spring_gain: how per-robot k act on the springs: ``"robot"`` (eq. 3, the paper's)
+        or ``"link"`` (v1: each link the mean of its robots' k, so that f_ij = -f_ji).
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a matplotlib
         window; without a display it warns that nothing is shown).
     :param render_size: frame width and height in pixels.
+    :param track_shape: also track the shape criterion under ``criterion="order"`` (its
+        verdict in ``info``); default: only under ``criterion="shape"``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
