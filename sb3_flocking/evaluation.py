@@ -214,7 +214,7 @@ def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = Non
 
 def evaluate_model(
     model: BaseAlgorithm,
-    episodes: int = 10,
+    episodes: int = EVAL.episodes,
     seed: int | None = None,
     episode_steps: int | None = None,
     baseline: bool = True,

@@ -164,6 +164,8 @@ class SweepDefaults:
     :param study_name: the study to create or join.
     :param heartbeat: seconds between a running trial's heartbeats; a trial silent for twice
         that is failed.
+    :param pruner: ``"median"`` (Optuna's MedianPruner: a trial below the median of earlier
+        ones at the same step stops) or ``"none"``.
     :param eval_seed: first seed of the sweep's evaluation episodes: held out from training
         (which uses small seeds) and apart from ``sb3-flocking evaluate``'s range
         (:data:`EVAL`), so that the chosen parameters can then be checked on seeds that the
@@ -179,6 +181,7 @@ class SweepDefaults:
     storage_env: str = "SB3_FLOCKING_SWEEP_STORAGE"
     study_name: str = "sb3-flocking"
     heartbeat: int = 60
+    pruner: str = "median"
     eval_seed: int = 1_100_000
 
     @property

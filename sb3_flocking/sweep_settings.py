@@ -117,9 +117,11 @@ class SweepSettings:
         if self.tune_noise and self.train.noise == "none":
             raise SweepError("tune_noise needs noise 'ou' or 'normal', not 'none'")
         last = self.eval_seed + max(self.eval_episodes, self.prune_episodes) - 1
-        if self.eval_seed <= self.train.seed <= last:
+        first_train, last_train = self.train.seed, self.train.seed + self.train.n_envs - 1
+        if first_train <= last and self.eval_seed <= last_train:  # sub-env i: seed + i
             raise SweepError(f"evaluation seeds {self.eval_seed}..{last} include the training "
-                             f"seed={self.train.seed}; choose another seed")
+                             f"seed={self.train.seed} or a sub-env's ({first_train}.."
+                             f"{last_train}); choose another seed")
 
     @property
     def reward(self) -> str:

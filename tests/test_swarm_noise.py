@@ -141,3 +141,11 @@ def test_pink_noise_is_seeded_by_the_model_and_refills_past_its_horizon() -> Non
     assert np.array_equal(draws(0), draws(0))
     assert not np.array_equal(draws(0), draws(1))
     assert not np.array_equal(draws(0)[:, 0], draws(0)[:, 1])  # a series per swarm
+
+
+def test_pink_noise_on_one_step_episodes_names_episode_steps() -> None:
+    from sb3_flocking.noise import make_action_noise
+
+    with pytest.raises(ValueError, match=r"pink noise needs episodes of at least 2 steps \(its "
+                                         r"horizon is episode_steps\), got episode_steps=1"):
+        make_action_noise("pink", 3, horizon=1)

@@ -160,6 +160,9 @@ def test_evaluation_episodes_default_to_the_trials_own() -> None:
 def test_settings_are_checked() -> None:
     with pytest.raises(SweepError, match="training seed"):
         tiny(seed=SWEEP_SEED_BASE + 1)
+    with pytest.raises(SweepError, match=r"or a sub-env's \(1099998..1100001\)"):
+        tiny(seed=SWEEP_SEED_BASE - 2, n_envs=4)  # its sub-envs reach the evaluation seeds
+    tiny(seed=SWEEP_SEED_BASE - 4, n_envs=4)
     with pytest.raises(SweepError, match="evals=4 cannot exceed total_steps=3"):
         tiny(total_steps=3, evals=4)
     with pytest.raises(SweepError, match="prune_episodes must be an int >= 1, got 0"):

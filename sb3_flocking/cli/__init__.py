@@ -73,9 +73,9 @@ def _add_sweep_parser(sub: Any) -> None:
     defaults = SweepSettings()
     opts.add_options(w, own, {o.field: str(getattr(defaults, o.field)) for o in own
                               if o.kind != "bool" and o.field != "eval_episode_steps"})
-    w.add_argument("--pruner", choices=("median", "none"), default="median",
+    w.add_argument("--pruner", choices=("median", "none"), default=SWEEP.pruner,
                    help="median: stop trials below the median of earlier ones at the same "
-                   "step (default median)")
+                   f"step (default {SWEEP.pruner})")
     w.add_argument("--sampler-seed", type=opts.NONNEG, default=None,
                    help="TPE sampler seed (one worker: a reproducible sweep)")
     w.add_argument("--heartbeat", type=opts.POS, default=SWEEP.heartbeat,

@@ -171,7 +171,7 @@ def open_study(
     storage: str,
     study_name: str = DEFAULT_STUDY_NAME,
     settings: SweepSettings | None = None,
-    pruner: str | optuna.pruners.BasePruner = "median",
+    pruner: str | optuna.pruners.BasePruner = SWEEP.pruner,
     sampler_seed: int | None = None,
     heartbeat: int = DEFAULT_HEARTBEAT,
 ) -> optuna.Study:

@@ -23,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from ..ddpg import build_model
 from ..runfiles import atomic_save_model
+from ..settings import SWEEP
 from ..training import prepare_run_dir
 from .scoring import Score, score_model
 from ..sweep_settings import SweepError, SweepSettings, suggest_params, sweep_integer
@@ -128,9 +129,9 @@ def run_sweep(
     settings: SweepSettings,
     storage: str = DEFAULT_STORAGE,
     study_name: str = DEFAULT_STUDY_NAME,
-    n_trials: int = 20,
+    n_trials: int = SWEEP.n_trials,
     timeout: float | None = None,
-    pruner: str | optuna.pruners.BasePruner = "median",
+    pruner: str | optuna.pruners.BasePruner = SWEEP.pruner,
     sampler_seed: int | None = None,
     heartbeat: int = DEFAULT_HEARTBEAT,
     out: str | os.PathLike[str] | None = None,
