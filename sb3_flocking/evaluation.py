@@ -250,24 +250,34 @@ def evaluate_model(
 
 
 def format_table(ev: Evaluation) -> str:
-    """A markdown table: mean +- std of each metric, policy beside baseline."""
+    """A markdown table: mean +- std of each metric (a fraction with its 95 % interval),
+    policy beside baseline; times in time units. Under the shape criterion (v1) the flocked
+    rows are its verdict, and its own rows are not repeated."""
     pol = summarise(ev.policy)
     base = summarise(ev.baseline) if ev.baseline else None
     c = ev.spec.config
+    length = (f"{ev.episode_steps} steps" if c.time_per_step == 1 else
+              f"{ev.episode_steps} decisions of {c.time_per_step:g} time units "
+              f"({ev.episode_steps * c.time_per_step:g} time units)")
     head = (
         f"N={c.n_robots}, {c.action_mode}, {len(ev.seeds)} "
-        f"episode{'s' if len(ev.seeds) != 1 else ''} of {ev.episode_steps} "
-        f"steps, seeds {ev.seeds[0]}..{ev.seeds[-1]}"
+        f"episode{'s' if len(ev.seeds) != 1 else ''} of {length}, "
+        f"seeds {ev.seeds[0]}..{ev.seeds[-1]}"
     )
     cols = ["metric", "policy"] + (["baseline (mid gains)"] if base else [])
     rows = [cols, ["---"] * len(cols)]
+    shape = c.criterion == "shape"  # then "flocked" is the shape criterion's verdict
     for key, label in METRICS:
         if key not in pol:  # the shape criterion, where it was not tracked
             continue
-        if key == "flocked":
-            row = [f"{label} (95% interval)", _fmt_fraction(ev.policy)]
+        if shape and key in ("time_to_flock_shape", "flocked_shape"):
+            continue  # the rows above already are the shape criterion's
+        if key in ("flocked", "flocked_shape"):  # a fraction: with its 95 % interval
+            label = (f"{label} ({'shape criterion; ' if shape else ''}95% interval)"
+                     if key == "flocked" else label.replace(")", "; 95% interval)"))
+            row = [label, _fmt_fraction(ev.policy, key)]
             if base:
-                row.append(_fmt_fraction(ev.baseline))
+                row.append(_fmt_fraction(ev.baseline, key))
         else:
             row = [label, _fmt(pol[key])]
             if base:
@@ -332,11 +342,12 @@ def versus_baseline(ev: Evaluation, who: str = "the policy") -> str:
     return f"verdict: {who} {verdict} the mid-gain baseline ({why})"
 
 
-def _fmt_fraction(episodes: Sequence[EpisodeResult]) -> str:
-    """``0.65 [0.43, 0.82]``: the flocked fraction and its 95 % Wilson interval."""
+def _fmt_fraction(episodes: Sequence[EpisodeResult], key: str = "flocked") -> str:
+    """``0.65 [0.43, 0.82]``: the flocked fraction (``key``: ``"flocked"``, or the shape
+    criterion's ``"flocked_shape"``) and its 95 % Wilson interval."""
     if not episodes:
         return "n/a"
-    k = sum(e.flocked for e in episodes)
+    k = sum(bool(getattr(e, key)) for e in episodes)
     lo, hi = wilson_interval(k, len(episodes))
     return f"{k / len(episodes):.2f} [{lo:.2f}, {hi:.2f}]"
 

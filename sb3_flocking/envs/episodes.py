@@ -24,9 +24,9 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("final_global_force", "final global force"),
     ("final_alignment", "final alignment"),
     ("final_polarisation", "final polarisation"),
-    ("time_to_flock", "time to flock (flocked episodes)"),
+    ("time_to_flock", "time to flock, time units (flocked episodes)"),
     ("flocked", "flocked fraction"),
-    ("time_to_flock_shape", "time to flock, shape criterion (flocked episodes)"),
+    ("time_to_flock_shape", "time to flock, shape criterion, time units (flocked episodes)"),
     ("flocked_shape", "flocked fraction, shape criterion (a real flock)"),
 )
 
