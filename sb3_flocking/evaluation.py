@@ -380,6 +380,60 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: in
     return path
 
 
+def strip_frames(frames: Sequence[np.ndarray], time_per_step: float,
+                 times: Sequence[float] | None = None, count: int = 6) -> list[int]:
+    """Which of an episode's frames (one per step, from its start) a strip shows: those at
+    ``times`` (simulated time units, each rounded to a step and held to the episode), or
+    ``count`` evenly spaced from the first frame to the last.
+
+    :raises ValueError: for no frames, or a negative or non-finite time.
+    """
+    if not frames:
+        raise ValueError("no frames to choose from")
+    last = len(frames) - 1
+    if times is None:
+        return [round(i * last / max(1, count - 1)) for i in range(count)]
+    picks = []
+    for t in times:
+        if not (math.isfinite(t) and t >= 0):
+            raise ValueError(f"strip times must be finite times >= 0, got {t!r}")
+        picks.append(min(last, round(t / time_per_step)))
+    return picks
+
+
+def save_strip(frames: Sequence[np.ndarray], picks: Sequence[int],
+               path: str | os.PathLike[str], columns: int = 3, gap: int = 6) -> Path:
+    """Write the frames ``picks`` as one PNG, in rows of ``columns`` frames (white ``gap``
+    pixels between; a short last row padded white): a frame strip of an episode, each frame
+    captioned by the env with its time and order. Rows of three keep six 320-pixel frames
+    within the docs' column.
+
+    :raises ValueError: for no picks, or a ``path`` that does not end in ``.png``.
+    """
+    from PIL import Image
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"a strip's file name must end in .png, got {str(path)!r}")
+    if not picks:
+        raise ValueError("no frames to put in the strip")
+    columns = integer("columns", columns, 1)
+    tiles = [np.asarray(frames[i], dtype=np.uint8) for i in picks]
+    blank = np.full_like(tiles[0], 255)
+    tiles += [blank] * (-len(tiles) % columns if len(tiles) > columns else 0)
+
+    def joined(parts: list[np.ndarray], axis: int) -> np.ndarray:
+        shape = list(parts[0].shape)
+        shape[axis] = gap
+        spacer = np.full(shape, 255, np.uint8)
+        return np.concatenate([x for part in parts for x in (part, spacer)][:-1], axis=axis)
+
+    rows = [joined(tiles[i:i + columns], 1) for i in range(0, len(tiles), columns)]
+    with atomic_file(path) as f:
+        Image.fromarray(joined(rows, 0)).save(f, format="PNG")
+    return path
+
+
 def plot_learning_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str]) -> Path:
     """Figure 3 (a)-(c) of a run: return, mean global force and Q-value per episode."""
     import matplotlib

@@ -702,3 +702,37 @@ def test_simulate_steps_is_the_former_name_of_episode_steps(capsys) -> None:
     assert "--steps is deprecated; use --episode-steps" in err
     steps = [line.split()[0] for line in out.splitlines()[2:] if line.split()[0].isdigit()]
     assert steps == ["1", "2"]
+
+
+def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> None:
+    """--strip: the swarm of the first episode at a few times, side by side; the GIF beside
+    it keeps its own --frame-every."""
+    from PIL import Image
+
+    from sb3_flocking.evaluation import strip_frames
+
+    model, strip, gif = str(trained / "model.zip"), tmp_path / "s.png", tmp_path / "s.gif"
+    rc, _, err = run_cli(["evaluate", model, "--episodes", "1", "--episode-steps", "30",
+                          "--no-baseline", "--strip", str(strip), "--strip-times", "0", "12",
+                          "500", "--gif", str(gif), "--frame-every", "3"], capsys)
+    assert rc == 0, err
+    assert "strip: " in err and "t = 0, 12, 29" in err  # held to the episode's last frame
+    with Image.open(strip) as im:
+        width, height = im.size
+    with Image.open(gif) as im:
+        assert im.n_frames == 10 and im.size[1] == height  # frames 0, 3, ..., 27
+        assert width == 3 * im.size[0] + 2 * 6  # one row of three
+        frame = im.size[0]
+    six = tmp_path / "six.png"
+    rc, _, err = run_cli(["evaluate", model, "--episodes", "1", "--episode-steps", "30",
+                          "--no-baseline", "--strip", str(six)], capsys)
+    assert rc == 0, err
+    with Image.open(six) as im:  # two rows of three
+        assert im.size == (3 * frame + 2 * 6, 2 * frame + 6)
+    assert strip_frames([0] * 30, 1.0) == [0, 6, 12, 17, 23, 29]  # six, start to end
+    assert strip_frames([0] * 101, 10.0, [0, 95, 2000]) == [0, 10, 100]
+    for words, said in ((["--strip", str(tmp_path / "s.gif")], "must end in .png"),
+                        (["--strip-times", "10"], "--strip-times needs --strip OUT.png"),
+                        (["--strip", str(strip), "--strip-times", "-5"], "must be >= 0")):
+        rc, _, err = run_cli(["evaluate", model, *words], capsys)
+        assert_one_line_error(rc, err, said)

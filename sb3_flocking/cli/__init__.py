@@ -152,6 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
     e.add_argument("--frame-every", type=opts.POS, default=5,
                    help="GIF: one frame every this many steps (default 5)")
+    e.add_argument("--strip", metavar="OUT.png",
+                   help="a frame strip of the policy's first episode: the swarm at a few "
+                   "times, in rows of three")
+    e.add_argument("--strip-times", metavar="T", type=opts.finite_float, nargs="+",
+                   help="the strip's times in time units (default: six from the start to "
+                   "the end of the episode)")
     e.add_argument("--no-baseline", action="store_true",
                    help="leave out the constant mid-gain baseline")
     e.add_argument("--device", default="cpu", help="torch device (default cpu)")

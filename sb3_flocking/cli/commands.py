@@ -213,7 +213,14 @@ def _report_run(result: Any, config: TrainConfig) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from ..evaluation import evaluate_model, format_table, save_gif, versus_baseline
+    from ..evaluation import (
+        evaluate_model,
+        format_table,
+        save_gif,
+        save_strip,
+        strip_frames,
+        versus_baseline,
+    )
     from ..modelspec import FlockModelSpec, check_model_matches, load_flock_model
 
     torch.set_num_threads(1)
@@ -221,6 +228,15 @@ def _evaluate(args: argparse.Namespace) -> int:
         if Path(args.gif).suffix.lower() != ".gif":
             raise CLIError(f"--gif {args.gif}: the file must end in .gif (it is written as a GIF)")
         _check_writable_file(args.gif, "--gif")
+    if args.strip is not None:
+        if Path(args.strip).suffix.lower() != ".png":
+            raise CLIError(f"--strip {args.strip}: the file must end in .png (it is written as "
+                           "a PNG)")
+        _check_writable_file(args.strip, "--strip")
+    elif args.strip_times is not None:
+        raise CLIError("--strip-times needs --strip OUT.png")
+    if args.strip_times is not None and min(args.strip_times) < 0:
+        raise CLIError(f"--strip-times: each time must be >= 0, got {min(args.strip_times):g}")
     model = load_flock_model(args.model, device=args.device)
     spec = FlockModelSpec.from_model(model)
     if spec.inferred:
@@ -231,18 +247,28 @@ def _evaluate(args: argparse.Namespace) -> int:
         )
     check_model_matches(spec, n_robots=args.robots, action_mode=args.mode,
                         model_name=str(args.model))
-    frames: list[np.ndarray] | None = [] if args.gif is not None else None
+    render = args.gif is not None or args.strip is not None
+    frames: list[np.ndarray] | None = [] if render else None
+    # A strip picks its frames from every step; the GIF then keeps every --frame-every-th.
+    every = 1 if args.strip is not None else args.frame_every
     ev = evaluate_model(
         model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
-        baseline=not args.no_baseline, frames=frames, frame_every=args.frame_every,
+        baseline=not args.no_baseline, frames=frames, frame_every=every,
     )
     if args.json:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
         print(_report(ev, format_table, versus_baseline))
-    if frames is not None:
-        save_gif(frames, args.gif)
-        print(f"gif: {args.gif} ({len(frames)} frames)", file=sys.stderr)
+    if frames is not None and args.gif is not None:
+        kept = frames[::args.frame_every] if every == 1 else frames
+        save_gif(kept, args.gif)
+        print(f"gif: {args.gif} ({len(kept)} frames)", file=sys.stderr)
+    if frames is not None and args.strip is not None:
+        dt = spec.config.time_per_step
+        picks = strip_frames(frames, dt, args.strip_times)
+        save_strip(frames, picks, args.strip)
+        print(f"strip: {args.strip} (seed {ev.seeds[0]}, t = "
+              f"{', '.join(f'{i * dt:g}' for i in picks)})", file=sys.stderr)
     return 0
 
 
