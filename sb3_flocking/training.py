@@ -290,6 +290,10 @@ def _notes(config: TrainConfig, log: Callable[[str], None]) -> None:
                f"the paper and the registered envs use {registered})" if env_id else
                f"the paper's 1000 time units are {registered} steps of this env)")
         )
+    if config.total_steps % config.n_envs:
+        end = -(-config.total_steps // config.n_envs) * config.n_envs
+        log(f"note: the {config.n_envs} swarms step together, so the run ends at {end} steps, "
+            f"the first multiple of n_envs={config.n_envs} from total_steps={config.total_steps}")
     if config.total_steps <= config.learning_starts:
         log(
             f"warning: total_steps={config.total_steps} is not more than learning_starts="

@@ -736,3 +736,15 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
                         (["--strip", str(strip), "--strip-times", "-5"], "must be >= 0")):
         rc, _, err = run_cli(["evaluate", model, *words], capsys)
         assert_one_line_error(rc, err, said)
+
+
+def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
+    """An option that changes the --env id's task is said, as is a length that n_envs rounds."""
+    rc, _, err = run_cli(["train", "--env", "AESFlock100-v1", "--robots", "25", "--steps", "10",
+                          "--learning-starts", "5", "--no-imitation", "--out",
+                          str(tmp_path / "r"), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert ("note: --robots 25 changes AESFlock100-v1 (100 robots): the run trains on "
+            "AESFlock-v1") in err
+    assert ("the 4 swarms step together, so the run ends at 12 steps, the first multiple of "
+            "--n-envs 4 from --steps 10") in err

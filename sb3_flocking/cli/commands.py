@@ -157,6 +157,16 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         config = opts.with_options(base_config(args.env), given)
     except ValueError as e:
         raise CLIError(opts.option_names(str(e))) from None
+    if args.env is not None:  # the options given change the id's task: say so
+        from ..envs.registry import env_kwargs, registered_id
+
+        task = env_kwargs(args.env)
+        for field, flag, what in (("n_robots", "--robots", "{} robots"),
+                                  ("action_mode", "--mode", "the {} mode")):
+            if field in given and given[field] != task[field]:
+                now = registered_id(config.env) or "a task of no registered id"
+                _say(f"note: {flag} {given[field]} changes {args.env} "
+                     f"({what.format(task[field])}): the run trains on {now}")
     _check_device(config.device)
     return config, Path(args.out), False
 
