@@ -457,9 +457,11 @@ def plot_learning_curve(csv_path: str | os.PathLike[str], png_path: str | os.Pat
         ax.grid(alpha=0.3)
     fig.tight_layout()
     png_path = Path(png_path)
-    with atomic_file(png_path) as f:
-        fig.savefig(f, dpi=100, format="png")
-    plt.close(fig)
+    try:  # the format of the file's name (.png, .pdf, .svg, ...), written whole
+        with atomic_file(png_path) as f:
+            fig.savefig(f, dpi=100, format=png_path.suffix[1:].lower() or "png")
+    finally:
+        plt.close(fig)
     return png_path
 
 

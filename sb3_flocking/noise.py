@@ -21,7 +21,7 @@ from stable_baselines3.common.noise import (
 from .recipes import SWARM_NOISES
 from .settings import TRAIN
 from .train_config import NOISE_TYPES, check_noise_robot_sigma
-from .validation import choice
+from .validation import choice, integer
 from .validation import finite as _finite
 
 NoiseType = Literal["ou", "normal", "swarm", "pink", "none"]
@@ -61,10 +61,10 @@ class SwarmActionNoise(ActionNoise):
         self.sigma = _finite("noise_sigma", sigma, non_negative=True)
         self.robot_sigma = _finite("noise_robot_sigma", robot_sigma, non_negative=True)
         self.colour = _finite("colour", colour, non_negative=True)
-        if not isinstance(horizon, int) or isinstance(horizon, bool) or horizon < 2:
-            raise ValueError("pink noise needs episodes of at least 2 steps (its horizon is "
-                             f"episode_steps), got episode_steps={horizon!r}")
-        self.horizon = horizon
+        self.horizon = integer("horizon", horizon, 1)
+        if self.colour > 0 and self.horizon < 2:
+            raise ValueError("pink noise needs a horizon of at least 2 steps (the episode "
+                             f"length, episode_steps), got horizon={horizon!r}")
         self._series = np.zeros((3, 0))
         self._next = 0
         super().__init__()

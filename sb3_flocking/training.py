@@ -257,7 +257,9 @@ def check_restartable(run_dir: Path, config: TrainConfig) -> None:
         found = f"{MODEL_FILE}, a finished run"
     else:
         last = last_csv_timesteps(run_dir / EPISODES_FILE)
-        first = config.checkpoint_every
+        # The run's own setting (resume may change it): where its first checkpoint fell.
+        saved = run_dir / CONFIG_FILE
+        first = (load_run_config(run_dir) if saved.is_file() else config).checkpoint_every
         if not (first > 0 and last > first):
             return
         found = f"{EPISODES_FILE} up to step {last}, past the first checkpoint at {first}"

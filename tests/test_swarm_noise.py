@@ -144,8 +144,12 @@ def test_pink_noise_is_seeded_by_the_model_and_refills_past_its_horizon() -> Non
 
 
 def test_pink_noise_on_one_step_episodes_names_episode_steps() -> None:
-    from sb3_flocking.noise import make_action_noise
+    import numpy as np
 
-    with pytest.raises(ValueError, match=r"pink noise needs episodes of at least 2 steps \(its "
-                                         r"horizon is episode_steps\), got episode_steps=1"):
+    from sb3_flocking.noise import SwarmActionNoise, make_action_noise
+
+    with pytest.raises(ValueError, match=r"pink noise needs a horizon of at least 2 steps \(the "
+                                         r"episode length, episode_steps\), got horizon=1"):
         make_action_noise("pink", 3, horizon=1)
+    assert make_action_noise("swarm", 3, horizon=1) is not None  # white: no horizon needed
+    assert SwarmActionNoise(3, 0.2, horizon=np.int64(100)).horizon == 100

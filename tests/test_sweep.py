@@ -28,6 +28,7 @@ from optuna.trial import TrialState  # noqa: E402
 from sb3_flocking import cli  # noqa: E402
 from sb3_flocking.train_config import TrainConfig  # noqa: E402
 from sb3_flocking.envs.episodes import EpisodeResult
+from sb3_flocking.sweep.storage import SCORE_VERSION
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
     SETTINGS_ATTR,
@@ -43,6 +44,7 @@ from sb3_flocking.sweep import (  # noqa: E402
     trials_table,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 PG_URL_ENV = "SB3_FLOCKING_TEST_PG_URL"
 PG_URL = os.environ.get(PG_URL_ENV)
 needs_pg = pytest.mark.skipif(
@@ -119,7 +121,8 @@ def test_score_parts() -> None:
 # ---------------------------------------------------------------------------- settings
 
 
-def test_a_trial_trains_as_one_learn_call(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("n_envs", "checks"), [(1, [30, 60]), (4, [32, 60])])
+def test_a_trial_trains_as_one_learn_call(n_envs: int, checks: list[int], tmp_path: Path) -> None:
     """The trial's judgements for pruning leave its training as it is: the model is the one
     that a single ``learn`` of its TrainConfig makes (what ``sb3-flocking train`` runs), so
     the noise is not reset at each judgement."""
@@ -128,12 +131,12 @@ def test_a_trial_trains_as_one_learn_call(tmp_path: Path) -> None:
     from sb3_flocking.ddpg import build_model
     from sb3_flocking.sweep import train_and_score
 
-    settings = tiny(evals=3, total_steps=90, noise="ou")
+    settings = tiny(evals=3, total_steps=90, noise="ou", n_envs=n_envs)
     params = {"w_force": 12.0, "w_align": 2.0, "w_action": 1.5}
     reported: list[int] = []
     saved = tmp_path / "trial"
     train_and_score(settings, params, lambda score, step: reported.append(step), saved)
-    assert reported == [30, 60]
+    assert reported == checks  # at multiples of n_envs: the swarms step together
     alone = build_model(settings.train_config(params))
     alone.learn(settings.train.total_steps, progress_bar=False)
     from stable_baselines3 import DDPG
@@ -207,7 +210,7 @@ def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path
             "total_steps", "episode_steps", "learning_starts", "buffer_size",
             "checkpoint_every")}))
     assert v1.train.imitation  # today's collective recipe imitates
-    stored = {**v1.to_dict(), "heartbeat": DEFAULT_HEARTBEAT}
+    stored = {**v1.to_dict(), "heartbeat": DEFAULT_HEARTBEAT, "score": SCORE_VERSION}
     for name in ("imitation", "fold_repair"):
         del stored["train"][name]
     open_study(db, "v1").set_user_attr(SETTINGS_ATTR, stored)
@@ -217,6 +220,16 @@ def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path
     assert open_study(db, "v1", old).study_name == "v1"  # the study's own settings join
     assert optuna.load_study(study_name="v1", storage=storage_url(db)).user_attrs[
         SETTINGS_ATTR] == stored  # and what it stored is left as it was
+    # A v1 study scored before the speed term read time units: its scores would not compare.
+    open_study(db, "v1-old").set_user_attr(SETTINGS_ATTR, {
+        k: v for k, v in stored.items() if k != "score"})
+    with pytest.raises(SweepError, match=r"study 'v1-old' was scored by an earlier version, "
+                       r"whose speed term mixed time units and decisions"):
+        open_study(db, "v1-old", old)
+    # On v0 (a step is a time unit) the score is the same: its old studies join.
+    open_study(db, "v0-old").set_user_attr(SETTINGS_ATTR, {**TINY.to_dict(),
+                                                           "heartbeat": DEFAULT_HEARTBEAT})
+    assert open_study(db, "v0-old", TINY).study_name == "v0-old"
     # A newer version's field, which this one cannot read: the sweep's own error, named.
     newer = {**stored, "train": {**stored["train"], "new_thing": 1}}
     open_study(db, "newer").set_user_attr(SETTINGS_ATTR, newer)
@@ -232,7 +245,7 @@ def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:
     with pytest.raises(SweepError, match=r"other settings \(train.total_steps=60 there, 80 here\)"):
         run_sweep(other, storage=db, study_name="s", n_trials=1)
     stored = optuna.load_study(study_name="s", storage=storage_url(db)).user_attrs[SETTINGS_ATTR]
-    assert stored == {**TINY.to_dict(), "heartbeat": DEFAULT_HEARTBEAT}
+    assert stored == {**TINY.to_dict(), "heartbeat": DEFAULT_HEARTBEAT, "score": SCORE_VERSION}
     with pytest.raises(SweepError, match=r"heartbeat=60 there, 1 here"):
         run_sweep(TINY, storage=db, study_name="s", n_trials=1, heartbeat=1)
 
@@ -551,10 +564,34 @@ def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
     with pytest.raises(SweepError, match=r"out .*models holds the trial models of another "
                        r"study .*'study': 'a'.*; choose another out for study 'b'"):
         claim_out(out, "b", str(tmp_path / "s.db"))
+    # The same storage however it is spelled: a relative path, a driver of its own.
+    from sb3_flocking.sweep.worker import storage_identity
+
+    (tmp_path / "rel").mkdir()
+    os.chdir(tmp_path / "rel")
+    try:
+        claim_out(out, "a", "../s.db")
+    finally:
+        os.chdir(ROOT)
+    assert storage_identity("postgresql+psycopg2://u:pw@h/db") == storage_identity(
+        "postgresql://u:pw@h/db") == "postgresql://u:***@h/db"
     unnamed = tmp_path / "old"
     (unnamed / "trial-0000").mkdir(parents=True)
     with pytest.raises(SweepError, match="holds trial models of a study that it does not name"):
         claim_out(unnamed, "a", str(tmp_path / "s.db"))
+
+    class Trial:  # an earlier version's study saved its models there: adopted
+        user_attrs = {"model": str(unnamed / "trial-0000" / "model.zip")}
+
+    class Study:
+        trials = [Trial()]
+
+    claim_out(unnamed, "a", str(tmp_path / "s.db"), Study())
+    assert (unnamed / "study.json").is_file()
+    Study.trials = []
+    (tmp_path / "other" / "trial-0003").mkdir(parents=True)
+    with pytest.raises(SweepError, match="that study 'a' did not save there"):
+        claim_out(tmp_path / "other", "a", str(tmp_path / "s.db"), Study())
 
 
 def test_an_out_that_cannot_be_written_is_refused_before_any_trial(

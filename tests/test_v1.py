@@ -420,7 +420,7 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
 def test_no_reward_is_below_the_diverged_one_on_v1_physics() -> None:
     """A learner is never paid to blow the swarm up: on v1's step (whose divergence limit is
     DIVERGED_FORCE_V1), the paper's reward of a swarm that has not diverged stays above the
-    diverged reward, and so does it with a negative w_F; v0's stays the paper's -w_F * 100."""
+    diverged reward, with a negative w_F too; v0's stays the paper's -w_F * 100, to the bit."""
     from sb3_flocking.envs.core import DIVERGED_FORCE, DIVERGED_FORCE_V1, diverged_reward
 
     config = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "reward": "paper"})
@@ -432,5 +432,7 @@ def test_no_reward_is_below_the_diverged_one_on_v1_physics() -> None:
     assert min(rewards) < diverged_reward(config)  # below v0's floor: the old bug
     assert min(rewards) > floor
     assert diverged_reward(FlockConfig()) == -10.0 * DIVERGED_FORCE
-    negative = FlockConfig(reward_weights=(-10.0, 1.0))
-    assert diverged_reward(negative) == -10.0 * DIVERGED_FORCE
+    negative = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "reward": "paper",
+                              "reward_weights": (-10.0, 1.0)})
+    assert diverged_reward(negative, DIVERGED_FORCE_V1) == floor
+    assert diverged_reward(FlockConfig(reward_weights=(-10.0, 1.0))) == 10.0 * DIVERGED_FORCE

@@ -29,14 +29,15 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 def diverged_reward(config: FlockConfig, force_limit: float = DIVERGED_FORCE) -> float:
     """The reward of a step whose swarm diverged (not finite, or its mean spring force past
-    ``force_limit``), below every reward of a swarm that did not: the paper's for a force of
-    100 on v0's step; on any other step, whose limit is DIVERGED_FORCE_V1, the paper's at
-    that force with the worst alignment term; the lowest flocking score, 0."""
+    ``force_limit``): the paper's for a force of 100 on v0's step (as the paper's reproduction
+    has it, whatever the sign of w_F); on any other step, whose limit is DIVERGED_FORCE_V1,
+    below every reward of a swarm that did not diverge: the paper's at that force with the
+    worst alignment term, for either sign of the weights; the lowest flocking score, 0."""
     if config.reward != "paper":
         return 0.0
     w_f, w_psi = config.reward_weights
-    if force_limit == DIVERGED_FORCE:  # v0, to the bit
-        return -abs(w_f) * DIVERGED_FORCE
+    if force_limit == DIVERGED_FORCE:  # v0's step, to the bit (the paper's -w_F * 100)
+        return -w_f * DIVERGED_FORCE
     return -(abs(w_f) * force_limit + abs(w_psi))
 
 

@@ -148,9 +148,10 @@ class AESFlockEnv(gym.Env):
 
     Truncated by the registered ``TimeLimit``: 1000 steps on v0, 100 decisions (1000 time
     units) on v1. Terminated, with ``info["diverged"] = True``, a zero observation and a
-    finite reward below every other (``-w_F * 100`` on v0's step; 0 with
-    ``reward="flocking"``), if the state stops being finite or its mean spring force passes
-    the divergence limit (100 on v0's step, 1e6 on any other).
+    finite reward (the paper's ``-w_F * 100`` on v0's step; on any other step one below every
+    reward of a swarm that did not diverge; 0 with ``reward="flocking"``), if the state stops
+    being finite or its mean spring force passes the divergence limit (100 on v0's step, 1e6
+    on any other).
 
     ## Info
 

@@ -62,8 +62,9 @@ def registered_id(config: Any) -> str | None:
     their strengths belongs to the id of its physics, swarm and mode (a ``-v0`` id: the
     paper's physics, :data:`V0_PHYSICS`)."""
     for env_id, kw in ENV_KWARGS.items():
+        task = {k: v for k, v in kw.items() if k != "reward"}  # the reward is not the task
         physics = {} if env_id in V1_IDS else V0_PHYSICS
-        if all(getattr(config, k) == v for k, v in {**kw, **physics}.items()):
+        if all(getattr(config, k) == v for k, v in {**task, **physics}.items()):
             return env_id
     return None
 

@@ -203,13 +203,25 @@ def open_study(
     return study
 
 
+#: The version of the score a study's trials are ranked by (stored with its settings): 2
+#: since the speed term reads a time to flock against the episode's time, not its steps.
+SCORE_VERSION = 2
+
+
 def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int) -> None:
     # The heartbeat too: a worker with a shorter one would fail the healthy trials of others.
-    mine = {**settings.to_dict(), "heartbeat": int(heartbeat)}
+    mine = {**settings.to_dict(), "heartbeat": int(heartbeat), "score": SCORE_VERSION}
     theirs = study.user_attrs.get(SETTINGS_ATTR)
     if theirs is None:
         study.set_user_attr(SETTINGS_ATTR, mine)
         return
+    if theirs.get("score", 1) != SCORE_VERSION and settings.train.env.time_per_step != 1:
+        # Version 1 read a v1 trial's time to flock (time units) against its length in
+        # decisions: its scores and this version's are on other scales.
+        raise SweepError(
+            f"study {study.study_name!r} was scored by an earlier version, whose speed term "
+            "mixed time units and decisions on this env; its trials and new ones would not "
+            "compare: choose another study_name")
     # Read the stored settings as this version reads them: a field added since (imitation,
     # say) is what that study ran, not a difference that no worker could match.
     try:
@@ -218,7 +230,7 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
         raise SweepError(f"study {study.study_name!r} holds settings that this version cannot "
                          f"read ({e}); join it with the version that started it or choose "
                          "another study_name") from None
-    theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat")}
+    theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat"), "score": SCORE_VERSION}
     ours, other = _flat(mine), _flat(theirs)
     diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()
             if other.get(k) != v]

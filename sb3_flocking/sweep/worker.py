@@ -17,7 +17,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -68,9 +68,10 @@ def train_and_score(
             report(score_model(model, settings.prune_episodes, settings).value,
                    int(model.num_timesteps))
 
-        steps = [settings.train.total_steps * k // settings.evals
-                 for k in range(1, settings.evals)]
-        callback = _JudgeAt(steps, judge)
+        n = settings.train.n_envs  # the swarms step together: a check at a multiple of n
+        steps = sorted({-(-settings.train.total_steps * k // settings.evals // n) * n
+                        for k in range(1, settings.evals)} - {0})
+        callback = _JudgeAt([t for t in steps if t < settings.train.total_steps], judge)
     model.learn(total_timesteps=settings.train.total_steps, callback=callback,
                 progress_bar=False)
     score = score_model(model, settings.eval_episodes, settings)
@@ -88,8 +89,9 @@ class _JudgeAt(BaseCallback):
         self.steps, self.judge = sorted(steps), judge
 
     def _on_rollout_start(self) -> None:
-        while self.steps and self.num_timesteps >= self.steps[0]:
-            self.steps.pop(0)
+        due = [t for t in self.steps if self.num_timesteps >= t]
+        if due:  # once, however many checks one rollout passed
+            self.steps = self.steps[len(due):]
             self.judge()
 
     def _on_step(self) -> bool:
@@ -166,8 +168,8 @@ def run_sweep(
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
-    if out_dir is not None:
-        claim_out(out_dir, study_name, storage)
+    if out_dir is not None and n_trials > 0:  # a read of the study writes nothing
+        claim_out(out_dir, study_name, storage, study)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     objective = _Objective(settings, worker, out_dir, log)
     start = time.monotonic()
@@ -202,10 +204,12 @@ def run_sweep(
 OUT_STUDY_FILE = "study.json"
 
 
-def claim_out(out: Path, study_name: str, storage: str) -> None:
+def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> None:
     """Mark ``out`` as the folder of this study's trial models, or refuse it if it holds
     another study's: trial numbers start at 0 in every study, so a second study would
-    overwrite the first one's ``trial-NNNN/model.zip``.
+    overwrite the first one's ``trial-NNNN/model.zip``. A folder of an earlier version (trial
+    models, no ``study.json``) is this study's when ``study`` (the Optuna study) saved every
+    one of them there.
 
     :raises SweepError: naming the folder and the study it holds.
     """
@@ -213,7 +217,7 @@ def claim_out(out: Path, study_name: str, storage: str) -> None:
 
     from ..atomic import atomic_write_text
 
-    mine = {"study": study_name, "storage": redact(storage_url(storage))}
+    mine = {"study": study_name, "storage": storage_identity(storage)}
     marker = out / OUT_STUDY_FILE
     if marker.is_file():
         try:
@@ -225,10 +229,29 @@ def claim_out(out: Path, study_name: str, storage: str) -> None:
                 f"out {out} holds the trial models of another study ({marker}: {theirs}); "
                 f"choose another out for study {study_name!r}")
         return
-    if any(out.glob("trial-*")):
+    trials = sorted(p.name for p in out.glob("trial-*"))
+    if trials and study is not None:  # an earlier version's folder: this study's own?
+        own = {Path(t.user_attrs.get("model", "")).parent.name for t in study.trials}
+        if not set(trials) <= own:
+            raise SweepError(
+                f"out {out} holds trial models ({', '.join(trials[:3])}...) that study "
+                f"{study_name!r} did not save there; choose another out")
+    elif trials:
         raise SweepError(f"out {out} holds trial models of a study that it does not name "
                          f"(no {OUT_STUDY_FILE}); choose another out for study {study_name!r}")
     atomic_write_text(marker, json.dumps(mine) + "\n")
+
+
+def storage_identity(storage: str) -> str:
+    """A storage as one name however it is spelled: a SQLite file by its absolute path, a
+    database URL without its driver, its password hidden (``postgresql+psycopg2://u:pw@h/db``
+    and ``postgresql://u:pw@h/db``, on machines with other drivers, are one storage)."""
+    url = storage_url(storage)
+    if url.startswith("sqlite:///"):
+        path, _, query = url[len("sqlite:///"):].partition("?")
+        return "sqlite:///" + str(Path(path).resolve()) + (f"?{query}" if query else "")
+    scheme, sep, rest = redact(url).partition("://")
+    return scheme.split("+", 1)[0] + sep + rest
 
 
 class _Objective:
