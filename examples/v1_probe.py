@@ -40,7 +40,7 @@ from sb3_flocking.runfiles import save_small_model
 from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.settings import EVAL
 from sb3_flocking.train_config import ENV_FIELDS, TrainConfig
-from sb3_flocking.training import run_training
+from sb3_flocking.training import load_run_config, run_training
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = 3 * 2**20
@@ -243,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         shutil.copytree(run_root / args.from_, run_dir)
         before = json.loads((out_root / args.from_ / "evaluation.json").read_text())
         cpu_before = before["probe"]["train_cpu_s"]
+        # The run goes on with its own settings (the recipe may have changed since it ran).
+        config = load_run_config(run_dir).replace(total_steps=steps)
     t0 = time.process_time()
     result = run_training(config, run_dir, resume=bool(args.from_), progress_bar=False)
     cpu_s = cpu_before + time.process_time() - t0

@@ -8,6 +8,7 @@ Standard library only, so that every layer writes its files (a law, a table, a G
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,14 +21,16 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     """A binary file to write ``path`` through: written beside it under a temporary name,
     synced to disk, and renamed onto ``path`` only when the block ends without an error
     (the rename is atomic on POSIX and Windows within one file system)."""
-    path = Path(path)
+    path = Path(os.path.realpath(path))  # through a link: the file it names is replaced
+    # mkstemp makes the file 0600: give it the mode of the file it replaces, else the usual.
+    mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else 0o666 & ~_UMASK
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; give it the usual mode
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
         fsync_dir(path.parent)
     except BaseException:
@@ -61,3 +64,8 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+# Read once, on import: setting the umask to read it is process-wide, and a thread that made
+# a file at that moment (Optuna's heartbeat, say) would make it world-writable.
+_UMASK = _umask()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -105,6 +105,7 @@ def run_episodes(
     frames: list[np.ndarray] | None = None,
     frame_every: int = 5,
     render_size: int = 320,
+    frame_steps: Collection[int] | None = None,
 ) -> tuple[EpisodeResult, ...]:
     """Run one episode per seed, all at once in an :class:`AESFlockVecEnv`.
 
@@ -115,8 +116,11 @@ def run_episodes(
     :param frames: if given, frames of the first episode are appended to it.
     :param frame_every: keep one frame every this many steps.
     :param render_size: frame side in pixels.
+    :param frame_steps: if given, keep instead the frames after these many steps (0: the
+        reset's), in order, those the episode reaches (a frame strip needs a few, not all).
     """
     n = len(seeds)
+    keep = (lambda t: t % frame_every == 0) if frame_steps is None else set(frame_steps).__contains__
     render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}
     venv = VecActionMeanReward(
         AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, config=spec.config,
@@ -127,13 +131,13 @@ def run_episodes(
     obs = np.stack([
         venv.env_method("reset", seed=int(s), indices=[i])[0][0] for i, s in enumerate(seeds)
     ])
-    if frames is not None:
+    if frames is not None and keep(0):
         frames.append(venv.env_method("render", indices=[0])[0])
 
     def step(t: int, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         nonlocal obs
         obs, rewards, dones, infos = venv.step(act(obs))
-        if frames is not None and running[0] and not dones[0] and (t + 1) % frame_every == 0:
+        if frames is not None and running[0] and not dones[0] and keep(t + 1):
             frames.append(venv.env_method("render", indices=[0])[0])
         # Object arrays: the infos' values as they are (time_to_flock may be an int).
         return rewards, dones, {key: np.array([info[key] for info in infos], dtype=object)
@@ -220,6 +224,7 @@ def evaluate_model(
     baseline: bool = True,
     frames: list[np.ndarray] | None = None,
     frame_every: int = 5,
+    frame_steps: Collection[int] | None = None,
 ) -> Evaluation:
     """Evaluate ``model`` (deterministic actions) and the constant-gain baseline on unseen seeds.
 
@@ -230,6 +235,7 @@ def evaluate_model(
     :param baseline: also run the baseline on the same seeds.
     :param frames: if given, frames of the policy's first episode are appended to it.
     :param frame_every: keep one frame every this many steps.
+    :param frame_steps: keep instead the frames after these many steps (:func:`run_episodes`).
     """
     spec = FlockModelSpec.from_model(model)
     steps = spec.max_episode_steps if episode_steps is None else episode_steps
@@ -239,7 +245,8 @@ def evaluate_model(
     def act(obs: np.ndarray) -> np.ndarray:
         return model.predict(obs, deterministic=True)[0]
 
-    policy = run_episodes(act, spec, seeds, steps, frames=frames, frame_every=frame_every)
+    policy = run_episodes(act, spec, seeds, steps, frames=frames, frame_every=frame_every,
+                          frame_steps=frame_steps)
     base: tuple[EpisodeResult, ...] = ()
     if baseline:
         base = baseline_episodes(spec, seeds, steps)
@@ -380,23 +387,21 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: in
     return path
 
 
-def strip_frames(frames: Sequence[np.ndarray], time_per_step: float,
+def strip_frames(last_step: int, time_per_step: float,
                  times: Sequence[float] | None = None, count: int = 6) -> list[int]:
-    """Which of an episode's frames (one per step, from its start) a strip shows: those at
-    ``times`` (simulated time units, each rounded to a step and held to the episode), or
-    ``count`` evenly spaced from the first frame to the last.
+    """The steps (0: the reset) whose frames a strip of an episode shows, ``last_step`` its
+    last frame's: those at ``times`` (simulated time units, each rounded to a step and held
+    to the episode), or ``count`` evenly spaced from the first frame to the last.
 
-    :raises ValueError: for no frames, or a negative or non-finite time.
+    :raises ValueError: for a negative ``last_step``, or a negative or non-finite time.
     """
-    if not frames:
-        raise ValueError("no frames to choose from")
-    last = len(frames) - 1
+    last = integer("last_step", last_step, 0)
     if times is None:
         return [round(i * last / max(1, count - 1)) for i in range(count)]
     picks = []
     for t in times:
         if not (math.isfinite(t) and t >= 0):
-            raise ValueError(f"strip times must be finite times >= 0, got {t!r}")
+            raise ValueError(f"times must be finite times >= 0, got {t!r}")
         picks.append(min(last, round(t / time_per_step)))
     return picks
 
@@ -416,7 +421,7 @@ def save_strip(frames: Sequence[np.ndarray], picks: Sequence[int],
     if path.suffix.lower() != ".png":
         raise ValueError(f"a strip's file name must end in .png, got {str(path)!r}")
     if not picks:
-        raise ValueError("no frames to put in the strip")
+        raise ValueError("picks must name at least one frame, got none")
     columns = integer("columns", columns, 1)
     tiles = [np.asarray(frames[i], dtype=np.uint8) for i in picks]
     blank = np.full_like(tiles[0], 255)

@@ -23,6 +23,7 @@ import math
 import os
 import warnings
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -57,12 +58,14 @@ class SelectBest(BaseCallback):
     :param judge_start: judge the policy before its first step too (a run from step 0
         only): a policy that starts as a clone of a law (:mod:`sb3_flocking.imitation`) may
         be the best of its run.
+    :param log: where a note goes (a resumed run's best model kept aside); None: a warning.
     """
 
     def __init__(self, every: int, episodes: int, run_dir: str | os.PathLike[str],
                  seed: int = TRAIN.select_seed, verbose: int = 0,
-                 judge_start: bool = False) -> None:
+                 judge_start: bool = False, log: Callable[[str], None] | None = None) -> None:
         super().__init__(verbose)
+        self.log = log
         self.every, self.episodes, self.seed = int(every), int(episodes), int(seed)
         self.judge_start = bool(judge_start)
         self.run_dir = Path(run_dir)
@@ -83,9 +86,17 @@ class SelectBest(BaseCallback):
             # best_model.zip is a dropped judgement's policy, which no row names any more:
             # kept aside, so that best_model.zip is only ever the best of selection.csv.
             aside = self.best_path.with_name(BEST_MODEL_ASIDE_FILE)
+            n = 1
+            while aside.exists():  # an earlier resume's kept too
+                n += 1
+                aside = self.best_path.with_name(BEST_MODEL_ASIDE_FILE.replace(".zip", f"-{n}.zip"))
             os.replace(self.best_path, aside)
-            warnings.warn(f"{self.best_path} was judged after the checkpoint that this run "
-                          f"resumes from; it is now {aside}", stacklevel=2)
+            msg = (f"note: {self.best_path} was judged after the checkpoint that this run "
+                   f"resumes from; it is now {aside}")
+            if self.log is not None:
+                self.log(msg)
+            else:
+                warnings.warn(msg, stacklevel=2)
         self._next = (t // self.every + 1) * self.every
         if self.judge_start and t == 0:
             self.judge()

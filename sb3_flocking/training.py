@@ -407,7 +407,7 @@ def run_training(
         from .selection import SelectBest
 
         callbacks.append(SelectBest(config.select_every, config.select_episodes, run_dir,
-                                    judge_start=config.imitation))
+                                    judge_start=config.imitation, log=log))
     previous = {}
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     if handle_signals:

@@ -729,8 +729,8 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
     assert rc == 0, err
     with Image.open(six) as im:  # two rows of three
         assert im.size == (3 * frame + 2 * 6, 2 * frame + 6)
-    assert strip_frames([0] * 30, 1.0) == [0, 6, 12, 17, 23, 29]  # six, start to end
-    assert strip_frames([0] * 101, 10.0, [0, 95, 2000]) == [0, 10, 100]
+    assert strip_frames(29, 1.0) == [0, 6, 12, 17, 23, 29]  # six, start to end
+    assert strip_frames(100, 10.0, [0, 95, 2000]) == [0, 10, 100]
     for words, said in ((["--strip", str(tmp_path / "s.gif")], "must end in .png"),
                         (["--strip-times", "10"], "--strip-times needs --strip OUT.png"),
                         (["--strip", str(strip), "--strip-times", "-5"], "must be >= 0")):

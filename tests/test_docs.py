@@ -670,6 +670,10 @@ def test_the_scalars_said_to_be_in_tensorboard_are_there(tmp_path: Path) -> None
         assert only_csv <= set(csv_module.DictReader(f).fieldnames)
 
 
+#: Scripts that hand the arguments they do not know to ``sb3-flocking train``.
+PASS_THROUGH_SCRIPTS = {"examples/v1_agents.py"}
+
+
 @pytest.mark.parametrize("script", sorted(p.relative_to(ROOT).as_posix() for d in (
     "examples", "benchmarks") for p in (ROOT / d).glob("*.py") if "__main__" in p.read_text()))
 def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
@@ -678,4 +682,7 @@ def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
     tree = ast.parse((ROOT / script).read_text())
     calls = {n.func.attr for n in ast.walk(tree)
              if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)}
-    assert "parse_args" in calls or "parse_known_args" in calls, script
+    # parse_known_args takes unknown arguments: only where the script hands them on to a
+    # command that checks them (v1_agents.py: sb3-flocking train's options, and a --tag).
+    assert "parse_args" in calls or (
+        script in PASS_THROUGH_SCRIPTS and "parse_known_args" in calls), script

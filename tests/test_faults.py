@@ -172,3 +172,9 @@ def test_an_atomic_write_that_fails_leaves_the_file_as_it_was(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["law.json"]
     atomic_write_text(path, "the new law\n")
     assert path.read_text() == "the new law\n" and oct(path.stat().st_mode & 0o777) != "0o600"
+    path.chmod(0o600)  # a file kept private stays so; a link's file is the one replaced
+    link = tmp_path / "link.json"
+    link.symlink_to(path)
+    atomic_write_text(link, "through the link\n")
+    assert link.is_symlink() and path.read_text() == "through the link\n"
+    assert path.stat().st_mode & 0o777 == 0o600

@@ -73,17 +73,22 @@ def test_a_resumed_run_drops_judgements_after_its_checkpoint(tmp_path: Path) -> 
             {"timesteps": 200, "flocked": 1.0, "mean_time_to_flock": 10.0, "cost": -5.0,
              "best_cost": -5.0})
     (run_dir / "best_model.zip").write_bytes(b"the policy judged at 200")  # its best_model
-    with pytest.warns(UserWarning, match="judged after the checkpoint"):
-        run_training(config.replace(total_steps=240), run_dir, resume=True,
-                     progress_bar=False, log=lambda m: None)
+    said: list[str] = []
+    run_training(config.replace(total_steps=240), run_dir, resume=True, progress_bar=False,
+                 log=said.append)
+    assert any("judged after the checkpoint that this run resumes from" in m for m in said)
     rows = _rows(run_dir / "selection.csv")
     assert [int(r["timesteps"]) for r in rows] == [80, 160, 240]
     assert all(float(r["cost"]) >= 0 for r in rows)
     # Kept aside, not lost; best_model.zip is, if any, the best of the rows kept.
     aside = run_dir / "best_model.before-resume.zip"
     assert aside.read_bytes() == b"the policy judged at 200"
-    if (run_dir / "best_model.zip").is_file():
-        assert float(rows[-1]["cost"]) == min(float(r["cost"]) for r in rows)
+    costs = [float(r["cost"]) for r in rows]
+    assert float(rows[-1]["best_cost"]) == min(costs)
+    if (run_dir / "best_model.zip").is_file():  # written by the judgement after the resume
+        assert costs[-1] == min(costs) < min(costs[:-1])
+    else:  # which was no better than the rows kept, whose best's file had been replaced
+        assert costs[-1] >= min(costs[:-1])
 
 
 def test_selection_is_off_for_the_paper_and_bad_values_are_refused() -> None:

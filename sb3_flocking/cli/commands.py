@@ -259,26 +259,33 @@ def _evaluate(args: argparse.Namespace) -> int:
                         model_name=str(args.model))
     render = args.gif is not None or args.strip is not None
     frames: list[np.ndarray] | None = [] if render else None
-    # A strip picks its frames from every step; the GIF then keeps every --frame-every-th.
-    every = 1 if args.strip is not None else args.frame_every
+    # The frames rendered: the GIF's, every --frame-every steps, and the strip's few. The
+    # episode's last frame is the step before its end (the env resets at the end).
+    dt = spec.config.time_per_step
+    length = args.episode_steps or spec.max_episode_steps
+    gif_steps = range(0, length, args.frame_every) if args.gif is not None else range(0)
+    picks = (strip_frames(length - 1, dt, args.strip_times) if args.strip is not None
+             else [])
+    wanted = sorted(set(gif_steps) | set(picks))
     ev = evaluate_model(
         model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
-        baseline=not args.no_baseline, frames=frames, frame_every=every,
+        baseline=not args.no_baseline, frames=frames, frame_steps=wanted,
     )
     if args.json:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
         print(_report(ev, format_table, versus_baseline))
-    if frames is not None and args.gif is not None:
-        kept = frames[::args.frame_every] if every == 1 else frames
+    by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
+    if args.gif is not None:
+        kept = [by_step[t] for t in gif_steps if t in by_step]
         save_gif(kept, args.gif)
         print(f"gif: {args.gif} ({len(kept)} frames)", file=sys.stderr)
-    if frames is not None and args.strip is not None:
-        dt = spec.config.time_per_step
-        picks = strip_frames(frames, dt, args.strip_times)
-        save_strip(frames, picks, args.strip)
+    if args.strip is not None:
+        reached = max(by_step)  # an episode that ended early: its last frame
+        shown = [max(t for t in by_step if t <= min(p, reached)) for p in picks]
+        save_strip([by_step[t] for t in shown], range(len(shown)), args.strip)
         print(f"strip: {args.strip} (seed {ev.seeds[0]}, t = "
-              f"{', '.join(f'{i * dt:g}' for i in picks)})", file=sys.stderr)
+              f"{', '.join(f'{t * dt:g}' for t in shown)})", file=sys.stderr)
     return 0
 
 

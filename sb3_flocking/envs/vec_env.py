@@ -149,8 +149,8 @@ class AESFlockVecEnv(VecEnv):
       and ``render`` (not ``step``: the swarms step together).
 
     :param num_envs: number of sub-envs (swarms) B.
-    :param max_episode_steps: truncate episodes after this many steps (1000, as registered);
-        ``None`` never truncates.
+    :param max_episode_steps: truncate episodes after this many steps (1000, as the v0 ids
+        are registered; :meth:`make` gives an id's own, 100 on v1); ``None`` never truncates.
     :param track_shape: follow the shape criterion (``info["flocked_shape"]``,
         ``info["time_to_flock_shape"]``) in a v0 env too (v1 envs always do; see
         :class:`~sb3_flocking.envs.core.SwarmBatch`).
@@ -191,11 +191,16 @@ class AESFlockVecEnv(VecEnv):
     @classmethod
     def make(cls, env_id: str, num_envs: int, **overrides: Any) -> AESFlockVecEnv:
         """``num_envs`` swarms of a registered id (``"AESFlock-v0"``, ``"AESFlock-v1"``, ...)
-        with its episode length; ``overrides`` change its :class:`FlockConfig` arguments."""
-        from .registry import EPISODE_STEPS, env_kwargs
+        with its episode length; ``overrides`` change its :class:`FlockConfig` arguments (and
+        the length, where they make another task:
+        :func:`~sb3_flocking.envs.registry.default_episode_steps`)."""
+        from .config import FlockConfig
+        from .registry import default_episode_steps, env_kwargs
 
-        return cls(num_envs, max_episode_steps=EPISODE_STEPS[env_id] if env_id in EPISODE_STEPS
-                   else None, **{**env_kwargs(env_id), **overrides})
+        kwargs = {**env_kwargs(env_id), **overrides}
+        config_fields = {k: v for k, v in kwargs.items() if k in FlockConfig.__dataclass_fields__}
+        return cls(num_envs, max_episode_steps=default_episode_steps(FlockConfig(**config_fields)),
+                   **kwargs)
 
     # ------------------------------------------------------------------ VecEnv API
 
