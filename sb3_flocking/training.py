@@ -422,11 +422,14 @@ def run_training(
                 progress_bar=progress_bar,
                 log_interval=1,
             )
-        except ValueError:
+        except ValueError as e:
             # The env refuses non-finite actions; say why they happened if the networks did.
-            if all(th.isfinite(p).all() for p in model.policy.parameters()):
-                raise
             last = list_checkpoints(run_dir)
+            if all(th.isfinite(p).all() for p in model.policy.parameters()):
+                # A failure while running, not a bad argument (the command line's exit 1).
+                raise RunError(f"training stopped at step {model.num_timesteps}: {e}; the "
+                               "last complete checkpoint is "
+                               f"{last[-1] if last else 'none'}") from e
             raise RunError(
                 f"training diverged at step {model.num_timesteps}: the networks' weights are no "
                 f"longer finite; the last complete checkpoint is "

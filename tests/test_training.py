@@ -655,3 +655,25 @@ def test_an_episodes_csv_of_an_earlier_version_still_reads_truncates_and_plots(t
     assert [r["episode"] for r in rows] == ["1", "2"] and rows[0]["mean_mean_strain"] == "0.5"
     assert "mean_strain" not in rows[0]
     assert plot_learning_curve(path, tmp_path / "curve.png").stat().st_size > 0
+
+
+def test_an_error_of_the_env_while_training_is_a_run_error(tmp_path: Path, monkeypatch) -> None:
+    """A ValueError from inside learn (the env refusing something) while the networks are
+    finite is a failure while running (the command line's exit 1), with the last checkpoint
+    named, not a bad argument."""
+    from sb3_flocking.training import RunError, RunSetupError
+
+    calls = {"n": 0}
+    step = AESFlockEnv.step
+
+    def failing(self, action):
+        calls["n"] += 1
+        if calls["n"] > 60:
+            raise ValueError("the env refuses this")
+        return step(self, action)
+
+    monkeypatch.setattr(AESFlockEnv, "step", failing)
+    with pytest.raises(RunError, match=r"training stopped at step 60: the env refuses this; "
+                       r"the last complete checkpoint is .*step-000000000050") as err:
+        _run(_tiny_run(120, checkpoint_every=50), tmp_path / "run")
+    assert not isinstance(err.value, RunSetupError)
