@@ -162,8 +162,9 @@ class AESFlockEnv(gym.Env):
     docs/physics.md), ``diverged``, ``time`` (simulated time units so far) and
     ``time_to_flock``: in time units, the start of the first run of ``flock_hold`` flocked
     time, -1 until there is one. Where the shape is tracked (``criterion="shape"``, or
-    ``track_shape=True``) also ``flocked_shape``, ``time_to_flock_shape`` and the shape's
-    metrics ``sheet_area``, ``min_cell_area``, ``nearest_neighbour`` and ``speed``.
+    ``track_shape=True``) also ``flocked_shape`` and ``time_to_flock_shape``; under
+    ``criterion="shape"`` also the shape's metrics ``sheet_area``, ``min_cell_area``,
+    ``nearest_neighbour`` and ``speed``.
 
     ## Arguments
 
