@@ -103,7 +103,7 @@ def run_episodes(
     seeds: Sequence[int],
     episode_steps: int,
     frames: list[np.ndarray] | None = None,
-    frame_every: int = 5,
+    frame_every: int = EVAL.frame_every,
     render_size: int = 320,
     frame_steps: Collection[int] | None = None,
 ) -> tuple[EpisodeResult, ...]:
@@ -223,7 +223,7 @@ def evaluate_model(
     episode_steps: int | None = None,
     baseline: bool = True,
     frames: list[np.ndarray] | None = None,
-    frame_every: int = 5,
+    frame_every: int = EVAL.frame_every,
     frame_steps: Collection[int] | None = None,
 ) -> Evaluation:
     """Evaluate ``model`` (deterministic actions) and the constant-gain baseline on unseen seeds.

@@ -290,7 +290,7 @@ class ModelFileError(ValueError):
 _ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
 
 
-def load_flock_model(path: str | os.PathLike[str], device: str = "cpu") -> BaseAlgorithm:
+def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -> BaseAlgorithm:
     """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
 
     The algorithm is the one the file records (``algorithm``, written with the spec); a file

@@ -198,10 +198,12 @@ class EvalDefaults:
 
     :param seed: first evaluation seed: far from the small seeds that training uses.
     :param episodes: episodes, one per seed.
+    :param frame_every: a GIF's frames: one every this many steps.
     """
 
     seed: int = 1_000_000
     episodes: int = 10
+    frame_every: int = 5
 
 
 #: The training defaults that every module reads.

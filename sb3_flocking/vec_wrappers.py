@@ -11,6 +11,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from .envs.actions import action_term
+from .recipes import PAPER_RECIPE
 from .wrappers import action_term_setup
 
 
@@ -27,7 +28,7 @@ class VecActionMeanReward(VecEnvWrapper):
     :param weight: ``w_a`` (default 1.0).
     """
 
-    def __init__(self, venv: VecEnv, weight: float = 1.0) -> None:
+    def __init__(self, venv: VecEnv, weight: float = PAPER_RECIPE.action_weight) -> None:
         self.weight, self._low, self._high = action_term_setup(
             "VecActionMeanReward", venv.action_space, weight
         )

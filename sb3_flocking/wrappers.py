@@ -10,6 +10,7 @@ import numpy as np
 
 from ._deprecation import retire
 from .envs.actions import action_term
+from .recipes import PAPER_RECIPE
 from .validation import finite
 
 
@@ -37,7 +38,7 @@ class ActionMeanReward(gym.Wrapper):
     :param weight: ``w_a`` (default 1.0).
     """
 
-    def __init__(self, env: gym.Env, weight: float = 1.0) -> None:
+    def __init__(self, env: gym.Env, weight: float = PAPER_RECIPE.action_weight) -> None:
         super().__init__(env)
         self.weight, self._low, self._high = action_term_setup("ActionMeanReward", env.action_space, weight)
 

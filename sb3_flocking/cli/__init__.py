@@ -150,8 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
     e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
-    e.add_argument("--frame-every", type=opts.POS, default=5,
-                   help="GIF: one frame every this many steps (default 5)")
+    e.add_argument("--frame-every", type=opts.POS, default=EVAL.frame_every,
+                   help=f"GIF: one frame every this many steps (default {EVAL.frame_every})")
     e.add_argument("--strip", metavar="OUT.png",
                    help="a frame strip of the policy's first episode: the swarm at a few "
                    "times, in rows of three")
@@ -160,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "the end of the episode)")
     e.add_argument("--no-baseline", action="store_true",
                    help="leave out the constant mid-gain baseline")
-    e.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    e.add_argument("--device", default=TRAIN.device,
+                   help=f"torch device (default {TRAIN.device})")
     e.set_defaults(func=commands._evaluate)
 
     d = sub.add_parser(
@@ -180,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--eval-episodes", type=opts.POS, default=commands.DEMO_EVAL_EPISODES,
                    help=f"evaluation episodes, of {commands.DEMO_EVAL_EPISODE_STEPS} steps each "
                    f"(default {commands.DEMO_EVAL_EPISODES})")
-    d.add_argument("--seed", type=opts.NONNEG, default=0, help="training seed (default 0)")
+    d.add_argument("--seed", type=opts.NONNEG, default=TRAIN.seed,
+                   help=f"training seed (default {TRAIN.seed})")
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.set_defaults(func=commands._demo)
     _add_sweep_parser(sub)
