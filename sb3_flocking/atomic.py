@@ -8,8 +8,8 @@ Standard library only, so that every layer writes its files (a law, a table, a G
 from __future__ import annotations
 
 import os
+import secrets
 import stat
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,15 +22,18 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     synced to disk, and renamed onto ``path`` only when the block ends without an error
     (the rename is atomic on POSIX and Windows within one file system)."""
     path = Path(os.path.realpath(path))  # through a link: the file it names is replaced
-    # mkstemp makes the file 0600: give it the mode of the file it replaces, else the usual.
-    mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else 0o666 & ~_UMASK
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    kept = stat.S_IMODE(path.stat().st_mode) if path.is_file() else None
+    # A new file's mode is the usual one: 0666 less the process's umask, which the system
+    # applies (tempfile.mkstemp would make it 0600).
+    tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, mode)
+        if kept is not None:  # the mode of the file it replaces
+            os.chmod(tmp, kept)
         os.replace(tmp, path)
         fsync_dir(path.parent)
     except BaseException:
@@ -58,14 +61,3 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
         pass
     finally:
         os.close(fd)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-# Read once, on import: setting the umask to read it is process-wide, and a thread that made
-# a file at that moment (Optuna's heartbeat, say) would make it world-writable.
-_UMASK = _umask()

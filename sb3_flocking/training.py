@@ -427,9 +427,9 @@ def run_training(
             last = list_checkpoints(run_dir)
             if all(th.isfinite(p).all() for p in model.policy.parameters()):
                 # A failure while running, not a bad argument (the command line's exit 1).
-                raise RunError(f"training stopped at step {model.num_timesteps}: {e}; the "
-                               "last complete checkpoint is "
-                               f"{last[-1] if last else 'none'}") from e
+                raise RunError(f"training stopped at step {model.num_timesteps} (the last "
+                               f"complete checkpoint is {last[-1] if last else 'none'}): "
+                               f"{e}") from e
             raise RunError(
                 f"training diverged at step {model.num_timesteps}: the networks' weights are no "
                 f"longer finite; the last complete checkpoint is "

@@ -748,3 +748,44 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
             "AESFlock-v1") in err
     assert ("the 4 swarms step together, so the run ends at 12 steps, the first multiple of "
             "--n-envs 4 from --steps 10") in err
+
+
+def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path: Path,
+                                                         capsys, monkeypatch) -> None:
+    """A swarm that diverges at step 12 of 30: the strip's six frames span its 12 steps (not
+    the reset six times), the GIF keeps the frames it reaches, and each frame is the one a
+    full render of the episode has at that step."""
+    from PIL import Image
+
+    from sb3_flocking.envs.core import SwarmBatch
+    from sb3_flocking.evaluation import evaluate_model
+    from sb3_flocking.modelspec import load_flock_model
+
+    step, count = SwarmBatch.step, {"n": 0}
+
+    def diverging(self, *a, **k):
+        m = step(self, *a, **k)
+        if self.n_swarms == 1:  # the policy's episode (the baseline runs in its own batch)
+            count["n"] += 1
+            if count["n"] == 12:
+                return m._replace(diverged=np.ones_like(m.diverged))
+        return m
+
+    monkeypatch.setattr(SwarmBatch, "step", diverging)
+    strip, gif = tmp_path / "s.png", tmp_path / "s.gif"
+    rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "1",
+                          "--episode-steps", "30", "--no-baseline", "--strip", str(strip),
+                          "--gif", str(gif), "--frame-every", "5"], capsys)
+    assert rc == 0, err
+    assert "t = 0, 2, 4, 7, 9, 11" in err and "gif: " in err and "(3 frames)" in err
+    # The frames the strip shows are those of a full render, at those steps.
+    count["n"] = -10**9  # no divergence now
+    full: list[np.ndarray] = []
+    evaluate_model(load_flock_model(trained / "model.zip"), episodes=1, episode_steps=12,
+                   baseline=False, frames=full, frame_every=1)
+    with Image.open(strip) as im:
+        tiles = np.asarray(im.convert("RGB"))
+    side = full[0].shape[0]
+    for i, t in enumerate((0, 2, 4)):
+        tile = tiles[:side, i * (side + 6): i * (side + 6) + side]
+        assert np.array_equal(tile, full[t]), t

@@ -8,6 +8,7 @@ starts a server on loopback and sets it), on PostgreSQL.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 import signal
@@ -223,9 +224,13 @@ def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path
     # A v1 study scored before the speed term read time units: its scores would not compare.
     open_study(db, "v1-old").set_user_attr(SETTINGS_ATTR, {
         k: v for k, v in stored.items() if k != "score"})
-    with pytest.raises(SweepError, match=r"study 'v1-old' was scored by an earlier version, "
-                       r"whose speed term mixed time units and decisions"):
+    with pytest.raises(SweepError, match=r"study 'v1-old' ranks its trials by score version 1 "
+                       r"there, 2 here \(since 2 the speed term reads time units"):
         open_study(db, "v1-old", old)
+    open_study(db, "newer-score").set_user_attr(SETTINGS_ATTR, {
+        **{k: v for k, v in stored.items() if k != "score"}, "score": SCORE_VERSION + 1})
+    with pytest.raises(SweepError, match=r"score version 3 there, 2 here"):
+        open_study(db, "newer-score", old)
     # On v0 (a step is a time unit) the score is the same: its old studies join.
     open_study(db, "v0-old").set_user_attr(SETTINGS_ATTR, {**TINY.to_dict(),
                                                            "heartbeat": DEFAULT_HEARTBEAT})
@@ -588,10 +593,16 @@ def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
 
     claim_out(unnamed, "a", str(tmp_path / "s.db"), Study())
     assert (unnamed / "study.json").is_file()
-    Study.trials = []
-    (tmp_path / "other" / "trial-0003").mkdir(parents=True)
-    with pytest.raises(SweepError, match="that study 'a' did not save there"):
+    # Another folder of the same trial names: not this study's, though its names match.
+    (tmp_path / "other" / "trial-0000").mkdir(parents=True)
+    with pytest.raises(SweepError, match=r"holds trial models \(trial-0000\) that study 'a' "
+                                         r"did not save there"):
         claim_out(tmp_path / "other", "a", str(tmp_path / "s.db"), Study())
+    # A marker that spelled the storage as typed (relative) is the same storage.
+    (tmp_path / "typed").mkdir()
+    (tmp_path / "typed" / "study.json").write_text(
+        json.dumps({"study": "a", "storage": f"sqlite:///{tmp_path / 'rel' / '..' / 's.db'}"}))
+    claim_out(tmp_path / "typed", "a", str(tmp_path / "s.db"))
 
 
 def test_an_out_that_cannot_be_written_is_refused_before_any_trial(

@@ -673,7 +673,7 @@ def test_an_error_of_the_env_while_training_is_a_run_error(tmp_path: Path, monke
         return step(self, action)
 
     monkeypatch.setattr(AESFlockEnv, "step", failing)
-    with pytest.raises(RunError, match=r"training stopped at step 60: the env refuses this; "
-                       r"the last complete checkpoint is .*step-000000000050") as err:
+    with pytest.raises(RunError, match=r"training stopped at step 60 \(the last complete "
+                       r"checkpoint is .*step-000000000050\): the env refuses this") as err:
         _run(_tiny_run(120, checkpoint_every=50), tmp_path / "run")
     assert not isinstance(err.value, RunSetupError)

@@ -275,17 +275,23 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
         print(_report(ev, format_table, versus_baseline))
+    ran = ev.policy[0].length or length  # the first episode's steps: fewer if its swarm diverged
+    if frames is not None and args.strip is not None and ran < length:
+        # The strip shows that episode from start to end: its steps picked again from the
+        # length it ran, and the episode run again for them (the same seed, the same steps).
+        picks = strip_frames(ran - 1, dt, args.strip_times)
+        wanted, frames = sorted(set(gif_steps) | set(picks)), []
+        evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
+                       baseline=False, frames=frames, frame_steps=wanted)
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
     if args.gif is not None:
         kept = [by_step[t] for t in gif_steps if t in by_step]
         save_gif(kept, args.gif)
         print(f"gif: {args.gif} ({len(kept)} frames)", file=sys.stderr)
     if args.strip is not None:
-        reached = max(by_step)  # an episode that ended early: its last frame
-        shown = [max(t for t in by_step if t <= min(p, reached)) for p in picks]
-        save_strip([by_step[t] for t in shown], range(len(shown)), args.strip)
+        save_strip([by_step[t] for t in picks], range(len(picks)), args.strip)
         print(f"strip: {args.strip} (seed {ev.seeds[0]}, t = "
-              f"{', '.join(f'{t * dt:g}' for t in shown)})", file=sys.stderr)
+              f"{', '.join(f'{t * dt:g}' for t in picks)})", file=sys.stderr)
     return 0
 
 

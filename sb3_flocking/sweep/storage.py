@@ -215,13 +215,6 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
     if theirs is None:
         study.set_user_attr(SETTINGS_ATTR, mine)
         return
-    if theirs.get("score", 1) != SCORE_VERSION and settings.train.env.time_per_step != 1:
-        # Version 1 read a v1 trial's time to flock (time units) against its length in
-        # decisions: its scores and this version's are on other scales.
-        raise SweepError(
-            f"study {study.study_name!r} was scored by an earlier version, whose speed term "
-            "mixed time units and decisions on this env; its trials and new ones would not "
-            "compare: choose another study_name")
     # Read the stored settings as this version reads them: a field added since (imitation,
     # say) is what that study ran, not a difference that no worker could match.
     try:
@@ -230,6 +223,14 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
         raise SweepError(f"study {study.study_name!r} holds settings that this version cannot "
                          f"read ({e}); join it with the version that started it or choose "
                          "another study_name") from None
+    version = theirs.get("score", 1)
+    if version > SCORE_VERSION or (version < SCORE_VERSION and read.train.env.time_per_step != 1):
+        # Version 1 read a v1 trial's time to flock (time units) against its length in
+        # decisions: its scores and this version's are on other scales (on v0 the same).
+        raise SweepError(
+            f"study {study.study_name!r} ranks its trials by score version {version} there, "
+            f"{SCORE_VERSION} here (since 2 the speed term reads time units, not decisions); "
+            "on its env the two do not compare: choose another study_name")
     theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat"), "score": SCORE_VERSION}
     ours, other = _flat(mine), _flat(theirs)
     diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()

@@ -222,19 +222,22 @@ def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> No
     if marker.is_file():
         try:
             theirs = json.loads(marker.read_text())
-        except ValueError:
+            theirs = {"study": theirs["study"], "storage": storage_identity(theirs["storage"])}
+        except (ValueError, KeyError, TypeError):
             theirs = None
         if theirs != mine:
             raise SweepError(
                 f"out {out} holds the trial models of another study ({marker}: {theirs}); "
                 f"choose another out for study {study_name!r}")
         return
-    trials = sorted(p.name for p in out.glob("trial-*"))
+    trials = sorted(p.resolve() for p in out.glob("trial-*"))
     if trials and study is not None:  # an earlier version's folder: this study's own?
-        own = {Path(t.user_attrs.get("model", "")).parent.name for t in study.trials}
-        if not set(trials) <= own:
+        own = {Path(t.user_attrs["model"]).resolve().parent for t in study.trials
+               if "model" in t.user_attrs}
+        foreign = [p.name for p in trials if p not in own]
+        if foreign:
             raise SweepError(
-                f"out {out} holds trial models ({', '.join(trials[:3])}...) that study "
+                f"out {out} holds trial models ({', '.join(foreign[:3])}) that study "
                 f"{study_name!r} did not save there; choose another out")
     elif trials:
         raise SweepError(f"out {out} holds trial models of a study that it does not name "
