@@ -98,7 +98,8 @@ def with_action_term(
 
 @renamed(w_action="action_weight")
 def evaluate_gains(
-    config: FlockConfig, gains: np.ndarray, seeds: list[int], action_weight: float = PAPER_RECIPE.action_weight,
+    config: FlockConfig, gains: np.ndarray, seeds: list[int],
+    action_weight: float = PAPER_RECIPE.action_weight,
     episode_steps: int = TRAIN.episode_steps,
 ) -> tuple[np.ndarray, RolloutResult]:
     """Returns (G, S) of constant gains on every seed, and the rollout."""
@@ -113,7 +114,8 @@ def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
 
 @renamed(w_action="action_weight")
 def random_search(
-    config: FlockConfig, budget_episodes: int, seed: int = 0, action_weight: float = PAPER_RECIPE.action_weight,
+    config: FlockConfig, budget_episodes: int, seed: int = 0,
+    action_weight: float = PAPER_RECIPE.action_weight,
     episode_steps: int = TRAIN.episode_steps, batch: int = 50,
 ) -> SearchResult:
     """Uniform random triples in the action box, each scored on one episode; keeps the best."""
@@ -132,7 +134,8 @@ def random_search(
 
 @renamed(w_action="action_weight")
 def cma_es(
-    config: FlockConfig, budget_episodes: int, seed: int = 0, action_weight: float = PAPER_RECIPE.action_weight,
+    config: FlockConfig, budget_episodes: int, seed: int = 0,
+    action_weight: float = PAPER_RECIPE.action_weight,
     episode_steps: int = TRAIN.episode_steps, popsize: int | None = None, sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over the normalised box [0, 1]^3 from its centre, one episode per candidate.
@@ -151,7 +154,8 @@ def cma_es(
 @renamed(w_action="action_weight")
 def cma_es_schedule(
     config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
-    action_weight: float = PAPER_RECIPE.action_weight, episode_steps: int = TRAIN.episode_steps, popsize: int | None = None,
+    action_weight: float = PAPER_RECIPE.action_weight, episode_steps: int = TRAIN.episode_steps,
+    popsize: int | None = None,
     sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over open-loop schedules: ``phases`` constant triples of equal length.

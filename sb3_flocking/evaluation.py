@@ -120,7 +120,8 @@ def run_episodes(
         reset's), in order, those the episode reaches (a frame strip needs a few, not all).
     """
     n = len(seeds)
-    keep = (lambda t: t % frame_every == 0) if frame_steps is None else set(frame_steps).__contains__
+    keep = ((lambda t: t % frame_every == 0) if frame_steps is None
+            else set(frame_steps).__contains__)
     render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}
     venv = VecActionMeanReward(
         AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, config=spec.config,
@@ -406,24 +407,24 @@ def strip_frames(last_step: int, time_per_step: float,
     return picks
 
 
-def save_strip(frames: Sequence[np.ndarray], picks: Sequence[int],
-               path: str | os.PathLike[str], columns: int = 3, gap: int = 6) -> Path:
-    """Write the frames ``picks`` as one PNG, in rows of ``columns`` frames (white ``gap``
+def save_strip(frames: Sequence[np.ndarray], path: str | os.PathLike[str], columns: int = 3,
+               gap: int = 6) -> Path:
+    """Write ``frames`` as one PNG, in rows of ``columns`` frames (white ``gap``
     pixels between; a short last row padded white): a frame strip of an episode, each frame
     captioned by the env with its time and order. Rows of three keep six 320-pixel frames
     within the docs' column.
 
-    :raises ValueError: for no picks, or a ``path`` that does not end in ``.png``.
+    :raises ValueError: for no frames, or a ``path`` that does not end in ``.png``.
     """
     from PIL import Image
 
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"a strip's file name must end in .png, got {str(path)!r}")
-    if not picks:
-        raise ValueError("picks must name at least one frame, got none")
+    if not frames:
+        raise ValueError("frames must hold at least one frame, got none")
     columns = integer("columns", columns, 1)
-    tiles = [np.asarray(frames[i], dtype=np.uint8) for i in picks]
+    tiles = [np.asarray(f, dtype=np.uint8) for f in frames]
     blank = np.full_like(tiles[0], 255)
     tiles += [blank] * (-len(tiles) % columns if len(tiles) > columns else 0)
 

@@ -122,8 +122,10 @@ def test_score_parts() -> None:
 # ---------------------------------------------------------------------------- settings
 
 
-@pytest.mark.parametrize(("n_envs", "checks"), [(1, [30, 60]), (4, [32, 60])])
-def test_a_trial_trains_as_one_learn_call(n_envs: int, checks: list[int], tmp_path: Path) -> None:
+@pytest.mark.parametrize(("n_envs", "total", "checks"),
+                         [(1, 90, [30, 60]), (4, 90, [32, 60]), (1, 100, [33, 66])])
+def test_a_trial_trains_as_one_learn_call(n_envs: int, total: int, checks: list[int],
+                                          tmp_path: Path) -> None:
     """The trial's judgements for pruning leave its training as it is: the model is the one
     that a single ``learn`` of its TrainConfig makes (what ``sb3-flocking train`` runs), so
     the noise is not reset at each judgement."""
@@ -132,7 +134,7 @@ def test_a_trial_trains_as_one_learn_call(n_envs: int, checks: list[int], tmp_pa
     from sb3_flocking.ddpg import build_model
     from sb3_flocking.sweep import train_and_score
 
-    settings = tiny(evals=3, total_steps=90, noise="ou", n_envs=n_envs)
+    settings = tiny(evals=3, total_steps=total, noise="ou", n_envs=n_envs)
     params = {"w_force": 12.0, "w_align": 2.0, "w_action": 1.5}
     reported: list[int] = []
     saved = tmp_path / "trial"
@@ -570,7 +572,7 @@ def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
                        r"study .*'study': 'a'.*; choose another out for study 'b'"):
         claim_out(out, "b", str(tmp_path / "s.db"))
     # The same storage however it is spelled: a relative path, a driver of its own.
-    from sb3_flocking.sweep.worker import storage_identity
+    from sb3_flocking.sweep.storage import storage_identity
 
     (tmp_path / "rel").mkdir()
     os.chdir(tmp_path / "rel")

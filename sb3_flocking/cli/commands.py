@@ -289,7 +289,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         save_gif(kept, args.gif)
         print(f"gif: {args.gif} ({len(kept)} frames)", file=sys.stderr)
     if args.strip is not None:
-        save_strip([by_step[t] for t in picks], range(len(picks)), args.strip)
+        save_strip([by_step[t] for t in picks], args.strip)
         print(f"strip: {args.strip} (seed {ev.seeds[0]}, t = "
               f"{', '.join(f'{t * dt:g}' for t in picks)})", file=sys.stderr)
     return 0
@@ -412,7 +412,7 @@ def _demo_command(args: argparse.Namespace, out: Path) -> str:
     for flag, value, default in (("--steps", args.steps, DEMO_STEPS),
                                  ("--episode-steps", args.episode_steps, DEMO_EPISODE_STEPS),
                                  ("--eval-episodes", args.eval_episodes, DEMO_EVAL_EPISODES),
-                                 ("--seed", args.seed, 0)):
+                                 ("--seed", args.seed, TRAIN.seed)):
         if value != default:
             words += [flag, str(value)]
     return " ".join(map(shlex.quote, words))

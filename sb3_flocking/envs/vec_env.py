@@ -198,9 +198,10 @@ class AESFlockVecEnv(VecEnv):
         from .registry import default_episode_steps, env_kwargs
 
         kwargs = {**env_kwargs(env_id), **overrides}
-        config_fields = {k: v for k, v in kwargs.items() if k in FlockConfig.__dataclass_fields__}
-        return cls(num_envs, max_episode_steps=default_episode_steps(FlockConfig(**config_fields)),
-                   **kwargs)
+        fields = FlockConfig.__dataclass_fields__
+        config = FlockConfig(**{k: v for k, v in kwargs.items() if k in fields})
+        return cls(num_envs, max_episode_steps=default_episode_steps(config), config=config,
+                   **{k: v for k, v in kwargs.items() if k not in fields})
 
     # ------------------------------------------------------------------ VecEnv API
 

@@ -83,6 +83,17 @@ def sqlite_file(storage: str) -> Path | None:
     return None if path in ("", ":memory:") else Path(path)
 
 
+def storage_identity(storage: str) -> str:
+    """A storage as one name however it is spelled: a SQLite file by its absolute path, a
+    database URL without its driver, its password hidden (``postgresql+psycopg2://u:pw@h/db``
+    and ``postgresql://u:pw@h/db``, on machines with other drivers, are one storage)."""
+    file = sqlite_file(storage)
+    if file is not None:
+        return f"sqlite:///{file.resolve()}"
+    scheme, sep, rest = redact(storage_url(storage)).partition("://")
+    return scheme.split("+", 1)[0] + sep + rest
+
+
 def study_exists(storage: str, study_name: str) -> bool:
     """Whether ``storage`` holds ``study_name``; a SQLite file that is not there is not
     created."""

@@ -34,6 +34,7 @@ from .storage import (
     open_study,
     redact,
     require_optuna,
+    storage_identity,
     storage_url,
     study_exists,
 )
@@ -69,8 +70,9 @@ def train_and_score(
                    int(model.num_timesteps))
 
         n = settings.train.n_envs  # the swarms step together: a check at a multiple of n
-        steps = sorted({-(-settings.train.total_steps * k // settings.evals // n) * n
-                        for k in range(1, settings.evals)} - {0})
+        nominal = (settings.train.total_steps * k // settings.evals
+                   for k in range(1, settings.evals))
+        steps = sorted({-(-t // n) * n for t in nominal} - {0})
         callback = _JudgeAt([t for t in steps if t < settings.train.total_steps], judge)
     model.learn(total_timesteps=settings.train.total_steps, callback=callback,
                 progress_bar=False)
@@ -243,18 +245,6 @@ def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> No
         raise SweepError(f"out {out} holds trial models of a study that it does not name "
                          f"(no {OUT_STUDY_FILE}); choose another out for study {study_name!r}")
     atomic_write_text(marker, json.dumps(mine) + "\n")
-
-
-def storage_identity(storage: str) -> str:
-    """A storage as one name however it is spelled: a SQLite file by its absolute path, a
-    database URL without its driver, its password hidden (``postgresql+psycopg2://u:pw@h/db``
-    and ``postgresql://u:pw@h/db``, on machines with other drivers, are one storage)."""
-    url = storage_url(storage)
-    if url.startswith("sqlite:///"):
-        path, _, query = url[len("sqlite:///"):].partition("?")
-        return "sqlite:///" + str(Path(path).resolve()) + (f"?{query}" if query else "")
-    scheme, sep, rest = redact(url).partition("://")
-    return scheme.split("+", 1)[0] + sep + rest
 
 
 class _Objective:
