@@ -1,0 +1,323 @@
+"""Shared gains that decide every 2 time units: more room for a controller, none for a reactive one.
+
+    .venv/bin/python examples/v1_fast_decisions.py            # about 25 CPU-minutes, 2 cores
+    .venv/bin/python examples/v1_fast_decisions.py --robots 100 --parts lookahead  # ~6
+    .venv/bin/python examples/v1_fast_decisions.py --quick    # seconds, a smoke run in runs/
+
+v1 decides every 10 time units. Does a shared-gains controller that decides five times as
+often have room beyond the best constant gains, and can a reactive policy take it? Every
+part runs the v1 physics (``AESFlock-v1``) with ``decision_interval=2`` on the 100 held-out
+swarms (seeds 1,000,000-) for 1000 time units (500 decisions), flocked by v1's criterion,
+beside the best constant gains on the same swarms at the same interval (a constant's
+episode is the very one of the registered env; only its time to flock is read every 2
+time units instead of 10). The parts (``--parts``):
+
+- ``lookahead``: :class:`~sb3_flocking.envs.lookahead.Lookahead` choosing every decision
+  (hold 1), each candidate scored over 5 decisions (10 time units) on 2 noise draws, the
+  best constant gains after it in the branches.
+- ``laws``: the feedback law of the swarm's order
+  (:class:`~sb3_flocking.feedback.FeedbackLaw`) searched by CMA-ES at this interval (40
+  generations of 12 on 30 training swarms, seeds 7,100,000-, from the best constant gains),
+  and the same law with the rates of change of the polarisation and the strain over the
+  last decision as two more inputs.
+- ``distill``: the lookahead's choices in the first 60 decisions of 600 swarms (seeds
+  5,000,000-; the last 60 swarms' states for validation) and every candidate's score; the
+  paper's CNN regresses each candidate's advantage over the best constant gains, and plays
+  the candidate of the highest predicted advantage in those decisions.
+- ``ddpg``: the recipe's DDPG (``TrainConfig`` of the env, no imitation) at this interval,
+  with a discount of 0.8 a decision (the lookahead's horizon, 10 time units), 30,000 steps
+  of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
+
+Writes results/v1/fast_decisions_n<N>.json and docs/data/v1_fast_decisions_n<N>.md (the
+rows of the parts run, kept across runs of other parts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from sb3_flocking import FlockConfig
+from sb3_flocking.atomic import atomic_write_text
+from sb3_flocking.envs.actions import ACTION_HIGH, COLLECTIVE, sigmoid_gains
+from sb3_flocking.envs.batch_rollout import RolloutResult, run_closed_loop, seeded_batch
+from sb3_flocking.envs.episodes import wilson_interval
+from sb3_flocking.envs.lookahead import Lookahead
+from sb3_flocking.envs.registry import ENV_KWARGS
+from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search, time_to_flock_cost
+from sb3_flocking.physics import order_features
+from sb3_flocking.settings import EVAL
+from v1_agents import IDS  # examples/ is on sys.path
+
+ROOT = Path(__file__).resolve().parents[1]
+INTERVAL, EPISODE_TIME = 2.0, 1000.0
+HORIZON, SAMPLES = 5, 2  # the lookahead's: 10 time units ahead, 2 noise draws
+LAW_SEEDS, LAW_SWARMS, GENERATIONS, POPSIZE = 7_100_000, 30, 40, 12
+DEMO_SEED, DEMO_SWARMS, DEMO_DECISIONS, EPOCHS = 5_000_000, 600, 60, 40
+DDPG_GAMMA, DDPG_STEPS, DDPG_EPISODE = 0.8, 30_000, 150
+PARTS = ("lookahead", "laws", "distill", "ddpg")
+
+
+def env_config(n: int) -> FlockConfig:
+    return replace(FlockConfig(**ENV_KWARGS[IDS[n, "collective"]]),
+                   action_mode=COLLECTIVE.name, decision_interval=INTERVAL)
+
+
+def best_constant(n: int) -> np.ndarray:
+    return np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json")
+                               .read_text())["searches"]["grid"]["gains"])
+
+
+def constant_policy(gains: np.ndarray):
+    return lambda t, phi, *_: np.repeat(np.asarray(gains, np.float32)[None], len(phi), 0)
+
+
+def logit_start(gains: np.ndarray, features: int) -> np.ndarray:
+    """W of a law that starts at ``gains`` (its bias alone; the box's top as 0.99 of it)."""
+    p = np.clip(gains / np.asarray(ACTION_HIGH), 0.01, 0.99)
+    w = np.zeros((3, features))
+    w[:, 0] = np.log(p / (1 - p))
+    return w
+
+
+class RateLaw:
+    """The order law with two more inputs: the change of the polarisation (times 10) and of
+    the capped strain over the last decision. ``rollout`` as :class:`FeedbackLaw`'s."""
+
+    FEATURES = (*FEATURES, "polarisation rate", "strain rate")
+
+    def __init__(self, weights: np.ndarray, env: dict | None = None) -> None:
+        self.weights = np.reshape(weights, (3, len(self.FEATURES)))
+        self.env = env
+
+    def rollout(self, config: FlockConfig, seeds: list[int], steps: int) -> RolloutResult:
+        prev: list[np.ndarray] = []
+
+        def policy(t: int, phi: np.ndarray, strain: np.ndarray, psi: np.ndarray):
+            f = order_features(phi, strain, psi)
+            if t == 0:
+                prev[:] = [f]
+            rates = np.stack([10 * (f[:, 1] - prev[0][:, 1]), f[:, 2] - prev[0][:, 2]], 1)
+            prev[:] = [f]
+            return sigmoid_gains(np.hstack([f, rates]), self.weights).astype(np.float32)
+
+        return run_closed_loop(config, policy, seeds, steps)
+
+    def to_dict(self) -> dict:
+        return {"features": list(self.FEATURES), "weights": self.weights.tolist()}
+
+
+def row(name: str, t: np.ndarray, constant: np.ndarray, **extra) -> dict:
+    t, constant = np.asarray(t, float), np.asarray(constant, float)
+    ok = (t >= 0) & (constant >= 0)
+    k = int((t >= 0).sum())
+    return {"name": name, "flocked": k, "swarms": len(t),
+            "interval": [float(x) for x in wilson_interval(k, len(t))],
+            "time_to_flock": float(t[t >= 0].mean()) if k else None,
+            "x_best_constant": float(t[ok].mean() / constant[ok].mean()) if ok.any() else None,
+            "both": int(ok.sum()), **extra}
+
+
+def lookahead_part(config, base, seeds, steps, constant, quick) -> list[dict]:
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    t0 = time.process_time()
+    run = controller.rollout(config, seeds, steps)
+    return [row(f"lookahead (25 candidates, chosen every decision, scored {HORIZON} "
+                f"decisions ahead on {SAMPLES} noise draws)", run.time_to_flock, constant,
+                cpu_s=time.process_time() - t0)]
+
+
+def laws_part(config, base, seeds, steps, constant, quick) -> list[dict]:
+    gens, swarms = (2, 3) if quick else (GENERATIONS, LAW_SWARMS)
+    train = list(range(LAW_SEEDS, LAW_SEEDS + swarms))
+    rows = []
+    for name, make, width in (
+            ("order law", lambda w, env=None: FeedbackLaw(w, env=env), len(FEATURES)),
+            ("order law with the rates of order and strain", RateLaw, len(RateLaw.FEATURES))):
+        t0 = time.process_time()
+        res = cma_search(make, logit_start(base, width), config, train, gens, POPSIZE, 0,
+                         steps, lambda line: print(line, file=sys.stderr, flush=True), name)
+        law = res.law
+        rows.append(row(f"{name} (CMA-ES, {gens} generations of {POPSIZE} on {swarms} "
+                        "training swarms)", law.rollout(config, seeds, steps).time_to_flock,
+                        constant, cpu_s=time.process_time() - t0,
+                        law=law.to_dict()["weights"]))
+    return rows
+
+
+def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
+    """One worker's demonstrations: the lookahead's choices in the first decisions."""
+    n, seeds, decisions = args
+    controller = Lookahead(base=tuple(best_constant(n)), hold=1, horizon=HORIZON,
+                           samples=SAMPLES)
+    got: dict[str, list] = {"obs": [], "scores": [], "seed": []}
+
+    def record(t, batch, swarms, scores) -> None:
+        got["obs"].append(batch.observation()[swarms])
+        got["scores"].append(scores)
+        got["seed"].append(np.asarray(seeds)[swarms])
+
+    controller.rollout(env_config(n), seeds, decisions, (0, decisions), record=record)
+    return {k: np.concatenate(v) for k, v in got.items()}
+
+
+def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int) -> list[dict]:
+    import gymnasium as gym
+    import torch as th
+    from torch import nn
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
+    from sb3_flocking.policies import FlockCNN
+
+    swarms, decisions, epochs = (8, 4, 2) if quick else (DEMO_SWARMS, DEMO_DECISIONS, EPOCHS)
+    t0 = time.time()
+    demo_seeds = list(range(DEMO_SEED, DEMO_SEED + swarms))
+    parts = [demo_seeds[i:i + 25] for i in range(0, swarms, 25)]
+    with ProcessPoolExecutor(jobs) as pool:
+        done = list(pool.map(_demos, [(n, p, decisions) for p in parts]))
+    d = {k: np.concatenate([x[k] for x in done]) for k in done[0]}
+    collect_s = time.time() - t0
+    cands = np.asarray(Lookahead(base=tuple(base), hold=1).candidates)
+    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    val = d["seed"] >= DEMO_SEED + swarms - max(1, swarms // 10)
+    train, va = np.flatnonzero(~val), np.flatnonzero(val)
+    adv = d["scores"] - d["scores"][:, [ib]]
+    scale = float(adv[train].std()) or 1.0
+    th.manual_seed(0)
+    space = gym.make(IDS[n, "collective"]).observation_space
+    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(), nn.Linear(256, 256),
+                        nn.ReLU(), nn.Linear(256, len(cands)))
+    opt = th.optim.Adam(net.parameters(), 1e-3)
+    x = th.tensor(d["obs"], dtype=th.float32)
+    q = th.tensor(adv / scale, dtype=th.float32)
+    for epoch in range(epochs):
+        for i in range(0, len(train), 128):
+            b = np.random.default_rng(epoch).permutation(train)[i:i + 128]
+            loss = ((net(x[b]) - q[b]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    net.eval()
+    with th.no_grad():
+        pred = net(x[va]).numpy()
+    explained = 1.0 - float(((pred - adv[va] / scale) ** 2).mean() / (adv[va] / scale).var())
+    s = d["scores"][va]
+    regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
+    regret_base = float((s.max(1) - s[:, ib]).mean())
+    B = len(seeds)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
+    for t in range(steps):
+        settled = np.array([c.time is not None for c in batch.clocks])
+        gains = np.tile(base, (B, 1))
+        if t < decisions:
+            with th.no_grad():
+                k = net(th.tensor(batch.observation(), dtype=th.float32)).argmax(1).numpy()
+            gains = cands[k].copy()
+        gains[settled] = base
+        batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
+    times = np.array([batch.time_to_flock(b) for b in range(B)], dtype=float)
+    return [row(f"the paper's CNN regressing the candidates' advantages on {len(train):,} of "
+                f"the lookahead's states, its best played in decisions 0-{decisions - 1}",
+                times, constant, explained_variance_val=explained, regret_val=regret,
+                regret_base_val=regret_base, states=len(d["obs"]), collect_wall_s=collect_s)]
+
+
+def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[dict]:
+    from sb3_flocking.evaluation import evaluate_model
+    from sb3_flocking.modelspec import load_flock_model
+    from sb3_flocking.train_config import TrainConfig
+    from sb3_flocking.training import run_training
+
+    total = 600 if quick else DDPG_STEPS
+    env = replace(config, action_mode="collective")
+    cfg = TrainConfig(env=env, total_steps=total, gamma=DDPG_GAMMA,
+                      episode_steps=30 if quick else DDPG_EPISODE, imitation=False,
+                      select_every=total // 6, checkpoint_every=0,
+                      learning_starts=100 if quick else 1000)
+    cpu = None
+    if (out / "best_model.zip").is_file():
+        print(f"{out} has a finished run: judging it", file=sys.stderr)
+    else:
+        t0 = time.process_time()
+        run_training(cfg, out, progress_bar=False)
+        cpu = time.process_time() - t0
+    model = load_flock_model(out / "best_model.zip")
+    ev = evaluate_model(model, episodes=len(seeds), seed=seeds[0], episode_steps=steps,
+                        baseline=False)
+    times = np.array([e.time_to_flock for e in ev.policy], dtype=float)
+    return [row(f"DDPG, the recipe without imitation, discount {DDPG_GAMMA} a decision, "
+                f"{total:,} steps (the best of 6 judgements)", times, constant,
+                train_cpu_s=cpu)]
+
+
+def table(n: int, rows: list[dict], steps: int) -> str:
+    lines = [f"{IDS[n, 'collective']}'s physics deciding every {INTERVAL:g} time units "
+             f"({steps} decisions, {steps * INTERVAL:g} time units), {rows[0]['swarms']} held-out "
+             "swarms (seeds 1,000,000-); flocked with its 95 % interval; times in time units; "
+             "x: mean time over the best constant gains' on the swarms both flocked (their "
+             "number).", "",
+             "| policy | flocked | mean time to flock | x best constant |", "|---|---|---|---|"]
+    for r in rows:
+        lo, hi = r["interval"]
+        t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+        x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
+        lines.append(f"| {r['name']} | {r['flocked']} of {r['swarms']} "
+                     f"({lo:.0%}-{hi:.0%}) | {t} | {x} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, choices=(25, 100), default=25)
+    ap.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    ap.add_argument("--jobs", type=int, default=2, help="processes collecting demonstrations")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    n = args.robots
+    config, base = env_config(n), best_constant(n)
+    steps = round(EPISODE_TIME / INTERVAL)
+    swarms, out_dir, data = EVAL.episodes, ROOT / "results" / "v1", ROOT / "docs" / "data"
+    if args.quick:
+        swarms, steps = 3, 40
+        out_dir = data = ROOT / "runs" / "v1_quick"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(EVAL.seed, EVAL.seed + swarms))
+    path = out_dir / f"fast_decisions_n{n}.json"
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    constant = run_closed_loop(config, constant_policy(base), seeds, steps).time_to_flock
+    result = {"env": IDS[n, "collective"], "decision_interval": INTERVAL, "seeds": seeds,
+              "best_constant": base.tolist(),
+              "best_constant_time_to_flock": constant.tolist(),
+              "parts": old.get("parts", {})}
+    for part in args.parts:
+        common = (config, base, seeds, steps, constant, args.quick)
+        if part == "lookahead":
+            rows = lookahead_part(*common)
+        elif part == "laws":
+            rows = laws_part(*common)
+        elif part == "distill":
+            rows = distill_part(*common, n=n, jobs=args.jobs)
+        else:
+            rows = ddpg_part(*common, out=(out_dir if args.quick else ROOT / "runs")
+                             / f"fast_decisions_ddpg_n{n}")
+        result["parts"][part] = rows
+        atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+        print(table(n, rows, steps), flush=True)
+    rows = [row(f"best constant gains {tuple(round(float(v), 3) for v in base)}", constant,
+                constant)]
+    rows += [r for p in PARTS for r in result["parts"].get(p, [])]
+    text = table(n, rows, steps)
+    atomic_write_text(data / f"v1_fast_decisions_n{n}.md", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
