@@ -54,7 +54,7 @@ from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search, time_to_flock_cost
 from sb3_flocking.physics import order_features
 from sb3_flocking.settings import EVAL
-from v1_agents import IDS  # examples/ is on sys.path
+from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 INTERVAL, EPISODE_TIME = 2.0, 1000.0
@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     n = args.robots
     config, base = env_config(n), best_constant(n)
     steps = round(EPISODE_TIME / INTERVAL)
-    swarms, out_dir, data = EVAL.episodes, ROOT / "results" / "v1", ROOT / "docs" / "data"
+    swarms, out_dir, data = HELD_OUT_EPISODES, ROOT / "results" / "v1", ROOT / "docs" / "data"
     if args.quick:
         swarms, steps = 3, 40
         out_dir = data = ROOT / "runs" / "v1_quick"
