@@ -13,8 +13,8 @@ episode is the very one of the registered env; only its time to flock is read ev
 time units instead of 10). The parts (``--parts``):
 
 - ``lookahead``: :class:`~sb3_flocking.envs.lookahead.Lookahead` choosing every decision
-  (hold 1), each candidate scored over 5 decisions (10 time units) on 2 noise draws, the
-  best constant gains after it in the branches.
+  (hold 1), each candidate scored over 5 and over 10 decisions (10 and 20 time units) on 2
+  noise draws, the best constant gains after it in the branches.
 - ``laws``: the feedback law of the swarm's order
   (:class:`~sb3_flocking.feedback.FeedbackLaw`) searched by CMA-ES at this interval (40
   generations of 12 on 30 training swarms, seeds 7,100,000-, from the best constant gains),
@@ -58,7 +58,10 @@ from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 INTERVAL, EPISODE_TIME = 2.0, 1000.0
-HORIZON, SAMPLES = 5, 2  # the lookahead's: 10 time units ahead, 2 noise draws
+#: The lookahead's horizons (decisions: 10 and 20 time units) and noise draws; the
+#: distillation's demonstrations are the first horizon's.
+HORIZONS, SAMPLES = (5, 10), 2
+HORIZON = HORIZONS[0]
 LAW_SEEDS, LAW_SWARMS, GENERATIONS, POPSIZE = 7_100_000, 30, 40, 12
 DEMO_SEED, DEMO_SWARMS, DEMO_DECISIONS, EPOCHS = 5_000_000, 600, 60, 40
 DDPG_GAMMA, DDPG_STEPS, DDPG_EPISODE = 0.8, 30_000, 150
@@ -126,12 +129,15 @@ def row(name: str, t: np.ndarray, constant: np.ndarray, **extra) -> dict:
 
 
 def lookahead_part(config, base, seeds, steps, constant, quick) -> list[dict]:
-    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
-    t0 = time.process_time()
-    run = controller.rollout(config, seeds, steps)
-    return [row(f"lookahead (25 candidates, chosen every decision, scored {HORIZON} "
-                f"decisions ahead on {SAMPLES} noise draws)", run.time_to_flock, constant,
-                cpu_s=time.process_time() - t0)]
+    rows = []
+    for horizon in HORIZONS:
+        controller = Lookahead(base=tuple(base), hold=1, horizon=horizon, samples=SAMPLES)
+        t0 = time.process_time()
+        run = controller.rollout(config, seeds, steps)
+        rows.append(row(f"lookahead (25 candidates, chosen every decision, scored {horizon} "
+                        f"decisions ahead on {SAMPLES} noise draws)", run.time_to_flock,
+                        constant, cpu_s=time.process_time() - t0))
+    return rows
 
 
 def laws_part(config, base, seeds, steps, constant, quick) -> list[dict]:
