@@ -23,7 +23,9 @@ time units instead of 10). The parts (``--parts``):
 - ``distill``: the lookahead's choices in the first 60 decisions of 600 swarms (seeds
   5,000,000-; the last 60 swarms' states for validation) and every candidate's score; the
   paper's CNN regresses each candidate's advantage over the best constant gains, and plays
-  the candidate of the highest predicted advantage in those decisions.
+  the candidate of the highest predicted advantage in those decisions. 2,000 of the
+  validation states are scored again on other noise draws: how far the labels are the
+  state's and not their draws'.
 - ``ddpg``: the recipe's DDPG (``TrainConfig`` of the env, no imitation) at this interval,
   with a discount of 0.8 a decision (the lookahead's horizon, 10 time units), 30,000 steps
   of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
@@ -48,6 +50,7 @@ from sb3_flocking import FlockConfig
 from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs.actions import ACTION_HIGH, COLLECTIVE, sigmoid_gains
 from sb3_flocking.envs.batch_rollout import RolloutResult, run_closed_loop, seeded_batch
+from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
@@ -64,6 +67,8 @@ HORIZONS, SAMPLES = (5, 10), 2
 HORIZON = HORIZONS[0]
 LAW_SEEDS, LAW_SWARMS, GENERATIONS, POPSIZE = 7_100_000, 30, 40, 12
 DEMO_SEED, DEMO_SWARMS, DEMO_DECISIONS, EPOCHS = 5_000_000, 600, 60, 40
+#: Validation states scored again on other noise draws (branch seeds from RESCORE_SEED).
+RESCORED, RESCORE_SEED = 2000, 9_000_000
 DDPG_GAMMA, DDPG_STEPS, DDPG_EPISODE = 0.8, 30_000, 150
 PARTS = ("lookahead", "laws", "distill", "ddpg")
 
@@ -193,7 +198,10 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
     cands = np.asarray(Lookahead(base=tuple(base), hold=1).candidates)
     ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
     val = d["seed"] >= DEMO_SEED + swarms - max(1, swarms // 10)
-    train, va = np.flatnonzero(~val), np.flatnonzero(val)
+    # Validation states where the choice matters: a flocked swarm's candidates all score the
+    # same (the reward is the criterion's, met whatever the gains for 10 time units).
+    open_ = np.ptp(d["scores"], axis=1) > 0
+    train, va = np.flatnonzero(~val), np.flatnonzero(val & open_)
     adv = d["scores"] - d["scores"][:, [ib]]
     scale = float(adv[train].std()) or 1.0
     th.manual_seed(0)
@@ -217,6 +225,18 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
     s = d["scores"][va]
     regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
     regret_base = float((s.max(1) - s[:, ib]).mean())
+    # The labels' own noise: the validation states scored again on other noise draws (the
+    # observation holds the state: positions from the centroid, headings from their mean).
+    again = va[:: max(1, len(va) // RESCORED)]
+    o = d["obs"][again]
+    states = SwarmBatch(config, n_swarms=len(again), track_shape=True)
+    states.load_states(((o[:, 0] + 1j * o[:, 1]) * config.spacing).ravel(),
+                       (o[:, 2] * np.pi).ravel())
+    s2 = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES).scores(
+        states, np.arange(len(again)), 0, list(range(RESCORE_SEED, RESCORE_SEED + len(again))))
+    a1, a2 = adv[again], s2 - s2[:, [ib]]
+    reliability = float(np.corrcoef(a1.ravel(), a2.ravel())[0, 1])
+    kept = float(a2[np.arange(len(again)), a1.argmax(1)].mean())
     B = len(seeds)
     batch, rngs = seeded_batch(config, seeds, track_shape=True)
     for t in range(steps):
@@ -232,7 +252,10 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
     return [row(f"the paper's CNN regressing the candidates' advantages on {len(train):,} of "
                 f"the lookahead's states, its best played in decisions 0-{decisions - 1}",
                 times, constant, explained_variance_val=explained, regret_val=regret,
-                regret_base_val=regret_base, states=len(d["obs"]), collect_wall_s=collect_s)]
+                regret_base_val=regret_base, states=len(d["obs"]), collect_wall_s=collect_s,
+                rescored_states=len(again), advantage_reliability=reliability,
+                choice_advantage_own_draws=float(a1.max(1).mean()),
+                choice_advantage_other_draws=kept)]
 
 
 def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[dict]:
