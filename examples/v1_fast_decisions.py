@@ -22,10 +22,11 @@ time units instead of 10). The parts (``--parts``):
   last decision as two more inputs.
 - ``distill``: the lookahead's choices in the first 60 decisions of 600 swarms (seeds
   5,000,000-; the last 60 swarms' states for validation) and every candidate's score; the
-  paper's CNN regresses each candidate's advantage over the best constant gains, and plays
-  the candidate of the highest predicted advantage in those decisions. 2,000 of the
-  validation states are scored again on other noise draws: how far the labels are the
-  state's and not their draws'.
+  paper's CNN regresses each candidate's advantage over the best constant gains, on the
+  recipe's relative grid and on the grid turned into the mean heading's frame (the whole
+  state up to the model's symmetries), and plays the candidate of the highest predicted
+  advantage in those decisions. The validation states are scored again, exactly as they
+  were, on other noise draws: how far the labels are the state's and not their draws'.
 - ``ddpg``: the recipe's DDPG (``TrainConfig`` of the env, no imitation) at this interval,
   with a discount of 0.8 a decision (the lookahead's horizon, 10 time units), 30,000 steps
   of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
@@ -55,7 +56,7 @@ from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search, time_to_flock_cost
-from sb3_flocking.physics import order_features
+from sb3_flocking.physics import order_features, wrap_angle
 from sb3_flocking.settings import EVAL
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 
@@ -67,8 +68,8 @@ HORIZONS, SAMPLES = (5, 10), 2
 HORIZON = HORIZONS[0]
 LAW_SEEDS, LAW_SWARMS, GENERATIONS, POPSIZE = 7_100_000, 30, 40, 12
 DEMO_SEED, DEMO_SWARMS, DEMO_DECISIONS, EPOCHS = 5_000_000, 600, 60, 40
-#: Validation states scored again on other noise draws (branch seeds from RESCORE_SEED).
-RESCORED, RESCORE_SEED = 2000, 9_000_000
+#: The branch seeds of the validation states scored again on other noise draws.
+RESCORE_SEED = 9_000_000
 DDPG_GAMMA, DDPG_STEPS, DDPG_EPISODE = 0.8, 30_000, 150
 PARTS = ("lookahead", "laws", "distill", "ddpg")
 
@@ -163,15 +164,41 @@ def laws_part(config, base, seeds, steps, constant, quick) -> list[dict]:
     return rows
 
 
+def heading_frame(batch: SwarmBatch) -> np.ndarray:
+    """The relative grid with the positions turned into the frame of the mean heading as
+    well: (B, 3, rows, cols), the whole state up to the model's symmetries (the recipe's
+    relative grid turns only the headings, so it does not show where they point in the
+    frame of the positions)."""
+    c = batch.config
+    z = batch.z.reshape(batch.n_swarms, -1)
+    h = batch.headings.reshape(batch.n_swarms, -1)
+    mean = np.angle(np.exp(1j * h).sum(axis=1, keepdims=True))
+    rel = (z - z.mean(axis=1, keepdims=True)) * np.exp(-1j * mean) / c.spacing
+    bound = np.sqrt(c.n_robots)
+    ch = [np.clip(rel.real, -bound, bound), np.clip(rel.imag, -bound, bound),
+          wrap_angle(h - mean) / np.pi]
+    return np.stack(ch, axis=1).reshape(batch.n_swarms, 3, c.rows, c.cols).astype(np.float32)
+
+
+#: The observations the CNN is fitted on: name -> the (B, 3, rows, cols) grid of a batch.
+OBSERVATIONS = {"the recipe's relative grid": SwarmBatch.observation,
+                "the grid in the mean heading's frame": heading_frame}
+
+
 def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
-    """One worker's demonstrations: the lookahead's choices in the first decisions."""
+    """One worker's demonstrations: the lookahead's choices in the first decisions, each
+    state as both observations and exactly (positions and headings)."""
     n, seeds, decisions = args
     controller = Lookahead(base=tuple(best_constant(n)), hold=1, horizon=HORIZON,
                            samples=SAMPLES)
-    got: dict[str, list] = {"obs": [], "scores": [], "seed": []}
+    got: dict[str, list] = {"scores": [], "seed": [], "z": [], "h": [],
+                            **{name: [] for name in OBSERVATIONS}}
 
     def record(t, batch, swarms, scores) -> None:
-        got["obs"].append(batch.observation()[swarms])
+        for name, observe in OBSERVATIONS.items():
+            got[name].append(observe(batch)[swarms])
+        got["z"].append(batch.z.reshape(batch.n_swarms, -1)[swarms])
+        got["h"].append(batch.headings.reshape(batch.n_swarms, -1)[swarms])
         got["scores"].append(scores)
         got["seed"].append(np.asarray(seeds)[swarms])
 
@@ -179,13 +206,42 @@ def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
     return {k: np.concatenate(v) for k, v in got.items()}
 
 
-def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int) -> list[dict]:
-    import gymnasium as gym
+def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, epochs: int):
+    """The paper's CNN and a head regressing each candidate's advantage (in units of the
+    training advantages' spread); a function obs -> (B, candidates) predictions."""
     import torch as th
     from torch import nn
 
-    import sb3_flocking  # noqa: F401  (registers the ids)
     from sb3_flocking.policies import FlockCNN
+
+    th.manual_seed(0)
+    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(), nn.Linear(256, 256),
+                        nn.ReLU(), nn.Linear(256, adv.shape[1]))
+    opt = th.optim.Adam(net.parameters(), 1e-3)
+    scale = float(adv[train].std()) or 1.0
+    x = th.tensor(obs, dtype=th.float32)
+    q = th.tensor(adv / scale, dtype=th.float32)
+    for epoch in range(epochs):
+        perm = np.random.default_rng(epoch).permutation(train)
+        for i in range(0, len(perm), 128):
+            b = perm[i:i + 128]
+            loss = ((net(x[b]) - q[b]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    net.eval()
+
+    def predict(o: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            return net(th.tensor(o, dtype=th.float32)).numpy() * scale
+
+    return predict
+
+
+def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int) -> list[dict]:
+    import gymnasium as gym
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
 
     swarms, decisions, epochs = (8, 4, 2) if quick else (DEMO_SWARMS, DEMO_DECISIONS, EPOCHS)
     t0 = time.time()
@@ -195,7 +251,8 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
         done = list(pool.map(_demos, [(n, p, decisions) for p in parts]))
     d = {k: np.concatenate([x[k] for x in done]) for k in done[0]}
     collect_s = time.time() - t0
-    cands = np.asarray(Lookahead(base=tuple(base), hold=1).candidates)
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    cands = np.asarray(controller.candidates)
     ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
     val = d["seed"] >= DEMO_SEED + swarms - max(1, swarms // 10)
     # Validation states where the choice matters: a flocked swarm's candidates all score the
@@ -203,59 +260,44 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
     open_ = np.ptp(d["scores"], axis=1) > 0
     train, va = np.flatnonzero(~val), np.flatnonzero(val & open_)
     adv = d["scores"] - d["scores"][:, [ib]]
-    scale = float(adv[train].std()) or 1.0
-    th.manual_seed(0)
-    space = gym.make(IDS[n, "collective"]).observation_space
-    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(), nn.Linear(256, 256),
-                        nn.ReLU(), nn.Linear(256, len(cands)))
-    opt = th.optim.Adam(net.parameters(), 1e-3)
-    x = th.tensor(d["obs"], dtype=th.float32)
-    q = th.tensor(adv / scale, dtype=th.float32)
-    for epoch in range(epochs):
-        for i in range(0, len(train), 128):
-            b = np.random.default_rng(epoch).permutation(train)[i:i + 128]
-            loss = ((net(x[b]) - q[b]) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-    net.eval()
-    with th.no_grad():
-        pred = net(x[va]).numpy()
-    explained = 1.0 - float(((pred - adv[va] / scale) ** 2).mean() / (adv[va] / scale).var())
     s = d["scores"][va]
-    regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
     regret_base = float((s.max(1) - s[:, ib]).mean())
-    # The labels' own noise: the validation states scored again on other noise draws (the
-    # observation holds the state: positions from the centroid, headings from their mean).
-    again = va[:: max(1, len(va) // RESCORED)]
-    o = d["obs"][again]
-    states = SwarmBatch(config, n_swarms=len(again), track_shape=True)
-    states.load_states(((o[:, 0] + 1j * o[:, 1]) * config.spacing).ravel(),
-                       (o[:, 2] * np.pi).ravel())
-    s2 = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES).scores(
-        states, np.arange(len(again)), 0, list(range(RESCORE_SEED, RESCORE_SEED + len(again))))
-    a1, a2 = adv[again], s2 - s2[:, [ib]]
-    reliability = float(np.corrcoef(a1.ravel(), a2.ravel())[0, 1])
-    kept = float(a2[np.arange(len(again)), a1.argmax(1)].mean())
-    B = len(seeds)
-    batch, rngs = seeded_batch(config, seeds, track_shape=True)
-    for t in range(steps):
-        settled = np.array([c.time is not None for c in batch.clocks])
-        gains = np.tile(base, (B, 1))
-        if t < decisions:
-            with th.no_grad():
-                k = net(th.tensor(batch.observation(), dtype=th.float32)).argmax(1).numpy()
-            gains = cands[k].copy()
-        gains[settled] = base
-        batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
-    times = np.array([batch.time_to_flock(b) for b in range(B)], dtype=float)
-    return [row(f"the paper's CNN regressing the candidates' advantages on {len(train):,} of "
-                f"the lookahead's states, its best played in decisions 0-{decisions - 1}",
-                times, constant, explained_variance_val=explained, regret_val=regret,
-                regret_base_val=regret_base, states=len(d["obs"]), collect_wall_s=collect_s,
-                rescored_states=len(again), advantage_reliability=reliability,
-                choice_advantage_own_draws=float(a1.max(1).mean()),
-                choice_advantage_other_draws=kept)]
+    # The labels' own noise: the validation states, exactly as they were, scored again on
+    # other noise draws.
+    states = SwarmBatch(config, n_swarms=len(va), track_shape=True)
+    states.load_states(d["z"][va].ravel(), d["h"][va].ravel())
+    s2 = controller.scores(states, np.arange(len(va)), 0,
+                           list(range(RESCORE_SEED, RESCORE_SEED + len(va))))
+    a1, a2 = adv[va], s2 - s2[:, [ib]]
+    labels = {"rescored_states": len(va),
+              "advantage_reliability": float(np.corrcoef(a1.ravel(), a2.ravel())[0, 1]),
+              "choice_advantage_own_draws": float(a1.max(1).mean()),
+              "choice_advantage_other_draws": float(a2[np.arange(len(va)),
+                                                       a1.argmax(1)].mean())}
+    space = gym.make(IDS[n, "collective"]).observation_space
+    rows = []
+    for name, observe in OBSERVATIONS.items():
+        predict = fit_advantages(d[name], adv, train, space, epochs)
+        pred = predict(d[name][va])
+        explained = 1.0 - float(((pred - a1) ** 2).mean() / a1.var())
+        regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
+        B = len(seeds)
+        batch, rngs = seeded_batch(config, seeds, track_shape=True)
+        for t in range(steps):
+            settled = np.array([c.time is not None for c in batch.clocks])
+            gains = np.tile(base, (B, 1))
+            if t < decisions:
+                gains = cands[predict(observe(batch)).argmax(1)].copy()
+            gains[settled] = base
+            batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
+        times = np.array([batch.time_to_flock(b) for b in range(B)], dtype=float)
+        rows.append(row(f"the paper's CNN on {name}, regressing the candidates' advantages "
+                        f"on {len(train):,} of the lookahead's states, its best played in "
+                        f"decisions 0-{decisions - 1}", times, constant,
+                        explained_variance_val=explained, regret_val=regret,
+                        regret_base_val=regret_base, states=len(d["scores"]),
+                        collect_wall_s=collect_s, **labels))
+    return rows
 
 
 def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[dict]:
