@@ -31,8 +31,9 @@ time units instead of 10). The parts (``--parts``):
   with a discount of 0.8 a decision (the lookahead's horizon, 10 time units), 30,000 steps
   of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
 
-Writes results/v1/fast_decisions_n<N>.json and docs/data/v1_fast_decisions_n<N>.md (the
-rows of the parts run, kept across runs of other parts).
+Writes results/v1/fast_decisions_n<N>.json and docs/data/v1_fast_decisions_n<N>.md: the
+rows of the parts run and those of earlier runs of other parts, beside the best constant
+gains and the middle of the box.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ import numpy as np
 
 from sb3_flocking import FlockConfig
 from sb3_flocking.atomic import atomic_write_text
-from sb3_flocking.envs.actions import ACTION_HIGH, COLLECTIVE, sigmoid_gains
+from sb3_flocking.envs.actions import ACTION_HIGH, COLLECTIVE, MID_GAINS, sigmoid_gains
 from sb3_flocking.envs.batch_rollout import RolloutResult, run_closed_loop, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.episodes import wilson_interval
@@ -347,7 +348,8 @@ def table(n: int, rows: list[dict], steps: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, choices=(25, 100), default=25)
-    ap.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    ap.add_argument("--parts", nargs="*", choices=PARTS, default=list(PARTS),
+                    help="the parts to run (default all; none: the table from the results)")
     ap.add_argument("--jobs", type=int, default=2, help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
@@ -381,8 +383,10 @@ def main(argv: list[str] | None = None) -> int:
         result["parts"][part] = rows
         atomic_write_text(path, json.dumps(result, indent=1) + "\n")
         print(table(n, rows, steps), flush=True)
+    middle = run_closed_loop(config, constant_policy(np.array(MID_GAINS)), seeds,
+                             steps).time_to_flock
     rows = [row(f"best constant gains {tuple(round(float(v), 3) for v in base)}", constant,
-                constant)]
+                constant), row(f"middle of the box {MID_GAINS}", middle, constant)]
     rows += [r for p in PARTS for r in result["parts"].get(p, [])]
     text = table(n, rows, steps)
     atomic_write_text(data / f"v1_fast_decisions_n{n}.md", text)
