@@ -56,7 +56,7 @@ from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
-from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search, time_to_flock_cost
+from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search
 from sb3_flocking.physics import order_features, wrap_angle
 from sb3_flocking.settings import EVAL
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
