@@ -11,7 +11,7 @@ from typing import Any
 
 def finite(
     name: str, value: Any, *, positive: bool = False, non_negative: bool = False,
-    at_most: float | None = None,
+    at_most: float | None = None, at_least: float | None = None,
 ) -> float:
     """``value`` as a finite float; ``TypeError`` if it is no number, ``ValueError`` otherwise."""
     try:
@@ -26,6 +26,8 @@ def finite(
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     if at_most is not None and x > at_most:
         raise ValueError(f"{name} must be <= {at_most:g}, got {value!r}")
+    if at_least is not None and x < at_least:
+        raise ValueError(f"{name} must be >= {at_least:g}, got {value!r}")
     return x
 
 

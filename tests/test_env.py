@@ -118,6 +118,8 @@ def test_reset_options_set_the_state():
         (dict(spacing=-0.2), "spacing must be > 0"),
         (dict(spacing=float("inf")), "spacing must be a finite number"),
         (dict(spacing=4.49e307), "spacing must be <= 1e\\+06"),
+        (dict(spacing=1.1125369292536007e-308), "spacing must be >= 1e-06"),
+        (dict(sensing_radius=1e-9), "sensing_radius must be >= 1e-06"),
         (dict(d_theta=-0.1), "d_theta must be >= 0"),
         (dict(d_r=-1), "d_r must be >= 0"),
         (dict(position_noise=-0.01), "position_noise must be >= 0"),

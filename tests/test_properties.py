@@ -41,6 +41,7 @@ constructor_kwargs = st.fixed_dictionaries(
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kwargs=constructor_kwargs)
 @example(kwargs={"spacing": 4.49e307})  # once gave a NaN strain at reset: now refused
+@example(kwargs={"spacing": 1.1125369292536007e-308})  # its rest area underflowed: refused
 def test_constructor_builds_or_names_the_bad_argument(kwargs):
     try:
         env = AESFlockEnv(**kwargs)

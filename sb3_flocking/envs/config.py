@@ -36,6 +36,9 @@ MAX_REWARD_WEIGHT = 1e6
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
 MAX_SCALE = 1e6
+#: Least lattice spacing and sensing radius: far below any physics, well above float64's
+#: underflow (a spacing of 1e-308 squared is 0, and a sheet's rest area with it).
+MIN_LENGTH = 1e-6
 # Defaults of the constants the paper does not give, chosen by the parameter study in
 # docs/physics.md (examples/parameter_study.py): at the middle of the action box a 25-robot
 # swarm flocks within an episode on most seeds, while at N=100 it depends on the gains.
@@ -125,12 +128,14 @@ class FlockConfig:
         if self.observation is None:
             set_("observation", OBSERVATION_OF_REWARD[self.reward])
         _choice("observation", self.observation, OBSERVATIONS)
-        set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE))
+        set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE,
+                                at_least=MIN_LENGTH))
         radius = self.sensing_radius
         set_(
             "sensing_radius",
             1.5 * self.spacing if radius is None
-            else _finite("sensing_radius", radius, positive=True, at_most=MAX_SCALE),
+            else _finite("sensing_radius", radius, positive=True, at_most=MAX_SCALE,
+                         at_least=MIN_LENGTH),
         )
         for name in ("position_noise", "d_r", "d_theta", "v0"):
             set_(name, _finite(name, getattr(self, name), non_negative=True, at_most=MAX_SCALE))
