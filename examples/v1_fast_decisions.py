@@ -26,7 +26,9 @@ time units instead of 10). The parts (``--parts``):
   recipe's relative grid and on the grid turned into the mean heading's frame (the whole
   state up to the model's symmetries), and plays the candidate of the highest predicted
   advantage in those decisions. The validation states are scored again, exactly as they
-  were, on other noise draws: how far the labels are the state's and not their draws'.
+  were, on other noise draws: how far the labels are the state's and not their draws'; and
+  again on those draws with every robot moved by 1e-4, 1e-3 and 1e-2: how smooth a function
+  of the state they are.
 - ``ddpg``: the recipe's DDPG (``TrainConfig`` of the env, no imitation) at this interval,
   with a discount of 0.8 a decision (the lookahead's horizon, 10 time units), 30,000 steps
   of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
@@ -69,8 +71,9 @@ HORIZONS, SAMPLES = (5, 10), 2
 HORIZON = HORIZONS[0]
 LAW_SEEDS, LAW_SWARMS, GENERATIONS, POPSIZE = 7_100_000, 30, 40, 12
 DEMO_SEED, DEMO_SWARMS, DEMO_DECISIONS, EPOCHS = 5_000_000, 600, 60, 40
-#: The branch seeds of the validation states scored again on other noise draws.
-RESCORE_SEED = 9_000_000
+#: The branch seeds of the validation states scored again on other noise draws; the moves
+#: of every robot (in the units of the positions; the spacing is 0.2) and their seed.
+RESCORE_SEED, MOVES, MOVE_SEED = 9_000_000, (1e-4, 1e-3, 1e-2), 0
 DDPG_GAMMA, DDPG_STEPS, DDPG_EPISODE = 0.8, 30_000, 150
 PARTS = ("lookahead", "laws", "distill", "ddpg")
 
@@ -274,7 +277,22 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
               "advantage_reliability": float(np.corrcoef(a1.ravel(), a2.ravel())[0, 1]),
               "choice_advantage_own_draws": float(a1.max(1).mean()),
               "choice_advantage_other_draws": float(a2[np.arange(len(va)),
-                                                       a1.argmax(1)].mean())}
+                                                       a1.argmax(1)].mean()),
+              "moved": {}}
+    # How far the labels are a smooth function of the state: each robot moved (Gaussian per
+    # coordinate), scored on the same draws as the second scoring.
+    rng = np.random.default_rng(MOVE_SEED)
+    for move in MOVES:
+        z = d["z"][va]
+        z = z + move * (rng.standard_normal(z.shape) + 1j * rng.standard_normal(z.shape))
+        states.load_states(z.ravel(), d["h"][va].ravel())
+        s3 = controller.scores(states, np.arange(len(va)), 0,
+                               list(range(RESCORE_SEED, RESCORE_SEED + len(va))))
+        a3 = s3 - s3[:, [ib]]
+        labels["moved"][f"{move:g}"] = {
+            "advantage_correlation": float(np.corrcoef(a2.ravel(), a3.ravel())[0, 1]),
+            "choice_advantage": float(a3[np.arange(len(va)), a1.argmax(1)].mean()),
+            "best_advantage": float(a3.max(1).mean())}
     space = gym.make(IDS[n, "collective"]).observation_space
     rows = []
     for name, observe in OBSERVATIONS.items():
