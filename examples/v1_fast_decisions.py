@@ -1,7 +1,7 @@
 """Shared gains that decide every 2 time units: more room for a controller, none for a reactive one.
 
     .venv/bin/python examples/v1_fast_decisions.py            # about 25 CPU-minutes, 2 cores
-    .venv/bin/python examples/v1_fast_decisions.py --robots 100 --parts lookahead  # ~6
+    .venv/bin/python examples/v1_fast_decisions.py --robots 100 --parts lookahead  # ~15
     .venv/bin/python examples/v1_fast_decisions.py --quick    # seconds, a smoke run in runs/
 
 v1 decides every 10 time units. Does a shared-gains controller that decides five times as
@@ -34,8 +34,9 @@ time units instead of 10). The parts (``--parts``):
   of 150-decision episodes, the best of 6 judgements kept; judged by ``evaluate_model``.
 
 Writes results/v1/fast_decisions_n<N>.json and docs/data/v1_fast_decisions_n<N>.md: the
-rows of the parts run and those of earlier runs of other parts, beside the best constant
-gains and the middle of the box.
+rows of the parts run and, as they were, those of earlier runs of other parts, beside the
+best constant gains and the middle of the box (run again each time). The actions are
+float32, as an env receives them.
 """
 
 from __future__ import annotations
@@ -323,7 +324,7 @@ def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[di
     from sb3_flocking.evaluation import evaluate_model
     from sb3_flocking.modelspec import load_flock_model
     from sb3_flocking.train_config import TrainConfig
-    from sb3_flocking.training import run_training
+    from sb3_flocking.training import load_run_config, run_training
 
     total = 600 if quick else DDPG_STEPS
     env = replace(config, action_mode="collective")
@@ -333,7 +334,10 @@ def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[di
                       learning_starts=100 if quick else 1000)
     cpu = None
     if (out / "best_model.zip").is_file():
-        print(f"{out} has a finished run: judging it", file=sys.stderr)
+        if load_run_config(out) != cfg:
+            raise SystemExit(f"{out} holds a run of other settings than this part's: move it "
+                             "away to train this part's run")
+        print(f"{out} has a finished run of this part's settings: judging it", file=sys.stderr)
     else:
         t0 = time.process_time()
         run_training(cfg, out, progress_bar=False)
@@ -403,8 +407,17 @@ def main(argv: list[str] | None = None) -> int:
         print(table(n, rows, steps), flush=True)
     middle = run_closed_loop(config, constant_policy(np.array(MID_GAINS)), seeds,
                              steps).time_to_flock
+    # The same constant episodes in the registered env (a decision every 10 time units),
+    # whose time to flock is read every 10 time units: the cost of the coarser reading.
+    registered = replace(config, decision_interval=FlockConfig(
+        **ENV_KWARGS[IDS[n, "collective"]]).decision_interval)
+    coarse = run_closed_loop(registered, constant_policy(base), seeds,
+                             round(steps * INTERVAL / registered.decision_interval))
+    result["best_constant_time_to_flock_registered"] = coarse.time_to_flock.tolist()
     rows = [row(f"best constant gains {tuple(round(float(v), 3) for v in base)}", constant,
                 constant), row(f"middle of the box {MID_GAINS}", middle, constant)]
+    result["baseline_rows"] = rows
+    atomic_write_text(path, json.dumps(result, indent=1) + "\n")
     rows += [r for p in PARTS for r in result["parts"].get(p, [])]
     text = table(n, rows, steps)
     atomic_write_text(data / f"v1_fast_decisions_n{n}.md", text)
