@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -290,6 +293,20 @@ class ModelFileError(ValueError):
 _ALGOS: dict[str, type[BaseAlgorithm]] = {"DDPG": DDPG, "TD3": TD3, "SAC": SAC}
 
 
+#: SB3's warning when a model saved with n-step returns is loaded. It is meant for a user
+#: who passes ``NStepReplayBuffer`` by hand; a loaded model has the class with its
+#: ``n_steps`` and ``gamma`` in ``replay_buffer_kwargs`` already (tested), so it is wrong there.
+_NSTEP_RELOAD_WARNING = r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` \(`NStepReplayBuffer`\)"
+
+
+@contextmanager
+def quiet_nstep_reload() -> Iterator[None]:
+    """Load a model without SB3's misleading n-step warning (:data:`_NSTEP_RELOAD_WARNING`)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_NSTEP_RELOAD_WARNING, category=UserWarning)
+        yield
+
+
 def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -> BaseAlgorithm:
     """Load a DDPG, TD3 or SAC flocking model from its file alone, with clear errors.
 
@@ -318,7 +335,8 @@ def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -
         raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({_reason(e)})") from None
     algo = _algorithm_of(data)
     try:
-        model = algo.load(path, device=device)
+        with quiet_nstep_reload():
+            model = algo.load(path, device=device)
     except Exception as e:
         raise ModelFileError(f"cannot load model {path}: {_reason(e)}") from None
     try:

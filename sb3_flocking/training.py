@@ -39,7 +39,7 @@ from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text
 from .ddpg import build_model, flock_policy_kwargs
-from .modelspec import FlockModelSpec, check_device
+from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
 from .runfiles import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -484,8 +484,9 @@ def _load_checkpoint(
         state_file = ckpt / RESUME_STATE_FILE
         state = cloudpickle.loads(state_file.read_bytes()) if state_file.is_file() else None
         env = _vec_env_from_state(state["env"]) if state is not None else fresh.get_env()
-        model = DDPG.load(ckpt / MODEL_FILE, env=env, device=config.device,
-                          force_reset=state is None)
+        with quiet_nstep_reload():
+            model = DDPG.load(ckpt / MODEL_FILE, env=env, device=config.device,
+                              force_reset=state is None)
         if (ckpt / REPLAY_BUFFER_FILE).is_file():
             load_replay_buffer(model, ckpt / REPLAY_BUFFER_FILE)
         elif (ckpt / OLD_REPLAY_BUFFER_FILE).is_file():

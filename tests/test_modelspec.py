@@ -143,3 +143,24 @@ def test_the_file_records_its_algorithm_which_the_loader_reads(tmp_path) -> None
     # A file without the record (saved before, or by plain SB3) falls back to its data.
     assert _algorithm_of({"policy_delay": 2}) is TD3
     assert _algorithm_of({"policy_delay": 1, "target_noise_clip": 0.0}) is DDPG
+
+
+def test_a_model_with_n_step_returns_loads_with_them_and_without_sb3s_warning():
+    """SB3 warns on load that a model's ``n_steps`` is ignored beside its own
+    ``NStepReplayBuffer``; it is not: the loaded model keeps the class and its kwargs."""
+    import warnings
+    from pathlib import Path
+
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    from sb3_flocking.modelspec import load_flock_model
+
+    path = (Path(__file__).resolve().parents[1] / "results" / "agents"
+            / "n25_collective_nstep10_s0" / "model.zip")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = load_flock_model(path)
+    assert not [w for w in caught if "is ignored because a custom" in str(w.message)]
+    assert model.n_steps == 10
+    assert model.replay_buffer_class is NStepReplayBuffer
+    assert model.replay_buffer_kwargs == {"n_steps": 10, "gamma": model.gamma}
