@@ -60,7 +60,7 @@ from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search
-from sb3_flocking.physics import order_features, wrap_angle
+from sb3_flocking.physics import order_features, relative_observation
 from sb3_flocking.settings import EVAL
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 
@@ -170,19 +170,16 @@ def laws_part(config, base, seeds, steps, constant, quick) -> list[dict]:
 
 
 def heading_frame(batch: SwarmBatch) -> np.ndarray:
-    """The relative grid with the positions turned into the frame of the mean heading as
-    well: (B, 3, rows, cols), the whole state up to the model's symmetries (the recipe's
-    relative grid turns only the headings, so it does not show where they point in the
-    frame of the positions)."""
+    """The recipe's relative grid (:func:`~sb3_flocking.physics.relative_observation`) of the
+    swarms turned so that their mean heading points along x: (B, 3, rows, cols), the whole
+    state up to the model's symmetries (the recipe's grid turns only the headings, so it
+    does not show where they point in the frame of the positions)."""
     c = batch.config
-    z = batch.z.reshape(batch.n_swarms, -1)
     h = batch.headings.reshape(batch.n_swarms, -1)
-    mean = np.angle(np.exp(1j * h).sum(axis=1, keepdims=True))
-    rel = (z - z.mean(axis=1, keepdims=True)) * np.exp(-1j * mean) / c.spacing
-    bound = np.sqrt(c.n_robots)
-    ch = [np.clip(rel.real, -bound, bound), np.clip(rel.imag, -bound, bound),
-          wrap_angle(h - mean) / np.pi]
-    return np.stack(ch, axis=1).reshape(batch.n_swarms, 3, c.rows, c.cols).astype(np.float32)
+    turn = np.exp(-1j * np.angle(np.exp(1j * h).sum(axis=1, keepdims=True)))
+    turned = (batch.z.reshape(batch.n_swarms, -1) * turn).ravel()
+    return relative_observation(turned, batch.headings, batch.n_swarms, c.rows, c.cols,
+                                c.spacing, bound=np.sqrt(c.n_robots)).astype(np.float32)
 
 
 #: The observations the CNN is fitted on: name -> the (B, 3, rows, cols) grid of a batch.
@@ -327,8 +324,7 @@ def ddpg_part(config, base, seeds, steps, constant, quick, out: Path) -> list[di
     from sb3_flocking.training import load_run_config, run_training
 
     total = 600 if quick else DDPG_STEPS
-    env = replace(config, action_mode="collective")
-    cfg = TrainConfig(env=env, total_steps=total, gamma=DDPG_GAMMA,
+    cfg = TrainConfig(env=config, total_steps=total, gamma=DDPG_GAMMA,
                       episode_steps=30 if quick else DDPG_EPISODE, imitation=False,
                       select_every=total // 6, checkpoint_every=0,
                       learning_starts=100 if quick else 1000)
