@@ -208,9 +208,12 @@ def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
     return {k: np.concatenate(v) for k, v in got.items()}
 
 
-def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, epochs: int):
+def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, epochs: int,
+                   augment=None):
     """The paper's CNN and a head regressing each candidate's advantage (in units of the
-    training advantages' spread); a function obs -> (B, candidates) predictions."""
+    training advantages' spread); a function obs -> (B, candidates) predictions.
+    ``augment(batch, rng)``, if given, transforms each minibatch of observations (a symmetry
+    of the labels) before the step."""
     import torch as th
     from torch import nn
 
@@ -223,11 +226,13 @@ def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, e
     scale = float(adv[train].std()) or 1.0
     x = th.tensor(obs, dtype=th.float32)
     q = th.tensor(adv / scale, dtype=th.float32)
+    rng = np.random.default_rng(0)
     for epoch in range(epochs):
         perm = np.random.default_rng(epoch).permutation(train)
         for i in range(0, len(perm), 128):
             b = perm[i:i + 128]
-            loss = ((net(x[b]) - q[b]) ** 2).mean()
+            xb = x[b] if augment is None else th.as_tensor(augment(obs[b], rng))
+            loss = ((net(xb) - q[b]) ** 2).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -238,6 +243,23 @@ def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, e
             return net(th.tensor(o, dtype=th.float32)).numpy() * scale
 
     return predict
+
+
+def play(config: FlockConfig, seeds: list[int], steps: int, base: np.ndarray,
+         cands: np.ndarray, predict, decisions: int) -> np.ndarray:
+    """Each swarm's time to flock (-1: never) when the candidate of the highest
+    ``predict(batch)`` (B, candidates) is played in the first ``decisions`` decisions and in
+    no flocked swarm, the best constant gains ``base`` otherwise."""
+    B = len(seeds)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
+    for t in range(steps):
+        settled = np.array([c.time is not None for c in batch.clocks])
+        gains = np.tile(base, (B, 1))
+        if t < decisions:
+            gains = cands[predict(batch).argmax(1)].copy()
+        gains[settled] = base
+        batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
+    return np.array([batch.time_to_flock(b) for b in range(B)], dtype=float)
 
 
 def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int) -> list[dict]:
@@ -298,16 +320,8 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
         pred = predict(d[name][va])
         explained = 1.0 - float(((pred - a1) ** 2).mean() / a1.var())
         regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
-        B = len(seeds)
-        batch, rngs = seeded_batch(config, seeds, track_shape=True)
-        for t in range(steps):
-            settled = np.array([c.time is not None for c in batch.clocks])
-            gains = np.tile(base, (B, 1))
-            if t < decisions:
-                gains = cands[predict(observe(batch)).argmax(1)].copy()
-            gains[settled] = base
-            batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
-        times = np.array([batch.time_to_flock(b) for b in range(B)], dtype=float)
+        times = play(config, seeds, steps, base, cands,
+                     lambda batch: predict(observe(batch)), decisions)
         rows.append(row(f"the paper's CNN on {name}, regressing the candidates' advantages "
                         f"on {len(train):,} of the lookahead's states, its best played in "
                         f"decisions 0-{decisions - 1}", times, constant,

@@ -1,0 +1,277 @@
+"""Does more data, with the sheet's symmetries, teach the paper's CNN the lookahead's choices?
+
+    .venv/bin/python examples/v1_distill_scaling.py           # about 75 CPU-minutes, 2 cores
+    .venv/bin/python examples/v1_distill_scaling.py --quick   # seconds, a smoke run in runs/
+
+The distillation of ``examples/v1_fast_decisions.py`` (shared gains deciding every 2 time
+units, N = 25) fitted the paper's CNN to 32,400 of the lookahead's choices and played it in
+1.19 to 1.28 times the best constant gains' time. Two ways were left to a reactive policy:
+far more data, and an architecture built on the sheet's symmetries. This script measures
+both, on the grid in the mean heading's frame (the whole state up to the model's
+rotations and translations):
+
+- **Data.** The lookahead's choices in the first 60 decisions of 4,380 swarms (seeds
+  5,000,000-, those of ``v1_fast_decisions`` first); the validation states are that
+  script's (the 60 swarms of seeds 5,000,540-599). The CNN is fitted on the first 540,
+  1,080, 2,160 and 4,320 of the other swarms (32,400 to 259,200 states), 40 epochs each.
+- **Symmetries.** The sheet is triangular: odd rows shifted half a spacing, each robot
+  linked to its six lattice neighbours. Relabelling the robots by a symmetry of the lattice
+  that keeps its links gives a state of the same model, and so does a mirror image of the
+  plane; the criterion's signed areas also need every cell's orientation kept. Of the 5 x 5
+  sheet's relabellings only one keeps its links, its rows in reverse order, and it reverses
+  the orientation, so the group is 2 elements: the identity, and that relabelling with a
+  mirror of the plane. The augmented fits mirror each state of a minibatch with
+  probability 1/2, and play the mean of the two predictions (an invariant policy). Before
+  the fits, the validation states are mirrored and scored again on the rescoring's noise
+  draws: if the symmetry is exact, their advantages correlate with the unmirrored states'
+  as two scorings of one state do.
+
+Each fit is judged as ``v1_fast_decisions`` judges it: explained variance and regret on the
+validation states, and the candidate of the highest prediction played in the first 60
+decisions of the 100 held-out swarms (seeds 1,000,000-), beside the best constant gains on
+the same swarms at the same interval.
+
+Writes results/v1/distill_scaling_n25.json (a row per fit, kept across runs, so a cut run
+goes on where it stopped) and docs/data/v1_distill_scaling_n25.md; the demonstrations are
+kept in runs/v1_distill_scaling/ (``--quick``: runs/v1_quick/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from sb3_flocking.atomic import atomic_write_text
+from sb3_flocking.envs.batch_rollout import run_closed_loop
+from sb3_flocking.envs.core import SwarmBatch
+from sb3_flocking.envs.lookahead import Lookahead
+from sb3_flocking.settings import EVAL
+from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
+from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, HORIZON,
+                               INTERVAL, RESCORE_SEED, SAMPLES, _demos, best_constant,
+                               constant_policy, env_config, fit_advantages, heading_frame,
+                               play, row)
+
+ROOT = Path(__file__).resolve().parents[1]
+N = 25
+OBS = "the grid in the mean heading's frame"
+#: The swarms whose choices are collected (seeds DEMO_SEED-), those held for validation
+#: (v1_fast_decisions' own), and the training sets' sizes (the first swarms of the rest).
+SWARMS, VALIDATION = 4380, range(540, 600)
+SIZES = (540, 1080, 2160, 4320)
+#: The group's order: the triangular sheet of an odd number of rows (odd rows shifted half a
+#: spacing) keeps its links under one relabelling, its rows in reverse order, and that
+#: reverses every cell's orientation, which the plane's mirror restores (the criterion's
+#: signed areas need it). Rotations of the lattice's labels change its links.
+GROUP = 2
+
+
+def transform(grid: np.ndarray, g: int) -> np.ndarray:
+    """Element ``g`` of the group on (..., 3, rows, cols) grids in the mean heading's frame:
+    0 the identity, 1 the robots relabelled by the lattice's rows in reverse order with the
+    plane mirrored (y and the headings negated)."""
+    if g == 0:
+        return grid
+    out = np.array(grid[..., ::-1, :], dtype=grid.dtype)
+    out[..., 1:, :, :] *= -1
+    return out
+
+
+def transform_state(z: np.ndarray, h: np.ndarray, rows: int, cols: int, g: int):
+    """The same element on (B, n) positions (complex) and headings of robots in row-major
+    lattice order."""
+    if g == 0:
+        return z, h
+    idx = np.arange(rows * cols).reshape(rows, cols)[::-1].ravel()
+    return np.conj(z[:, idx]), -h[:, idx]
+
+
+def augment(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A minibatch with each observation transformed by a random element of the group."""
+    flip = rng.integers(GROUP, size=len(obs)) == 1
+    out = obs.copy()
+    out[flip] = transform(obs[flip], 1)
+    return out
+
+
+def invariant(predict):
+    """The mean of ``predict`` over the group: a function invariant under it."""
+    return lambda o: np.mean([predict(transform(o, g)) for g in range(GROUP)], axis=0)
+
+
+def collect(path: Path, swarms: int, decisions: int, jobs: int) -> dict[str, np.ndarray]:
+    if path.is_file():
+        with np.load(path) as f:
+            return dict(f)
+    t0 = time.time()
+    seeds = list(range(DEMO_SEED, DEMO_SEED + swarms))
+    chunks = [seeds[i:i + 25] for i in range(0, swarms, 25)]
+    with ProcessPoolExecutor(jobs) as pool:
+        done = list(pool.map(_demos, [(N, c, decisions) for c in chunks]))
+    d = {k: np.concatenate([x[k] for x in done]) for k in ("scores", "seed", "z", "h", OBS)}
+    d["collect_wall_s"] = np.array(time.time() - t0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **d)
+    return d
+
+
+def symmetry_check(d: dict, val: np.ndarray, config, controller: Lookahead, ib: int) -> dict:
+    """The validation states scored on the rescoring's draws, as they are and transformed by
+    the group's other element: how the two scorings' advantages correlate, beside the
+    correlation of two scorings of the very same states."""
+    seeds = list(range(RESCORE_SEED, RESCORE_SEED + len(val)))
+    states = SwarmBatch(config, n_swarms=len(val), track_shape=True)
+
+    def advantages(z, h):
+        states.load_states(z.ravel(), h.ravel())
+        s = controller.scores(states, np.arange(len(val)), 0, seeds)
+        return s - s[:, [ib]]
+
+    z, h = d["z"][val], d["h"][val]
+    plain = advantages(z, h)
+    zt, ht = transform_state(z, h, config.rows, config.cols, 1)
+    # The grid of a transformed state is the transformed grid: the two actions agree.
+    states.load_states(zt.ravel(), ht.ravel())
+    image = heading_frame(states)
+    states.load_states(z.ravel(), h.ravel())
+    if not np.allclose(transform(heading_frame(states), 1), image, atol=1e-5):
+        raise AssertionError("the grid of a transformed state is not the transformed grid")
+    moved = advantages(zt, ht)
+    first = d["scores"][val] - d["scores"][val][:, [ib]]
+    return {"states": len(val),
+            "transformed_vs_plain_same_draws": float(np.corrcoef(plain.ravel(),
+                                                                 moved.ravel())[0, 1]),
+            "transformed_vs_first_scoring": float(np.corrcoef(first.ravel(),
+                                                              moved.ravel())[0, 1]),
+            "plain_vs_first_scoring": float(np.corrcoef(first.ravel(), plain.ravel())[0, 1])}
+
+
+def _fit(args: tuple) -> dict:
+    """One fit, judged: a worker's job (one torch thread)."""
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
+
+    th.set_num_threads(1)
+    path, size, sym, epochs, steps, decisions, validation = args
+    with np.load(path) as f:
+        d = dict(f)
+    config, base = env_config(N), best_constant(N)
+    cands = np.asarray(Lookahead(base=tuple(base), hold=1, horizon=HORIZON,
+                                 samples=SAMPLES).candidates)
+    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    train, va = split(d, size, validation)
+    adv = d["scores"] - d["scores"][:, [ib]]
+    space = gym.make(IDS[N, "collective"]).observation_space
+    t0 = time.process_time()
+    predict = fit_advantages(d[OBS], adv, train, space, epochs, augment if sym else None)
+    fit_s = time.process_time() - t0
+    if sym:
+        predict = invariant(predict)
+    s, a1 = d["scores"][va], adv[va]
+    pred = predict(d[OBS][va])
+    seeds = list(range(EVAL.seed, EVAL.seed + (3 if steps < 100 else HELD_OUT_EPISODES)))
+    constant = run_closed_loop(config, constant_policy(base), seeds, steps).time_to_flock
+    times = play(config, seeds, steps, base, cands, lambda b: predict(heading_frame(b)),
+                 decisions)
+    name = (f"{len(train):,} states of {size:,} swarms"
+            + (", and their mirror images (augmented, invariant)" if sym else ""))
+    return row(name, times, constant, size=size, symmetry=sym, train_states=len(train),
+               explained_variance_val=1.0 - float(((pred - a1) ** 2).mean() / a1.var()),
+               regret_val=float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean()),
+               regret_base_val=float((s.max(1) - s[:, ib]).mean()), fit_cpu_s=fit_s,
+               time_to_flock_all=times.tolist())
+
+
+def split(d: dict, size: int, validation: range) -> tuple[np.ndarray, np.ndarray]:
+    """The training states (of the first ``size`` swarms not in ``validation``, numbered
+    from DEMO_SEED) and the validation states where the choice matters (a flocked swarm's
+    candidates all score the same)."""
+    k = d["seed"] - DEMO_SEED
+    val = (k >= validation.start) & (k < validation.stop)
+    order = np.unique(k[~val])
+    train = np.flatnonzero(~val & np.isin(k, order[:size]))
+    return train, np.flatnonzero(val & (np.ptp(d["scores"], axis=1) > 0))
+
+
+def table(result: dict) -> str:
+    sc = result.get("symmetry_check", {})
+    lines = [f"{IDS[N, 'collective']}'s physics deciding every {INTERVAL:g} time units; the "
+             "paper's CNN on the grid in the mean heading's frame, fitted to the lookahead's "
+             "advantages, its choice played in the first "
+             f"{result['decisions']} decisions of {result['swarms']} held-out swarms (seeds "
+             "1,000,000-); validation: "
+             f"{result['validation_states']:,} states of 60 other swarms; x: mean time over "
+             "the best constant gains' on the swarms both flocked (their number).", "",
+             "| fitted on | explained variance (validation) | regret (constant's) | flocked "
+             "| mean time to flock | x best constant |", "|---|---|---|---|---|---|"]
+    for r in sorted(result["rows"], key=lambda r: (r["symmetry"], r["size"])):
+        lo, hi = r["interval"]
+        t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
+        x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
+        lines.append(f"| {r['name']} | {r['explained_variance_val']:.3f} | "
+                     f"{r['regret_val']:.3f} ({r['regret_base_val']:.3f}) | {r['flocked']} of "
+                     f"{r['swarms']} ({lo:.0%}-{hi:.0%}) | {t} | {x} |")
+    if sc:
+        lines += ["", f"Symmetry check on the {sc['states']:,} validation states: advantages "
+                  "of the states mirrored against the same states "
+                  f"untransformed, on the same noise draws: correlation "
+                  f"{sc['transformed_vs_plain_same_draws']:.2f}; against the first scoring: "
+                  f"{sc['transformed_vs_first_scoring']:.2f}, where the untransformed states "
+                  f"give {sc['plain_vs_first_scoring']:.2f}."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2, help="processes (collection and fits)")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    global SWARMS, VALIDATION, SIZES
+    steps, decisions, epochs = round(EPISODE_TIME / INTERVAL), DEMO_DECISIONS, EPOCHS
+    out_dir, data, cache = (ROOT / "results" / "v1", ROOT / "docs" / "data",
+                            ROOT / "runs" / "v1_distill_scaling")
+    if args.quick:
+        SWARMS, VALIDATION, SIZES = 50, range(0, 25), (25,)
+        steps, decisions, epochs = 40, 4, 1
+        out_dir = data = cache = ROOT / "runs" / "v1_quick"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    demos = cache / f"distill_scaling_demos_n{N}.npz"
+    d = collect(demos, SWARMS, decisions, args.jobs)
+    path = out_dir / f"distill_scaling_n{N}.json"
+    result = json.loads(path.read_text()) if path.is_file() else {"rows": []}
+    config, base = env_config(N), best_constant(N)
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    ib = int(np.flatnonzero((np.asarray(controller.candidates) == base).all(axis=1))[0])
+    _, va = split(d, SIZES[0], VALIDATION)
+    result.update(env=IDS[N, "collective"], decision_interval=INTERVAL, decisions=decisions,
+                  swarms=3 if args.quick else HELD_OUT_EPISODES, states=len(d["scores"]),
+                  validation_states=len(va), collect_wall_s=float(d["collect_wall_s"]))
+    if "symmetry_check" not in result:
+        result["symmetry_check"] = symmetry_check(d, va, config, controller, ib)
+        atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+    print(table(result), flush=True)
+    done = {(r["size"], r["symmetry"]) for r in result["rows"]}
+    # The largest fits first, so that the two processes finish near each other.
+    jobs = [(demos, size, sym, epochs, steps, decisions, VALIDATION) for size in reversed(SIZES)
+            for sym in (True, False) if (size, sym) not in done]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for r in pool.map(_fit, jobs):
+            result["rows"].append(r)
+            atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+            print(r["name"], r["explained_variance_val"], r["x_best_constant"], flush=True)
+    text = table(result)
+    atomic_write_text(data / f"v1_distill_scaling_n{N}.md", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
