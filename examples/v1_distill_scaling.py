@@ -65,6 +65,8 @@ OBS = "the grid in the mean heading's frame"
 #: (v1_fast_decisions' own), and the training sets' sizes (the first swarms of the rest).
 SWARMS, VALIDATION = 4380, range(540, 600)
 SIZES = (540, 1080, 2160, 4320)
+#: DAgger's swarms: the states the largest invariant fit meets itself (seeds DAGGER_SEED-).
+DAGGER_SEED, DAGGER_SWARMS = 6_000_000, 1000
 #: The group's order: the triangular sheet of an odd number of rows (odd rows shifted half a
 #: spacing) keeps its links under one relabelling, its rows in reverse order, and that
 #: reverses every cell's orientation, which the plane's mirror restores (the criterion's
@@ -190,6 +192,120 @@ def _fit(args: tuple) -> dict:
                time_to_flock_all=times.tolist())
 
 
+def load_fit(path: Path, space):
+    """The prediction function of a fit saved by :func:`_dagger` (the invariant one)."""
+    import torch as th
+    from torch import nn
+
+    from sb3_flocking.policies import FlockCNN
+
+    saved = th.load(path)
+    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(),
+                        nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, saved["candidates"]))
+    net.load_state_dict(saved["state"])
+    net.eval()
+
+    def predict(o: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            return net(th.tensor(o, dtype=th.float32)).numpy() * saved["scale"]
+
+    return invariant(predict)
+
+
+def _own_states(args: tuple) -> dict[str, np.ndarray]:
+    """A worker's DAgger data: the saved fit played on ``seeds`` in the first ``decisions``
+    decisions, every state it meets there scored by the lookahead (as its demonstrations
+    were), with the fit's choice."""
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
+
+    from sb3_flocking.envs.batch_rollout import seeded_batch
+
+    th.set_num_threads(1)
+    model, seeds, decisions = args
+    predict = load_fit(model, gym.make(IDS[N, "collective"]).observation_space)
+    config, base = env_config(N), best_constant(N)
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    cands = np.asarray(controller.candidates)
+    batch, rngs = seeded_batch(config, seeds, track_shape=True)
+    got: dict[str, list] = {"scores": [], "seed": [], "z": [], "h": [], OBS: [], "choice": []}
+    for t in range(decisions):
+        settled = np.array([c.time is not None for c in batch.clocks])
+        active = np.flatnonzero(~settled)
+        gains = np.tile(base, (len(seeds), 1))
+        if len(active):
+            obs = heading_frame(batch)[active]
+            choice = predict(obs).argmax(1)
+            got["scores"].append(controller.scores(batch, active, t, seeds))
+            got[OBS].append(obs)
+            got["z"].append(batch.z.reshape(batch.n_swarms, -1)[active])
+            got["h"].append(batch.headings.reshape(batch.n_swarms, -1)[active])
+            got["seed"].append(np.asarray(seeds)[active])
+            got["choice"].append(choice)
+            gains[active] = cands[choice]
+        batch.step(batch.robot_gains(batch.check_action(gains, gains.shape)), rngs)
+    return {k: np.concatenate(v) for k, v in got.items()}
+
+
+def dagger(d: dict, cache: Path, result: dict, size: int, swarms: int,
+           epochs: int, steps: int, decisions: int, validation: range, jobs: int) -> dict:
+    """One round of DAgger (Ross, Gordon and Bagnell, 2011) from the invariant fit on
+    ``size`` swarms: that fit played on ``swarms`` other swarms (seeds DAGGER_SEED-), the
+    states it meets scored by the lookahead, the fit's regret there beside the best
+    constant gains', then the fit again on its data and these, judged as every row."""
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
+
+    th.set_num_threads(1)
+    model = cache / f"fit_{size}_mirror.pt"
+    config, base = env_config(N), best_constant(N)
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    cands = np.asarray(controller.candidates)
+    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    adv = d["scores"] - d["scores"][:, [ib]]
+    space = gym.make(IDS[N, "collective"]).observation_space
+    train, va = split(d, size, validation)
+    if not model.is_file():  # the same fit as the row's (the fits are deterministic)
+        fit = fit_advantages(d[OBS], adv, train, space, epochs, augment)
+        th.save({"state": fit.net.state_dict(), "scale": fit.scale,
+                 "candidates": len(cands)}, model)
+    seeds = list(range(DAGGER_SEED, DAGGER_SEED + swarms))
+    with ProcessPoolExecutor(jobs) as pool:
+        done = list(pool.map(_own_states, [(model, seeds[i:i + 25], decisions)
+                                           for i in range(0, swarms, 25)]))
+    own = {k: np.concatenate([x[k] for x in done]) for k in done[0]}
+    s = own["scores"]
+    open_ = np.ptp(s, axis=1) > 0
+    s, choice = s[open_], own["choice"][open_]
+    regret_own = float((s.max(1) - s[np.arange(len(s)), choice]).mean())
+    regret_base_own = float((s.max(1) - s[:, ib]).mean())
+    obs = np.concatenate([d[OBS], own[OBS]])
+    adv_all = np.concatenate([adv, own["scores"] - own["scores"][:, [ib]]])
+    train_all = np.concatenate([train, len(d[OBS]) + np.arange(len(own[OBS]))])
+    t0 = time.process_time()
+    predict = invariant(fit_advantages(obs, adv_all, train_all, space, epochs, augment))
+    fit_s = time.process_time() - t0
+    pred = predict(d[OBS][va])
+    a1, sv = adv[va], d["scores"][va]
+    eval_seeds = list(range(EVAL.seed, EVAL.seed + result["swarms"]))
+    constant = run_closed_loop(config, constant_policy(base), eval_seeds, steps).time_to_flock
+    times = play(config, eval_seeds, steps, base, cands, lambda b: predict(heading_frame(b)),
+                 decisions)
+    return row(f"the same and {len(own[OBS]):,} states that it meets itself on {swarms:,} "
+               "other swarms, scored by the lookahead (one round of DAgger)", times, constant,
+               size=size, symmetry=True, dagger=True, train_states=len(train_all),
+               own_states=int(open_.sum()), regret_own=regret_own,
+               regret_base_own=regret_base_own,
+               explained_variance_val=1.0 - float(((pred - a1) ** 2).mean() / a1.var()),
+               regret_val=float((sv.max(1) - sv[np.arange(len(va)), pred.argmax(1)]).mean()),
+               regret_base_val=float((sv.max(1) - sv[:, ib]).mean()), fit_cpu_s=fit_s,
+               time_to_flock_all=times.tolist())
+
+
 def split(d: dict, size: int, validation: range) -> tuple[np.ndarray, np.ndarray]:
     """The training states (of the first ``size`` swarms not in ``validation``, numbered
     from DEMO_SEED) and the validation states where the choice matters (a flocked swarm's
@@ -212,13 +328,20 @@ def table(result: dict) -> str:
              "the best constant gains' on the swarms both flocked (their number).", "",
              "| fitted on | explained variance (validation) | regret (constant's) | flocked "
              "| mean time to flock | x best constant |", "|---|---|---|---|---|---|"]
-    for r in sorted(result["rows"], key=lambda r: (r["symmetry"], r["size"])):
+    for r in sorted(result["rows"], key=lambda r: (r["symmetry"], r.get("dagger", False),
+                                                   r["size"])):
         lo, hi = r["interval"]
         t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
         x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
         lines.append(f"| {r['name']} | {r['explained_variance_val']:.3f} | "
                      f"{r['regret_val']:.3f} ({r['regret_base_val']:.3f}) | {r['flocked']} of "
                      f"{r['swarms']} ({lo:.0%}-{hi:.0%}) | {t} | {x} |")
+    for r in result["rows"]:
+        if r.get("dagger"):
+            lines += ["", f"On the {r['own_states']:,} states where the choice matters that "
+                      f"the fit on {r['size']:,} swarms (invariant) meets itself, its choices "
+                      f"regret {r['regret_own']:.3f}, the best constant gains "
+                      f"{r['regret_base_own']:.3f}."]
     if sc:
         lines += ["", f"Symmetry check on the {sc['states']:,} validation states: advantages "
                   "of the states mirrored against the same states "
@@ -234,12 +357,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="processes (collection and fits)")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-    global SWARMS, VALIDATION, SIZES
+    global SWARMS, VALIDATION, SIZES, DAGGER_SWARMS
     steps, decisions, epochs = round(EPISODE_TIME / INTERVAL), DEMO_DECISIONS, EPOCHS
     out_dir, data, cache = (ROOT / "results" / "v1", ROOT / "docs" / "data",
                             ROOT / "runs" / "v1_distill_scaling")
     if args.quick:
         SWARMS, VALIDATION, SIZES = 50, range(0, 25), (25,)
+        DAGGER_SWARMS = 25
         steps, decisions, epochs = 40, 4, 1
         out_dir = data = cache = ROOT / "runs" / "v1_quick"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -267,6 +391,13 @@ def main(argv: list[str] | None = None) -> int:
             result["rows"].append(r)
             atomic_write_text(path, json.dumps(result, indent=1) + "\n")
             print(r["name"], r["explained_variance_val"], r["x_best_constant"], flush=True)
+    if not any(r.get("dagger") for r in result["rows"]):
+        r = dagger(d, cache, result, SIZES[-1], DAGGER_SWARMS, epochs, steps,
+                   decisions, VALIDATION, args.jobs)
+        result["rows"].append(r)
+        atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+        print(r["name"], r["regret_own"], r["regret_base_own"], r["x_best_constant"],
+              flush=True)
     text = table(result)
     atomic_write_text(data / f"v1_distill_scaling_n{N}.md", text)
     print(text)

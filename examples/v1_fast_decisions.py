@@ -211,7 +211,8 @@ def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
 def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, epochs: int,
                    augment=None):
     """The paper's CNN and a head regressing each candidate's advantage (in units of the
-    training advantages' spread); a function obs -> (B, candidates) predictions.
+    training advantages' spread); a function obs -> (B, candidates) predictions, with the
+    network and the spread as its attributes ``net`` and ``scale``.
     ``augment(batch, rng)``, if given, transforms each minibatch of observations (a symmetry
     of the labels) before the step."""
     import torch as th
@@ -242,6 +243,7 @@ def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, e
         with th.no_grad():
             return net(th.tensor(o, dtype=th.float32)).numpy() * scale
 
+    predict.net, predict.scale = net, scale  # to save and reload the fit
     return predict
 
 
