@@ -306,6 +306,51 @@ def dagger(d: dict, cache: Path, result: dict, size: int, swarms: int,
                time_to_flock_all=times.tolist())
 
 
+def gated(d: dict, cache: Path, result: dict, size: int, steps: int, decisions: int,
+          validation: range) -> dict:
+    """The saved invariant fit on ``size`` swarms, played only where its best candidate's
+    predicted advantage over the best constant gains' exceeds a margin, chosen to minimise
+    the regret on the validation states (the best constant gains elsewhere)."""
+    import gymnasium as gym
+
+    import sb3_flocking  # noqa: F401  (registers the ids)
+
+    config, base = env_config(N), best_constant(N)
+    cands = np.asarray(Lookahead(base=tuple(base), hold=1, horizon=HORIZON,
+                                 samples=SAMPLES).candidates)
+    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    predict = load_fit(cache / f"fit_{size}_mirror.pt",
+                       gym.make(IDS[N, "collective"]).observation_space)
+    _, va = split(d, size, validation)
+    s, pred = d["scores"][va], predict(d[OBS][va])
+    margin = pred.max(1) - pred[:, ib]
+    best = pred.argmax(1)
+
+    def regret(tau: float) -> float:
+        pick = np.where(margin > tau, best, ib)
+        return float((s.max(1) - s[np.arange(len(va)), pick]).mean())
+
+    taus = np.unique(np.quantile(margin, np.linspace(0, 1, 101)))
+    tau = float(min(taus, key=regret))
+
+    def choose(batch: SwarmBatch) -> np.ndarray:
+        p = predict(heading_frame(batch))
+        gate = p.max(1) - p[:, ib] > tau
+        out = np.zeros_like(p)
+        out[np.arange(len(p)), np.where(gate, p.argmax(1), ib)] = 1.0
+        return out
+
+    seeds = list(range(EVAL.seed, EVAL.seed + result["swarms"]))
+    constant = run_closed_loop(config, constant_policy(base), seeds, steps).time_to_flock
+    times = play(config, seeds, steps, base, cands, choose, decisions)
+    return row(f"the invariant fit on {size:,} swarms where its best candidate's predicted "
+               f"advantage exceeds {tau:.3f} (the margin of least regret on the validation "
+               "states; the best constant gains elsewhere)", times, constant, size=size,
+               symmetry=True, gate=tau, gated_val=float((margin > tau).mean()),
+               explained_variance_val=None, regret_val=regret(tau),
+               regret_base_val=regret(np.inf), time_to_flock_all=times.tolist())
+
+
 def split(d: dict, size: int, validation: range) -> tuple[np.ndarray, np.ndarray]:
     """The training states (of the first ``size`` swarms not in ``validation``, numbered
     from DEMO_SEED) and the validation states where the choice matters (a flocked swarm's
@@ -329,11 +374,13 @@ def table(result: dict) -> str:
              "| fitted on | explained variance (validation) | regret (constant's) | flocked "
              "| mean time to flock | x best constant |", "|---|---|---|---|---|---|"]
     for r in sorted(result["rows"], key=lambda r: (r["symmetry"], r.get("dagger", False),
-                                                   r["size"])):
+                                                   "gate" in r, r["size"])):
         lo, hi = r["interval"]
         t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
         x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
-        lines.append(f"| {r['name']} | {r['explained_variance_val']:.3f} | "
+        ev = r["explained_variance_val"]
+        ev = "-" if ev is None else f"{ev:.3f}"
+        lines.append(f"| {r['name']} | {ev} | "
                      f"{r['regret_val']:.3f} ({r['regret_base_val']:.3f}) | {r['flocked']} of "
                      f"{r['swarms']} ({lo:.0%}-{hi:.0%}) | {t} | {x} |")
     for r in result["rows"]:
@@ -398,6 +445,11 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_text(path, json.dumps(result, indent=1) + "\n")
         print(r["name"], r["regret_own"], r["regret_base_own"], r["x_best_constant"],
               flush=True)
+    if not any("gate" in r for r in result["rows"]):
+        r = gated(d, cache, result, SIZES[-1], steps, decisions, VALIDATION)
+        result["rows"].append(r)
+        atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+        print(r["name"], r["regret_val"], r["x_best_constant"], flush=True)
     text = table(result)
     atomic_write_text(data / f"v1_distill_scaling_n{N}.md", text)
     print(text)
