@@ -1,6 +1,6 @@
 """Does more data, with the sheet's symmetries, teach the paper's CNN the lookahead's choices?
 
-    .venv/bin/python examples/v1_distill_scaling.py           # about 75 CPU-minutes, 2 cores
+    .venv/bin/python examples/v1_distill_scaling.py           # ~2 CPU-hours, 85 min on 2 cores
     .venv/bin/python examples/v1_distill_scaling.py --quick   # seconds, a smoke run in runs/
 
 The distillation of ``examples/v1_fast_decisions.py`` (shared gains deciding every 2 time
@@ -26,6 +26,12 @@ rotations and translations):
   draws: if the symmetry is exact, their advantages correlate with the unmirrored states'
   as two scorings of one state do.
 
+Two more tries on the largest invariant fit: one round of DAgger (the fit played on 1,000
+other swarms, seeds 6,000,000-, every state it meets scored by the lookahead, its regret
+there beside the best constant gains', and the fit made again on its data and these), and
+a gate (its choice played only where its predicted advantage over the best constant gains
+exceeds the margin of least regret on the validation states).
+
 Each fit is judged as ``v1_fast_decisions`` judges it: explained variance and regret on the
 validation states, and the candidate of the highest prediction played in the first 60
 decisions of the 100 held-out swarms (seeds 1,000,000-), beside the best constant gains on
@@ -33,7 +39,7 @@ the same swarms at the same interval.
 
 Writes results/v1/distill_scaling_n25.json (a row per fit, kept across runs, so a cut run
 goes on where it stopped) and docs/data/v1_distill_scaling_n25.md; the demonstrations are
-kept in runs/v1_distill_scaling/ (``--quick``: runs/v1_quick/).
+kept in runs/v1_distill_scaling/ with the largest invariant fit (``--quick``: runs/v1_quick/).
 """
 
 from __future__ import annotations
