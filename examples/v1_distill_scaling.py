@@ -1,6 +1,6 @@
 """Does more data, with the sheet's symmetries, teach the paper's CNN the lookahead's choices?
 
-    .venv/bin/python examples/v1_distill_scaling.py           # ~2 CPU-hours, 85 min on 2 cores
+    .venv/bin/python examples/v1_distill_scaling.py           # ~85 minutes on 2 cores
     .venv/bin/python examples/v1_distill_scaling.py --quick   # seconds, a smoke run in runs/
 
 The distillation of ``examples/v1_fast_decisions.py`` (shared gains deciding every 2 time
@@ -59,6 +59,7 @@ from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.settings import EVAL
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
+from v1_agents_table import paired
 from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, HORIZON,
                                INTERVAL, RESCORE_SEED, SAMPLES, _demos, best_constant,
                                constant_policy, env_config, fit_advantages, heading_frame,
@@ -376,14 +377,16 @@ def table(result: dict) -> str:
              f"{result['decisions']} decisions of {result['swarms']} held-out swarms (seeds "
              "1,000,000-); validation: "
              f"{result['validation_states']:,} states of 60 other swarms; x: mean time over "
-             "the best constant gains' on the swarms both flocked (their number).", "",
+             "the best constant gains' on the swarms both flocked, with its 95 % paired "
+             "bootstrap interval (and their number).", "",
              "| fitted on | explained variance (validation) | regret (constant's) | flocked "
              "| mean time to flock | x best constant |", "|---|---|---|---|---|---|"]
     for r in sorted(result["rows"], key=lambda r: (r["symmetry"], r.get("dagger", False),
                                                    "gate" in r, r["size"])):
         lo, hi = r["interval"]
         t = "-" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
-        x = "-" if r["x_best_constant"] is None else f"{r['x_best_constant']:.2f} ({r['both']})"
+        x = paired(np.asarray(r["time_to_flock_all"], float),
+                   np.asarray(result["best_constant_time_to_flock"], float), interval=True)
         ev = r["explained_variance_val"]
         ev = "-" if ev is None else f"{ev:.3f}"
         lines.append(f"| {r['name']} | {ev} | "
@@ -431,6 +434,11 @@ def main(argv: list[str] | None = None) -> int:
     result.update(env=IDS[N, "collective"], decision_interval=INTERVAL, decisions=decisions,
                   swarms=3 if args.quick else HELD_OUT_EPISODES, states=len(d["scores"]),
                   validation_states=len(va), collect_wall_s=float(d["collect_wall_s"]))
+    if "best_constant_time_to_flock" not in result:  # the rows' reference, as each fit has it
+        result["best_constant_time_to_flock"] = run_closed_loop(
+            config, constant_policy(base), list(range(EVAL.seed, EVAL.seed + result["swarms"])),
+            steps).time_to_flock.tolist()
+        atomic_write_text(path, json.dumps(result, indent=1) + "\n")
     if "symmetry_check" not in result:
         result["symmetry_check"] = symmetry_check(d, va, config, controller, ib)
         atomic_write_text(path, json.dumps(result, indent=1) + "\n")
