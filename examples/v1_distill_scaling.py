@@ -54,16 +54,16 @@ from pathlib import Path
 import numpy as np
 
 from sb3_flocking.atomic import atomic_write_text
-from sb3_flocking.envs.batch_rollout import run_closed_loop
+from sb3_flocking.envs.batch_rollout import run_closed_loop, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.settings import EVAL
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 from v1_agents_table import paired
-from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, HORIZON,
-                               INTERVAL, RESCORE_SEED, SAMPLES, _demos, best_constant,
-                               constant_policy, env_config, fit_advantages, heading_frame,
-                               play, row)
+from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, INTERVAL,
+                               RESCORE_SEED, _demos, advantage_net, best_constant,
+                               constant_policy, demo_controller, env_config, fit_advantages,
+                               heading_frame, judged, play, predictor, regret, row)
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 25
@@ -169,13 +169,11 @@ def _fit(args: tuple) -> dict:
     import sb3_flocking  # noqa: F401  (registers the ids)
 
     th.set_num_threads(1)
-    path, size, sym, epochs, steps, decisions, validation = args
+    path, size, sym, epochs, steps, decisions, validation, seeds, constant = args
     with np.load(path) as f:
         d = dict(f)
     config, base = env_config(N), best_constant(N)
-    cands = np.asarray(Lookahead(base=tuple(base), hold=1, horizon=HORIZON,
-                                 samples=SAMPLES).candidates)
-    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    _, cands, ib = demo_controller(base)
     train, va = split(d, size, validation)
     adv = d["scores"] - d["scores"][:, [ib]]
     space = gym.make(IDS[N, "collective"]).observation_space
@@ -184,39 +182,23 @@ def _fit(args: tuple) -> dict:
     fit_s = time.process_time() - t0
     if sym:
         predict = invariant(predict)
-    s, a1 = d["scores"][va], adv[va]
-    pred = predict(d[OBS][va])
-    seeds = list(range(EVAL.seed, EVAL.seed + (3 if steps < 100 else HELD_OUT_EPISODES)))
-    constant = run_closed_loop(config, constant_policy(base), seeds, steps).time_to_flock
     times = play(config, seeds, steps, base, cands, lambda b: predict(heading_frame(b)),
                  decisions)
     name = (f"{len(train):,} states of {size:,} swarms"
             + (", and their mirror images (augmented, invariant)" if sym else ""))
     return row(name, times, constant, size=size, symmetry=sym, train_states=len(train),
-               explained_variance_val=1.0 - float(((pred - a1) ** 2).mean() / a1.var()),
-               regret_val=float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean()),
-               regret_base_val=float((s.max(1) - s[:, ib]).mean()), fit_cpu_s=fit_s,
+               **judged(predict(d[OBS][va]), adv[va], d["scores"][va], ib), fit_cpu_s=fit_s,
                time_to_flock_all=times.tolist())
 
 
 def load_fit(path: Path, space):
-    """The prediction function of a fit saved by :func:`_dagger` (the invariant one)."""
+    """The prediction function of a fit saved by :func:`dagger` (the invariant one)."""
     import torch as th
-    from torch import nn
-
-    from sb3_flocking.policies import FlockCNN
 
     saved = th.load(path)
-    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(),
-                        nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, saved["candidates"]))
+    net = advantage_net(space, saved["candidates"])
     net.load_state_dict(saved["state"])
-    net.eval()
-
-    def predict(o: np.ndarray) -> np.ndarray:
-        with th.no_grad():
-            return net(th.tensor(o, dtype=th.float32)).numpy() * saved["scale"]
-
-    return invariant(predict)
+    return invariant(predictor(net, saved["scale"]))
 
 
 def _own_states(args: tuple) -> dict[str, np.ndarray]:
@@ -228,14 +210,11 @@ def _own_states(args: tuple) -> dict[str, np.ndarray]:
 
     import sb3_flocking  # noqa: F401  (registers the ids)
 
-    from sb3_flocking.envs.batch_rollout import seeded_batch
-
     th.set_num_threads(1)
     model, seeds, decisions = args
     predict = load_fit(model, gym.make(IDS[N, "collective"]).observation_space)
     config, base = env_config(N), best_constant(N)
-    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
-    cands = np.asarray(controller.candidates)
+    controller, cands, _ = demo_controller(base)
     batch, rngs = seeded_batch(config, seeds, track_shape=True)
     got: dict[str, list] = {"scores": [], "seed": [], "z": [], "h": [], OBS: [], "choice": []}
     for t in range(decisions):
@@ -270,9 +249,7 @@ def dagger(d: dict, cache: Path, result: dict, size: int, swarms: int,
     th.set_num_threads(1)
     model = cache / f"fit_{size}_mirror.pt"
     config, base = env_config(N), best_constant(N)
-    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
-    cands = np.asarray(controller.candidates)
-    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    _, cands, ib = demo_controller(base)
     adv = d["scores"] - d["scores"][:, [ib]]
     space = gym.make(IDS[N, "collective"]).observation_space
     train, va = split(d, size, validation)
@@ -285,31 +262,22 @@ def dagger(d: dict, cache: Path, result: dict, size: int, swarms: int,
         done = list(pool.map(_own_states, [(model, seeds[i:i + 25], decisions)
                                            for i in range(0, swarms, 25)]))
     own = {k: np.concatenate([x[k] for x in done]) for k in done[0]}
-    s = own["scores"]
-    open_ = np.ptp(s, axis=1) > 0
-    s, choice = s[open_], own["choice"][open_]
-    regret_own = float((s.max(1) - s[np.arange(len(s)), choice]).mean())
-    regret_base_own = float((s.max(1) - s[:, ib]).mean())
+    open_ = np.ptp(own["scores"], axis=1) > 0
+    s = own["scores"][open_]
     obs = np.concatenate([d[OBS], own[OBS]])
     adv_all = np.concatenate([adv, own["scores"] - own["scores"][:, [ib]]])
     train_all = np.concatenate([train, len(d[OBS]) + np.arange(len(own[OBS]))])
     t0 = time.process_time()
     predict = invariant(fit_advantages(obs, adv_all, train_all, space, epochs, augment))
     fit_s = time.process_time() - t0
-    pred = predict(d[OBS][va])
-    a1, sv = adv[va], d["scores"][va]
-    eval_seeds = list(range(EVAL.seed, EVAL.seed + result["swarms"]))
-    constant = run_closed_loop(config, constant_policy(base), eval_seeds, steps).time_to_flock
-    times = play(config, eval_seeds, steps, base, cands, lambda b: predict(heading_frame(b)),
-                 decisions)
+    times = play(config, held_out(result), steps, base, cands,
+                 lambda b: predict(heading_frame(b)), decisions)
     return row(f"the same and {len(own[OBS]):,} states that it meets itself on {swarms:,} "
-               "other swarms, scored by the lookahead (one round of DAgger)", times, constant,
-               size=size, symmetry=True, dagger=True, train_states=len(train_all),
-               own_states=int(open_.sum()), regret_own=regret_own,
-               regret_base_own=regret_base_own,
-               explained_variance_val=1.0 - float(((pred - a1) ** 2).mean() / a1.var()),
-               regret_val=float((sv.max(1) - sv[np.arange(len(va)), pred.argmax(1)]).mean()),
-               regret_base_val=float((sv.max(1) - sv[:, ib]).mean()), fit_cpu_s=fit_s,
+               "other swarms, scored by the lookahead (one round of DAgger)", times,
+               result["best_constant_time_to_flock"], size=size, symmetry=True, dagger=True,
+               train_states=len(train_all), own_states=int(open_.sum()),
+               regret_own=regret(s, own["choice"][open_]), regret_base_own=regret(s, ib),
+               **judged(predict(d[OBS][va]), adv[va], d["scores"][va], ib), fit_cpu_s=fit_s,
                time_to_flock_all=times.tolist())
 
 
@@ -323,9 +291,7 @@ def gated(d: dict, cache: Path, result: dict, size: int, steps: int, decisions: 
     import sb3_flocking  # noqa: F401  (registers the ids)
 
     config, base = env_config(N), best_constant(N)
-    cands = np.asarray(Lookahead(base=tuple(base), hold=1, horizon=HORIZON,
-                                 samples=SAMPLES).candidates)
-    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    _, cands, ib = demo_controller(base)
     predict = load_fit(cache / f"fit_{size}_mirror.pt",
                        gym.make(IDS[N, "collective"]).observation_space)
     _, va = split(d, size, validation)
@@ -333,12 +299,11 @@ def gated(d: dict, cache: Path, result: dict, size: int, steps: int, decisions: 
     margin = pred.max(1) - pred[:, ib]
     best = pred.argmax(1)
 
-    def regret(tau: float) -> float:
-        pick = np.where(margin > tau, best, ib)
-        return float((s.max(1) - s[np.arange(len(va)), pick]).mean())
+    def gated_regret(tau: float) -> float:
+        return regret(s, np.where(margin > tau, best, ib))
 
     taus = np.unique(np.quantile(margin, np.linspace(0, 1, 101)))
-    tau = float(min(taus, key=regret))
+    tau = float(min(taus, key=gated_regret))
 
     def choose(batch: SwarmBatch) -> np.ndarray:
         p = predict(heading_frame(batch))
@@ -347,15 +312,19 @@ def gated(d: dict, cache: Path, result: dict, size: int, steps: int, decisions: 
         out[np.arange(len(p)), np.where(gate, p.argmax(1), ib)] = 1.0
         return out
 
-    seeds = list(range(EVAL.seed, EVAL.seed + result["swarms"]))
-    constant = run_closed_loop(config, constant_policy(base), seeds, steps).time_to_flock
-    times = play(config, seeds, steps, base, cands, choose, decisions)
+    times = play(config, held_out(result), steps, base, cands, choose, decisions)
     return row(f"the invariant fit on {size:,} swarms where its best candidate's predicted "
                f"advantage exceeds {tau:.3f} (the margin of least regret on the validation "
-               "states; the best constant gains elsewhere)", times, constant, size=size,
-               symmetry=True, gate=tau, gated_val=float((margin > tau).mean()),
-               explained_variance_val=None, regret_val=regret(tau),
-               regret_base_val=regret(np.inf), time_to_flock_all=times.tolist())
+               "states; the best constant gains elsewhere)", times,
+               result["best_constant_time_to_flock"], size=size, symmetry=True, gate=tau,
+               gated_val=float((margin > tau).mean()), explained_variance_val=None,
+               regret_val=gated_regret(tau), regret_base_val=regret(s, ib),
+               time_to_flock_all=times.tolist())
+
+
+def held_out(result: dict) -> list[int]:
+    """The seeds of the held-out swarms every row is played on."""
+    return list(range(EVAL.seed, EVAL.seed + result["swarms"]))
 
 
 def split(d: dict, size: int, validation: range) -> tuple[np.ndarray, np.ndarray]:
@@ -428,16 +397,14 @@ def main(argv: list[str] | None = None) -> int:
     path = out_dir / f"distill_scaling_n{N}.json"
     result = json.loads(path.read_text()) if path.is_file() else {"rows": []}
     config, base = env_config(N), best_constant(N)
-    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
-    ib = int(np.flatnonzero((np.asarray(controller.candidates) == base).all(axis=1))[0])
+    controller, _, ib = demo_controller(base)
     _, va = split(d, SIZES[0], VALIDATION)
     result.update(env=IDS[N, "collective"], decision_interval=INTERVAL, decisions=decisions,
                   swarms=3 if args.quick else HELD_OUT_EPISODES, states=len(d["scores"]),
                   validation_states=len(va), collect_wall_s=float(d["collect_wall_s"]))
-    if "best_constant_time_to_flock" not in result:  # the rows' reference, as each fit has it
+    if "best_constant_time_to_flock" not in result:  # every row's reference
         result["best_constant_time_to_flock"] = run_closed_loop(
-            config, constant_policy(base), list(range(EVAL.seed, EVAL.seed + result["swarms"])),
-            steps).time_to_flock.tolist()
+            config, constant_policy(base), held_out(result), steps).time_to_flock.tolist()
         atomic_write_text(path, json.dumps(result, indent=1) + "\n")
     if "symmetry_check" not in result:
         result["symmetry_check"] = symmetry_check(d, va, config, controller, ib)
@@ -445,8 +412,9 @@ def main(argv: list[str] | None = None) -> int:
     print(table(result), flush=True)
     done = {(r["size"], r["symmetry"]) for r in result["rows"]}
     # The largest fits first, so that the two processes finish near each other.
-    jobs = [(demos, size, sym, epochs, steps, decisions, VALIDATION) for size in reversed(SIZES)
-            for sym in (True, False) if (size, sym) not in done]
+    jobs = [(demos, size, sym, epochs, steps, decisions, VALIDATION, held_out(result),
+             result["best_constant_time_to_flock"])
+            for size in reversed(SIZES) for sym in (True, False) if (size, sym) not in done]
     with ProcessPoolExecutor(args.jobs) as pool:
         for r in pool.map(_fit, jobs):
             result["rows"].append(r)

@@ -191,8 +191,7 @@ def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
     """One worker's demonstrations: the lookahead's choices in the first decisions, each
     state as both observations and exactly (positions and headings)."""
     n, seeds, decisions = args
-    controller = Lookahead(base=tuple(best_constant(n)), hold=1, horizon=HORIZON,
-                           samples=SAMPLES)
+    controller = demo_controller(best_constant(n))[0]
     got: dict[str, list] = {"scores": [], "seed": [], "z": [], "h": [],
                             **{name: [] for name in OBSERVATIONS}}
 
@@ -208,6 +207,54 @@ def _demos(args: tuple[int, list[int], int]) -> dict[str, np.ndarray]:
     return {k: np.concatenate(v) for k, v in got.items()}
 
 
+def demo_controller(base: np.ndarray) -> tuple[Lookahead, np.ndarray, int]:
+    """The lookahead whose choices are the demonstrations (scoring ``HORIZON`` decisions
+    ahead), its candidates and the index among them of the best constant gains ``base``."""
+    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
+    cands = np.asarray(controller.candidates)
+    return controller, cands, int(np.flatnonzero((cands == base).all(axis=1))[0])
+
+
+def advantage_net(space, candidates: int):
+    """The paper's CNN and a head with one output per candidate."""
+    from torch import nn
+
+    from sb3_flocking.policies import FlockCNN
+
+    return nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(), nn.Linear(256, 256),
+                         nn.ReLU(), nn.Linear(256, candidates))
+
+
+def predictor(net, scale: float):
+    """obs -> (B, candidates) advantages of a fitted :func:`advantage_net` whose targets
+    were divided by ``scale``; the network and the scale are its attributes."""
+    import torch as th
+
+    net.eval()
+
+    def predict(o: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            return net(th.tensor(o, dtype=th.float32)).numpy() * scale
+
+    predict.net, predict.scale = net, scale  # to save and reload the fit
+    return predict
+
+
+def regret(scores: np.ndarray, pick: np.ndarray | int) -> float:
+    """The mean over states of the best candidate's score less that of the candidate
+    ``pick`` (one per state, or the same for all)."""
+    picked = np.broadcast_to(pick, (len(scores),))
+    return float((scores.max(1) - scores[np.arange(len(scores)), picked]).mean())
+
+
+def judged(pred: np.ndarray, adv: np.ndarray, scores: np.ndarray, ib: int) -> dict:
+    """A fit's predictions ``pred`` on validation states of advantages ``adv`` and candidate
+    scores ``scores``: the explained variance, the regret of its best candidate and that of
+    the best constant gains (candidate ``ib``)."""
+    return {"explained_variance_val": 1.0 - float(((pred - adv) ** 2).mean() / adv.var()),
+            "regret_val": regret(scores, pred.argmax(1)), "regret_base_val": regret(scores, ib)}
+
+
 def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, epochs: int,
                    augment=None):
     """The paper's CNN and a head regressing each candidate's advantage (in units of the
@@ -216,13 +263,9 @@ def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, e
     ``augment(batch, rng)``, if given, transforms each minibatch of observations (a symmetry
     of the labels) before the step."""
     import torch as th
-    from torch import nn
-
-    from sb3_flocking.policies import FlockCNN
 
     th.manual_seed(0)
-    net = nn.Sequential(FlockCNN(space), nn.Linear(200, 256), nn.ReLU(), nn.Linear(256, 256),
-                        nn.ReLU(), nn.Linear(256, adv.shape[1]))
+    net = advantage_net(space, adv.shape[1])
     opt = th.optim.Adam(net.parameters(), 1e-3)
     scale = float(adv[train].std()) or 1.0
     x = th.tensor(obs, dtype=th.float32)
@@ -237,14 +280,7 @@ def fit_advantages(obs: np.ndarray, adv: np.ndarray, train: np.ndarray, space, e
             opt.zero_grad()
             loss.backward()
             opt.step()
-    net.eval()
-
-    def predict(o: np.ndarray) -> np.ndarray:
-        with th.no_grad():
-            return net(th.tensor(o, dtype=th.float32)).numpy() * scale
-
-    predict.net, predict.scale = net, scale  # to save and reload the fit
-    return predict
+    return predictor(net, scale)
 
 
 def play(config: FlockConfig, seeds: list[int], steps: int, base: np.ndarray,
@@ -277,17 +313,13 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
         done = list(pool.map(_demos, [(n, p, decisions) for p in parts]))
     d = {k: np.concatenate([x[k] for x in done]) for k in done[0]}
     collect_s = time.time() - t0
-    controller = Lookahead(base=tuple(base), hold=1, horizon=HORIZON, samples=SAMPLES)
-    cands = np.asarray(controller.candidates)
-    ib = int(np.flatnonzero((cands == base).all(axis=1))[0])
+    controller, cands, ib = demo_controller(base)
     val = d["seed"] >= DEMO_SEED + swarms - max(1, swarms // 10)
     # Validation states where the choice matters: a flocked swarm's candidates all score the
     # same (the reward is the criterion's, met whatever the gains for 10 time units).
     open_ = np.ptp(d["scores"], axis=1) > 0
     train, va = np.flatnonzero(~val), np.flatnonzero(val & open_)
     adv = d["scores"] - d["scores"][:, [ib]]
-    s = d["scores"][va]
-    regret_base = float((s.max(1) - s[:, ib]).mean())
     # The labels' own noise: the validation states, exactly as they were, scored again on
     # other noise draws.
     states = SwarmBatch(config, n_swarms=len(va), track_shape=True)
@@ -319,16 +351,13 @@ def distill_part(config, base, seeds, steps, constant, quick, n: int, jobs: int)
     rows = []
     for name, observe in OBSERVATIONS.items():
         predict = fit_advantages(d[name], adv, train, space, epochs)
-        pred = predict(d[name][va])
-        explained = 1.0 - float(((pred - a1) ** 2).mean() / a1.var())
-        regret = float((s.max(1) - s[np.arange(len(va)), pred.argmax(1)]).mean())
+        fit = judged(predict(d[name][va]), a1, d["scores"][va], ib)
         times = play(config, seeds, steps, base, cands,
                      lambda batch: predict(observe(batch)), decisions)
         rows.append(row(f"the paper's CNN on {name}, regressing the candidates' advantages "
                         f"on {len(train):,} of the lookahead's states, its best played in "
                         f"decisions 0-{decisions - 1}", times, constant,
-                        explained_variance_val=explained, regret_val=regret,
-                        regret_base_val=regret_base, states=len(d["scores"]),
+                        **fit, states=len(d["scores"]),
                         collect_wall_s=collect_s, **labels))
     return rows
 
