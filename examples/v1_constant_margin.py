@@ -1,11 +1,12 @@
 """The best constant gains and the triple that the collective recipe's actor imitates
 (docs/v1_agents.md, "DDPG that imitates the best constant gains").
 
-    .venv/bin/python examples/v1_constant_margin.py     # about 30 CPU-seconds
+    .venv/bin/python examples/v1_constant_margin.py     # about 50 CPU-seconds
 
 ``V1_CONSTANT_LAW`` is the best constant gains (2, 3, 0.028) a hair inside the top of the box,
 (1.99, 2.985, 0.028), where the actor's tanh reaches short of the saturation penalty. This runs
-both, and (1.995, 2.9925, 0.028) between them, at both sizes on three sets of swarms: the
+both, (1.995, 2.9925, 0.028) between them and the best constant gains with alpha 1 % lower
+and higher, at both sizes on three sets of swarms: the
 held-out swarms of every agent, the validation swarms of the model selection and 100
 training-range swarms, and writes docs/data/v1_constant_margin.md: how much of a time to
 flock a move of half a per cent of the box costs on a rugged landscape.
@@ -45,7 +46,10 @@ def main() -> int:
     triples = {"best constant": np.array(V1_BEST_CONSTANT),
                "V1_CONSTANT_LAW": V1_CONSTANT_LAW.gains(BIAS)[0],
                "half its margin": LocalFeedbackLaw.constant(V1_BEST_CONSTANT,
-                                                           margin=0.0025).gains(BIAS)[0]}
+                                                           margin=0.0025).gains(BIAS)[0],
+               # alpha moved by 1 %, about as far as the agents hold it (0.0277 for 0.028)
+               "alpha 1 % lower": np.array(V1_BEST_CONSTANT) * (1.0, 1.0, 0.99),
+               "alpha 1 % higher": np.array(V1_BEST_CONSTANT) * (1.0, 1.0, 1.01)}
     lines = ["| N | swarms | " + " | ".join(
                  f"{name} ({', '.join(f'{g:.4g}' for g in triple)})"
                  for name, triple in triples.items()) + " |",
