@@ -52,21 +52,27 @@ def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
 BOOTSTRAP = 2000
 
 
+def paired_ratio(t: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
+    """Mean time over the reference's mean time on the swarms where both flocked (times -1:
+    never), and its 95 % paired bootstrap interval (the swarms resampled together)."""
+    both = (t >= 0) & (ref >= 0)
+    a, b = t[both], ref[both]
+    draw = np.random.default_rng(0).integers(0, len(a), size=(BOOTSTRAP, len(a)))
+    lo, hi = np.percentile(a[draw].mean(axis=1) / b[draw].mean(axis=1), [2.5, 97.5])
+    return float(a.mean() / b.mean()), float(lo), float(hi)
+
+
 def paired(t: np.ndarray, ref: np.ndarray, interval: bool = False) -> str:
     """Mean time over the reference's mean time, on the swarms where both flocked; with
-    ``interval``, its 95 % paired bootstrap interval too (the swarms resampled together)."""
+    ``interval``, its 95 % paired bootstrap interval too (:func:`paired_ratio`)."""
     both = (t >= 0) & (ref >= 0)
     if not both.any():
         return "-"
     a, b = t[both], ref[both]
-    text = f"{a.mean() / b.mean():.2f}"
     if interval and not np.array_equal(a, b):
-        draw = np.random.default_rng(0).integers(0, len(a), size=(BOOTSTRAP, len(a)))
-        lo, hi = np.percentile(a[draw].mean(axis=1) / b[draw].mean(axis=1), [2.5, 97.5])
-        text += f" ({lo:.2f}-{hi:.2f}; {both.sum()})"
-    else:
-        text += f" ({both.sum()})"
-    return text
+        x, lo, hi = paired_ratio(t, ref)
+        return f"{x:.2f} ({lo:.2f}-{hi:.2f}; {both.sum()})"
+    return f"{a.mean() / b.mean():.2f} ({both.sum()})"
 
 
 def comparison_of(name: str) -> str | None:

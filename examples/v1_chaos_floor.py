@@ -26,7 +26,7 @@ from sb3_flocking import FlockConfig
 from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
-from v1_agents_table import BOOTSTRAP  # examples/ is on sys.path
+from v1_agents_table import paired_ratio as ratio  # examples/ is on sys.path
 from v1_constant_margin import SETS, grid_gains
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,16 +37,6 @@ RELATIVE = 1e-5
 #: The committed agents of the recipe (untagged folders) read against the copies.
 AGENTS = {25: [f"n25_{m}_s{s}" for m in ("collective", "individual") for s in (0, 1, 2)],
           100: [f"n100_{m}_s{s}" for m in ("collective", "individual") for s in (0, 1)]}
-
-
-def ratio(t: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
-    """Mean time over the reference's on the swarms both flocked, and its 95 % paired
-    bootstrap interval (the swarms resampled together), as ``v1_agents_table.paired``."""
-    both = (t >= 0) & (ref >= 0)
-    a, b = t[both], ref[both]
-    draw = np.random.default_rng(0).integers(0, len(a), size=(BOOTSTRAP, len(a)))
-    lo, hi = np.percentile(a[draw].mean(axis=1) / b[draw].mean(axis=1), [2.5, 97.5])
-    return float(a.mean() / b.mean()), float(lo), float(hi)
 
 
 def agent_times(name: str) -> tuple[list[int], np.ndarray]:
