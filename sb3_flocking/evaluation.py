@@ -270,7 +270,8 @@ def format_table(ev: Evaluation) -> str:
     head = (
         f"N={c.n_robots}, {c.action_mode}, {len(ev.seeds)} "
         f"episode{'s' if len(ev.seeds) != 1 else ''} of {length}, "
-        f"seeds {ev.seeds[0]}..{ev.seeds[-1]}"
+        + (f"seed {ev.seeds[0]}" if len(ev.seeds) == 1 else
+           f"seeds {ev.seeds[0]}..{ev.seeds[-1]}")
     )
     cols = ["metric", "policy"] + (["baseline (mid gains)"] if base else [])
     rows = [cols, ["---"] * len(cols)]

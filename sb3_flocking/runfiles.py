@@ -12,7 +12,7 @@ import json
 import os
 import random
 import shutil
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -203,7 +203,10 @@ def write_checkpoint(
     root = run_dir / CHECKPOINT_DIR
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step-{model.num_timesteps:012d}"
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root))
+    # The usual mode, 0777 less the umask, as every other folder of the run (tempfile.mkdtemp
+    # would make it 0700, unreadable to the other users of a shared machine).
+    tmp = root / f".tmp-{secrets.token_hex(6)}"
+    tmp.mkdir()
     try:
         model.save(tmp / MODEL_FILE)
         if getattr(model, "replay_buffer", None) is not None:

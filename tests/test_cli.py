@@ -689,7 +689,7 @@ def test_a_demo_that_loses_shows_the_committed_agent_on_the_same_swarms(
     capsys.readouterr()
     commands._demo_committed(ev, 1, said.append)
     shown = capsys.readouterr().out
-    assert "seeds 1000004..1000004" in shown or "seeds 1000004" in shown
+    assert "1 episode of 100 decisions of 10 time units (1000 time units), seed 1000004" in shown
     assert "verdict: the committed agent " in shown and "verdict: the policy" not in shown
 
 
@@ -717,6 +717,8 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
                           "500", "--gif", str(gif), "--frame-every", "3"], capsys)
     assert rc == 0, err
     assert "strip: " in err and "t = 0, 12, 29" in err  # held to the episode's last frame
+    assert ("note: --strip-times 500 past the episode's last frame (t = 29, 30 steps of 1 time "
+            "unit): shown at it") in err
     with Image.open(strip) as im:
         width, height = im.size
     with Image.open(gif) as im:
@@ -748,6 +750,12 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
             "AESFlock-v1") in err
     assert ("the 4 swarms step together, so the run ends at 12 steps, the first multiple of "
             "--n-envs 4 from --steps 10") in err
+    rc, _, err = run_cli(["train", "--env", "AESFlock-v1", "--reward", "paper", "--steps", "10",
+                          "--learning-starts", "5", "--out", str(tmp_path / "p"),
+                          "--no-progress"], capsys)
+    assert rc == 0, err
+    assert ("note: --reward paper changes AESFlock-v1's reward (flocking) and the recipe that "
+            "follows it") in err
 
 
 def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path: Path,

@@ -92,7 +92,7 @@ json.dump({"train": TrainConfig().to_dict(), "sweep": SweepSettings().to_dict(),
                   "replay buffer (default 5000)", "random steps first (default 77)",
                   "[-1, 1] (default 0.3 with --reward paper", "0.3 with another --noise",
                   "total env steps (default 1234 with --reward paper",
-                  "w_F of eq. 6 (default 12)",
+                  "w_F of eq. 6 (default 12; the env's with --env)",
                   "episode length (default 500; 100 with a v1 --env)"):
         assert shown in help_text, shown
     sweep_help = " ".join(out["sweep_help"].split())

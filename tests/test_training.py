@@ -5,7 +5,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -448,6 +450,9 @@ def test_checkpoint_holds_only_the_filled_transitions(tmp_path: Path) -> None:
     assert buf.pos == 70 and not buf.full
     (ckpt,) = [write_checkpoint(model, tmp_path)]
     assert not (ckpt / "replay_buffer.pkl").exists()
+    umask = os.umask(0)
+    os.umask(umask)  # a checkpoint folder has the usual mode, as the run's others (not 0700)
+    assert stat.S_IMODE(ckpt.stat().st_mode) == 0o777 & ~umask
     per_transition = sum(a.nbytes for a in vars(buf).values()
                          if isinstance(a, np.ndarray) and a.shape[:1] == (5000,)) // 5000
     size = (ckpt / REPLAY_BUFFER_FILE).stat().st_size

@@ -21,6 +21,7 @@ from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
 from ..sweep_settings import SEARCHED_FIELDS, SweepSettings, default_trial
 from ..train_config import TrainConfig
+from ..validation import SQUARE_SWARM_RULE
 from . import commands
 from . import options as opts
 from .._deprecation import retire
@@ -29,7 +30,8 @@ from .commands import CLIError, CLIFailure
 _ENV = FlockConfig()
 #: Help of ``--env``, the same for every command that takes it.
 ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
-            "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks); "
+            "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks, "
+            "whose reward is flocking: the defaults said 'with --reward flocking' are theirs); "
             "the other options change it; one of " + ", ".join(ENV_IDS))
 
 
@@ -101,8 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
     s.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
     s.add_argument("--robots", type=opts.robots, default=None,
-                   help=f"swarm size N, a perfect square (default: the env's; {_ENV.n_robots} "
-                   "without --env)")
+                   help=f"swarm size N, {SQUARE_SWARM_RULE} (default: the env's; "
+                   f"{_ENV.n_robots} without --env)")
     s.add_argument("--episode-steps", type=opts.POS, default=None,
                    help=f"episode length in env steps (default: the env's; "
                    f"{TRAIN.episode_steps} without --env)")
@@ -146,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episode-steps", type=opts.POS, default=None,
                    help="episode length (default: the model's training episodes)")
     e.add_argument("--robots", type=opts.robots,
-                   help="check that the model is for this N, a perfect square")
+                   help=f"check that the model is for this N, {SQUARE_SWARM_RULE}")
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
     e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_write_text
+from ..envs.episodes import time_units
 from ..envs.registry import EPISODE_STEPS
 from ..settings import SWEEP, TRAIN
 from ..train_config import RESUMABLE, TrainConfig
@@ -106,7 +107,7 @@ def _simulate(args: argparse.Namespace) -> int:
     shown = ", ".join(f"{float(g):.7g}" for g in gains)
     c = env.config
     print(f"{env_id}: N={c.n_robots}, constant gains (k, beta, alpha) = ({shown}), "
-          f"reward={c.reward!r}, {c.time_per_step:g} time units per step")
+          f"reward={c.reward!r}, {time_units(c.time_per_step)} per step")
     print(f"{'step':>6} {'time':>7} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} "
           f"{'strain':>7} flocked")
     for t in range(1, steps + 1):
@@ -167,6 +168,10 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
                 now = registered_id(config.env) or "a task of no registered id"
                 _say(f"note: {flag} {given[field]} changes {args.env} "
                      f"({what.format(task[field])}): the run trains on {now}")
+        if "reward" in given and given["reward"] != task["reward"]:  # the same task, not reward
+            _say(f"note: --reward {given['reward']} changes {args.env}'s reward "
+                 f"({task['reward']}) and the recipe that follows it: the run trains on its "
+                 f"task with the {given['reward']} reward's recipe")
     _check_device(config.device)
     return config, Path(args.out), False
 
@@ -263,6 +268,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     # episode's last frame is the step before its end (the env resets at the end).
     dt = spec.config.time_per_step
     length = args.episode_steps or spec.max_episode_steps
+    past = [t for t in args.strip_times or () if t > (length - 1) * dt]
+    if args.strip is not None and past:  # held to the last frame: said, not silent
+        _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the episode's "
+             f"last frame (t = {(length - 1) * dt:g}, {length} steps of {time_units(dt)}): "
+             "shown at it")
     gif_steps = range(0, length, args.frame_every) if args.gif is not None else range(0)
     picks = (strip_frames(length - 1, dt, args.strip_times) if args.strip is not None
              else [])

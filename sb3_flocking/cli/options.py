@@ -210,6 +210,9 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     if (option.field in BY_REWARD or option.field == "observation") and option.field not in own:
         return by_reward(option.field)
     value = get(config, option.field)
+    if option.field in ENV_FIELDS or option.field.startswith("reward_weights["):
+        shown = num(value) if isinstance(value, float) else str(value)
+        return f"{shown}; the env's with --env"
     if option.field == "episode_steps" and option.field not in own:  # follows the task
         return f"{value}; {EPISODE_STEPS[V1_IDS[0]]} with a v1 --env"
     if value is None and option.field == "imitation_law":

@@ -192,6 +192,11 @@ def as_time(t: float) -> float | int:
     return int(r) if abs(t - r) < 1e-9 * max(1.0, abs(t)) else t
 
 
+def time_units(t: float) -> str:
+    """A span of simulated time as text: ``"1 time unit"``, ``"10 time units"``."""
+    return f"{t:g} time unit{'' if t == 1 else 's'}"
+
+
 def _float(x: Any) -> float:
     """A JSON number, or None for a value that was not finite (:func:`json_safe`)."""
     return math.nan if x is None else float(x)
