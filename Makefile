@@ -1,22 +1,22 @@
 # Every target builds .venv itself: torch 2.13.0's CPU build goes in first, so
 # nothing that depends on torch can pull a multi-GB CUDA build. PyPI's Linux wheel of
-# torch==2.13.0 is the CUDA one, so the CPU build is asked for by name (2.13.0+cpu: a
-# machine's own wheels, else PyTorch's CPU index); where no such build exists (macOS,
-# whose wheels are CPU builds), plain 2.13.0.
+# torch==2.13.0 is the CUDA one, so on Linux the CPU build is asked for by name,
+# 2.13.0+cpu: a machine's own wheels (its pip configuration), else PyTorch's CPU index,
+# and never PyPI's CUDA wheel. macOS wheels are CPU builds without that suffix.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+TORCH := torch==2.13.0$(if $(filter Darwin,$(shell uname -s)),,+cpu)
 TORCH_CPU_INDEX ?= https://download.pytorch.org/whl/cpu
 
 .PHONY: venv demo test bench docs clean
 
-$(STAMP): setup.cfg pyproject.toml
+$(STAMP): setup.cfg pyproject.toml Makefile
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet torch==2.13.0+cpu 2>/dev/null \
-	  || $(BIN)/pip install --quiet torch==2.13.0+cpu --index-url $(TORCH_CPU_INDEX) 2>/dev/null \
-	  || $(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet '$(TORCH)' 2>/dev/null \
+	  || $(BIN)/pip install --quiet '$(TORCH)' --index-url $(TORCH_CPU_INDEX)
 	$(BIN)/pip install --quiet -e '.[dev,results,docs,sweep,zoo]'
 	touch $(STAMP)
 

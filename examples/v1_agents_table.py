@@ -23,6 +23,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,9 +54,15 @@ BOOTSTRAP = 2000
 
 
 def paired_ratio(t: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
-    """Mean time over the reference's mean time on the swarms where both flocked (times -1:
-    never), and its 95 % paired bootstrap interval (the swarms resampled together)."""
+    """Mean time over the reference's mean time on the swarms where both flocked (a time
+    below 0 or NaN: never), and its 95 % paired bootstrap interval (the swarms resampled
+    together).
+
+    :raises ValueError: if no swarm flocked under both.
+    """
     both = (t >= 0) & (ref >= 0)
+    if not both.any():
+        raise ValueError("no swarm flocked under both policies: their times have no ratio")
     a, b = t[both], ref[both]
     draw = np.random.default_rng(0).integers(0, len(a), size=(BOOTSTRAP, len(a)))
     lo, hi = np.percentile(a[draw].mean(axis=1) / b[draw].mean(axis=1), [2.5, 97.5])
@@ -87,6 +94,14 @@ def label(name: str) -> str:
     return f"{COMPARISONS[tag] if tag else 'DDPG'} `{name}`"
 
 
+def agent_times(evaluation: dict[str, Any]) -> tuple[list[int], np.ndarray]:
+    """The held-out seeds and the policy's time to flock on each (NaN: never) of an agent's
+    ``evaluation.json`` (``sb3-flocking evaluate --json``, which says "never" as null)."""
+    episodes = evaluation["episodes"]["policy"]
+    return ([e["seed"] for e in episodes],
+            np.array([e["time_to_flock"] for e in episodes], float))
+
+
 def agent_rows(n: int) -> list[dict]:
     """The committed agents at N = ``n``, DDPG's first and the comparison rows after them."""
     rows = []
@@ -96,8 +111,7 @@ def agent_rows(n: int) -> list[dict]:
     for d in folders:
         ev = json.loads((d / "evaluation.json").read_text())
         train = json.loads((d / "train.json").read_text()) if (d / "train.json").is_file() else {}
-        seeds = [e["seed"] for e in ev["episodes"]["policy"]]
-        t = np.array([e["time_to_flock"] for e in ev["episodes"]["policy"]], float)
+        seeds, t = agent_times(ev)
         rows.append({"name": label(d.name), "observation": ev["env"]["observation"],
                      "seeds": seeds, "t": t, "cpu_min": train.get("cpu_s", math.nan) / 60})
     return rows

@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,23 +27,16 @@ from sb3_flocking import FlockConfig
 from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
-from v1_agents_table import paired_ratio as ratio  # examples/ is on sys.path
+from v1_agents_table import ENV_OF, agent_times, paired_ratio as ratio  # examples/ on sys.path
 from v1_constant_margin import SETS, grid_gains
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
-#: The relative size of a copy's change of alpha: five orders below the 1 % to which the
-#: collective agents hold it (0.0277 for 0.028), far below any policy's resolution.
+#: The relative size of a copy's change of alpha (times a standard normal draw): three orders
+#: below the 1 % by which n25_collective_s1 holds it off (0.0277 for 0.028).
 RELATIVE = 1e-5
 #: The committed agents of the recipe (untagged folders) read against the copies.
 AGENTS = {25: [f"n25_{m}_s{s}" for m in ("collective", "individual") for s in (0, 1, 2)],
           100: [f"n100_{m}_s{s}" for m in ("collective", "individual") for s in (0, 1)]}
-
-
-def agent_times(name: str) -> tuple[list[int], np.ndarray]:
-    ev = json.loads((ROOT / "results" / "agents" / name / "evaluation.json").read_text())
-    episodes = ev["episodes"]["policy"]
-    return [e["seed"] for e in episodes], np.array([e["time_to_flock"] for e in episodes], float)
 
 
 def main() -> int:
@@ -54,7 +48,7 @@ def main() -> int:
     if args.copies < 2:
         parser.error(f"--copies must be at least 2; got {args.copies}")
     u = np.random.default_rng(0).standard_normal(args.copies)
-    results: dict = {"relative": RELATIVE, "u": u.tolist(), "sizes": {}}
+    results: dict[str, Any] = {"relative": RELATIVE, "u": u.tolist(), "sizes": {}}
     floor = ["| N | swarms | best constant: flocked, time | the copies: flocked, time (range) | "
              "copies x best constant: mean (range) | copies whose interval excludes 1 |",
              "|---|---|---|---|---|---|"]
@@ -64,7 +58,7 @@ def main() -> int:
         config = FlockConfig(**ENV_KWARGS[env_id])
         best = grid_gains(n)
         gains = np.array([best] + [[best[0], best[1], best[2] * (1 + RELATIVE * x)] for x in u])
-        size: dict = {"gains": gains.tolist(), "sets": {}}
+        size: dict[str, Any] = {"gains": gains.tolist(), "sets": {}}
         for set_name, seeds in SETS.items():
             t = run_constant_gains(config, gains, list(seeds),
                                    EPISODE_STEPS[env_id]).time_to_flock_shape
@@ -83,7 +77,8 @@ def main() -> int:
             if set_name != "held out":
                 continue
             for name in AGENTS[n]:
-                agent_seeds, a = agent_times(name)
+                agent_seeds, a = agent_times(json.loads(
+                    (ROOT / "results" / "agents" / name / "evaluation.json").read_text()))
                 if agent_seeds != list(seeds):
                     raise RuntimeError(f"{name} was evaluated on other swarms")
                 x, lo, hi = ratio(a, t[0])

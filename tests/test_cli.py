@@ -717,8 +717,8 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
                           "500", "--gif", str(gif), "--frame-every", "3"], capsys)
     assert rc == 0, err
     assert "strip: " in err and "t = 0, 12, 29" in err  # held to the episode's last frame
-    assert ("note: --strip-times 500 past the episode's last frame (t = 29, 30 steps of 1 time "
-            "unit): shown at it") in err
+    assert "note: --strip-times 500 past the first episode's last frame (t = 29): shown at it" \
+        in err
     with Image.open(strip) as im:
         width, height = im.size
     with Image.open(gif) as im:
@@ -754,8 +754,15 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
                           "--learning-starts", "5", "--out", str(tmp_path / "p"),
                           "--no-progress"], capsys)
     assert rc == 0, err
-    assert ("note: --reward paper changes AESFlock-v1's reward (flocking) and the recipe that "
-            "follows it") in err
+    assert ("note: --reward paper replaces AESFlock-v1's flocking reward; the recipe's defaults "
+            "follow paper") in err
+    rc, _, err = run_cli(["train", "--env", "AESFlock-v0", "--reward", "flocking", "--steps",
+                          "10", "--learning-starts", "5", "--episode-steps", "20",
+                          "--no-imitation", "--out", str(tmp_path / "f"), "--no-progress"],
+                         capsys)
+    assert rc == 0, err
+    assert ("note: --reward flocking replaces AESFlock-v0's paper reward; the recipe's defaults "
+            "follow flocking") in err
 
 
 def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path: Path,

@@ -30,8 +30,9 @@ from .commands import CLIError, CLIFailure
 _ENV = FlockConfig()
 #: Help of ``--env``, the same for every command that takes it.
 ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
-            "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks, "
-            "whose reward is flocking: the defaults said 'with --reward flocking' are theirs); "
+            "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks; "
+            "their reward is flocking, so the defaults marked 'with --reward flocking' "
+            "apply); "
             "the other options change it; one of " + ", ".join(ENV_IDS))
 
 

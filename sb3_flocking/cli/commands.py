@@ -168,10 +168,10 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
                 now = registered_id(config.env) or "a task of no registered id"
                 _say(f"note: {flag} {given[field]} changes {args.env} "
                      f"({what.format(task[field])}): the run trains on {now}")
-        if "reward" in given and given["reward"] != task["reward"]:  # the same task, not reward
-            _say(f"note: --reward {given['reward']} changes {args.env}'s reward "
-                 f"({task['reward']}) and the recipe that follows it: the run trains on its "
-                 f"task with the {given['reward']} reward's recipe")
+        own = base_config(args.env).env.reward  # a v0 id's is FlockConfig's default
+        if "reward" in given and given["reward"] != own:  # the id's task kept, its reward not
+            _say(f"note: --reward {given['reward']} replaces {args.env}'s {own} reward; the "
+                 f"recipe's defaults follow {given['reward']}")
     _check_device(config.device)
     return config, Path(args.out), False
 
@@ -268,11 +268,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     # episode's last frame is the step before its end (the env resets at the end).
     dt = spec.config.time_per_step
     length = args.episode_steps or spec.max_episode_steps
-    past = [t for t in args.strip_times or () if t > (length - 1) * dt]
-    if args.strip is not None and past:  # held to the last frame: said, not silent
-        _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the episode's "
-             f"last frame (t = {(length - 1) * dt:g}, {length} steps of {time_units(dt)}): "
-             "shown at it")
     gif_steps = range(0, length, args.frame_every) if args.gif is not None else range(0)
     picks = (strip_frames(length - 1, dt, args.strip_times) if args.strip is not None
              else [])
@@ -293,6 +288,11 @@ def _evaluate(args: argparse.Namespace) -> int:
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
                        baseline=False, frames=frames, frame_steps=wanted)
+    last = (min(ran, length) - 1) * dt  # the strip's last frame, of the episode as it ran
+    past = [t for t in args.strip_times or () if t > last]
+    if past:  # held to the last frame: said, not silent
+        _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the first "
+             f"episode's last frame (t = {last:g}): shown at it")
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
     if args.gif is not None:
         kept = [by_step[t] for t in gif_steps if t in by_step]

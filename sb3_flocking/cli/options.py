@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from .._deprecation import REMOVAL
-from ..envs.registry import EPISODE_STEPS, V1_IDS, registered_id
+from ..envs.registry import ENV_KWARGS, EPISODE_STEPS, V1_IDS, registered_id
 from ..local_feedback import PACKAGE_LAWS
 from ..recipes import BY_REWARD, RECIPES
 from ..settings import TRAIN
@@ -212,7 +212,8 @@ def default_text(config: TrainConfig, option: ConfigOption, own: Iterable[str] =
     value = get(config, option.field)
     if option.field in ENV_FIELDS or option.field.startswith("reward_weights["):
         shown = num(value) if isinstance(value, float) else str(value)
-        return f"{shown}; the env's with --env"
+        return f"{shown}; the env's with --env" + (
+            f", {ENV_KWARGS[V1_IDS[0]]['reward']} for a v1 id" if option.field == "reward" else "")
     if option.field == "episode_steps" and option.field not in own:  # follows the task
         return f"{value}; {EPISODE_STEPS[V1_IDS[0]]} with a v1 --env"
     if value is None and option.field == "imitation_law":

@@ -193,7 +193,8 @@ def as_time(t: float) -> float | int:
 
 
 def time_units(t: float) -> str:
-    """A span of simulated time as text: ``"1 time unit"``, ``"10 time units"``."""
+    """A span of simulated time as text, in the singular for one: ``"1 time unit"`` (a v0
+    step), ``"10 time units"`` (a v1 decision)."""
     return f"{t:g} time unit{'' if t == 1 else 's'}"
 
 

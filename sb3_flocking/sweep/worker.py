@@ -174,8 +174,9 @@ def run_sweep(
         claim_out(out_dir, study_name, storage, study)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     objective = _Objective(settings, worker, out_dir, log)
-    if n_trials > 0:  # what the worker is in for, before a trial's first line (minutes away)
-        log(f"sweep: study {study_name!r} has {budget(study).done} of n_trials={n_trials} "
+    done = budget(study).done
+    if done < n_trials:  # what the worker is in for, before a trial's first line (minutes away)
+        log(f"sweep: study {study_name!r} has {done} of n_trials={n_trials} "
             f"trials finished; each trial trains {settings.train.total_steps:,} env steps, "
             f"then is scored on {settings.eval_episodes} held-out swarms")
     start = time.monotonic()
