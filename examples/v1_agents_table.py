@@ -135,7 +135,11 @@ def table(n: int) -> str:
              "interval). The baselines are run again here on the same swarms; the "
              f"lookahead's row is read from its run, results/v1/lookahead_n{n}.json, and the "
              "local law's from results/v1/local_law.json (with the fold repair: "
-             "results/v1/fold_repair.json).",
+             "results/v1/fold_repair.json). The interval resamples the swarms, not the best "
+             "constant gains' own luck: copies of them with alpha moved by about 1e-5 of "
+             "itself take 0.89 to 1.15 times their time on three sets of swarms at either "
+             "size (examples/v1_chaos_floor.py), so a ratio in that range can come from "
+             "that luck alone.",
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]
