@@ -281,13 +281,22 @@ def test_workers_that_open_a_new_storage_at_once_all_get_in(tmp_path: Path) -> N
 def test_trials_report_and_the_pruner_prunes(tmp_path: Path) -> None:
     settings = tiny(evals=3)
     # Every score is below 10: each trial is pruned at its first report.
+    said: list[str] = []
     study = run_sweep(settings, storage=str(tmp_path / "p.db"), study_name="p", n_trials=2,
                       pruner=optuna.pruners.ThresholdPruner(lower=10.0), heartbeat=1,
-                      log=lambda msg: None)
+                      log=said.append)
     trials = study.trials
     assert [t.state for t in trials] == [TrialState.PRUNED] * 2
     assert all(list(t.intermediate_values) == [20] for t in trials)
     assert budget(study).done == 2
+    # What the worker is in for, then each trial's start, its evaluation and its pruning.
+    assert said[0] == ("sweep: study 'p' has 0 of n_trials=2 trials finished; each trial "
+                       "trains 60 env steps, then is scored on "
+                       f"{settings.eval_episodes} held-out swarms")
+    for n in (0, 1):
+        score = trials[n].intermediate_values[20]
+        assert f"trial {n}: 20 steps, score {score:.6g}" in said
+        assert f"trial {n}: pruned at step 20 (score {score:.6g})" in said
 
 
 def test_a_trial_trains_scores_and_saves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -269,6 +269,8 @@ class _Objective:
 
         def report(value: float, step: int) -> None:
             trial.report(value, step)
+            # A trial trains for minutes to an hour: each evaluation says how it stands.
+            self.log(f"trial {trial.number}: {step:,} steps, score {value:.6g}")
             if trial.should_prune():
                 trial.set_user_attr("steps", step)
                 trial.set_user_attr("seconds", round(time.monotonic() - t0, 1))
