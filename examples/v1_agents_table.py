@@ -117,6 +117,18 @@ def agent_rows(n: int) -> list[dict]:
     return rows
 
 
+def copies_range() -> tuple[float, float]:
+    """The least and the greatest ratio of a copy of the best constant gains to them, over
+    every set and size that ``examples/v1_chaos_floor.py`` ran (results/v1/chaos_floor.json)."""
+    floor = json.loads((ROOT / "results" / "v1" / "chaos_floor.json").read_text())
+    ratios = []
+    for size in floor["sizes"].values():
+        for found in size["sets"].values():
+            t = np.array(found["times"], float)
+            ratios += [paired_ratio(row, t[0])[0] for row in t[1:]]
+    return min(ratios), max(ratios)
+
+
 def table(n: int) -> str:
     agents = agent_rows(n)
     if not agents:
@@ -137,9 +149,9 @@ def table(n: int) -> str:
              "local law's from results/v1/local_law.json (with the fold repair: "
              "results/v1/fold_repair.json). The interval resamples the swarms, not the best "
              "constant gains' own luck: copies of them with alpha moved by about 1e-5 of "
-             "itself take 0.89 to 1.15 times their time on three sets of swarms at either "
-             "size (examples/v1_chaos_floor.py), so a ratio in that range can come from "
-             "that luck alone.",
+             "itself take {:.2f} to {:.2f} times their time on three sets of swarms at "
+             "either size (examples/v1_chaos_floor.py), so a ratio in that range can come "
+             "from that luck alone.".format(*copies_range()),
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]

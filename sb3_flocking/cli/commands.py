@@ -154,8 +154,9 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
         return config, run_dir, True
     if args.out is None:
         raise CLIError("--out DIR is required (or --resume DIR to continue a run)")
+    base = base_config(args.env)
     try:
-        config = opts.with_options(base_config(args.env), given)
+        config = opts.with_options(base, given)
     except ValueError as e:
         raise CLIError(opts.option_names(str(e))) from None
     if args.env is not None:  # the options given change the id's task: say so
@@ -168,7 +169,7 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
                 now = registered_id(config.env) or "a task of no registered id"
                 _say(f"note: {flag} {given[field]} changes {args.env} "
                      f"({what.format(task[field])}): the run trains on {now}")
-        own = base_config(args.env).env.reward  # a v0 id's is FlockConfig's default
+        own = base.env.reward  # a v0 id's is FlockConfig's default
         if "reward" in given and given["reward"] != own:  # the id's task kept, its reward not
             _say(f"note: --reward {given['reward']} replaces {args.env}'s {own} reward; the "
                  f"recipe's defaults follow {given['reward']}")
@@ -288,7 +289,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
                        baseline=False, frames=frames, frame_steps=wanted)
-    last = (min(ran, length) - 1) * dt  # the strip's last frame, of the episode as it ran
+    last = (ran - 1) * dt  # the strip's last frame, of the episode as it ran
     past = [t for t in args.strip_times or () if t > last]
     if past:  # held to the last frame: said, not silent
         _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the first "
