@@ -117,16 +117,25 @@ def agent_rows(n: int) -> list[dict]:
     return rows
 
 
-def copies_range() -> tuple[float, float]:
-    """The least and the greatest ratio of a copy of the best constant gains to them, over
-    every set and size that ``examples/v1_chaos_floor.py`` ran (results/v1/chaos_floor.json)."""
+def copies_range(n: int) -> tuple[float, float]:
+    """The least and the greatest ratio of a copy of the best constant gains to them at
+    N = ``n``, over every set of swarms that ``examples/v1_chaos_floor.py`` ran
+    (results/v1/chaos_floor.json)."""
     floor = json.loads((ROOT / "results" / "v1" / "chaos_floor.json").read_text())
     ratios = []
-    for size in floor["sizes"].values():
-        for found in size["sets"].values():
-            t = np.array(found["times"], float)
-            ratios += [paired_ratio(row, t[0])[0] for row in t[1:]]
+    for found in floor["sizes"][str(n)]["sets"].values():
+        t = np.array(found["times"], float)
+        ratios += [paired_ratio(row, t[0])[0] for row in t[1:]]
     return min(ratios), max(ratios)
+
+
+def evaluate_baseline(n: int) -> tuple[float, float]:
+    """The flocked fraction and mean time of ``sb3-flocking evaluate``'s own baseline (the
+    middle of the box as the env's float32 action) in the first committed agent's
+    evaluation.json at N = ``n``."""
+    first = sorted((ROOT / "results" / "agents").glob(f"n{n}_*"))[0]
+    base = json.loads((first / "evaluation.json").read_text())["baseline"]
+    return base["flocked"]["mean"], base["time_to_flock"]["mean"]
 
 
 def table(n: int) -> str:
@@ -150,8 +159,12 @@ def table(n: int) -> str:
              "results/v1/fold_repair.json). The interval resamples the swarms, not the best "
              "constant gains' own luck: copies of them with alpha moved by about 1e-5 of "
              "itself take {:.2f} to {:.2f} times their time on three sets of swarms at "
-             "either size (examples/v1_chaos_floor.py), so a ratio in that range can come "
-             "from that luck alone.".format(*copies_range()),
+             "this size (examples/v1_chaos_floor.py), so a ratio in that range can come "
+             "from that luck alone. The rows here hold each baseline's gains in float64; "
+             "`sb3-flocking evaluate` plays its baseline, the middle of the box, as the "
+             "env's float32 action, as an agent's, and that rounding alone moves single "
+             "swarms: its baseline in the agents' evaluation.json flocks {:.0%} in "
+             "{:.0f}.".format(*copies_range(n), *evaluate_baseline(n)),
              "", "| policy | observation | flocked (95 % interval) | time to flock | "
              "x best constant | x feedback law | x middle | training CPU-min |",
              "|---|---|---|---|---|---|---|---|"]
