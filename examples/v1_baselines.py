@@ -95,14 +95,17 @@ def chunks(config, gains, seeds, steps, size=2000):
 
 #: The names of the rows that the other rows are measured against.
 BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
+TOP = "top of the box"
 
 
 def baseline_rows(found: dict) -> dict[str, tuple[str, object]]:
     """Every baseline row of the held-out table, name -> (kind, value), from the searches'
     cache (``baselines_n<N>.json``'s ``searches``): the middle of the box, the best constant
-    of the grid, each search's gains (a schedule's phases for a schedule) and the law."""
+    of the grid, the top of the box (where the paper's reward drives every gain), each
+    search's gains (a schedule's phases for a schedule) and the law."""
     rows: dict[str, tuple[str, object]] = {"middle of the box": ("constant", list(MID_GAINS)),
-                                           BEST: ("constant", found["grid"]["gains"])}
+                                           BEST: ("constant", found["grid"]["gains"]),
+                                           TOP: ("constant", list(ACTION_HIGH))}
     for name, value in found.items():
         if name not in ("grid", "feedback law"):
             rows[name] = ("schedule" if "schedule" in name else "constant", value["gains"])

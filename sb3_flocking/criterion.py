@@ -13,7 +13,7 @@ while the robots pile up.
 * no two robots closer than half a spacing (none on top of another);
 * the centre of the swarm moves at >= 0.9 v0 over the last decision interval.
 
-The thresholds come from the study in docs/physics.md ("A flock, not a collapsed sheet").
+The thresholds come from the study in docs/v1.md ("A flock, not a collapsed sheet").
 A swarm counts as flocked once the criterion has held for ``hold`` time units. numpy only.
 """
 
@@ -40,7 +40,7 @@ class Order(NamedTuple):
 
 @dataclass(frozen=True)
 class FlockCriterion:
-    """Thresholds of the flocked criterion (docs/physics.md).
+    """Thresholds of the flocked criterion (docs/v1.md).
 
     :param polarisation: least polarisation phi.
     :param strain: most mean strain.

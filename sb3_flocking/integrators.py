@@ -4,7 +4,7 @@ The paper steps the equations by explicit Euler at dt = 1. Around a translating 
 heading errors and sideways displacements form an undamped oscillation that explicit Euler
 amplifies at every step (8 % per step for a shear-stiff lattice at the middle of the action
 box), so a sheet that resists shear never settles at dt = 1. The schemes here, chosen between
-by the convergence study in docs/physics.md ("Time integration"):
+by the convergence study in docs/v1.md ("Time integration"):
 
 * ``"euler"``: explicit Euler, every right-hand side at time t (the paper's);
 * ``"semi_implicit"``: semi-implicit (symplectic) Euler: the heading first, from the forces

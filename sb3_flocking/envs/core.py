@@ -21,7 +21,7 @@ DIVERGED_FORCE = 100.0
 #: The same threshold under any other physics than the paper's step (the v1 envs). A sheet
 #: whose springs cannot steer it (beta = alpha = 0) drifts apart on its random headings and
 #: reaches mean forces of a few hundred within an episode; a blow-up grows exponentially
-#: past any bound. Only the latter is a divergence (docs/physics.md, "Stability").
+#: past any bound. Only the latter is a divergence (docs/v1.md, "Stability over the action box").
 DIVERGED_FORCE_V1 = 1e6
 DIVERGED_STRAIN = 100.0
 FLOAT32_MAX = float(np.finfo(np.float32).max)

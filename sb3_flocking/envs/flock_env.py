@@ -159,7 +159,7 @@ class AESFlockEnv(gym.Env):
     relative spring extension), ``flocked`` (by the env's ``criterion``: ``"order"``,
     polarisation >= 0.95 and mean strain <= 0.05; ``"shape"``, that and the sheet's shape:
     its area, its smallest cell, the nearest neighbour and the centre's speed,
-    docs/physics.md), ``diverged``, ``time`` (simulated time units so far) and
+    docs/v1.md), ``diverged``, ``time`` (simulated time units so far) and
     ``time_to_flock``: in time units, the start of the first run of ``flock_hold`` flocked
     time, -1 until there is one. Where the shape is tracked (``criterion="shape"``, or
     ``track_shape=True``) also ``flocked_shape`` and ``time_to_flock_shape``; under

@@ -7,7 +7,7 @@ and the old id keeps its behaviour. ``-v0`` is the paper's set-up, bit for bit: 
 4-neighbour lattice, one explicit Euler step of dt = 1 per decision, the order criterion
 (polarisation and strain), 1000-step episodes. ``-v1`` is a flock that keeps its shape: the
 triangular lattice, Heun's method at dt = 0.25, a decision every 10 time units, the
-shape criterion and ``reward="flocking"`` (docs/physics.md, "The v1 task").
+shape criterion and ``reward="flocking"`` (docs/v1.md, "The v1 task").
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Any
 
 from ..settings import TRAIN
 
-#: The physics and criterion of every ``-v1`` env (docs/physics.md, "The v1 task").
+#: The physics and criterion of every ``-v1`` env (docs/v1.md, "The v1 task").
 V1_PHYSICS: dict[str, Any] = dict(
     neighbours="triangular", integrator="heun", dt=0.25, decision_interval=10.0,
     criterion="shape", spring_gain="link",
