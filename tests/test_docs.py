@@ -450,6 +450,27 @@ def test_readme_links_exist() -> None:
     assert not missing, f"README links to missing files: {missing}"
 
 
+def test_every_anchor_is_a_heading_slug() -> None:
+    """A link's ``#anchor`` is the slug of a heading of its page, as MyST (and GitHub) make it.
+    Sphinx also resolves docutils' own ids, which drop what MyST keeps (``n-100`` for "N = 100",
+    whose slug is ``n--100``), so a build without warnings does not show an anchor that is
+    dead outside the site."""
+    from myst_parser.mdit_to_docutils.base import default_slugify
+
+    pages = sorted((ROOT / "docs").glob("*.md"))
+    slugs = {p.name: {default_slugify(m) for m in
+                      re.findall(r"^#{1,6} (.+)$", p.read_text(encoding="utf-8"), re.MULTILINE)}
+             for p in pages}
+    dead = []
+    for page in pages + [ROOT / "README.md"]:
+        for target, anchor in re.findall(r"\]\(([^)#\s]*)#([^)\s]+)\)",
+                                         page.read_text(encoding="utf-8")):
+            name = Path(target).name if target else page.name
+            if name in slugs and anchor not in slugs[name]:
+                dead.append(f"{page.relative_to(ROOT)}: {target}#{anchor}")
+    assert not dead, f"anchors that no heading's slug matches: {dead}"
+
+
 @pytest.mark.parametrize(
     ("line", "expected"),
     [
