@@ -7,8 +7,9 @@ results/v1/baselines_n25.json, the most swarms flocked and then the fastest, on 
 9,400,000; the middle of the box before that file exists) and docs/figures/v0_v1_strip.png:
 six frames of one v0 episode (the 4-neighbour sheet at dt = 1, which piles up: on this seed
 it never aligns, and the v0 swarms that v0's criterion calls flocked lie collapsed as it
-does) above six of v1 (a triangular sheet that aligns, keeps its shape and moves). Each frame's caption gives the
-simulated time, the polarisation and FLOCKED while the shape criterion holds.
+does) above six of v1 (a triangular sheet that aligns, keeps its shape and moves). Each
+frame's caption gives the simulated time, the polarisation and FLOCKED while the shape
+criterion holds.
 """
 
 from __future__ import annotations
