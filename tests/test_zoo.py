@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -48,6 +49,14 @@ def test_the_shipped_file_is_the_one_the_settings_write() -> None:
     assert HYPERPARAMS_FILE.read_text() == ddpg_yaml(), (
         "ddpg.yml is not what the settings give: run python -m sb3_flocking.hyperparams")
     assert yaml.safe_load(ddpg_yaml()) == ddpg_hyperparams()
+
+
+def test_the_docs_quote_the_shipped_block() -> None:
+    """docs/sweeps.md's yaml block is the file's AESFlock-v0 block, so it cannot drift from it."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "sweeps.md").read_text()
+    blocks = [yaml.safe_load(b) for b in re.findall(r"```yaml\n(.*?)```", text, re.DOTALL)]
+    assert blocks, "docs/sweeps.md quotes no yaml block"
+    assert blocks[0] == {"AESFlock-v0": hyperparams("AESFlock-v0")}
 
 
 def test_the_package_form_of_conf_reads_the_same_file() -> None:

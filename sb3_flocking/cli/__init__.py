@@ -71,6 +71,9 @@ def _add_sweep_parser(sub: Any) -> None:
         "noise_sigma": "noise scale when not tuned",
         "learning_rate": "learning rate when not tuned",
         "seed": "training seed of every trial",
+        "select_every": "kept in each trial's settings and in the train command printed for "
+                        "it, which then selects on validation swarms; a trial itself is "
+                        "scored on its last policy",
     }, own=("total_steps",))
     own = opts.dataclass_options(SweepSettings, exclude={"train"})
     defaults = SweepSettings()
