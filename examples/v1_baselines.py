@@ -101,7 +101,7 @@ TOP = "top of the box"
 def baseline_rows(found: dict) -> dict[str, tuple[str, object]]:
     """Every baseline row of the held-out table, name -> (kind, value), from the searches'
     cache (``baselines_n<N>.json``'s ``searches``): the middle of the box, the best constant
-    of the grid, the top of the box (where the paper's reward drives every gain), each
+    of the grid, the top of the box (every gain at its maximum), each
     search's gains (a schedule's phases for a schedule) and the law."""
     rows: dict[str, tuple[str, object]] = {"middle of the box": ("constant", list(MID_GAINS)),
                                            BEST: ("constant", found["grid"]["gains"]),

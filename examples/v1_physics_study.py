@@ -250,7 +250,8 @@ def write_tables(d: dict) -> None:
         what = {"corners": "the 8 corners of the box (collective)",
                 "individual": "per-robot gains: corners held, or uniform anew each decision "
                               "(individual)"}
-        lines = ["| N | actions | time | swarms | diverged | largest final mean spring force |",
+        lines = ["| N | actions | time | swarms | diverged | largest mean spring force (corners: at the end; "
+                 "per-robot gains: at any step) |",
                  "|---|---|---|---|---|---|"]
         for n, total in ((25, 1000), (100, 3000)):
             for kind in ("corners", "individual"):

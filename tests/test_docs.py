@@ -455,12 +455,19 @@ def test_every_anchor_is_a_heading_slug() -> None:
     Sphinx also resolves docutils' own ids, which drop what MyST keeps (``n-100`` for "N = 100",
     whose slug is ``n--100``), so a build without warnings does not show an anchor that is
     dead outside the site."""
-    from myst_parser.mdit_to_docutils.base import default_slugify
+    slugify = pytest.importorskip("myst_parser.mdit_to_docutils.base").default_slugify
+    # deeper headings than docs/conf.py's myst_heading_anchors get no anchor
+    depth = int(re.search(r"^myst_heading_anchors = (\d+)$",
+                          (ROOT / "docs" / "conf.py").read_text(encoding="utf-8"),
+                          re.MULTILINE).group(1))
+
+    def heading_slugs(text: str) -> set[str]:
+        tokens = MarkdownIt().parse(text)  # headings only, not "#" lines inside code fences
+        return {slugify(tokens[i + 1].content) for i, tok in enumerate(tokens)
+                if tok.type == "heading_open" and int(tok.tag[1]) <= depth}
 
     pages = sorted((ROOT / "docs").glob("*.md"))
-    slugs = {p.name: {default_slugify(m) for m in
-                      re.findall(r"^#{1,6} (.+)$", p.read_text(encoding="utf-8"), re.MULTILINE)}
-             for p in pages}
+    slugs = {p.name: heading_slugs(p.read_text(encoding="utf-8")) for p in pages}
     dead = []
     for page in pages + [ROOT / "README.md"]:
         for target, anchor in re.findall(r"\]\(([^)#\s]*)#([^)\s]+)\)",
