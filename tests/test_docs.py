@@ -461,19 +461,19 @@ def test_every_anchor_is_a_heading_slug() -> None:
                           (ROOT / "docs" / "conf.py").read_text(encoding="utf-8"),
                           re.MULTILINE).group(1))
 
-    def heading_slugs(text: str) -> set[str]:
-        tokens = MarkdownIt().parse(text)  # headings only, not "#" lines inside code fences
+    def heading_slugs(path: Path) -> set[str]:
+        tokens = _tokens(path)  # headings only, not "#" lines inside code fences
         return {slugify(tokens[i + 1].content) for i, tok in enumerate(tokens)
                 if tok.type == "heading_open" and int(tok.tag[1]) <= depth}
 
-    pages = sorted((ROOT / "docs").glob("*.md"))
-    slugs = {p.name: heading_slugs(p.read_text(encoding="utf-8")) for p in pages}
+    pages = doc_files()
+    slugs = {p.resolve(): heading_slugs(p) for p in pages}
     dead = []
-    for page in pages + [ROOT / "README.md"]:
+    for page in pages:
         for target, anchor in re.findall(r"\]\(([^)#\s]*)#([^)\s]+)\)",
                                          page.read_text(encoding="utf-8")):
-            name = Path(target).name if target else page.name
-            if name in slugs and anchor not in slugs[name]:
+            linked = (page.parent / target).resolve() if target else page.resolve()
+            if linked in slugs and anchor not in slugs[linked]:
                 dead.append(f"{page.relative_to(ROOT)}: {target}#{anchor}")
     assert not dead, f"anchors that no heading's slug matches: {dead}"
 
