@@ -26,8 +26,9 @@ from ._deprecation import renamed
 from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
+from .envs.registry import episode_length
 from .recipes import PAPER_RECIPE
-from .settings import EVAL, TRAIN
+from .settings import EVAL
 from .validation import integer
 
 # The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
@@ -100,7 +101,7 @@ def with_action_term(
 def evaluate_gains(
     config: FlockConfig, gains: np.ndarray, seeds: list[int],
     action_weight: float = PAPER_RECIPE.action_weight,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
 ) -> tuple[np.ndarray, RolloutResult]:
     """Returns (G, S) of constant gains on every seed, and the rollout."""
     r = run_constant_gains(config, gains, seeds, episode_steps)
@@ -116,7 +117,7 @@ def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
 def random_search(
     config: FlockConfig, budget_episodes: int, seed: int = 0,
     action_weight: float = PAPER_RECIPE.action_weight,
-    episode_steps: int = TRAIN.episode_steps, batch: int = 50,
+    episode_steps: int | None = None, batch: int = 50,
 ) -> SearchResult:
     """Uniform random triples in the action box, each scored on one episode; keeps the best."""
     check_search_seeds(seed, budget_episodes)
@@ -136,7 +137,7 @@ def random_search(
 def cma_es(
     config: FlockConfig, budget_episodes: int, seed: int = 0,
     action_weight: float = PAPER_RECIPE.action_weight,
-    episode_steps: int = TRAIN.episode_steps, popsize: int | None = None, sigma0: float = 0.3,
+    episode_steps: int | None = None, popsize: int | None = None, sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over the normalised box [0, 1]^3 from its centre, one episode per candidate.
 
@@ -154,7 +155,7 @@ def cma_es(
 @renamed(w_action="action_weight")
 def cma_es_schedule(
     config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
-    action_weight: float = PAPER_RECIPE.action_weight, episode_steps: int = TRAIN.episode_steps,
+    action_weight: float = PAPER_RECIPE.action_weight, episode_steps: int | None = None,
     popsize: int | None = None,
     sigma0: float = 0.3,
 ) -> SearchResult:
@@ -166,6 +167,7 @@ def cma_es_schedule(
     one episode of a fresh search seed, as :func:`cma_es` does. ``gains`` of the result has
     shape (phases, 3).
     """
+    episode_steps = episode_length(config, episode_steps)
     if not 1 <= integer("phases", phases) <= episode_steps:
         raise ValueError(f"phases must be an int in [1, episode_steps={episode_steps}], got {phases!r}")
     return _cma_search(f"CMA-ES schedule ({phases} phases)", config, budget_episodes, phases,

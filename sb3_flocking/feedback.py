@@ -35,7 +35,7 @@ from .physics import order_features
 from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.actions import law_weights, sigmoid_gains
 from .envs.config import FlockConfig
-from .settings import TRAIN
+from .envs.registry import episode_length
 
 #: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
 FEATURES: tuple[str, ...] = ("bias", "polarisation", "strain", "alignment")
@@ -110,7 +110,7 @@ class FeedbackLaw(WeightedLaw):
         return g[0].astype(np.float32)
 
     def rollout(self, config: FlockConfig, seeds: Sequence[int],
-                episode_steps: int = TRAIN.episode_steps) -> RolloutResult:
+                episode_steps: int | None = None) -> RolloutResult:
         """The law's episodes on ``seeds``, all at once in the batched core: the very episodes
         of the env stepped with :meth:`act` (float32 actions, as the env's action space)."""
         return run_closed_loop(
@@ -149,12 +149,14 @@ def search_feedback_law(
     generations: int = 80,
     popsize: int = 12,
     seed: int = 0,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
     log: Any = None,
 ) -> LawSearch:
     """CMA-ES over W, each candidate run on every seed of ``seeds`` (training seeds: keep the
     evaluation's apart). Starts at W = 0 (the middle of the box) with step size 1.
 
+    :param episode_steps: episode length in env steps; None: the task's own (100 decisions
+        on v1, 1000 steps on v0).
     :param log: called with one line per generation, if given.
     """
     return cma_search(lambda w, env=None: FeedbackLaw(w, env=env),
@@ -164,12 +166,14 @@ def search_feedback_law(
 
 def cma_search(make: Callable[..., Any], x0: np.ndarray, config: FlockConfig,
                seeds: Sequence[int], generations: int, popsize: int, seed: int,
-               episode_steps: int, log: Any, caller: str) -> LawSearch:
+               episode_steps: int | None, log: Any, caller: str) -> LawSearch:
     """The CMA-ES loop of both laws' searches: ``make(W, env=...)`` builds a law of weights
     W (the shape of ``x0``, the start), scored by :func:`time_to_flock_cost` of its
-    ``rollout`` on ``seeds``; ``caller`` names the search in its error message."""
+    ``rollout`` on ``seeds`` of ``episode_steps`` (None: the task's own length); ``caller``
+    names the search in its error message."""
     import cma  # the ``results`` extra
 
+    episode_steps = episode_length(config, episode_steps)
     seeds = [int(s) for s in seeds]
     if not seeds or generations < 1 or popsize < 2:
         raise ValueError(f"{caller} needs seeds, generations >= 1 and popsize >= 2")

@@ -88,7 +88,7 @@ class LocalFeedbackLaw(WeightedLaw):
         return np.array(out, dtype=np.float32)
 
     def rollout(self, config: FlockConfig, seeds: Sequence[int],
-                episode_steps: int = TRAIN.episode_steps) -> RolloutResult:
+                episode_steps: int | None = None) -> RolloutResult:
         """The law's episodes on ``seeds`` in the individual mode of ``config``, all at once
         in the batched core (float32 actions, as the env's action space)."""
         config = replace(config, action_mode=INDIVIDUAL.name)
@@ -149,13 +149,15 @@ def search_local_law(
     generations: int = 40,
     popsize: int = 12,
     seed: int = 0,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
     log: Any = None,
 ) -> LawSearch:
     """CMA-ES over W (step size 1) from ``start`` (None: W = 0, the middle of the box), each
     candidate run on every seed of ``seeds`` (training seeds: keep the evaluation's apart);
     a :class:`~sb3_flocking.feedback.LawSearch` of local laws.
 
+    :param episode_steps: episode length in env steps; None: the task's own (100 decisions
+        on v1, 1000 steps on v0).
     :param log: called with one line per generation, if given.
     """
     x0 = np.zeros((3, len(LOCAL_FEATURES))) if start is None else np.asarray(start.weights)

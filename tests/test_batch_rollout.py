@@ -78,3 +78,26 @@ def test_loading_a_state_of_the_wrong_size_names_both() -> None:
     batch = SwarmBatch(FlockConfig(n_robots=16), n_swarms=2)
     with pytest.raises(ValueError, match=r"z and headings must have shape \(32,\)"):
         batch.load_states(np.zeros(16, complex), np.zeros(16))
+
+
+def test_episodes_last_as_long_as_their_task_by_default() -> None:
+    """Without ``episode_steps`` every runner plays its task's own episode: 100 decisions of
+    10 time units on v1's physics (it played v0's 1000 steps, 10,000 time units), 1000 steps
+    on v0's; the feedback laws' rollouts and searches go through the same runners."""
+    from sb3_flocking.envs.batch_rollout import run_closed_loop, run_paired, run_state_feedback
+    from sb3_flocking.envs.registry import V1_PHYSICS, default_episode_steps
+    from sb3_flocking.feedback import FEATURES, FeedbackLaw
+
+    v1 = FlockConfig(n_robots=9, reward="flocking", **V1_PHYSICS)
+    v0 = FlockConfig(n_robots=9)
+    assert (default_episode_steps(v1), default_episode_steps(v0)) == (100, 1000)
+    gains = np.array([[0.0, 0.0, 0.0]])  # springs off: no swarm flocks, none stops early
+    for config, steps in ((v1, 100), (v0, 1000)):
+        assert run_constant_gains(config, gains, [0]).length.tolist() == [[steps]]
+        assert run_paired(config, gains, [0]).length.tolist() == [steps]
+        assert run_closed_loop(config, lambda t, *order: gains, [0]).length.tolist() == [steps]
+    assert run_state_feedback(v1, lambda t, batch: gains, [0]).length.tolist() == [100]
+    law = FeedbackLaw(np.zeros((3, len(FEATURES))))  # W = 0: the middle of the box
+    assert law.rollout(v1, [0, 1]).length.tolist() == [100, 100]
+    with pytest.raises(ValueError, match="episode_steps"):
+        run_constant_gains(v1, gains, [0], episode_steps=0)

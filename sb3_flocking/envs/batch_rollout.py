@@ -16,11 +16,11 @@ import numpy as np
 from gymnasium.utils.seeding import np_random
 
 from .._deprecation import REMOVAL
-from ..settings import TRAIN
 from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
 from .episodes import BatchEpisodes, EpisodeResult, run_batch
+from .registry import episode_length
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ def run_constant_gains(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
 ) -> RolloutResult:
     """Run every gain triple in ``gains`` (G, 3) on every seed for ``episode_steps`` steps.
 
@@ -100,7 +100,9 @@ def run_constant_gains(
     :param config: the task; its ``action_mode`` is ignored.
     :param gains: (G, 3) constant ``(k, beta, alpha)``; clipped to the action box.
     :param seeds: the S reset seeds.
-    :param episode_steps: episode length (the registered envs use 1000).
+    :param episode_steps: episode length in env steps; None: the task's own
+        (:func:`~sb3_flocking.envs.registry.default_episode_steps`: 100 decisions on v1, 1000
+        steps on v0).
     """
     gains = _check_gains(gains)
     seeds = [int(s) for s in seeds]
@@ -113,14 +115,16 @@ def run_paired(
     config: FlockConfig,
     gains: np.ndarray,
     seeds: list[int] | np.ndarray,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
 ) -> RolloutResult:
     """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,).
 
     ``gains`` of shape (G, 3) holds each triple for the whole episode; (G, P, 3) is an
     open-loop schedule of P phases of equal length: phase p covers steps
-    ``[p * episode_steps // P, (p + 1) * episode_steps // P)``.
+    ``[p * episode_steps // P, (p + 1) * episode_steps // P)``; ``episode_steps`` None is
+    the task's own length, as in :func:`run_constant_gains`.
     """
+    episode_steps = episode_length(config, episode_steps)
     schedule = _check_schedule(gains)
     P = schedule.shape[1]
     if len(seeds) != len(schedule):
@@ -139,11 +143,12 @@ def run_closed_loop(
     config: FlockConfig,
     policy: GainPolicy,
     seeds: list[int] | np.ndarray,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
 ) -> RolloutResult:
     """Episode b runs on ``seeds[b]`` with the gains ``policy`` gives at each step (shared by
     a swarm's robots, clipped to the box); results have shape (B,). :func:`run_paired` is the
-    open-loop case."""
+    open-loop case. ``episode_steps`` None is the task's own length."""
+    episode_steps = episode_length(config, episode_steps)
     seeds = [int(s) for s in seeds]
     B = len(seeds)
     batch, rngs = seeded_batch(replace(config, action_mode=COLLECTIVE.name), seeds,
@@ -168,10 +173,12 @@ def run_state_feedback(
     config: FlockConfig,
     policy: StatePolicy,
     seeds: list[int] | np.ndarray,
-    episode_steps: int = TRAIN.episode_steps,
+    episode_steps: int | None = None,
 ) -> RolloutResult:
     """As :func:`run_closed_loop`, with actions (per robot in the individual mode) from every
-    robot's state: ``policy`` reads the batch (headings, positions, links) before each step."""
+    robot's state: ``policy`` reads the batch (headings, positions, links) before each step.
+    ``episode_steps`` None is the task's own length."""
+    episode_steps = episode_length(config, episode_steps)
     seeds = [int(s) for s in seeds]
     B = len(seeds)
     batch, rngs = seeded_batch(config, seeds, track_shape=True)

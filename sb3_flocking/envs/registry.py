@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..settings import TRAIN
+from ..validation import integer
 
 #: The physics and criterion of every ``-v1`` env (docs/v1.md, "The v1 task").
 V1_PHYSICS: dict[str, Any] = dict(
@@ -77,6 +78,14 @@ def default_episode_steps(config: Any) -> int:
     if env_id is not None:
         return EPISODE_STEPS[env_id]
     return max(1, round(MAX_EPISODE_STEPS / config.time_per_step))
+
+
+def episode_length(config: Any, episode_steps: int | None) -> int:
+    """``episode_steps`` (an int of at least 1), or where it is None the length of
+    ``config``'s task (:func:`default_episode_steps`: 100 decisions on v1, 1000 on v0)."""
+    if episode_steps is None:
+        return default_episode_steps(config)
+    return integer("episode_steps", episode_steps, 1)
 
 
 def env_kwargs(env_id: str) -> dict[str, Any]:
