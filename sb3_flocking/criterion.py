@@ -24,6 +24,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .physics import FLOCK_POLARISATION, FLOCK_STRAIN
+
 CRITERIA = ("order", "shape")
 
 
@@ -50,8 +52,8 @@ class FlockCriterion:
     :param speed: least centre speed in units of v0 (``shape`` only).
     """
 
-    polarisation: float = 0.95
-    strain: float = 0.05
+    polarisation: float = FLOCK_POLARISATION  # the order criterion's, as v0's
+    strain: float = FLOCK_STRAIN
     sheet_area: float = 0.8
     cell_area: float = 0.5
     nearest: float = 0.5

@@ -14,7 +14,7 @@ from typing import Any
 
 from ..criterion import CRITERIA
 from ..integrators import INTEGRATORS
-from ..physics import FORCE_METRICS, NEIGHBOURS, AESParams
+from ..physics import FLOCK_HOLD, FORCE_METRICS, NEIGHBOURS, AESParams
 from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
@@ -51,8 +51,9 @@ DEFAULT_POSITION_NOISE = 0.05  # a quarter of the spacing
 #: force (eq. 3; the paper's); ``"link"``, each link pulls both its robots with the mean of
 #: their k, so that f_ij = -f_ji for any per-robot gains. The same with a shared k.
 SPRING_GAINS = ("robot", "link")
-#: Time a swarm must stay flocked for the start of that run to count as its time to flock.
-DEFAULT_FLOCK_HOLD = 100.0
+#: Time a swarm must stay flocked for the start of that run to count as its time to flock:
+#: the model's hold of 100 steps at the default dt.
+DEFAULT_FLOCK_HOLD = FLOCK_HOLD * DEFAULT_DT
 #: A decision interval must be a whole number of physics steps, to this relative tolerance.
 STEP_TOLERANCE = 1e-9
 #: At most this many physics steps per decision.
