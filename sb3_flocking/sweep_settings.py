@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 from .settings import SWEEP
-from .train_config import TrainConfig, setting
+from .train_config import NOISE_TYPES, TrainConfig, setting
 from .validation import integer
 
 if TYPE_CHECKING:
@@ -115,7 +115,8 @@ class SweepSettings:
             raise SweepError(f"evals={self.evals} cannot exceed total_steps="
                              f"{self.train.total_steps}")
         if self.tune_noise and self.train.noise == "none":
-            raise SweepError("tune_noise needs noise 'ou' or 'normal', not 'none'")
+            noises = ", ".join(repr(n) for n in NOISE_TYPES if n != "none")
+            raise SweepError(f"tune_noise needs a noise ({noises}), not 'none'")
         last = self.eval_seed + max(self.eval_episodes, self.prune_episodes) - 1
         first_train, last_train = self.train.seed, self.train.seed + self.train.n_envs - 1
         if first_train <= last and self.eval_seed <= last_train:  # sub-env i: seed + i
@@ -161,8 +162,10 @@ class SweepSettings:
         elif isinstance(train, dict):
             train = TrainConfig.from_dict(train)
         known = {f.name for f in fields(cls)}
-        kwargs = {k: v for k, v in d.items() if k in known}
-        return cls(train=train, **kwargs) if train is not None else cls(**kwargs)
+        unknown = sorted(set(d) - known)
+        if unknown:  # a newer version's field, say: never dropped unread
+            raise SweepError(f"unknown sweep settings {unknown}; allowed: {sorted(known)}")
+        return cls(train=train, **d) if train is not None else cls(**d)
 
 
 def suggest_params(trial: optuna.Trial, settings: SweepSettings) -> dict[str, float]:

@@ -173,7 +173,8 @@ def test_settings_are_checked() -> None:
         tiny(total_steps=3, evals=4)
     with pytest.raises(SweepError, match="prune_episodes must be an int >= 1, got 0"):
         tiny(prune_episodes=0)
-    with pytest.raises(SweepError, match="tune_noise"):
+    with pytest.raises(SweepError, match=r"tune_noise needs a noise \('ou', 'normal', "
+                       r"'swarm', 'pink'\), not 'none'"):
         tiny(noise="none", tune_noise=True)
     with pytest.raises(SweepError, match="unknown parameters"):
         TINY.train_config({"w_gamma": 1.0})
@@ -243,6 +244,11 @@ def test_a_study_of_an_earlier_version_is_joined_on_the_settings_it_ran(tmp_path
     with pytest.raises(SweepError, match=r"study 'newer' holds settings that this version "
                        r"cannot read \(.*new_thing"):
         open_study(db, "newer", old)
+    # The same at the top level (a sweep setting, not a training one): never dropped unread.
+    open_study(db, "newer-sweep").set_user_attr(SETTINGS_ATTR, {**stored, "eval_every": 2})
+    with pytest.raises(SweepError, match=r"study 'newer-sweep' holds settings that this "
+                       r"version cannot read \(unknown sweep settings \['eval_every'\]"):
+        open_study(db, "newer-sweep", old)
 
 
 def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:

@@ -219,6 +219,13 @@ def open_study(
 SCORE_VERSION = 2
 
 
+def stored_settings(stored: dict[str, Any]) -> SweepSettings:
+    """The :class:`SweepSettings` of a study's stored settings (:data:`SETTINGS_ATTR`),
+    without the worker's heartbeat and the score's version that are stored beside them."""
+    return SweepSettings.from_dict({k: v for k, v in stored.items()
+                                    if k not in ("heartbeat", "score")})
+
+
 def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int) -> None:
     # The heartbeat too: a worker with a shorter one would fail the healthy trials of others.
     mine = {**settings.to_dict(), "heartbeat": int(heartbeat), "score": SCORE_VERSION}
@@ -229,7 +236,7 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
     # Read the stored settings as this version reads them: a field added since (imitation,
     # say) is what that study ran, not a difference that no worker could match.
     try:
-        read = SweepSettings.from_dict(theirs)
+        read = stored_settings(theirs)
     except (ValueError, TypeError) as e:  # a newer version's fields, say
         raise SweepError(f"study {study.study_name!r} holds settings that this version cannot "
                          f"read ({e}); join it with the version that started it or choose "

@@ -6,8 +6,7 @@ import json
 from typing import TYPE_CHECKING
 
 from ..train_config import TrainConfig
-from ..sweep_settings import SweepSettings
-from .storage import SETTINGS_ATTR
+from .storage import SETTINGS_ATTR, stored_settings
 
 if TYPE_CHECKING:
     import optuna
@@ -71,7 +70,7 @@ def best_trial(study: optuna.Study) -> tuple[optuna.trial.FrozenTrial, TrainConf
     if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         return None
     best = study.best_trial
-    settings = SweepSettings.from_dict(study.user_attrs.get(SETTINGS_ATTR, {}))
+    settings = stored_settings(study.user_attrs.get(SETTINGS_ATTR, {}))
     return best, settings.train_config(best.params)
 
 
