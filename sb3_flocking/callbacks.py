@@ -10,6 +10,7 @@ values, the time to flock, and a Q-value estimate. The same row goes to TensorBo
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from dataclasses import dataclass, field
@@ -20,6 +21,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+from .atomic import atomic_file
 
 #: Step metrics of ``info`` that are averaged over the episode (and reported at its end).
 STEP_METRICS: tuple[str, ...] = ("global_force", "alignment", "polarisation", "mean_strain")
@@ -112,13 +115,13 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
         rows = list(reader)
         header = tuple(reader.fieldnames or CSV_FIELDS)
     kept = [r for r in rows if (t := _timesteps(r)) is not None and t <= timesteps]
-    if len(kept) != len(rows):
-        tmp = path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(fieldnames or header))
-            w.writeheader()
-            w.writerows(kept)
-        os.replace(tmp, path)
+    if len(kept) != len(rows):  # the rows a user made: the old file until the new one is whole
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=list(fieldnames or header))
+        w.writeheader()
+        w.writerows(kept)
+        with atomic_file(path) as f:
+            f.write(text.getvalue().encode())
     return len(kept)
 
 

@@ -662,6 +662,30 @@ def test_an_episodes_csv_of_an_earlier_version_still_reads_truncates_and_plots(t
     assert plot_learning_curve(path, tmp_path / "curve.png").stat().st_size > 0
 
 
+
+def test_an_interrupt_while_episodes_csv_is_truncated_keeps_every_row(tmp_path: Path,
+                                                                     monkeypatch) -> None:
+    """Resuming rewrites ``episodes.csv`` whole or not at all: an interrupt before the new
+    file is on disk leaves the old one, every row, and no temporary file beside it."""
+    import os
+
+    from sb3_flocking.callbacks import truncate_csv_after
+
+    path = tmp_path / "episodes.csv"
+    path.write_text("episode,timesteps\r\n1,100\r\n2,200\r\n3,300\r\n")
+    before = path.read_bytes()
+
+    def interrupted(fd: int) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        truncate_csv_after(path, 200)
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["episodes.csv"]
+    monkeypatch.undo()
+    assert truncate_csv_after(path, 200) == 2
+    assert path.read_text() == "episode,timesteps\n1,100\n2,200\n"
+
 def test_an_error_of_the_env_while_training_is_a_run_error(tmp_path: Path, monkeypatch) -> None:
     """A ValueError from inside learn (the env refusing something) while the networks are
     finite is a failure while running (the command line's exit 1), with the last checkpoint
