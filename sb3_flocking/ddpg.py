@@ -550,10 +550,6 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
     return None if episode_steps is None else integer("episode_steps", episode_steps, 1)
 
 
-def _int(name: str, value: Any) -> int:
-    return integer(name, value)
-
-
 # Named here before; modelspec owns the default of what a model file records.
 retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT",
                   "make_action_noise": "sb3_flocking.noise:make_action_noise",

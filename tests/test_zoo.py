@@ -24,7 +24,8 @@ import sb3_flocking  # noqa: E402
 from sb3_flocking import ActionMeanReward, FlockPolicy  # noqa: E402
 from sb3_flocking.envs.registry import V1_IDS  # noqa: E402
 from sb3_flocking.hyperparams import MONITOR_INFO_KEYWORDS  # noqa: E402
-from sb3_flocking.zoo import HYPERPARAMS_FILE, action_mean_reward  # noqa: E402
+from sb3_flocking.zoo import (  # noqa: E402
+    HYPERPARAMS_FILE, action_mean_reward, zoo_train_command)
 
 ZOO_TIMEOUT_S = 300
 
@@ -147,10 +148,13 @@ def test_rl_zoo3_trains_and_enjoys(tmp_path: Path) -> None:
               "-f", str(tmp_path / "logs"), "--num-threads", "1"]
     # --env-kwargs replaces the file's env_kwargs, so the reward weights are given again.
     env_kwargs = ["--env-kwargs", "max_episode_steps:40", "reward_weights:[12.0,1.0]"]
+    command = zoo_train_command("AESFlock-v0", *common[6:], "-n", "120", "--eval-freq", "-1",
+                                "--seed", "7", *env_kwargs,
+                                "-params", "learning_starts:40", "buffer_size:1000")
+    assert command[:9] == [sys.executable, "-m", "rl_zoo3.train", *common[:6]]
+    assert command[9:11] == ["-conf", str(HYPERPARAMS_FILE)]
     train = subprocess.run(
-        [sys.executable, "-m", "rl_zoo3.train", *common, "-conf", str(HYPERPARAMS_FILE),
-         "-n", "120", "--eval-freq", "-1", "--seed", "7", *env_kwargs,
-         "-params", "learning_starts:40", "buffer_size:1000"],
+        command,
         cwd=tmp_path, capture_output=True, text=True, timeout=ZOO_TIMEOUT_S,
     )
     assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
