@@ -547,7 +547,12 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
             # A trial with its parameters drawn and its worker noted: it is training.
             running = [t for t in study.get_trials(states=(TrialState.RUNNING,))
                        if "worker" in t.user_attrs]
-        time.sleep(1.0)  # well inside its training
+        # Killed once it has reported its first judgement, half-way through its training
+        # (evals=2): a moment that does not depend on how fast this machine trains.
+        while not study.trials[running[0].number].intermediate_values:
+            assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
+            assert time.monotonic() < deadline, "the first trial never reported a judgement"
+            time.sleep(0.05)
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=30)
         (killed,) = running
