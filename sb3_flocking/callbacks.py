@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import TensorBoardOutputFormat
+from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 
 from .atomic import atomic_file
 
@@ -77,13 +77,13 @@ def read_episodes_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
         return [{OLD_CSV_FIELDS.get(k, k): v for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def _timesteps(row: dict[str, Any]) -> int | None:
-    """A row's ``timesteps``; None for a row that a hard kill cut off while it was written
-    (short of the header's columns)."""
+def _timesteps(row: dict[str, Any], column: str = "timesteps") -> int | None:
+    """A row's ``column`` (its timesteps); None for a row that a hard kill cut off while it
+    was written (short of the header's columns)."""
     if None in row.values():
         return None
     try:
-        return int(float(row["timesteps"]))
+        return int(float(row[column]))
     except (KeyError, TypeError, ValueError):
         return None
 
@@ -107,22 +107,62 @@ def truncate_csv_after(path: str | os.PathLike[str], timesteps: int,
 
     :return: the number of rows kept.
     """
-    path = Path(path)
-    if not path.is_file():
-        return 0
+    header, kept, total = _rows_until(path, timesteps, "timesteps")
+    if len(kept) != total:
+        _rewrite_csv(path, fieldnames or header or CSV_FIELDS, kept)
+    return len(kept)
+
+
+def _rows_until(path: str | os.PathLike[str], timesteps: int, column: str
+                ) -> tuple[tuple[str, ...], list[dict[str, str]], int]:
+    """A CSV log's header, its whole rows whose ``column`` is at most ``timesteps``, and its
+    number of rows (no file: none)."""
+    if not Path(path).is_file():
+        return (), [], 0
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         rows = list(reader)
-        header = tuple(reader.fieldnames or CSV_FIELDS)
-    kept = [r for r in rows if (t := _timesteps(r)) is not None and t <= timesteps]
-    if len(kept) != len(rows):  # the rows a user made: the old file until the new one is whole
-        text = io.StringIO(newline="")
-        w = csv.DictWriter(text, fieldnames=list(fieldnames or header))
-        w.writeheader()
-        w.writerows(kept)
-        with atomic_file(path) as f:
-            f.write(text.getvalue().encode())
-    return len(kept)
+        header = tuple(reader.fieldnames or ())
+    kept = [r for r in rows if (t := _timesteps(r, column)) is not None and t <= timesteps]
+    return header, kept, len(rows)
+
+
+def _rewrite_csv(path: str | os.PathLike[str], header: tuple[str, ...],
+                 rows: list[dict[str, str]], lineterminator: str = "\r\n") -> None:
+    """Write a CSV log anew: the rows a user made stay the old file until the new one is whole."""
+    text = io.StringIO(newline="")
+    w = csv.DictWriter(text, fieldnames=list(header), lineterminator=lineterminator)
+    w.writeheader()
+    w.writerows(rows)
+    with atomic_file(path) as f:
+        f.write(text.getvalue().encode())
+
+
+#: The column of SB3's ``progress.csv`` that gives a row's step.
+PROGRESS_STEPS = "time/total_timesteps"
+
+
+class ContinuedCSVOutputFormat(CSVOutputFormat):
+    """SB3's ``progress.csv``, continued by a resumed run: its rows up to ``timesteps`` (the
+    checkpoint's step; later ones are from after it, of a run killed without a checkpoint)
+    are kept and the new rows follow them. SB3's own format opens the file anew and loses
+    them. Columns that appear later are added as SB3 adds them.
+
+    :param filename: the ``progress.csv`` to continue (or start, if it has no row to keep).
+    :param timesteps: the step the run continues from.
+    """
+
+    def __init__(self, filename: str, timesteps: int) -> None:
+        header, kept, _ = _rows_until(filename, timesteps, PROGRESS_STEPS)
+        if not kept:
+            super().__init__(filename)
+            return
+        _rewrite_csv(filename, header, kept, lineterminator="\n")  # SB3's line ends
+        self.file = open(filename, "r+")  # SB3's attributes, as its __init__ sets them
+        self.file.seek(0, os.SEEK_END)
+        self.keys = list(header)
+        self.separator = ","
+        self.quotechar = '"'
 
 
 class FlockMetricsCallback(BaseCallback):

@@ -93,6 +93,8 @@ BEST_MODEL_FILE = "best_model.zip"
 SELECTION_FILE = "selection.csv"
 EPISODES_FILE = "episodes.csv"
 TENSORBOARD_DIR = "tensorboard"
+#: SB3's training log inside it (``time/total_timesteps``, ``train/*``, one row per log).
+PROGRESS_FILE = "progress.csv"
 #: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).
 REPLAY_BUFFER_FILE = "replay_buffer.npz"
 #: What else an exact resume needs: the training env and every random generator.

@@ -34,7 +34,7 @@ import torch as th
 from stable_baselines3 import DDPG
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text
@@ -46,6 +46,7 @@ from .runfiles import (
     EPISODES_FILE,
     MODEL_FILE,
     OLD_REPLAY_BUFFER_FILE,
+    PROGRESS_FILE,
     REPLAY_BUFFER_FILE,
     RESUME_STATE_FILE,
     TENSORBOARD_DIR,
@@ -326,7 +327,7 @@ def run_training(
     :raises RunSetupError: on an unusable folder, before anything is trained.
     :raises RunError: on a checkpoint that cannot be loaded, or networks that diverge.
     """
-    from .callbacks import FlockMetricsCallback, truncate_csv_after
+    from .callbacks import ContinuedCSVOutputFormat, FlockMetricsCallback, truncate_csv_after
 
     check_device(config.device)
     run_dir = prepare_run_dir(out)
@@ -381,7 +382,11 @@ def run_training(
             f"total_steps={config.total_steps} asks for no more; nothing to do")
         return result
 
-    model.set_logger(configure(str(run_dir / TENSORBOARD_DIR), ["tensorboard", "csv"]))
+    logs = run_dir / TENSORBOARD_DIR  # SB3's configure(logs, ["tensorboard", "csv"]), but a
+    logs.mkdir(exist_ok=True)  # resumed run's progress.csv keeps its rows to the checkpoint
+    model.set_logger(Logger(str(logs), [
+        make_output_format("tensorboard", str(logs)),
+        ContinuedCSVOutputFormat(str(logs / PROGRESS_FILE), model.num_timesteps)]))
     csv_path = run_dir / EPISODES_FILE
     if model.num_timesteps == 0 and csv_path.exists():
         csv_path.unlink()  # a run restarted from step 0

@@ -487,6 +487,17 @@ def test_a_resumed_run_ends_as_an_uninterrupted_one(stop: int, n_envs: int, tmp_
         tmp_path / "resumed" / "episodes.csv").read_text()
     for run in ("straight", "resumed"):
         assert DDPG.load(tmp_path / run / "model.zip").train_seeds == list(range(3, 3 + n_envs))
+    # SB3's progress.csv too: the rows logged before the stop are kept (SB3's logger alone
+    # opens the file anew), and the logs fall at the same steps as the straight run's.
+    from sb3_flocking.callbacks import PROGRESS_STEPS
+
+    def logged_steps(run: str) -> list[str]:
+        with open(tmp_path / run / "tensorboard" / "progress.csv", newline="") as f:
+            return [row[PROGRESS_STEPS] for row in csv.DictReader(f)]
+
+    straight = logged_steps("straight")
+    assert straight and logged_steps("resumed") == straight
+    assert any(int(t) <= stop for t in straight) and any(int(t) > stop for t in straight)
 
 
 def test_resume_refuses_to_restart_a_run_whose_checkpoints_are_gone(tmp_path: Path) -> None:
