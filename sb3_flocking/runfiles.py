@@ -95,6 +95,10 @@ EPISODES_FILE = "episodes.csv"
 TENSORBOARD_DIR = "tensorboard"
 #: SB3's training log inside it (``time/total_timesteps``, ``train/*``, one row per log).
 PROGRESS_FILE = "progress.csv"
+#: What a run writes at the top of its folder: a folder holding any of them holds a run (or
+#: files that a new run would overwrite).
+RUN_FILES: tuple[str, ...] = (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR, EPISODES_FILE,
+                              TENSORBOARD_DIR, BEST_MODEL_FILE, SELECTION_FILE)
 #: A checkpoint's replay buffer: only the transitions it holds (:func:`save_replay_buffer`).
 REPLAY_BUFFER_FILE = "replay_buffer.npz"
 #: What else an exact resume needs: the training env and every random generator.

@@ -49,6 +49,7 @@ from .runfiles import (
     PROGRESS_FILE,
     REPLAY_BUFFER_FILE,
     RESUME_STATE_FILE,
+    RUN_FILES,
     TENSORBOARD_DIR,
     _vec_env_from_state,
     atomic_save_model,
@@ -210,12 +211,14 @@ def check_free_space(
         )
 
 
-def check_no_run(run_dir: Path) -> None:
-    """Refuse a folder that holds a run (its config, model or checkpoints).
+def check_no_run(run_dir: Path, also: tuple[str, ...] = ()) -> None:
+    """Refuse a folder that holds a run (any of :data:`~sb3_flocking.runfiles.RUN_FILES`:
+    its config, model, checkpoints, logs or selection), whose files a new run would overwrite.
 
+    :param also: other names that the caller writes there (the demo's report, say).
     :raises RunExistsError: naming the folder and the file found.
     """
-    for name in (CONFIG_FILE, MODEL_FILE, CHECKPOINT_DIR):
+    for name in (*RUN_FILES, *also):
         if (run_dir / name).exists():
             raise RunExistsError(run_dir, name)
 

@@ -804,3 +804,29 @@ def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path:
     for i, t in enumerate((0, 2, 4)):
         tile = tiles[:side, i * (side + 6): i * (side + 6) + side]
         assert np.array_equal(tile, full[t]), t
+
+
+@pytest.mark.parametrize("name", ["episodes.csv", "best_model.zip", "tensorboard",
+                                  "evaluation.md", "learning_curve.png"])
+def test_a_folder_with_files_a_run_writes_is_refused_and_kept(name: str, tmp_path: Path,
+                                                               capsys) -> None:
+    """``--out`` names a folder of the user's: a file there that a run (or the demo's report)
+    would write is refused before anything is trained, and left as it was."""
+    from sb3_flocking.runfiles import RUN_FILES
+
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / name).write_text("MINE")
+    rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--no-progress"], capsys)
+    assert_one_line_error(rc, err, f"--out {out} holds {name}, which the demo would overwrite",
+                          "choose another --out")
+    if name in RUN_FILES:
+        rc, _, err = run_cli(["train", "--out", str(out), "--steps", "20", "--no-progress"],
+                             capsys)
+        assert_one_line_error(rc, err, f"--out {out} already holds a run ({name})")
+    else:  # the demo's own report: train writes no such file
+        rc, _, err = run_cli(["train", "--out", str(out), "--steps", "20", "--episode-steps",
+                              "10", "--learning-starts", "10", "--checkpoint-every", "0",
+                              "--no-progress"], capsys)
+        assert rc == 0, err
+    assert (out / name).read_text() == "MINE" and rc in (0, 2)

@@ -46,6 +46,10 @@ DEMO_OBSERVATION = "order"
 #: beat the middle of the box (results/agents/README.md), relative to the working directory:
 #: the recipe's full run on the demo's observation.
 COMMITTED_AGENT = Path("results") / "agents" / "n25_collective_order_s0" / "model.zip"
+#: What the demo writes beside its run: the report (markdown, JSON), the GIF of a held-out
+#: episode and the learning curve (in this order).
+DEMO_FILES: tuple[str, ...] = ("evaluation.md", "evaluation.json", "episode.gif",
+                               "learning_curve.png")
 #: ``train``'s options that are not settings of the run: library argument -> option.
 TRAIN_ARGS = {"out": "out", "resume": "resume"}
 
@@ -325,7 +329,7 @@ def _demo(args: argparse.Namespace) -> int:
     from ..evaluation import evaluate_model, format_table, plot_learning_curve
     from ..evaluation import beats_baseline, save_gif, versus_baseline
     from ..modelspec import load_flock_model
-    from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
+    from ..runfiles import BEST_MODEL_FILE, CONFIG_FILE, EPISODES_FILE, MODEL_FILE
     from ..training import (
         RunExistsError,
         RunSetupError,
@@ -345,9 +349,12 @@ def _demo(args: argparse.Namespace) -> int:
     say = lambda msg: print(opts.option_names(msg, DEMO_ARGS), file=sys.stderr)  # noqa: E731
     resume = False
     try:  # the refusals first
-        check_no_run(prepare_run_dir(out))
+        check_no_run(prepare_run_dir(out), also=DEMO_FILES)
     except RunExistsError as e:
         try:  # this very demo, interrupted (or done): it goes on from its checkpoint
+            if not (e.run_dir / CONFIG_FILE).is_file():  # files of something else
+                raise CLIError(f"--out {e.run_dir} holds {e.found}, which the demo would "
+                               "overwrite; choose another --out") from None
             check_resumable(e.run_dir, config)
             resume = True
         except RunSetupError:
@@ -381,7 +388,7 @@ def _demo(args: argparse.Namespace) -> int:
     from ..callbacks import count_csv_rows
 
     if count_csv_rows(out / EPISODES_FILE):
-        plot_learning_curve(out / EPISODES_FILE, out / "learning_curve.png")
+        plot_learning_curve(out / EPISODES_FILE, out / DEMO_FILES[-1])
     else:
         say(f"demo: no training episode finished in {config.total_steps} steps, so no learning curve")
     kept = out / BEST_MODEL_FILE if (out / BEST_MODEL_FILE).is_file() else out / MODEL_FILE
@@ -400,9 +407,10 @@ def _demo(args: argparse.Namespace) -> int:
             f"evaluate it with the same command: {_demo_command(args, out)}")
         return 130
     table = _report(ev, format_table, versus_baseline)
-    atomic_write_text(out / "evaluation.md", table + "\n")
-    atomic_write_text(out / "evaluation.json", json.dumps(ev.to_dict(), indent=2) + "\n")
-    save_gif(frames, out / "episode.gif", fps=5)
+    report, report_json, gif, _ = DEMO_FILES
+    atomic_write_text(out / report, table + "\n")
+    atomic_write_text(out / report_json, json.dumps(ev.to_dict(), indent=2) + "\n")
+    save_gif(frames, out / gif, fps=5)
     print(table)
     if not beats_baseline(ev):
         _demo_committed(ev, args.eval_episodes, say)
