@@ -33,6 +33,7 @@ from .noise import NoiseType, make_action_noise
 from .modelspec import (
     DEFAULT_ACTION_WEIGHT,
     FlockModelSpec,
+    check_device,
     _find_time_limit,
     _has_wrapper,
     spec_from_env,
@@ -334,6 +335,8 @@ def paper_ddpg(
     """
     if threads is not None:
         th.set_num_threads(integer("threads", threads, 1))
+    if seed is not None:
+        seed = integer("seed", seed, 0)
     for name, flag in (("imitation", imitation), ("fold_repair", fold_repair)):
         if flag is not None and not isinstance(flag, bool):
             raise TypeError(f"{name} must be True, False or None, got {flag!r}")
@@ -380,6 +383,7 @@ def paper_ddpg(
     )
     given_policy_kwargs = overrides.pop("policy_kwargs", None) or {}
     kwargs.update(overrides)
+    _check_sb3_arguments(kwargs)
     if actor_learning_rate is not None and actor_learning_rate == kwargs["learning_rate"]:
         actor_learning_rate = None  # one rate for both, SB3's own (a schedule too)
     policy_kwargs = flock_policy_kwargs(optimizer, max_grad_norm, actor_learning_rate,
@@ -403,6 +407,20 @@ def paper_ddpg(
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def _check_sb3_arguments(kwargs: dict[str, Any]) -> None:
+    """Check the DDPG arguments that SB3 takes as they come (a minibatch of 0 or a discount
+    of 5 trains without a word), in place; ``ValueError`` naming the argument."""
+    for name, low in (("batch_size", 1), ("buffer_size", 1), ("learning_starts", 0)):
+        kwargs[name] = integer(name, kwargs[name], low)
+    for name in ("gamma", "tau"):
+        value = _finite(name, kwargs[name], non_negative=True)
+        if value > 1:
+            raise ValueError(f"{name} must be in [0, 1], got {kwargs[name]!r}")
+        kwargs[name] = value
+    if isinstance(kwargs["device"], str):
+        check_device(kwargs["device"])
 
 
 def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:

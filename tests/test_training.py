@@ -99,6 +99,17 @@ def test_paper_ddpg_bad_arguments() -> None:
         paper_ddpg("AESFlock-v0", n_envs=0)
     with pytest.raises(ValueError, match="noise_sigma must be >= 0"):
         paper_ddpg("AESFlock-v0", noise_sigma=-1, buffer_size=10)
+    # SB3's own arguments, which SB3 takes as they come (a minibatch of 0 trained quietly).
+    for kw, message in ((dict(batch_size=0), "batch_size must be an int >= 1, got 0"),
+                        (dict(buffer_size=0), "buffer_size must be an int >= 1, got 0"),
+                        (dict(learning_starts=-1), "learning_starts must be an int >= 0"),
+                        (dict(gamma=5.0), r"gamma must be in \[0, 1\], got 5.0"),
+                        (dict(tau=-1.0), "tau must be >= 0"),
+                        (dict(seed="a"), "seed must be an int, got 'a'"),
+                        (dict(seed=-1), "seed must be an int >= 0"),
+                        (dict(device="bogus"), "device must be a torch device")):
+        with pytest.raises(ValueError, match=message):
+            paper_ddpg("AESFlock-v0", **{"buffer_size": 10, **kw})
 
 
 def test_vectorised_training_env() -> None:
