@@ -392,7 +392,7 @@ def paper_ddpg(
         policy_kwargs["n_critics"] = n_critics
     law = None
     if own["imitation"]:
-        law = _imitation_law(spec.config, imitation_law)
+        law = load_imitation_law(spec.config, imitation_law)
         policy_kwargs["imitation"] = imitation_of(spec.config, law, imitation_weight)
     if own["fold_repair"]:
         policy_kwargs["fold_repair"] = FoldRepair.for_config(spec.config)
@@ -423,7 +423,7 @@ def _check_sb3_arguments(kwargs: dict[str, Any]) -> None:
         check_device(kwargs["device"])
 
 
-def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
+def load_imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
     """``imitation_law`` as a :class:`LocalFeedbackLaw` for an actor on ``config``: the law
     itself, read from its file, or None: the package's of its mode (:func:`package_law`);
     errors name ``imitation_law`` (``imitation`` for the package's)."""
@@ -438,6 +438,8 @@ def _imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
         return LocalFeedbackLaw.load(path)
     except FileNotFoundError:
         raise FileNotFoundError(f"imitation_law: no law file {path}") from None
+    except OSError as e:  # a folder, say
+        raise ValueError(f"imitation_law: cannot read {path} ({e.strerror or e})") from None
     except (ValueError, KeyError, TypeError) as e:
         raise ValueError(f"imitation_law: {path} is not a local feedback law's file ({e})") from None
 

@@ -68,6 +68,8 @@ class WeightedLaw:
     def from_dict(cls, d: Mapping[str, Any]) -> Any:
         """The law of :meth:`to_dict`, or of a search's results file that holds it under
         ``"law"`` (``examples/v1_local_law.py``'s ``results/v1/local_law.json``)."""
+        if not isinstance(d, Mapping):
+            raise ValueError(f"a law is a JSON object with its weights, got {type(d).__name__}")
         if "weights" not in d and isinstance(d.get("law"), Mapping):
             d = d["law"]
         names = list(cls.FEATURE_NAMES)

@@ -38,7 +38,7 @@ from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text
-from .ddpg import build_model, flock_policy_kwargs
+from .ddpg import build_model, flock_policy_kwargs, load_imitation_law
 from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
 from .runfiles import (
     CHECKPOINT_DIR,
@@ -354,6 +354,8 @@ def run_training(
         if config.imitation and config.clone_epochs > 0:
             from .local_feedback import PACKAGE_LAWS
 
+            if config.imitation_law is not None:  # refused before the note if unreadable
+                load_imitation_law(config.env, config.imitation_law)
             law = config.imitation_law or PACKAGE_LAWS[config.env.action_mode == "individual"][0]
             log(f"cloning the actor from {law} on "
                 f"{config.clone_swarms} swarms' episodes before the first step (the "

@@ -830,3 +830,17 @@ def test_a_folder_with_files_a_run_writes_is_refused_and_kept(name: str, tmp_pat
                               "--no-progress"], capsys)
         assert rc == 0, err
     assert (out / name).read_text() == "MINE" and rc in (0, 2)
+
+
+def test_an_unreadable_imitation_law_is_refused_before_the_cloning_note(tmp_path: Path,
+                                                                        capsys) -> None:
+    """The law file is read before ``train`` says that it clones the actor from it: one line,
+    naming the option."""
+    (tmp_path / "law.json").write_text("[1, 2]")
+    for law, says in ((tmp_path / "law.json", "is not a local feedback law's file"),
+                      (tmp_path, "cannot read")):
+        rc, _, err = run_cli(["train", "--out", str(tmp_path / "run"), "--env", "AESFlock-v1",
+                              "--steps", "20", "--imitation-law", str(law), "--no-progress"],
+                             capsys)
+        assert_one_line_error(rc, err, "--imitation-law", says)
+        assert rc == 2

@@ -185,6 +185,12 @@ def test_bad_imitation_settings_name_the_parameter(law_file: Path, tmp_path: Pat
     (tmp_path / "bad.json").write_text('{"weights": [[1, 2]]}')
     with pytest.raises(ValueError, match="imitation_law: .* is not a local feedback law"):
         paper_ddpg(ENV, imitation_law=tmp_path / "bad.json", **TINY)
+    (tmp_path / "list.json").write_text("[1, 2]")  # JSON, but not a law's object
+    with pytest.raises(ValueError, match=r"imitation_law: .*list.json is not a local feedback "
+                       r"law's file \(a law is a JSON object with its weights, got list\)"):
+        paper_ddpg(ENV, imitation_law=tmp_path / "list.json", **TINY)
+    with pytest.raises(ValueError, match=r"imitation_law: cannot read .* \(Is a directory\)"):
+        paper_ddpg(ENV, imitation_law=tmp_path, **TINY)
     with pytest.raises(ValueError, match="imitation_weight must be >= 0, got -1"):
         TrainConfig.for_env(ENV, imitation_law=str(law_file), imitation_weight=-1)
     with pytest.raises(ValueError, match="clone_epochs must be an int >= 0"):
