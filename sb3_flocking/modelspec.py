@@ -23,6 +23,7 @@ import torch as th
 from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.td3.policies import TD3Policy
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped, unwrap_wrapper
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
@@ -333,7 +334,10 @@ def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -
             data = json.loads(archive.read("data"))
     except (zipfile.BadZipFile, KeyError, ValueError, OSError) as e:
         raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({_reason(e)})") from None
-    algo = _algorithm_of(data)
+    try:
+        algo = _algorithm_of(data)
+    except ValueError as e:
+        raise ModelFileError(f"{path}: {e}") from None
     try:
         with quiet_nstep_reload():
             model = algo.load(path, device=device)
@@ -360,6 +364,9 @@ def _algorithm_of(data: dict[str, Any]) -> type[BaseAlgorithm]:
     policy_class = policy.get("policy_class")
     if isinstance(policy_class, type) and issubclass(policy_class, SACPolicy):
         return SAC
+    if isinstance(policy_class, type) and not issubclass(policy_class, TD3Policy):
+        raise ValueError(f"its policy class is {policy_class.__name__} (PPO's or A2C's, say); a "
+                         "flocking model is DDPG's, TD3's or SAC's")
     if data.get("policy_delay", 1) not in (1, None) or data.get("target_noise_clip", 0.0) != 0.0:
         return TD3
     return DDPG

@@ -141,6 +141,8 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["evaluate", "{tmp}/garbage.zip"], ["not a Stable-Baselines3 model file"]),
         (["evaluate", "{tmp}/nodata.zip"], ["not a Stable-Baselines3 model file"]),
         (["evaluate", "{tmp}/pendulum.zip"], ["not a flocking model"]),
+        (["evaluate", "{tmp}/ppo.zip"], ["its policy class is ActorCriticPolicy",
+                                         "DDPG's, TD3's or SAC's"]),
         (["evaluate", "{tmp}/tampered.zip"], ["N=100", "does not match its networks"]),
         (["evaluate", "{run}/model.zip", "--robots", "100"],
          ["N=25", "--robots 100"]),
@@ -149,6 +151,9 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["evaluate", "{run}/model.zip", "--episodes", "0"], ["--episodes", ">= 1"]),
         (["evaluate", "{run}/model.zip", "--seed", "3"], ["training seed", "--seed"]),
         (["evaluate", "{run}/model.zip", "--gif", "{tmp}/no/such/dir/x.gif"], ["--gif"]),
+        (["evaluate", "{run}/model.zip", "--gif", "{tmp}/dir.gif"], ["--gif", "a folder"]),
+        (["evaluate", "{run}/model.zip", "--strip", "/proc/x.png"],
+         ["--strip /proc/x.png: cannot write into /proc"]),
         (["train", "--out", "{tmp}/r", "--robots", "7"], ["--robots", "perfect square"]),
         (["train", "--out", "{tmp}/r", "--mode", "swarm"], ["--mode", "collective"]),
         (["train", "--out", "{tmp}/r", "--n-envs", "0"], ["--n-envs", ">= 1"]),
@@ -169,6 +174,7 @@ def test_errors_are_one_clear_line(args, needles, trained: Path, tmp_path: Path,
     with zipfile.ZipFile(tmp_path / "nodata.zip", "w") as z:
         z.writestr("other", "x")
     (tmp_path / "afile").write_text("a file, not a folder")
+    (tmp_path / "dir.gif").mkdir()
     if "{tmp}/tampered.zip" in args:  # env config says N=100, networks are for N=25
         from stable_baselines3 import DDPG
 
@@ -179,6 +185,10 @@ def test_errors_are_one_clear_line(args, needles, trained: Path, tmp_path: Path,
         from stable_baselines3 import DDPG
 
         DDPG("MlpPolicy", "Pendulum-v1", buffer_size=10).save(tmp_path / "pendulum.zip")
+    if "{tmp}/ppo.zip" in args:
+        from stable_baselines3 import PPO
+
+        PPO("MlpPolicy", "Pendulum-v1", n_steps=8, batch_size=8).save(tmp_path / "ppo.zip")
     args = [a.format(tmp=tmp_path, run=trained) for a in args]
     rc, out, err = run_cli(args, capsys)
     assert_one_line_error(rc, err, *needles)

@@ -13,6 +13,7 @@ import os
 import shlex
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -317,9 +318,19 @@ def _report(ev: Any, format_table: Any, versus_baseline: Any) -> str:
 
 
 def _check_writable_file(path: str, option: str) -> None:
+    """Refuse, before any work, a file that cannot be written: a folder's name, or a place
+    where no file can be made (tried, as the atomic write will: beside it)."""
+    if Path(path).is_dir():
+        raise CLIError(f"{option} {path}: a folder; give the name of a file in it")
     parent = Path(path).resolve().parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise CLIError(f"{option} {path}: cannot write into {parent}")
+    if not parent.is_dir():
+        raise CLIError(f"{option} {path}: cannot write into {parent} (no such folder)")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise CLIError(f"{option} {path}: cannot write into {parent} ({e.strerror or e})") from None
 
 
 # ---------------------------------------------------------------------------- demo
