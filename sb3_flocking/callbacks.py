@@ -138,6 +138,14 @@ def _rewrite_csv(path: str | os.PathLike[str], header: tuple[str, ...],
         f.write(text.getvalue().encode())
 
 
+def tensorboard_writer(logger: Any) -> Any:
+    """The TensorBoard ``SummaryWriter`` of an SB3 logger, None without one: scalars written
+    to it appear at once, at their own step (what a callback records in the logger waits
+    for SB3's next dump, at an episode's end, and is lost if none comes)."""
+    return next((f.writer for f in logger.output_formats
+                 if isinstance(f, TensorBoardOutputFormat)), None)
+
+
 #: The column of SB3's ``progress.csv`` that gives a row's step.
 PROGRESS_STEPS = "time/total_timesteps"
 
@@ -209,10 +217,7 @@ class FlockMetricsCallback(BaseCallback):
         n = self.training_env.num_envs
         if len(self._running) != n:
             self._running = [_Episode() for _ in range(n)]
-        self._writer = next(
-            (f.writer for f in self.logger.output_formats if isinstance(f, TensorBoardOutputFormat)),
-            None,
-        )
+        self._writer = tensorboard_writer(self.logger)
         if self.csv_path is not None and self._csv is None:
             self.csv_path.parent.mkdir(parents=True, exist_ok=True)
             new = not self.csv_path.is_file() or self.csv_path.stat().st_size == 0

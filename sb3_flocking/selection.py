@@ -109,6 +109,7 @@ class SelectBest(BaseCallback):
 
     def judge(self) -> dict[str, Any]:
         """Run the validation swarms now; save the model if it is the best so far."""
+        from .callbacks import tensorboard_writer
         from .evaluation import evaluate_model
         from .runfiles import save_small_model
 
@@ -128,8 +129,11 @@ class SelectBest(BaseCallback):
             save_small_model(self.model, self.best_path)
         row["best_cost"] = self.best_cost
         self._write(row)
-        for key in ("flocked", "mean_time_to_flock", "cost"):
-            self.logger.record(f"select/{key}", row[key])
+        writer = tensorboard_writer(self.logger)
+        if writer is not None:  # at once: a judgement after the last episode's end counts too
+            for key in ("flocked", "mean_time_to_flock", "cost"):
+                writer.add_scalar(f"select/{key}", row[key], row["timesteps"])
+            writer.flush()
         if self.verbose:
             print(f"select at {row['timesteps']}: flocked {row['flocked']:.0%}, "
                   f"cost {row['cost']:.1f} (best {self.best_cost:.1f})")

@@ -854,3 +854,19 @@ def test_an_unreadable_imitation_law_is_refused_before_the_cloning_note(tmp_path
                              capsys)
         assert_one_line_error(rc, err, "--imitation-law", says)
         assert rc == 2
+
+
+def test_train_names_the_selected_policy_beside_the_last(tmp_path: Path, capsys) -> None:
+    """With model selection on, ``train`` says which file holds the policy to evaluate."""
+    out = tmp_path / "run"
+    rc, _, err = run_cli(["train", "--out", str(out), "--env", "AESFlock-v1", "--no-imitation",
+                          "--steps", "40", "--n-envs", "1", "--learning-starts", "20",
+                          "--episode-steps", "20", "--buffer-size", "100",
+                          "--select-every", "20", "--select-episodes", "2", "--no-progress"],
+                         capsys)
+    assert rc == 0, err
+    lines = err.splitlines()
+    assert f"model: {out / 'model.zip'} (40 steps)" in lines
+    assert (f"best model: {out / 'best_model.zip'} (the best judgement on the validation "
+            "swarms, selection.csv)") in lines
+    assert (out / "best_model.zip").is_file()

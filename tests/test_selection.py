@@ -62,6 +62,26 @@ def test_a_run_keeps_the_best_policy_and_its_score_reproduces(tmp_path: Path) ->
         (tmp_path / "run" / "model.zip").stat().st_size  # small: no optimiser state
 
 
+
+def test_every_judgement_is_a_tensorboard_scalar_at_its_step(tmp_path: Path) -> None:
+    """``select/`` scalars are written when the judgement is made: none is lost to the lack
+    of an episode's end (SB3 dumps what a callback records only there), and the step-0
+    judgement of a cloned actor is one of them. Here no training episode ends at all."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    config = TrainConfig.for_env("AESFlock-v1", imitation=False,
+                                 **{**TINY, "episode_steps": 150})  # 2 x 120 steps: no end
+    run_training(config, tmp_path / "run", progress_bar=False, log=lambda m: None)
+    rows = _rows(tmp_path / "run" / "selection.csv")
+    events = EventAccumulator(str(tmp_path / "run" / "tensorboard"))
+    events.Reload()
+    assert not events.Tags()["scalars"] or "episode/return" not in events.Tags()["scalars"]
+    for key in ("flocked", "mean_time_to_flock", "cost"):
+        scalars = events.Scalars(f"select/{key}")
+        assert [s.step for s in scalars] == [int(r["timesteps"]) for r in rows] == [80, 160, 240]
+        np.testing.assert_allclose([s.value for s in scalars],
+                                   [float(r[key]) for r in rows], rtol=1e-6, equal_nan=True)
+
 def test_a_resumed_run_drops_judgements_after_its_checkpoint(tmp_path: Path) -> None:
     config = TrainConfig.for_env("AESFlock-v1", imitation=False,
                                  **{**TINY, "checkpoint_every": 160, "total_steps": 160})

@@ -228,6 +228,12 @@ def _report_run(result: Any, config: TrainConfig) -> int:
         )
         return 128 + int(result.signal)
     print(f"model: {result.model_path} ({result.num_timesteps} steps)", file=sys.stderr)
+    from ..runfiles import BEST_MODEL_FILE, SELECTION_FILE
+
+    best = Path(result.run_dir) / BEST_MODEL_FILE
+    if best.is_file():  # the policy to evaluate: model.zip is the last one
+        print(f"best model: {best} (the best judgement on the validation swarms, "
+              f"{SELECTION_FILE})", file=sys.stderr)
     return 0
 
 
