@@ -120,6 +120,7 @@ def run_episodes(
         reset's), in order, those the episode reaches (a frame strip needs a few, not all).
     """
     n = len(seeds)
+    frame_every = integer("frame_every", frame_every, 1)
     keep = ((lambda t: t % frame_every == 0) if frame_steps is None
             else set(frame_steps).__contains__)
     render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}

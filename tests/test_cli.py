@@ -814,6 +814,9 @@ def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path:
     for i, t in enumerate((0, 2, 4)):
         tile = tiles[:side, i * (side + 6): i * (side + 6) + side]
         assert np.array_equal(tile, full[t]), t
+    with pytest.raises(ValueError, match="frame_every must be an int >= 1, got 0"):
+        evaluate_model(load_flock_model(trained / "model.zip"), episodes=1, episode_steps=2,
+                       baseline=False, frames=[], frame_every=0)
 
 
 @pytest.mark.parametrize("name", ["episodes.csv", "best_model.zip", "tensorboard",

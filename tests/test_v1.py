@@ -413,6 +413,10 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
     assert AESFlockEnv(n_robots=9, **V1).config == config  # the same task, from keywords
     with pytest.raises(TypeError, match="pass either config or the FlockConfig arguments"):
         AESFlockEnv(config, n_robots=9)
+    with pytest.raises(TypeError, match=r"unknown AESFlockEnv arguments \['foo'\]; allowed: "
+                       r"config, render_mode, render_size, track_shape and FlockConfig's "
+                       r"fields \['action_mode', "):
+        gym.make("AESFlock-v1", foo=1)
     with pytest.raises(TypeError, match="config must be a FlockConfig"):
         AESFlockEnv({"n_robots": 9})
 

@@ -205,7 +205,12 @@ class SwarmBatch:
 
         A wrong shape or a non-finite value raises ``ValueError`` saying what was expected.
         """
-        a = np.asarray(action, dtype=np.float64)
+        if np.iscomplexobj(action):  # numpy would keep the real part with a mere warning
+            raise ValueError(f"action must be real numbers, got {action!r}")
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be numbers of shape {shape}, got {action!r}") from None
         if a.shape != shape:
             mode = self.config.actions
             raise ValueError(

@@ -229,6 +229,11 @@ class AESFlockEnv(gym.Env):
                 f"pass either config or the FlockConfig arguments, got both (config and "
                 f"{sorted(kwargs)})"
             )
+        unknown = sorted(set(kwargs) - set(FlockConfig.__dataclass_fields__))
+        if unknown:  # named with the allowed ones (Python's own error names only the first)
+            raise TypeError(f"unknown AESFlockEnv arguments {unknown}; allowed: config, "
+                            "render_mode, render_size, track_shape and FlockConfig's fields "
+                            f"{sorted(FlockConfig.__dataclass_fields__)}")
         self.config = FlockConfig(**kwargs) if config is None else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
