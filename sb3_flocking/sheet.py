@@ -17,6 +17,7 @@ is two), the area inside the outer ring of robots, and the nearest-neighbour dis
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -136,8 +137,13 @@ class SheetShape:
         self.ring = outer_ring(rows, cols)
         self.cell_rest = signed_triangle_areas(rest, self.cells)
         self.ring_rest = float(ring_area(rest, self.ring)) if len(self.ring) > 2 else 0.0
-        self._i, self._j = np.triu_indices(self.n, k=1)
         self._ring_next = np.roll(self.ring, -1)
+
+    @functools.cached_property
+    def _pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every pair (i < j) of robots: numpy's nearest neighbour, built only where the
+        compiled kernel is missing (its n (n - 1) / 2 pairs are 96 MB at n = 2500)."""
+        return np.triu_indices(self.n, k=1)
 
     def metrics(self, z: np.ndarray, n_swarms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sheet_area, min_cell_area, nearest_neighbour) per swarm, each (B,):
@@ -157,7 +163,9 @@ class SheetShape:
             cell = (signed_triangle_areas(zs, self.cells) / self.cell_rest).min(axis=1)
         else:
             cell = np.ones(n_swarms)
-        fast = kernels.nearest(zs)  # all pairs, compiled where numba is there
-        pairs = np.abs(zs[:, self._i] - zs[:, self._j]).min(axis=1) if fast is None else fast
+        pairs = kernels.nearest(zs)  # all pairs, compiled where numba is there
+        if pairs is None:
+            i, j = self._pairs
+            pairs = np.abs(zs[:, i] - zs[:, j]).min(axis=1)
         nearest = pairs / self.spacing
         return area, cell, nearest
