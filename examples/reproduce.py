@@ -41,9 +41,10 @@ import numpy as np
 from sb3_flocking import baselines as bl
 from sb3_flocking.envs import ACTION_HIGH, MID_GAINS, FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
+from sb3_flocking.settings import EVAL
 
 ROOT = Path(__file__).resolve().parents[1]
-EVAL_SEED_BASE = 1_000_000  # as sb3_flocking.evaluation; never a training reset seed
+EVAL_SEED_BASE = EVAL.seed  # sb3-flocking evaluate's held-out seeds; never a training reset seed
 
 
 @dataclass(frozen=True)

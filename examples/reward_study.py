@@ -31,8 +31,9 @@ from gymnasium.utils.seeding import np_random
 from sb3_flocking import physics
 from sb3_flocking.envs.config import FlockConfig
 from sb3_flocking.envs.core import DIVERGED_FORCE, SwarmBatch
+from sb3_flocking.settings import EVAL
 
-SEED_BASE = 1_000_000  # the held-out evaluation seeds (evaluation.EVAL_SEED_BASE)
+SEED_BASE = EVAL.seed  # the held-out evaluation seeds of sb3-flocking evaluate
 
 Metrics = dict[str, np.ndarray]
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from sb3_flocking.envs.registry import registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.settings import EVAL
 from v1_frames import episode  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +29,7 @@ PICKS = (0, 100, 200, 300, 500, 1000)  # simulated times
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_individual_s0")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_071])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[EVAL.seed, EVAL.seed + 71])
     ap.add_argument("--out", type=Path,
                     default=ROOT / "docs" / "figures" / "v1_individual_strip.png")
     ap.add_argument("--times", type=int, nargs=6, default=list(PICKS),

@@ -34,11 +34,13 @@ import sys
 import time
 from pathlib import Path
 
+from sb3_flocking.settings import EVAL
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 IDS = {(25, "collective"): "AESFlock-v1", (25, "individual"): "AESFlockIndividual-v1",
        (100, "collective"): "AESFlock100-v1", (100, "individual"): "AESFlock100Individual-v1"}
-HELD_OUT_SEED, HELD_OUT_EPISODES = 1_000_000, 100
+HELD_OUT_SEED, HELD_OUT_EPISODES = EVAL.seed, 100  # sb3-flocking evaluate's held-out swarms
 KEPT = ("config.json", "episodes.csv", "selection.csv")
 
 

@@ -29,6 +29,7 @@ from sb3_flocking.feedback import FeedbackLaw
 from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.envs.registry import registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.settings import EVAL
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,7 +54,7 @@ def episode(env_id: str, seed: int, act) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_collective_noimitation_s1")
-    ap.add_argument("--seed", type=int, default=1_000_000)
+    ap.add_argument("--seed", type=int, default=EVAL.seed)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "v1_gains.png")
     args = ap.parse_args(argv)
     import matplotlib

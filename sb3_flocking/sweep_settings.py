@@ -27,6 +27,8 @@ W_ACTION_RANGE = (1.0, 3.0)
 #: w_a with ``reward="flocking"``, the only reward weight that acts there: from off (the
 #: recipe's 0) to a term as large as the flocking score's lower half.
 FLOCKING_W_ACTION_RANGE = (0.0, 1.0)
+#: The pruners a sweep offers: the median of earlier trials at the same step, or none.
+PRUNERS: tuple[str, ...] = ("median", "none")
 #: Log-uniform ranges of the optional parameters.
 NOISE_SIGMA_RANGE = (0.05, 0.5)
 LEARNING_RATE_RANGE = (1e-5, 1e-3)

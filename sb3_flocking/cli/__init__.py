@@ -15,11 +15,13 @@ import os
 import sys
 from typing import Any, NoReturn
 
-from ..envs.actions import ACTION_MODES
+from ..envs.actions import ACTION_HIGH, ACTION_MODES, MID_GAINS
 from ..envs.config import REWARDS, FlockConfig
 from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
-from ..sweep_settings import SEARCHED_FIELDS, SweepSettings, default_trial
+from ..sweep_settings import (FLOCKING_W_ACTION_RANGE, PRUNERS, SEARCHED_FIELDS,
+                              W_ACTION_RANGE, W_ALIGN_RANGE, W_FORCE_RANGE,
+                              SweepSettings, default_trial)
 from ..train_config import TrainConfig
 from ..validation import SQUARE_SWARM_RULE
 from . import commands
@@ -28,6 +30,12 @@ from .._deprecation import retire
 from .commands import CLIError, CLIFailure
 
 _ENV = FlockConfig()
+
+
+def _span(bounds: tuple[float, float]) -> str:
+    """A range of the settings as the help says it: ``[10, 20]``."""
+    return f"[{bounds[0]:g}, {bounds[1]:g}]"
+
 #: Help of ``--env``, the same for every command that takes it.
 ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
             "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks; "
@@ -46,7 +54,8 @@ class _Parser(argparse.ArgumentParser):
 def _add_sweep_parser(sub: Any) -> None:
     w = sub.add_parser(
         "sweep", help="Optuna study of the reward weights, shared by workers on many machines",
-        description="Search w_F in [10, 20], w_psi and w_a in [1, 3] (and optionally the noise "
+        description=f"Search w_F in {_span(W_FORCE_RANGE)}, w_psi in {_span(W_ALIGN_RANGE)} "
+        f"and w_a in {_span(W_ACTION_RANGE)} (and optionally the noise "
         "sigma and learning rate): each trial trains DDPG and is scored on held-out seeds "
         "(flocked fraction, then time to flock, then return). Run the same "
         "command on several machines with one --storage URL and --study-name to share a study.",
@@ -66,8 +75,8 @@ def _add_sweep_parser(sub: Any) -> None:
     # Every trial's run: the fields of TrainConfig that the search does not set.
     opts.add_train_options(w, default_trial(), exclude=SEARCHED_FIELDS, help={
         "total_steps": "training env steps per trial",
-        "reward": "paper: search w_F, w_psi, w_a of eq. 6; flocking: search w_a in [0, 1] on "
-                  "the flocking reward and recipe",
+        "reward": "paper: search w_F, w_psi, w_a of eq. 6; flocking: search w_a in "
+                  f"{_span(FLOCKING_W_ACTION_RANGE)} on the flocking reward and recipe",
         "noise_sigma": "noise scale when not tuned",
         "learning_rate": "learning rate when not tuned",
         "seed": "training seed of every trial",
@@ -79,7 +88,7 @@ def _add_sweep_parser(sub: Any) -> None:
     defaults = SweepSettings()
     opts.add_options(w, own, {o.field: str(getattr(defaults, o.field)) for o in own
                               if o.kind != "bool" and o.field != "eval_episode_steps"})
-    w.add_argument("--pruner", choices=("median", "none"), default=SWEEP.pruner,
+    w.add_argument("--pruner", choices=PRUNERS, default=SWEEP.pruner,
                    help="median: stop trials below the median of earlier ones at the same "
                    f"step (default {SWEEP.pruner})")
     w.add_argument("--sampler-seed", type=opts.NONNEG, default=None,
@@ -118,8 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--every", type=opts.POS, default=100,
                    help="print every this many steps (default 100)")
     s.add_argument("--gains", type=opts.finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
-                   help="the gains, inside the action box [0, 2] x [0, 3] x [0, 0.07] "
-                   "(default: its middle, 1.0 1.5 0.035)")
+                   help="the gains, inside the action box "
+                   f"{' x '.join(_span((0.0, h)) for h in ACTION_HIGH)} (default: its middle, "
+                   f"{' '.join(f'{g:g}' for g in MID_GAINS)})")
     s.add_argument("--reward", choices=REWARDS, default=None,
                    help="paper: eq. 6 (the default without --env); flocking: a dense score of "
                    "the flocked criterion (the v1 ids' reward)")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..settings import SWEEP
-from ..sweep_settings import SweepError, SweepSettings
+from ..sweep_settings import PRUNERS, SweepError, SweepSettings
 
 if TYPE_CHECKING:
     import optuna
@@ -203,7 +203,7 @@ def open_study(
     elif pruner == "none":
         p = optuna.pruners.NopPruner()
     else:
-        raise SweepError(f"pruner must be 'median' or 'none', got {pruner!r}")
+        raise SweepError(f"pruner must be one of {PRUNERS} or an optuna pruner, got {pruner!r}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         sampler = optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True)
