@@ -873,3 +873,24 @@ def test_train_names_the_selected_policy_beside_the_last(tmp_path: Path, capsys)
     assert (f"best model: {out / 'best_model.zip'} (the best judgement on the validation "
             "swarms, selection.csv)") in lines
     assert (out / "best_model.zip").is_file()
+
+
+def test_simulate_names_the_task_it_runs(capsys) -> None:
+    """``--robots`` that changes an id's swarm is said, and the header names the task run."""
+    rc, out, err = run_cli(["simulate", "--env", "AESFlock100-v1", "--robots", "25",
+                            "--episode-steps", "1"], capsys)
+    assert rc == 0, err
+    assert err.splitlines() == ["note: --robots 25 changes AESFlock100-v1 (100 robots)"]
+    assert out.splitlines()[0].startswith("AESFlock-v1: N=25, constant gains")
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path: Path) -> None:
+    """``sb3-flocking simulate | head -1``: no error line once the reader has gone (141, as a
+    shell says SIGPIPE)."""
+    p = subprocess.run(
+        # 5000 lines, far more than a pipe holds: the writer meets the closed pipe for sure
+        f"set -o pipefail; '{sys.executable}' -m sb3_flocking.cli simulate --every 1 "
+        "--episode-steps 5000 | head -1",
+        shell=True, executable="/bin/bash", capture_output=True, text=True, timeout=120)
+    assert p.stdout.startswith("AESFlock-v0: N=25") and len(p.stdout.splitlines()) == 1
+    assert p.stderr == "" and p.returncode == 141

@@ -214,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``... | head``): stop quietly, as cat does
+        try:  # and let Python's flush at exit write nowhere instead of failing again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_BROKEN_PIPE
     except Exception as e:  # noqa: BLE001 - one line, no traceback, for every failure
         if os.environ.get("SB3_FLOCKING_DEBUG"):
             raise
@@ -232,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
 #: Exit status of a bad command line: an option's value, or a path it names that cannot be used
 #: (a missing model file or --resume folder, an --out that cannot be written or holds a run).
 EXIT_USAGE = 2
+#: Exit status when the reader of the output went away: a shell's for SIGPIPE (128 + 13).
+EXIT_BROKEN_PIPE = 141
 #: Exit status of a failure while running (networks that diverge, a checkpoint that cannot
 #: be read, an install that lacks an extra, an unexpected error).
 EXIT_FAILURE = 1

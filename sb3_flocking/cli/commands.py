@@ -94,12 +94,15 @@ def _simulate(args: argparse.Namespace) -> int:
         if outside:
             raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
                            f"{'; '.join(outside)} (the action box)")
-    from ..envs.registry import EPISODE_STEPS, env_kwargs
+    from ..envs.registry import EPISODE_STEPS, env_kwargs, registered_id
 
     env_id = args.env or "AESFlock-v0"
     kwargs = env_kwargs(env_id)
-    kwargs["action_mode"] = "collective"
+    kwargs["action_mode"] = "collective"  # shared gains: the task of the id's collective twin
     if args.robots is not None:
+        if args.env is not None and args.robots != kwargs["n_robots"]:
+            _say(f"note: --robots {args.robots} changes {args.env} ({kwargs['n_robots']} "
+                 "robots)")
         kwargs["n_robots"] = args.robots
     if args.reward is not None:
         kwargs["reward"] = args.reward
@@ -111,7 +114,8 @@ def _simulate(args: argparse.Namespace) -> int:
     # The float32 gains the env gets, to float32's precision (not float64's 0.0350000001...).
     shown = ", ".join(f"{float(g):.7g}" for g in gains)
     c = env.config
-    print(f"{env_id}: N={c.n_robots}, constant gains (k, beta, alpha) = ({shown}), "
+    task = registered_id(c) or f"{env_id}'s physics"  # the task that runs, as train says it
+    print(f"{task}: N={c.n_robots}, constant gains (k, beta, alpha) = ({shown}), "
           f"reward={c.reward!r}, {time_units(c.time_per_step)} per step")
     print(f"{'step':>6} {'time':>7} {'reward':>9} {'F_g':>8} {'psi':>6} {'phi':>6} "
           f"{'strain':>7} flocked")
