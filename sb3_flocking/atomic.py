@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import secrets
 import stat
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -46,6 +47,19 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_file`."""
     with atomic_file(path) as f:
         f.write(text.encode())
+
+
+def probe_writable(folder: str | os.PathLike[str], size: int = 65536) -> None:
+    """Write ``size`` bytes to a file in ``folder``, synced, and remove it: ``OSError`` if a
+    file cannot be made there (real bytes: an empty file can be made on a full disk)."""
+    fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(b"\0" * size)
+            f.flush()
+            os.fsync(f.fileno())
+    finally:
+        os.unlink(probe)
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:

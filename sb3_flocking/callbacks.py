@@ -22,7 +22,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 
-from .atomic import atomic_file
+from .atomic import atomic_write_text
 
 #: Step metrics of ``info`` that are averaged over the episode (and reported at its end).
 STEP_METRICS: tuple[str, ...] = ("global_force", "alignment", "polarisation", "mean_strain")
@@ -79,8 +79,8 @@ def read_episodes_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
 
 def _timesteps(row: dict[str, Any], column: str = "timesteps") -> int | None:
     """A row's ``column`` (its timesteps); None for a row that a hard kill cut off while it
-    was written (short of the header's columns)."""
-    if None in row.values():
+    was written (short of the header's columns, or with more: a torn rewrite)."""
+    if None in row or None in row.values():
         return None
     try:
         return int(float(row[column]))
@@ -134,8 +134,7 @@ def _rewrite_csv(path: str | os.PathLike[str], header: tuple[str, ...],
     w = csv.DictWriter(text, fieldnames=list(header), lineterminator=lineterminator)
     w.writeheader()
     w.writerows(rows)
-    with atomic_file(path) as f:
-        f.write(text.getvalue().encode())
+    atomic_write_text(path, text.getvalue())
 
 
 def tensorboard_writer(logger: Any) -> Any:

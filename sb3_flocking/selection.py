@@ -130,9 +130,14 @@ class SelectBest(BaseCallback):
         row["best_cost"] = self.best_cost
         self._write(row)
         writer = tensorboard_writer(self.logger)
-        if writer is not None:  # at once: a judgement after the last episode's end counts too
-            for key in ("flocked", "mean_time_to_flock", "cost"):
+        for key in ("flocked", "mean_time_to_flock", "cost"):
+            # TensorBoard at once, at the judgement's step (SB3's logger would hold it until
+            # its next dump at an episode's end, which may never come); its other outputs
+            # (progress.csv, stdout) as SB3 writes them.
+            if writer is not None:
                 writer.add_scalar(f"select/{key}", row[key], row["timesteps"])
+            self.logger.record(f"select/{key}", row[key], exclude="tensorboard")
+        if writer is not None:
             writer.flush()
         if self.verbose:
             print(f"select at {row['timesteps']}: flocked {row['flocked']:.0%}, "

@@ -20,7 +20,6 @@ import random
 import shutil
 import signal
 import sys
-import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -37,7 +36,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
-from .atomic import atomic_write_text
+from .atomic import atomic_write_text, probe_writable
 from .ddpg import build_model, flock_policy_kwargs, load_imitation_law
 from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
 from .runfiles import (
@@ -85,8 +84,14 @@ class RunExistsError(RunSetupError):
 
     def __init__(self, run_dir: Path, found: str) -> None:
         self.run_dir, self.found = run_dir, found
-        super().__init__(f"out {run_dir} already holds a run ({found}); resume it "
-                         "(resume=True) or choose another out")
+        #: Whether the folder holds a run of this package (its config.json), to resume.
+        self.is_run = (run_dir / CONFIG_FILE).is_file()
+        if self.is_run:
+            super().__init__(f"out {run_dir} already holds a run ({found}); resume it "
+                             "(resume=True) or choose another out")
+        else:  # files of something else, which a run would overwrite: nothing to resume
+            super().__init__(f"out {run_dir} holds {found}, which a run would overwrite; "
+                             "choose another out")
 
 
 def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
@@ -171,14 +176,7 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
-        try:  # real bytes, flushed: an empty file can be created on a full disk
-            with os.fdopen(fd, "wb") as f:
-                f.write(b"\0" * 65536)
-                f.flush()
-                os.fsync(f.fileno())
-        finally:
-            os.unlink(probe)
+        probe_writable(out)
     except OSError as e:
         raise RunSetupError(f"out {out}: cannot write there ({e.strerror or e})") from None
     return out
@@ -341,8 +339,10 @@ def run_training(
     keep_noise: BaseCallback | None = None
     # Refusals first, then notes about the training that will run, and only if some will.
     if resume:
-        check_resumable(run_dir, config)
         ckpts = list_checkpoints(run_dir)
+        if not ckpts and not (run_dir / CONFIG_FILE).is_file():
+            check_no_run(run_dir)  # no run here: a new one, which must overwrite nothing
+        check_resumable(run_dir, config)
         if ckpts:
             model, episodes_in_progress, keep_noise = _load_checkpoint(config, ckpts[-1])
         else:

@@ -83,7 +83,8 @@ def test_loading_a_state_of_the_wrong_size_names_both() -> None:
 def test_episodes_last_as_long_as_their_task_by_default() -> None:
     """Without ``episode_steps`` every runner plays its task's own episode: 100 decisions of
     10 time units on v1's physics (it played v0's 1000 steps, 10,000 time units), 1000 steps
-    on v0's; the feedback laws' rollouts and searches go through the same runners."""
+    on v0's; the feedback laws' rollouts and searches go through the same runners, and
+    ``AESFlockVecEnv`` truncates its episodes the same way."""
     from sb3_flocking.envs.batch_rollout import run_closed_loop, run_paired, run_state_feedback
     from sb3_flocking.envs.registry import V1_PHYSICS, default_episode_steps
     from sb3_flocking.feedback import FEATURES, FeedbackLaw
@@ -101,3 +102,9 @@ def test_episodes_last_as_long_as_their_task_by_default() -> None:
     assert law.rollout(v1, [0, 1]).length.tolist() == [100, 100]
     with pytest.raises(ValueError, match="episode_steps"):
         run_constant_gains(v1, gains, [0], episode_steps=0)
+    # The vec env too, where None still means never truncated.
+    from sb3_flocking.envs.vec_env import AESFlockVecEnv
+
+    assert AESFlockVecEnv(1, config=v1).max_episode_steps == 100
+    assert AESFlockVecEnv(1, config=v0).max_episode_steps == 1000
+    assert AESFlockVecEnv(1, max_episode_steps=None, config=v1).max_episode_steps is None

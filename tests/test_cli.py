@@ -833,16 +833,24 @@ def test_a_folder_with_files_a_run_writes_is_refused_and_kept(name: str, tmp_pat
     rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--no-progress"], capsys)
     assert_one_line_error(rc, err, f"--out {out} holds {name}, which the demo would overwrite",
                           "choose another --out")
-    if name in RUN_FILES:
+    if name in RUN_FILES:  # not a run (no config.json): nothing to resume either
         rc, _, err = run_cli(["train", "--out", str(out), "--steps", "20", "--no-progress"],
                              capsys)
-        assert_one_line_error(rc, err, f"--out {out} already holds a run ({name})")
+        assert_one_line_error(rc, err, f"--out {out} holds {name}, which the run would "
+                              "overwrite; choose another --out")
+        assert "--resume" not in err
+        from sb3_flocking.train_config import TrainConfig
+        from sb3_flocking.training import RunExistsError, run_training
+
+        with pytest.raises(RunExistsError, match=f"holds {name}, which a run would overwrite"):
+            run_training(TrainConfig(total_steps=20), out, resume=True, progress_bar=False,
+                         log=lambda m: None)  # the library's resume=True: refused as well
     else:  # the demo's own report: train writes no such file
         rc, _, err = run_cli(["train", "--out", str(out), "--steps", "20", "--episode-steps",
                               "10", "--learning-starts", "10", "--checkpoint-every", "0",
                               "--no-progress"], capsys)
         assert rc == 0, err
-    assert (out / name).read_text() == "MINE" and rc in (0, 2)
+    assert (out / name).read_text() == "MINE"
 
 
 def test_an_unreadable_imitation_law_is_refused_before_the_cloning_note(tmp_path: Path,

@@ -154,8 +154,8 @@ def test_grid_shape_allows_non_square():
         ("individual", np.zeros(3), r"shape \(75,\) \(individual mode.*per robot"),
         ("collective", np.array([1.0, np.nan, 0.0]), "action must be finite"),
         ("collective", np.array([1.0, np.inf, 0.0]), "action must be finite"),
-        ("collective", "abc", r"action must be numbers of shape \(3,\), got 'abc'"),
-        ("collective", [1.0, 2.0, "x"], r"action must be numbers of shape \(3,\)"),
+        ("collective", "abc", r"action must be real numbers of shape \(3,\), got 'abc'"),
+        ("collective", [1.0, 2.0, "x"], r"action must be real numbers of shape \(3,\)"),
         ("collective", np.array([1.0 + 1.0j, 1.0, 0.0]), "action must be real numbers"),
     ],
 )

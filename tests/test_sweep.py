@@ -530,7 +530,7 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
     """SIGKILL a worker mid-trial: its trial is failed by the heartbeat check, queued again
     with the same parameters, and another worker finishes the study."""
     name, n = _study_name(), 2
-    settings = tiny(total_steps=400, evals=2)
+    settings = tiny(total_steps=400, evals=4)
     args = tiny_args(settings)
     try:
         victim = _worker(storage, name, n, tmp_path / "victim.log", *args)
@@ -547,8 +547,9 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
             # A trial with its parameters drawn and its worker noted: it is training.
             running = [t for t in study.get_trials(states=(TrialState.RUNNING,))
                        if "worker" in t.user_attrs]
-        # Killed once it has reported its first judgement, half-way through its training
-        # (evals=2): a moment that does not depend on how fast this machine trains.
+        # Killed once it has reported its first judgement, a quarter of the way through its
+        # training (evals=4): a moment that does not depend on how fast this machine trains,
+        # with three quarters of it still to go.
         while not study.trials[running[0].number].intermediate_values:
             assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
             assert time.monotonic() < deadline, "the first trial never reported a judgement"

@@ -707,6 +707,10 @@ def test_an_interrupt_while_episodes_csv_is_truncated_keeps_every_row(tmp_path: 
     monkeypatch.undo()
     assert truncate_csv_after(path, 200) == 2
     assert path.read_text() == "episode,timesteps\n1,100\n2,200\n"
+    # A row with more fields than the header (a rewrite torn by a hard kill) is dropped too.
+    path.write_text("episode,timesteps\r\n1,100\r\n2,200,7\r\n")
+    assert truncate_csv_after(path, 200) == 1
+    assert path.read_text() == "episode,timesteps\n1,100\n"
 
 def test_an_error_of_the_env_while_training_is_a_run_error(tmp_path: Path, monkeypatch) -> None:
     """A ValueError from inside learn (the env refusing something) while the networks are

@@ -13,14 +13,13 @@ import os
 import shlex
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, probe_writable
 from ..envs.episodes import time_units
 from ..envs.registry import EPISODE_STEPS
 from ..settings import SWEEP, TRAIN
@@ -216,6 +215,9 @@ def _train(args: argparse.Namespace) -> int:
         result = run_training(config, run_dir, resume=resume,
                               progress_bar=not args.no_progress, log=_say)
     except RunExistsError as e:
+        if not e.is_run:
+            raise CLIError(f"--out {e.run_dir} holds {e.found}, which the run would overwrite; "
+                           "choose another --out") from None
         raise CLIError(f"--out {e.run_dir} already holds a run ({e.found}); pass --resume "
                        f"{e.run_dir} to continue it or choose another --out") from None
     return _report_run(result, config)
@@ -336,9 +338,7 @@ def _check_writable_file(path: str, option: str) -> None:
     if not parent.is_dir():
         raise CLIError(f"{option} {path}: cannot write into {parent} (no such folder)")
     try:
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
+        probe_writable(parent)
     except OSError as e:
         raise CLIError(f"{option} {path}: cannot write into {parent} ({e.strerror or e})") from None
 
@@ -350,7 +350,7 @@ def _demo(args: argparse.Namespace) -> int:
     from ..evaluation import evaluate_model, format_table, plot_learning_curve
     from ..evaluation import beats_baseline, save_gif, versus_baseline
     from ..modelspec import load_flock_model
-    from ..runfiles import BEST_MODEL_FILE, CONFIG_FILE, EPISODES_FILE, MODEL_FILE
+    from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
     from ..training import (
         RunExistsError,
         RunSetupError,
@@ -373,7 +373,7 @@ def _demo(args: argparse.Namespace) -> int:
         check_no_run(prepare_run_dir(out), also=DEMO_FILES)
     except RunExistsError as e:
         try:  # this very demo, interrupted (or done): it goes on from its checkpoint
-            if not (e.run_dir / CONFIG_FILE).is_file():  # files of something else
+            if not e.is_run:  # files of something else
                 raise CLIError(f"--out {e.run_dir} holds {e.found}, which the demo would "
                                "overwrite; choose another --out") from None
             check_resumable(e.run_dir, config)

@@ -203,14 +203,14 @@ class SwarmBatch:
     def check_action(self, action: object, shape: tuple[int, ...]) -> np.ndarray:
         """Validate ``action`` of ``shape`` and clip it to the box: (B, action_size) float64.
 
-        A wrong shape or a non-finite value raises ``ValueError`` saying what was expected.
+        A wrong shape, anything but real numbers (text, complex numbers: numpy would keep
+        their real part with a mere warning) or a non-finite value raises ``ValueError``
+        saying what was expected.
         """
-        if np.iscomplexobj(action):  # numpy would keep the real part with a mere warning
-            raise ValueError(f"action must be real numbers, got {action!r}")
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be numbers of shape {shape}, got {action!r}") from None
+        a = np.asarray(action)
+        if a.dtype.kind not in "biuf":
+            raise ValueError(f"action must be real numbers of shape {shape}, got {action!r}")
+        a = a.astype(np.float64, copy=False)
         if a.shape != shape:
             mode = self.config.actions
             raise ValueError(

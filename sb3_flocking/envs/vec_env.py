@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -26,10 +26,10 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from ..settings import TRAIN
 from ..validation import integer
 from .core import SwarmBatch
 from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
+from .registry import default_episode_steps, env_kwargs
 from .rendering import show_frame
 
 
@@ -149,8 +149,9 @@ class AESFlockVecEnv(VecEnv):
       and ``render`` (not ``step``: the swarms step together).
 
     :param num_envs: number of sub-envs (swarms) B.
-    :param max_episode_steps: truncate episodes after this many steps (1000, as the v0 ids
-        are registered; :meth:`make` gives an id's own, 100 on v1); ``None`` never truncates.
+    :param max_episode_steps: truncate episodes after this many steps; ``"task"`` (the
+        default): the length of the config's task (100 decisions on v1, 1000 steps on v0:
+        :func:`~sb3_flocking.envs.registry.default_episode_steps`); ``None`` never truncates.
     :param track_shape: follow the shape criterion (``info["flocked_shape"]``,
         ``info["time_to_flock_shape"]``) in a v0 env too (v1 envs always do; see
         :class:`~sb3_flocking.envs.core.SwarmBatch`).
@@ -161,11 +162,11 @@ class AESFlockVecEnv(VecEnv):
     """
 
     def __init__(
-        self, num_envs: int, max_episode_steps: int | None = TRAIN.episode_steps,
+        self, num_envs: int, max_episode_steps: int | Literal["task"] | None = "task",
         track_shape: bool | None = None, **env_kwargs: Any
     ) -> None:
         num_envs = integer("num_envs", num_envs, 1)
-        if max_episode_steps is not None:
+        if max_episode_steps is not None and max_episode_steps != "task":
             max_episode_steps = integer("max_episode_steps", max_episode_steps, 1)
         if env_kwargs.get("render_mode") == "human":
             raise ValueError(
@@ -174,7 +175,9 @@ class AESFlockVecEnv(VecEnv):
             )
         template = AESFlockEnv(**env_kwargs)  # validates every argument as the single env does
         self.config = template.config
-        self.max_episode_steps = max_episode_steps
+        if max_episode_steps == "task":
+            max_episode_steps = default_episode_steps(self.config)
+        self.max_episode_steps: int | None = max_episode_steps
         self.render_mode = template.render_mode
         self.observation_space = template.observation_space
         self.action_space = template.action_space
@@ -195,7 +198,6 @@ class AESFlockVecEnv(VecEnv):
         the length, where they make another task:
         :func:`~sb3_flocking.envs.registry.default_episode_steps`)."""
         from .config import FlockConfig
-        from .registry import default_episode_steps, env_kwargs
 
         kwargs = {**env_kwargs(env_id), **overrides}
         fields = FlockConfig.__dataclass_fields__
