@@ -8,7 +8,9 @@ operations. ``benchmarks/bench_v1.py`` measures both paths.
 
 The kernel follows the numpy path operation by operation but sums each robot's springs in
 another order, so the two agree to rounding (1e-12 after 10 time units,
-``tests/test_v1.py``), not to the bit; each path alone is deterministic. numba is imported
+``tests/test_v1.py``), not to the bit; each path alone is deterministic. The dynamics are
+chaotic, so over an episode that rounding grows: of 100 held-out swarms under a committed
+agent, 3 flock at another time on the other path (docs/v1.md, "Cost"). numba is imported
 on first use: ``import sb3_flocking`` stays light, and where numba is missing (or
 ``SB3_FLOCKING_NUMBA=0``), :func:`available` is False and the numpy path runs.
 """
