@@ -146,6 +146,14 @@ class _StopOnSignal(BaseCallback):
         return self.stopped_at is None
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived while the model was being built (before any step)."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise _Terminated
+
+
 # ---------------------------------------------------------------------------- the run
 
 
@@ -360,12 +368,21 @@ def run_training(
             log(f"cloning the actor from {law} on "
                 f"{config.clone_swarms} swarms' episodes before the first step (the "
                 "recipe's imitation; --no-imitation leaves it out)")
+        # SIGTERM there says what Ctrl-C says (its default would end the process silently),
+        # then ends the process as SIGTERM does: there is no checkpoint to write yet.
+        terms = handle_signals and threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, _raise_terminated) if terms else None
         try:
             model = build_model(config)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, _Terminated) as e:
             log(f"interrupted before the first step: {run_dir} holds nothing to resume; "
                 "run the same command again")
+            if isinstance(e, _Terminated):
+                raise SystemExit(128 + signal.SIGTERM) from None
             raise
+        finally:
+            if terms:
+                signal.signal(signal.SIGTERM, previous)
     check_free_space(run_dir, model, steps=config.total_steps)
     if not done:
         if resume:

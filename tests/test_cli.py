@@ -902,3 +902,25 @@ def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path: Path) -> Non
         shell=True, executable="/bin/bash", capture_output=True, text=True, timeout=120)
     assert p.stdout.startswith("AESFlock-v0: N=25") and len(p.stdout.splitlines()) == 1
     assert p.stderr == "" and p.returncode == 141
+
+
+@pytest.mark.slow
+def test_sigterm_while_the_actor_is_cloned_says_so_and_ends_as_sigterm(tmp_path: Path) -> None:
+    """Before the first step there is no checkpoint to write: SIGTERM says what Ctrl-C says
+    there, and the process ends as SIGTERM ends it (143), leaving nothing of a run."""
+    out, err_path = tmp_path / "run", tmp_path / "err.txt"
+    with open(err_path, "w") as err_file:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sb3_flocking.cli", "train", "--out", str(out), "--env",
+             "AESFlock-v1", "--steps", "100", "--clone-swarms", "5000", "--no-progress"],
+            stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+        deadline = time.monotonic() + 120
+        while "cloning the actor" not in err_path.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, err_path.read_text()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=120) == 143
+    lines = err_path.read_text().splitlines()
+    assert lines[-1] == (f"interrupted before the first step: {out} holds nothing to resume; "
+                         "run the same command again")
+    assert not any(out.iterdir())
