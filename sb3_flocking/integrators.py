@@ -1,6 +1,7 @@
 """Time integration of eq. 1 and 2 over one decision interval: several physics steps, fused.
 
-The paper steps the equations by explicit Euler at dt = 1. Around a translating flock,
+The paper steps the equations by Euler integration ("We used the Euler integration method";
+it gives no dt), which v0 takes at dt = 1. Around a translating flock,
 heading errors and sideways displacements form an undamped oscillation that explicit Euler
 amplifies at every step (8 % per step for a shear-stiff lattice at the middle of the action
 box), so a sheet that resists shear never settles at dt = 1. The schemes here, chosen between

@@ -23,7 +23,7 @@ n_i, n_i^perp                   ``np.exp(1j * theta)``, ``1j * n``
 l_ij (natural spring length)    ``rest_lengths``
 k, beta, alpha                  ``k``, ``beta``, ``alpha`` (per robot)
 v_0, D_r, D_theta               ``AESParams.v0, d_r, d_theta``
-f_i (eq. 3)                     ``spring_forces(...)``
+f_i (eq. 3)                     ``springs(...).forces(k)``
 psi (eq. 4, 5)                  ``alignment(...)``
 F_g (eq. 7)                     ``global_force(...)``
 ==============================  =================================

@@ -49,6 +49,63 @@ def test_triangular_lattice_links_six_nearest_neighbours_at_rest_length():
     assert set(zip(i[close], j[close])) == set(map(tuple, links.tolist()))
 
 
+
+def _triangular_topology(rows: int, cols: int) -> physics.Topology:
+    return physics.Topology.stack([sheet.triangular_links(rows, cols, 0.2)], rows * cols)
+
+
+def test_link_gains_keep_newtons_third_law_for_any_per_robot_k() -> None:
+    """v1's ``spring_gain="link"``: each link pulls both ends with the mean of their k, so
+    the springs' forces sum to zero and exert no torque on the sheet, whatever k each robot
+    has (with each robot's own k on its springs, v0's eq. 3, they do not)."""
+    rng = np.random.default_rng(5)
+    rows = cols = 6
+    topology = _triangular_topology(rows, cols)
+    for _ in range(10):
+        z = physics.to_complex(sheet.triangular_positions(rows, cols, 0.2)
+                               + rng.normal(0, 0.05, (rows * cols, 2)))
+        k = rng.uniform(0, 2, rows * cols)
+        f, _ = integrators.spring_forces(z, topology, k, integrators.link_gains(k, topology))
+        torque = (z.conj() * f).imag.sum()  # sum of r_i x f_i
+        assert abs(f.sum()) < 1e-12 and abs(torque) < 1e-12
+        own, _ = integrators.spring_forces(z, topology, k, None)  # v0's per-robot k
+        assert abs(own.sum()) > 1e-3
+
+
+@pytest.mark.parametrize("neighbours", ["triangular", "radius"])
+def test_a_rigidly_moved_sheet_at_rest_feels_no_force(neighbours: str) -> None:
+    """Rotated by any angle and translated, a sheet at rest length has no spring force and
+    keeps its shape metrics at 1 (the triangular lattice, and the radius links it makes)."""
+    rows, cols, spacing = 5, 5, 0.2
+    rest = sheet.triangular_positions(rows, cols, spacing)
+    links = (sheet.triangular_links(rows, cols, spacing) if neighbours == "triangular"
+             else physics.radius_links(rest, 1.01 * spacing))
+    topology = physics.Topology.stack([links], rows * cols)
+    shape = sheet.SheetShape(physics.to_complex(rest), "triangular", rows, cols, spacing)
+    for angle in (0.3, 2.0, -2.7):
+        z = physics.to_complex(rest) * np.exp(1j * angle) + (3.0 - 1.5j)
+        springs = physics.springs(z, topology)
+        assert np.abs(springs.unit_forces).max() < 1e-12
+        np.testing.assert_allclose(np.ravel(shape.metrics(z, 1)), 1.0, rtol=1e-9)
+
+
+def test_a_mirrored_sheet_is_turned_over_and_a_squeezed_one_too_close() -> None:
+    """The shape metrics on real geometry: the mirror image of the sheet (every robot at rest
+    length) has area -1 and its cells -1; squeezed to 0.45 of its spacing its robots stand
+    closer than half a spacing, and at 0.6 the area terms refuse it (0.36 of rest)."""
+    rows, cols, spacing = 4, 6, 0.2
+    rest = physics.to_complex(sheet.triangular_positions(rows, cols, spacing))
+    shape = sheet.SheetShape(rest, "triangular", rows, cols, spacing)
+    area, cell, nearest = (float(v[0]) for v in shape.metrics(rest.conj(), 1))
+    assert area == pytest.approx(-1.0) and cell == pytest.approx(-1.0)
+    assert nearest == pytest.approx(1.0)
+    for squeeze, too_close in ((0.45, True), (0.6, False)):
+        area, cell, nearest = (float(v[0]) for v in shape.metrics(rest * squeeze, 1))
+        assert nearest == pytest.approx(squeeze)
+        assert (nearest < CRITERION.nearest) == too_close
+        assert area == pytest.approx(squeeze ** 2) and cell == pytest.approx(squeeze ** 2)
+        assert area < CRITERION.sheet_area and cell < CRITERION.cell_area
+
 def test_robot_keeps_its_grid_spot_on_the_triangular_lattice():
     pos = sheet.triangular_positions(3, 4, 1.0)
     # robot i is at row i // cols, column i % cols: odd rows shifted half a spacing
