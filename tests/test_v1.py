@@ -275,12 +275,44 @@ def noise_free_run(integrator: str, dt: float, total: float = 4.0) -> np.ndarray
     return batch.z.copy()
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def physics_path(request, monkeypatch):
+    """Run a test on the compiled kernel (where numba is there) and on the numpy path."""
+    from sb3_flocking import kernels
+
+    if request.param == "numpy":
+        monkeypatch.setenv("SB3_FLOCKING_NUMBA", "0")
+    kernels._compiled.cache_clear()
+    yield request.param
+    monkeypatch.delenv("SB3_FLOCKING_NUMBA", raising=False)
+    kernels._compiled.cache_clear()
+
+
 @pytest.mark.parametrize("integrator, order", [("euler", 1), ("semi_implicit", 1), ("heun", 2)])
-def test_integrators_converge_at_their_order(integrator, order):
+def test_integrators_converge_at_their_order(integrator, order, physics_path):
     ref = noise_free_run("heun", 1 / 256)
     errs = [np.abs(noise_free_run(integrator, dt) - ref).max() for dt in (1 / 8, 1 / 16)]
     ratio = errs[0] / errs[1]
     assert 2 ** order * 0.7 < ratio < 2 ** order * 1.4, (errs, ratio)
+
+
+@pytest.mark.parametrize("integrator, dt", [("euler", 1.0), ("semi_implicit", 0.25),
+                                          ("heun", 0.25), ("heun", 0.5)])
+def test_heading_noise_diffuses_alike_whatever_the_step(integrator, dt, physics_path):
+    """With the gains off, a heading only diffuses: its variance after T time units is
+    D_theta^2 T for every scheme and step (the noise is scaled by sqrt(dt))."""
+    d_theta, total = 0.1, 10.0
+    cfg = FlockConfig(neighbours="triangular", n_robots=100, integrator=integrator, dt=dt,
+                      d_theta=d_theta, decision_interval=total, reward="flocking")
+    batch = SwarmBatch(cfg, 16)
+    rngs = [np.random.default_rng(100 + b) for b in range(16)]
+    for b, rng in enumerate(rngs):
+        batch.reset_swarm(b, rng)
+    before = batch.headings.copy()
+    batch.step(batch.robot_gains(np.zeros((16, 3))), rngs)
+    turned = np.angle(np.exp(1j * (batch.headings - before)))
+    assert np.var(turned) == pytest.approx(d_theta ** 2 * total, rel=0.12)
+    assert abs(np.mean(turned)) < 4 * d_theta * np.sqrt(total / turned.size)
 
 
 def test_fused_euler_is_the_papers_step_repeated():
