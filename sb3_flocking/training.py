@@ -32,7 +32,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import DDPG
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
 from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
@@ -104,6 +104,16 @@ def policy_kwargs(config: TrainConfig) -> dict[str, Any]:
 # Both callbacks act in ``on_rollout_start``: SB3 calls ``on_step`` after the env has stepped
 # but before it stores that step's transition, while at the start of a rollout the previous
 # step is stored and trained on, so a checkpoint taken there is an exact point to resume from.
+
+
+class _RunProgressBar(ProgressBarCallback):
+    """SB3's progress bar over the whole run: a resumed run starts it at the steps it has
+    (SB3's counts only the steps still to go, from 0)."""
+
+    def _on_training_start(self) -> None:
+        from stable_baselines3.common.callbacks import tqdm  # SB3's (rich), or None
+
+        self.pbar = tqdm(total=self.locals["total_timesteps"], initial=self.model.num_timesteps)
 
 
 class _CheckpointEvery(BaseCallback):
@@ -435,6 +445,8 @@ def run_training(
 
         callbacks.append(SelectBest(config.select_every, config.select_episodes, run_dir,
                                     judge_start=config.imitation, log=log))
+    if progress_bar:
+        callbacks.append(_RunProgressBar())
     previous = {}
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     if handle_signals:
@@ -446,7 +458,6 @@ def run_training(
                 total_timesteps=config.total_steps - model.num_timesteps,
                 callback=callbacks,
                 reset_num_timesteps=not resume or model.num_timesteps == 0,
-                progress_bar=progress_bar,
                 log_interval=1,
             )
         except ValueError as e:

@@ -732,3 +732,20 @@ def test_an_error_of_the_env_while_training_is_a_run_error(tmp_path: Path, monke
                        r"checkpoint is .*step-000000000050\): the env refuses this") as err:
         _run(_tiny_run(120, checkpoint_every=50), tmp_path / "run")
     assert not isinstance(err.value, RunSetupError)
+
+
+def test_a_resumed_runs_progress_bar_counts_the_whole_run() -> None:
+    """The bar runs over ``total_steps`` from the steps the run has (SB3's starts at 0 with
+    the steps still to go)."""
+    from sb3_flocking.training import _RunProgressBar
+
+    model = paper_ddpg("AESFlock-v0", episode_steps=30, buffer_size=10)
+    model.num_timesteps = 300
+    bar = _RunProgressBar()
+    bar.init_callback(model)
+    bar.locals = {"total_timesteps": 500}  # what learn() passes on: the run's own total
+    bar._on_training_start()
+    try:
+        assert (bar.pbar.total, bar.pbar.n) == (500, 300)
+    finally:
+        bar.pbar.close()
