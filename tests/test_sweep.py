@@ -29,7 +29,7 @@ from optuna.trial import TrialState  # noqa: E402
 from sb3_flocking import cli  # noqa: E402
 from sb3_flocking.train_config import TrainConfig  # noqa: E402
 from sb3_flocking.envs.episodes import EpisodeResult
-from sb3_flocking.sweep.storage import SCORE_VERSION
+from sb3_flocking.sweep.storage import SCORE_VERSION, study_exists
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
     SETTINGS_ATTR,
@@ -579,6 +579,57 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
     finally:
         _cleanup(storage, name)
 
+
+
+@pytest.mark.slow
+def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path) -> None:
+    """Ctrl-C stops a worker and fails its trial, which is queued again with the same
+    parameters (as a dead worker's): it does not use up one of n_trials. The log has no
+    traceback of the interrupt; a worker that starts again with the same sampler seed runs
+    the queued trial and draws new parameters for the next."""
+    storage, name = f"sqlite:///{tmp_path / 'int.db'}", "i"
+    args = [*tiny_args(tiny(total_steps=400, evals=4)), "--sampler-seed", "0"]
+    victim = _worker(storage, name, 2, tmp_path / "victim.log", *args)
+    deadline = time.monotonic() + WORKER_TIMEOUT_S
+    study = None
+    while study is None or not any(t.intermediate_values for t in study.trials):
+        assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
+        assert time.monotonic() < deadline, "the first trial never reported a judgement"
+        time.sleep(0.05)
+        try:
+            study = optuna.load_study(study_name=name, storage=storage)
+        except KeyError:  # not created yet
+            continue
+    victim.send_signal(signal.SIGINT)
+    assert victim.wait(timeout=60) == 130
+    log = (tmp_path / "victim.log").read_text()
+    assert "sweep: interrupted" in log and "Traceback" not in log, log[-3000:]
+    (failed,) = study.get_trials(states=(TrialState.FAIL,))
+    (queued,) = study.get_trials(states=(TrialState.WAITING,))
+    assert queued.params == failed.params and queued.system_attrs["failed_trial"] == failed.number
+
+    rescuer = _worker(storage, name, 2, tmp_path / "rescuer.log", *args)
+    assert rescuer.wait(timeout=WORKER_TIMEOUT_S) == 0, \
+        (tmp_path / "rescuer.log").read_text()[-3000:]
+    trials = optuna.load_study(study_name=name, storage=storage).get_trials()
+    finished = [t for t in trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+    assert len(finished) == 2
+    rerun, fresh = sorted(finished, key=lambda t: t.number)
+    assert rerun.params == failed.params and fresh.params != failed.params
+
+
+def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:
+    """A device the machine lacks, or an out of another study, is refused before the study
+    is made: no empty study holds settings that a later worker would then be held to."""
+    db = str(tmp_path / "s.db")
+    with pytest.raises(ValueError, match="device must be one this machine has"):
+        run_sweep(tiny(device="cuda:7"), storage=db, study_name="gpu", n_trials=1)
+    out = tmp_path / "models"
+    out.mkdir()
+    (out / "study.json").write_text(json.dumps({"study": "a", "storage": f"sqlite:///{db}"}))
+    with pytest.raises(SweepError, match="holds the trial models of another study"):
+        run_sweep(TINY, storage=db, study_name="b", n_trials=1, out=out)
+    assert not study_exists(db, "gpu") and not study_exists(db, "b")
 
 def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
     """Trial numbers start at 0 in every study: a second study in the same out would

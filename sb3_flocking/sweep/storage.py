@@ -105,6 +105,18 @@ def study_exists(storage: str, study_name: str) -> bool:
     return study_name in optuna.study.get_all_study_names(storage=make_storage(storage))
 
 
+def retry_callback() -> Any:
+    """Optuna's callback that queues a failed trial again with the same parameters (at most
+    :data:`MAX_RETRIES` times), for a trial whose worker died or was interrupted."""
+    import optuna
+
+    retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)  # >= 4.9
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        return (retry or optuna.storages.RetryFailedTrialCallback)(max_retry=MAX_RETRIES)
+
+
 def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:
     """Optuna's RDB storage with heartbeats and re-queueing of trials whose worker died (the
     folder of a SQLite file is created)."""
@@ -123,15 +135,12 @@ def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.sto
         engine_kwargs: dict[str, Any] = {"connect_args": {"timeout": 120}}
     else:
         engine_kwargs = {"pool_pre_ping": True}
-    retry_cls = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         warnings.simplefilter("ignore", FutureWarning)
-        if retry_cls is not None:  # Optuna >= 4.9
-            callbacks = {"heartbeat_stale_trial_callback": retry_cls(max_retry=MAX_RETRIES)}
-        else:
-            callbacks = {"failed_trial_callback":
-                         optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRIES)}
+        newer = hasattr(optuna.storages, "RetryHeartbeatStaleTrialCallback")  # Optuna >= 4.9
+        callbacks = {("heartbeat_stale_trial_callback" if newer else "failed_trial_callback"):
+                     retry_callback()}
         for attempt in range(1, _OPEN_ATTEMPTS + 1):
             try:
                 return optuna.storages.RDBStorage(

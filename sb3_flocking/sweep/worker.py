@@ -9,6 +9,7 @@ for pruning.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import sys
@@ -33,6 +34,7 @@ from .storage import (
     DEFAULT_STUDY_NAME,
     open_study,
     redact,
+    retry_callback,
     require_optuna,
     storage_identity,
     storage_url,
@@ -167,8 +169,16 @@ def run_sweep(
         )
     if timeout is not None and not timeout > 0:
         raise SweepError(f"timeout must be > 0 seconds, got {timeout!r}")
+    from ..modelspec import check_device
+
+    check_device(settings.train.device)  # refused now, not by every trial in turn
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
+    if out_dir is not None and n_trials > 0 and (out_dir / OUT_STUDY_FILE).is_file():
+        claim_out(out_dir, study_name, storage)  # another study's: before this one is made
+    if sampler_seed is not None and study_exists(storage, study_name):
+        # A worker that starts again on a study must not draw its first trials again.
+        sampler_seed += len(open_study(storage, study_name).trials)
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
     if out_dir is not None and n_trials > 0:  # a read of the study writes nothing
         claim_out(out_dir, study_name, storage, study)
@@ -203,8 +213,36 @@ def run_sweep(
         announced_wait = False
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
+            try:
+                study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
+            except KeyboardInterrupt:  # its trial is FAIL: queued again, as a dead worker's
+                _queue_again(study, worker)
+                raise
     return study
+
+
+def _queue_again(study: optuna.Study, worker: str) -> None:
+    """Queue again, with the same parameters, the trial that ``worker`` was running when it
+    was interrupted (Optuna has marked it FAIL), as the heartbeat queues a dead worker's."""
+    from optuna.trial import TrialState
+
+    mine = [t for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
+            if t.user_attrs.get("worker") == worker]
+    if mine:
+        retry_callback()(study, mine[-1])
+
+
+class _NoInterruptTraceback(logging.Filter):
+    """Optuna logs a trial that Ctrl-C stopped with the whole traceback of the interrupt;
+    its one line is enough (the worker says the rest)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and isinstance(record.exc_info[1], KeyboardInterrupt):
+            record.exc_info, record.exc_text = None, None
+        return True
+
+
+logging.getLogger("optuna.study._optimize").addFilter(_NoInterruptTraceback())
 
 
 #: The file in a sweep's ``out`` that names the study whose trial models it holds.
