@@ -386,6 +386,11 @@ def test_library_messages_are_translated_into_options() -> None:
         "max_episode_steps=3, --episode-steps 4")
     assert _option_names("n_robots=24 is not a perfect square",
                          _COMMAND_FIELDS["simulate"]) == "--robots 24 is not a perfect square"
+    # A sweep's settings name a trial's fields by their place in the study's settings.
+    assert _option_names("other settings (train.total_steps=300 there, 400 here; "
+                         "train.env.n_robots=25 there, 36 here); see train.json") == (
+        "other settings (--steps 300 there, 400 here; --robots 25 there, 36 here); see "
+        "train.json")
     from sb3_flocking.train_config import TrainConfig
 
     with pytest.raises(ValueError) as e:

@@ -309,12 +309,14 @@ def option_names(msg: str, extra: dict[str, str] | None = None) -> str:
     :param extra: a command's own field -> option (without ``--``) names.
     """
     flags = field_flags(extra)
+    # A sweep's settings name a trial's fields by their place: train.total_steps, train.env.n_robots.
+    nested = r"(?:train\.(?:env\.)?)?"
     for f, flag in sorted(flags.items(), key=lambda kv: -len(kv[0])):
         if "[" in f:
             continue
         if msg.startswith(f + " "):
             msg = flag + msg[len(f):]
-        msg = re.sub(rf"(?<![\w.-]){re.escape(f)}=", flag + " ", msg)
+        msg = re.sub(rf"(?<![\w.-]){nested}{re.escape(f)}=", flag + " ", msg)
         if "_" in f:
-            msg = re.sub(rf"(?<![\w.-]){re.escape(f)}(?![\w=])", flag, msg)
+            msg = re.sub(rf"(?<![\w.-]){nested}{re.escape(f)}(?![\w=])", flag, msg)
     return msg
