@@ -156,8 +156,9 @@ class _StopOnSignal(BaseCallback):
         return self.stopped_at is None
 
 
-class _Terminated(Exception):
-    """SIGTERM arrived while the model was being built (before any step)."""
+class _Terminated(BaseException):
+    """SIGTERM arrived while the model was being built (before any step); a BaseException,
+    as KeyboardInterrupt is, so that no ``except Exception`` on the way swallows it."""
 
 
 def _raise_terminated(signum: int, frame: FrameType | None) -> None:

@@ -309,7 +309,8 @@ def option_names(msg: str, extra: dict[str, str] | None = None) -> str:
     :param extra: a command's own field -> option (without ``--``) names.
     """
     flags = field_flags(extra)
-    # A sweep's settings name a trial's fields by their place: train.total_steps, train.env.n_robots.
+    # A sweep's settings name a trial's fields by their place: train.total_steps,
+    # train.env.n_robots.
     nested = r"(?:train\.(?:env\.)?)?"
     for f, flag in sorted(flags.items(), key=lambda kv: -len(kv[0])):
         if "[" in f:
