@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -463,6 +463,23 @@ def _worker(storage: str, study: str, n_trials: int, log: Path, *extra: str) -> 
         )
 
 
+def _wait_for(worker: subprocess.Popen, log: Path, storage: str, name: str,
+              ready: Callable[[optuna.Study], Any], never: str) -> optuna.Study:
+    """Poll the study until ``ready(study)`` holds, while ``worker`` runs; fail saying
+    ``never`` after WORKER_TIMEOUT_S, or with the worker's log if it ends first."""
+    deadline = time.monotonic() + WORKER_TIMEOUT_S
+    while True:
+        assert worker.poll() is None, log.read_text()[-3000:]
+        assert time.monotonic() < deadline, never
+        time.sleep(0.05)
+        try:
+            study = optuna.load_study(study_name=name, storage=storage)
+        except KeyError:  # not created yet
+            continue
+        if ready(study):
+            return study
+
+
 def _trials_run_by(log: Path) -> list[int]:
     return [int(n) for n in re.findall(r"^trial (\d+)(?: \(re-run of trial \d+\))? on ",
                                        log.read_text(), flags=re.M)]
@@ -534,26 +551,18 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
     args = tiny_args(settings)
     try:
         victim = _worker(storage, name, n, tmp_path / "victim.log", *args)
-        deadline = time.monotonic() + WORKER_TIMEOUT_S
-        running = []
-        while not running:
-            assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
-            assert time.monotonic() < deadline, "the first worker never started a trial"
-            time.sleep(0.5)
-            try:
-                study = optuna.load_study(study_name=name, storage=storage)
-            except KeyError:  # not created yet
-                continue
-            # A trial with its parameters drawn and its worker noted: it is training.
-            running = [t for t in study.get_trials(states=(TrialState.RUNNING,))
-                       if "worker" in t.user_attrs]
+        # A trial with its parameters drawn and its worker noted: it is training.
+        study = _wait_for(victim, tmp_path / "victim.log", storage, name, lambda study: [
+            t for t in study.get_trials(states=(TrialState.RUNNING,))
+            if "worker" in t.user_attrs], "the first worker never started a trial")
+        running = [t for t in study.get_trials(states=(TrialState.RUNNING,))
+                   if "worker" in t.user_attrs]
         # Killed once it has reported its first judgement, a quarter of the way through its
         # training (evals=4): a moment that does not depend on how fast this machine trains,
         # with three quarters of it still to go.
-        while not study.trials[running[0].number].intermediate_values:
-            assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
-            assert time.monotonic() < deadline, "the first trial never reported a judgement"
-            time.sleep(0.05)
+        _wait_for(victim, tmp_path / "victim.log", storage, name,
+                  lambda study: study.trials[running[0].number].intermediate_values,
+                  "the first trial never reported a judgement")
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=30)
         (killed,) = running
@@ -590,16 +599,9 @@ def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path) -> None:
     storage, name = f"sqlite:///{tmp_path / 'int.db'}", "i"
     args = [*tiny_args(tiny(total_steps=400, evals=4)), "--sampler-seed", "0"]
     victim = _worker(storage, name, 2, tmp_path / "victim.log", *args)
-    deadline = time.monotonic() + WORKER_TIMEOUT_S
-    study = None
-    while study is None or not any(t.intermediate_values for t in study.trials):
-        assert victim.poll() is None, (tmp_path / "victim.log").read_text()[-3000:]
-        assert time.monotonic() < deadline, "the first trial never reported a judgement"
-        time.sleep(0.05)
-        try:
-            study = optuna.load_study(study_name=name, storage=storage)
-        except KeyError:  # not created yet
-            continue
+    study = _wait_for(victim, tmp_path / "victim.log", storage, name,
+                      lambda study: any(t.intermediate_values for t in study.trials),
+                      "the first trial never reported a judgement")
     victim.send_signal(signal.SIGINT)
     assert victim.wait(timeout=60) == 130
     log = (tmp_path / "victim.log").read_text()
