@@ -633,6 +633,18 @@ def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:
         run_sweep(TINY, storage=db, study_name="b", n_trials=1, out=out)
     assert not study_exists(db, "gpu") and not study_exists(db, "b")
 
+
+def test_a_study_needs_a_name_and_a_sweep_that_never_learns_says_so(tmp_path: Path) -> None:
+    db = str(tmp_path / "s.db")
+    for name in ("", "  "):
+        with pytest.raises(SweepError, match="study_name must be a name"):
+            run_sweep(TINY, storage=db, study_name=name, n_trials=1)
+    lines: list[str] = []
+    run_sweep(tiny(learning_starts=60), storage=db, study_name="idle", n_trials=1,
+              log=lines.append)
+    assert ("warning: total_steps=60 is not more than learning_starts=60, so every trial "
+            "takes only random actions and never trains the networks") in lines
+
 def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
     """Trial numbers start at 0 in every study: a second study in the same out would
     overwrite the first one's trial-0000/model.zip."""

@@ -162,6 +162,8 @@ def run_sweep(
     import optuna
 
     sweep_integer("n_trials", n_trials, 0)
+    if not isinstance(study_name, str) or not study_name.strip():
+        raise SweepError(f"study_name must be a name, got {study_name!r}")
     if n_trials == 0 and not study_exists(storage, study_name):
         raise SweepError(
             f"n_trials=0 runs no trial and only reads a study, but study {study_name!r} is not "
@@ -189,6 +191,11 @@ def run_sweep(
         log(f"sweep: study {study_name!r} has {done} of n_trials={n_trials} "
             f"trials finished; each trial trains {settings.train.total_steps:,} env steps, "
             f"then is scored on {settings.eval_episodes} held-out swarms")
+        t = settings.train
+        if t.total_steps <= t.learning_starts:  # as train warns
+            log(f"warning: total_steps={t.total_steps} is not more than learning_starts="
+                f"{t.learning_starts}, so every trial takes only random actions and never "
+                "trains the networks")
     start = time.monotonic()
     announced_wait = False
     while True:
