@@ -350,6 +350,8 @@ def run_training(
     from .callbacks import ContinuedCSVOutputFormat, FlockMetricsCallback, truncate_csv_after
 
     check_device(config.device)
+    # Signal handlers can only be set in the main thread; elsewhere signals keep theirs.
+    handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     run_dir = prepare_run_dir(out)
     th.set_num_threads(config.threads)
     result = RunResult(run_dir=run_dir, num_timesteps=0)
@@ -381,8 +383,7 @@ def run_training(
                 "recipe's imitation; --no-imitation leaves it out)")
         # SIGTERM there says what Ctrl-C says (its default would end the process silently),
         # then ends the process as SIGTERM does: there is no checkpoint to write yet.
-        terms = handle_signals and threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGTERM, _raise_terminated) if terms else None
+        previous = signal.signal(signal.SIGTERM, _raise_terminated) if handle_signals else None
         try:
             model = build_model(config)
         except (KeyboardInterrupt, _Terminated) as e:
@@ -392,7 +393,7 @@ def run_training(
                 raise SystemExit(128 + signal.SIGTERM) from None
             raise
         finally:
-            if terms:
+            if handle_signals:
                 signal.signal(signal.SIGTERM, previous)
     check_free_space(run_dir, model, steps=config.total_steps)
     if not done:
@@ -449,7 +450,6 @@ def run_training(
     if progress_bar:
         callbacks.append(_RunProgressBar())
     previous = {}
-    handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
     if handle_signals:
         for s in (signal.SIGINT, signal.SIGTERM):
             previous[s] = signal.signal(s, stop.handler)

@@ -202,7 +202,7 @@ class AESFlockVecEnv(VecEnv):
         kwargs = {**env_kwargs(env_id), **overrides}
         fields = FlockConfig.__dataclass_fields__
         config = FlockConfig(**{k: v for k, v in kwargs.items() if k in fields})
-        return cls(num_envs, max_episode_steps=default_episode_steps(config), config=config,
+        return cls(num_envs, config=config,  # the length: the task's, the default
                    **{k: v for k, v in kwargs.items() if k not in fields})
 
     # ------------------------------------------------------------------ VecEnv API
