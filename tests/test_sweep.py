@@ -258,9 +258,53 @@ def test_a_worker_with_other_settings_is_refused(tmp_path: Path) -> None:
     with pytest.raises(SweepError, match=r"other settings \(train.total_steps=60 there, 80 here\)"):
         run_sweep(other, storage=db, study_name="s", n_trials=1)
     stored = optuna.load_study(study_name="s", storage=storage_url(db)).user_attrs[SETTINGS_ATTR]
-    assert stored == {**TINY.to_dict(), "heartbeat": DEFAULT_HEARTBEAT, "score": SCORE_VERSION}
+    assert stored == {**TINY.to_dict(), "heartbeat": DEFAULT_HEARTBEAT, "pruner": "median",
+                      "score": SCORE_VERSION}
     with pytest.raises(SweepError, match=r"heartbeat=60 there, 1 here"):
         run_sweep(TINY, storage=db, study_name="s", n_trials=1, heartbeat=1)
+
+
+def test_a_worker_with_another_pruner_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The pruner is stored beside the settings: trials pruned by the median of others and
+    trials never pruned would rank together in one study."""
+    db = str(tmp_path / "s.db")
+    open_study(db, "s", TINY)  # the median pruner, by default
+    stored = optuna.load_study(study_name="s", storage=storage_url(db)).user_attrs[SETTINGS_ATTR]
+    assert stored["pruner"] == "median"
+    with pytest.raises(SweepError, match=r"pruner='median' there, 'none' here"):
+        open_study(db, "s", TINY, pruner="none")
+    with pytest.raises(SweepError, match=r"pruner='median' there, "
+                       r"'optuna.pruners.ThresholdPruner' here"):
+        open_study(db, "s", TINY, pruner=optuna.pruners.ThresholdPruner(lower=1.0))
+    assert open_study(db, "s", TINY, pruner="median").study_name == "s"
+    # A study stored before the pruner was: any pruner joins it, and its settings stay.
+    old = {k: v for k, v in stored.items() if k != "pruner"}
+    open_study(db, "old").set_user_attr(SETTINGS_ATTR, old)
+    assert open_study(db, "old", TINY, pruner="none").study_name == "old"
+    assert optuna.load_study(study_name="old", storage=storage_url(db)).user_attrs[
+        SETTINGS_ATTR] == old
+    # On the command line the difference names the option.
+    rc = cli.main(["sweep", "--storage", db, "--study-name", "s", "--n-trials", "0",
+                   "--pruner", "none", *tiny_args()])
+    assert rc == 2
+    assert "(--pruner 'median' there, 'none' here)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("tune", "given", "message"), [
+    ("--tune-lr", ["--lr", "1e-4"], "--tune-lr searches the learning rate; give it or --lr, "
+     "not both (--lr 0.0001 would be replaced by each trial's draw)"),
+    ("--tune-noise", ["--noise-sigma", "0.2"], "--tune-noise searches the noise sigma; give it "
+     "or --noise-sigma, not both (--noise-sigma 0.2 would be replaced by each trial's draw)"),
+])
+def test_a_searched_value_given_beside_its_search_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], tune: str, given: list[str],
+        message: str) -> None:
+    db = tmp_path / "s.db"
+    rc = cli.main(["sweep", "--storage", str(db), "--n-trials", "0", tune, *given])
+    assert rc == 2
+    assert message in capsys.readouterr().err
+    assert not db.exists()  # refused before any study was made
 
 
 def test_the_cli_parser_loads_no_torch() -> None:

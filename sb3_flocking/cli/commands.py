@@ -504,6 +504,13 @@ def sweep_settings(args: argparse.Namespace) -> Any:
     given.setdefault("total_steps", base.total_steps)
     train = opts.with_options(base, given)
     own = opts.given(args, opts.dataclass_options(SweepSettings, {"train"}))
+    for tune, field, what in (("tune_lr", "learning_rate", "the learning rate"),
+                              ("tune_noise", "noise_sigma", "the noise sigma")):
+        if own.get(tune) and field in given:  # the search would replace it, unread
+            flag = opts.option_names(field)
+            raise CLIError(f"{opts.option_names(tune)} searches {what}; give it or {flag}, "
+                             f"not both ({flag} {given[field]:g} would be replaced by each "
+                             "trial's draw)")
     return SweepSettings(train=train, **own)
 
 

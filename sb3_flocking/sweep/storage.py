@@ -219,8 +219,16 @@ def open_study(
     study = optuna.create_study(storage=st, study_name=study_name, direction="maximize",
                                 sampler=sampler, pruner=p, load_if_exists=True)
     if settings is not None:
-        _check_settings(study, settings, heartbeat)
+        _check_settings(study, settings, heartbeat, pruner_name(pruner))
     return study
+
+
+def pruner_name(pruner: str | optuna.pruners.BasePruner) -> str:
+    """The pruner as a study stores it: ``"median"`` or ``"none"``, or an Optuna pruner's
+    class (``"optuna.pruners.ThresholdPruner"``)."""
+    if isinstance(pruner, str):
+        return pruner
+    return f"{type(pruner).__module__.split('._')[0]}.{type(pruner).__qualname__}"
 
 
 #: The version of the score a study's trials are ranked by (stored with its settings): 2
@@ -230,14 +238,21 @@ SCORE_VERSION = 2
 
 def stored_settings(stored: dict[str, Any]) -> SweepSettings:
     """The :class:`SweepSettings` of a study's stored settings (:data:`SETTINGS_ATTR`),
-    without the worker's heartbeat and the score's version that are stored beside them."""
-    return SweepSettings.from_dict({k: v for k, v in stored.items()
-                                    if k not in ("heartbeat", "score")})
+    without what is stored beside them: the worker's heartbeat and pruner, and the score's
+    version."""
+    return SweepSettings.from_dict({k: v for k, v in stored.items() if k not in _BESIDE})
 
 
-def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int) -> None:
-    # The heartbeat too: a worker with a shorter one would fail the healthy trials of others.
-    mine = {**settings.to_dict(), "heartbeat": int(heartbeat), "score": SCORE_VERSION}
+#: What a study stores beside its :class:`SweepSettings`, as workers must share it: the
+#: heartbeat (a shorter one would fail the healthy trials of others), the pruner (trials
+#: pruned by one rule and not by another do not rank together), the score's version.
+_BESIDE = ("heartbeat", "pruner", "score")
+
+
+def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int,
+                    pruner: str) -> None:
+    mine = {**settings.to_dict(), "heartbeat": int(heartbeat), "pruner": pruner,
+            "score": SCORE_VERSION}
     theirs = study.user_attrs.get(SETTINGS_ATTR)
     if theirs is None:
         study.set_user_attr(SETTINGS_ATTR, mine)
@@ -258,7 +273,9 @@ def _check_settings(study: optuna.Study, settings: SweepSettings, heartbeat: int
             f"study {study.study_name!r} ranks its trials by score version {version} there, "
             f"{SCORE_VERSION} here (since 2 the speed term reads time units, not decisions); "
             "on its env the two do not compare: choose another study_name")
-    theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat"), "score": SCORE_VERSION}
+    # A study stored before its pruner was (0.3.0's development): any pruner joins it.
+    theirs = {**read.to_dict(), "heartbeat": theirs.get("heartbeat"),
+              "pruner": theirs.get("pruner", pruner), "score": SCORE_VERSION}
     ours, other = _flat(mine), _flat(theirs)
     diff = [f"{k}={other.get(k)!r} there, {v!r} here" for k, v in ours.items()
             if other.get(k) != v]
