@@ -1,6 +1,7 @@
 """Names a module hands out but does not own: lazy public exports and retired names.
 
-Both are tables ``{name: "owner.module:name"}``, read on attribute access, so that one
+Both are tables ``{name: "owner.module:name"}`` (or ``"owner.module:NAME.field"``, a field of
+one of its objects), read on attribute access, so that one
 mechanism serves the package's lazy exports (:func:`lazy_exports`, as PEP 562 intends) and the
 names that moved to another module (:func:`retire`, warning as SB3 warns): a
 ``DeprecationWarning`` that names the new home and the release that removes the old one.
@@ -27,10 +28,14 @@ RETIRED: dict[str, dict[str, str]] = {}
 
 
 def resolve(target: str) -> Any:
-    """The object that ``"package.module:name"`` names (``"package.module"``: the module)."""
+    """The object that ``"package.module:name"`` names (``"package.module"``: the module;
+    ``"package.module:NAME.field"``: a field of one of its objects, a setting of
+    :data:`~sb3_flocking.settings.TRAIN`, say)."""
     module, _, name = target.partition(":")
-    owner = importlib.import_module(module)
-    return getattr(owner, name) if name else owner
+    value: Any = importlib.import_module(module)
+    for part in name.split(".") if name else ():
+        value = getattr(value, part)
+    return value
 
 
 def _check(table: Mapping[str, str]) -> dict[str, str]:

@@ -52,28 +52,6 @@ from .validation import integer
 from .wrappers import ActionMeanReward
 
 
-# The paper's constants and the defaults, under the names this module has always exported
-# (the values live in sb3_flocking.settings).
-#: Learning rate of both networks (paper IV-D).
-PAPER_LEARNING_RATE = TRAIN.learning_rate
-#: Minibatch size (paper IV-D).
-PAPER_BATCH_SIZE = TRAIN.batch_size
-#: Training length (paper IV-D): 100 episodes of 1000 steps.
-PAPER_TOTAL_STEPS = TRAIN.total_steps
-#: Episode length (paper IV-D and the registered envs).
-PAPER_EPISODE_STEPS = TRAIN.episode_steps
-#: Replay buffer size (see :class:`~sb3_flocking.settings.TrainDefaults`).
-DEFAULT_BUFFER_SIZE = TRAIN.buffer_size
-#: Steps of uniformly random actions before learning starts.
-DEFAULT_LEARNING_STARTS = TRAIN.learning_starts
-#: Action-noise scale in SB3's normalised action space [-1, 1].
-DEFAULT_NOISE_SIGMA = TRAIN.noise_sigma
-#: Mean reversion of the Ornstein-Uhlenbeck noise.
-OU_THETA = TRAIN.ou_theta
-#: Time step of the OU process.
-OU_DT = TRAIN.ou_dt
-
-
 # ---------------------------------------------------------------------------- env and noise
 
 
@@ -86,7 +64,7 @@ def env_kwargs_for(env_id: str) -> tuple[dict[str, Any], int]:
         raise ValueError(f"unknown env ID {env_id!r}; flocking envs: {', '.join(ids)}") from None
     if spec.entry_point not in (ENTRY_POINT,) and spec.entry_point is not AESFlockEnv:
         raise ValueError(f"env ID {env_id!r} is not a flocking env (entry point {spec.entry_point})")
-    return dict(spec.kwargs), int(spec.max_episode_steps or PAPER_EPISODE_STEPS)
+    return dict(spec.kwargs), int(spec.max_episode_steps or TRAIN.episode_steps)
 
 
 def make_flock_env(
@@ -369,9 +347,9 @@ def paper_ddpg(
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
     kwargs: dict[str, Any] = dict(
         learning_rate=learning_rate,
-        batch_size=PAPER_BATCH_SIZE,
-        buffer_size=DEFAULT_BUFFER_SIZE,
-        learning_starts=DEFAULT_LEARNING_STARTS,
+        batch_size=TRAIN.batch_size,
+        buffer_size=TRAIN.buffer_size,
+        learning_starts=TRAIN.learning_starts,
         tau=TRAIN.tau,
         gamma=TRAIN.gamma,
         n_steps=n_steps,
@@ -570,7 +548,17 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
     return None if episode_steps is None else integer("episode_steps", episode_steps, 1)
 
 
+#: The paper's constants and the defaults under the names this module exported before
+#: ``TRAIN`` held them: one name per setting, its field of
+#: :data:`~sb3_flocking.settings.TRAIN`.
+PAPER_CONSTANTS: dict[str, str] = {
+    old: f"sb3_flocking.settings:TRAIN.{field}" for old, field in (
+        ("PAPER_LEARNING_RATE", "learning_rate"), ("PAPER_BATCH_SIZE", "batch_size"),
+        ("PAPER_TOTAL_STEPS", "total_steps"), ("PAPER_EPISODE_STEPS", "episode_steps"),
+        ("DEFAULT_BUFFER_SIZE", "buffer_size"), ("DEFAULT_LEARNING_STARTS", "learning_starts"),
+        ("DEFAULT_NOISE_SIGMA", "noise_sigma"), ("OU_THETA", "ou_theta"), ("OU_DT", "ou_dt"))}
 # Named here before; modelspec owns the default of what a model file records.
 retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT",
                   "make_action_noise": "sb3_flocking.noise:make_action_noise",
-                  "NoiseType": "sb3_flocking.noise:NoiseType"})
+                  "NoiseType": "sb3_flocking.noise:NoiseType",
+                  **PAPER_CONSTANTS})

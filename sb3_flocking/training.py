@@ -37,7 +37,7 @@ from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text, probe_writable
-from .ddpg import build_model, flock_policy_kwargs, load_imitation_law
+from .ddpg import PAPER_CONSTANTS, build_model, flock_policy_kwargs, load_imitation_law
 from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
 from .runfiles import (
     CHECKPOINT_DIR,
@@ -580,10 +580,8 @@ def _paper_defaults() -> dict[str, Any]:
 
 # Names that lived here before ddpg, runfiles, modelspec and train_config were split out.
 retire(__name__, {
+    **PAPER_CONSTANTS,
     **{name: f"sb3_flocking.ddpg:{name}" for name in (
-        "DEFAULT_BUFFER_SIZE", "DEFAULT_LEARNING_STARTS",
-        "DEFAULT_NOISE_SIGMA", "OU_DT", "OU_THETA", "PAPER_BATCH_SIZE",
-        "PAPER_EPISODE_STEPS", "PAPER_LEARNING_RATE", "PAPER_TOTAL_STEPS",
         "build_model", "env_kwargs_for", "flock_policy_kwargs",
         "make_flock_env", "paper_ddpg", "paper_ddpg_kwargs")},
     **{name: f"sb3_flocking.noise:{name}" for name in ("NoiseType", "make_action_noise")},

@@ -183,8 +183,10 @@ def test_a_retired_name_warns_and_is_its_new_home(module: str, name: str) -> Non
     assert name not in dir(owner)
     # the new home owns it: it defines the name, and does not hand it out from elsewhere
     home, _, attr = target.partition(":")
-    assert attr not in RETIRED.get(home, {})
-    assert attr in _own_names(home)[0] or _is_package(home), f"{home} does not define {attr}"
+    name_there = attr.split(".")[0]  # "TRAIN.learning_rate": a field of TRAIN
+    assert name_there not in RETIRED.get(home, {})
+    assert name_there in _own_names(home)[0] or _is_package(home), \
+        f"{home} does not define {name_there}"
 
 
 def test_every_re_export_is_retired_and_the_changelog_lists_it() -> None:

@@ -70,23 +70,16 @@ def test_the_package_form_of_conf_reads_the_same_file() -> None:
 
 
 def test_paper_hyperparameters() -> None:
-    from sb3_flocking.ddpg import (
-        DEFAULT_BUFFER_SIZE,
-        DEFAULT_LEARNING_STARTS,
-        DEFAULT_NOISE_SIGMA,
-        PAPER_BATCH_SIZE,
-        PAPER_LEARNING_RATE,
-        PAPER_TOTAL_STEPS,
-    )
+    from sb3_flocking.settings import TRAIN
 
     hp = hyperparams()
     assert get_class_by_name(hp["policy"]) is FlockPolicy
-    assert hp["n_timesteps"] == PAPER_TOTAL_STEPS
-    assert hp["learning_rate"] == PAPER_LEARNING_RATE
-    assert hp["batch_size"] == PAPER_BATCH_SIZE
-    assert hp["buffer_size"] == DEFAULT_BUFFER_SIZE
-    assert hp["learning_starts"] == DEFAULT_LEARNING_STARTS
-    assert hp["noise_type"] == "ornstein-uhlenbeck" and hp["noise_std"] == DEFAULT_NOISE_SIGMA
+    assert hp["n_timesteps"] == TRAIN.total_steps
+    assert hp["learning_rate"] == TRAIN.learning_rate
+    assert hp["batch_size"] == TRAIN.batch_size
+    assert hp["buffer_size"] == TRAIN.buffer_size
+    assert hp["learning_starts"] == TRAIN.learning_starts
+    assert hp["noise_type"] == "ornstein-uhlenbeck" and hp["noise_std"] == TRAIN.noise_sigma
     assert tuple(hp["env_kwargs"]["reward_weights"]) == (10.0, 1.0)
     monitor_kwargs = eval(hp["monitor_kwargs"])  # as rl-zoo3 does
     assert tuple(monitor_kwargs["info_keywords"]) == MONITOR_INFO_KEYWORDS
