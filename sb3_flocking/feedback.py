@@ -50,10 +50,15 @@ class WeightedLaw:
 
     FEATURE_NAMES: ClassVar[tuple[str, ...]] = ()
     weights: tuple[tuple[float, ...], ...]
-    env: dict[str, Any] | None
+    env: FlockConfig | None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", law_weights(self.weights, self.FEATURE_NAMES))
+        if isinstance(self.env, Mapping):  # a law file's record, read as config.json is
+            object.__setattr__(self, "env", FlockConfig.from_dict(self.env))
+        elif self.env is not None and not isinstance(self.env, FlockConfig):
+            raise ValueError(f"env must be a FlockConfig (or its to_dict()) or None, got "
+                             f"{type(self.env).__name__}")
 
     def squash(self, features: np.ndarray) -> np.ndarray:
         """(R, 3) gains (k, beta, alpha) inside the action box: high * sigmoid(W f) of each
@@ -61,8 +66,8 @@ class WeightedLaw:
         return sigmoid_gains(features, self.weights)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"features": list(self.FEATURE_NAMES),
-                "weights": [list(r) for r in self.weights], "env": self.env}
+        return {"features": list(self.FEATURE_NAMES), "weights": [list(r) for r in self.weights],
+                "env": None if self.env is None else self.env.to_dict()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Any:
@@ -93,12 +98,13 @@ class FeedbackLaw(WeightedLaw):
     """Shared gains as a function of the swarm's order (see the module docstring).
 
     :param weights: W, 3 rows (k, beta, alpha) of :data:`FEATURES` weights.
-    :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
+    :param env: the env the law was searched on, if known (a law file holds its
+        ``to_dict()``).
     """
 
     FEATURE_NAMES: ClassVar[tuple[str, ...]] = FEATURES
     weights: tuple[tuple[float, ...], ...]
-    env: dict[str, Any] | None = field(default=None, compare=False)
+    env: FlockConfig | None = field(default=None, compare=False)
 
     def gains(self, polarisation: np.ndarray, mean_strain: np.ndarray,
               alignment: np.ndarray) -> np.ndarray:
@@ -196,10 +202,9 @@ def cma_search(make: Callable[..., Any], x0: np.ndarray, config: FlockConfig,
         costs.append(float(vals[i]))
         if log is not None:
             log(f"generation {g + 1}/{generations}: best {vals[i]:.1f}, so far {best[1]:.1f}")
-    env = config.to_dict()
     return LawSearch(
-        law=make(np.reshape(es.result.xfavorite, shape), env=env),
-        best=(make(best[0], env=env), best[1]),
+        law=make(np.reshape(es.result.xfavorite, shape), env=config),
+        best=(make(best[0], env=config), best[1]),
         costs=tuple(costs),
         episodes=generations * popsize * len(seeds),
     )

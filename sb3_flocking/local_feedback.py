@@ -39,12 +39,13 @@ class LocalFeedbackLaw(WeightedLaw):
     """Gains per robot as a function of its alignment (see the module docstring).
 
     :param weights: W, 3 rows (k, beta, alpha) of :data:`LOCAL_FEATURES` weights.
-    :param env: the env the law was searched on (its ``FlockConfig.to_dict()``), if known.
+    :param env: the env the law was searched on, if known (a law file holds its
+        ``to_dict()``).
     """
 
     FEATURE_NAMES: ClassVar[tuple[str, ...]] = LOCAL_FEATURES
     weights: tuple[tuple[float, ...], ...]
-    env: dict[str, Any] | None = field(default=None, compare=False)
+    env: FlockConfig | None = field(default=None, compare=False)
 
     @classmethod
     def constant(cls, gains: Sequence[float], margin: float = 0.02) -> LocalFeedbackLaw:

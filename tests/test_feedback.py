@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -50,9 +52,15 @@ def test_the_batched_rollout_is_the_env_stepped_with_act() -> None:
 
 
 def test_save_load_and_bad_weights(tmp_path) -> None:
-    law = FeedbackLaw(LAW.weights, env=FlockConfig().to_dict())
+    law = FeedbackLaw(LAW.weights, env=FlockConfig())
     assert FeedbackLaw.load(law.save(tmp_path / "law.json")) == law
-    assert FeedbackLaw.load(tmp_path / "law.json").env == FlockConfig().to_dict()
+    loaded = FeedbackLaw.load(tmp_path / "law.json")
+    assert loaded.env == FlockConfig() and isinstance(loaded.env, FlockConfig)  # typed, not a dict
+    assert json.loads((tmp_path / "law.json").read_text())["env"] == FlockConfig().to_dict()
+    assert FeedbackLaw(LAW.weights, env=FlockConfig().to_dict()).env == FlockConfig()  # a file's record is read
+    with pytest.raises(ValueError, match=r"env must be a FlockConfig \(or its to_dict\(\)\) or "
+                       r"None, got str"):
+        FeedbackLaw(LAW.weights, env="AESFlock-v1")
     with pytest.raises(ValueError, match=r"weights must be 3 rows of 4 finite numbers"):
         FeedbackLaw(((1.0, 2.0),) * 3)
     with pytest.raises(ValueError, match="a law of features"):
@@ -73,7 +81,7 @@ def test_the_search_is_seeded_and_keeps_its_best() -> None:
     assert runs[0].law == runs[1].law and runs[0].costs == runs[1].costs
     assert runs[0].episodes == 2 * 4 * 2 and len(runs[0].costs) == 2
     assert runs[0].best[1] == min(runs[0].costs)
-    assert len(FEATURES) == 4 and runs[0].law.env == config.to_dict()
+    assert len(FEATURES) == 4 and runs[0].law.env == config
 
 
 def test_in_the_individual_mode_the_law_gives_every_robot_its_gains() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import math
 
 import numpy as np
@@ -81,9 +83,15 @@ def test_the_batched_rollout_is_the_env_stepped_with_act() -> None:
 
 
 def test_save_load_and_bad_weights(tmp_path) -> None:
-    law = LocalFeedbackLaw(LAW.weights, env=CONFIG.to_dict())
+    law = LocalFeedbackLaw(LAW.weights, env=CONFIG)
     assert LocalFeedbackLaw.load(law.save(tmp_path / "law.json")) == law
-    assert LocalFeedbackLaw.load(tmp_path / "law.json").env == CONFIG.to_dict()
+    loaded = LocalFeedbackLaw.load(tmp_path / "law.json")
+    assert loaded.env == CONFIG and isinstance(loaded.env, FlockConfig)  # typed, not a dict
+    assert json.loads((tmp_path / "law.json").read_text())["env"] == CONFIG.to_dict()
+    assert LocalFeedbackLaw(LAW.weights, env=CONFIG.to_dict()).env == CONFIG  # a file's record is read
+    with pytest.raises(ValueError, match=r"env must be a FlockConfig \(or its to_dict\(\)\) or "
+                       r"None, got str"):
+        LocalFeedbackLaw(LAW.weights, env="AESFlock-v1")
     with pytest.raises(ValueError, match=r"weights must be 3 rows of 5 finite numbers"):
         LocalFeedbackLaw(((1.0, 2.0),) * 3)
     with pytest.raises(ValueError, match="a law of features"):
@@ -96,7 +104,7 @@ def test_the_search_is_seeded_starts_where_asked_and_keeps_its_best() -> None:
     runs = [search_local_law(CONFIG, [0, 1], start, generations=2, popsize=4, seed=5,
                              episode_steps=20) for _ in range(2)]
     assert runs[0].law == runs[1].law and runs[0].costs == runs[1].costs
-    assert isinstance(runs[0].law, LocalFeedbackLaw) and runs[0].law.env == CONFIG.to_dict()
+    assert isinstance(runs[0].law, LocalFeedbackLaw) and runs[0].law.env == CONFIG
     assert runs[0].episodes == 2 * 4 * 2 and runs[0].best[1] == min(runs[0].costs)
     with pytest.raises(ValueError, match="search_local_law needs seeds"):
         search_local_law(CONFIG, [], start)
