@@ -117,15 +117,19 @@ def run_episodes(
     :param frame_every: keep one frame every this many steps.
     :param render_size: frame side in pixels.
     :param frame_steps: if given, keep instead the frames after these many steps (0: the
-        reset's), in order, those the episode reaches (a frame strip needs a few, not all).
+        reset's, ``episode_steps``: the end's), in order, those the episode reaches (a frame
+        strip needs a few, not all). A swarm that diverges is reset at once: its last frame
+        is the step before.
     """
     n = len(seeds)
     frame_every = integer("frame_every", frame_every, 1)
     keep = ((lambda t: t % frame_every == 0) if frame_steps is None
             else set(frame_steps).__contains__)
     render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}
+    # run_batch ends every episode after episode_steps; the vec env does not truncate, so it
+    # does not reset a swarm at its end, and the end's state can be drawn (t = 1000 on v1).
     venv = VecActionMeanReward(
-        AESFlockVecEnv(n, max_episode_steps=episode_steps, track_shape=True, config=spec.config,
+        AESFlockVecEnv(n, max_episode_steps=None, track_shape=True, config=spec.config,
                        **render),
         spec.action_weight
     )

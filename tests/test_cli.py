@@ -122,8 +122,8 @@ def test_evaluate_table_json_and_gif(trained: Path, tmp_path: Path, capsys) -> N
     from PIL import Image
 
     with Image.open(gif) as im:
-        # The reset frame and one every 3 steps up to 27 (after step 30 the env has reset).
-        assert im.n_frames == 10
+        # The reset frame and one every 3 steps up to the end's, step 30.
+        assert im.n_frames == 11
 
 
 def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys) -> None:
@@ -731,15 +731,28 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
                           "--no-baseline", "--strip", str(strip), "--strip-times", "0", "12",
                           "500", "--gif", str(gif), "--frame-every", "3"], capsys)
     assert rc == 0, err
-    assert "strip: " in err and "t = 0, 12, 29" in err  # held to the episode's last frame
-    assert "note: --strip-times 500 past the first episode's last frame (t = 29): shown at it" \
+    assert "strip: " in err and "t = 0, 12, 30" in err  # held to the episode's end
+    assert "note: --strip-times 500 past the first episode's last frame (t = 30): shown at it" \
         in err
     with Image.open(strip) as im:
         width, height = im.size
     with Image.open(gif) as im:
-        assert im.n_frames == 10 and im.size[1] == height  # frames 0, 3, ..., 27
+        assert im.n_frames == 11 and im.size[1] == height  # frames 0, 3, ..., 30: the end
         assert width == 3 * im.size[0] + 2 * 6  # one row of three
         frame = im.size[0]
+    # The last tile is the end's state, step 30 (not a new episode's reset, not step 29).
+    from sb3_flocking.evaluation import evaluate_model
+    from sb3_flocking.modelspec import load_flock_model
+
+    full: list[np.ndarray] = []
+    evaluate_model(load_flock_model(model), episodes=1, episode_steps=30, baseline=False,
+                   frames=full, frame_every=1)
+    assert len(full) == 31
+    with Image.open(strip) as im:
+        tiles = np.asarray(im.convert("RGB"))
+    side = full[0].shape[0]
+    assert np.array_equal(tiles[:side, 2 * (side + 6):2 * (side + 6) + side], full[30])
+    assert not np.array_equal(full[30], full[29]) and not np.array_equal(full[30], full[0])
     six = tmp_path / "six.png"
     rc, _, err = run_cli(["evaluate", model, "--episodes", "1", "--episode-steps", "30",
                           "--no-baseline", "--strip", str(six)], capsys)

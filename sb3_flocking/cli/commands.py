@@ -282,12 +282,12 @@ def _evaluate(args: argparse.Namespace) -> int:
                         model_name=str(args.model))
     render = args.gif is not None or args.strip is not None
     frames: list[np.ndarray] | None = [] if render else None
-    # The frames rendered: the GIF's, every --frame-every steps, and the strip's few. The
-    # episode's last frame is the step before its end (the env resets at the end).
+    # The frames rendered: the GIF's, every --frame-every steps, and the strip's few, from the
+    # reset's (step 0) to the end's (step length).
     dt = spec.config.time_per_step
     length = args.episode_steps or spec.max_episode_steps
-    gif_steps = range(0, length, args.frame_every) if args.gif is not None else range(0)
-    picks = (strip_frames(length - 1, dt, args.strip_times) if args.strip is not None
+    gif_steps = range(0, length + 1, args.frame_every) if args.gif is not None else range(0)
+    picks = (strip_frames(length, dt, args.strip_times) if args.strip is not None
              else [])
     wanted = sorted(set(gif_steps) | set(picks))
     ev = evaluate_model(
@@ -300,18 +300,21 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(_report(ev, format_table, versus_baseline))
     ran = ev.policy[0].length or length  # the first episode's steps: fewer if its swarm diverged
     if frames is not None and args.strip is not None and ran < length:
-        # The strip shows that episode from start to end: its steps picked again from the
-        # length it ran, and the episode run again for them (the same seed, the same steps).
+        # The strip shows that episode from start to its last frame, the step before the
+        # divergence: its steps picked again from there, and the episode run again for them
+        # (the same seed, the same steps).
         picks = strip_frames(ran - 1, dt, args.strip_times)
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
                        baseline=False, frames=frames, frame_steps=wanted)
-    last = (ran - 1) * dt  # the strip's last frame, of the episode as it ran
-    past = [t for t in args.strip_times or () if t > last]
-    if past:  # held to the last frame: said, not silent
-        _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the first "
-             f"episode's last frame (t = {last:g}): shown at it")
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
+    if args.strip is not None:
+        end = max(by_step)  # the strip's last frame: the end, or the step before a divergence
+        picks = [min(p, end) for p in picks]
+        past = [t for t in args.strip_times or () if t > end * dt]
+        if past:  # held to the last frame: said, not silent
+            _say(f"note: --strip-times {', '.join(f'{t:g}' for t in past)} past the first "
+                 f"episode's last frame (t = {end * dt:g}): shown at it")
     if args.gif is not None:
         kept = [by_step[t] for t in gif_steps if t in by_step]
         save_gif(kept, args.gif)
