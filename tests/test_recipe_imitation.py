@@ -35,8 +35,8 @@ def test_the_package_law_is_the_committed_search_result() -> None:
     """V1_LOCAL_LAW is the law that examples/v1_local_law.py found and committed."""
     found = LocalFeedbackLaw.load(ROOT / "results" / "v1" / "local_law.json")
     assert found.weights == V1_LOCAL_LAW.weights
-    assert found.env is not None and found.env["neighbours"] == "triangular"
-    assert imitates_by_default(FlockConfig(**found.env))  # its own env imitates by default
+    assert isinstance(found.env, FlockConfig) and found.env.neighbours == "triangular"
+    assert imitates_by_default(found.env)  # its own env imitates by default
 
 
 def test_the_collective_law_is_the_best_constant_gains_of_the_baselines() -> None:

@@ -512,8 +512,8 @@ def sweep_settings(args: argparse.Namespace) -> Any:
         if own.get(tune) and field in given:  # the search would replace it, unread
             flag = opts.option_names(field)
             raise CLIError(f"{opts.option_names(tune)} searches {what}; give it or {flag}, "
-                             f"not both ({flag} {given[field]:g} would be replaced by each "
-                             "trial's draw)")
+                           f"not both ({flag} {given[field]:g} would be replaced by each "
+                           "trial's draw)")
     return SweepSettings(train=train, **own)
 
 
