@@ -55,12 +55,12 @@ def schedules(n: int, seeds: list[int], start: int, grid: tuple[float, ...],
     """Every schedule from decision ``start`` of the swarms ``seeds``: which of them flock."""
     config = config_of(n, "collective")
     steps = default_episode_steps(config)
-    best = np.asarray(V1_BEST_CONSTANT, dtype=np.float32)
+    best = np.asarray(V1_BEST_CONSTANT)  # float64, as run_constant_gains steps them
     folds = FoldRepair.for_config(config_of(n, "individual"))  # reads the cells of the sheet
     batch, rngs = seeded_batch(config, seeds, track_shape=True)
 
     def step(b, r, gains) -> None:
-        g = np.tile(gains, (len(seeds), 1)).astype(np.float32)
+        g = np.tile(gains, (len(seeds), 1))
         b.step(b.robot_gains(b.check_action(g, g.shape)), r)
 
     for _ in range(start):
@@ -76,7 +76,7 @@ def schedules(n: int, seeds: list[int], start: int, grid: tuple[float, ...],
     own = run(best, 0)
     rows = []
     for frac in itertools.product(grid, repeat=3):
-        gains = (np.asarray(frac) * np.asarray(ACTION_HIGH)).astype(np.float32)
+        gains = np.asarray(frac) * np.asarray(ACTION_HIGH)
         for hold in holds:
             rows.append({"gains": [round(float(g), 6) for g in gains], "hold": hold,
                          "flocked": run(gains, hold)})

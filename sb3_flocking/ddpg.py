@@ -551,7 +551,7 @@ def _episode_steps(episode_steps: int | None, max_episode_steps: int | None) -> 
 #: The paper's constants and the defaults under the names this module exported before
 #: ``TRAIN`` held them: one name per setting, its field of
 #: :data:`~sb3_flocking.settings.TRAIN`.
-PAPER_CONSTANTS: dict[str, str] = {
+_PAPER_CONSTANTS: dict[str, str] = {
     old: f"sb3_flocking.settings:TRAIN.{field}" for old, field in (
         ("PAPER_LEARNING_RATE", "learning_rate"), ("PAPER_BATCH_SIZE", "batch_size"),
         ("PAPER_TOTAL_STEPS", "total_steps"), ("PAPER_EPISODE_STEPS", "episode_steps"),
@@ -561,4 +561,4 @@ PAPER_CONSTANTS: dict[str, str] = {
 retire(__name__, {"DEFAULT_ACTION_WEIGHT": "sb3_flocking.modelspec:DEFAULT_ACTION_WEIGHT",
                   "make_action_noise": "sb3_flocking.noise:make_action_noise",
                   "NoiseType": "sb3_flocking.noise:NoiseType",
-                  **PAPER_CONSTANTS})
+                  **_PAPER_CONSTANTS})

@@ -122,6 +122,7 @@ def run_episodes(
         is the step before.
     """
     n = len(seeds)
+    episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
     keep = ((lambda t: t % frame_every == 0) if frame_steps is None
             else set(frame_steps).__contains__)

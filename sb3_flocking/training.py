@@ -37,7 +37,7 @@ from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text, probe_writable
-from .ddpg import PAPER_CONSTANTS, build_model, flock_policy_kwargs, load_imitation_law
+from .ddpg import _PAPER_CONSTANTS, build_model, flock_policy_kwargs, load_imitation_law
 from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
 from .runfiles import (
     CHECKPOINT_DIR,
@@ -580,7 +580,7 @@ def _paper_defaults() -> dict[str, Any]:
 
 # Names that lived here before ddpg, runfiles, modelspec and train_config were split out.
 retire(__name__, {
-    **PAPER_CONSTANTS,
+    **_PAPER_CONSTANTS,
     **{name: f"sb3_flocking.ddpg:{name}" for name in (
         "build_model", "env_kwargs_for", "flock_policy_kwargs",
         "make_flock_env", "paper_ddpg", "paper_ddpg_kwargs")},

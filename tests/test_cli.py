@@ -835,6 +835,44 @@ def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path:
     with pytest.raises(ValueError, match="frame_every must be an int >= 1, got 0"):
         evaluate_model(load_flock_model(trained / "model.zip"), episodes=1, episode_steps=2,
                        baseline=False, frames=[], frame_every=0)
+    from sb3_flocking.evaluation import baseline_episodes
+    from sb3_flocking.modelspec import FlockModelSpec
+
+    spec = FlockModelSpec.from_model(load_flock_model(trained / "model.zip"))
+    for bad, said in ((0, "an int >= 1, got 0"), (2.0, "an int, got 2.0")):
+        with pytest.raises(ValueError, match=f"episode_steps must be {said}"):
+            baseline_episodes(spec, [1000000], bad)  # the runner's check, not the vec env's
+
+
+@pytest.mark.parametrize(("times", "said"), [
+    ([], "t = 0, 6, 12, 17, 23, 29"),  # six, spread to the step before the divergence
+    (["--strip-times", "0", "10", "30"], "t = 0, 10, 29"),
+    (["--strip-times", "500"], "t = 29"),
+])
+def test_a_strip_of_a_swarm_that_diverges_at_its_last_step_ends_before_it(
+        trained: Path, tmp_path: Path, capsys, monkeypatch, times: list[str], said: str) -> None:
+    """The end's frame (step 30) is never drawn when the swarm diverges there: the strip ends
+    at step 29, as for a divergence earlier on."""
+    from sb3_flocking.envs.core import SwarmBatch
+
+    step, count = SwarmBatch.step, {"n": 0}
+
+    def diverging(self, *a, **k):
+        m = step(self, *a, **k)
+        if self.n_swarms == 1:
+            count["n"] += 1
+            if count["n"] % 30 == 0:  # the last step of the first run and of its rerun
+                return m._replace(diverged=np.ones_like(m.diverged))
+        return m
+
+    monkeypatch.setattr(SwarmBatch, "step", diverging)
+    rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "1",
+                          "--episode-steps", "30", "--no-baseline", "--strip",
+                          str(tmp_path / "s.png"), *times], capsys)
+    assert rc == 0, err
+    assert f"strip: {tmp_path / 's.png'} (seed 1000000, {said})" in err
+    if "500" in times:
+        assert "past the first episode's last frame (t = 29): shown at it" in err
 
 
 @pytest.mark.parametrize("name", ["episodes.csv", "best_model.zip", "tensorboard",

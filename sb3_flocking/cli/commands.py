@@ -298,11 +298,11 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
         print(_report(ev, format_table, versus_baseline))
-    ran = ev.policy[0].length or length  # the first episode's steps: fewer if its swarm diverged
-    if frames is not None and args.strip is not None and ran < length:
-        # The strip shows that episode from start to its last frame, the step before the
-        # divergence: its steps picked again from there, and the episode run again for them
-        # (the same seed, the same steps).
+    ran = ev.policy[0].length or length  # the first episode's steps, to its swarm's divergence
+    if frames is not None and args.strip is not None and len(frames) < len(wanted):
+        # Its swarm diverged (at its last step too): the strip shows the episode from start to
+        # its last frame, the step before the divergence: its steps picked again from there,
+        # and the episode run again for them (the same seed, the same steps).
         picks = strip_frames(ran - 1, dt, args.strip_times)
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
