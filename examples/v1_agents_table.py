@@ -23,6 +23,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -39,14 +40,16 @@ ENV_OF = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
 COMPARISONS = {"td3": "TD3 (comparison)", "sac": "SAC (comparison)"}
 
 
-def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
-    """Per-swarm times (-1: never) of every baseline row of ``examples/v1_baselines.py``,
-    run again on ``seeds`` by its own :func:`rollout`."""
+def references(n: int, seeds: list[int], names: Collection[str] | None = None
+               ) -> dict[str, np.ndarray]:
+    """Per-swarm times (-1: never) of every baseline row of ``examples/v1_baselines.py``
+    (or of the rows ``names``), run again on ``seeds`` by its own :func:`rollout`."""
     env_id = ENV_OF[n]
     stored = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
     config, steps = FlockConfig(**ENV_KWARGS[env_id]), EPISODE_STEPS[env_id]
     return {name: rollout(config, kind, value, seeds, steps).time_to_flock.ravel()
-            for name, (kind, value) in baseline_rows(stored["searches"]).items()}
+            for name, (kind, value) in baseline_rows(stored["searches"]).items()
+            if names is None or name in names}
 
 
 #: Resamples of the paired bootstrap interval of a ratio (a fixed generator: the same table).

@@ -30,16 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_flocking import FlockConfig
 from sb3_flocking.envs.episodes import wilson_interval
-from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import V1_LOCAL_LAW
 from sb3_flocking.modelspec import load_flock_model
 from sb3_flocking.settings import EVAL
-from v1_agents_table import ENV_OF, paired_ratio  # examples/ is on sys.path
-from v1_baselines import BEST, LAW, baseline_rows, rollout
+from v1_agents_table import paired_ratio  # examples/ is on sys.path
+from v1_agents_table import references as table_references
+from v1_baselines import BEST, LAW
 from v1_fold_repair import times as law_times
 from v1_local_law import config_of
 
@@ -55,13 +54,10 @@ def agents(n: int, quick: bool) -> list[str]:
 
 
 def references(n: int, seeds: list[int]) -> dict[str, np.ndarray]:
-    """Per-swarm times (-1: never) of the baselines on ``seeds``."""
-    env_id = ENV_OF[n]
-    stored = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
-    config, steps = FlockConfig(**ENV_KWARGS[env_id]), EPISODE_STEPS[env_id]
-    rows = baseline_rows(stored["searches"])
-    out = {name: np.asarray(rollout(config, *rows[name], seeds, steps).time_to_flock,
-                            float).ravel() for name in (BEST, MIDDLE, LAW)}
+    """Per-swarm times (-1: never) of the baselines on ``seeds``: the agent tables' rows
+    (:func:`v1_agents_table.references`) and the local law with the fold repair."""
+    out = {name: np.asarray(t, float) for name, t in
+           table_references(n, seeds, (BEST, MIDDLE, LAW)).items()}
     repair = FoldRepair.for_config(config_of(n, "individual"))
     out[LOCAL] = law_times(V1_LOCAL_LAW, repair, n, seeds)[0]
     return out
@@ -81,8 +77,12 @@ def row(t: np.ndarray, best: np.ndarray, law: np.ndarray) -> dict:
     out = {"flocked": int(ok.sum()), "swarms": len(t), "interval": [lo, hi],
            "mean_time": float(t[ok].mean()) if ok.any() else None}
     for key, ref in (("x_best_constant", best), ("x_feedback_law", law)):
-        same = np.array_equal(t, ref)
-        out[key] = [1.0, 1.0, 1.0] if same else list(paired_ratio(t, ref))
+        if np.array_equal(t, ref):
+            out[key] = [1.0, 1.0, 1.0]
+        elif ((t >= 0) & (ref >= 0)).any():
+            out[key] = list(paired_ratio(t, ref))
+        else:  # no swarm flocked under both: no ratio
+            out[key] = None
     return out
 
 
@@ -92,11 +92,12 @@ def table(results: dict, swarms: int) -> str:
     for n, rows in results.items():
         for name, r in rows.items():
             lo, hi = r["interval"]
-            ratio = [f"{x:.2f} ({a:.2f}–{b:.2f})" for x, a, b in (r["x_best_constant"],
-                                                                   r["x_feedback_law"])]
+            ratio = ["-" if x is None else f"{x[0]:.2f} ({x[1]:.2f}–{x[2]:.2f})"
+                     for x in (r["x_best_constant"], r["x_feedback_law"])]
             label = f"`{name}`" if name.startswith("n") and "_s" in name else name
+            mean = "never" if r["mean_time"] is None else f"{r['mean_time']:.0f}"
             lines.append(f"| {n} | {label} | {r['flocked']} ({100 * lo:.1f}–{100 * hi:.1f} %) | "
-                         f"{r['mean_time']:.0f} | {ratio[0]} | {ratio[1]} |")
+                         f"{mean} | {ratio[0]} | {ratio[1]} |")
     return "\n".join(lines) + "\n"
 
 
@@ -118,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = {}
         for name in agents(n, args.quick):
             rows[name] = row(agent_times(name, swarms), refs[BEST], refs[LAW])
-            print(f"  {name}: {rows[name]['flocked']}/{swarms} in {rows[name]['mean_time']:.1f}"
-                  f" ({time.process_time() - start:.0f} CPU-s)", flush=True)
+            print(f"  {name}: {rows[name]['flocked']}/{swarms} flocked "
+                  f"({time.process_time() - start:.0f} CPU-s)", flush=True)
         for name in (BEST, MIDDLE, LAW, LOCAL):
             rows[name] = row(refs[name], refs[BEST], refs[LAW])
         results[n] = rows
