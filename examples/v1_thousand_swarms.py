@@ -77,11 +77,9 @@ def row(t: np.ndarray, best: np.ndarray, law: np.ndarray) -> dict:
     out = {"flocked": int(ok.sum()), "swarms": len(t), "interval": [lo, hi],
            "mean_time": float(t[ok].mean()) if ok.any() else None}
     for key, ref in (("x_best_constant", best), ("x_feedback_law", law)):
-        if np.array_equal(t, ref):
-            out[key] = [1.0, 1.0, 1.0]
-        elif ((t >= 0) & (ref >= 0)).any():
+        try:  # a row against itself: 1 (1-1), as the bootstrap of equal times gives
             out[key] = list(paired_ratio(t, ref))
-        else:  # no swarm flocked under both: no ratio
+        except ValueError:  # no swarm flocked under both: no ratio
             out[key] = None
     return out
 

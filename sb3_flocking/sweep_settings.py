@@ -65,8 +65,9 @@ def default_trial() -> TrainConfig:
     return TrainConfig(total_steps=SWEEP.total_steps, checkpoint_every=0)
 
 
-def _text(r: tuple[float, float]) -> str:
-    """``[1e-5, 1e-3]``: a range as help text shows it."""
+def range_text(r: tuple[float, float]) -> str:
+    """``[1e-5, 1e-3]``: a range of the settings as help text shows it (the sweep's options
+    and the command line's)."""
     return "[" + ", ".join(f"{x:g}".replace("e-0", "e-") for x in r) + "]"
 
 
@@ -92,8 +93,8 @@ class SweepSettings:
     """
 
     train: TrainConfig = field(default_factory=default_trial)
-    tune_noise: bool = setting(False, f"also search sigma in {_text(NOISE_SIGMA_RANGE)}")
-    tune_lr: bool = setting(False, f"also search lr in {_text(LEARNING_RATE_RANGE)}")
+    tune_noise: bool = setting(False, f"also search sigma in {range_text(NOISE_SIGMA_RANGE)}")
+    tune_lr: bool = setting(False, f"also search lr in {range_text(LEARNING_RATE_RANGE)}")
     evals: int = setting(SWEEP.evals, "evaluations per trial; all but the last feed the pruner",
                       low=1)
     prune_episodes: int = setting(SWEEP.prune_episodes, "episodes of each intermediate evaluation",

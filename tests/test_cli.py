@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -793,6 +794,25 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
             "follow flocking") in err
 
 
+def _diverge_lone_swarm(monkeypatch, at: Callable[[int], bool]) -> dict[str, int]:
+    """Make a batch of one swarm (the policy's episode; the baseline runs in its own batch)
+    diverge at its n-th step wherever ``at(n)`` holds; its count, which the test may move."""
+    from sb3_flocking.envs.core import SwarmBatch
+
+    step, count = SwarmBatch.step, {"n": 0}
+
+    def diverging(self, *a, **k):
+        m = step(self, *a, **k)
+        if self.n_swarms == 1:
+            count["n"] += 1
+            if at(count["n"]):
+                return m._replace(diverged=np.ones_like(m.diverged))
+        return m
+
+    monkeypatch.setattr(SwarmBatch, "step", diverging)
+    return count
+
+
 def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path: Path,
                                                          capsys, monkeypatch) -> None:
     """A swarm that diverges at step 12 of 30: the strip's six frames span its 12 steps (not
@@ -800,21 +820,10 @@ def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path:
     full render of the episode has at that step."""
     from PIL import Image
 
-    from sb3_flocking.envs.core import SwarmBatch
     from sb3_flocking.evaluation import evaluate_model
     from sb3_flocking.modelspec import load_flock_model
 
-    step, count = SwarmBatch.step, {"n": 0}
-
-    def diverging(self, *a, **k):
-        m = step(self, *a, **k)
-        if self.n_swarms == 1:  # the policy's episode (the baseline runs in its own batch)
-            count["n"] += 1
-            if count["n"] == 12:
-                return m._replace(diverged=np.ones_like(m.diverged))
-        return m
-
-    monkeypatch.setattr(SwarmBatch, "step", diverging)
+    count = _diverge_lone_swarm(monkeypatch, lambda n: n == 12)
     strip, gif = tmp_path / "s.png", tmp_path / "s.gif"
     rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "1",
                           "--episode-steps", "30", "--no-baseline", "--strip", str(strip),
@@ -853,19 +862,8 @@ def test_a_strip_of_a_swarm_that_diverges_at_its_last_step_ends_before_it(
         trained: Path, tmp_path: Path, capsys, monkeypatch, times: list[str], said: str) -> None:
     """The end's frame (step 30) is never drawn when the swarm diverges there: the strip ends
     at step 29, as for a divergence earlier on."""
-    from sb3_flocking.envs.core import SwarmBatch
-
-    step, count = SwarmBatch.step, {"n": 0}
-
-    def diverging(self, *a, **k):
-        m = step(self, *a, **k)
-        if self.n_swarms == 1:
-            count["n"] += 1
-            if count["n"] % 30 == 0:  # the last step of the first run and of its rerun
-                return m._replace(diverged=np.ones_like(m.diverged))
-        return m
-
-    monkeypatch.setattr(SwarmBatch, "step", diverging)
+    # the last step of the first run and of its rerun
+    _diverge_lone_swarm(monkeypatch, lambda n: n % 30 == 0)
     rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "1",
                           "--episode-steps", "30", "--no-baseline", "--strip",
                           str(tmp_path / "s.png"), *times], capsys)

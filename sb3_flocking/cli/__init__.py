@@ -21,7 +21,7 @@ from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
 from ..sweep_settings import (FLOCKING_W_ACTION_RANGE, PRUNERS, SEARCHED_FIELDS,
                               W_ACTION_RANGE, W_ALIGN_RANGE, W_FORCE_RANGE,
-                              SweepSettings, default_trial)
+                              SweepSettings, default_trial, range_text)
 from ..train_config import TrainConfig
 from ..validation import SQUARE_SWARM_RULE
 from . import commands
@@ -30,12 +30,6 @@ from .._deprecation import retire
 from .commands import CLIError, CLIFailure
 
 _ENV = FlockConfig()
-
-
-def _span(bounds: tuple[float, float]) -> str:
-    """A range of the settings as the help says it: ``[10, 20]``."""
-    return f"[{bounds[0]:g}, {bounds[1]:g}]"
-
 #: Help of ``--env``, the same for every command that takes it.
 ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
             "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks; "
@@ -54,10 +48,10 @@ class _Parser(argparse.ArgumentParser):
 def _add_sweep_parser(sub: Any) -> None:
     w = sub.add_parser(
         "sweep", help="Optuna study of the reward weights, shared by workers on many machines",
-        description=f"Search w_F in {_span(W_FORCE_RANGE)}, w_psi in {_span(W_ALIGN_RANGE)} "
-        f"and w_a in {_span(W_ACTION_RANGE)} (and optionally the noise "
-        "sigma and learning rate): each trial trains DDPG and is scored on held-out seeds "
-        "(flocked fraction, then time to flock, then return). Run the same "
+        description=f"Search w_F in {range_text(W_FORCE_RANGE)}, w_psi in "
+        f"{range_text(W_ALIGN_RANGE)} and w_a in {range_text(W_ACTION_RANGE)} (and optionally "
+        "the noise sigma and learning rate): each trial trains DDPG and is scored on held-out "
+        "seeds (flocked fraction, then time to flock, then return). Run the same "
         "command on several machines with one --storage URL and --study-name to share a study.",
     )
     w.add_argument("--storage", default=None,
@@ -76,7 +70,7 @@ def _add_sweep_parser(sub: Any) -> None:
     opts.add_train_options(w, default_trial(), exclude=SEARCHED_FIELDS, help={
         "total_steps": "training env steps per trial",
         "reward": "paper: search w_F, w_psi, w_a of eq. 6; flocking: search w_a in "
-                  f"{_span(FLOCKING_W_ACTION_RANGE)} on the flocking reward and recipe",
+                  f"{range_text(FLOCKING_W_ACTION_RANGE)} on the flocking reward and recipe",
         "noise_sigma": "noise scale when not tuned",
         "learning_rate": "learning rate when not tuned",
         "seed": "training seed of every trial",
@@ -128,8 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print every this many steps (default 100)")
     s.add_argument("--gains", type=opts.finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
                    help="the gains, inside the action box "
-                   f"{' x '.join(_span((0.0, h)) for h in ACTION_HIGH)} (default: its middle, "
-                   f"{' '.join(f'{g:g}' for g in MID_GAINS)})")
+                   f"{' x '.join(range_text((0.0, h)) for h in ACTION_HIGH)} "
+                   f"(default: its middle, {' '.join(f'{g:g}' for g in MID_GAINS)})")
     s.add_argument("--reward", choices=REWARDS, default=None,
                    help="paper: eq. 6 (the default without --env); flocking: a dense score of "
                    "the flocked criterion (the v1 ids' reward)")

@@ -105,16 +105,27 @@ def study_exists(storage: str, study_name: str) -> bool:
     return study_name in optuna.study.get_all_study_names(storage=make_storage(storage))
 
 
+def _retry_class() -> tuple[type, str]:
+    """Optuna's callback class that queues a failed trial again, and the ``RDBStorage``
+    argument that takes it: ``RetryHeartbeatStaleTrialCallback`` since Optuna 4.9, before it
+    ``RetryFailedTrialCallback``."""
+    import optuna
+
+    newer = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+    if newer is not None:
+        return newer, "heartbeat_stale_trial_callback"
+    return optuna.storages.RetryFailedTrialCallback, "failed_trial_callback"
+
+
 def retry_callback() -> Any:
     """Optuna's callback that queues a failed trial again with the same parameters (at most
     :data:`MAX_RETRIES` times), for a trial whose worker died or was interrupted."""
     import optuna
 
-    retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)  # >= 4.9
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         warnings.simplefilter("ignore", FutureWarning)
-        return (retry or optuna.storages.RetryFailedTrialCallback)(max_retry=MAX_RETRIES)
+        return _retry_class()[0](max_retry=MAX_RETRIES)
 
 
 def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:
@@ -138,9 +149,7 @@ def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.sto
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         warnings.simplefilter("ignore", FutureWarning)
-        newer = hasattr(optuna.storages, "RetryHeartbeatStaleTrialCallback")  # Optuna >= 4.9
-        callbacks = {("heartbeat_stale_trial_callback" if newer else "failed_trial_callback"):
-                     retry_callback()}
+        callbacks = {_retry_class()[1]: retry_callback()}
         for attempt in range(1, _OPEN_ATTEMPTS + 1):
             try:
                 return optuna.storages.RDBStorage(
