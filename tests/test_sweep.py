@@ -149,6 +149,21 @@ def test_a_trial_trains_as_one_learn_call(n_envs: int, total: int, checks: list[
     assert all(th.equal(a[k], b[k]) for k in a)
 
 
+def test_a_trial_leaves_nothing_in_the_temp_dir(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """SB3's default logger makes an empty ``SB3-<date>`` folder in the temp dir at every
+    ``learn``; a sweep of hundreds of trials would leave hundreds."""
+    import tempfile
+
+    from sb3_flocking.sweep import train_and_score
+
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    train_and_score(tiny(evals=1, total_steps=20), {"w_force": 12.0, "w_align": 2.0,
+                                                   "w_action": 1.5})
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_evaluation_episodes_default_to_the_trials_own() -> None:
     # A v1 trial trains on 100 decisions and is scored on 100, not on v0's 1000.
     from sb3_flocking.cli import build_parser
