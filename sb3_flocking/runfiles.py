@@ -85,6 +85,7 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
 # ---------------------------------------------------------------------------- checkpoints
 
 CHECKPOINT_DIR = "checkpoints"
+KEEP_CHECKPOINTS = 2  # the newest complete checkpoints a run keeps
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
 #: The policy that did best on validation swarms (:mod:`sb3_flocking.selection`).
@@ -195,13 +196,18 @@ def _vec_env_from_state(state: dict[str, Any]) -> VecEnv:
 
 
 def write_checkpoint(
-    model: BaseAlgorithm, run_dir: Path, keep: int = 2, state: dict[str, Any] | None = None,
+    model: BaseAlgorithm, run_dir: Path, keep: int = KEEP_CHECKPOINTS,
+    state: dict[str, Any] | None = None,
 ) -> Path:
     """Model, replay buffer (its filled part) and ``state`` in ``run_dir/checkpoints/step-<t>/``.
 
     The files go to a temporary folder that is renamed into place, so a checkpoint folder is
-    complete or absent; older checkpoints beyond the ``keep`` newest are removed.
+    complete or absent; older checkpoints beyond the ``keep`` newest are removed. A checkpoint
+    of the same step (a resumed run stopped before its first step) is moved aside, as
+    ``step-<t>-replaced``, until the new one is in place: at every moment one of them is
+    there for :func:`list_checkpoints`.
 
+    :param keep: how many of the newest checkpoints to keep.
     :param state: :func:`resume_state` (written to ``resume_state.pkl``), for an exact resume.
     """
     import cloudpickle
@@ -209,6 +215,7 @@ def write_checkpoint(
     root = run_dir / CHECKPOINT_DIR
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step-{model.num_timesteps:012d}"
+    aside = root / f"{final.name}-replaced"
     # The usual mode, 0777 less the umask, as every other folder of the run (tempfile.mkdtemp
     # would make it 0700, unreadable to the other users of a shared machine).
     tmp = root / f".tmp-{secrets.token_hex(6)}"
@@ -224,23 +231,35 @@ def write_checkpoint(
             with open(p, "rb") as f:
                 os.fsync(f.fileno())
         if final.exists():
-            shutil.rmtree(final)
+            if aside.exists():  # left by a kill after the swap below: final is complete
+                shutil.rmtree(aside)
+            os.replace(final, aside)
         os.replace(tmp, final)
         fsync_dir(root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        if aside.exists() and not final.exists():
+            os.replace(aside, final)
         raise
+    shutil.rmtree(aside, ignore_errors=True)
     for old in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
 
 
 def list_checkpoints(run_dir: Path) -> list[Path]:
-    """Complete checkpoint folders of a run, oldest first."""
+    """Complete checkpoint folders of a run, oldest first.
+
+    A ``step-<t>-replaced`` folder (see :func:`write_checkpoint`) counts only where a kill
+    left it without its ``step-<t>``.
+    """
     root = Path(run_dir) / CHECKPOINT_DIR
     if not root.is_dir():
         return []
-    return sorted(p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file())
+    found = [p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file()]
+    names = {p.name for p in found}
+    return sorted(p for p in found if p.name.removesuffix("-replaced") == p.name
+                  or p.name.removesuffix("-replaced") not in names)
 
 
 # Written here before sb3_flocking.atomic, which every layer can use, held it.

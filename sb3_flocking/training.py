@@ -43,6 +43,7 @@ from .runfiles import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
     EPISODES_FILE,
+    KEEP_CHECKPOINTS,
     MODEL_FILE,
     OLD_REPLAY_BUFFER_FILE,
     PROGRESS_FILE,
@@ -202,7 +203,8 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
 
 
 def check_free_space(
-    run_dir: Path, model: BaseAlgorithm, keep: int = 2, steps: int | None = None,
+    run_dir: Path, model: BaseAlgorithm, keep: int = KEEP_CHECKPOINTS,
+    steps: int | None = None,
 ) -> None:
     """Refuse to start when ``run_dir`` cannot hold the run's checkpoints.
 

@@ -11,6 +11,7 @@ import stat
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -311,6 +312,44 @@ def test_checkpoints_are_complete_and_pruned(tmp_path: Path) -> None:
     loaded = DDPG.load(ckpts[-1] / "model.zip")
     load_replay_buffer(loaded, ckpts[-1] / "replay_buffer.npz")
     assert loaded.replay_buffer.size() == model.replay_buffer.size() > 0
+
+
+def test_a_checkpoint_of_the_same_step_is_never_missing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A resumed run stopped before its first step writes its step's checkpoint again. The
+    old one stays findable throughout: restored if the write is interrupted, found aside if
+    a kill falls between the two renames, and gone once the new one is in place."""
+    import sb3_flocking.runfiles as runfiles
+
+    model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, **TINY)
+    model.learn(40)
+    first = write_checkpoint(model, tmp_path)
+    stamp = (first / "state.json").stat().st_mtime_ns
+    real = os.replace
+    calls: list[str] = []
+
+    def interrupted(src: Any, dst: Any) -> None:
+        calls.append(Path(dst).name)
+        if len(calls) == 2:  # the new folder's move into place
+            raise KeyboardInterrupt
+        real(src, dst)
+
+    monkeypatch.setattr(runfiles.os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_checkpoint(model, tmp_path)
+    monkeypatch.setattr(runfiles.os, "replace", real)
+    assert calls[0] == "step-000000000040-replaced"
+    assert list_checkpoints(tmp_path) == [first]  # put back
+    assert (first / "state.json").stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [first.name]
+
+    aside = first.with_name(first.name + "-replaced")
+    real(first, aside)  # what a kill between the two renames leaves
+    assert list_checkpoints(tmp_path) == [aside]
+    assert write_checkpoint(model, tmp_path) == first
+    assert list_checkpoints(tmp_path) == [first] and not aside.exists()
+    assert (first / "state.json").stat().st_mtime_ns != stamp  # the new one
 
 
 def test_make_flock_env_wraps_an_instance_once() -> None:
