@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -96,6 +97,7 @@ def make_flock_env(
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
     """
     n_envs = integer("n_envs", n_envs, 1)
+    _check_env_kwargs(env_kwargs)
     max_episode_steps = _episode_steps(episode_steps, max_episode_steps)
     if isinstance(env, (str, FlockConfig)):
         if isinstance(env, str):
@@ -414,8 +416,8 @@ def load_imitation_law(config: FlockConfig, law: Any) -> LocalFeedbackLaw:
     path = check_imitation(config, law)
     try:
         return LocalFeedbackLaw.load(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"imitation_law: no law file {path}") from None
+    except FileNotFoundError:  # a bad argument, as a folder is (the command line's exit 2)
+        raise ValueError(f"imitation_law: no law file {path}") from None
     except OSError as e:  # a folder, say
         raise ValueError(f"imitation_law: cannot read {path} ({e.strerror or e})") from None
     except (ValueError, KeyError, TypeError) as e:
@@ -511,9 +513,16 @@ def build_model(config: TrainConfig) -> DDPG:
     return paper_ddpg(config.env, **paper_ddpg_kwargs(config))
 
 
+def _check_env_kwargs(env_kwargs: Any) -> None:
+    if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
+        raise TypeError("env_kwargs must be a dict of AESFlockEnv arguments (names to values) "
+                        f"or None, got {type(env_kwargs).__name__} {env_kwargs!r}")
+
+
 def _env_config(env: Any, env_kwargs: dict[str, Any] | None) -> FlockConfig:
     """The :class:`FlockConfig` that :func:`make_flock_env` will build or find (for the
     reward's recipe); the errors for a bad env are its."""
+    _check_env_kwargs(env_kwargs)
     if isinstance(env, str):
         return FlockConfig.from_dict({**env_kwargs_for(env)[0], **(env_kwargs or {})})
     if isinstance(env, FlockConfig):

@@ -34,7 +34,7 @@ from .envs.episodes import (
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import FlockModelSpec
 from .settings import EVAL
-from .validation import integer
+from .validation import finite, integer
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
@@ -111,7 +111,8 @@ def run_episodes(
 
     :param act: maps a batch of observations ``(B, 3, rows, cols)`` to actions ``(B, A)``.
     :param spec: the env (config and action weight, which the return includes).
-    :param seeds: one seed per episode; sub-env i starts as ``AESFlockEnv`` reset with it.
+    :param seeds: one seed per episode, ints >= 0; sub-env i starts as ``AESFlockEnv``
+        reset with it.
     :param episode_steps: episode length.
     :param frames: if given, frames of the first episode are appended to it.
     :param frame_every: keep one frame every this many steps.
@@ -121,6 +122,9 @@ def run_episodes(
         strip needs a few, not all). A swarm that diverges is reset at once: its last frame
         is the step before.
     """
+    if len(seeds) == 0:
+        raise ValueError("seeds must hold at least one seed (one per episode), got none")
+    seeds = [integer(f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]
     n = len(seeds)
     episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
@@ -376,13 +380,16 @@ def _fmt(s: dict[str, float]) -> str:
 def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: int = 20) -> Path:
     """Write frames (HxWx3 uint8) as a looping GIF.
 
-    :raises ValueError: if there are no frames, or ``path`` does not end in ``.gif`` (Pillow
-        would pick the format from the name and write, say, an animated PNG).
+    :param fps: frames per second, from 1 to 1000 (a GIF times its frames in milliseconds).
+    :raises ValueError: if there are no frames, ``fps`` is outside 1 to 1000, or ``path``
+        does not end in ``.gif`` (Pillow would pick the format from the name and write, say,
+        an animated PNG).
     """
     from PIL import Image
 
     if not frames:
         raise ValueError("no frames to write")
+    finite("fps", fps, at_least=1, at_most=1000)  # each frame's duration: whole milliseconds
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ValueError(f"a GIF's file name must end in .gif, got {str(path)!r}")

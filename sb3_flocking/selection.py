@@ -32,6 +32,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from .envs.episodes import selection_cost
 from .runfiles import BEST_MODEL_FILE, SELECTION_FILE
 from .settings import TRAIN
+from .validation import boolean, integer
 
 #: Where a resumed run keeps a ``best_model.zip`` judged after its checkpoint.
 BEST_MODEL_ASIDE_FILE = "best_model.before-resume.zip"
@@ -58,7 +59,10 @@ class SelectBest(BaseCallback):
     :param judge_start: judge the policy before its first step too (a run from step 0
         only): a policy that starts as a clone of a law (:mod:`sb3_flocking.imitation`) may
         be the best of its run.
+    :param verbose: SB3's callback verbosity.
     :param log: where a note goes (a resumed run's best model kept aside); None: a warning.
+    :raises ValueError: naming the argument, for an ``every`` or ``episodes`` below 1 or a
+        negative ``seed``.
     """
 
     def __init__(self, every: int, episodes: int, run_dir: str | os.PathLike[str],
@@ -66,8 +70,9 @@ class SelectBest(BaseCallback):
                  judge_start: bool = False, log: Callable[[str], None] | None = None) -> None:
         super().__init__(verbose)
         self.log = log
-        self.every, self.episodes, self.seed = int(every), int(episodes), int(seed)
-        self.judge_start = bool(judge_start)
+        self.every, self.episodes = integer("every", every, 1), integer("episodes", episodes, 1)
+        self.seed = integer("seed", seed, 0)
+        self.judge_start = boolean("judge_start", judge_start)
         self.run_dir = Path(run_dir)
         self.csv_path = self.run_dir / SELECTION_FILE
         self.best_path = self.run_dir / BEST_MODEL_FILE

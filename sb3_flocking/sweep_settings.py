@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from .settings import SWEEP
 from .train_config import NOISE_TYPES, TrainConfig, setting
-from .validation import integer
+from .validation import boolean, integer
 
 if TYPE_CHECKING:
     import optuna
@@ -109,6 +109,11 @@ class SweepSettings:
             raise SweepError(f"train must be a TrainConfig, got {self.train!r}")
         if self.eval_episode_steps is None:  # the trial's own episode, on v1 as on v0
             object.__setattr__(self, "eval_episode_steps", self.train.episode_steps)
+        for name in ("tune_noise", "tune_lr"):
+            try:
+                object.__setattr__(self, name, boolean(name, getattr(self, name)))
+            except ValueError as e:
+                raise SweepError(str(e)) from None
         for f in fields(self):
             low = f.metadata.get("low")
             v = getattr(self, f.name)

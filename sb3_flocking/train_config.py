@@ -23,7 +23,7 @@ from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
 from .recipes import BY_REWARD, NOISE_SETTINGS, SWARM_NOISES, has_robot_head, with_recipe
 from .settings import TRAIN
-from .validation import SQUARE_SWARM_RULE, integer, is_square_swarm, only_fields
+from .validation import SQUARE_SWARM_RULE, boolean, integer, is_square_swarm, only_fields
 from .validation import choice as _choice
 from .validation import finite as _finite
 
@@ -89,6 +89,12 @@ ENV_CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
+#: The most torch CPU threads a run may ask for (torch crashes the process far above).
+MAX_THREADS = 1024
+#: The largest seed numpy and SB3 take (a sub-env's seed + i included).
+MAX_SEED = 2**32 - 1
+
+
 def setting(default: Any, help: str, *, low: int | None = None,
             choices: tuple[str, ...] | None = None) -> Any:
     """A settings field with the metadata the command line reads (:mod:`sb3_flocking.cli.options`):
@@ -105,7 +111,7 @@ class TrainConfig:
         ``observation`` (the observation defaults to the reward's).
     :param total_steps: total env steps over all parallel envs (paper: 100,000); None: the
         reward's recipe (100,000 for the paper, 60,000 for flocking).
-    :param seed: seed of everything; sub-env i uses ``seed + i``.
+    :param seed: seed of everything; sub-env i uses ``seed + i``, at most :data:`MAX_SEED`.
     :param action_weight: w_a of eq. 6's action term (paper: 1 to 3); None: the reward's
         :class:`~sb3_flocking.recipes.Recipe` (1 with ``reward="paper"``, 0 with
         ``"flocking"``).
@@ -128,7 +134,8 @@ class TrainConfig:
     :param checkpoint_every: env steps between checkpoints (0: only at the end and on a
         signal).
     :param device: torch device (``"cpu"``, ``"cuda"``, ``"auto"``).
-    :param threads: torch CPU threads (small networks train fastest on 1).
+    :param threads: torch CPU threads (small networks train fastest on 1), at most
+        :data:`MAX_THREADS`.
     :param optimizer: ``"sgd"`` (the paper's: SGD with momentum 0.3) or ``"adam"`` (torch's
         defaults); None: the reward's recipe (SGD for the paper, Adam for flocking).
     :param max_grad_norm: clip each network's gradient to this norm, 0 for no clipping;
@@ -262,8 +269,8 @@ class TrainConfig:
             _choice("noise", self.noise, NOISE_TYPES)
         # What the reward implies where nothing is given.
         for name in ("imitation", "fold_repair"):  # before the recipe reads them
-            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+            if getattr(self, name) is not None:
+                set_(name, boolean(name, getattr(self, name)))
         filled = with_recipe(self.env, {"imitation_law": self.imitation_law,
                                         **{n: getattr(self, n) for n in BY_REWARD}})
         for name in BY_REWARD:
@@ -276,6 +283,12 @@ class TrainConfig:
                      "select_every", "select_episodes", "robot_head", "clone_epochs",
                      "clone_swarms"):
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
+        if self.threads > MAX_THREADS:  # torch's thread pool crashes the process far above
+            raise ValueError(f"threads must be an int from 1 to {MAX_THREADS}, got {self.threads}")
+        if self.seed + self.n_envs - 1 > MAX_SEED:  # sub-env i is seeded with seed + i
+            raise ValueError(f"seed must be an int from 0 to {MAX_SEED} - (n_envs - 1) = "
+                             f"{MAX_SEED - self.n_envs + 1} with n_envs={self.n_envs}, got "
+                             f"{self.seed}")
         set_("action_weight", _finite("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("noise_robot_sigma", check_noise_robot_sigma(self.noise, self.noise_robot_sigma))

@@ -8,13 +8,18 @@ import numbers
 from dataclasses import fields
 from typing import Any
 
+import numpy as np
+
 
 def finite(
     name: str, value: Any, *, positive: bool = False, non_negative: bool = False,
     at_most: float | None = None, at_least: float | None = None,
 ) -> float:
-    """``value`` as a finite float; ``TypeError`` if it is no number, ``ValueError`` otherwise."""
+    """``value`` as a finite float; ``TypeError`` if it is no number (text is none, though
+    ``float`` reads it), ``ValueError`` otherwise."""
     try:
+        if isinstance(value, (str, bytes, bytearray)):
+            raise TypeError
         x = float(value)
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a real number, got {value!r}") from None
@@ -39,6 +44,14 @@ def integer(name: str, value: Any, low: int | None = None) -> int:
     if low is not None and value < low:
         raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     return int(value)
+
+
+def boolean(name: str, value: Any) -> bool:
+    """``value`` if it is a bool (numpy's too), else ``ValueError`` naming ``name``: ``"no"``
+    would otherwise be read as true."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
 
 
 #: Swarm sizes of a square lattice (``FlockConfig`` without ``grid_shape``): what the

@@ -913,7 +913,7 @@ def test_an_unreadable_imitation_law_is_refused_before_the_cloning_note(tmp_path
     naming the option."""
     (tmp_path / "law.json").write_text("[1, 2]")
     for law, says in ((tmp_path / "law.json", "is not a local feedback law's file"),
-                      (tmp_path, "cannot read")):
+                      (tmp_path, "cannot read"), (tmp_path / "missing.json", "no law file")):
         rc, _, err = run_cli(["train", "--out", str(tmp_path / "run"), "--env", "AESFlock-v1",
                               "--steps", "20", "--imitation-law", str(law), "--no-progress"],
                              capsys)

@@ -180,7 +180,7 @@ def test_bad_imitation_settings_name_the_parameter(law_file: Path, tmp_path: Pat
     with pytest.raises(ValueError, match="imitation_law needs .* got .*observation='order'"):
         paper_ddpg(FlockConfig(**{**ENV_KWARGS[ENV], "observation": "order"}),
                    imitation_law=LAW, **TINY)
-    with pytest.raises(FileNotFoundError, match="imitation_law: no law file"):
+    with pytest.raises(ValueError, match="imitation_law: no law file"):
         paper_ddpg(ENV, imitation_law=tmp_path / "missing.json", **TINY)
     (tmp_path / "bad.json").write_text('{"weights": [[1, 2]]}')
     with pytest.raises(ValueError, match="imitation_law: .* is not a local feedback law"):

@@ -64,6 +64,10 @@ def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
     (dict(action_weight=float("nan")), "action_weight must be a finite number"),
     (dict(device=""), "device must be a torch device name"),
     (dict(gamma=1.5), r"gamma must be in \[0, 1\], got 1.5"),
+    (dict(threads=100_000), "threads must be an int from 1 to 1024, got 100000"),
+    (dict(seed=2**32), "seed must be an int from 0 to 4294967295 .* = 4294967295 with "
+     "n_envs=1, got 4294967296"),
+    (dict(seed=2**32 - 2, n_envs=4), "= 4294967292 with n_envs=4, got 4294967294"),
 ])
 def test_errors_name_the_field(changes: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -162,6 +162,8 @@ class FlockConfig:
         set_("flock_hold", _finite("flock_hold", self.flock_hold, non_negative=True,
                                    at_most=MAX_SCALE))
         try:
+            if isinstance(self.reward_weights, (str, bytes)):
+                raise TypeError
             w_f, w_psi = self.reward_weights
         except (TypeError, ValueError):
             raise ValueError(

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import integrators, physics, sheet
 from ..criterion import CRITERION, Order
+from ..validation import boolean
 from .config import FlockConfig
 from .episodes import as_time
 from .rendering import caption
@@ -116,7 +117,8 @@ class SwarmBatch:
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
         self._fused = c.integrator != "euler" or c.substeps != 1 or c.spring_gain != "robot"
         self.diverged_force = DIVERGED_FORCE_V1 if self._fused else DIVERGED_FORCE
-        self.track_shape = c.criterion == "shape" if track_shape is None else bool(track_shape)
+        self.track_shape = (c.criterion == "shape" if track_shape is None
+                            else boolean("track_shape", track_shape))
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
         self._per_swarm = [self._lattice] * n_swarms
         total = n_swarms * self.n

@@ -64,6 +64,9 @@ def step_infos(m: StepMetrics, batch: SwarmBatch) -> list[dict[str, Any]]:
     return infos
 
 
+#: The largest frame ``render_size`` draws, in pixels a side.
+MAX_RENDER_SIZE = 4096
+
 #: The shape criterion's metrics in a v1 env's ``info``.
 SHAPE_KEYS = ("sheet_area", "min_cell_area", "nearest_neighbour", "speed")
 
@@ -206,7 +209,7 @@ class AESFlockEnv(gym.Env):
         or ``"link"`` (v1: each link the mean of its robots' k, so that f_ij = -f_ji).
     :param render_mode: ``"rgb_array"`` (an HxWx3 uint8 frame) or ``"human"`` (a matplotlib
         window; without a display it warns that nothing is shown).
-    :param render_size: frame width and height in pixels.
+    :param render_size: frame width and height in pixels, 16 to :data:`MAX_RENDER_SIZE`.
     :param track_shape: also track the shape criterion under ``criterion="order"`` (its
         verdict in ``info``); default: only under ``criterion="shape"``.
     """
@@ -224,27 +227,31 @@ class AESFlockEnv(gym.Env):
     ) -> None:
         if config is not None and not isinstance(config, FlockConfig):
             raise TypeError(f"config must be a FlockConfig, got {config!r}")
-        if config is not None and kwargs:
-            raise TypeError(
-                f"pass either config or the FlockConfig arguments, got both (config and "
-                f"{sorted(kwargs)})"
-            )
         unknown = sorted(set(kwargs) - set(FlockConfig.__dataclass_fields__))
         if unknown:  # named with the allowed ones (Python's own error names only the first)
             raise TypeError(f"unknown AESFlockEnv arguments {unknown}; allowed: config, "
                             "render_mode, render_size, track_shape and FlockConfig's fields "
                             f"{sorted(FlockConfig.__dataclass_fields__)}")
+        if config is not None and kwargs:
+            raise TypeError(
+                f"pass either config or the FlockConfig arguments, got both (config and "
+                f"{sorted(kwargs)})"
+            )
         self.config = FlockConfig(**kwargs) if config is None else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
             )
-        integer("render_size", render_size, 16)
+        if integer("render_size", render_size, 16) > MAX_RENDER_SIZE:
+            raise ValueError(f"render_size must be an int from 16 to {MAX_RENDER_SIZE} pixels, "
+                             f"got {render_size}")
         self.render_mode = render_mode
         self.observation_space = observation_space(self.config)
         self.action_space = action_space(self.config)
         self._swarm = SwarmBatch(self.config, n_swarms=1, track_shape=track_shape)
-        self._renderer = FrameRenderer(render_size, self.config)
+        # Drawn only with a render mode (its canvas and stamps grow with render_size).
+        self._renderer = (None if render_mode is None
+                          else FrameRenderer(render_size, self.config))
         self._window = None
 
     # ------------------------------------------------------------------ state (docs/environment.md)
@@ -306,6 +313,7 @@ class AESFlockEnv(gym.Env):
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
             )
             return None
+        assert self._renderer is not None
         frame = self._renderer.draw(self.positions, self.headings, self.links,
                                     self._swarm.caption(0))
         if self.render_mode == "rgb_array":

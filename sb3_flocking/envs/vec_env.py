@@ -167,6 +167,9 @@ class AESFlockVecEnv(VecEnv):
     ) -> None:
         num_envs = integer("num_envs", num_envs, 1)
         if max_episode_steps is not None and max_episode_steps != "task":
+            if isinstance(max_episode_steps, str):
+                raise ValueError("max_episode_steps must be an int >= 1, \"task\" (the task's "
+                                 f"length) or None (no limit), got {max_episode_steps!r}")
             max_episode_steps = integer("max_episode_steps", max_episode_steps, 1)
         if env_kwargs.get("render_mode") == "human":
             raise ValueError(

@@ -26,6 +26,7 @@ from stable_baselines3.common.logger import Logger, make_output_format
 from ..ddpg import build_model
 from ..runfiles import atomic_save_model
 from ..settings import SWEEP
+from ..train_config import MAX_SEED
 from ..training import prepare_run_dir
 from .scoring import Score, score_model
 from ..sweep_settings import SweepError, SweepSettings, suggest_params, sweep_integer
@@ -156,8 +157,24 @@ def run_sweep(
     study's last trial at the same moment may both start one: a study can end with up to
     (workers - 1) trials more than ``n_trials``.
 
+    :param settings: what every trial of the study trains and how it is scored; a study
+        stores them, and a worker with other settings is refused.
+    :param storage: the study's Optuna storage (a path of an SQLite file, or a database URL;
+        :func:`~sb3_flocking.sweep.storage.storage_url`).
+    :param study_name: the study's name in the storage.
+    :param n_trials: the study's total of finished trials; 0 runs none and only reads it.
+    :param timeout: seconds after which this worker starts no trial; None: no limit.
+    :param pruner: ``"median"``, ``"none"`` or an Optuna pruner; a study stores its pruner,
+        and a worker with another is refused.
+    :param sampler_seed: the TPE sampler's seed (one worker: a reproducible sweep); None:
+        unseeded.
+    :param heartbeat: seconds between a trial's heartbeats; a trial silent for twice that is
+        failed and run again.
     :param out: if given, each finished trial's model goes to ``out/trial-NNNN/model.zip``.
+    :param log: where the worker's lines go (standard error by default).
     :raises RunSetupError: if ``out`` cannot be written.
+    :raises SweepError: naming the argument, for a bad argument or settings that are not the
+        study's.
     :return: the study.
     :raises ModuleNotFoundError: naming the ``sweep`` extra, if Optuna is not installed.
     """
@@ -165,6 +182,9 @@ def run_sweep(
     import optuna
 
     sweep_integer("n_trials", n_trials, 0)
+    sweep_integer("heartbeat", heartbeat, 1)
+    if sampler_seed is not None and sweep_integer("sampler_seed", sampler_seed, 0) > MAX_SEED:
+        raise SweepError(f"sampler_seed must be an int from 0 to {MAX_SEED}, got {sampler_seed}")
     if not isinstance(study_name, str) or not study_name.strip():
         raise SweepError(f"study_name must be a name, got {study_name!r}")
     if n_trials == 0 and not study_exists(storage, study_name):
