@@ -143,6 +143,12 @@ def cma_es(
 
     The returned gains are CMA-ES's best-ever candidate (by its one-episode return).
 
+    :param config: the task.
+    :param budget_episodes: episodes the search may spend, one per candidate, each on a fresh
+        search seed (:func:`check_search_seeds`: apart from the held-out ones).
+    :param seed: the search's seed, which also picks its episodes' seeds.
+    :param action_weight: ``w_a`` of eq. 6 in the return that ranks the candidates.
+    :param episode_steps: episode length in env steps; None: the task's own.
     :param popsize: candidates per generation (default: cma's, 7 in three dimensions).
     :param sigma0: initial step size in the normalised box.
     """

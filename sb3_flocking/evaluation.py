@@ -403,7 +403,8 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: in
 
 
 def strip_frames(last_step: int, time_per_step: float,
-                 times: Sequence[float] | None = None, count: int = 6) -> list[int]:
+                 times: Sequence[float] | None = None,
+                 count: int = EVAL.strip_frames) -> list[int]:
     """The steps (0: the reset) whose frames a strip of an episode shows, ``last_step`` its
     last frame's: those at ``times`` (simulated time units, each rounded to a step and held
     to the episode), or ``count`` evenly spaced from the first frame to the last.
@@ -421,12 +422,11 @@ def strip_frames(last_step: int, time_per_step: float,
     return picks
 
 
-def save_strip(frames: Sequence[np.ndarray], path: str | os.PathLike[str], columns: int = 3,
-               gap: int = 6) -> Path:
+def save_strip(frames: Sequence[np.ndarray], path: str | os.PathLike[str],
+               columns: int = EVAL.strip_columns, gap: int = 6) -> Path:
     """Write ``frames`` as one PNG, in rows of ``columns`` frames (white ``gap``
     pixels between; a short last row padded white): a frame strip of an episode, each frame
-    captioned by the env with its time and order. Rows of three keep six 320-pixel frames
-    within the docs' column.
+    captioned by the env with its time and order.
 
     :raises ValueError: for no frames, or a ``path`` that does not end in ``.png``.
     """

@@ -163,6 +163,11 @@ def search_feedback_law(
     """CMA-ES over W, each candidate run on every seed of ``seeds`` (training seeds: keep the
     evaluation's apart). Starts at W = 0 (the middle of the box) with step size 1.
 
+    :param config: the task the law is searched on (and saved with, as its ``env``).
+    :param seeds: the episodes' seeds that score every candidate.
+    :param generations: CMA-ES generations.
+    :param popsize: candidates per generation.
+    :param seed: CMA-ES's seed.
     :param episode_steps: episode length in env steps; None: the task's own (100 decisions
         on v1, 1000 steps on v0).
     :param log: called with one line per generation, if given.

@@ -157,6 +157,12 @@ def search_local_law(
     candidate run on every seed of ``seeds`` (training seeds: keep the evaluation's apart);
     a :class:`~sb3_flocking.feedback.LawSearch` of local laws.
 
+    :param config: the task the law is searched on (and saved with, as its ``env``).
+    :param seeds: the episodes' seeds that score every candidate.
+    :param start: the law the search starts from; None: W = 0.
+    :param generations: CMA-ES generations.
+    :param popsize: candidates per generation.
+    :param seed: CMA-ES's seed.
     :param episode_steps: episode length in env steps; None: the task's own (100 decisions
         on v1, 1000 steps on v0).
     :param log: called with one line per generation, if given.

@@ -184,6 +184,8 @@ def make_env(spec: FlockModelSpec, action_term: bool = True, **kwargs: Any) -> g
     registered id of its N and action mode (else ``AESFlock-v0``) made with every argument
     of the config, so ``env.spec.kwargs`` holds them all.
 
+    :param spec: the model's env: its config, episode length and action weight.
+    :param action_term: wrap the env in the action term of the model's training.
     :param kwargs: more env arguments, such as ``render_mode="rgb_array"``.
     """
     env_id = spec.env_id  # registered: importing this module ran the package's __init__

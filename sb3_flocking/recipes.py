@@ -70,7 +70,7 @@ from typing import Any
 
 from .envs.config import OBSERVATION_OF_REWARD, REWARDS, FlockConfig
 from .settings import TRAIN
-from .validation import choice
+from .validation import choice, only_names
 
 
 #: The noises with a part per robot (:class:`~sb3_flocking.noise.SwarmActionNoise`).
@@ -94,10 +94,11 @@ class Recipe:
     :param robot_head: hidden units of the individual mode's per-robot head, shared by the
         robots (:class:`~sb3_flocking.policies.RobotHeadActor`); 0: the paper's flat 3N
         outputs. Only the individual mode on a grid observation has one.
-    :param noise: the exploration noise (``"ou"``, ``"normal"``, ``"swarm"`` or ``"none"``).
+    :param noise: the exploration noise (``"ou"``, ``"normal"``, ``"swarm"``, ``"pink"`` or
+        ``"none"``).
     :param noise_sigma: its scale in the normalised action space [-1, 1].
-    :param noise_robot_sigma: ``"swarm"`` noise's per-robot part, in the per-robot action
-        modes only.
+    :param noise_robot_sigma: ``"swarm"`` (and ``"pink"``) noise's per-robot part, in the
+        per-robot action modes only.
     :param imitation: whether the actor imitates a local feedback law, where one can
         (:func:`imitates_by_default`).
     :param fold_repair: whether the fold repair acts on the actor's gains, where the actor
@@ -180,7 +181,12 @@ def with_recipe(config: FlockConfig, values: dict[str, Any]) -> dict[str, Any]:
     false; ``fold_repair`` only with ``imitation`` of gains per robot):
     the one place where a training setting follows the reward, for
     :class:`~sb3_flocking.train_config.TrainConfig` and :func:`~sb3_flocking.paper_ddpg`
-    alike."""
+    alike.
+
+    :raises ValueError: for a name in ``values`` that is neither :data:`BY_REWARD`'s nor
+        ``imitation_law`` (a misspelt one would be passed over, and the recipe's taken).
+    """
+    only_names("with_recipe's values", values, (*BY_REWARD, "imitation_law"))
     defaults = recipe(config.reward)
     out = dict(values)
     for name in BY_REWARD:

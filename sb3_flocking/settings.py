@@ -199,11 +199,16 @@ class EvalDefaults:
     :param seed: first evaluation seed: far from the small seeds that training uses.
     :param episodes: episodes, one per seed.
     :param frame_every: a GIF's frames: one every this many steps.
+    :param strip_frames: a frame strip's frames, evenly spaced from the start to the end.
+    :param strip_columns: a frame strip's frames in a row (three keep six 320-pixel frames
+        within the docs' column).
     """
 
     seed: int = 1_000_000
     episodes: int = 10
     frame_every: int = 5
+    strip_frames: int = 6
+    strip_columns: int = 3
 
 
 #: The training defaults that every module reads.

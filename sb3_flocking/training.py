@@ -21,9 +21,10 @@ import shutil
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -61,7 +62,7 @@ from .runfiles import (
 from .envs.registry import V1_IDS, default_episode_steps, registered_id
 from .settings import TRAIN
 from .train_config import RESUMABLE, TrainConfig
-from ._deprecation import retire
+from ._deprecation import REMOVAL, retire
 from .version import __version__
 
 class RunError(RuntimeError):
@@ -185,7 +186,14 @@ class RunResult:
     model_path: Path | None = None
     checkpoint: Path | None = None
     signal: int | None = None
-    messages: list[str] = field(default_factory=list)
+
+    @property
+    def messages(self) -> list[str]:
+        """Deprecated: never filled (a run's notes go to :func:`run_training`'s ``log``)."""
+        warnings.warn(f"RunResult.messages is deprecated and will be removed in {REMOVAL}: it "
+                      "was never filled; a run's notes go to run_training's log",
+                      DeprecationWarning, stacklevel=2)
+        return []
 
 
 def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
@@ -338,8 +346,8 @@ def run_training(
 ) -> RunResult:
     """Train (or continue) a run in ``out``; see the module docstring for what it writes.
 
-    :param config: the run's settings (on ``resume``, those of the run, with ``steps`` possibly
-        raised to continue further).
+    :param config: the run's settings (on ``resume``, those of the run, with ``total_steps``
+        possibly raised to continue further).
     :param out: the run folder.
     :param resume: continue from the newest checkpoint in ``out`` to ``config.total_steps`` in total.
     :param progress_bar: show SB3's progress bar.

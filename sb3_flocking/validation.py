@@ -106,7 +106,11 @@ def choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
 
 def only_fields(cls: type, d: dict[str, Any], what: str) -> None:
     """``ValueError`` if ``d`` has keys that are not fields of the dataclass ``cls``."""
-    known = {f.name for f in fields(cls)}
-    unknown = set(d) - known
+    only_names(what, d, [f.name for f in fields(cls)])
+
+
+def only_names(what: str, d: Any, known: Any) -> None:
+    """``ValueError`` if ``d`` has keys that are not among ``known``, naming both."""
+    unknown = set(d) - set(known)
     if unknown:
-        raise ValueError(f"unknown {what} {sorted(unknown)}; allowed: {sorted(known)}")
+        raise ValueError(f"unknown {what} {sorted(unknown)}; allowed: {sorted(set(known))}")

@@ -13,6 +13,7 @@ import pytest
 
 import sb3_flocking  # noqa: F401 (registers the ids)
 from sb3_flocking import AESFlockVecEnv, FlockConfig
+from sb3_flocking.recipes import with_recipe
 from sb3_flocking.sweep_settings import SweepError, SweepSettings
 from sb3_flocking.train_config import TrainConfig
 
@@ -39,6 +40,9 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
      r"unknown AESFlockEnv arguments \['bogus'\]"),
     ("max_episode_steps text", lambda: AESFlockVecEnv(2, max_episode_steps="Task"), ValueError,
      "max_episode_steps must be an int >= 1, \"task\" .* or None .*, got 'Task'"),
+    # A misspelt setting would be passed over, and the recipe's taken.
+    ("recipe misspelt", lambda: with_recipe(FlockConfig(), {"max_grad_nrom": 5.0}), ValueError,
+     r"unknown with_recipe's values \['max_grad_nrom'\]; allowed: .*'max_grad_norm'"),
     ("render_size huge", lambda: gym.make("AESFlock-v1", render_size=10**6), ValueError,
      "render_size must be an int from 16 to 4096 pixels, got 1000000"),
 ]

@@ -277,3 +277,12 @@ def test_the_sweeps_former_steps_setting_warns_and_is_its_total_steps() -> None:
                       rf"removed in {REMOVAL}: use SweepDefaults.total_steps"):
         old = SWEEP.steps
     assert old == SWEEP.total_steps == default_trial().total_steps
+
+
+def test_the_run_results_unused_messages_warn() -> None:
+    from sb3_flocking.training import RunResult
+
+    result = RunResult(run_dir=Path("run"), num_timesteps=0)
+    with pytest.warns(DeprecationWarning, match=rf"RunResult.messages is deprecated and will "
+                      rf"be removed in {REMOVAL}"):
+        assert result.messages == []

@@ -164,10 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"GIF: one frame every this many steps (default {EVAL.frame_every})")
     e.add_argument("--strip", metavar="OUT.png",
                    help="a frame strip of the policy's first episode: the swarm at a few "
-                   "times, in rows of three")
+                   f"times, in rows of {EVAL.strip_columns}")
     e.add_argument("--strip-times", metavar="T", type=opts.finite_float, nargs="+",
-                   help="the strip's times in time units (default: six from the start to "
-                   "the end of the episode)")
+                   help=f"the strip's times in time units (default: {EVAL.strip_frames} "
+                   "from the start to the end of the episode)")
     e.add_argument("--no-baseline", action="store_true",
                    help="leave out the constant mid-gain baseline")
     e.add_argument("--device", default=TRAIN.device,
