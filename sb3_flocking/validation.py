@@ -8,8 +8,6 @@ import numbers
 from dataclasses import fields
 from typing import Any
 
-import numpy as np
-
 
 def finite(
     name: str, value: Any, *, positive: bool = False, non_negative: bool = False,
@@ -47,11 +45,11 @@ def integer(name: str, value: Any, low: int | None = None) -> int:
 
 
 def boolean(name: str, value: Any) -> bool:
-    """``value`` if it is a bool (numpy's too), else ``ValueError`` naming ``name``: ``"no"``
-    would otherwise be read as true."""
-    if not isinstance(value, (bool, np.bool_)):
+    """``value`` if it is a bool, else ``ValueError`` naming ``name``: ``"no"`` would
+    otherwise be read as true."""
+    if not isinstance(value, bool):
         raise ValueError(f"{name} must be true or false, got {value!r}")
-    return bool(value)
+    return value
 
 
 #: Swarm sizes of a square lattice (``FlockConfig`` without ``grid_shape``): what the

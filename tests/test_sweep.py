@@ -662,8 +662,9 @@ def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path) -> None:
                       lambda study: any(t.intermediate_values for t in study.trials),
                       "the first trial never reported a judgement")
     victim.send_signal(signal.SIGINT)
-    assert victim.wait(timeout=60) == 130
+    code = victim.wait(timeout=60)
     log = (tmp_path / "victim.log").read_text()
+    assert code == 130, (code, [t.state for t in study.trials], log[-3000:])
     assert "sweep: interrupted" in log and "Traceback" not in log, log[-3000:]
     (failed,) = study.get_trials(states=(TrialState.FAIL,))
     (queued,) = study.get_trials(states=(TrialState.WAITING,))
