@@ -221,8 +221,10 @@ def paper_ddpg(
     ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
     fields (:func:`paper_ddpg_kwargs`), so that the same settings give the same agent. The
     settings that follow the reward (``action_weight``, ``max_grad_norm``, ``n_envs``,
-    ``optimizer``, ``learning_rate``, ``actor_learning_rate``, ``actor_saturation_penalty``)
-    take the recipe of the env's reward where they are None (:mod:`sb3_flocking.recipes`):
+    ``optimizer``, ``learning_rate``, ``actor_learning_rate``, ``actor_saturation_penalty``,
+    ``robot_head``, ``noise``, ``noise_sigma``, ``noise_robot_sigma``, ``imitation``,
+    ``fold_repair``: :data:`~sb3_flocking.recipes.BY_REWARD`) take the recipe of the env's
+    reward where they are None (:mod:`sb3_flocking.recipes`):
     with ``reward="paper"`` w_a = 1, no clipping, one swarm, SGD at 1e-4 (the paper's); with
     ``reward="flocking"`` (the v1 envs) w_a = 0, clipping at 10, four swarms, Adam at 1e-3
     for the critic and 1e-4 for the actor, and the saturation penalty at 1. ``n_envs``

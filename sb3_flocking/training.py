@@ -22,7 +22,7 @@ import signal
 import sys
 import threading
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -343,6 +343,7 @@ def run_training(
     progress_bar: bool = True,
     log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr),
     handle_signals: bool = True,
+    notes: Sequence[str] = (),
 ) -> RunResult:
     """Train (or continue) a run in ``out``; see the module docstring for what it writes.
 
@@ -354,6 +355,8 @@ def run_training(
     :param log: where one-line notes go.
     :param handle_signals: stop cleanly, with a checkpoint, on SIGINT and SIGTERM (only
         possible in the main thread; elsewhere signals keep their handlers).
+    :param notes: the caller's notes on the run (the command line's on its options), logged
+        first once the folder's refusals have passed: a refused run says only why.
     :raises RunSetupError: on an unusable folder, before anything is trained.
     :raises RunError: on a checkpoint that cannot be loaded, or networks that diverge.
     """
@@ -380,6 +383,8 @@ def run_training(
             check_restartable(run_dir, config)
     else:
         check_no_run(run_dir)
+    for note in notes:
+        log(note)
     done = model is not None and model.num_timesteps >= config.total_steps
     if model is None:
         if config.imitation and config.clone_epochs > 0:

@@ -792,6 +792,10 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
     assert rc == 0, err
     assert ("note: --reward flocking replaces AESFlock-v0's paper reward; the recipe's defaults "
             "follow flocking") in err
+    # Refused (the folder holds a run): the error alone, no note on a run that will not happen.
+    rc, _, err = run_cli(["train", "--env", "AESFlock100-v1", "--robots", "25", "--steps", "10",
+                          "--out", str(tmp_path / "r"), "--no-progress"], capsys)
+    assert_one_line_error(rc, err, "already holds a run")
 
 
 def _diverge_lone_swarm(monkeypatch, at: Callable[[int], bool]) -> dict[str, int]:

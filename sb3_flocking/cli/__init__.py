@@ -131,9 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser(
         "train", help="train the paper's DDPG agent",
-        description="Train DDPG with the paper's network and hyper-parameters. Writes DIR/"
+        description="Train DDPG with the paper's network: with the paper's hyper-parameters, "
+        "or, with --reward flocking (every -v1 id's), the flocking recipe. Writes DIR/"
         "model.zip, DIR/config.json, DIR/episodes.csv, TensorBoard logs in DIR/tensorboard "
-        "and checkpoints in DIR/checkpoints. Ctrl-C or SIGTERM writes a checkpoint first.",
+        "and checkpoints in DIR/checkpoints, and with model selection (--select-every, the "
+        "recipe's) DIR/best_model.zip and DIR/selection.csv. Ctrl-C or SIGTERM writes a "
+        "checkpoint first.",
     )
     t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")

@@ -30,7 +30,7 @@ from . import options as opts
 DEMO_ENV = "AESFlock-v1"
 #: Defaults of ``sb3-flocking demo``: under 2 minutes of training on one core (the recipe's
 #: four swarms at a time, one decision per 10 time units), judged on validation swarms every
-#: quarter, then the 100 held-out swarms of ``sb3-flocking evaluate``, a few seconds.
+#: quarter, then 100 held-out swarms (``sb3-flocking evaluate --episodes 100``'s), a few seconds.
 DEMO_STEPS = 20_000
 DEMO_EPISODE_STEPS = EPISODE_STEPS[DEMO_ENV]
 DEMO_EVAL_EPISODES = 100
@@ -134,8 +134,15 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
-    """The run of ``train``'s options: a new one in ``--out`` or the one in ``--resume``."""
+def _train_config(args: argparse.Namespace,
+                  notes: list[str] | None = None) -> tuple[TrainConfig, Path, bool]:
+    """The run of ``train``'s options: a new one in ``--out`` or the one in ``--resume``.
+
+    :param notes: where notes on how the options change ``--env``'s task go, in the command
+        line's words, for the run to say once its refusals have passed (a refused command
+        says only why); None: said at once.
+    """
+    say = _say if notes is None else (lambda msg: notes.append(opts.option_names(msg)))
     options = opts.train_options()
     given = opts.given(args, options)
     if args.resume is not None:
@@ -175,12 +182,12 @@ def _train_config(args: argparse.Namespace) -> tuple[TrainConfig, Path, bool]:
                                   ("action_mode", "--mode", "the {} mode")):
             if field in given and given[field] != task[field]:
                 now = registered_id(config.env) or "a task of no registered id"
-                _say(f"note: {flag} {given[field]} changes {args.env} "
-                     f"({what.format(task[field])}): the run trains on {now}")
+                say(f"note: {flag} {given[field]} changes {args.env} "
+                    f"({what.format(task[field])}): the run trains on {now}")
         own = base.env.reward  # a v0 id's is FlockConfig's default
         if "reward" in given and given["reward"] != own:  # the id's task kept, its reward not
-            _say(f"note: --reward {given['reward']} replaces {args.env}'s {own} reward; the "
-                 f"recipe's defaults follow {given['reward']}")
+            say(f"note: --reward {given['reward']} replaces {args.env}'s {own} reward; the "
+                f"recipe's defaults follow {given['reward']}")
     _check_device(config.device)
     return config, Path(args.out), False
 
@@ -208,12 +215,13 @@ def _say(msg: str) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    config, run_dir, resume = _train_config(args)
+    notes: list[str] = []
+    config, run_dir, resume = _train_config(args, notes)
     from ..training import RunExistsError, run_training
 
     try:
         result = run_training(config, run_dir, resume=resume,
-                              progress_bar=not args.no_progress, log=_say)
+                              progress_bar=not args.no_progress, log=_say, notes=notes)
     except RunExistsError as e:
         if not e.is_run:
             raise CLIError(f"--out {e.run_dir} holds {e.found}, which the run would overwrite; "
