@@ -519,6 +519,9 @@ def _worker(storage: str, study: str, n_trials: int, log: Path, *extra: str) -> 
             [sys.executable, "-m", "sb3_flocking.cli", "sweep", "--storage", storage,
              "--study-name", study, "--n-trials", str(n_trials), "--heartbeat", "1", *extra],
             stdout=f, stderr=subprocess.STDOUT, env=env,
+            # A suite run as a shell's background job inherits SIGINT ignored, and Python
+            # then sets no Ctrl-C handler: the worker gets Ctrl-C's default back.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
 
 
