@@ -86,6 +86,8 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
 
 CHECKPOINT_DIR = "checkpoints"
 KEEP_CHECKPOINTS = 2  # the newest complete checkpoints a run keeps
+#: The suffix of a checkpoint of the same step moved aside while its new one is written.
+REPLACED_SUFFIX = "-replaced"
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
 #: The policy that did best on validation swarms (:mod:`sb3_flocking.selection`).
@@ -215,7 +217,7 @@ def write_checkpoint(
     root = run_dir / CHECKPOINT_DIR
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step-{model.num_timesteps:012d}"
-    aside = root / f"{final.name}-replaced"
+    aside = root / f"{final.name}{REPLACED_SUFFIX}"
     # The usual mode, 0777 less the umask, as every other folder of the run (tempfile.mkdtemp
     # would make it 0700, unreadable to the other users of a shared machine).
     tmp = root / f".tmp-{secrets.token_hex(6)}"
@@ -258,8 +260,8 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
         return []
     found = [p for p in root.glob("step-*") if p.is_dir() and (p / MODEL_FILE).is_file()]
     names = {p.name for p in found}
-    return sorted(p for p in found if p.name.removesuffix("-replaced") == p.name
-                  or p.name.removesuffix("-replaced") not in names)
+    return sorted(p for p in found if not (p.name.endswith(REPLACED_SUFFIX)
+                                           and p.name.removesuffix(REPLACED_SUFFIX) in names))
 
 
 # Written here before sb3_flocking.atomic, which every layer can use, held it.
