@@ -2,7 +2,8 @@
 
     python examples/feedback_law.py                 # N=25 and N=100: search, then evaluate
     python examples/feedback_law.py --robots 25     # one size
-    python examples/feedback_law.py --quick         # a tiny version, in a temp folder
+    python examples/feedback_law.py --quick         # a tiny version (a temporary folder
+                                                    # removed at the end, unless --out)
 
 The law (:class:`sb3_flocking.feedback.FeedbackLaw`) sets the shared gains from the swarm's
 polarisation, strain and alignment after each step. It is searched on training seeds
@@ -50,13 +51,21 @@ def evaluate(law: FeedbackLaw, n: int, seeds: list[int], steps: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, nargs="+", default=list(SEARCH))
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"results folder (default: {RESULTS.relative_to(ROOT)}; with --quick a "
+                         "temporary folder, removed at the end)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 2 generations, 60 steps")
     args = ap.parse_args(argv)
-    steps, n_eval = 1000, 20
-    if args.quick:
-        args.out, steps, n_eval = Path(tempfile.mkdtemp()), 60, 2
-    args.out.mkdir(parents=True, exist_ok=True)
+    if args.quick and args.out is None:
+        with tempfile.TemporaryDirectory(prefix="feedback-law-quick-") as tmp:
+            return run(args, Path(tmp))
+    return run(args, RESULTS if args.out is None else args.out)
+
+
+def run(args: argparse.Namespace, out: Path) -> int:
+    """Search and evaluate a law for every ``--robots``, writing into ``out``."""
+    steps, n_eval = (60, 2) if args.quick else (1000, 20)
+    out.mkdir(parents=True, exist_ok=True)
     held_out = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_eval))
     for n in args.robots:
         n_seeds, generations = (2, 2) if args.quick else SEARCH[n]
@@ -75,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             "held_out": {"seeds": held_out, "episode_steps": steps,
                          **evaluate(search.law, n, held_out, steps)},
         }
-        path = args.out / f"feedback_n{n}.json"
+        path = out / f"feedback_n{n}.json"
         path.write_text(json.dumps(result, indent=2) + "\n")
         s = result["held_out"]["summary"]
         ttf = s["time_to_flock"]["mean"]

@@ -2,7 +2,8 @@
 
     python examples/flocking_results.py                # table and figure from results/flocking/
     python examples/flocking_results.py --baselines    # run the baseline searches again first
-    python examples/flocking_results.py --quick        # a tiny version, in a temp folder
+    python examples/flocking_results.py --quick        # a tiny version, in a temporary folder
+                                                       # removed at the end (unless --results)
 
 The runs are ``sb3-flocking train --reward flocking --observation relative --max-grad-norm
 10 --n-envs 4 --robots N --mode M --seed S`` (100,000 steps), each with ``sb3-flocking
@@ -279,13 +280,23 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baselines", action="store_true", help="run the baseline searches again")
-    ap.add_argument("--quick", action="store_true", help="tiny searches and evaluations, in a temp folder")
-    ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny searches and evaluations, in a temporary folder removed at the end "
+                         "(unless --results)")
+    ap.add_argument("--results", type=Path, default=None,
+                    help=f"results folder (default: {RESULTS.relative_to(ROOT)})")
     args = ap.parse_args(argv)
-    results = args.results
+    if args.quick and args.results is None:
+        with tempfile.TemporaryDirectory(prefix="flocking-results-") as tmp:
+            return run(args, Path(tmp))
+    return run(args, RESULTS if args.results is None else args.results)
+
+
+def run(args: argparse.Namespace, results: Path) -> int:
+    """The searches that ``results`` lacks, then the table (and, in full, the docs' copy and
+    the gains figure)."""
     sizes, steps, n_seeds, budget, popsize = (25, 100), 1000, 20, DDPG_BUDGET, 50
     if args.quick:
-        results = Path(tempfile.mkdtemp(prefix="flocking-results-"))
         sizes, steps, n_seeds, budget, popsize = (25,), 60, 2, 2, None
     results.mkdir(parents=True, exist_ok=True)
     cache = results / "baselines.json"

@@ -49,7 +49,7 @@ from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation
                            check_imitation_env)
 from .validation import choice as _choice
 from .validation import finite as _finite
-from .validation import integer
+from .validation import boolean, integer
 from .wrappers import ActionMeanReward
 
 
@@ -320,8 +320,7 @@ def paper_ddpg(
     if seed is not None:
         seed = integer("seed", seed, 0)
     for name, flag in (("imitation", imitation), ("fold_repair", fold_repair)):
-        if flag is not None and not isinstance(flag, bool):
-            raise TypeError(f"{name} must be True, False or None, got {flag!r}")
+        boolean(name, flag, none=True)
     own = with_recipe(_env_config(env, env_kwargs), dict(
         imitation=imitation, fold_repair=fold_repair, imitation_law=imitation_law,
         action_weight=action_weight, max_grad_norm=max_grad_norm, n_envs=n_envs,

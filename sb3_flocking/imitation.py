@@ -39,7 +39,7 @@ from torch import nn
 from .envs.actions import ACTION_HIGH, law_weights, sigmoid_gains
 from .physics import LOCAL_FEATURES, local_features
 from .settings import TRAIN
-from .validation import finite, integer
+from .validation import boolean, finite, integer
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,7 @@ class Imitation:
         object.__setattr__(self, "links", tuple((int(i), int(j)) for i, j in links))
         object.__setattr__(self, "weight", finite("imitation_weight", self.weight,
                                                   non_negative=True))
-        if not isinstance(self.shared, bool):
-            raise TypeError(f"imitation shared must be true or false, got {self.shared!r}")
+        boolean("imitation shared", self.shared)
 
     def targets(self, observations: np.ndarray) -> np.ndarray:
         """(B, 3n) the law's actions, robot-major, in the normalised action space [-1, 1],

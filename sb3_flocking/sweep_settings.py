@@ -112,7 +112,7 @@ class SweepSettings:
         for name in ("tune_noise", "tune_lr"):
             try:
                 object.__setattr__(self, name, boolean(name, getattr(self, name)))
-            except ValueError as e:
+            except TypeError as e:
                 raise SweepError(str(e)) from None
         for f in fields(self):
             low = f.metadata.get("low")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import fields
-from typing import Any
+from typing import Any, Literal, overload
 
 
 def finite(
@@ -44,11 +44,22 @@ def integer(name: str, value: Any, low: int | None = None) -> int:
     return int(value)
 
 
-def boolean(name: str, value: Any) -> bool:
-    """``value`` if it is a bool, else ``ValueError`` naming ``name``: ``"no"`` would
-    otherwise be read as true."""
+@overload
+def boolean(name: str, value: Any, *, none: Literal[False] = False) -> bool: ...
+
+
+@overload
+def boolean(name: str, value: Any, *, none: bool) -> bool | None: ...
+
+
+def boolean(name: str, value: Any, *, none: bool = False) -> bool | None:
+    """``value`` if it is a bool (or None, where ``none`` allows it), else ``TypeError``
+    naming ``name``: ``"no"`` would otherwise be read as true."""
+    if none and value is None:
+        return None
     if not isinstance(value, bool):
-        raise ValueError(f"{name} must be true or false, got {value!r}")
+        allowed = "True, False or None" if none else "true or false"
+        raise TypeError(f"{name} must be {allowed}, got {value!r}")
     return value
 
 

@@ -27,13 +27,13 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("learning_rate text", lambda: TrainConfig(learning_rate="1e-3"), TypeError,
      "learning_rate must be a real number, got '1e-3'"),
     # A truth value must be one: "no" is true to bool().
-    ("track_shape text", lambda: gym.make("AESFlock-v1", track_shape="no"), ValueError,
+    ("track_shape text", lambda: gym.make("AESFlock-v1", track_shape="no"), TypeError,
      "track_shape must be true or false, got 'no'"),
     ("tune_noise text", lambda: SweepSettings(tune_noise="no"), SweepError,
      "tune_noise must be true or false, got 'no'"),
     ("tune_lr int", lambda: SweepSettings(tune_lr=1), SweepError,
      "tune_lr must be true or false, got 1"),
-    ("imitation text", lambda: TrainConfig.for_env("AESFlock-v1", imitation="yes"), ValueError,
+    ("imitation text", lambda: TrainConfig.for_env("AESFlock-v1", imitation="yes"), TypeError,
      "imitation must be true or false, got 'yes'"),
     # The vec env.
     ("make unknown", lambda: AESFlockVecEnv.make("AESFlock-v1", 2, bogus=1), TypeError,
@@ -88,7 +88,7 @@ def test_the_sb3_parts_check_their_arguments(tmp_path: Path) -> None:
     for every in (0, -3):
         with pytest.raises(ValueError, match="every must be an int >= 1"):
             SelectBest(every=every, episodes=4, run_dir=tmp_path)
-    with pytest.raises(ValueError, match="judge_start must be true or false"):
+    with pytest.raises(TypeError, match="judge_start must be true or false"):
         SelectBest(every=10, episodes=4, run_dir=tmp_path, judge_start="no")
     with pytest.raises(TypeError, match="env_kwargs must be a dict .* got list"):
         paper_ddpg("AESFlock-v1", env_kwargs=["n_robots", 100])

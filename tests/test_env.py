@@ -115,6 +115,7 @@ def test_reset_options_set_the_state():
         (dict(n_robots=24, grid_shape=(5, 5)), "rows \\* cols == n_robots=24"),
         (dict(dt=0.0), "dt must be > 0"),
         (dict(dt=float("nan")), "dt must be a finite number"),
+        (dict(dt=2.2250738585e-313), "dt must be >= 1e-06"),
         (dict(spacing=-0.2), "spacing must be > 0"),
         (dict(spacing=float("inf")), "spacing must be a finite number"),
         (dict(spacing=4.49e307), "spacing must be <= 1e\\+06"),

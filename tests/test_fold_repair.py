@@ -143,7 +143,7 @@ def test_bad_fold_repair_settings_name_the_parameter() -> None:
         TrainConfig.for_env("AESFlock-v1", fold_repair=True)
     with pytest.raises(ValueError, match="fold_repair needs .* got .*observation='order'"):
         paper_ddpg(replace(CONFIG, observation="order"), fold_repair=True, **TINY)
-    with pytest.raises(ValueError, match="fold_repair must be true or false, got 'yes'"):
+    with pytest.raises(TypeError, match="fold_repair must be true or false, got 'yes'"):
         TrainConfig.for_env(ENV, fold_repair="yes")
     with pytest.raises(TypeError, match="fold_repair must be True, False or None, got 1"):
         paper_ddpg(ENV, fold_repair=1, **TINY)

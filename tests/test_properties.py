@@ -42,6 +42,7 @@ constructor_kwargs = st.fixed_dictionaries(
 @given(kwargs=constructor_kwargs)
 @example(kwargs={"spacing": 4.49e307})  # once gave a NaN strain at reset: now refused
 @example(kwargs={"spacing": 1.1125369292536007e-308})  # its rest area underflowed: refused
+@example(kwargs={"dt": 2.2250738585e-313})  # the hold in steps was infinite: now refused
 def test_constructor_builds_or_names_the_bad_argument(kwargs):
     try:
         env = AESFlockEnv(**kwargs)

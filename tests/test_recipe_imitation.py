@@ -89,7 +89,7 @@ def test_a_law_given_is_imitated_and_imitation_off_refuses_one(tmp_path: Path) -
         paper_ddpg("AESFlockIndividual-v1", imitation=False, imitation_law=str(law), **TINY)
     with pytest.raises(ValueError, match="^imitation needs observation='relative'"):
         TrainConfig.for_env("AESFlock-v1", observation="order", imitation=True)
-    with pytest.raises(ValueError, match="imitation must be true or false, got 'yes'"):
+    with pytest.raises(TypeError, match="imitation must be true or false, got 'yes'"):
         TrainConfig.for_env("AESFlockIndividual-v1", imitation="yes")
     with pytest.raises(TypeError, match="imitation must be True, False or None, got 1"):
         paper_ddpg("AESFlockIndividual-v1", imitation=1, **TINY)

@@ -39,6 +39,9 @@ MAX_SCALE = 1e6
 #: Least lattice spacing and sensing radius: far below any physics, well above float64's
 #: underflow (a spacing of 1e-308 squared is 0, and a sheet's rest area with it).
 MIN_LENGTH = 1e-6
+#: Least time step dt: far below any physics, and large enough that a hold of up to
+#: MAX_SCALE time units is a whole number of steps (a dt of 1e-313 made it infinite).
+MIN_DT = 1e-6
 # Defaults of the constants the paper does not give, chosen by the parameter study in
 # docs/physics.md (examples/parameter_study.py): at the middle of the action box a 25-robot
 # swarm flocks within an episode on most seeds, while at N=100 it depends on the gains.
@@ -140,7 +143,7 @@ class FlockConfig:
         )
         for name in ("position_noise", "d_r", "d_theta", "v0"):
             set_(name, _finite(name, getattr(self, name), non_negative=True, at_most=MAX_SCALE))
-        set_("dt", _finite("dt", self.dt, positive=True, at_most=MAX_SCALE))
+        set_("dt", _finite("dt", self.dt, positive=True, at_most=MAX_SCALE, at_least=MIN_DT))
         _choice("integrator", self.integrator, INTEGRATORS)
         _choice("criterion", self.criterion, CRITERIA)
         _choice("spring_gain", self.spring_gain, SPRING_GAINS)
