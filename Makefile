@@ -12,7 +12,8 @@ TORCH_CPU_INDEX ?= https://download.pytorch.org/whl/cpu
 
 .PHONY: venv demo test bench docs clean
 
-$(STAMP): setup.cfg pyproject.toml Makefile
+# version.py too: the installed metadata (pip show, importlib.metadata) holds the version.
+$(STAMP): setup.cfg pyproject.toml Makefile sb3_flocking/version.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet '$(TORCH)' 2>/dev/null \

@@ -85,8 +85,9 @@ def make_flock_env(
         instance. An instance is wrapped in ``TimeLimit`` (if it has none), ``ActionMeanReward``
         (if it has none) and ``Monitor`` (if it has none); a VecEnv in ``VecActionMeanReward``
         and ``VecMonitor`` (each if it has none, in its sub-envs or around it). An env or
-        VecEnv that has a monitor but no action term inside it is refused: the monitor's
-        returns would leave the term out.
+        VecEnv that has a monitor but no action term inside it is refused where ``w_a`` is not
+        0 (the monitor's returns would leave the term out); with ``w_a = 0`` (every v1 id's
+        recipe) it is taken as it is, so SB3's ``make_vec_env`` works.
     :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
         must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
@@ -143,13 +144,14 @@ def make_flock_env(
                 "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
                 "miss the action term; wrap it as VecMonitor(VecActionMeanReward(venv, w_a))"
             )
-        if has_monitor and not has_term:
+        if has_monitor and not has_term and action_weight != 0:
             raise ValueError(
-                "the VecEnv is wrapped in VecMonitor (or its envs in Monitor) without the "
-                "action term inside: its logged returns would miss w_a * mean(a_norm); pass "
-                "it without the monitor, or as VecMonitor(VecActionMeanReward(venv, w_a))"
+                f"the VecEnv is wrapped in VecMonitor (or its envs in Monitor) without the "
+                f"action term inside: with action_weight={action_weight!r} its logged returns "
+                "would miss w_a * mean(a_norm); pass it without the monitor, or as VecMonitor("
+                "sb3_flocking.vec_wrappers.VecActionMeanReward(venv, w_a))"
             )
-        if not has_term:
+        if not has_term and not has_monitor:  # with w_a = 0 a monitor's returns are whole
             env = VecActionMeanReward(env, action_weight)
         if not has_monitor:
             env = VecMonitor(env)
@@ -158,14 +160,17 @@ def make_flock_env(
         raise ValueError("n_envs > 1 needs an env ID or a FlockConfig, not an env instance")
     if not isinstance(env, gym.Env) or not isinstance(getattr(env.unwrapped, "config", None), FlockConfig):
         raise ValueError(f"env must be a flocking env ID, FlockConfig or env instance, got {env!r}")
-    if _has_wrapper(env, Monitor) and not _has_wrapper(env, ActionMeanReward):
+    monitored, has_term = _has_wrapper(env, Monitor), _has_wrapper(env, ActionMeanReward)
+    if monitored and not has_term and action_weight != 0:
         raise ValueError(
-            "the env is wrapped in Monitor without ActionMeanReward inside it: pass it unwrapped"
+            f"the env is wrapped in Monitor without ActionMeanReward inside it: with "
+            f"action_weight={action_weight!r} its logged returns would miss w_a * mean(a_norm); "
+            "pass it unwrapped, or as Monitor(sb3_flocking.ActionMeanReward(env, w_a))"
         )
     if _find_time_limit(env) is None:
         env = gym.wrappers.TimeLimit(
             env, max_episode_steps or default_episode_steps(env.unwrapped.config))
-    if not _has_wrapper(env, ActionMeanReward):
+    if not has_term and not monitored:  # with w_a = 0 a monitor's returns are whole
         env = ActionMeanReward(env, action_weight)
     if not _has_wrapper(env, Monitor):
         env = Monitor(env)

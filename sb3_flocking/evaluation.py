@@ -32,7 +32,7 @@ from .envs.episodes import (
     wilson_interval,
 )
 from .envs.vec_env import AESFlockVecEnv
-from .modelspec import FlockModelSpec
+from .modelspec import FlockModelSpec, warn_if_guessed
 from .settings import EVAL
 from .validation import finite, integer
 from .vec_wrappers import VecActionMeanReward
@@ -239,7 +239,9 @@ def evaluate_model(
 ) -> Evaluation:
     """Evaluate ``model`` (deterministic actions) and the constant-gain baseline on unseen seeds.
 
-    :param model: a flocking model (its env comes from :class:`FlockModelSpec`).
+    :param model: a flocking model (its env comes from :class:`FlockModelSpec`; for a model
+        made with plain SB3, v0's default env of its N and mode, with a
+        :class:`~sb3_flocking.modelspec.GuessedEnvWarning`).
     :param episodes: number of episodes (one per seed).
     :param seed: first seed (default :data:`EVAL_SEED_BASE`); must not overlap training's.
     :param episode_steps: episode length (default: the one the model trained with).
@@ -249,6 +251,7 @@ def evaluate_model(
     :param frame_steps: keep instead the frames after these many steps (:func:`run_episodes`).
     """
     spec = FlockModelSpec.from_model(model)
+    warn_if_guessed(spec)
     steps = spec.max_episode_steps if episode_steps is None else episode_steps
     steps = integer("episode_steps", steps, 1)
     seeds = evaluation_seeds(spec, episodes, seed)

@@ -64,7 +64,9 @@ def advance(
     on robot i is ``robot_k[i] * sum_l link_k[l] * (spring l's pull on i)``. Returns new
     positions, headings, the forces and link lengths at the new positions."""
     kernel = _compiled()
-    assert kernel is not None, "numba is not available: use integrators.advance"
+    if kernel is None:  # integrators.advance(compiled=True) without numba
+        raise RuntimeError("numba is not available: use integrators.advance with compiled=None "
+                           "or False (numpy)")
     forces = np.empty_like(z)
     lengths = np.empty(len(first))
     z, theta = z.copy(), theta.copy()

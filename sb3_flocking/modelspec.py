@@ -96,6 +96,17 @@ class FlockModelSpec:
     train_seeds: tuple[int, ...] = ()
     inferred: bool = False
 
+    def guess_note(self, name: str) -> str | None:
+        """What a reader of model ``name`` should know when this spec was guessed
+        (``inferred``): the env is then v0's default of the model's N and mode, which may not
+        be the one it trained on; None otherwise."""
+        if not self.inferred:
+            return None
+        return (f"{name} carries no env configuration; assuming the defaults for "
+                f"N={self.config.n_robots} {self.config.action_mode} and "
+                f"w_a={self.action_weight} (the paper's v0 env): a model made with plain SB3 "
+                "on another env should be stepped in that env")
+
     @property
     def env_id(self) -> str | None:
         """The registered env id whose env this is (its arguments and no others), else None.
@@ -217,10 +228,28 @@ def env_for(model: BaseAlgorithm | str | os.PathLike[str], action_term: bool = T
     :param kwargs: more env arguments, such as ``render_mode="rgb_array"``.
     :raises ModelFileError: if the path is not a flocking model file.
     :raises ValueError: if the model is not a flocking model.
+
+    A model that carries no env configuration (made with plain SB3) gets v0's default env of
+    its N and mode, with a :class:`GuessedEnvWarning`.
     """
+    name = str(model) if isinstance(model, (str, os.PathLike)) else "the model"
     if isinstance(model, (str, os.PathLike)):
         model = load_flock_model(model)
-    return make_env(FlockModelSpec.from_model(model), action_term=action_term, **kwargs)
+    spec = FlockModelSpec.from_model(model)
+    warn_if_guessed(spec, name)
+    return make_env(spec, action_term=action_term, **kwargs)
+
+
+class GuessedEnvWarning(UserWarning):
+    """A model carried no env configuration (made with plain SB3), and its env was guessed
+    from its spaces: :meth:`FlockModelSpec.guess_note`."""
+
+
+def warn_if_guessed(spec: FlockModelSpec, name: str = "the model") -> None:
+    """Warn (:class:`GuessedEnvWarning`) where ``spec`` was guessed from the model's spaces."""
+    note = spec.guess_note(name)
+    if note is not None:
+        warnings.warn(note, GuessedEnvWarning, stacklevel=3)
 
 
 def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -> FlockModelSpec:

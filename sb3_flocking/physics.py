@@ -314,8 +314,9 @@ def alignment(
 
 def polarisation(n: np.ndarray, n_swarms: int = 1) -> np.ndarray:
     """phi per swarm: |mean_i n_i| of the heading vectors n = exp(i theta); 1 when all
-    headings agree, 0 for opposite pairs."""
-    return np.abs(per_swarm_mean(n, n_swarms))
+    headings agree, 0 for opposite pairs. At most 1: the mean of unit vectors that agree
+    can round to 1 + 2e-16, outside the order observation's Box(0, 1)."""
+    return np.minimum(np.abs(per_swarm_mean(n, n_swarms)), 1.0)
 
 
 def mean_strain(lengths: np.ndarray, topology: Topology) -> np.ndarray:

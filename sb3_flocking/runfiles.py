@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from ._deprecation import retire
@@ -28,18 +29,44 @@ from .atomic import atomic_file, fsync_dir
 
 
 def atomic_save_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path:
-    """``model.save`` to a temporary file beside ``path``, then ``os.replace`` it into place."""
+    """``model.save`` to a temporary file beside ``path``, then ``os.replace`` it into place.
+
+    The file keeps one process of a vectorised action noise (:func:`file_noise`), so that
+    the model trains further with any number of envs; a checkpoint keeps them all."""
     path = Path(path)
     with atomic_file(path) as f:
-        model.save(f)
+        _with_file_noise(model).save(f)
     return path
+
+
+def file_noise(noise: ActionNoise | None) -> ActionNoise | None:
+    """The action noise a model file keeps: of a ``VectorizedActionNoise`` its first process,
+    reset. SB3's ``learn`` vectorises it again for the envs the model is loaded with; the
+    vectorised noise of 4 swarms broke a model loaded with one env (a reshape error in the
+    replay buffer). ``learn`` resets the noise anyway, so nothing of the run is lost."""
+    if isinstance(noise, VectorizedActionNoise):
+        one = copy.deepcopy(noise.noises[0])
+        one.reset()
+        return one
+    return noise
+
+
+def _with_file_noise(model: BaseAlgorithm) -> BaseAlgorithm:
+    """``model``, or a shallow copy of it (the same networks) whose noise is :func:`file_noise`'s:
+    the caller's model is left as it was."""
+    noise = getattr(model, "action_noise", None)
+    if not isinstance(noise, VectorizedActionNoise):
+        return model
+    shallow = copy.copy(model)
+    shallow.action_noise = file_noise(noise)  # type: ignore[attr-defined]
+    return shallow
 
 
 #: What :func:`save_small_model` leaves out of the model's data: the state of the training
 #: loop, which only continuing the training in the same process would use.
 SMALL_MODEL_EXCLUDES: tuple[str, ...] = (
     "_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer",
-    "ep_success_buffer", "action_noise",
+    "ep_success_buffer",
 )
 
 
@@ -54,8 +81,9 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
     * the optimisers' state (SGD's momentum: one more copy of the actor and the critic);
     * the target networks' own weights: the file stores the actor and critic once, and the
       targets load as copies of them (as SB3 initialises them);
-    * the training loop's last observation, episode statistics and action noise
-      (:data:`SMALL_MODEL_EXCLUDES`).
+    * the training loop's last observation and episode statistics
+      (:data:`SMALL_MODEL_EXCLUDES`); of the action noise it keeps one process
+      (:func:`file_noise`), so that ``DDPG.load(path, env).learn()`` explores as the run did.
 
     At N = 100, individual mode, that is 4.7 MB instead of 14 MB. Training such a model
     further starts from zero momentum and from targets equal to the networks, so it does not
@@ -77,6 +105,8 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
     # model (the same networks) gives these, and the caller's model is left as it was.
     small = copy.copy(model)
     small.get_parameters = lambda: params  # type: ignore[method-assign]
+    if hasattr(model, "action_noise"):
+        small.action_noise = file_noise(model.action_noise)  # type: ignore[attr-defined]
     with atomic_file(path) as f:
         small.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
     return path

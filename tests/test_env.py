@@ -308,3 +308,23 @@ def test_human_render_without_a_display_warns() -> None:
     assert np.array_equal(env._window[1].get_array(), env._renderer.draw(
         env.positions, env.headings, env.links, env._swarm.caption(0)))
     env.close()
+
+
+def test_stepping_before_reset_is_a_clear_error() -> None:
+    """gym.make's OrderEnforcing says it for a made env; the raw env and the VecEnv say it
+    themselves, with an exception that `python -O` keeps (it was an assert)."""
+    from sb3_flocking import MID_GAINS, AESFlockVecEnv
+
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        AESFlockEnv().step(np.array(MID_GAINS, np.float32))
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        AESFlockVecEnv(2).step(np.tile(np.array(MID_GAINS, np.float32), (2, 1)))
+
+
+@pytest.mark.parametrize("heading", [0.3, 1.0, math.pi / 4])
+def test_polarisation_of_agreeing_headings_is_one_not_more(heading: float) -> None:
+    """The mean of 100 equal unit vectors at these headings rounds to 1.0000000000000002;
+    info's phi stays in [0, 1], as environment.md says."""
+    env = gym.make("AESFlock100-v1", observation="order")
+    obs, info = env.reset(seed=0, options={"headings": np.full(100, heading)})
+    assert info["polarisation"] == 1.0 and env.observation_space.contains(obs)

@@ -300,6 +300,32 @@ def test_spec_is_inferred_for_a_plain_sb3_model(tmp_path: Path) -> None:
     assert load_flock_model(tmp_path / "plain.zip").policy_class is FlockPolicy
 
 
+def test_a_guessed_env_is_said(tmp_path: Path, capsys) -> None:
+    """A model made with plain SB3 carries no env: env_for and evaluate_model warn that they
+    take v0's default env of its N and mode; the command line says it once, as a note."""
+    import warnings
+
+    from sb3_flocking import env_for
+    from sb3_flocking.cli import main
+    from sb3_flocking.modelspec import GuessedEnvWarning
+
+    model = DDPG("MlpPolicy", gym.make("AESFlock-v1"), buffer_size=10, seed=4)
+    model.save(tmp_path / "plain.zip")
+    with pytest.warns(GuessedEnvWarning, match=r"plain.zip carries no env configuration; "
+                      r"assuming the defaults for N=25 collective .* \(the paper's v0 env\)"):
+        env = env_for(tmp_path / "plain.zip")
+    assert env.unwrapped.config.integrator == "euler"  # v0's, not the v1 it trained on
+    with pytest.warns(GuessedEnvWarning, match="the model carries no env configuration"):
+        evaluate_model(model, episodes=1, episode_steps=5, baseline=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GuessedEnvWarning)
+        assert main(["evaluate", str(tmp_path / "plain.zip"), "--episodes", "1",
+                     "--episode-steps", "5", "--no-baseline"]) == 0
+        env_for(paper_ddpg("AESFlock-v1", imitation=False, buffer_size=10))  # it has its env
+    notes = [line for line in capsys.readouterr().err.splitlines() if "carries no env" in line]
+    assert len(notes) == 1 and notes[0].startswith(f"note: {tmp_path / 'plain.zip'} carries")
+
+
 def test_checkpoints_are_complete_and_pruned(tmp_path: Path) -> None:
     model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, **TINY)
     model.learn(40)
@@ -363,8 +389,12 @@ def test_make_flock_env_wraps_an_instance_once() -> None:
     assert gym.wrappers.TimeLimit in chain
     assert spec.action_weight == 3.0 and spec.config.n_robots == 100
     assert spec.max_episode_steps == 1000
-    with pytest.raises(ValueError, match="Monitor without ActionMeanReward"):
+    with pytest.raises(ValueError, match="Monitor without ActionMeanReward .* action_weight=1.0"):
         make_flock_env(Monitor(AESFlockEnv()))
+    # With w_a = 0 the monitor's returns miss nothing: taken as it is.
+    monitored = Monitor(gym.wrappers.TimeLimit(AESFlockEnv(), 100))
+    env, spec = make_flock_env(monitored, action_weight=0.0)
+    assert env is monitored and spec.action_weight == 0.0 and spec.max_episode_steps == 100
 
 
 @pytest.mark.parametrize("n_envs", [1, 2])
@@ -450,6 +480,22 @@ def test_make_flock_env_puts_the_action_term_inside_a_given_vec_monitor() -> Non
     dummy = DummyVecEnv([lambda: Monitor(ActionMeanReward(AESFlockEnv(), 2.5))])
     env, spec = make_flock_env(dummy)
     assert env is dummy and spec.action_weight == 2.5
+
+
+
+def test_sb3_make_vec_env_trains_with_the_v1_recipe() -> None:
+    """SB3's make_vec_env puts a Monitor in every sub-env; v1's recipe has w_a = 0, so the
+    monitor's returns are whole and paper_ddpg takes the VecEnv as it is."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_flocking import paper_ddpg
+
+    venv = make_vec_env("AESFlock-v1", n_envs=2)
+    model = paper_ddpg(venv, imitation=False, buffer_size=100, learning_starts=10)
+    assert model.get_env() is venv and model.n_envs == 2
+    model.learn(20)
+    with pytest.raises(ValueError, match="action_weight=1.0 its logged returns would miss"):
+        paper_ddpg(make_vec_env("AESFlock-v0", n_envs=2), buffer_size=100)
 
 
 def test_spec_finds_the_action_weight_in_a_subproc_vec_env() -> None:
@@ -661,6 +707,34 @@ def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None
                      "--episode-steps", "30"]) == 0
         tables.append(capsys.readouterr().out)
     assert tables[0] == tables[1]
+
+
+def test_a_saved_model_trains_on_with_any_number_of_envs(tmp_path: Path) -> None:
+    """The v1 recipe explores four swarms, each with its own noise process; a model file
+    keeps one (file_noise), which SB3's learn vectorises again for the env it is loaded
+    with. The vectorised noise of 4 broke a model loaded with one env, and the small model
+    (best_model.zip) kept no noise, so it trained on without exploring."""
+    from stable_baselines3.common.noise import VectorizedActionNoise
+
+    from sb3_flocking import AESFlockVecEnv
+    from sb3_flocking.noise import SwarmActionNoise
+    from sb3_flocking.runfiles import atomic_save_model, save_small_model
+
+    model = paper_ddpg("AESFlock-v1", imitation=False, buffer_size=200, learning_starts=10)
+    model.learn(12)
+    assert isinstance(model.action_noise, VectorizedActionNoise) and model.n_envs == 4
+    before = repr(model.action_noise)
+    atomic_save_model(model, tmp_path / "model.zip")
+    save_small_model(model, tmp_path / "best_model.zip")
+    assert repr(model.action_noise) == before  # the caller's model is left as it was
+    for name in ("model.zip", "best_model.zip"):
+        for env in (gym.make("AESFlock-v1"), AESFlockVecEnv.make("AESFlock-v1", 2)):
+            loaded = DDPG.load(tmp_path / name, env=env)
+            assert type(loaded.action_noise) is SwarmActionNoise, name
+            loaded.learn(15)  # one env, or two: SB3 vectorises the one process
+            n = loaded.get_env().num_envs
+            noise = loaded.action_noise
+            assert (noise() if n == 1 else np.stack(noise())).shape == ((3,) if n == 1 else (n, 3))
 
 
 def test_a_device_the_machine_lacks_is_refused() -> None:

@@ -14,6 +14,9 @@ import shlex
 import signal
 import sys
 import time
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -262,7 +265,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         strip_frames,
         versus_baseline,
     )
-    from ..modelspec import FlockModelSpec, check_model_matches, load_flock_model
+    from ..modelspec import (
+        FlockModelSpec,
+        GuessedEnvWarning,
+        check_model_matches,
+        load_flock_model,
+    )
 
     torch.set_num_threads(1)
     if args.gif is not None:
@@ -280,12 +288,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise CLIError(f"--strip-times: each time must be >= 0, got {min(args.strip_times):g}")
     model = load_flock_model(args.model, device=args.device)
     spec = FlockModelSpec.from_model(model)
-    if spec.inferred:
-        print(
-            f"note: {args.model} carries no env configuration; assuming the defaults for "
-            f"N={spec.config.n_robots} {spec.config.action_mode} and w_a={spec.action_weight}",
-            file=sys.stderr,
-        )
+    note = spec.guess_note(str(args.model))
+    if note is not None:  # said here once, not again as evaluate_model's warning
+        print(f"note: {note}", file=sys.stderr)
     check_model_matches(spec, n_robots=args.robots, action_mode=args.mode,
                         model_name=str(args.model))
     render = args.gif is not None or args.strip is not None
@@ -298,10 +303,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     picks = (strip_frames(length, dt, args.strip_times) if args.strip is not None
              else [])
     wanted = sorted(set(gif_steps) | set(picks))
-    ev = evaluate_model(
-        model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
-        baseline=not args.no_baseline, frames=frames, frame_steps=wanted,
-    )
+    with _noted(GuessedEnvWarning):
+        ev = evaluate_model(
+            model, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
+            baseline=not args.no_baseline, frames=frames, frame_steps=wanted,
+        )
     if args.json:
         print(json.dumps({"model": str(args.model), **ev.to_dict()}, indent=2))
     else:
@@ -313,8 +319,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         # and the episode run again for them (the same seed, the same steps).
         picks = strip_frames(ran - 1, dt, args.strip_times)
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
-        evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
-                       baseline=False, frames=frames, frame_steps=wanted)
+        with _noted(GuessedEnvWarning):
+            evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
+                           baseline=False, frames=frames, frame_steps=wanted)
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
     if args.strip is not None:
         end = max(by_step)  # the strip's last frame: the end, or the step before a divergence
@@ -332,6 +339,14 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"strip: {args.strip} (seed {ev.seeds[0]}, t = "
               f"{', '.join(f'{t * dt:g}' for t in picks)})", file=sys.stderr)
     return 0
+
+
+@contextmanager
+def _noted(category: type[Warning]) -> Iterator[None]:
+    """Warnings of ``category`` left out: the command has said it as a note."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category)
+        yield
 
 
 def _report(ev: Any, format_table: Any, versus_baseline: Any) -> str:

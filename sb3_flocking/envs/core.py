@@ -231,7 +231,8 @@ class SwarmBatch:
     def step(self, gains: Gains, rngs: list[np.random.Generator]) -> StepMetrics:
         """Advance every swarm one decision interval (``config.substeps`` physics steps) with
         per-robot gains."""
-        assert self.topology is not None, "reset every swarm before stepping"
+        if self.topology is None:  # a raw env has no OrderEnforcing wrapper to say it
+            raise RuntimeError("step() called before reset(): reset the env first")
         if self._fused:
             return self._fused_step(gains, rngs)
         n = self.n
