@@ -13,6 +13,8 @@ import os
 import random
 import shutil
 import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -192,8 +194,10 @@ def resume_state(model: BaseAlgorithm, episodes_in_progress: Any = None) -> dict
     the generators of numpy, torch, Python and the model's action space, which draw the
     minibatches, the exploration noise, the random actions of the first steps and TD3's
     target noise; ``episodes_in_progress`` is :class:`~sb3_flocking.FlockMetricsCallback`'s
-    running sums, so that ``episodes.csv`` continues as if uninterrupted.
+    running sums, so that ``episodes.csv`` continues as if uninterrupted; ``pending_log``
+    the values SB3's logger holds for its next ``progress.csv`` row.
     """
+    logger = getattr(model, "_logger", None)  # SB3's model.logger raises where none is set
     return {
         "env": _vec_env_state(model.get_env()),
         "numpy": np.random.get_state(),
@@ -201,7 +205,19 @@ def resume_state(model: BaseAlgorithm, episodes_in_progress: Any = None) -> dict
         "random": random.getstate(),
         "action_space": model.action_space.np_random.bit_generator.state,
         "episodes_in_progress": episodes_in_progress,
+        # Values SB3's logger holds for its next row (a judgement's select/ among them),
+        # which a resumed run's logger must write in that row as the run's would have.
+        "pending_log": None if logger is None else {
+            "values": dict(logger.name_to_value), "counts": dict(logger.name_to_count),
+            "excluded": dict(logger.name_to_excluded)},
     }
+
+
+def restore_pending_log(logger: Any, pending: dict[str, Any]) -> None:
+    """Put :func:`resume_state`'s ``pending_log`` back into a resumed run's SB3 logger."""
+    logger.name_to_value.update(pending["values"])
+    logger.name_to_count.update(pending["counts"])
+    logger.name_to_excluded.update(pending["excluded"])
 
 
 def _vec_env_state(venv: VecEnv) -> dict[str, Any]:
@@ -227,6 +243,51 @@ def _vec_env_from_state(state: dict[str, Any]) -> VecEnv:
     return v
 
 
+#: The prefix of a checkpoint being written (:func:`write_checkpoint`).
+PARTIAL_PREFIX = ".tmp-"
+
+
+class RunLockedError(OSError):
+    """Another process holds the run folder's lock."""
+
+
+@contextmanager
+def run_lock(run_dir: Path) -> Iterator[None]:
+    """Hold ``run_dir``'s lock (an exclusive ``flock`` on the folder itself, so that no file is
+    left in it) while training into it: a second ``train`` into the folder, or a ``--resume``
+    of a run still going, is refused instead of mixing two runs' files. The system drops the
+    lock when the process ends, however it ends.
+
+    :raises RunLockedError: naming the folder.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    fd = os.open(run_dir, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise RunLockedError(f"{run_dir} is being trained into by another process; wait "
+                                 "for that run to end, or train into another folder") from None
+        yield
+    finally:
+        os.close(fd)  # drops the lock
+
+
+def clear_partial_checkpoints(run_dir: Path) -> list[Path]:
+    """Remove the checkpoints that a kill left half written (``checkpoints/.tmp-*``, as big as
+    the replay buffer, and never a checkpoint to resume from): called with the run's lock
+    held, when no write of this run can be going on. Returns what was removed."""
+    root = Path(run_dir) / CHECKPOINT_DIR
+    gone = sorted(root.glob(f"{PARTIAL_PREFIX}*")) if root.is_dir() else []
+    for p in gone:
+        shutil.rmtree(p, ignore_errors=True)
+    return gone
+
+
 def write_checkpoint(
     model: BaseAlgorithm, run_dir: Path, keep: int = KEEP_CHECKPOINTS,
     state: dict[str, Any] | None = None,
@@ -250,7 +311,7 @@ def write_checkpoint(
     aside = root / f"{final.name}{REPLACED_SUFFIX}"
     # The usual mode, 0777 less the umask, as every other folder of the run (tempfile.mkdtemp
     # would make it 0700, unreadable to the other users of a shared machine).
-    tmp = root / f".tmp-{secrets.token_hex(6)}"
+    tmp = root / f"{PARTIAL_PREFIX}{secrets.token_hex(6)}"
     tmp.mkdir()
     try:
         model.save(tmp / MODEL_FILE)

@@ -87,6 +87,13 @@ class SelectBest(BaseCallback):
         judged = read_best_cost(self.csv_path)
         truncate_csv_after(self.csv_path, t, SELECTION_FIELDS)
         self.best_cost = read_best_cost(self.csv_path)
+        judge_now = self.judge_start and t == 0
+        if judge_now and self.best_cost < math.inf:  # a run from step 0 that judged step 0
+            if judged == self.best_cost and self.best_path.is_file():
+                judge_now = False  # best_model.zip is that judgement's policy: it stands
+            else:  # made again, not written twice
+                truncate_csv_after(self.csv_path, -1, SELECTION_FIELDS)
+                self.best_cost = math.inf
         if judged < self.best_cost and self.best_path.is_file():
             # best_model.zip is a dropped judgement's policy, which no row names any more:
             # kept aside, so that best_model.zip is only ever the best of selection.csv.
@@ -96,14 +103,14 @@ class SelectBest(BaseCallback):
                 n += 1
                 aside = self.best_path.with_name(BEST_MODEL_ASIDE_FILE.replace(".zip", f"-{n}.zip"))
             os.replace(self.best_path, aside)
-            msg = (f"note: {self.best_path} was judged after the checkpoint that this run "
-                   f"resumes from; it is now {aside}")
+            msg = (f"note: {self.best_path} was judged after step {t}, where this run "
+                   f"continues; it is now {aside}")
             if self.log is not None:
                 self.log(msg)
             else:
                 warnings.warn(msg, stacklevel=2)
         self._next = (t // self.every + 1) * self.every
-        if self.judge_start and t == 0:
+        if judge_now:
             self.judge()
 
     def _on_step(self) -> bool:

@@ -53,10 +53,14 @@ from .runfiles import (
     RUN_FILES,
     TENSORBOARD_DIR,
     _vec_env_from_state,
+    RunLockedError,
     atomic_save_model,
+    clear_partial_checkpoints,
     list_checkpoints,
     load_replay_buffer,
+    restore_pending_log,
     resume_state,
+    run_lock,
     write_checkpoint,
 )
 from .envs.registry import V1_IDS, default_episode_steps, registered_id
@@ -136,23 +140,45 @@ class _CheckpointEvery(BaseCallback):
 
 
 class _StopOnSignal(BaseCallback):
-    """Once SIGINT or SIGTERM has arrived: a checkpoint at the next rollout start, then stop."""
+    """Once SIGINT or SIGTERM has arrived: a checkpoint at the next rollout start, then stop.
+
+    A second signal stops at once, but not in the middle of a checkpoint's write, which it
+    would throw away: there it waits for the checkpoint to be in place (:meth:`guarded`).
+    """
 
     def __init__(self, save: Callable[[], Path]) -> None:
         super().__init__()
         self.save = save
         self.signum: int | None = None
         self.stopped_at: int | None = None  # the step of the checkpoint that the stop wrote
+        self._writing = False
+        self._forced = False  # a second signal came during a write
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
-        if self.signum is not None:  # a second signal: stop now
+        if self.signum is None:
+            self.signum = signum
+        elif self._writing:
+            self._forced = True
+        else:  # a second signal: stop now
             raise KeyboardInterrupt
-        self.signum = signum
+
+    def guarded(self, save: Callable[[], Path]) -> Callable[[], Path]:
+        """``save``, during which a second signal waits for the checkpoint to be written."""
+        def write() -> Path:
+            self._writing = True
+            try:
+                path = save()
+            finally:
+                self._writing = False
+            if self._forced and self.stopped_at is None:
+                raise KeyboardInterrupt  # now, with the checkpoint in place
+            return path
+        return write
 
     def _on_rollout_start(self) -> None:
         if self.signum is not None and self.stopped_at is None:
-            self.save()
-            self.stopped_at = int(self.model.num_timesteps)
+            self.stopped_at = int(self.model.num_timesteps)  # the run stops after this write
+            self.guarded(self.save)()
 
     def _on_step(self) -> bool:
         return self.stopped_at is None
@@ -196,9 +222,11 @@ class RunResult:
         return []
 
 
-def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
+def prepare_run_dir(out: str | os.PathLike[str], option: str = "out") -> Path:
     """Create ``out`` and check that it is writable, before anything is trained.
 
+    :param option: what the folder was given as, for the message (``"resume"`` for a run
+        resumed).
     :raises RunSetupError: if it cannot be created or written.
     """
     out = Path(out)
@@ -206,7 +234,7 @@ def prepare_run_dir(out: str | os.PathLike[str]) -> Path:
         out.mkdir(parents=True, exist_ok=True)
         probe_writable(out)
     except OSError as e:
-        raise RunSetupError(f"out {out}: cannot write there ({e.strerror or e})") from None
+        raise RunSetupError(f"{option} {out}: cannot write there ({e.strerror or e})") from None
     return out
 
 
@@ -357,19 +385,33 @@ def run_training(
         possible in the main thread; elsewhere signals keep their handlers).
     :param notes: the caller's notes on the run (the command line's on its options), logged
         first once the folder's refusals have passed: a refused run says only why.
-    :raises RunSetupError: on an unusable folder, before anything is trained.
+    :raises RunSetupError: on an unusable folder, or one that another process is training
+        into (:func:`~sb3_flocking.runfiles.run_lock`), before anything is trained.
     :raises RunError: on a checkpoint that cannot be loaded, or networks that diverge.
     """
-    from .callbacks import ContinuedCSVOutputFormat, FlockMetricsCallback, truncate_csv_after
-
     check_device(config.device)
     # Signal handlers can only be set in the main thread; elsewhere signals keep theirs.
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
-    run_dir = prepare_run_dir(out)
+    run_dir = prepare_run_dir(out, "resume" if resume else "out")
+    try:
+        with run_lock(run_dir):
+            return _run_locked(config, run_dir, resume, progress_bar, log, handle_signals,
+                               notes)
+    except RunLockedError as e:  # only run_lock raises it
+        raise RunSetupError(f"{'resume' if resume else 'out'} {e}") from None
+
+
+def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool,
+                log: Callable[[str], None], handle_signals: bool,
+                notes: Sequence[str]) -> RunResult:
+    """:func:`run_training`'s work, with the run folder's lock held."""
+    from .callbacks import ContinuedCSVOutputFormat, FlockMetricsCallback, truncate_csv_after
+
+    clear_partial_checkpoints(run_dir)
     th.set_num_threads(config.threads)
     result = RunResult(run_dir=run_dir, num_timesteps=0)
     model: DDPG | None = None
-    episodes_in_progress = None
+    episodes_in_progress = pending_log = None
     keep_noise: BaseCallback | None = None
     # Refusals first, then notes about the training that will run, and only if some will.
     if resume:
@@ -378,7 +420,9 @@ def run_training(
             check_no_run(run_dir)  # no run here: a new one, which must overwrite nothing
         check_resumable(run_dir, config)
         if ckpts:
-            model, episodes_in_progress, keep_noise = _load_checkpoint(config, ckpts[-1])
+            model, state, keep_noise = _load_checkpoint(config, ckpts[-1])
+            episodes_in_progress = state.get("episodes_in_progress")
+            pending_log = state.get("pending_log")
         else:
             check_restartable(run_dir, config)
     else:
@@ -417,19 +461,19 @@ def run_training(
                 f"{config.total_steps}" if ckpts else
                 f"no checkpoint in {run_dir}: starting the run from step 0")
         _notes(config, log)
-    env_config = FlockModelSpec.from_model(model).config.to_dict()
-    atomic_write_text(
-        run_dir / CONFIG_FILE,
-        json.dumps({"train": config.to_dict(), "env": env_config, "version": __version__,
-                    "paper_defaults": _paper_defaults()}, indent=2) + "\n",
-    )
     result.num_timesteps = model.num_timesteps
     if done:  # the model is the final checkpoint's; written unless it is there
         path = run_dir / MODEL_FILE
         result.model_path = path if path.is_file() else atomic_save_model(model, path)
         log(f"the run in {run_dir} already has {model.num_timesteps} steps and "
             f"total_steps={config.total_steps} asks for no more; nothing to do")
-        return result
+        return result  # config.json stays the run's: no step was added
+    env_config = FlockModelSpec.from_model(model).config.to_dict()
+    atomic_write_text(
+        run_dir / CONFIG_FILE,
+        json.dumps({"train": config.to_dict(), "env": env_config, "version": __version__,
+                    "paper_defaults": _paper_defaults()}, indent=2) + "\n",
+    )
 
     logs = run_dir / TENSORBOARD_DIR  # SB3's configure(logs, ["tensorboard", "csv"]), but a
     logs.mkdir(exist_ok=True)  # resumed run's progress.csv keeps its rows to the checkpoint
@@ -444,6 +488,8 @@ def run_training(
     metrics = FlockMetricsCallback(csv_path=csv_path, start_episode=start_episode)
     if episodes_in_progress is not None:
         metrics._running = episodes_in_progress
+    if pending_log is not None:  # SB3's values for its next row (a judgement's select/)
+        restore_pending_log(model.logger, pending_log)
 
     def save() -> Path:
         state = resume_state(model, copy.deepcopy(metrics._running))
@@ -456,7 +502,7 @@ def run_training(
     if keep_noise is not None:
         callbacks.insert(0, keep_noise)
     if config.checkpoint_every > 0:
-        callbacks.append(_CheckpointEvery(config.checkpoint_every, save))
+        callbacks.append(_CheckpointEvery(config.checkpoint_every, stop.guarded(save)))
     if config.select_every > 0:
         from .selection import SelectBest
 
@@ -473,7 +519,9 @@ def run_training(
             model.learn(
                 total_timesteps=config.total_steps - model.num_timesteps,
                 callback=callbacks,
-                reset_num_timesteps=not resume or model.num_timesteps == 0,
+                # From a checkpoint, even one at step 0 (a stop during the first
+                # judgement), the env goes on from its state there and is not reset again.
+                reset_num_timesteps=not resume,
                 log_interval=1,
             )
         except ValueError as e:
@@ -495,13 +543,15 @@ def run_training(
             else:
                 save()
                 result.num_timesteps = model.num_timesteps
-            if stop.signum is None:
+            if result.num_timesteps >= config.total_steps:  # done, even if a signal came
                 result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
         model.logger.close()
-    result.signal = stop.signum
+    result.signal = stop.signum if result.model_path is None else None
+    if stop.signum is not None and result.model_path is not None:
+        log(f"the signal came in the run's last steps: it is complete ({result.model_path})")
     return result
 
 
@@ -520,10 +570,10 @@ def _signals_ignored(enabled: bool) -> Iterator[None]:
 
 def _load_checkpoint(
     config: TrainConfig, ckpt: Path
-) -> tuple[DDPG, Any, BaseCallback | None]:
-    """The model of a checkpoint, ready to continue, the episodes in progress (if saved) and
-    the callback that keeps the action noise through ``learn``'s start (:class:`_KeepNoise`;
-    None without a saved state or noise).
+) -> tuple[DDPG, dict[str, Any], BaseCallback | None]:
+    """The model of a checkpoint, ready to continue, its saved state (:func:`resume_state`;
+    empty for an older checkpoint) and the callback that keeps the action noise through
+    ``learn``'s start (:class:`_KeepNoise`; None without a saved state or noise).
 
     With ``resume_state.pkl`` the run continues exactly: the same env, generators and buffer
     as at the checkpoint. An older checkpoint (without it) resets the env with seeds
@@ -564,7 +614,7 @@ def _load_checkpoint(
         model.action_space.np_random.bit_generator.state = state["action_space"]
     keep = (_KeepNoise(model.action_noise)
             if state is not None and model.action_noise is not None else None)
-    return model, (state or {}).get("episodes_in_progress"), keep
+    return model, state or {}, keep
 
 
 class _KeepNoise(BaseCallback):

@@ -66,6 +66,7 @@ def test_sigkill_during_a_checkpoint_write_leaves_the_last_complete_one(tmp_path
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming from" in resumed.stderr and "step 200" in resumed.stderr
     assert DDPG.load(run / "model.zip").num_timesteps == 600
+    assert not list((run / "checkpoints").glob(".tmp-*"))  # the half-written one is gone
 
 
 def test_sigkill_at_any_time_then_resume(tmp_path):
@@ -178,3 +179,135 @@ def test_an_atomic_write_that_fails_leaves_the_file_as_it_was(tmp_path):
     atomic_write_text(link, "through the link\n")
     assert link.is_symlink() and path.read_text() == "through the link\n"
     assert path.stat().st_mode & 0o777 == 0o600
+
+
+# ---------------------------------------------------------------------------- stops, resumed
+
+V1_TRAIN = ["train", "--env", "AESFlock-v1", "--steps", "600", "--learning-starts", "100",
+            "--checkpoint-every", "200", "--select-every", "300", "--select-episodes", "2",
+            "--clone-swarms", "2", "--clone-epochs", "1", "--buffer-size", "2000",
+            "--no-progress"]
+
+# The CLI in-process, sent SIGINT as the env step STOP_AT ends (0: as training starts, while
+# the cloned actor's first judgement is made), and again during that stop's checkpoint write
+# if AGAIN is set: a user's Ctrl-C, at moments a test can name.
+STOP = r"""
+import os, signal, sys
+from sb3_flocking import runfiles
+from sb3_flocking.callbacks import FlockMetricsCallback
+stop_at, again = int(os.environ["STOP_AT"]), bool(os.environ.get("AGAIN"))
+sent = []
+def send():
+    if not sent:
+        sent.append(1)
+        os.kill(os.getpid(), signal.SIGINT)
+start, step = FlockMetricsCallback._on_training_start, FlockMetricsCallback._on_step
+def on_start(self):
+    start(self)
+    if stop_at == 0:
+        send()
+def on_step(self):
+    if self.num_timesteps == stop_at:
+        send()
+    return step(self)
+FlockMetricsCallback._on_training_start, FlockMetricsCallback._on_step = on_start, on_step
+save = runfiles.save_replay_buffer
+def save_twice_stopped(buffer, path):
+    if again and sent:
+        os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C, in the middle of the write
+    return save(buffer, path)
+runfiles.save_replay_buffer = save_twice_stopped
+from sb3_flocking.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def stopped(run, stop_at, *args, again=False):
+    env = {**os.environ, "STOP_AT": str(stop_at), **({"AGAIN": "1"} if again else {})}
+    cmd = [sys.executable, "-c", STOP, *V1_TRAIN, *args, "--out", str(run)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+
+
+def run_files(run):
+    """What a run made, to compare two runs: the weights, episodes.csv, selection.csv and
+    progress.csv without its clock columns."""
+    import csv
+
+    import torch as th
+    from stable_baselines3 import DDPG
+
+    def rows(name):
+        with open(run / name, newline="") as f:
+            return [{k: v for k, v in r.items() if not k.startswith("time/fps")
+                     and k != "time/time_elapsed"} for r in csv.DictReader(f)]
+
+    return {
+        "weights": {k: v.tolist() for k, v in DDPG.load(run / "model.zip").policy.state_dict().items()
+                    if isinstance(v, th.Tensor)},
+        "best": {k: v.tolist() for k, v in DDPG.load(run / "best_model.zip").actor.state_dict().items()},
+        "episodes": rows("episodes.csv"), "selection": rows("selection.csv"),
+        "progress": rows("tensorboard/progress.csv"),
+    }
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    run = tmp_path_factory.mktemp("straight") / "run"
+    out = cli(*V1_TRAIN, "--out", str(run))
+    assert out.returncode == 0, out.stderr
+    return run_files(run)
+
+
+@pytest.mark.parametrize("stop_at", [0, 340])
+def test_a_run_stopped_and_resumed_is_the_run_that_went_straight_through(
+        tmp_path, straight, stop_at):
+    """At step 0 (a Ctrl-C during the first judgement, before any step: the resumed env was
+    reset a second time), and at 340, after the judgement at 300 and before SB3's next row
+    of progress.csv at 400 (the judgement's select/ values, held for that row, were lost
+    with the stopped process)."""
+    run = tmp_path / "run"
+    out = stopped(run, stop_at)
+    assert out.returncode == 130, out.stderr
+    assert f"checkpoint written to {run / 'checkpoints'}" in out.stderr
+    assert cli("train", "--resume", str(run), "--no-progress").returncode == 0
+    got = run_files(run)
+    for part in ("weights", "best", "episodes", "selection", "progress"):
+        assert got[part] == straight[part], part
+    assert [r["timesteps"] for r in got["selection"]] == ["0", "300", "600"]
+    first = got["progress"][0]  # SB3's first row holds the judgement at 300
+    assert (first["time/total_timesteps"], first["select/cost"]) == (
+        "400", got["selection"][1]["cost"])
+
+
+def test_a_second_ctrl_c_during_the_stops_checkpoint_waits_for_it(tmp_path, straight):
+    run = tmp_path / "run"
+    out = stopped(run, 340, again=True)
+    assert out.returncode == 130, out.stderr
+    assert [p.name for p in list_checkpoints(run)][-1] == "step-000000000340"
+    assert cli("train", "--resume", str(run), "--no-progress").returncode == 0
+    assert run_files(run)["weights"] == straight["weights"]
+
+
+def test_a_folder_being_trained_into_is_refused_and_a_resume_that_adds_nothing_changes_nothing(
+        tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "sb3_flocking.cli", *TRAIN, "--steps",
+                             "100000", "--out", str(run)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        while not (run / "config.json").exists():  # training has begun
+            assert proc.poll() is None, proc.stderr.read()
+            subprocess.run(["sleep", "0.2"])
+        for args in ([*TRAIN, "--out", str(run)], ["train", "--resume", str(run)]):
+            out = cli(*args)
+            assert out.returncode == 2
+            assert "is being trained into by another process" in out.stderr, out.stderr
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    assert proc.returncode == 130
+    assert cli("train", "--resume", str(run), "--steps", "600", "--no-progress").returncode == 0
+    before = (run / "config.json").read_text()
+    out = cli("train", "--resume", str(run), "--steps", "300", "--no-progress")
+    assert out.returncode == 0 and "nothing to do" in out.stderr
+    assert (run / "config.json").read_text() == before  # still the run's 600 steps

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +97,8 @@ def test_a_resumed_run_drops_judgements_after_its_checkpoint(tmp_path: Path) -> 
     said: list[str] = []
     run_training(config.replace(total_steps=240), run_dir, resume=True, progress_bar=False,
                  log=said.append)
-    assert any("judged after the checkpoint that this run resumes from" in m for m in said)
+    assert any(re.search(r"was judged after step \d+, where this run continues", m)
+               for m in said)
     rows = _rows(run_dir / "selection.csv")
     assert [int(r["timesteps"]) for r in rows] == [80, 160, 240]
     assert all(float(r["cost"]) >= 0 for r in rows)
