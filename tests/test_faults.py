@@ -209,6 +209,8 @@ def on_start(self):
 def on_step(self):
     if self.num_timesteps == stop_at:
         send()
+        if os.environ.get("AT_ONCE"):  # a second Ctrl-C while stepping
+            os.kill(os.getpid(), signal.SIGINT)
     return step(self)
 FlockMetricsCallback._on_training_start, FlockMetricsCallback._on_step = on_start, on_step
 save = runfiles.save_replay_buffer
@@ -222,8 +224,9 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-def stopped(run, stop_at, *args, again=False):
-    env = {**os.environ, "STOP_AT": str(stop_at), **({"AGAIN": "1"} if again else {})}
+def stopped(run, stop_at, *args, again=False, at_once=False):
+    env = {**os.environ, "STOP_AT": str(stop_at), **({"AGAIN": "1"} if again else {}),
+           **({"AT_ONCE": "1"} if at_once else {})}
     cmd = [sys.executable, "-c", STOP, *V1_TRAIN, *args, "--out", str(run)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
@@ -284,6 +287,18 @@ def test_a_second_ctrl_c_during_the_stops_checkpoint_waits_for_it(tmp_path, stra
     out = stopped(run, 340, again=True)
     assert out.returncode == 130, out.stderr
     assert [p.name for p in list_checkpoints(run)][-1] == "step-000000000340"
+    assert cli("train", "--resume", str(run), "--no-progress").returncode == 0
+    assert run_files(run)["weights"] == straight["weights"]
+
+
+def test_a_second_ctrl_c_while_stepping_says_which_checkpoint_is_left(tmp_path, straight):
+    run = tmp_path / "run"
+    out = stopped(run, 340, at_once=True)
+    assert out.returncode == 130, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"sb3-flocking train: interrupted at once; the newest checkpoint "
+                           f"is {run / 'checkpoints' / 'step-000000000200'}; continue with: ")
+    assert last.endswith(f"sb3-flocking train --resume {run}")
     assert cli("train", "--resume", str(run), "--no-progress").returncode == 0
     assert run_files(run)["weights"] == straight["weights"]
 

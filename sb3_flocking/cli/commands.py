@@ -225,6 +225,16 @@ def _train(args: argparse.Namespace) -> int:
     try:
         result = run_training(config, run_dir, resume=resume,
                               progress_bar=not args.no_progress, log=_say, notes=notes)
+    except KeyboardInterrupt:  # a second signal, or one before the run's handlers were set
+        from ..runfiles import list_checkpoints
+
+        ckpts = list_checkpoints(run_dir)
+        if ckpts:  # say what is left to continue from
+            print(f"sb3-flocking train: interrupted at once; the newest checkpoint is "
+                  f"{ckpts[-1]}; continue with: {_program('sb3-flocking')} train --resume "
+                  f"{run_dir}", file=sys.stderr)
+            return 130
+        raise
     except RunExistsError as e:
         if not e.is_run:
             raise CLIError(f"--out {e.run_dir} holds {e.found}, which the run would overwrite; "
