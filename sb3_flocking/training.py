@@ -524,6 +524,13 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
                 reset_num_timesteps=not resume,
                 log_interval=1,
             )
+        except OSError as e:  # a full disk, say: what is left, and how to go on
+            last = list_checkpoints(run_dir)
+            where = f" ({e.filename})" if e.filename else ""
+            raise RunError(
+                f"training stopped at step {model.num_timesteps}: {e.strerror or e}{where}; the "
+                f"last complete checkpoint is {last[-1] if last else 'none'}: mend the cause "
+                f"and continue with `sb3-flocking train --resume {run_dir}`") from e
         except ValueError as e:
             # The env refuses non-finite actions; say why they happened if the networks did.
             last = list_checkpoints(run_dir)

@@ -326,3 +326,34 @@ def test_a_folder_being_trained_into_is_refused_and_a_resume_that_adds_nothing_c
     out = cli("train", "--resume", str(run), "--steps", "300", "--no-progress")
     assert out.returncode == 0 and "nothing to do" in out.stderr
     assert (run / "config.json").read_text() == before  # still the run's 600 steps
+
+
+# The second checkpoint's buffer file meets a full disk.
+FULL_AT_SECOND_CHECKPOINT = r"""
+import errno, os, sys
+from sb3_flocking import runfiles
+calls = []
+original = runfiles.save_replay_buffer
+def full(buffer, path):
+    calls.append(path)
+    if len(calls) == 2:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    return original(buffer, path)
+runfiles.save_replay_buffer = full
+from sb3_flocking.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_full_disk_while_training_says_what_is_left_and_how_to_go_on(tmp_path):
+    run = tmp_path / "run"
+    out = cli(*TRAIN, "--out", str(run), script=FULL_AT_SECOND_CHECKPOINT)
+    assert out.returncode == 1
+    *notes, line = out.stderr.strip().splitlines()  # the run's notes, then its one error
+    assert all(n.startswith("note: ") for n in notes) and "Traceback" not in out.stderr
+    assert "training stopped at step 400: No space left on device" in line, line
+    assert f"the last complete checkpoint is {run / 'checkpoints' / 'step-000000000200'}" in line
+    assert f"sb3-flocking train --resume {run}" in line
+    assert not list((run / "checkpoints").glob(".tmp-*"))  # the failed write cleaned up
+    resumed = cli("train", "--resume", str(run), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr

@@ -653,22 +653,26 @@ def test_a_killed_worker_leaves_its_trial_failed_and_rerun(storage: str, tmp_pat
 
 
 @pytest.mark.slow
-def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path) -> None:
-    """Ctrl-C stops a worker and fails its trial, which is queued again with the same
-    parameters (as a dead worker's): it does not use up one of n_trials. The log has no
-    traceback of the interrupt; a worker that starts again with the same sampler seed runs
-    the queued trial and draws new parameters for the next."""
+@pytest.mark.parametrize(("sig", "said"), [(signal.SIGINT, "sweep: interrupted"),
+                                           (signal.SIGTERM, "sweep: terminated (SIGTERM)")])
+def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path, sig: int,
+                                                      said: str) -> None:
+    """Ctrl-C (or SIGTERM, as a job scheduler stops a worker) stops a worker and fails its
+    trial, which is queued again with the same parameters (as a dead worker's): it does not
+    use up one of n_trials. The log has no traceback of the interrupt; a worker that starts
+    again with the same sampler seed runs the queued trial and draws new parameters for the
+    next."""
     storage, name = f"sqlite:///{tmp_path / 'int.db'}", "i"
     args = [*tiny_args(tiny(total_steps=400, evals=4)), "--sampler-seed", "0"]
     victim = _worker(storage, name, 2, tmp_path / "victim.log", *args)
     study = _wait_for(victim, tmp_path / "victim.log", storage, name,
                       lambda study: any(t.intermediate_values for t in study.trials),
                       "the first trial never reported a judgement")
-    victim.send_signal(signal.SIGINT)
+    victim.send_signal(sig)
     code = victim.wait(timeout=60)
     log = (tmp_path / "victim.log").read_text()
-    assert code == 130, (code, [t.state for t in study.trials], log[-3000:])
-    assert "sweep: interrupted" in log and "Traceback" not in log, log[-3000:]
+    assert code == 128 + sig, (code, [t.state for t in study.trials], log[-3000:])
+    assert said in log and "Traceback" not in log, log[-3000:]
     (failed,) = study.get_trials(states=(TrialState.FAIL,))
     (queued,) = study.get_trials(states=(TrialState.WAITING,))
     assert queued.params == failed.params and queued.system_attrs["failed_trial"] == failed.number
@@ -681,6 +685,25 @@ def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path) -> None:
     assert len(finished) == 2
     rerun, fresh = sorted(finished, key=lambda t: t.number)
     assert rerun.params == failed.params and fresh.params != failed.params
+
+
+def test_a_trial_stopped_again_and_again_is_queued_every_time(tmp_path: Path) -> None:
+    """Ctrl-C is no failure of the trial: it goes back in the queue past MAX_RETRIES, the
+    limit for trials whose worker died (the third stop dropped it, and the study then
+    counted it done)."""
+    from sb3_flocking.sweep.storage import MAX_RETRIES
+    from sb3_flocking.sweep.worker import _queue_again
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'q.db'}", study_name="q")
+    dist = optuna.distributions.FloatDistribution(0.0, 1.0)
+    history = list(range(MAX_RETRIES + 1))  # stopped this often already
+    study.add_trial(optuna.create_trial(
+        state=TrialState.FAIL, params={"x": 0.5}, distributions={"x": dist},
+        user_attrs={"worker": "w"}, system_attrs={"failed_trial": 0, "retry_history": history}))
+    _queue_again(study, "w")
+    (queued,) = study.get_trials(states=(TrialState.WAITING,))
+    assert queued.params == {"x": 0.5} and queued.system_attrs["failed_trial"] == 0
+    assert queued.system_attrs["retry_history"] == [*history, 0]
 
 
 def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:

@@ -561,12 +561,31 @@ def _sweep(args: argparse.Namespace) -> int:
 
     settings = sweep_settings(args)
     storage = args.storage or os.environ.get(SWEEP.storage_env) or SWEEP.storage
-    study = run_sweep(
-        settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
-        timeout=args.timeout, pruner=args.pruner, sampler_seed=args.sampler_seed,
-        heartbeat=args.heartbeat, out=args.out,
-        log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr, flush=True),
-    )
+    # SIGTERM stops a worker as Ctrl-C does (its trial FAIL at once and queued again), not
+    # silently with its trial RUNNING until the heartbeat runs out; it ends with 143.
+    terminated: list[int] = []
+
+    def on_sigterm(signum: int, frame: Any) -> None:
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        study = run_sweep(
+            settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
+            timeout=args.timeout, pruner=args.pruner, sampler_seed=args.sampler_seed,
+            heartbeat=args.heartbeat, out=args.out,
+            log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr,
+                                  flush=True),
+        )
+    except KeyboardInterrupt:
+        if not terminated:
+            raise
+        print("sb3-flocking sweep: terminated (SIGTERM); its trial is queued again",
+              file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(f"study {study.study_name!r}: {len(study.trials)} trials")
     print()
     print(trials_table(study))

@@ -128,6 +128,19 @@ def retry_callback() -> Any:
         return _retry_class()[0](max_retry=MAX_RETRIES)
 
 
+def queue_interrupted(study: Any, trial: Any) -> None:
+    """Queue again with the same parameters a trial that Ctrl-C (or SIGTERM) stopped, however
+    often it was stopped before: it did not fail, so :data:`MAX_RETRIES`, the limit for
+    trials whose worker died, does not apply (the third stop dropped it, and the study then
+    counted it as done)."""
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        _retry_class()[0](max_retry=None)(study, trial)
+
+
 def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:
     """Optuna's RDB storage with heartbeats and re-queueing of trials whose worker died (the
     folder of a SQLite file is created)."""

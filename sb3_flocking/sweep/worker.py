@@ -35,8 +35,8 @@ from .storage import (
     DEFAULT_STORAGE,
     DEFAULT_STUDY_NAME,
     open_study,
+    queue_interrupted,
     redact,
-    retry_callback,
     require_optuna,
     storage_identity,
     storage_url,
@@ -259,7 +259,7 @@ def _queue_again(study: optuna.Study, worker: str) -> None:
     mine = [t for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
             if t.user_attrs.get("worker") == worker]
     if mine:
-        retry_callback()(study, mine[-1])
+        queue_interrupted(study, mine[-1])
 
 
 class _NoInterruptTraceback(logging.Filter):
