@@ -168,6 +168,11 @@ def make_flock_env(
             "pass it unwrapped, or as Monitor(sb3_flocking.ActionMeanReward(env, w_a))"
         )
     if _find_time_limit(env) is None:
+        if monitored:  # a TimeLimit outside the Monitor: it would never see an episode end
+            raise ValueError(
+                "the env is wrapped in Monitor without a TimeLimit inside it: the monitor "
+                "would record no episode; pass it unwrapped, or as Monitor(TimeLimit(env, "
+                "steps)) (gym.make adds the TimeLimit)")
         env = gym.wrappers.TimeLimit(
             env, max_episode_steps or default_episode_steps(env.unwrapped.config))
     if not has_term and not monitored:  # with w_a = 0 a monitor's returns are whole

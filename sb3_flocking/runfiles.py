@@ -8,11 +8,13 @@ buffer and the state an exact resume needs, in a folder that is renamed into pla
 from __future__ import annotations
 
 import copy
+import errno
 import json
 import os
 import random
-import shutil
 import secrets
+import shutil
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -256,7 +258,9 @@ def run_lock(run_dir: Path) -> Iterator[None]:
     """Hold ``run_dir``'s lock (an exclusive ``flock`` on the folder itself, so that no file is
     left in it) while training into it: a second ``train`` into the folder, or a ``--resume``
     of a run still going, is refused instead of mixing two runs' files. The system drops the
-    lock when the process ends, however it ends.
+    lock when the process ends, however it ends. It keeps out processes of this machine
+    (not other hosts on a network file system); where a file system has no ``flock``, and
+    off POSIX, the run goes on unlocked (with a warning on POSIX).
 
     :raises RunLockedError: naming the folder.
     """
@@ -269,7 +273,13 @@ def run_lock(run_dir: Path) -> Iterator[None]:
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except OSError as e:
+            if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                # A file system without flock: train unlocked rather than refuse the run.
+                warnings.warn(f"{run_dir}: no lock on this file system ({e.strerror}); "
+                              "nothing keeps a second process out", stacklevel=3)
+                yield
+                return
             raise RunLockedError(f"{run_dir} is being trained into by another process; wait "
                                  "for that run to end, or train into another folder") from None
         yield

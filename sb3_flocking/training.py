@@ -160,7 +160,7 @@ class _StopOnSignal(BaseCallback):
         elif self._writing:
             self._forced = True
         else:  # a second signal: stop now
-            raise KeyboardInterrupt
+            raise _StopNow(signum)
 
     def guarded(self, save: Callable[[], Path]) -> Callable[[], Path]:
         """``save``, during which a second signal waits for the checkpoint to be written."""
@@ -171,7 +171,7 @@ class _StopOnSignal(BaseCallback):
             finally:
                 self._writing = False
             if self._forced and self.stopped_at is None:
-                raise KeyboardInterrupt  # now, with the checkpoint in place
+                raise _StopNow(self.signum or signal.SIGINT)  # now, the checkpoint in place
             return path
         return write
 
@@ -182,6 +182,15 @@ class _StopOnSignal(BaseCallback):
 
     def _on_step(self) -> bool:
         return self.stopped_at is None
+
+
+class _StopNow(KeyboardInterrupt):
+    """A second signal: the run stops at once (a KeyboardInterrupt, as Ctrl-C's own), and
+    says which, so that SIGTERM's ends with 143."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 class _Terminated(BaseException):
@@ -240,7 +249,7 @@ def prepare_run_dir(out: str | os.PathLike[str], option: str = "out") -> Path:
 
 def check_free_space(
     run_dir: Path, model: BaseAlgorithm, keep: int = KEEP_CHECKPOINTS,
-    steps: int | None = None,
+    steps: int | None = None, option: str = "out",
 ) -> None:
     """Refuse to start when ``run_dir`` cannot hold the run's checkpoints.
 
@@ -248,6 +257,7 @@ def check_free_space(
     ``keep`` checkpoints are kept and one more is written before the oldest goes, so
     ``keep + 1`` buffers must fit, with the model files.
 
+    :param option: what the folder was given as, for the message (``"resume"``).
     :raises RunSetupError: naming the folder, the free space and the need.
     """
     buffer = getattr(model, "replay_buffer", None)
@@ -260,7 +270,7 @@ def check_free_space(
     free = shutil.disk_usage(run_dir).free
     if free < need:
         raise RunSetupError(
-            f"out {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
+            f"{option} {run_dir}: {free / 2**20:.1f} MiB free, but this run's checkpoints need "
             f"about {need / 2**20:.0f} MiB ({keep + 1} copies of a replay buffer of "
             f"{filled:,} transitions); free space or lower buffer_size"
         )
@@ -454,7 +464,8 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
         finally:
             if handle_signals:
                 signal.signal(signal.SIGTERM, previous)
-    check_free_space(run_dir, model, steps=config.total_steps)
+    check_free_space(run_dir, model, steps=config.total_steps,
+                     option="resume" if resume else "out")
     if not done:
         if resume:
             log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of "
@@ -525,12 +536,7 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
                 log_interval=1,
             )
         except OSError as e:  # a full disk, say: what is left, and how to go on
-            last = list_checkpoints(run_dir)
-            where = f" ({e.filename})" if e.filename else ""
-            raise RunError(
-                f"training stopped at step {model.num_timesteps}: {e.strerror or e}{where}; the "
-                f"last complete checkpoint is {last[-1] if last else 'none'}: mend the cause "
-                f"and continue with `sb3-flocking train --resume {run_dir}`") from e
+            raise _stopped_by(e, run_dir, model) from e
         except ValueError as e:
             # The env refuses non-finite actions; say why they happened if the networks did.
             last = list_checkpoints(run_dir)
@@ -544,7 +550,7 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
                 f"longer finite; the last complete checkpoint is "
                 f"{last[-1] if last else 'none'} (try a lower learning_rate)"
             ) from None
-        with _signals_ignored(handle_signals):
+        with _signals_ignored(handle_signals), _stopped_saying(run_dir, model):
             if stop.stopped_at is not None:  # stopped by a signal, with its checkpoint
                 result.num_timesteps = stop.stopped_at
             else:
@@ -560,6 +566,26 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
     if stop.signum is not None and result.model_path is not None:
         log(f"the signal came in the run's last steps: it is complete ({result.model_path})")
     return result
+
+
+def _stopped_by(e: OSError, run_dir: Path, model: BaseAlgorithm) -> RunError:
+    """The one line that an OSError while training (a full disk, say) becomes: the step, the
+    file, the checkpoint left and how to go on."""
+    last = list_checkpoints(run_dir)
+    where = f" ({e.filename})" if e.filename else ""
+    return RunError(
+        f"training stopped at step {model.num_timesteps}: {e.strerror or e}{where}; the last "
+        f"complete checkpoint is {last[-1] if last else 'none'}: mend the cause and continue "
+        f"with `sb3-flocking train --resume {run_dir}`")
+
+
+@contextmanager
+def _stopped_saying(run_dir: Path, model: BaseAlgorithm) -> Iterator[None]:
+    """:func:`_stopped_by` for the last checkpoint and ``model.zip``'s write."""
+    try:
+        yield
+    except OSError as e:
+        raise _stopped_by(e, run_dir, model) from e
 
 
 @contextmanager

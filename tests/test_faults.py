@@ -196,11 +196,12 @@ import os, signal, sys
 from sb3_flocking import runfiles
 from sb3_flocking.callbacks import FlockMetricsCallback
 stop_at, again = int(os.environ["STOP_AT"]), bool(os.environ.get("AGAIN"))
+how = getattr(signal, os.environ.get("SIGNAL", "SIGINT"))
 sent = []
 def send():
     if not sent:
         sent.append(1)
-        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), how)
 start, step = FlockMetricsCallback._on_training_start, FlockMetricsCallback._on_step
 def on_start(self):
     start(self)
@@ -224,9 +225,9 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-def stopped(run, stop_at, *args, again=False, at_once=False):
-    env = {**os.environ, "STOP_AT": str(stop_at), **({"AGAIN": "1"} if again else {}),
-           **({"AT_ONCE": "1"} if at_once else {})}
+def stopped(run, stop_at, *args, again=False, at_once=False, how="SIGINT"):
+    env = {**os.environ, "STOP_AT": str(stop_at), "SIGNAL": how,
+           **({"AGAIN": "1"} if again else {}), **({"AT_ONCE": "1"} if at_once else {})}
     cmd = [sys.executable, "-c", STOP, *V1_TRAIN, *args, "--out", str(run)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
@@ -253,6 +254,10 @@ def run_files(run):
     }
 
 
+# The tests that compare with one straight run share a worker, so that it is made once.
+SHARES_STRAIGHT = pytest.mark.xdist_group("faults_straight")
+
+
 @pytest.fixture(scope="module")
 def straight(tmp_path_factory):
     run = tmp_path_factory.mktemp("straight") / "run"
@@ -261,6 +266,7 @@ def straight(tmp_path_factory):
     return run_files(run)
 
 
+@SHARES_STRAIGHT
 @pytest.mark.parametrize("stop_at", [0, 340])
 def test_a_run_stopped_and_resumed_is_the_run_that_went_straight_through(
         tmp_path, straight, stop_at):
@@ -282,6 +288,7 @@ def test_a_run_stopped_and_resumed_is_the_run_that_went_straight_through(
         "400", got["selection"][1]["cost"])
 
 
+@SHARES_STRAIGHT
 def test_a_second_ctrl_c_during_the_stops_checkpoint_waits_for_it(tmp_path, straight):
     run = tmp_path / "run"
     out = stopped(run, 340, again=True)
@@ -291,6 +298,7 @@ def test_a_second_ctrl_c_during_the_stops_checkpoint_waits_for_it(tmp_path, stra
     assert run_files(run)["weights"] == straight["weights"]
 
 
+@SHARES_STRAIGHT
 def test_a_second_ctrl_c_while_stepping_says_which_checkpoint_is_left(tmp_path, straight):
     run = tmp_path / "run"
     out = stopped(run, 340, at_once=True)
@@ -301,6 +309,39 @@ def test_a_second_ctrl_c_while_stepping_says_which_checkpoint_is_left(tmp_path, 
     assert last.endswith(f"sb3-flocking train --resume {run}")
     assert cli("train", "--resume", str(run), "--no-progress").returncode == 0
     assert run_files(run)["weights"] == straight["weights"]
+
+
+@SHARES_STRAIGHT
+def test_a_signal_in_the_last_step_finishes_the_run(tmp_path, straight):
+    run = tmp_path / "run"
+    out = stopped(run, 600)
+    assert out.returncode == 0, out.stderr
+    assert "the signal came in the run's last steps: it is complete" in out.stderr
+    assert run_files(run)["weights"] == straight["weights"]
+
+
+@SHARES_STRAIGHT
+@pytest.mark.parametrize("kill_at", [200, 340])
+def test_a_run_started_again_from_step_0_judges_as_the_straight_run(
+        tmp_path, straight, kill_at):
+    """Killed with no checkpoint (--checkpoint-every 0), the run starts again from step 0.
+    Killed at 200, its judgement at 0 stands (best_model.zip is that judgement's policy);
+    killed at 340, after a better judgement at 300 that is dropped, best_model.zip is kept
+    aside and step 0 judged again, not written twice (selection.csv had the row at 0 twice)."""
+    import csv
+
+    run = tmp_path / "run"
+    out = stopped(run, kill_at, "--checkpoint-every", "0", how="SIGKILL")
+    assert out.returncode == -signal.SIGKILL and not list_checkpoints(run)
+    with open(run / "selection.csv", newline="") as f:
+        costs = [float(r["cost"]) for r in csv.DictReader(f)]
+    assert len(costs) == (1 if kill_at == 200 else 2)
+    assert kill_at == 200 or costs[1] < costs[0]  # the case this test is for
+    resumed = cli("train", "--resume", str(run), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr
+    assert ("best_model.before-resume.zip" in resumed.stderr) == (kill_at == 340)
+    got = run_files(run)
+    assert got["selection"] == straight["selection"] and got["best"] == straight["best"]
 
 
 def test_a_folder_being_trained_into_is_refused_and_a_resume_that_adds_nothing_changes_nothing(

@@ -688,22 +688,31 @@ def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path, sig: int,
 
 
 def test_a_trial_stopped_again_and_again_is_queued_every_time(tmp_path: Path) -> None:
-    """Ctrl-C is no failure of the trial: it goes back in the queue past MAX_RETRIES, the
-    limit for trials whose worker died (the third stop dropped it, and the study then
-    counted it done)."""
-    from sb3_flocking.sweep.storage import MAX_RETRIES
-    from sb3_flocking.sweep.worker import _queue_again
+    """Ctrl-C is no failure of the trial: it goes back in the queue however often it was
+    stopped (the third stop dropped it, and the study then counted it done), and its stops
+    use up none of the MAX_RETRIES that a trial whose worker died gets."""
+    from sb3_flocking.sweep.storage import INTERRUPT_HISTORY, MAX_RETRIES, retry_callback
+    from sb3_flocking.sweep.worker import _queue_again, budget
 
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'q.db'}", study_name="q")
     dist = optuna.distributions.FloatDistribution(0.0, 1.0)
-    history = list(range(MAX_RETRIES + 1))  # stopped this often already
     study.add_trial(optuna.create_trial(
         state=TrialState.FAIL, params={"x": 0.5}, distributions={"x": dist},
-        user_attrs={"worker": "w"}, system_attrs={"failed_trial": 0, "retry_history": history}))
-    _queue_again(study, "w")
+        user_attrs={"worker": "w"}))
+    for stop in range(MAX_RETRIES + 2):  # stopped, queued, run again, stopped again, ...
+        _queue_again(study, stop)
+        (queued,) = study.get_trials(states=(TrialState.WAITING,))
+        assert queued.params == {"x": 0.5} and queued.system_attrs["failed_trial"] == 0
+        assert queued.system_attrs[INTERRUPT_HISTORY] == list(range(stop + 1))
+        study._storage.set_trial_state_values(queued._trial_id, TrialState.RUNNING)
+        study._storage.set_trial_state_values(queued._trial_id, TrialState.FAIL)
+        b = budget(study)
+        assert (b.done, b.waiting) == (1, 0)  # only the last one counts
+    # The re-run's worker now dies: the heartbeat's retry queues it, as for any first death.
+    last = study.get_trials(states=(TrialState.FAIL,))[-1]
+    retry_callback()(study, last)
     (queued,) = study.get_trials(states=(TrialState.WAITING,))
-    assert queued.params == {"x": 0.5} and queued.system_attrs["failed_trial"] == 0
-    assert queued.system_attrs["retry_history"] == [*history, 0]
+    assert queued.system_attrs["retry_history"] == [last.number]
 
 
 def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:

@@ -395,6 +395,9 @@ def test_make_flock_env_wraps_an_instance_once() -> None:
     monitored = Monitor(gym.wrappers.TimeLimit(AESFlockEnv(), 100))
     env, spec = make_flock_env(monitored, action_weight=0.0)
     assert env is monitored and spec.action_weight == 0.0 and spec.max_episode_steps == 100
+    # A TimeLimit outside a Monitor would end episodes that the monitor never records.
+    with pytest.raises(ValueError, match="Monitor without a TimeLimit inside it"):
+        make_flock_env(Monitor(AESFlockEnv()), action_weight=0.0)
 
 
 @pytest.mark.parametrize("n_envs", [1, 2])

@@ -13,6 +13,7 @@ import os
 import shlex
 import signal
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -225,7 +226,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         result = run_training(config, run_dir, resume=resume,
                               progress_bar=not args.no_progress, log=_say, notes=notes)
-    except KeyboardInterrupt:  # a second signal, or one before the run's handlers were set
+    except KeyboardInterrupt as e:  # a second signal, or one before the run's handlers were set
         from ..runfiles import list_checkpoints
 
         ckpts = list_checkpoints(run_dir)
@@ -233,7 +234,7 @@ def _train(args: argparse.Namespace) -> int:
             print(f"sb3-flocking train: interrupted at once; the newest checkpoint is "
                   f"{ckpts[-1]}; continue with: {_program('sb3-flocking')} train --resume "
                   f"{run_dir}", file=sys.stderr)
-            return 130
+            return 128 + int(getattr(e, "signum", signal.SIGINT))
         raise
     except RunExistsError as e:
         if not e.is_run:
@@ -567,9 +568,11 @@ def _sweep(args: argparse.Namespace) -> int:
 
     def on_sigterm(signum: int, frame: Any) -> None:
         terminated.append(signum)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one would stop the queueing
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
     try:
         study = run_sweep(
             settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
@@ -581,11 +584,11 @@ def _sweep(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         if not terminated:
             raise
-        print("sb3-flocking sweep: terminated (SIGTERM); its trial is queued again",
-              file=sys.stderr)
+        print("sb3-flocking sweep: terminated (SIGTERM)", file=sys.stderr)
         return 128 + signal.SIGTERM
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     print(f"study {study.study_name!r}: {len(study.trials)} trials")
     print()
     print(trials_table(study))

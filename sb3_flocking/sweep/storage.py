@@ -128,17 +128,23 @@ def retry_callback() -> Any:
         return _retry_class()[0](max_retry=MAX_RETRIES)
 
 
+#: A queued trial's system attribute: the trials before it that Ctrl-C (or SIGTERM) stopped.
+#: Optuna's ``retry_history`` counts deaths alone, against :data:`MAX_RETRIES`.
+INTERRUPT_HISTORY = "interrupt_history"
+
+
 def queue_interrupted(study: Any, trial: Any) -> None:
     """Queue again with the same parameters a trial that Ctrl-C (or SIGTERM) stopped, however
-    often it was stopped before: it did not fail, so :data:`MAX_RETRIES`, the limit for
-    trials whose worker died, does not apply (the third stop dropped it, and the study then
-    counted it as done)."""
+    often it was stopped before: it did not fail. Its stops are kept apart from its deaths
+    (:data:`INTERRUPT_HISTORY`), so they use up none of the :data:`MAX_RETRIES` that a trial
+    whose worker died gets (a third stop dropped the trial, and the study counted it done)."""
     import optuna
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        _retry_class()[0](max_retry=None)(study, trial)
+    attrs = {"failed_trial": trial.number, **trial.system_attrs}  # the first one's number
+    attrs[INTERRUPT_HISTORY] = [*attrs.get(INTERRUPT_HISTORY, []), trial.number]
+    study.add_trial(optuna.create_trial(
+        state=optuna.trial.TrialState.WAITING, params=trial.params,
+        distributions=trial.distributions, user_attrs=trial.user_attrs, system_attrs=attrs))
 
 
 def make_storage(storage: str, heartbeat: int = DEFAULT_HEARTBEAT) -> optuna.storages.RDBStorage:

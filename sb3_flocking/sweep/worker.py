@@ -34,6 +34,7 @@ from .storage import (
     DEFAULT_HEARTBEAT,
     DEFAULT_STORAGE,
     DEFAULT_STUDY_NAME,
+    INTERRUPT_HISTORY,
     open_study,
     queue_interrupted,
     redact,
@@ -122,7 +123,8 @@ def budget(study: optuna.Study) -> Budget:
     trials = study.get_trials(deepcopy=False)
     b = Budget()
     for t in trials:
-        b.superseded.update(int(n) for n in t.system_attrs.get("retry_history", []))
+        for key in ("retry_history", INTERRUPT_HISTORY):  # deaths, and stops
+            b.superseded.update(int(n) for n in t.system_attrs.get(key, []))
     for t in trials:
         if t.state in (TrialState.COMPLETE, TrialState.PRUNED):
             b.done += 1
@@ -246,20 +248,22 @@ def run_sweep(
             try:
                 study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
             except KeyboardInterrupt:  # its trial is FAIL: queued again, as a dead worker's
-                _queue_again(study, worker)
+                if objective.interrupted is not None:
+                    _queue_again(study, objective.interrupted)
                 raise
     return study
 
 
-def _queue_again(study: optuna.Study, worker: str) -> None:
-    """Queue again, with the same parameters, the trial that ``worker`` was running when it
-    was interrupted (Optuna has marked it FAIL), as the heartbeat queues a dead worker's."""
+def _queue_again(study: optuna.Study, number: int) -> None:
+    """Queue again, with the same parameters, trial ``number``, which this worker was running
+    when it was interrupted (Optuna has marked it FAIL), as the heartbeat queues a dead
+    worker's. Only that trial: an earlier one that failed with an error stays failed."""
     from optuna.trial import TrialState
 
-    mine = [t for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
-            if t.user_attrs.get("worker") == worker]
-    if mine:
-        queue_interrupted(study, mine[-1])
+    stopped = [t for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
+               if t.number == number]
+    if stopped:
+        queue_interrupted(study, stopped[0])
 
 
 class _NoInterruptTraceback(logging.Filter):
@@ -324,8 +328,17 @@ class _Objective:
     def __init__(self, settings: SweepSettings, worker: str, out: Path | None,
                  log: Callable[[str], None]) -> None:
         self.settings, self.worker, self.out, self.log = settings, worker, out, log
+        self.interrupted: int | None = None  # the trial that Ctrl-C stopped
 
     def __call__(self, trial: optuna.Trial) -> float:
+        self.interrupted = None
+        try:
+            return self._run(trial)
+        except KeyboardInterrupt:
+            self.interrupted = trial.number
+            raise
+
+    def _run(self, trial: optuna.Trial) -> float:
         import optuna
 
         t0 = time.monotonic()
