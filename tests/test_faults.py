@@ -17,36 +17,40 @@ TRAIN = ["train", "--robots", "9", "--steps", "600", "--learning-starts", "100",
          "--no-progress"]
 
 # Runs the CLI in-process with the checkpoint's save_replay_buffer patched: on its second call
-# (the checkpoint at step 400) it writes half a file and then the process is SIGKILLed, as an
-# out-of-memory kill or a power cut would leave it.
-KILL_DURING_SECOND_CHECKPOINT = r"""
-import os, signal, sys
+# (the checkpoint at step 400) it does what FAULT says. "kill": it writes half a file and
+# then the process is SIGKILLed, as an out-of-memory kill or a power cut would leave it;
+# "full": the disk is full.
+AT_SECOND_CHECKPOINT = r"""
+import errno, os, signal, sys
 from sb3_flocking import runfiles  # where write_checkpoint finds it
 calls = []
 original = runfiles.save_replay_buffer
-def dying_save(buffer, path):
+def faulty_save(buffer, path):
     calls.append(path)
-    if len(calls) == 2:
+    if len(calls) == 2 and os.environ["FAULT"] == "kill":
         with open(path, "wb") as f:
             f.write(b"half a replay buffer")
             f.flush()
         os.kill(os.getpid(), signal.SIGKILL)
+    if len(calls) == 2 and os.environ["FAULT"] == "full":
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
     return original(buffer, path)
-runfiles.save_replay_buffer = dying_save
+runfiles.save_replay_buffer = faulty_save
 from sb3_flocking.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 
 
-def cli(*args, script=None):
+def cli(*args, script=None, fault=None):
     cmd = [sys.executable, "-c", script, *args] if script else [
         sys.executable, "-m", "sb3_flocking.cli", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    env = {**os.environ, **({"FAULT": fault} if fault else {})}
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
 
 def test_sigkill_during_a_checkpoint_write_leaves_the_last_complete_one(tmp_path):
     run = tmp_path / "run"
-    out = cli(*TRAIN, "--out", str(run), script=KILL_DURING_SECOND_CHECKPOINT)
+    out = cli(*TRAIN, "--out", str(run), script=AT_SECOND_CHECKPOINT, fault="kill")
     assert out.returncode == -signal.SIGKILL
     ckpts = list_checkpoints(run)
     assert [p.name for p in ckpts] == ["step-000000000200"]  # the half-written one is not listed
@@ -369,26 +373,9 @@ def test_a_folder_being_trained_into_is_refused_and_a_resume_that_adds_nothing_c
     assert (run / "config.json").read_text() == before  # still the run's 600 steps
 
 
-# The second checkpoint's buffer file meets a full disk.
-FULL_AT_SECOND_CHECKPOINT = r"""
-import errno, os, sys
-from sb3_flocking import runfiles
-calls = []
-original = runfiles.save_replay_buffer
-def full(buffer, path):
-    calls.append(path)
-    if len(calls) == 2:
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-    return original(buffer, path)
-runfiles.save_replay_buffer = full
-from sb3_flocking.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
 def test_a_full_disk_while_training_says_what_is_left_and_how_to_go_on(tmp_path):
     run = tmp_path / "run"
-    out = cli(*TRAIN, "--out", str(run), script=FULL_AT_SECOND_CHECKPOINT)
+    out = cli(*TRAIN, "--out", str(run), script=AT_SECOND_CHECKPOINT, fault="full")
     assert out.returncode == 1
     *notes, line = out.stderr.strip().splitlines()  # the run's notes, then its one error
     assert all(n.startswith("note: ") for n in notes) and "Traceback" not in out.stderr
