@@ -153,7 +153,7 @@ class ContinuedCSVOutputFormat(CSVOutputFormat):
     """SB3's ``progress.csv``, continued by a resumed run: its rows up to ``timesteps`` (the
     checkpoint's step; later ones are from after it, of a run killed without a checkpoint)
     are kept and the new rows follow them. SB3's own format opens the file anew and loses
-    them. Columns that appear later are added as SB3 adds them.
+    them. Columns that appear later are added as SB3 adds them, in sorted order.
 
     :param filename: the ``progress.csv`` to continue (or start, if it has no row to keep).
     :param timesteps: the step the run continues from.
@@ -163,13 +163,23 @@ class ContinuedCSVOutputFormat(CSVOutputFormat):
         header, kept, _ = _rows_until(filename, timesteps, PROGRESS_STEPS)
         if not kept:
             super().__init__(filename)
+            self.keys = _SortedNewKeys(self.keys)
             return
         _rewrite_csv(filename, header, kept, lineterminator="\n")  # SB3's line ends
         self.file = open(filename, "r+")  # SB3's attributes, as its __init__ sets them
         self.file.seek(0, os.SEEK_END)
-        self.keys = list(header)
+        self.keys = _SortedNewKeys(header)
         self.separator = ","
         self.quotechar = '"'
+
+
+class _SortedNewKeys(list):  # type: ignore[type-arg]
+    """``progress.csv``'s columns. SB3 adds a row's new ones as ``keys.extend(row.keys() -
+    keys)``: a set, whose order follows Python's string hashing, so that two runs of one
+    seed wrote their columns in other orders (``PYTHONHASHSEED``). They go in sorted."""
+
+    def extend(self, keys: Any) -> None:
+        super().extend(sorted(keys))
 
 
 class FlockMetricsCallback(BaseCallback):

@@ -865,3 +865,26 @@ def test_a_resumed_runs_progress_bar_counts_the_whole_run() -> None:
         assert (bar.pbar.total, bar.pbar.n) == (500, 300)
     finally:
         bar.pbar.close()
+
+
+def test_progress_csv_columns_do_not_follow_the_string_hash(tmp_path: Path) -> None:
+    """SB3 adds a row's new columns in set order, which follows PYTHONHASHSEED: two runs of
+    one seed wrote progress.csv's columns in other orders. They go in sorted."""
+    code = (
+        "import sys\n"
+        "from sb3_flocking.callbacks import ContinuedCSVOutputFormat\n"
+        "f = ContinuedCSVOutputFormat(sys.argv[1], 0)\n"
+        "keys = ['time/total_timesteps', 'train/actor_loss', 'rollout/ep_rew_mean', "
+        "'select/cost', 'train/critic_loss', 'time/fps', 'rollout/ep_len_mean']\n"
+        "f.write({k: 1 for k in keys[:4]}, {k: None for k in keys[:4]}, 0)\n"
+        "f.write({k: 2 for k in keys}, {k: None for k in keys}, 1)\n"
+        "f.close()\n")
+    headers = set()
+    for seed in ("1", "2", "3", "4"):
+        path = tmp_path / f"progress-{seed}.csv"
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True,
+                       env={**os.environ, "PYTHONHASHSEED": seed})
+        headers.add(path.read_text().splitlines()[0])
+    (header,) = headers
+    first, rest = header.split(",")[:4], header.split(",")[4:]
+    assert first == sorted(first) and rest == sorted(rest)
