@@ -177,7 +177,7 @@ def make_flock_env(
             env, max_episode_steps or default_episode_steps(env.unwrapped.config))
     if not has_term and not monitored:  # with w_a = 0 a monitor's returns are whole
         env = ActionMeanReward(env, action_weight)
-    if not _has_wrapper(env, Monitor):
+    if not monitored:
         env = Monitor(env)
     return env, spec_from_env(env, max_episode_steps)
 

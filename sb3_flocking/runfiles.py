@@ -39,7 +39,7 @@ def atomic_save_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Pat
     the model trains further with any number of envs; a checkpoint keeps them all."""
     path = Path(path)
     with atomic_file(path) as f:
-        _with_file_noise(model).save(f)
+        _for_file(model).save(f)
     return path
 
 
@@ -55,14 +55,12 @@ def file_noise(noise: ActionNoise | None) -> ActionNoise | None:
     return noise
 
 
-def _with_file_noise(model: BaseAlgorithm) -> BaseAlgorithm:
-    """``model``, or a shallow copy of it (the same networks) whose noise is :func:`file_noise`'s:
-    the caller's model is left as it was."""
-    noise = getattr(model, "action_noise", None)
-    if not isinstance(noise, VectorizedActionNoise):
-        return model
+def _for_file(model: BaseAlgorithm) -> BaseAlgorithm:
+    """A shallow copy of ``model`` (the same networks) to save, whose noise is
+    :func:`file_noise`'s: the caller's model is left as it was."""
     shallow = copy.copy(model)
-    shallow.action_noise = file_noise(noise)  # type: ignore[attr-defined]
+    if hasattr(model, "action_noise"):
+        shallow.action_noise = file_noise(model.action_noise)  # type: ignore[attr-defined]
     return shallow
 
 
@@ -107,10 +105,8 @@ def save_small_model(model: BaseAlgorithm, path: str | os.PathLike[str]) -> Path
     path = Path(path)
     # SB3's save writes what get_parameters gives and has no hook for it: a shallow copy of the
     # model (the same networks) gives these, and the caller's model is left as it was.
-    small = copy.copy(model)
+    small = _for_file(model)
     small.get_parameters = lambda: params  # type: ignore[method-assign]
-    if hasattr(model, "action_noise"):
-        small.action_noise = file_noise(model.action_noise)  # type: ignore[attr-defined]
     with atomic_file(path) as f:
         small.save(f, exclude=[*SMALL_MODEL_EXCLUDES, "get_parameters"])
     return path

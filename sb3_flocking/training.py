@@ -402,13 +402,14 @@ def run_training(
     check_device(config.device)
     # Signal handlers can only be set in the main thread; elsewhere signals keep theirs.
     handle_signals = handle_signals and threading.current_thread() is threading.main_thread()
-    run_dir = prepare_run_dir(out, "resume" if resume else "out")
+    option = "resume" if resume else "out"  # what the folder was given as, for messages
+    run_dir = prepare_run_dir(out, option)
     try:
         with run_lock(run_dir):
             return _run_locked(config, run_dir, resume, progress_bar, log, handle_signals,
                                notes)
     except RunLockedError as e:  # only run_lock raises it
-        raise RunSetupError(f"{'resume' if resume else 'out'} {e}") from None
+        raise RunSetupError(f"{option} {e}") from None
 
 
 def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool,
@@ -526,38 +527,36 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
         for s in (signal.SIGINT, signal.SIGTERM):
             previous[s] = signal.signal(s, stop.handler)
     try:
-        try:
-            model.learn(
-                total_timesteps=config.total_steps - model.num_timesteps,
-                callback=callbacks,
-                # From a checkpoint, even one at step 0 (a stop during the first
-                # judgement), the env goes on from its state there and is not reset again.
-                reset_num_timesteps=not resume,
-                log_interval=1,
-            )
-        except OSError as e:  # a full disk, say: what is left, and how to go on
-            raise _stopped_by(e, run_dir, model) from e
-        except ValueError as e:
-            # The env refuses non-finite actions; say why they happened if the networks did.
-            last = list_checkpoints(run_dir)
-            if all(th.isfinite(p).all() for p in model.policy.parameters()):
-                # A failure while running, not a bad argument (the command line's exit 1).
-                raise RunError(f"training stopped at step {model.num_timesteps} (the last "
-                               f"complete checkpoint is {last[-1] if last else 'none'}): "
-                               f"{e}") from e
-            raise RunError(
-                f"training diverged at step {model.num_timesteps}: the networks' weights are no "
-                f"longer finite; the last complete checkpoint is "
-                f"{last[-1] if last else 'none'} (try a lower learning_rate)"
-            ) from None
-        with _signals_ignored(handle_signals), _stopped_saying(run_dir, model):
-            if stop.stopped_at is not None:  # stopped by a signal, with its checkpoint
-                result.num_timesteps = stop.stopped_at
-            else:
-                save()
-                result.num_timesteps = model.num_timesteps
-            if result.num_timesteps >= config.total_steps:  # done, even if a signal came
-                result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
+        with _stopped_saying(run_dir, model):  # an OSError (a full disk) anywhere below
+            try:
+                model.learn(
+                    total_timesteps=config.total_steps - model.num_timesteps,
+                    callback=callbacks,
+                    # From a checkpoint, even one at step 0 (a stop during the first
+                    # judgement), the env goes on from its state there and is not reset again.
+                    reset_num_timesteps=not resume,
+                    log_interval=1,
+                )
+            except ValueError as e:
+                # The env refuses non-finite actions; say why they happened if the networks did.
+                last = _newest_checkpoint(run_dir)
+                if all(th.isfinite(p).all() for p in model.policy.parameters()):
+                    # A failure while running, not a bad argument (the command line's exit 1).
+                    raise RunError(f"training stopped at step {model.num_timesteps} (the last "
+                                   f"complete checkpoint is {last}): {e}") from e
+                raise RunError(
+                    f"training diverged at step {model.num_timesteps}: the networks' weights are "
+                    f"no longer finite; the last complete checkpoint is {last} (try a lower "
+                    "learning_rate)"
+                ) from None
+            with _signals_ignored(handle_signals):
+                if stop.stopped_at is not None:  # stopped by a signal, with its checkpoint
+                    result.num_timesteps = stop.stopped_at
+                else:
+                    save()
+                    result.num_timesteps = model.num_timesteps
+                if result.num_timesteps >= config.total_steps:  # done, even if a signal came
+                    result.model_path = atomic_save_model(model, run_dir / MODEL_FILE)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -568,24 +567,24 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
     return result
 
 
-def _stopped_by(e: OSError, run_dir: Path, model: BaseAlgorithm) -> RunError:
-    """The one line that an OSError while training (a full disk, say) becomes: the step, the
-    file, the checkpoint left and how to go on."""
+def _newest_checkpoint(run_dir: Path) -> Path | str:
+    """The newest complete checkpoint of ``run_dir``, or "none", for a message."""
     last = list_checkpoints(run_dir)
-    where = f" ({e.filename})" if e.filename else ""
-    return RunError(
-        f"training stopped at step {model.num_timesteps}: {e.strerror or e}{where}; the last "
-        f"complete checkpoint is {last[-1] if last else 'none'}: mend the cause and continue "
-        f"with `sb3-flocking train --resume {run_dir}`")
+    return last[-1] if last else "none"
 
 
 @contextmanager
 def _stopped_saying(run_dir: Path, model: BaseAlgorithm) -> Iterator[None]:
-    """:func:`_stopped_by` for the last checkpoint and ``model.zip``'s write."""
+    """An OSError while training (a full disk, say) as one line: the step, the file, the
+    checkpoint left and how to go on."""
     try:
         yield
     except OSError as e:
-        raise _stopped_by(e, run_dir, model) from e
+        where = f" ({e.filename})" if e.filename else ""
+        raise RunError(
+            f"training stopped at step {model.num_timesteps}: {e.strerror or e}{where}; the "
+            f"last complete checkpoint is {_newest_checkpoint(run_dir)}: mend the cause and "
+            f"continue with `sb3-flocking train --resume {run_dir}`") from e
 
 
 @contextmanager
