@@ -112,17 +112,22 @@ def main() -> None:
         print(f"\nper-robot cost N=10000 / N=1600 ({mode}): "
               f"{per_robot[(10000, mode)] / per_robot[(1600, mode)]:.2f}")
 
+    # Each against an env step of the same N, timed above in this run.
+    step_10000 = per_robot[(10000, "collective")] * 10000
     for neighbours in ("lattice4", "radius"):
         env = AESFlockEnv(n_robots=10000, neighbours=neighbours)
         t = timed(lambda: env.reset(seed=1), 1 if args.quick else 3)
-        print(f"reset, N=10000, neighbours={neighbours!r}: {t * 1e3:.1f} ms ({len(env.links)} links)")
+        print(f"reset, N=10000, neighbours={neighbours!r}: {t * 1e3:.1f} ms ({len(env.links)} "
+              f"links) = {t / step_10000:.1f} lattice4 steps")
 
     env = AESFlockEnv(n_robots=100, render_mode="rgb_array", render_size=400)
     env.reset(seed=0)
     for _ in range(300):
         env.step(mid.astype(np.float32))
     t = timed(env.render, max(10, int(budget / 1e-3)))
-    print(f"render rgb_array, N=100, 400x400: {t * 1e3:.3f} ms per frame = {1 / t:,.0f} frames/s")
+    step_100 = per_robot[(100, "collective")] * 100
+    print(f"render rgb_array, N=100, 400x400: {t * 1e3:.3f} ms per frame = {1 / t:,.0f} "
+          f"frames/s = {t / step_100:.1f} env steps")
 
 
 if __name__ == "__main__":

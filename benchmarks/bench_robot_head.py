@@ -23,6 +23,7 @@ import torch as th
 
 from sb3_flocking import paper_ddpg
 from sb3_flocking.recipes import FLOCKING_RECIPE
+from sb3_flocking.cli.options import int_at_least
 
 CASES = (("AESFlockIndividual-v1", 25), ("AESFlock100Individual-v1", 100))
 
@@ -49,8 +50,10 @@ def time_heads(env_id: str, heads: tuple[int, ...], gradient_steps: int, learnin
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--gradient-steps", type=int, default=300, help="timed gradient steps per head")
-    p.add_argument("--rounds", type=int, default=3, help="alternating rounds (the best is kept)")
+    p.add_argument("--gradient-steps", type=int_at_least(1), default=300,
+                   help="timed gradient steps per head")
+    p.add_argument("--rounds", type=int_at_least(1), default=3,
+                   help="alternating rounds (the best is kept)")
     p.add_argument("--learning-starts", type=int, default=400)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="a smoke run: 6 gradient steps, 40 warm-up")

@@ -32,6 +32,7 @@ from typing import Any
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_flocking.envs.registry import V1_IDS
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.local_feedback import PACKAGE_LAWS
 from sb3_flocking.settings import EVAL
@@ -107,7 +108,7 @@ def table(rows: list[dict[str, Any]], target: float, episodes: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--n-envs", type=int, nargs="+", default=[1, 4, 16])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--target", type=float, default=0.95)
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the checks here")
     ap.add_argument("--observation", choices=("relative", "order"), default="relative",
                     help="the env's observation (relative: the recipe's grid and CNN)")
-    ap.add_argument("--env", default=ENV_ID, help="the v1 id to train on")
+    ap.add_argument("--env", default=ENV_ID, choices=V1_IDS, help="the v1 id to train on")
     ap.add_argument("--imitation-law", default=None,
                     help="a local feedback law's file for the actor to imitate")
     ap.add_argument("--no-imitation", action="store_true",

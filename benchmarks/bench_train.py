@@ -22,6 +22,7 @@ import gymnasium as gym
 import torch as th
 
 from sb3_flocking import AESFlockEnv, paper_ddpg
+from sb3_flocking.cli.options import int_at_least
 
 CASES = (("AESFlock-v0", 25, "collective"), ("AESFlockIndividual-v0", 25, "individual"),
          ("AESFlock100-v0", 100, "collective"), ("AESFlock100Individual-v0", 100, "individual"))
@@ -73,9 +74,10 @@ def bench_case(n: int, mode: str, steps: int, learning_starts: int, seed: int) -
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=1000, help="timed training steps per case")
+    p.add_argument("--steps", type=int_at_least(1), default=1000,
+                   help="timed training steps per case")
     p.add_argument("--learning-starts", type=int, default=200)
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--threads", type=int_at_least(1), default=1, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help="a smoke run: 30 timed steps after 40 warm-up steps per case")

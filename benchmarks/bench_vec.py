@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import sb3_flocking  # noqa: F401  (registers the env IDs)
 from sb3_flocking import ACTION_HIGH, AESFlockVecEnv
+from sb3_flocking.cli.options import int_at_least
 
 N_ROBOTS = 100
 ENV_ID = "sb3_flocking:AESFlock100-v0"  # the prefix imports the package in a worker
@@ -374,6 +375,7 @@ def time_to_flock(
 
 def time_to_flock_table(args: argparse.Namespace) -> str:
     rows = []
+    first_rate = None  # transitions per training second of the first n_envs, this run's baseline
     for n in args.n_envs:
         r = time_to_flock(
             n, args.budget, args.eval_every, args.eval_seeds, args.seed, log=args.log,
@@ -381,9 +383,12 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
             **({"learning_starts": args.learning_starts} if args.learning_starts is not None else {}),
         )
         flocked = sum(t >= 0 for t in r["time_to_flock"])
+        rate = r["transitions"] / max(r["train_s"], 1e-9)
+        first_rate = rate if first_rate is None else first_rate
         rows.append(
             f"| {n} | {r['initial']}/{args.eval_seeds} | {'yes' if r['flocked'] else 'no'} | "
-            f"{r['train_s']:.0f} | {r['train_cpu_s']:.0f} | {r['transitions']} | {r['updates']} | "
+            f"{r['train_s']:.0f} | {r['train_cpu_s']:.0f} | {r['transitions']} | "
+            f"{rate / first_rate:.2f}x | {r['updates']} | "
             f"{flocked}/{args.eval_seeds} | {r['mean_return']:.0f} | {r['eval_s']:.0f} |"
         )
     head = (
@@ -391,8 +396,9 @@ def time_to_flock_table(args: argparse.Namespace) -> str:
         f"{args.budget:.0f} s of training each, target: {args.flocked_fraction:.0%} flocked, "
         f"{args.eval_seeds} held-out seeds, evaluation every {args.eval_every} transitions\n\n"
         "| n_envs | flocked untrained | target reached | training s | training CPU s | "
-        "transitions | gradient steps | flocked at the end | return at the end | evaluation s |\n"
-        "|---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|"
+        f"transitions | transitions/s x n_envs={args.n_envs[0]} | gradient steps | "
+        "flocked at the end | return at the end | evaluation s |\n"
+        "|---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     return "\n".join([head, *rows])
 
@@ -442,13 +448,15 @@ def summarise_logs(paths: list[str], return_level: float = 400.0,
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short timings, B up to 256")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int_at_least(1), default=3)
     p.add_argument("--time-to-flock", action="store_true", help="also time DDPG to a flock")
     p.add_argument("--no-throughput", action="store_true", help="skip the throughput table")
     p.add_argument("--budget", type=float, default=1800.0, help="training seconds per n_envs")
     p.add_argument("--n-envs", type=int, nargs="+", default=[1, 4, 16])
-    p.add_argument("--eval-every", type=int, default=5000, help="transitions between checks")
-    p.add_argument("--eval-seeds", type=int, default=20, help="held-out seeds 10000, ...")
+    p.add_argument("--eval-every", type=int_at_least(1), default=5000,
+                   help="transitions between checks")
+    p.add_argument("--eval-seeds", type=int_at_least(1), default=20,
+                   help="held-out seeds 10000, ...")
     p.add_argument("--learning-starts", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", default=None, help="append every evaluation to this CSV file")

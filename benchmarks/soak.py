@@ -6,8 +6,8 @@
 Each episode draws a configuration (N, neighbours, action mode, dt, noise, force metric) and
 random actions from a range wider than the action box (clipping is exercised), runs until it
 ends or 1000 steps, then starts another. It counts exceptions and non-finite outputs (both
-must be 0) and samples the resident memory; after a warm-up of 10 % of the steps it must not
-grow.
+must be 0: otherwise it exits 1) and samples the resident memory; after a warm-up of 10 % of
+the steps it must not grow.
 """
 
 from __future__ import annotations
@@ -15,12 +15,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import time
 
 import numpy as np
 
 from sb3_flocking import AESFlockEnv
 from sb3_flocking.envs import ACTION_MODES
+from sb3_flocking.cli.options import int_at_least
 
 
 def rss_mb() -> float:
@@ -41,9 +43,9 @@ def random_config(rng: np.random.Generator) -> dict:
     )
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=1_000_000)
+    ap.add_argument("--steps", type=int_at_least(1), default=1_000_000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -89,7 +91,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     print(f"| {steps:,} | {episodes:,} | {diverged:,} | {errors} | {non_finite} | "
           f"{warm_rss:.1f} | {peak_after_warm:.1f} | {after:.1f} | {wall:.0f} |")
+    if errors or non_finite:  # both must be 0: a script that runs the soak sees it fail
+        print(f"soak failed: {errors} errors, {non_finite} non-finite outputs")
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -21,7 +21,8 @@ from pathlib import Path
 import torch
 
 from sb3_flocking import paper_ddpg
-from sb3_flocking.evaluation import evaluate_model, format_table, save_gif
+from sb3_flocking.envs.rendering import save_gif
+from sb3_flocking.evaluation import evaluate_model, format_table
 from sb3_flocking.modelspec import load_flock_model
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from sb3_flocking.envs import FlockConfig
 from sb3_flocking.envs.episodes import json_safe, summarise
-from sb3_flocking.evaluation import EVAL_SEED_BASE
+from sb3_flocking.settings import EVAL
 from sb3_flocking.feedback import FeedbackLaw, search_feedback_law
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,8 @@ def evaluate(law: FeedbackLaw, n: int, seeds: list[int], steps: int) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", type=int, nargs="+", default=list(SEARCH))
+    ap.add_argument("--robots", type=int, nargs="+", choices=sorted(SEARCH), default=list(SEARCH),
+                    help="swarm sizes, each with its search budget (default: both)")
     ap.add_argument("--out", type=Path, default=None,
                     help=f"results folder (default: {RESULTS.relative_to(ROOT)}; with --quick a "
                          "temporary folder, removed at the end)")
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace, out: Path) -> int:
     """Search and evaluate a law for every ``--robots``, writing into ``out``."""
     steps, n_eval = (60, 2) if args.quick else (1000, 20)
     out.mkdir(parents=True, exist_ok=True)
-    held_out = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_eval))
+    held_out = list(range(EVAL.seed, EVAL.seed + n_eval))
     for n in args.robots:
         n_seeds, generations = (2, 2) if args.quick else SEARCH[n]
         config = FlockConfig(n_robots=n, reward="flocking")

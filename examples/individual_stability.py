@@ -7,8 +7,9 @@ Trains ``sb3-flocking train``'s DDPG (the paper's settings unless told otherwise
 ``--every`` steps, writes one row of ``diagnostics.csv``: the norms of the gradients that the
 critic's and the actor's optimisers applied (mean and max since the last row), the critic's
 Q on a replay minibatch and its TD target, the minibatch's reward, the fraction of the actor's
-tanh outputs within 0.01 of a bound (saturated), the largest pre-tanh activation and the
-weight norms. The run stops at the first non-finite weight. docs/training.md shows the table.
+tanh outputs within 0.02 of a bound (|tanh| > 0.98: saturated), the largest pre-tanh
+activation and the weight norms. The run stops at the first non-finite weight.
+docs/training.md shows the table.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_flocking.envs import FlockConfig
 from sb3_flocking.ddpg import build_model
 from sb3_flocking.train_config import TrainConfig
+from sb3_flocking.cli.options import int_at_least
 
 
 def grad_norm(params) -> float:
@@ -105,8 +107,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--robots", type=int, default=25)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--steps", type=int, default=27_000)
-    ap.add_argument("--every", type=int, default=250)
+    ap.add_argument("--steps", type=int_at_least(1), default=27_000)
+    ap.add_argument("--every", type=int_at_least(1), default=250)
     ap.add_argument("--max-grad-norm", type=float, default=None)
     ap.add_argument("--reward", default="paper")
     args = ap.parse_args()

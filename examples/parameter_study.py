@@ -1,7 +1,7 @@
 """The parameter study behind the env's defaults of v0, dt, d_r, d_theta and position_noise.
 
     python examples/parameter_study.py                 # about 6 minutes on one core
-    python examples/parameter_study.py --quick         # a small grid, for the tests
+    python examples/parameter_study.py --quick         # a small grid, in a temporary folder
 
 It writes ``docs/figures/parameter_study.png`` (end-of-episode polarisation and mean strain
 over a (k, beta) grid at three alpha, N=25 and N=100) and ``docs/data/parameter_study.md``
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -98,8 +99,18 @@ def heat_maps(seeds: list[int], steps: int, ks: list[float], betas: list[float],
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny grid and episodes (a smoke test)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="folder of data/parameter_study.md and figures/parameter_study.png "
+                         "(default docs; with --quick a temporary folder, removed)")
     args = ap.parse_args()
+    if args.quick and args.out is None:  # a smoke test never overwrites the committed files
+        with tempfile.TemporaryDirectory(prefix="parameter-study-quick-") as tmp:
+            return run(args, Path(tmp))
+    return run(args, ROOT / "docs" if args.out is None else args.out)
+
+
+def run(args: argparse.Namespace, out: Path) -> None:
+    """The table and the heat maps, into ``out``."""
     if args.quick:
         seeds, steps = [0, 1], 50
         ks, betas, alphas = [0.5, 2.0], [0.5, 3.0], [0.035]
@@ -109,11 +120,11 @@ def main() -> None:
         seeds, steps = list(range(64)), 1000
         ks, betas, alphas = [0.25, 0.5, 1.0, 1.5, 2.0], [0.25, 0.5, 1.0, 1.5, 2.25, 3.0], [0.0, 0.035, 0.07]
     rows = sensitivity(seeds, steps)
-    table = args.out / "data" / "parameter_study.md"
+    table = out / "data" / "parameter_study.md"
     table.parent.mkdir(parents=True, exist_ok=True)
     table.write_text("\n".join(rows) + "\n")
     print(f"wrote {table}")
-    heat_maps(seeds[:8], steps, ks, betas, alphas, args.out / "figures" / "parameter_study.png")
+    heat_maps(seeds[:8], steps, ks, betas, alphas, out / "figures" / "parameter_study.png")
 
 
 if __name__ == "__main__":

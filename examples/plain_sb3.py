@@ -28,6 +28,7 @@ from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 import sb3_flocking  # noqa: F401  (registers AESFlock-v0 and friends)
 from sb3_flocking import ActionMeanReward, FlockCNN, FlockMetricsCallback, FlockPolicy, env_for
 from sb3_flocking.modelspec import spec_from_env
+from sb3_flocking.cli.options import int_at_least
 
 
 def make_env() -> gym.Env:
@@ -36,7 +37,7 @@ def make_env() -> gym.Env:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int,
+    p.add_argument("--steps", type=int_at_least(1),
                    default=int(os.environ.get("SB3_FLOCKING_EXAMPLE_STEPS", 5000)))
     p.add_argument("--quick", action="store_true", help="100 steps: a smoke run")
     p.add_argument("--out", type=Path, default=Path("runs/examples/plain_sb3"),

@@ -13,7 +13,8 @@ observation cast to float64, the action rounded back to float32 for the env). Th
 by rounding only, as two CPUs do. Both are reported with the flocked fraction's 95 % Wilson
 interval, beside how many episodes changed their outcome.
 
-Writes ``--out``/precision.json and precision.md (default ``results/reproducibility``).
+Writes ``--out``/precision.json and precision.md (default ``results/reproducibility``; with
+``--quick`` a temporary folder, removed afterwards).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import argparse
 import json
 import platform
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -148,10 +150,22 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=100, help="held-out seeds (default 100)")
     p.add_argument("--episode-steps", type=int, default=None,
                    help="episode length (default: the model's training episodes)")
-    p.add_argument("--out", type=Path, default=ROOT / "results" / "reproducibility")
+    p.add_argument("--out", type=Path, default=None,
+                   help="folder of precision.json and precision.md (default "
+                        "results/reproducibility; with --quick a temporary folder, removed)")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run: the first model, 2 episodes of 50 steps")
     args = p.parse_args()
+    if args.quick and args.out is None:  # a smoke run never overwrites the committed files
+        with tempfile.TemporaryDirectory(prefix="precision-quick-") as tmp:
+            args.out = Path(tmp)
+            return run(args)
+    if args.out is None:
+        args.out = ROOT / "results" / "reproducibility"
+    return run(args)
+
+
+def run(args: argparse.Namespace) -> None:
     models = args.models or [ROOT / m for m in MODELS]
     if args.quick:
         models, args.episodes, args.episode_steps = models[:1], 2, 50

@@ -368,11 +368,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baselines", action="store_true", help="run the baseline searches again")
     ap.add_argument("--quick", action="store_true", help="tiny budgets everywhere (a smoke test)")
     args = ap.parse_args(argv)
+    if args.quick and args.out is None:  # removed afterwards: a smoke test leaves nothing
+        with tempfile.TemporaryDirectory(prefix="reproduce-quick-") as tmp:
+            return run(args, Path(tmp))
+    return run(args, ROOT / "results" if args.out is None else args.out)
+
+
+def run(args: argparse.Namespace, results: Path) -> int:
+    """Everything of :func:`main`, into the results folder ``results``."""
     plan = QUICK if args.quick else FULL
-    if args.out is None:
-        results = Path(tempfile.mkdtemp(prefix="reproduce-quick-")) if args.quick else ROOT / "results"
-    else:
-        results = args.out
+    if results.exists() and not results.is_dir():
+        print(f"reproduce.py: error: --out {results} is a file, not a folder", file=sys.stderr)
+        return 2
     results.mkdir(parents=True, exist_ok=True)
     cases = PAPER_CASES if args.quick else PAPER_CASES + ACTION_WEIGHT_CASES[::2] + DEVIATION_CASES
     if args.quick:

@@ -31,6 +31,7 @@ from gymnasium.utils.seeding import np_random
 from sb3_flocking import physics
 from sb3_flocking.envs.config import FlockConfig
 from sb3_flocking.envs.core import DIVERGED_FORCE, SwarmBatch
+from sb3_flocking.envs.episodes import spearman
 from sb3_flocking.settings import EVAL
 
 SEED_BASE = EVAL.seed  # the held-out evaluation seeds of sb3-flocking evaluate
@@ -50,22 +51,6 @@ CANDIDATES: dict[str, Callable[[Metrics], np.ndarray]] = {
     "progress + flocked (chosen)": lambda m: physics.flocking_reward(m["phi"], m["strain"]),
     "progress + 3 x flocked": lambda m: physics.flocking_reward(m["phi"], m["strain"], bonus=3.0),
 }
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    """Spearman's rho: Pearson's correlation of the ranks, ties given their mean rank."""
-    def ranks(x: np.ndarray) -> np.ndarray:
-        order = np.argsort(x, kind="stable")
-        r = np.empty(len(x))
-        r[order] = np.arange(len(x), dtype=float)
-        _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
-        sums = np.bincount(inverse, weights=r)
-        return (sums / counts)[inverse]
-
-    ra, rb = ranks(np.asarray(a, float)), ranks(np.asarray(b, float))
-    if ra.std() == 0 or rb.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def rollout(config: FlockConfig, gains: np.ndarray, seeds: list[int], steps: int):

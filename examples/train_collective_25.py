@@ -21,11 +21,12 @@ from pathlib import Path
 import torch
 
 from sb3_flocking import FlockMetricsCallback, paper_ddpg
+from sb3_flocking.cli.options import int_at_least
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int,
+    p.add_argument("--steps", type=int_at_least(1),
                    default=int(os.environ.get("SB3_FLOCKING_EXAMPLE_STEPS", 100_000)))
     p.add_argument("--out", type=Path, default=Path("runs/examples/collective25"))
     p.add_argument("--seed", type=int, default=0)

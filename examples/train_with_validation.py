@@ -36,6 +36,7 @@ from sb3_flocking.callbacks import FlockMetricsCallback
 from sb3_flocking.envs import FlockConfig
 from sb3_flocking.ddpg import build_model
 from sb3_flocking.train_config import TrainConfig
+from sb3_flocking.cli.options import int_at_least
 
 #: Validation swarms start here: far from training seeds (0, 1, ...) and from the held-out
 #: test seeds of evaluation (1,000,000 on).
@@ -48,8 +49,9 @@ def main() -> None:
     ap.add_argument("--robots", type=int, default=25)
     ap.add_argument("--mode", choices=("collective", "individual"), default="collective")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=100_000)
-    ap.add_argument("--eval-every", type=int, default=5000, help="transitions between validations")
+    ap.add_argument("--steps", type=int_at_least(1), default=100_000)
+    ap.add_argument("--eval-every", type=int_at_least(1), default=5000,
+                    help="transitions between validations")
     ap.add_argument("--val-episodes", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="a tiny run, for the docs tests")
     args = ap.parse_args()

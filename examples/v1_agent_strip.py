@@ -1,7 +1,9 @@
-"""Frame strips of a committed v1 agent: the swarm itself, on held-out swarms it flocks and
-one it does not (docs/figures/v1_individual_strip.png, docs/v1_agents.md).
+"""Frame strips of a committed v1 agent: the swarm itself, on held-out swarms
+(docs/figures/v1_individual_strip.png: the individual agent without imitation, on a swarm
+it flocks and one it leaves folded; docs/v1_agents.md).
 
-    .venv/bin/python examples/v1_agent_strip.py [--agent results/agents/n25_individual_s0] \
+    .venv/bin/python examples/v1_agent_strip.py \
+        [--agent results/agents/n25_individual_noimitation_s0] \
         [--seeds 1000000 1000071] [--out docs/figures/v1_individual_strip.png] \
         [--times 0 100 200 300 500 1000]
 
@@ -27,8 +29,10 @@ PICKS = (0, 100, 200, 300, 500, 1000)  # simulated times
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_individual_s0")
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    # the default figure's agent: with the defaults the script makes that figure again
+    ap.add_argument("--agent", type=Path,
+                    default=ROOT / "results" / "agents" / "n25_individual_noimitation_s0")
     ap.add_argument("--seeds", type=int, nargs="+", default=[EVAL.seed, EVAL.seed + 71])
     ap.add_argument("--out", type=Path,
                     default=ROOT / "docs" / "figures" / "v1_individual_strip.png")

@@ -100,7 +100,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if extra and not args.tag:
         ap.error(f"train options {extra} change the recipe: give the run a --tag")
-    print(run_agent(args.robots, args.mode, args.seed, extra, args.tag))
+    try:
+        print(run_agent(args.robots, args.mode, args.seed, extra, args.tag))
+    except subprocess.CalledProcessError as e:  # the command has said why on stderr
+        print(f"v1_agents.py: {Path(e.cmd[0]).name} {e.cmd[1]} failed (exit {e.returncode}): "
+              "nothing was copied into results/agents", file=sys.stderr)
+        return e.returncode
     return 0
 
 

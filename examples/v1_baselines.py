@@ -35,7 +35,7 @@ import numpy as np
 from sb3_flocking import FlockConfig, baselines
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
-from sb3_flocking.envs.episodes import selection_cost, wilson_interval
+from sb3_flocking.envs.episodes import selection_cost, spearman, wilson_interval
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.feedback import FeedbackLaw, search_feedback_law
 from sb3_flocking.settings import EVAL
@@ -51,16 +51,6 @@ BUDGET = 100
 #: seeds, the grid's training seeds. (Smaller N = 100 searches, a 4-point grid on 10 seeds,
 #: picked the top corner of the box, 88 % flocked, where alpha 0.047 flocks 95 %.)
 SEARCH_SIZES = (100, 6, 42, 20, 20)
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    def ranks(x):
-        _, inv, counts = np.unique(x, return_inverse=True, return_counts=True)
-        starts = np.cumsum(counts) - counts
-        return (starts + (counts - 1) / 2.0)[inv]
-
-    ra, rb = ranks(np.asarray(a)), ranks(np.asarray(b))
-    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def summary(r, ref=None) -> dict:
@@ -206,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [f"{env_id}, {len(held)} held-out swarms (seeds {held[0]:,}-{held[-1]:,}), "
              f"{steps} decisions of {config.time_per_step:g} time units:", "",
              "| policy | search episodes | flocked (95 % interval) | time to flock | "
-             "x best constant (same swarms) |", "|---|---|---|---|---|"]
+             "x best constant (mean of per-swarm ratios, same swarms) |", "|---|---|---|---|---|"]
     for name, r in results.items():
         lo, hi = r["interval"]
         ttf = "never" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"

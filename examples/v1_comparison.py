@@ -210,7 +210,7 @@ def mean_gains(folder: Path, seeds: range = range(HELD_OUT_SEED, HELD_OUT_SEED +
     from v1_gains_figure import episode
 
     model = load_flock_model(folder / MODEL_FILE)
-    act = lambda obs, info: model.predict(obs, deterministic=True)[0]  # noqa: E731
+    act = lambda obs, info, env: model.predict(obs, deterministic=True)[0]  # noqa: E731
     gains = [episode(ENV_ID, s, act)["gains"].mean(axis=0) for s in seeds]
     return int(model.num_timesteps), np.mean(gains, axis=0)
 

@@ -41,7 +41,7 @@ def q_of_alpha(model, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n100_collective_noimitation_s0")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_008, 1_000_012])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "data" / "v1_critic_probe.md")

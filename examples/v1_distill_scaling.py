@@ -58,6 +58,7 @@ from sb3_flocking.envs.batch_rollout import run_closed_loop, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.settings import EVAL
+from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 from v1_agents_table import paired
 from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, INTERVAL,
@@ -379,7 +380,8 @@ def table(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2, help="processes (collection and fits)")
+    ap.add_argument("--jobs", type=int_at_least(1), default=2,
+                    help="processes (collection and fits)")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     global SWARMS, VALIDATION, SIZES, DAGGER_SWARMS

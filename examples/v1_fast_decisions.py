@@ -62,6 +62,7 @@ from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.feedback import FEATURES, FeedbackLaw, cma_search
 from sb3_flocking.physics import order_features, relative_observation
 from sb3_flocking.settings import EVAL
+from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -413,7 +414,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, choices=(25, 100), default=25)
     ap.add_argument("--parts", nargs="*", choices=PARTS, default=list(PARTS),
                     help="the parts to run (default all; none: the table from the results)")
-    ap.add_argument("--jobs", type=int, default=2, help="processes collecting demonstrations")
+    ap.add_argument("--jobs", type=int_at_least(1), default=2,
+                    help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     n = args.robots

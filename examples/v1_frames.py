@@ -22,7 +22,7 @@ import numpy as np
 
 import sb3_flocking  # noqa: F401  (registers the ids)
 from sb3_flocking.envs.actions import MID_GAINS
-from sb3_flocking.evaluation import save_gif
+from sb3_flocking.envs.rendering import save_gif
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

@@ -52,7 +52,7 @@ def episode(env_id: str, seed: int, act) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--agent", type=Path, default=ROOT / "results" / "agents" / "n25_collective_noimitation_s1")
     ap.add_argument("--seed", type=int, default=EVAL.seed)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "v1_gains.png")

@@ -82,7 +82,7 @@ def row(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--again", action="store_true", help="judge every agent's clone anew")
     args = ap.parse_args(argv)
     path = ROOT / "results" / "v1" / "imitation_start.json"

@@ -63,6 +63,7 @@ from sb3_flocking.envs.batch_rollout import run_constant_gains, seeded_batch
 from sb3_flocking.envs.core import SwarmBatch
 from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
+from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -458,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--distill", action="store_true", help="part 3 (see the docstring)")
     ap.add_argument("--figure", action="store_true",
                     help="docs/figures/v1_chaos_n<N>.png: a swarm and its twin moved by 0.001")
-    ap.add_argument("--jobs", type=int, default=2, help="processes collecting demonstrations")
+    ap.add_argument("--jobs", type=int_at_least(1), default=2,
+                    help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     n = args.robots

@@ -42,10 +42,12 @@ from sb3_flocking import FlockConfig
 from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import COLLECTIVE
 from sb3_flocking.envs.batch_rollout import run_constant_gains, seeded_batch
+from sb3_flocking.envs.episodes import spearman
 from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.settings import EVAL
+from sb3_flocking.cli.options import int_at_least
 from v1_agents import IDS  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,16 +104,6 @@ def replay(config: FlockConfig, seeds: list[int], trace: np.ndarray,
     return np.array(terms), [batch.time_to_flock(b) for b in range(B)], pictures
 
 
-def ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks with ties averaged (for Spearman's correlation)."""
-    order = np.argsort(x, kind="stable")
-    r = np.empty(len(x))
-    r[order] = np.arange(len(x), dtype=float)
-    for v in np.unique(x):
-        r[x == v] = r[x == v].mean()
-    return r
-
-
 def anatomy(config: FlockConfig, result: dict, base: np.ndarray, figure: Path) -> str:
     """The table of ``--anatomy`` for a saved run (see the module docstring), and the figure:
     frames under both controllers of the swarm whose time the lookahead cuts by the median
@@ -149,7 +141,7 @@ def anatomy(config: FlockConfig, result: dict, base: np.ndarray, figure: Path) -
         f"rank correlation with the {g} of decision 1" for g in ("k", "beta", "alpha"))
         + " |", "|---|---|---|---|"]
     for name, x in summaries.items():
-        rho = [np.corrcoef(ranks(x), ranks(look[:, 0, g]))[0, 1] for g in range(3)]
+        rho = [spearman(x, look[:, 0, g]) for g in range(3)]
         lines.append(f"| {name} | " + " | ".join(f"{r:+.2f}" for r in rho) + " |")
     _figure(config, seeds, shown, strips, curves, figure)
     return "\n".join(lines) + "\n"
@@ -193,7 +185,7 @@ def _figure(config: FlockConfig, seeds: list[int], shown: int, strips: dict, cur
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, choices=sorted(ENV_OF), default=25)
-    ap.add_argument("--swarms", type=int, default=SWARMS)
+    ap.add_argument("--swarms", type=int_at_least(1), default=SWARMS)
     ap.add_argument("--decisions", type=int, nargs=2, metavar=("LO", "HI"), default=None,
                     help="choose only in decisions [LO, HI) (default: all)")
     ap.add_argument("--anatomy", action="store_true",

@@ -263,7 +263,7 @@ def write_tables(d: dict) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--part", choices=sorted(PARTS), action="append")
     p.add_argument("--tables", action="store_true", help="only write the tables from the json")
     args = p.parse_args()

@@ -134,8 +134,8 @@ def main(argv: list[str] | None = None) -> int:
                         "sequence": seq_t.tolist()},
               "grid_gains": grid[per_swarm].tolist(), "sequences": best_seq.tolist()}
     (out_dir / "speed_limit_n25.json").write_text(json.dumps(result, indent=1) + "\n")
-    lines = ["| policy | flocked (by t = 300) | mean time to flock | x best constant "
-             "(same swarms) | fastest swarm |", "|---|---|---|---|---|"]
+    lines = ["| policy | flocked (by t = 300) | mean time to flock | x best constant (mean of "
+             "per-swarm ratios, same swarms) | fastest swarm |", "|---|---|---|---|---|"]
     for r in rows:
         fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
         lines.append(f"| {r['name']} | {r['flocked']} of {r['swarms']} | "

@@ -100,7 +100,7 @@ def table(results: dict, swarms: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     swarms, out, data = SWARMS, ROOT / "results" / "v1", ROOT / "docs" / "data"

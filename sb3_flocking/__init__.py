@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
-from ._deprecation import lazy_exports
+from ._deprecation import lazy_dir, lazy_exports
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, EPISODE_STEPS
 from .version import __version__
@@ -32,14 +32,16 @@ def register_envs() -> None:
 register_envs()
 
 # name -> its home; imported on first access (they need torch or SB3).
-__getattr__ = lazy_exports(__name__, {
+_LAZY = {
     "FlockCNN": "sb3_flocking.policies:FlockCNN",
     "FlockPolicy": "sb3_flocking.policies:FlockPolicy",
     "FlockMetricsCallback": "sb3_flocking.callbacks:FlockMetricsCallback",
     "paper_ddpg": "sb3_flocking.ddpg:paper_ddpg",
     "AESFlockVecEnv": "sb3_flocking.envs.vec_env:AESFlockVecEnv",
     "env_for": "sb3_flocking.modelspec:env_for",
-})
+}
+__getattr__ = lazy_exports(__name__, _LAZY)
+__dir__ = lazy_dir(__name__, _LAZY)
 
 if TYPE_CHECKING:
     from .callbacks import FlockMetricsCallback

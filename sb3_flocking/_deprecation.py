@@ -65,6 +65,15 @@ def lazy_exports(module: str, table: Mapping[str, str]) -> Callable[[str], Any]:
     return __getattr__
 
 
+def lazy_dir(module: str, table: Mapping[str, str]) -> Callable[[], list[str]]:
+    """A module ``__dir__`` (PEP 562) that lists the lazy names of ``table`` beside those
+    already imported, so that ``dir()`` and completion show what ``__all__`` exports."""
+    def __dir__() -> list[str]:
+        return sorted(set(vars(sys.modules[module])) | set(table))
+
+    return __dir__
+
+
 def _warning(module: str, name: str, target: str) -> str:
     owner, _, attr = target.partition(":")
     home = f"{owner}.{attr}" if attr else owner

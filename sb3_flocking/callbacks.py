@@ -23,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 
 from .atomic import atomic_write_text
+from .validation import boolean, integer
 
 #: Step metrics of ``info`` that are averaged over the episode (and reported at its end).
 STEP_METRICS: tuple[str, ...] = ("global_force", "alignment", "polarisation", "mean_strain")
@@ -211,8 +212,8 @@ class FlockMetricsCallback(BaseCallback):
     ) -> None:
         super().__init__(verbose)
         self.csv_path = Path(csv_path) if csv_path is not None else None
-        self.q_value = bool(q_value)
-        self.episode_count = int(start_episode)
+        self.q_value = boolean("q_value", q_value)
+        self.episode_count = integer("start_episode", start_episode, 0)
         #: Every row logged by this callback, as a dict keyed by :data:`CSV_FIELDS`.
         self.episodes: list[dict[str, float | int]] = []
         self._running: list[_Episode] = []

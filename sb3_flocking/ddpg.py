@@ -10,6 +10,7 @@ et al. (2021), section IV-D: :class:`~sb3_flocking.FlockPolicy`, learning rate 1
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 from collections.abc import Mapping
 from dataclasses import replace
@@ -19,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import DDPG
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import (
     VecEnv,
@@ -225,7 +227,9 @@ def paper_ddpg(
     on an MLP (:func:`policy_for`).
     The env's :class:`FlockModelSpec` is stored on the model, so the saved file alone
     rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
-    ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults.
+    ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults. Without
+    ``tensorboard_log`` the model logs as SB3's would (to stdout at ``verbose`` >= 1), by
+    :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir.
 
     This is the one builder of the package's agent: :func:`build_model` (and so
     ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
@@ -325,6 +329,11 @@ def paper_ddpg(
         which are added to those of ``optimizer``, ``max_grad_norm`` and
         ``actor_learning_rate``, ``tensorboard_log``, ``device``, ``verbose``, ...).
     """
+    env_fields = sorted(set(overrides) & set(FlockConfig.__dataclass_fields__))
+    if env_fields:  # else DDPG's own "unexpected keyword argument", which says no more
+        raise TypeError(
+            f"{env_fields} are env arguments, not DDPG's: pass them as env_kwargs="
+            f"{{{', '.join(f'{k!r}: ...' for k in env_fields)}}} (or use an id of that task)")
     if threads is not None:
         th.set_num_threads(integer("threads", threads, 1))
     if seed is not None:
@@ -395,9 +404,18 @@ def paper_ddpg(
         clone_from_law(model, spec.config, law, clone_epochs, clone_swarms,
                        0 if seed is None else int(seed))
     _td3_options(model, policy_delay, target_policy_noise, target_noise_clip)
+    if model.tensorboard_log is None:
+        model.set_logger(stdout_logger(model.verbose))
     seeds = () if seed is None else tuple(range(int(seed), int(seed) + num_envs))
     replace(spec, train_seeds=seeds).attach(model)
     return model
+
+
+def stdout_logger(verbose: int) -> Logger:
+    """The logger SB3 gives a model without ``tensorboard_log`` (stdout at ``verbose`` >= 1,
+    else none), without the empty ``SB3-<date>`` folder that SB3 makes for it in the temp
+    dir at every ``learn`` call (``model.set_logger`` replaces it)."""
+    return Logger(None, [HumanOutputFormat(sys.stdout)] if verbose >= 1 else [])
 
 
 def _check_sb3_arguments(kwargs: dict[str, Any]) -> None:

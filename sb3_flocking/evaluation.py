@@ -34,7 +34,7 @@ from .envs.episodes import (
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import FlockModelSpec, warn_if_guessed
 from .settings import EVAL
-from .validation import finite, integer
+from .validation import WrongTypeError, boolean, finite, integer, seed_list
 from .vec_wrappers import VecActionMeanReward
 
 #: Evaluation seeds start here by default: far from the small seeds training uses.
@@ -122,14 +122,17 @@ def run_episodes(
         strip needs a few, not all). A swarm that diverges is reset at once: its last frame
         is the step before.
     """
-    if len(seeds) == 0:
-        raise ValueError("seeds must hold at least one seed (one per episode), got none")
-    seeds = [integer(f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]
+    seeds = seed_list(seeds)
     n = len(seeds)
     episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
+    if frame_steps is not None:
+        if isinstance(frame_steps, (str, bytes)) or not isinstance(frame_steps, Collection):
+            raise WrongTypeError(
+                f"frame_steps must be a collection of ints >= 0, got {frame_steps!r}")
+        frame_steps = {integer(f"frame_steps[{i}]", t, 0) for i, t in enumerate(frame_steps)}
     keep = ((lambda t: t % frame_every == 0) if frame_steps is None
-            else set(frame_steps).__contains__)
+            else frame_steps.__contains__)
     render = {} if frames is None else {"render_mode": "rgb_array", "render_size": render_size}
     # run_batch ends every episode after episode_steps; the vec env does not truncate, so it
     # does not reset a swarm at its end, and the end's state can be drawn (t = 1000 on v1).
@@ -262,7 +265,7 @@ def evaluate_model(
     policy = run_episodes(act, spec, seeds, steps, frames=frames, frame_every=frame_every,
                           frame_steps=frame_steps)
     base: tuple[EpisodeResult, ...] = ()
-    if baseline:
+    if boolean("baseline", baseline):
         base = baseline_episodes(spec, seeds, steps)
     return Evaluation(seeds=seeds, episode_steps=steps, spec=spec, policy=policy, baseline=base)
 
@@ -380,31 +383,6 @@ def _fmt(s: dict[str, float]) -> str:
     return f"{s['mean']:.4g} ± {s['std']:.2g}"
 
 
-def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: int = 20) -> Path:
-    """Write frames (HxWx3 uint8) as a looping GIF.
-
-    :param fps: frames per second, from 1 to 1000 (a GIF times its frames in milliseconds).
-    :raises ValueError: if there are no frames, ``fps`` is outside 1 to 1000, or ``path``
-        does not end in ``.gif`` (Pillow would pick the format from the name and write, say,
-        an animated PNG).
-    """
-    from PIL import Image
-
-    if not frames:
-        raise ValueError("no frames to write")
-    finite("fps", fps, at_least=1, at_most=1000)  # each frame's duration: whole milliseconds
-    path = Path(path)
-    if path.suffix.lower() != ".gif":
-        raise ValueError(f"a GIF's file name must end in .gif, got {str(path)!r}")
-    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    with atomic_file(path) as f:  # a GIF there before is replaced whole, never torn
-        images[0].save(
-            f, format="GIF", save_all=True, append_images=images[1:],
-            duration=max(1, round(1000 / fps)), loop=0, optimize=False,
-        )
-    return path
-
-
 def strip_frames(last_step: int, time_per_step: float,
                  times: Sequence[float] | None = None,
                  count: int = EVAL.strip_frames) -> list[int]:
@@ -496,4 +474,5 @@ retire(__name__, {
     **{name: f"sb3_flocking.modelspec:{name}" for name in (
         "ModelFileError", "FlockModelSpec", "check_device", "check_model_matches",
         "load_flock_model")},
+    "save_gif": "sb3_flocking.envs.rendering:save_gif",
 })

@@ -138,6 +138,9 @@ class FlockModelSpec:
 
         :raises ValueError: if the model has no spec and its spaces are not a flocking task's.
         """
+        if not all(hasattr(model, a) for a in ("observation_space", "action_space")):
+            raise ValueError(f"model must be a Stable-Baselines3 model (or, where a path is "
+                             f"allowed, a model file's path), got {model!r}")
         config = getattr(model, "env_config", None)
         if isinstance(config, dict):
             spec = cls(
@@ -253,19 +256,29 @@ def warn_if_guessed(spec: FlockModelSpec, name: str = "the model") -> None:
 
 
 def spec_from_env(env: gym.Env | VecEnv, max_episode_steps: int | None = None) -> FlockModelSpec:
-    """The :class:`FlockModelSpec` of a (possibly wrapped) flocking env or VecEnv."""
+    """The :class:`FlockModelSpec` of a (possibly wrapped) flocking env or VecEnv.
+
+    :param max_episode_steps: the episode length, for an env that states none; an env with a
+        limit of its own (a ``TimeLimit``, its registered spec, an ``AESFlockVecEnv``'s) keeps
+        it, and another length given here is refused (the model file would say one length
+        and the training run another).
+    """
     if isinstance(env, VecEnv):
         config = env.get_attr("config", [0])[0]
         weight = _vec_action_weight(env)
-        if max_episode_steps is None:
-            max_episode_steps = _vec_max_steps(env)
+        own = _vec_max_steps(env)
     else:
         config = env.unwrapped.config
         weight = _find_wrapper_attr(env, ActionMeanReward, "weight", 0.0)
-        if max_episode_steps is None:
-            max_episode_steps = _find_time_limit(env)
+        own = _find_time_limit(env)
     if not isinstance(config, FlockConfig):
         raise ValueError(f"not a flocking env: its config is {config!r}")
+    if own is not None and max_episode_steps is not None and int(own) != max_episode_steps:
+        raise ValueError(
+            f"episode_steps={max_episode_steps} differs from the given env's own episode "
+            f"length, {own} steps: leave episode_steps out with an env that has a limit, or "
+            "pass an env ID or a FlockConfig with episode_steps")
+    max_episode_steps = own if own is not None else max_episode_steps
     return FlockModelSpec(
         config=config, action_weight=weight,
         max_episode_steps=int(max_episode_steps or TRAIN.episode_steps),

@@ -17,7 +17,7 @@ from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .envs.actions import ACTION_MODES
-from .envs.config import OBSERVATIONS, REWARDS, FlockConfig
+from .envs.config import MAX_REWARD_WEIGHT, OBSERVATIONS, REWARDS, FlockConfig
 from .envs.registry import default_episode_steps, env_kwargs
 from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
@@ -289,7 +289,8 @@ class TrainConfig:
             raise ValueError(f"seed must be an int from 0 to {MAX_SEED} - (n_envs - 1) = "
                              f"{MAX_SEED - self.n_envs + 1} with n_envs={self.n_envs}, got "
                              f"{self.seed}")
-        set_("action_weight", _finite("action_weight", self.action_weight))
+        set_("action_weight", _finite("action_weight", self.action_weight,
+                                      at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("noise_robot_sigma", check_noise_robot_sigma(self.noise, self.noise_robot_sigma))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))
@@ -360,7 +361,7 @@ class TrainConfig:
         # What really changes, in the env this call makes (an ``env=`` given too, and None
         # resolved): a field given again with its own value changes nothing that follows it.
         base = changes.get("env", self.env)
-        new_env = replace(base, **env) if env else base
+        new_env = base.replace(**env) if env else base  # derived fields follow
         changed = {k for k in ("action_mode", "observation")
                    if getattr(new_env, k) != getattr(self.env, k)}
         if changed:  # whether there is a head changes

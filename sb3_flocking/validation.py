@@ -9,19 +9,25 @@ from dataclasses import fields
 from typing import Any, Literal, overload
 
 
+class WrongTypeError(TypeError, ValueError):
+    """A value of the wrong type (text for a number, 2.5 for a count, ``"no"`` for a flag): a
+    ``TypeError``, and a ``ValueError`` too, as the checks raised for some of these before
+    (so that ``except ValueError`` still catches every bad argument)."""
+
+
 def finite(
     name: str, value: Any, *, positive: bool = False, non_negative: bool = False,
     at_most: float | None = None, at_least: float | None = None,
 ) -> float:
-    """``value`` as a finite float; ``TypeError`` if it is no number (text is none, though
-    ``float`` reads it), ``ValueError`` otherwise."""
+    """``value`` as a finite float; :class:`WrongTypeError` if it is no number (text is
+    none, though ``float`` reads it, and a bool is a flag), ``ValueError`` otherwise."""
     try:
-        if isinstance(value, (str, bytes, bytearray)):
+        if isinstance(value, (str, bytes, bytearray, bool)):
             raise TypeError
         x = float(value)
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") from None
-    if isinstance(value, bool) or not math.isfinite(x):
+        raise WrongTypeError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(x):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if positive and x <= 0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -35,13 +41,23 @@ def finite(
 
 
 def integer(name: str, value: Any, low: int | None = None) -> int:
-    """``value`` as an int (numpy ints too, not bools), at least ``low`` if given;
-    ``ValueError`` naming ``name`` otherwise."""
+    """``value`` as an int (numpy ints too, not bools), at least ``low`` if given; naming
+    ``name`` otherwise: :class:`WrongTypeError` for no int, ``ValueError`` for too small."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an int, got {value!r}")
+        raise WrongTypeError(f"{name} must be an int, got {value!r}")
     if low is not None and value < low:
         raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     return int(value)
+
+
+def seed_list(seeds: Any) -> list[int]:
+    """``seeds`` (a sequence or 1-D array, one seed per episode) as a list of ints >= 0:
+    ``ValueError`` naming the first bad one, or saying that there is none."""
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
+        raise WrongTypeError(f"seeds must be a sequence of ints >= 0, got {seeds!r}")
+    if len(seeds) == 0:
+        raise ValueError("seeds must hold at least one seed (one per episode), got none")
+    return [integer(f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]
 
 
 @overload
@@ -53,13 +69,13 @@ def boolean(name: str, value: Any, *, none: bool) -> bool | None: ...
 
 
 def boolean(name: str, value: Any, *, none: bool = False) -> bool | None:
-    """``value`` if it is a bool (or None, where ``none`` allows it), else ``TypeError``
-    naming ``name``: ``"no"`` would otherwise be read as true."""
+    """``value`` if it is a bool (or None, where ``none`` allows it), else
+    :class:`WrongTypeError` naming ``name``: ``"no"`` would otherwise be read as true."""
     if none and value is None:
         return None
     if not isinstance(value, bool):
         allowed = "True, False or None" if none else "true or false"
-        raise TypeError(f"{name} must be {allowed}, got {value!r}")
+        raise WrongTypeError(f"{name} must be {allowed}, got {value!r}")
     return value
 
 

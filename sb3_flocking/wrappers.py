@@ -10,6 +10,7 @@ import numpy as np
 
 from ._deprecation import retire
 from .envs.actions import action_term
+from .envs.config import MAX_REWARD_WEIGHT
 from .recipes import PAPER_RECIPE
 from .validation import finite
 
@@ -20,7 +21,9 @@ def action_term_setup(
     """Check the action space and ``weight`` of an action-term wrapper; (weight, low, high)."""
     if not isinstance(space, gym.spaces.Box) or not space.is_bounded():
         raise ValueError(f"{owner} needs a bounded Box action space, got {space}")
-    return finite("weight", weight), space.low.astype(np.float64), space.high.astype(np.float64)
+    # at most reward_weights' bound, which keeps every reward finite in float32
+    w = finite("weight", weight, at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT)
+    return w, space.low.astype(np.float64), space.high.astype(np.float64)
 
 
 class ActionMeanReward(gym.Wrapper):

@@ -45,7 +45,58 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
      r"unknown with_recipe's values \['max_grad_nrom'\]; allowed: .*'max_grad_norm'"),
     ("render_size huge", lambda: gym.make("AESFlock-v1", render_size=10**6), ValueError,
      "render_size must be an int from 16 to 4096 pixels, got 1000000"),
+    # A wrong type is a TypeError (and still a ValueError, as some of these were).
+    ("render_size float", lambda: gym.make("AESFlock-v1", render_size=64.0), TypeError,
+     "render_size must be an int, got 64.0"),
+    ("dt bool", lambda: FlockConfig(dt=True), TypeError, "dt must be a real number, got True"),
+    ("total_steps float", lambda: TrainConfig(total_steps=2.5), ValueError,
+     "total_steps must be an int, got 2.5"),
+    # A set or a dict has no order: its weights could be swapped.
+    ("reward_weights set", lambda: FlockConfig(reward_weights={10.0, 1.0}), ValueError,
+     r"reward_weights must be a pair \(w_F, w_psi\), got \{"),
+    ("reward_weights dict", lambda: FlockConfig(reward_weights={1.0: 2.0, 3.0: 4.0}), ValueError,
+     r"reward_weights must be a pair"),
+    # Beyond reward_weights' bound a reward is inf in float32.
+    ("action_weight huge", lambda: TrainConfig(action_weight=1e300), ValueError,
+     r"action_weight must be <= 1e\+06, got 1e\+300"),
+    ("ActionMeanReward huge", lambda: sb3_flocking.ActionMeanReward(gym.make("AESFlock-v1"),
+                                                                     -1e300), ValueError,
+     r"weight must be >= -1e\+06, got -1e\+300"),
+    # Reset options are checked as actions are: numpy would drop an imaginary part.
+    ("headings complex", lambda: _reset(options={"headings": np.full(25, 1j)}), ValueError,
+     r"options\['headings'\] must be real numbers of shape \(25,\), got dtype complex128"),
+    ("headings bool", lambda: _reset(options={"headings": np.ones(25, bool)}), ValueError,
+     r"options\['headings'\] must be real numbers"),
+    ("headings text", lambda: _reset(options={"headings": ["a"] * 25}), ValueError,
+     r"options\['headings'\] must be real numbers of shape \(25,\), got dtype <U1"),
+    ("options pairs", lambda: _reset(options=[("headings", np.zeros(25))]), TypeError,
+     r"reset options must be a dict \(with 'positions' and/or 'headings'\), got \["),
+    # The batch rollouts read no seed as another, and take only a FlockConfig.
+    ("rollout seed float", lambda: _constant(seeds=[1.7, 3]), ValueError,
+     r"seeds\[0\] must be an int, got 1.7"),
+    ("rollout seed text", lambda: _constant(seeds=[1, "3"]), ValueError,
+     r"seeds\[1\] must be an int, got '3'"),
+    ("rollout no seed", lambda: _constant(seeds=[]), ValueError,
+     "seeds must hold at least one seed"),
+    ("rollout dict", lambda: _constant(config={"n_robots": 25}), TypeError,
+     r"config must be a FlockConfig, got \{'n_robots': 25\}"),
+    # Before reset there is nothing to draw (a raw env has no OrderEnforcing to say it).
+    ("render before reset", lambda: sb3_flocking.AESFlockEnv(render_mode="rgb_array").render(),
+     RuntimeError, r"render\(\) called before reset\(\): reset the env first"),
+    ("env_for no model", lambda: sb3_flocking.env_for(42), ValueError,
+     r"model must be a Stable-Baselines3 model .*, got 42"),
 ]
+
+
+def _reset(options: object) -> object:
+    return gym.make("AESFlock-v0").unwrapped.reset(seed=0, options=options)
+
+
+def _constant(config: object = None, seeds: object = (0,)) -> object:
+    from sb3_flocking.envs.actions import MID_GAINS
+    from sb3_flocking.envs.batch_rollout import run_constant_gains
+
+    return run_constant_gains(FlockConfig() if config is None else config, [MID_GAINS], seeds, 2)
 
 
 @pytest.mark.parametrize(("make", "error", "message"), [c[1:] for c in CASES],
@@ -65,7 +116,8 @@ def test_no_renderer_is_built_without_a_render_mode() -> None:
 
 
 def test_the_evaluation_and_the_gif_check_their_arguments(tmp_path: Path) -> None:
-    from sb3_flocking.evaluation import baseline_episodes, save_gif
+    from sb3_flocking.envs.rendering import save_gif
+    from sb3_flocking.evaluation import baseline_episodes
     from sb3_flocking.modelspec import FlockModelSpec
 
     spec = FlockModelSpec(FlockConfig())
@@ -92,6 +144,33 @@ def test_the_sb3_parts_check_their_arguments(tmp_path: Path) -> None:
         SelectBest(every=10, episodes=4, run_dir=tmp_path, judge_start="no")
     with pytest.raises(TypeError, match="env_kwargs must be a dict .* got list"):
         paper_ddpg("AESFlock-v1", env_kwargs=["n_robots", 100])
+    with pytest.raises(TypeError, match=r"\['reward'\] are env arguments, not DDPG's: pass "
+                       r"them as env_kwargs=\{'reward': \.\.\.\}"):
+        paper_ddpg("AESFlock-v0", reward="flocking")  # the CLI's --reward, say
+    from sb3_flocking.callbacks import FlockMetricsCallback
+
+    with pytest.raises(TypeError, match="q_value must be true or false, got 'no'"):
+        FlockMetricsCallback(q_value="no")
+    with pytest.raises(ValueError, match=r"start_episode must be an int, got -2.7"):
+        FlockMetricsCallback(start_episode=-2.7)
+    with pytest.raises(ValueError, match=r"start_episode must be an int >= 0, got -2"):
+        FlockMetricsCallback(start_episode=-2)
+
+
+def test_the_evaluation_of_a_model_checks_its_flags() -> None:
+    from sb3_flocking import paper_ddpg
+    from sb3_flocking.evaluation import evaluate_model
+
+    model = paper_ddpg(FlockConfig(n_robots=4), learning_starts=1)
+    with pytest.raises(TypeError, match="baseline must be true or false, got 'no'"):
+        evaluate_model(model, 1, episode_steps=2, baseline="no")  # "no" is true to bool()
+    for steps in ("12", [1.5]):
+        with pytest.raises(ValueError, match=r"frame_steps.* must be .*int"):
+            evaluate_model(model, 1, episode_steps=2, baseline=False, frame_steps=steps)
+    frames: list[np.ndarray] = []
+    evaluate_model(model, 1, episode_steps=2, baseline=False, frames=frames,
+                   frame_steps=(np.int64(0), 2))
+    assert len(frames) == 2
 
 
 def test_run_sweep_checks_its_arguments_before_the_storage(tmp_path: Path) -> None:

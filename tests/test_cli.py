@@ -396,7 +396,7 @@ def test_library_messages_are_translated_into_options() -> None:
 
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(n_robots=1)
-    assert _option_names(str(e.value)) == "--robots must be >= 2, got 1"
+    assert _option_names(str(e.value)) == "--robots must be an int from 2 to 1,000,000, got 1"
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(total_steps=0)
     assert _option_names(str(e.value)) == "--steps must be an int >= 1, got 0"
@@ -441,7 +441,7 @@ def test_version_and_help(capsys) -> None:
 
 def test_gifs_are_gifs(trained: Path, tmp_path: Path, capsys) -> None:
     """Item 10: --gif x.png was written as an animated PNG and reported as a GIF."""
-    from sb3_flocking.evaluation import save_gif
+    from sb3_flocking.envs.rendering import save_gif
 
     rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--gif",
                           str(tmp_path / "x.png")], capsys)

@@ -110,7 +110,8 @@ def test_reset_options_set_the_state():
     "kwargs,match",
     [
         (dict(n_robots=24), "n_robots=24 is not a perfect square"),
-        (dict(n_robots=1), "n_robots must be >= 2"),
+        (dict(n_robots=1), "n_robots must be an int from 2 to 1,000,000, got 1"),
+        (dict(n_robots=10**8), "n_robots must be an int from 2 to 1,000,000, got 100000000"),
         (dict(n_robots=2.5), "n_robots must be an int"),
         (dict(n_robots=24, grid_shape=(5, 5)), "rows \\* cols == n_robots=24"),
         (dict(dt=0.0), "dt must be > 0"),
@@ -328,3 +329,33 @@ def test_polarisation_of_agreeing_headings_is_one_not_more(heading: float) -> No
     env = gym.make("AESFlock100-v1", observation="order")
     obs, info = env.reset(seed=0, options={"headings": np.full(100, heading)})
     assert info["polarisation"] == 1.0 and env.observation_space.contains(obs)
+
+
+def test_replace_derives_again_what_was_derived():
+    """FlockConfig.replace: a default that follows another field follows it into the copy; a
+    value given stays (dataclasses.replace would copy the old derived value)."""
+    from dataclasses import replace
+
+    from sb3_flocking import FlockConfig
+
+    radius = FlockConfig(neighbours="radius")
+    assert radius.replace(spacing=0.4).sensing_radius == pytest.approx(0.6)
+    assert replace(radius, spacing=0.4).sensing_radius == pytest.approx(0.3)  # as documented
+    given = FlockConfig(neighbours="radius", sensing_radius=0.5)
+    assert given.replace(spacing=0.4).sensing_radius == 0.5
+    assert FlockConfig().replace(reward="flocking").observation == "relative"
+    assert FlockConfig(observation="order").replace(reward="flocking").observation == "order"
+    assert FlockConfig().replace(n_robots=16).grid_shape == (4, 4)
+    assert FlockConfig(n_robots=24, grid_shape=(4, 6)).replace(v0=0.01).grid_shape == (4, 6)
+    assert FlockConfig().replace() == FlockConfig()
+    # what a model file holds is every value as given
+    loaded = FlockConfig.from_dict(radius.to_dict())
+    assert loaded == radius and loaded.replace(spacing=0.4).sensing_radius == pytest.approx(0.3)
+    with pytest.raises(ValueError, match=r"unknown FlockConfig arguments \['spacin'\]"):
+        radius.replace(spacin=0.4)
+
+
+def test_dir_lists_the_lazy_exports_without_importing_them():
+    code = ("import sys, sb3_flocking; assert set(sb3_flocking.__all__) <= set(dir(sb3_flocking));"
+            " assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)

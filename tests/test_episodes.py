@@ -191,3 +191,17 @@ def test_the_batch_loop_freezes_each_episode_at_its_end():
                                           [False, True, True]]
     early = run_batch(lambda t, r: (np.ones(2), np.ones(2, bool), {}), 2, 10)
     assert early.length.tolist() == [1, 1]
+
+
+def test_spearman_ranks_ties_by_their_mean_and_says_nan_for_a_constant():
+    from sb3_flocking.envs.episodes import spearman
+
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert spearman([1, 2, 3], [1, 100, 1000]) == pytest.approx(1.0)  # ranks, not values
+    # ties: ranks (0, 1.5, 1.5, 3) against (0, 1, 2, 3): Pearson's of those
+    assert spearman([1, 2, 2, 3], [1, 2, 3, 4]) == pytest.approx(
+        np.corrcoef([0, 1.5, 1.5, 3], [0, 1, 2, 3])[0, 1])
+    assert math.isnan(spearman([5, 5, 5], [1, 2, 3]))
+    with pytest.raises(ValueError, match="two samples of one length >= 2, got 3 and 2"):
+        spearman([1, 2, 3], [1, 2])

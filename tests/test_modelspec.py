@@ -164,3 +164,22 @@ def test_a_model_with_n_step_returns_loads_with_them_and_without_sb3s_warning():
     assert model.n_steps == 10
     assert model.replay_buffer_class is NStepReplayBuffer
     assert model.replay_buffer_kwargs == {"n_steps": 10, "gamma": model.gamma}
+
+
+def test_an_env_with_a_limit_keeps_it_and_another_length_is_refused():
+    """The model file says the length that the training run has, never another one."""
+    from sb3_flocking import paper_ddpg
+
+    for env in (gym.make("AESFlock-v0", n_robots=4), AESFlockVecEnv(2, n_robots=4),
+                DummyVecEnv([lambda: gym.make("AESFlock-v0", n_robots=4)])):
+        with pytest.raises(ValueError, match=r"episode_steps=30 differs from the given env's "
+                           r"own episode length, 1000 steps: leave episode_steps out"):
+            paper_ddpg(env, episode_steps=30)
+        assert spec_from_env(env).max_episode_steps == 1000
+    made = paper_ddpg(gym.make("AESFlock-v0", n_robots=4, max_episode_steps=30),
+                      episode_steps=30, learning_starts=5)
+    assert FlockModelSpec.from_model(made).max_episode_steps == 30
+    made.learn(35)  # the env's own limit: one episode of 30 has ended
+    assert made.env.envs[0].get_episode_lengths() == [30]
+    bare = paper_ddpg(gym.make("AESFlock-v0", n_robots=4).unwrapped, episode_steps=20)
+    assert FlockModelSpec.from_model(bare).max_episode_steps == 20  # no limit: the one given

@@ -888,3 +888,25 @@ def test_progress_csv_columns_do_not_follow_the_string_hash(tmp_path: Path) -> N
     (header,) = headers
     first, rest = header.split(",")[:4], header.split(",")[4:]
     assert first == sorted(first) and rest == sorted(rest)
+
+
+def test_paper_ddpg_without_tensorboard_logs_to_stdout_and_makes_no_temp_folder(
+        tmp_path, monkeypatch, capsys) -> None:
+    """SB3's default logger makes an empty SB3-<date> folder in the temp dir at every learn
+    call; the one builder's model logs as SB3 would (stdout at verbose 1), without it."""
+    import tempfile
+
+    from sb3_flocking import FlockConfig, paper_ddpg
+
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)  # conftest's: SB3 would use it
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    model = paper_ddpg(FlockConfig(n_robots=4), learning_starts=2, episode_steps=2, verbose=1)
+    model.learn(8, log_interval=1)
+    assert "time/" in capsys.readouterr().out  # SB3's table of the episode's values
+    paper_ddpg(FlockConfig(n_robots=4), learning_starts=2).learn(4)
+    made = lambda: sorted(p.name for p in tmp_path.iterdir()  # noqa: E731
+                          if not p.name.startswith("torchinductor"))  # torch's own cache
+    assert made() == []
+    paper_ddpg(FlockConfig(n_robots=4), learning_starts=2,
+               tensorboard_log=str(tmp_path / "tb")).learn(4)  # SB3's logger, as asked
+    assert made() == ["tb"] and [p.name for p in (tmp_path / "tb").iterdir()] == ["DDPG_1"]

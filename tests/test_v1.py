@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 import sb3_flocking  # noqa: F401  (registers the ids)
-from sb3_flocking import AESFlockEnv, FlockConfig, integrators, physics, sheet
+from sb3_flocking import AESFlockEnv, AESFlockVecEnv, FlockConfig, integrators, physics, sheet
 from sb3_flocking.criterion import CRITERION, Order
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.core import SwarmBatch
-from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS, V1_EPISODE_TIME, V1_IDS, V1_PHYSICS
+from sb3_flocking.envs.registry import (ENV_KWARGS, EPISODE_STEPS, V1_EPISODE_TIME, V1_IDS,
+                                        V1_PHYSICS, env_kwargs)
 
 V1 = dict(V1_PHYSICS, reward="flocking")
 
@@ -500,8 +501,18 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
     env = AESFlockEnv(config)
     assert env.config is config and env.action_space.shape == (3,)
     assert AESFlockEnv(n_robots=9, **V1).config == config  # the same task, from keywords
-    with pytest.raises(TypeError, match="pass either config or the FlockConfig arguments"):
-        AESFlockEnv(config, n_robots=9)
+    # Arguments beside a config must agree with it (gym.make adds an id's to a config=).
+    assert AESFlockEnv(config, n_robots=9).config is config
+    assert gym.make("AESFlock-v1", config=FlockConfig(**env_kwargs("AESFlock-v1"))
+                    ).unwrapped.config == FlockConfig(**env_kwargs("AESFlock-v1"))
+    assert AESFlockVecEnv.make("AESFlock-v0", 2, config=FlockConfig()).config == FlockConfig()
+    with pytest.raises(ValueError, match=r"config and the FlockConfig arguments \['n_robots'\] "
+                       r"disagree on grid_shape \(config: \(3, 3\), with the arguments: "
+                       r"\(4, 4\)\), n_robots \(config: 9, with the arguments: 16\); give one"):
+        AESFlockEnv(config, n_robots=16)
+    with pytest.raises(ValueError, match=r"disagree on n_robots \(config: 100, with the "
+                       r"arguments: 25\); give one of them \(gym.make passes an id's"):
+        AESFlockVecEnv.make("AESFlock-v0", 2, config=FlockConfig(n_robots=100, grid_shape=(10, 10)))
     with pytest.raises(TypeError, match=r"unknown AESFlockEnv arguments \['foo'\]; allowed: "
                        r"config, render_mode, render_size, track_shape and FlockConfig's "
                        r"fields \['action_mode', "):

@@ -89,3 +89,13 @@ def test_a_tiny_runs_selected_policy_loads_from_its_file_and_evaluates(
     assert type(model) is comparison.ALGOS[algo]
     ev = evaluate_model(model, episodes=1, seed=1_000_000, baseline=False)
     assert ev.spec.config == config.env and len(ev.policy) == 1
+
+
+def test_the_mean_gains_of_a_committed_agent(comparison) -> None:
+    """``--gains``'s loop, on the first held-out swarm: TD3's seed 1 keeps low springs and
+    turning (docs/v1_agents.md: (0.70, 0.86, 0.042) over five swarms)."""
+    folder = ROOT / "results" / "agents" / "n25_collective_td3_s1"
+    step, gains = comparison.mean_gains(folder, seeds=(1_000_000,))
+    assert step == 20_000
+    assert gains.shape == (3,) and ((0 <= gains) & (gains <= [2.0, 3.0, 0.07])).all()
+    assert gains[0] < 1.0 and gains[1] < 1.5  # TD3's low springs and turning

@@ -268,10 +268,10 @@ def _report_run(result: Any, config: TrainConfig) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
+    from ..envs.rendering import save_gif
     from ..evaluation import (
         evaluate_model,
         format_table,
-        save_gif,
         save_strip,
         strip_frames,
         versus_baseline,
@@ -385,7 +385,8 @@ def _check_writable_file(path: str, option: str) -> None:
 
 def _demo(args: argparse.Namespace) -> int:
     from ..evaluation import evaluate_model, format_table, plot_learning_curve
-    from ..evaluation import beats_baseline, save_gif, versus_baseline
+    from ..envs.rendering import save_gif
+    from ..evaluation import beats_baseline, versus_baseline
     from ..modelspec import load_flock_model
     from ..runfiles import BEST_MODEL_FILE, EPISODES_FILE, MODEL_FILE
     from ..training import (

@@ -20,6 +20,7 @@ from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
 from .episodes import BatchEpisodes, EpisodeResult, run_batch
+from ..validation import seed_list
 from .registry import episode_length
 
 
@@ -104,8 +105,8 @@ def run_constant_gains(
         (:func:`~sb3_flocking.envs.registry.default_episode_steps`: 100 decisions on v1, 1000
         steps on v0).
     """
+    config, seeds = _checked(config, seeds)
     gains = _check_gains(gains)
-    seeds = [int(s) for s in seeds]
     G, S = len(gains), len(seeds)
     flat = run_paired(config, np.repeat(gains, S, axis=0), seeds * G, episode_steps)
     return RolloutResult(*(getattr(flat, f.name).reshape(G, S) for f in fields(RolloutResult)))
@@ -124,6 +125,7 @@ def run_paired(
     ``[p * episode_steps // P, (p + 1) * episode_steps // P)``; ``episode_steps`` None is
     the task's own length, as in :func:`run_constant_gains`.
     """
+    config, seeds = _checked(config, seeds)
     episode_steps = episode_length(config, episode_steps)
     schedule = _check_schedule(gains)
     P = schedule.shape[1]
@@ -148,8 +150,8 @@ def run_closed_loop(
     """Episode b runs on ``seeds[b]`` with the gains ``policy`` gives at each step (shared by
     a swarm's robots, clipped to the box); results have shape (B,). :func:`run_paired` is the
     open-loop case. ``episode_steps`` None is the task's own length."""
+    config, seeds = _checked(config, seeds)
     episode_steps = episode_length(config, episode_steps)
-    seeds = [int(s) for s in seeds]
     B = len(seeds)
     batch, rngs = seeded_batch(replace(config, action_mode=COLLECTIVE.name), seeds,
                                track_shape=True)
@@ -178,8 +180,8 @@ def run_state_feedback(
     """As :func:`run_closed_loop`, with actions (per robot in the individual mode) from every
     robot's state: ``policy`` reads the batch (headings, positions, links) before each step.
     ``episode_steps`` None is the task's own length."""
+    config, seeds = _checked(config, seeds)
     episode_steps = episode_length(config, episode_steps)
-    seeds = [int(s) for s in seeds]
     B = len(seeds)
     batch, rngs = seeded_batch(config, seeds, track_shape=True)
     shape = (B, config.actions.size(config.n_robots))
@@ -209,6 +211,13 @@ def _result(batch: SwarmBatch, seeds: list[int], done: BatchEpisodes) -> Rollout
 
 #: The step values a rollout keeps from each episode's last step.
 _FINAL_KEYS = ("global_force", "alignment", "polarisation", "mean_strain", "diverged")
+
+
+def _checked(config: FlockConfig, seeds: list[int] | np.ndarray
+             ) -> tuple[FlockConfig, list[int]]:
+    if not isinstance(config, FlockConfig):
+        raise TypeError(f"config must be a FlockConfig, got {config!r}")
+    return config, seed_list(seeds)
 
 
 def _check_schedule(gains: np.ndarray) -> np.ndarray:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 import numbers
 import operator
+from collections.abc import Mapping, Set
+import dataclasses
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -18,7 +20,7 @@ from ..physics import FLOCK_HOLD, FORCE_METRICS, NEIGHBOURS, AESParams
 from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
-from ..validation import only_fields
+from ..validation import WrongTypeError, only_fields, only_names
 from .._deprecation import retire
 from .actions import ACTION_MODES, MODES, ActionMode
 
@@ -33,6 +35,9 @@ OBSERVATIONS = ("paper", "relative", "order")
 #: ``"flocking"`` the one that shows what it scores (docs/environment.md).
 OBSERVATION_OF_REWARD: dict[str, str] = {"paper": "paper", "flocking": "relative"}
 MAX_REWARD_WEIGHT = 1e6
+#: The largest swarm: 10,000 times the paper's largest. An env of a million robots holds
+#: about 1.1 GB and steps in seconds; 10**8, asked for, was killed for its memory.
+MAX_ROBOTS = 1_000_000
 #: Bound of lengths, speeds, noise and dt: far beyond any physics, well inside float64 (a
 #: 10,000-robot lattice of spacing 1e6 squared is still finite).
 MAX_SCALE = 1e6
@@ -61,6 +66,9 @@ DEFAULT_FLOCK_HOLD = FLOCK_HOLD * DEFAULT_DT
 STEP_TOLERANCE = 1e-9
 #: At most this many physics steps per decision.
 MAX_SUBSTEPS = 10_000
+#: The fields whose None means "derived from others" (grid_shape from n_robots,
+#: sensing_radius from spacing, observation from reward): FlockConfig.replace derives them again.
+DERIVED = ("grid_shape", "sensing_radius", "observation")
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,11 @@ class FlockConfig:
 
     A bad value raises ``ValueError`` (or ``TypeError`` for a wrong type) naming the
     argument, the value and what is allowed.
+
+    ``grid_shape``, ``sensing_radius`` and ``observation`` left to None take values derived
+    from ``n_robots``, ``spacing`` and ``reward``. :meth:`replace` derives them again from the
+    new values; ``dataclasses.replace`` copies them as they are (a radius of 1.5 times the
+    old spacing, say).
     """
 
     n_robots: int = 25
@@ -94,14 +107,16 @@ class FlockConfig:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        # Not a field: equality, to_dict and the model files see only the values.
+        set_("_derived", frozenset(k for k in DERIVED if getattr(self, k) is None))
         try:
             if isinstance(self.n_robots, (bool, float)):
                 raise TypeError
             n = operator.index(self.n_robots)
         except TypeError:
-            raise TypeError(f"n_robots must be an int, got {self.n_robots!r}") from None
-        if n < 2:
-            raise ValueError(f"n_robots must be >= 2, got {n}")
+            raise WrongTypeError(f"n_robots must be an int, got {self.n_robots!r}") from None
+        if not 2 <= n <= MAX_ROBOTS:
+            raise ValueError(f"n_robots must be an int from 2 to {MAX_ROBOTS:,}, got {n}")
         set_("n_robots", n)
         if self.grid_shape is None:
             side = math.isqrt(n)
@@ -165,7 +180,8 @@ class FlockConfig:
         set_("flock_hold", _finite("flock_hold", self.flock_hold, non_negative=True,
                                    at_most=MAX_SCALE))
         try:
-            if isinstance(self.reward_weights, (str, bytes)):
+            # a set or a dict has no order: its weights could come out swapped
+            if isinstance(self.reward_weights, (str, bytes, Set, Mapping)):
                 raise TypeError
             w_f, w_psi = self.reward_weights
         except (TypeError, ValueError):
@@ -179,6 +195,19 @@ class FlockConfig:
                 f"got {self.reward_weights!r}"
             )
         set_("reward_weights", weights)
+
+    def replace(self, **changes: Any) -> FlockConfig:
+        """A copy with ``changes``, in which a field that was derived (left to None when
+        this config was made) is derived again, unless the same call gives it:
+        ``FlockConfig(neighbours="radius").replace(spacing=0.4).sensing_radius`` is 0.6.
+
+        A config read from a dict (:meth:`from_dict`, a model file's) holds every value as
+        given, so nothing in it is derived again.
+        """
+        only_names("FlockConfig arguments", changes, self.__dataclass_fields__)
+        for name in getattr(self, "_derived", ()):  # absent in a config pickled by an older version
+            changes.setdefault(name, None)
+        return dataclasses.replace(self, **changes)
 
     @property
     def params(self) -> AESParams:

@@ -260,6 +260,25 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return lo, hi
 
 
+def spearman(a: Any, b: Any) -> float:
+    """Spearman's rank correlation of two equal-length samples: Pearson's correlation of
+    their ranks, ties given their mean rank; NaN where either sample is constant (it has no
+    ranking to correlate)."""
+    def ranks(x: np.ndarray) -> np.ndarray:
+        _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
+        first = np.cumsum(counts) - counts  # rank of each distinct value's first copy
+        return (first + (counts - 1) / 2.0)[inverse.ravel()]
+
+    x, y = np.asarray(a, np.float64).ravel(), np.asarray(b, np.float64).ravel()
+    if x.shape != y.shape or x.size < 2:
+        raise ValueError(f"spearman needs two samples of one length >= 2, got {x.size} and "
+                         f"{y.size} values")
+    rx, ry = ranks(x), ranks(y)
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
 def flocked_interval(episodes: Sequence[EpisodeResult]) -> tuple[float, float]:
     """The 95 % Wilson interval of the flocked fraction of ``episodes``.
 

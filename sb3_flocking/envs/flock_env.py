@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -232,11 +233,20 @@ class AESFlockEnv(gym.Env):
             raise TypeError(f"unknown AESFlockEnv arguments {unknown}; allowed: config, "
                             "render_mode, render_size, track_shape and FlockConfig's fields "
                             f"{sorted(FlockConfig.__dataclass_fields__)}")
-        if config is not None and kwargs:
-            raise TypeError(
-                f"pass either config or the FlockConfig arguments, got both (config and "
-                f"{sorted(kwargs)})"
-            )
+        if config is not None and kwargs:  # gym.make adds an id's arguments to a config
+            try:
+                merged = config.replace(**kwargs)
+                differ = {k: getattr(merged, k) for k in config.__dataclass_fields__
+                          if getattr(merged, k) != getattr(config, k)}
+            except (TypeError, ValueError):  # no variant of config: name what they change
+                differ = {k: v for k, v in kwargs.items() if v != getattr(config, k)}
+            if differ:
+                raise ValueError(
+                    f"config and the FlockConfig arguments {sorted(kwargs)} disagree on "
+                    + ", ".join(f"{k} (config: {getattr(config, k)!r}, with the arguments: "
+                                f"{v!r})" for k, v in sorted(differ.items()))
+                    + "; give one of them (gym.make passes an id's registered arguments, "
+                    "sb3_flocking.envs.registry.env_kwargs(id), with the config)")
         self.config = FlockConfig(**kwargs) if config is None else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -313,6 +323,8 @@ class AESFlockEnv(gym.Env):
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
             )
             return None
+        if self._swarm.topology is None:  # a raw env has no OrderEnforcing wrapper to say it
+            raise RuntimeError("render() called before reset(): reset the env first")
         assert self._renderer is not None
         frame = self._renderer.draw(self.positions, self.headings, self.links,
                                     self._swarm.caption(0))
@@ -335,8 +347,11 @@ class AESFlockEnv(gym.Env):
 def _state_options(
     options: dict[str, Any] | None, n: int
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    if not options:
+    if options is None:
         return None, None
+    if not isinstance(options, Mapping):
+        raise TypeError(f"reset options must be a dict (with 'positions' and/or 'headings'), "
+                        f"got {options!r}")
     unknown = set(options) - {"positions", "headings"}
     if unknown:
         raise ValueError(
@@ -346,7 +361,11 @@ def _state_options(
     for key, shape in (("positions", (n, 2)), ("headings", (n,))):
         value = options.get(key)
         if value is not None:
-            value = np.array(value, dtype=np.float64)
+            value = np.asarray(value)
+            if value.dtype.kind not in "iuf":  # numpy would drop an imaginary part, read text
+                raise ValueError(f"options[{key!r}] must be real numbers of shape {shape}, "
+                                 f"got dtype {value.dtype}")
+            value = value.astype(np.float64)  # a copy: the caller's array stays theirs
             if value.shape != shape:
                 raise ValueError(f"options[{key!r}] must have shape {shape}, got {value.shape}")
             if not np.all(np.isfinite(value)):

@@ -6,11 +6,16 @@ two, which is what lets a GIF or a "human" window keep up with the simulation.
 
 from __future__ import annotations
 
+import os
 import warnings
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_file
+from ..validation import finite
 from .config import FlockConfig
 
 BACKGROUND = np.array([250, 250, 247], np.uint8)
@@ -161,7 +166,7 @@ def show_frame(window: Any, frame: np.ndarray, fps: float) -> Any:
                 f"render_mode='human' shows nothing here: matplotlib's backend is {backend!r}, "
                 "which opens no window (is there a display?); set MPLBACKEND to an interactive "
                 "backend such as TkAgg or QtAgg, or use render_mode='rgb_array' and save the "
-                "frames (sb3_flocking.evaluation.save_gif)",
+                "frames (sb3_flocking.envs.rendering.save_gif)",
                 UserWarning,
                 stacklevel=4,
             )
@@ -175,3 +180,28 @@ def show_frame(window: Any, frame: np.ndarray, fps: float) -> Any:
         window[0].canvas.draw_idle()
         plt.pause(1.0 / fps)
     return window
+
+
+def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: int = 20) -> Path:
+    """Write frames (HxWx3 uint8) as a looping GIF.
+
+    :param fps: frames per second, from 1 to 1000 (a GIF times its frames in milliseconds).
+    :raises ValueError: if there are no frames, ``fps`` is outside 1 to 1000, or ``path``
+        does not end in ``.gif`` (Pillow would pick the format from the name and write, say,
+        an animated PNG).
+    """
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("no frames to write")
+    finite("fps", fps, at_least=1, at_most=1000)  # each frame's duration: whole milliseconds
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"a GIF's file name must end in .gif, got {str(path)!r}")
+    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+    with atomic_file(path) as f:  # a GIF there before is replaced whole, never torn
+        images[0].save(
+            f, format="GIF", save_all=True, append_images=images[1:],
+            duration=max(1, round(1000 / fps)), loop=0, optimize=False,
+        )
+    return path

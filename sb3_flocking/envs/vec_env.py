@@ -200,13 +200,8 @@ class AESFlockVecEnv(VecEnv):
         with its episode length; ``overrides`` change its :class:`FlockConfig` arguments (and
         the length, where they make another task:
         :func:`~sb3_flocking.envs.registry.default_episode_steps`)."""
-        from .config import FlockConfig
-
-        kwargs = {**env_kwargs(env_id), **overrides}
-        fields = FlockConfig.__dataclass_fields__
-        config = FlockConfig(**{k: v for k, v in kwargs.items() if k in fields})
-        return cls(num_envs, config=config,  # the length: the task's, the default
-                   **{k: v for k, v in kwargs.items() if k not in fields})
+        # the length: the task's, the default; a config= is checked against the id's arguments
+        return cls(num_envs, **{**env_kwargs(env_id), **overrides})
 
     # ------------------------------------------------------------------ VecEnv API
 

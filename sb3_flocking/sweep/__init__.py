@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._deprecation import lazy_exports
+from .._deprecation import lazy_dir, lazy_exports
 
 # Keyed by owner module; the settings live in the layer-3 sweep_settings (no torch, no Optuna).
 _PARTS: dict[str, tuple[str, ...]] = {
@@ -40,6 +40,7 @@ _PARTS: dict[str, tuple[str, ...]] = {
 }
 _WHERE = {name: f"{owner}:{name}" for owner, names in _PARTS.items() for name in names}
 __getattr__ = lazy_exports(__name__, _WHERE)
+__dir__ = lazy_dir(__name__, _WHERE)
 
 if TYPE_CHECKING:
     from ..sweep_settings import (

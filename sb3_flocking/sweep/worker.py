@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Logger, make_output_format
 
 from ..ddpg import build_model
 from ..runfiles import atomic_save_model
@@ -68,8 +67,6 @@ def train_and_score(
 
     th.set_num_threads(1)
     model = build_model(settings.train_config(params))
-    # SB3's own logger would make an empty folder in the temp dir for every trial.
-    model.set_logger(Logger(None, [make_output_format("stdout", "")] if model.verbose else []))
     callback = None
     if report is not None and settings.evals > 1:
         def judge() -> None:
