@@ -23,6 +23,7 @@ import torch
 from sb3_flocking import paper_ddpg
 from sb3_flocking.envs.rendering import save_gif
 from sb3_flocking.evaluation import evaluate_model, format_table
+from sb3_flocking.cli.options import int_at_least
 from sb3_flocking.modelspec import load_flock_model
 
 
@@ -30,13 +31,17 @@ def main() -> None:
     quick = os.environ.get("SB3_FLOCKING_EXAMPLE_STEPS")
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("model", nargs="?", type=Path, help="a model.zip (default: train a tiny one)")
-    p.add_argument("--episodes", type=int, default=3 if quick else 10)
-    p.add_argument("--episode-steps", type=int, default=int(quick) if quick else None,
+    p.add_argument("--episodes", type=int_at_least(1), default=3 if quick else 10)
+    p.add_argument("--episode-steps", type=int_at_least(1), default=int(quick) if quick else None,
                    help="default: the model's training episode length")
     p.add_argument("--gif", type=Path, default=Path("runs/examples/episode.gif"))
     p.add_argument("--quick", action="store_true",
                    help="a smoke run: a tiny model, 2 episodes of 100 steps")
     args = p.parse_args()
+    if args.gif.suffix.lower() != ".gif":  # before any episode: save_gif would refuse it then
+        p.error(f"--gif must name a .gif file, got {str(args.gif)!r}")
+    if args.model is not None and not args.model.is_file():
+        p.error(f"model {str(args.model)!r} is not a file")
     if args.quick:
         quick = quick or "100"
         args.episodes, args.episode_steps = 2, int(quick)
@@ -45,7 +50,8 @@ def main() -> None:
 
     if args.model is None:
         steps = int(quick or 500)
-        print(f"no model given: training a tiny one ({steps} steps, 100-step episodes)")
+        print(f"no model given: training a tiny one ({steps} steps, 100-step episodes), saved "
+              f"beside the GIF")
         tiny = paper_ddpg("AESFlock-v0", seed=0, episode_steps=100,
                           learning_starts=min(100, steps))
         tiny.learn(steps)

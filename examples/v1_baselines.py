@@ -85,6 +85,14 @@ def chunks(config, gains, seeds, steps, size=2000):
 
 #: The names of the rows that the other rows are measured against.
 BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
+
+
+def best_constant(n: int) -> np.ndarray:
+    """The best constant gains of N = ``n`` as this script's grid found and stored them in
+    results/v1/baselines_n<n>.json (alpha the grid's float, an ulp from 0.028: the triple of
+    the agent tables; sb3_flocking.local_feedback.V1_BEST_CONSTANT rounds it)."""
+    found = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
+    return np.array(found["searches"]["grid"]["gains"], dtype=np.float64)
 TOP = "top of the box"
 
 

@@ -28,7 +28,8 @@ from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs.batch_rollout import run_constant_gains
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from v1_agents_table import ENV_OF, agent_times, paired_ratio as ratio  # examples/ on sys.path
-from v1_constant_margin import SETS, grid_gains
+from v1_baselines import best_constant
+from v1_constant_margin import SETS
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The relative size of a copy's change of alpha (times a standard normal draw): three orders
@@ -56,7 +57,7 @@ def main() -> int:
                "copies it is faster / slower than, by its interval |", "|---|---|---|---|"]
     for n, env_id in ENV_OF.items():
         config = FlockConfig(**ENV_KWARGS[env_id])
-        best = grid_gains(n)
+        best = best_constant(n)
         gains = np.array([best] + [[best[0], best[1], best[2] * (1 + RELATIVE * x)] for x in u])
         size: dict[str, Any] = {"gains": gains.tolist(), "sets": {}}
         for set_name, seeds in SETS.items():

@@ -15,7 +15,6 @@ flock a move of half a per cent of the box costs on a rugged landscape.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -27,19 +26,13 @@ from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.local_feedback import V1_BEST_CONSTANT, V1_CONSTANT_LAW, LocalFeedbackLaw
 from sb3_flocking.settings import EVAL, TRAIN
+from v1_baselines import best_constant  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 BIAS = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])  # a constant law's gains: its bias alone counts
 SETS = {"held out": range(EVAL.seed, EVAL.seed + 100),
         "validation": range(TRAIN.select_seed, TRAIN.select_seed + TRAIN.select_episodes),
         "training range": range(7_000_000, 7_000_100)}
-
-
-def grid_gains(n_robots: int) -> np.ndarray:
-    """The best constant gains as the baselines' grid found and stored them (alpha the grid's
-    float, an ulp from 0.028: the triple of the agent tables)."""
-    found = json.loads((ROOT / "results" / "v1" / f"baselines_n{n_robots}.json").read_text())
-    return np.array(found["searches"]["grid"]["gains"])
 
 
 def main() -> int:
@@ -56,7 +49,7 @@ def main() -> int:
              "|---|---|" + "---|" * len(triples)]
     for env_id in ("AESFlock-v1", "AESFlock100-v1"):
         config = FlockConfig(**ENV_KWARGS[env_id])
-        gains = np.stack([grid_gains(config.n_robots), *list(triples.values())[1:]])
+        gains = np.stack([best_constant(config.n_robots), *list(triples.values())[1:]])
         for set_name, seeds in SETS.items():
             t = run_constant_gains(config, gains, list(seeds),
                                    EPISODE_STEPS[env_id]).time_to_flock_shape

@@ -36,6 +36,7 @@ from sb3_flocking.envs.lookahead import Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.settings import TRAIN
 from v1_agents import IDS  # examples/ is on sys.path
+from v1_baselines import best_constant
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
@@ -60,8 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         swarms, times, holds, horizon, samples = 2, (0, 1), (1, 2), 3, 1
         out_dir = data = ROOT / "runs" / "v1_quick"
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = tuple(json.loads((ROOT / "results" / "v1" / f"baselines_n{args.robots}.json")
-                            .read_text())["searches"]["grid"]["gains"])
+    base = tuple(best_constant(args.robots).tolist())
     alphas = [base[2] if a is None else a for a in ALPHAS]
     candidates = tuple((base[0], base[1], a) for a in alphas)
     seeds = list(range(PROBE_SEED, PROBE_SEED + swarms))

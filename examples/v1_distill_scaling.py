@@ -61,8 +61,9 @@ from sb3_flocking.settings import EVAL
 from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 from v1_agents_table import paired
+from v1_baselines import best_constant
 from v1_fast_decisions import (DEMO_DECISIONS, DEMO_SEED, EPISODE_TIME, EPOCHS, INTERVAL,
-                               RESCORE_SEED, _demos, advantage_net, best_constant,
+                               RESCORE_SEED, _demos, advantage_net,
                                constant_policy, demo_controller, env_config, fit_advantages,
                                heading_frame, judged, play, predictor, regret, row)
 

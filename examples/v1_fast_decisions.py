@@ -64,6 +64,7 @@ from sb3_flocking.physics import order_features, relative_observation
 from sb3_flocking.settings import EVAL
 from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
+from v1_baselines import best_constant
 
 ROOT = Path(__file__).resolve().parents[1]
 INTERVAL, EPISODE_TIME = 2.0, 1000.0
@@ -83,11 +84,6 @@ PARTS = ("lookahead", "laws", "distill", "ddpg")
 def env_config(n: int) -> FlockConfig:
     return replace(FlockConfig(**ENV_KWARGS[IDS[n, "collective"]]),
                    action_mode=COLLECTIVE.name, decision_interval=INTERVAL)
-
-
-def best_constant(n: int) -> np.ndarray:
-    return np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json")
-                               .read_text())["searches"]["grid"]["gains"])
 
 
 def constant_policy(gains: np.ndarray):

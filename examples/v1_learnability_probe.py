@@ -65,6 +65,7 @@ from sb3_flocking.envs.lookahead import DEFAULT_CANDIDATES, Lookahead
 from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
+from v1_baselines import best_constant
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
@@ -91,11 +92,6 @@ FIGURE_SWARMS, FIGURE_MOVE, FIGURE_FRAMES, FRAME_SIZE = 20, 0.001, 6, 200
 
 def env_config(n: int) -> FlockConfig:
     return replace(FlockConfig(**ENV_KWARGS[ENV_OF[n]]), action_mode=COLLECTIVE.name)
-
-
-def best_constant(n: int) -> np.ndarray:
-    return np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json")
-                               .read_text())["searches"]["grid"]["gains"])
 
 
 def chaos(config: FlockConfig, base: np.ndarray, seeds: list[int], steps: int) -> str:

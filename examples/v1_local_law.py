@@ -38,7 +38,7 @@ from sb3_flocking.envs.rendering import FrameRenderer
 from sb3_flocking.local_feedback import LocalFeedbackLaw, search_local_law
 from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, IDS  # examples/ is on sys.path
 from v1_agents_table import paired
-from v1_learnability_probe import best_constant
+from v1_baselines import best_constant
 from v1_lookahead import FRAME_SIZE, STRIP_EVERY, STRIP_FRAMES, _figure
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -49,6 +49,7 @@ from sb3_flocking.envs.registry import ENV_KWARGS, EPISODE_STEPS
 from sb3_flocking.settings import EVAL
 from sb3_flocking.cli.options import int_at_least
 from v1_agents import IDS  # examples/ is on sys.path
+from v1_baselines import best_constant
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_OF = {n: IDS[n, "collective"] for n in (25, 100)}
@@ -202,8 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         out_dir = data = ROOT / "runs" / "v1_quick"
     out_dir.mkdir(parents=True, exist_ok=True)
     seeds = list(range(EVAL.seed, EVAL.seed + swarms))
-    base = np.array(json.loads((ROOT / "results" / "v1" / f"baselines_n{args.robots}.json")
-                               .read_text())["searches"]["grid"]["gains"])
+    base = best_constant(args.robots)
     if args.anatomy:
         source = out_dir / f"lookahead_n{args.robots}.json"
         figures = ROOT / "docs" / "figures" if not args.quick else out_dir

@@ -39,6 +39,7 @@ from sb3_flocking.envs.actions import ACTION_HIGH
 from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
 from sb3_flocking.envs.registry import ENV_KWARGS
 from sb3_flocking.settings import EVAL
+from v1_baselines import best_constant as baselines_best_constant  # examples/ on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 SWARMS = 50
@@ -74,8 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     config = FlockConfig(**ENV_KWARGS["AESFlock-v1"])
     seeds = list(range(EVAL.seed, EVAL.seed + swarms))
     high = np.asarray(ACTION_HIGH, dtype=np.float64)
-    best_constant = np.array(json.loads((ROOT / "results" / "v1" / "baselines_n25.json")
-                                        .read_text())["searches"]["grid"]["gains"])
+    best_constant = baselines_best_constant(25)
     t0 = time.process_time()
     base = run_constant_gains(config, best_constant[None], seeds, horizon)
     base_t = base.time_to_flock[0]

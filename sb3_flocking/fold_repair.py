@@ -48,9 +48,10 @@ def check_fold_repair_env(config: FlockConfig) -> None:
     its observation shows the positions and headings (:data:`REPAIR_OBSERVATIONS`)."""
     if not config.actions.per_robot or config.observation not in REPAIR_OBSERVATIONS:
         raise ValueError(
-            "fold_repair needs action_mode='individual' (gains per robot) and observation "
-            f"in {list(REPAIR_OBSERVATIONS)} (positions and headings), got action_mode="
-            f"{config.action_mode!r}, observation={config.observation!r}")
+            "fold_repair needs action_mode='individual' (gains per robot) and observation="
+            f"{' or '.join(map(repr, REPAIR_OBSERVATIONS))} (positions and headings), as "
+            f"AESFlockIndividual-v1 has; got action_mode={config.action_mode!r}, "
+            f"observation={config.observation!r}")
 
 
 @dataclass(frozen=True)

@@ -50,8 +50,9 @@ def check_imitation_env(config: FlockConfig, name: str = "imitation_law") -> Non
     for it) otherwise."""
     if config.observation != "relative" or config.neighbours == "radius":
         raise ValueError(
-            f"{name} needs observation='relative' and lattice links; got observation="
-            f"{config.observation!r}, neighbours={config.neighbours!r}")
+            f"{name} needs observation='relative' and lattice links (not 'radius'), as every "
+            f"-v1 id has; got observation={config.observation!r}, "
+            f"neighbours={config.neighbours!r}")
 
 
 def check_imitation(config: FlockConfig, law: Any) -> str:

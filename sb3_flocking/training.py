@@ -193,6 +193,13 @@ class _StopNow(KeyboardInterrupt):
         self.signum = signum
 
 
+class InterruptedSaid(KeyboardInterrupt):
+    """A Ctrl-C whose outcome the run has already said (what is left, what to run again):
+    the command line then adds no line of its own (``said`` is true)."""
+
+    said = True
+
+
 class _Terminated(BaseException):
     """SIGTERM arrived while the model was being built (before any step); a BaseException,
     as KeyboardInterrupt is, so that no ``except Exception`` on the way swallows it."""
@@ -461,7 +468,7 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
                 "run the same command again")
             if isinstance(e, _Terminated):
                 raise SystemExit(128 + signal.SIGTERM) from None
-            raise
+            raise InterruptedSaid from None
         finally:
             if handle_signals:
                 signal.signal(signal.SIGTERM, previous)
@@ -616,19 +623,28 @@ def _load_checkpoint(
 
     # The env, wrappers and noise of this run (the checkpoint has the actor: no cloning).
     fresh = build_model(replace(config, clone_epochs=0))
+    reading = state_file = ckpt / RESUME_STATE_FILE  # the file being read, for the message
     try:
-        state_file = ckpt / RESUME_STATE_FILE
         state = cloudpickle.loads(state_file.read_bytes()) if state_file.is_file() else None
         env = _vec_env_from_state(state["env"]) if state is not None else fresh.get_env()
+        reading = ckpt / MODEL_FILE
         with quiet_nstep_reload():
             model = DDPG.load(ckpt / MODEL_FILE, env=env, device=config.device,
                               force_reset=state is None)
         if (ckpt / REPLAY_BUFFER_FILE).is_file():
-            load_replay_buffer(model, ckpt / REPLAY_BUFFER_FILE)
+            reading = ckpt / REPLAY_BUFFER_FILE
+            load_replay_buffer(model, reading)
         elif (ckpt / OLD_REPLAY_BUFFER_FILE).is_file():
-            model.load_replay_buffer(ckpt / OLD_REPLAY_BUFFER_FILE)
-    except Exception as e:  # a checkpoint is written atomically; this is a foreign one
-        raise RunError(f"cannot load checkpoint {ckpt}: {e}") from None
+            reading = ckpt / OLD_REPLAY_BUFFER_FILE
+            model.load_replay_buffer(reading)
+    except Exception as e:  # a checkpoint is written atomically: damaged since, or foreign
+        text = str(e).strip().splitlines()
+        older = [c for c in list_checkpoints(ckpt.parent.parent) if c.name < ckpt.name]
+        raise RunError(
+            f"cannot load checkpoint {ckpt}: its {reading.name} is damaged or was not written "
+            f"by this package ({type(e).__name__}{': ' + text[0] if text else ''})"
+            + (f"; the checkpoint before it, {older[-1].name}, may be whole: move {ckpt.name} "
+               f"out of {ckpt.parent} to resume from that one" if older else "")) from None
     seeds = tuple(int(s) for s in getattr(model, "train_seeds", ()) or ())
     if state is None:
         # Continue the env and noise streams deterministically from where the run stopped.

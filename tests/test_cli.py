@@ -963,9 +963,12 @@ def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path: Path) -> Non
 
 
 @pytest.mark.slow
-def test_sigterm_while_the_actor_is_cloned_says_so_and_ends_as_sigterm(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_while_the_actor_is_cloned_says_so_and_ends_as_its_signal(
+        tmp_path: Path, signum: int) -> None:
     """Before the first step there is no checkpoint to write: SIGTERM says what Ctrl-C says
-    there, and the process ends as SIGTERM ends it (143), leaving nothing of a run."""
+    there, in one line (the command line adds no "interrupted" of its own), and the process
+    ends as the signal ends it (143, 130), leaving nothing of a run."""
     out, err_path = tmp_path / "run", tmp_path / "err.txt"
     with open(err_path, "w") as err_file:
         proc = subprocess.Popen(
@@ -976,8 +979,8 @@ def test_sigterm_while_the_actor_is_cloned_says_so_and_ends_as_sigterm(tmp_path:
         while "cloning the actor" not in err_path.read_text():
             assert proc.poll() is None and time.monotonic() < deadline, err_path.read_text()
             time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=120) == 143
+        proc.send_signal(signum)
+        assert proc.wait(timeout=120) == 128 + signum
     lines = err_path.read_text().splitlines()
     assert lines[-1] == (f"interrupted before the first step: {out} holds nothing to resume; "
                          "run the same command again")

@@ -174,7 +174,8 @@ def test_a_saved_and_a_resumed_model_keep_the_term(law_file: Path, tmp_path: Pat
 
 def test_bad_imitation_settings_name_the_parameter(law_file: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="imitation_law needs observation='relative' and "
-                       "lattice links; got .*neighbours='radius'"):
+                       r"lattice links \(not 'radius'\), as every -v1 id has; got "
+                       ".*neighbours='radius'"):
         TrainConfig(env=FlockConfig(**{**ENV_KWARGS[ENV], "neighbours": "radius"}),
                     imitation_law=str(law_file))
     with pytest.raises(ValueError, match="imitation_law needs .* got .*observation='order'"):

@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -910,3 +911,24 @@ def test_paper_ddpg_without_tensorboard_logs_to_stdout_and_makes_no_temp_folder(
     paper_ddpg(FlockConfig(n_robots=4), learning_starts=2,
                tensorboard_log=str(tmp_path / "tb")).learn(4)  # SB3's logger, as asked
     assert made() == ["tb"] and [p.name for p in (tmp_path / "tb").iterdir()] == ["DDPG_1"]
+
+
+def test_a_damaged_checkpoint_names_its_file_and_the_one_before_it(tmp_path) -> None:
+    """A checkpoint is written whole; one damaged since is refused, naming the file that
+    does not load, and the older checkpoint that may be whole."""
+    from sb3_flocking.runfiles import RESUME_STATE_FILE, list_checkpoints
+    from sb3_flocking.training import RunError
+
+    out = tmp_path / "run"
+    _run(_tiny_run(100, checkpoint_every=40), out)  # checkpoints at 40 and 80 (and the last)
+    ckpts = list_checkpoints(out)
+    assert len(ckpts) >= 2
+    (ckpts[-1] / RESUME_STATE_FILE).write_bytes(b"garbage\n")
+    with pytest.raises(RunError, match=(
+            rf"cannot load checkpoint {re.escape(str(ckpts[-1]))}: its resume_state.pkl is "
+            rf"damaged or was not written by this package \(\w+Error.*\); the checkpoint "
+            rf"before it, {ckpts[-2].name}, may be whole: move {ckpts[-1].name} out of ")):
+        _run(_tiny_run(160, checkpoint_every=40), out, resume=True)
+    shutil.rmtree(ckpts[-1])  # as the message says: the run goes on from the one before
+    _run(_tiny_run(160, checkpoint_every=40), out, resume=True)
+    assert (out / "model.zip").is_file()

@@ -30,12 +30,14 @@ from .._deprecation import retire
 from .commands import CLIError, CLIFailure
 
 _ENV = FlockConfig()
-#: Help of ``--env``, the same for every command that takes it.
+#: Help of ``--env`` for every command that takes it: ``recipe`` is :data:`_RECIPE_HELP`
+#: where the command trains, else empty.
 ENV_HELP = ("a registered task, its env and episode length: AESFlock-v0 and its siblings "
             "(the paper's set-up, the default) or AESFlock-v1 and its siblings (real flocks; "
-            "their reward is flocking, so the defaults marked 'with --reward flocking' "
-            "apply); "
+            "their reward is flocking{recipe}); "
             "the other options change it; one of " + ", ".join(ENV_IDS))
+#: What a flocking reward brings, where a command trains.
+_RECIPE_HELP = ", so the defaults marked 'with --reward flocking' apply"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,7 +67,8 @@ def _add_sweep_parser(sub: Any) -> None:
                    f"{SWEEP.n_trials}; 0 prints the table of an existing study)")
     w.add_argument("--timeout", type=opts.finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
-    w.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
+    w.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,
+                   help=ENV_HELP.format(recipe=_RECIPE_HELP))
     # Every trial's run: the fields of TrainConfig that the search does not set.
     opts.add_train_options(w, default_trial(), exclude=SEARCHED_FIELDS, help={
         "total_steps": "training env steps per trial",
@@ -108,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
                            metavar="{simulate,train,evaluate,demo,sweep}")
 
     s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
-    s.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
+    s.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,
+                   help=ENV_HELP.format(recipe=""))
     s.add_argument("--robots", type=opts.robots, default=None,
                    help=f"swarm size N, {SQUARE_SWARM_RULE} (default: the env's; "
                    f"{_ENV.n_robots} without --env)")
@@ -140,7 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
-    t.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None, help=ENV_HELP)
+    t.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,
+                   help=ENV_HELP.format(recipe=_RECIPE_HELP))
     opts.add_train_options(t, TrainConfig())
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=commands._train)
@@ -208,8 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     prog = f"sb3-flocking {args.command}"
     try:
         return args.func(args)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        if not getattr(e, "said", False):  # training.InterruptedSaid: already said
+            print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader went away (``... | head``): stop quietly, as cat does
         try:  # and let Python's flush at exit write nowhere instead of failing again
