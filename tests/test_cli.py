@@ -974,7 +974,9 @@ def test_a_stop_while_the_actor_is_cloned_says_so_and_ends_as_its_signal(
         proc = subprocess.Popen(
             [sys.executable, "-m", "sb3_flocking.cli", "train", "--out", str(out), "--env",
              "AESFlock-v1", "--steps", "100", "--clone-swarms", "5000", "--no-progress"],
-            stdout=subprocess.DEVNULL, stderr=err_file, text=True)
+            stdout=subprocess.DEVNULL, stderr=err_file, text=True,
+            # as from a terminal: an xdist worker passes SIGINT on ignored
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         deadline = time.monotonic() + 120
         while "cloning the actor" not in err_path.read_text():
             assert proc.poll() is None and time.monotonic() < deadline, err_path.read_text()
