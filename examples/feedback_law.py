@@ -59,7 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.quick and args.out is None:
         with tempfile.TemporaryDirectory(prefix="feedback-law-quick-") as tmp:
-            return run(args, Path(tmp))
+            rc = run(args, Path(tmp))
+        print(f"--quick: {tmp} was a temporary folder, now removed")
+        return rc
     return run(args, RESULTS if args.out is None else args.out)
 
 

@@ -105,7 +105,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.quick and args.out is None:  # a smoke test never overwrites the committed files
         with tempfile.TemporaryDirectory(prefix="parameter-study-quick-") as tmp:
-            return run(args, Path(tmp))
+            run(args, Path(tmp))
+        print(f"--quick: {tmp} was a temporary folder, now removed")
+        return None
     return run(args, ROOT / "docs" if args.out is None else args.out)
 
 

@@ -159,7 +159,9 @@ def main() -> None:
     if args.quick and args.out is None:  # a smoke run never overwrites the committed files
         with tempfile.TemporaryDirectory(prefix="precision-quick-") as tmp:
             args.out = Path(tmp)
-            return run(args)
+            run(args)
+        print(f"--quick: {tmp} was a temporary folder, now removed")
+        return None
     if args.out is None:
         args.out = ROOT / "results" / "reproducibility"
     return run(args)

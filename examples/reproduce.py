@@ -370,7 +370,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.quick and args.out is None:  # removed afterwards: a smoke test leaves nothing
         with tempfile.TemporaryDirectory(prefix="reproduce-quick-") as tmp:
-            return run(args, Path(tmp))
+            rc = run(args, Path(tmp))
+        print(f"--quick: {tmp} was a temporary folder, now removed")
+        return rc
     return run(args, ROOT / "results" if args.out is None else args.out)
 
 

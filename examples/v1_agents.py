@@ -49,6 +49,17 @@ def child_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def evaluate(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> str:
+    """``sb3-flocking evaluate MODEL --seed 1000000 --episodes N --json``: its JSON text.
+
+    :param model_path: the model file.
+    :param episodes: held-out swarms (100 as the DDPG agents').
+    """
+    cmd = [str(BIN / "sb3-flocking"), "evaluate", str(model_path), "--seed", str(HELD_OUT_SEED),
+           "--episodes", str(episodes), "--json"]
+    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+
+
 def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> Path:
     name = f"n{n}_{mode}{'_' + tag if tag else ''}_s{seed}"
     env_id = IDS[(n, mode)]
@@ -66,9 +77,7 @@ def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> 
         c0, t0 = child_cpu(), time.time()
         subprocess.run(command, check=True)
         cpu, wall = child_cpu() - c0, time.time() - t0
-    evaluate = [str(BIN / "sb3-flocking"), "evaluate", str(run_dir / "best_model.zip"),
-                "--seed", str(HELD_OUT_SEED), "--episodes", str(HELD_OUT_EPISODES), "--json"]
-    ev = subprocess.run(evaluate, check=True, capture_output=True, text=True).stdout
+    ev = evaluate(run_dir / "best_model.zip")
     out.mkdir(parents=True, exist_ok=True)
     (out / "evaluation.json").write_text(ev)
     for f in KEPT:
@@ -102,10 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"train options {extra} change the recipe: give the run a --tag")
     try:
         print(run_agent(args.robots, args.mode, args.seed, extra, args.tag))
-    except subprocess.CalledProcessError as e:  # the command has said why on stderr
+    except subprocess.CalledProcessError as e:  # train said why; evaluate's stderr is kept
+        if e.stderr:
+            print(e.stderr.rstrip(), file=sys.stderr)
         print(f"v1_agents.py: {Path(e.cmd[0]).name} {e.cmd[1]} failed (exit {e.returncode}): "
               "nothing was copied into results/agents", file=sys.stderr)
-        return e.returncode
+        return e.returncode if e.returncode > 0 else 128 - e.returncode  # -N: signal N
     return 0
 
 

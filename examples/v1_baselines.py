@@ -85,6 +85,7 @@ def chunks(config, gains, seeds, steps, size=2000):
 
 #: The names of the rows that the other rows are measured against.
 BEST, LAW = "best constant (grid, training seeds)", "feedback law (CMA-ES, searched on v1)"
+TOP = "top of the box"
 
 
 def best_constant(n: int) -> np.ndarray:
@@ -93,7 +94,6 @@ def best_constant(n: int) -> np.ndarray:
     the agent tables; sb3_flocking.local_feedback.V1_BEST_CONSTANT rounds it)."""
     found = json.loads((ROOT / "results" / "v1" / f"baselines_n{n}.json").read_text())
     return np.array(found["searches"]["grid"]["gains"], dtype=np.float64)
-TOP = "top of the box"
 
 
 def baseline_rows(found: dict) -> dict[str, tuple[str, object]]:

@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -68,7 +67,7 @@ from sb3_flocking.settings import TRAIN
 from sb3_flocking.train_config import TrainConfig
 from sb3_flocking.training import policy_kwargs
 from sb3_flocking.version import __version__
-from v1_agents import BIN, HELD_OUT_EPISODES, HELD_OUT_SEED, ROOT  # examples/ is on sys.path
+from v1_agents import HELD_OUT_EPISODES, HELD_OUT_SEED, ROOT, evaluate  # examples/ on sys.path
 
 ENV_ID = "AESFlock-v1"
 ALGOS: dict[str, type[BaseAlgorithm]] = {"td3": TD3, "sac": SAC}
@@ -186,17 +185,6 @@ def train(algo: str, config: TrainConfig, run_dir: Path) -> dict[str, float]:
     model.learn(total_timesteps=config.total_steps, callback=callbacks)
     save_small_model(model, run_dir / MODEL_FILE)
     return {"cpu_s": round(time.process_time() - c0, 1), "wall_s": round(time.time() - t0, 1)}
-
-
-def evaluate(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> str:
-    """``sb3-flocking evaluate MODEL --seed 1000000 --episodes N --json``: its JSON text.
-
-    :param model_path: the model file.
-    :param episodes: held-out swarms (100 as the DDPG agents').
-    """
-    cmd = [str(BIN / "sb3-flocking"), "evaluate", str(model_path), "--seed", str(HELD_OUT_SEED),
-           "--episodes", str(episodes), "--json"]
-    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
 
 
 def mean_gains(folder: Path, seeds: range = range(HELD_OUT_SEED, HELD_OUT_SEED + 5)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -36,7 +35,7 @@ from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.runfiles import save_small_model
 from sb3_flocking.settings import TRAIN
 from sb3_flocking.train_config import TrainConfig
-from v1_agents import BIN, HELD_OUT_EPISODES, HELD_OUT_SEED, ROOT  # examples/ is on sys.path
+from v1_agents import ROOT, evaluate  # examples/ is on sys.path
 from v1_agents_table import paired
 
 th.set_num_threads(1)
@@ -66,9 +65,7 @@ def start_of(folder: Path) -> dict | None:
         return None
     with tempfile.TemporaryDirectory() as tmp:
         path = save_small_model(model, Path(tmp) / "clone.zip")
-        out = subprocess.run([str(BIN / "sb3-flocking"), "evaluate", str(path), "--seed",
-                              str(HELD_OUT_SEED), "--episodes", str(HELD_OUT_EPISODES),
-                              "--json"], check=True, capture_output=True, text=True).stdout
+        out = evaluate(path)
     clone = times(json.loads(out))
     agent = times(json.loads((folder / "evaluation.json").read_text()))
     return {"agent": folder.name, "clone": clone.tolist(), "trained": agent.tolist(),

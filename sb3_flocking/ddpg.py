@@ -51,7 +51,7 @@ from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation
                            check_imitation_env)
 from .validation import choice as _choice
 from .validation import finite as _finite
-from .validation import boolean, integer
+from .validation import WrongTypeError, boolean, integer
 from .wrappers import ActionMeanReward
 
 
@@ -94,7 +94,8 @@ def make_flock_env(
         must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
     :param episode_steps: episode length (default: the task's, 1000 on v0 and 100 on v1:
-        :func:`~sb3_flocking.envs.registry.default_episode_steps`).
+        :func:`~sb3_flocking.envs.registry.default_episode_steps`); an env instance or VecEnv
+        with a limit of its own keeps it, and another length is refused.
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments (with an ID or config).
     :param max_episode_steps: the former name of ``episode_steps``, still accepted.
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
@@ -229,7 +230,8 @@ def paper_ddpg(
     rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
     ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults. Without
     ``tensorboard_log`` the model logs as SB3's would (to stdout at ``verbose`` >= 1), by
-    :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir.
+    :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir
+    (give ``tensorboard_log`` here: set on the model later, it goes unused).
 
     This is the one builder of the package's agent: :func:`build_model` (and so
     ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
@@ -264,7 +266,8 @@ def paper_ddpg(
         mode with the recipe's noise (0.1 for ``"flocking"``), else 0.
     :param n_envs: number of parallel swarms; None: the reward's recipe (1 for the paper's).
     :param episode_steps: episode length (default: the ID's; for a FlockConfig its task's,
-        1000 on v0 and 100 on v1).
+        1000 on v0 and 100 on v1); an env instance or VecEnv with a limit of its own keeps
+        it, and another length is refused (:func:`make_flock_env`).
     :param env_kwargs: extra :class:`~sb3_flocking.AESFlockEnv` arguments, e.g.
         ``{"reward_weights": (20.0, 1.0)}``.
     :param threads: sets torch's CPU threads (``torch.set_num_threads``, process-wide) to this
@@ -331,7 +334,7 @@ def paper_ddpg(
     """
     env_fields = sorted(set(overrides) & set(FlockConfig.__dataclass_fields__))
     if env_fields:  # else DDPG's own "unexpected keyword argument", which says no more
-        raise TypeError(
+        raise WrongTypeError(
             f"{env_fields} are env arguments, not DDPG's: pass them as env_kwargs="
             f"{{{', '.join(f'{k!r}: ...' for k in env_fields)}}} (or use an id of that task)")
     if threads is not None:
@@ -411,11 +414,25 @@ def paper_ddpg(
     return model
 
 
+class _Stdout:
+    """``sys.stdout`` as it is at each write, as SB3's own logger, made at ``learn``, finds it
+    (a ``redirect_stdout`` around ``learn`` holds)."""
+
+    def write(self, text: str) -> int:
+        return sys.stdout.write(text)
+
+    def flush(self) -> None:
+        sys.stdout.flush()
+
+
 def stdout_logger(verbose: int) -> Logger:
     """The logger SB3 gives a model without ``tensorboard_log`` (stdout at ``verbose`` >= 1,
     else none), without the empty ``SB3-<date>`` folder that SB3 makes for it in the temp
-    dir at every ``learn`` call (``model.set_logger`` replaces it)."""
-    return Logger(None, [HumanOutputFormat(sys.stdout)] if verbose >= 1 else [])
+    dir at every ``learn`` call. It is the model's own until ``model.set_logger`` replaces
+    it: SB3 then no longer makes one at ``learn``, so a ``tensorboard_log`` or ``verbose``
+    set on the model afterwards goes unused. A model loaded from a file has SB3's again
+    (a model file holds no logger)."""
+    return Logger(None, [HumanOutputFormat(_Stdout())] if verbose >= 1 else [])
 
 
 def _check_sb3_arguments(kwargs: dict[str, Any]) -> None:

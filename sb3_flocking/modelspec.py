@@ -300,11 +300,16 @@ def _vec_action_weight(venv: VecEnv) -> float:
 def _vec_max_steps(venv: VecEnv) -> int | None:
     """The episode length of a VecEnv: the one it states as an int (an SB3 VecEnvWrapper hands
     an attribute it lacks down to the VecEnv it wraps, so this finds an ``AESFlockVecEnv``'s
-    under any wrappers), else the registered spec of its first sub-env; None if neither does."""
+    under any wrappers), else its first sub-env's TimeLimit, else that sub-env's registered
+    spec; None if none does."""
     for name in ("max_episode_steps", "_max_episode_steps"):
         steps = getattr(venv, name, None)  # None also where two layers state it (SB3 refuses)
         if isinstance(steps, int):
             return steps
+    try:  # a sub-env's TimeLimit, which an env made without gym.make has without a spec
+        return int(venv.get_attr("_max_episode_steps", [0])[0])
+    except Exception:
+        pass
     try:
         return int(venv.get_attr("spec", [0])[0].max_episode_steps)
     except Exception:
@@ -377,7 +382,8 @@ def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
     except (zipfile.BadZipFile, KeyError, ValueError, OSError) as e:
-        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({_reason(e)})") from None
+        raise ModelFileError(
+            f"{path} is not a Stable-Baselines3 model file ({error_reason(e)})") from None
     try:
         algo = _algorithm_of(data)
     except ValueError as e:
@@ -386,7 +392,7 @@ def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -
         with quiet_nstep_reload():
             model = algo.load(path, device=device)
     except Exception as e:
-        raise ModelFileError(f"cannot load model {path}: {_reason(e)}") from None
+        raise ModelFileError(f"cannot load model {path}: {error_reason(e)}") from None
     try:
         FlockModelSpec.from_model(model)
     except ValueError as e:
@@ -394,7 +400,8 @@ def load_flock_model(path: str | os.PathLike[str], device: str = TRAIN.device) -
     return model
 
 
-def _reason(e: BaseException) -> str:
+def error_reason(e: BaseException) -> str:
+    """An exception in one line for a message: its type and the first line it says."""
     text = str(e).strip().splitlines()
     return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
 

@@ -39,7 +39,7 @@ from stable_baselines3.common.noise import ActionNoise
 
 from .atomic import atomic_write_text, probe_writable
 from .ddpg import _PAPER_CONSTANTS, build_model, flock_policy_kwargs, load_imitation_law
-from .modelspec import FlockModelSpec, check_device, quiet_nstep_reload
+from .modelspec import FlockModelSpec, check_device, error_reason, quiet_nstep_reload
 from .runfiles import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -638,11 +638,11 @@ def _load_checkpoint(
             reading = ckpt / OLD_REPLAY_BUFFER_FILE
             model.load_replay_buffer(reading)
     except Exception as e:  # a checkpoint is written atomically: damaged since, or foreign
-        text = str(e).strip().splitlines()
         older = [c for c in list_checkpoints(ckpt.parent.parent) if c.name < ckpt.name]
+        what = ("cannot be read" if isinstance(e, (OSError, MemoryError))  # the file may be whole
+                else "is damaged or was not written by this package")
         raise RunError(
-            f"cannot load checkpoint {ckpt}: its {reading.name} is damaged or was not written "
-            f"by this package ({type(e).__name__}{': ' + text[0] if text else ''})"
+            f"cannot load checkpoint {ckpt}: its {reading.name} {what} ({error_reason(e)})"
             + (f"; the checkpoint before it, {older[-1].name}, may be whole: move {ckpt.name} "
                f"out of {ckpt.parent} to resume from that one" if older else "")) from None
     seeds = tuple(int(s) for s in getattr(model, "train_seeds", ()) or ())

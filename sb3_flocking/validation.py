@@ -51,10 +51,15 @@ def integer(name: str, value: Any, low: int | None = None) -> int:
 
 
 def seed_list(seeds: Any) -> list[int]:
-    """``seeds`` (a sequence or 1-D array, one seed per episode) as a list of ints >= 0:
-    ``ValueError`` naming the first bad one, or saying that there is none."""
-    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
-        raise WrongTypeError(f"seeds must be a sequence of ints >= 0, got {seeds!r}")
+    """``seeds`` (any iterable of them: a list, a range, a 1-D array; one seed per episode)
+    as a list of ints >= 0: ``ValueError`` naming the first bad one, or saying that there is
+    none."""
+    try:
+        if isinstance(seeds, (str, bytes)):
+            raise TypeError
+        seeds = list(seeds)  # a 0-d array or a number raises here
+    except TypeError:
+        raise WrongTypeError(f"seeds must be an iterable of ints >= 0, got {seeds!r}") from None
     if len(seeds) == 0:
         raise ValueError("seeds must hold at least one seed (one per episode), got none")
     return [integer(f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]

@@ -78,6 +78,10 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
      r"seeds\[1\] must be an int, got '3'"),
     ("rollout no seed", lambda: _constant(seeds=[]), ValueError,
      "seeds must hold at least one seed"),
+    ("rollout 0-d seeds", lambda: _constant(seeds=np.array(3)), TypeError,
+     r"seeds must be an iterable of ints >= 0, got array\(3\)"),
+    ("seeded_batch seed float", lambda: _seeded([1.7]), ValueError,
+     r"seeds\[0\] must be an int, got 1.7"),
     ("rollout dict", lambda: _constant(config={"n_robots": 25}), TypeError,
      r"config must be a FlockConfig, got \{'n_robots': 25\}"),
     # Before reset there is nothing to draw (a raw env has no OrderEnforcing to say it).
@@ -90,6 +94,18 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
 
 def _reset(options: object) -> object:
     return gym.make("AESFlock-v0").unwrapped.reset(seed=0, options=options)
+
+
+def _seeded(seeds: object) -> object:
+    from sb3_flocking.envs.batch_rollout import seeded_batch
+
+    return seeded_batch(FlockConfig(), seeds)
+
+
+def test_a_rollout_takes_its_seeds_from_any_iterable() -> None:
+    by_list = _constant(seeds=[4, 5]).episode_return
+    for seeds in (range(4, 6), np.arange(4, 6), (s for s in (4, 5))):
+        np.testing.assert_array_equal(_constant(seeds=seeds).episode_return, by_list)
 
 
 def _constant(config: object = None, seeds: object = (0,)) -> object:

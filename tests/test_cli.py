@@ -987,3 +987,14 @@ def test_a_stop_while_the_actor_is_cloned_says_so_and_ends_as_its_signal(
     assert lines[-1] == (f"interrupted before the first step: {out} holds nothing to resume; "
                          "run the same command again")
     assert not any(out.iterdir())
+
+
+def test_the_env_help_speaks_of_the_recipe_where_the_command_trains() -> None:
+    from sb3_flocking.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    recipe = "the defaults marked 'with --reward flocking' apply"
+    for name, trains in (("train", True), ("sweep", True), ("simulate", False)):
+        env = next(a for a in sub.choices[name]._actions if "--env" in a.option_strings)
+        assert (recipe in env.help) is trains, name
+        assert "{recipe}" not in env.help

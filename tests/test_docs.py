@@ -714,3 +714,21 @@ def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
     # command that checks them (v1_agents.py: sb3-flocking train's options, and a --tag).
     assert "parse_args" in calls or (
         script in PASS_THROUGH_SCRIPTS and "parse_known_args" in calls), script
+
+
+@pytest.mark.parametrize("script", ["parameter_study.py", "reproduce.py"])
+def test_a_quick_run_without_out_leaves_the_committed_files_alone(
+        script: str, tmp_path: Path) -> None:
+    """Their default --out is the repository (docs/, results/): --quick works in a temporary
+    folder instead, and removes it."""
+    committed = {p: p.read_bytes() for p in (
+        ROOT / "docs" / "data" / "parameter_study.md",
+        ROOT / "docs" / "figures" / "parameter_study.png", ROOT / "results" / "table.md",
+        ROOT / "docs" / "figures" / "figure3.png")}
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--quick"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr
+    assert "was a temporary folder, now removed" in p.stdout
+    assert all(path.read_bytes() == data for path, data in committed.items())
+    assert not [q.name for q in tmp_path.iterdir() if "quick" in q.name]  # removed

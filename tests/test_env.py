@@ -1,6 +1,7 @@
 """AESFlockEnv: spaces, API conformance, seeding, errors, robustness, registration."""
 
 import math
+import pickle
 import subprocess
 import sys
 import warnings
@@ -332,8 +333,8 @@ def test_polarisation_of_agreeing_headings_is_one_not_more(heading: float) -> No
 
 
 def test_replace_derives_again_what_was_derived():
-    """FlockConfig.replace: a default that follows another field follows it into the copy; a
-    value given stays (dataclasses.replace would copy the old derived value)."""
+    """FlockConfig.replace: a field that holds its derived value follows its source into the
+    copy; a value of its own stays (dataclasses.replace would copy the old derived value)."""
     from dataclasses import replace
 
     from sb3_flocking import FlockConfig
@@ -348,10 +349,15 @@ def test_replace_derives_again_what_was_derived():
     assert FlockConfig().replace(n_robots=16).grid_shape == (4, 4)
     assert FlockConfig(n_robots=24, grid_shape=(4, 6)).replace(v0=0.01).grid_shape == (4, 6)
     assert FlockConfig().replace() == FlockConfig()
-    # what a model file holds is every value as given
-    loaded = FlockConfig.from_dict(radius.to_dict())
-    assert loaded == radius and loaded.replace(spacing=0.4).sensing_radius == pytest.approx(0.3)
-    with pytest.raises(ValueError, match=r"unknown FlockConfig arguments \['spacin'\]"):
+    # the rule reads the values alone: a config of a model file, or unpickled, follows it too
+    for again in (FlockConfig.from_dict(radius.to_dict()), pickle.loads(pickle.dumps(radius))):
+        assert again == radius
+        assert again.replace(spacing=0.4).sensing_radius == pytest.approx(0.6)
+    assert FlockConfig.from_dict(FlockConfig(n_robots=100).to_dict()).replace(
+        n_robots=25).grid_shape == (5, 5)
+    # a value given that equals the derived one is that value: it follows as well
+    assert FlockConfig(observation="paper").replace(reward="flocking").observation == "relative"
+    with pytest.raises(TypeError, match=r"unknown FlockConfig arguments \['spacin'\]"):
         radius.replace(spacin=0.4)
 
 

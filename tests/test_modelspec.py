@@ -170,8 +170,12 @@ def test_an_env_with_a_limit_keeps_it_and_another_length_is_refused():
     """The model file says the length that the training run has, never another one."""
     from sb3_flocking import paper_ddpg
 
+    from sb3_flocking import AESFlockEnv
+
     for env in (gym.make("AESFlock-v0", n_robots=4), AESFlockVecEnv(2, n_robots=4),
-                DummyVecEnv([lambda: gym.make("AESFlock-v0", n_robots=4)])):
+                DummyVecEnv([lambda: gym.make("AESFlock-v0", n_robots=4)]),
+                # a TimeLimit without gym.make: no spec to say the length
+                DummyVecEnv([lambda: gym.wrappers.TimeLimit(AESFlockEnv(n_robots=4), 1000)])):
         with pytest.raises(ValueError, match=r"episode_steps=30 differs from the given env's "
                            r"own episode length, 1000 steps: leave episode_steps out"):
             paper_ddpg(env, episode_steps=30)

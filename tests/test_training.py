@@ -902,6 +902,7 @@ def test_paper_ddpg_without_tensorboard_logs_to_stdout_and_makes_no_temp_folder(
     monkeypatch.delenv("SB3_LOGDIR", raising=False)  # conftest's: SB3 would use it
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     model = paper_ddpg(FlockConfig(n_robots=4), learning_starts=2, episode_steps=2, verbose=1)
+    capsys.readouterr()  # the stdout of learn, not of the build, holds the table
     model.learn(8, log_interval=1)
     assert "time/" in capsys.readouterr().out  # SB3's table of the episode's values
     paper_ddpg(FlockConfig(n_robots=4), learning_starts=2).learn(4)

@@ -510,9 +510,15 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
                        r"disagree on grid_shape \(config: \(3, 3\), with the arguments: "
                        r"\(4, 4\)\), n_robots \(config: 9, with the arguments: 16\); give one"):
         AESFlockEnv(config, n_robots=16)
-    with pytest.raises(ValueError, match=r"disagree on n_robots \(config: 100, with the "
-                       r"arguments: 25\); give one of them \(gym.make passes an id's"):
-        AESFlockVecEnv.make("AESFlock-v0", 2, config=FlockConfig(n_robots=100, grid_shape=(10, 10)))
+    with pytest.raises(ValueError, match=r"disagree on grid_shape \(config: \(10, 10\), with "
+                       r"the arguments: \(5, 5\)\), n_robots \(config: 100, with the arguments: "
+                       r"25\); give one of them \(gym.make passes an id's"):
+        AESFlockVecEnv.make("AESFlock-v0", 2, config=FlockConfig(n_robots=100))
+    with pytest.raises(ValueError, match=r"config and the FlockConfig arguments \['action_mode', "
+                       r"'n_robots'\] make no task together: grid_shape must be"):
+        gym.make("AESFlock-v0", config=FlockConfig(n_robots=24, grid_shape=(4, 6)))
+    with pytest.raises(TypeError, match=r"make no task together: spacing must be a real number"):
+        AESFlockEnv(config, spacing="x")  # the argument's own error, not a disagreement
     with pytest.raises(TypeError, match=r"unknown AESFlockEnv arguments \['foo'\]; allowed: "
                        r"config, render_mode, render_size, track_shape and FlockConfig's "
                        r"fields \['action_mode', "):

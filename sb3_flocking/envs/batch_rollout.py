@@ -16,11 +16,11 @@ import numpy as np
 from gymnasium.utils.seeding import np_random
 
 from .._deprecation import REMOVAL
+from ..validation import WrongTypeError, seed_list
 from .actions import COLLECTIVE
 from .config import FlockConfig
 from .core import SwarmBatch
 from .episodes import BatchEpisodes, EpisodeResult, run_batch
-from ..validation import seed_list
 from .registry import episode_length
 
 
@@ -78,10 +78,11 @@ def seeded_batch(config: FlockConfig, seeds: list[int] | np.ndarray,
                  track_shape: bool | None = None) -> tuple[SwarmBatch, list[np.random.Generator]]:
     """A batch whose swarm b starts as ``AESFlockEnv.reset(seed=seeds[b])`` starts, and the
     swarms' generators, which its steps then draw from."""
+    config, seeds = _checked(config, seeds)
     batch = SwarmBatch(config, n_swarms=len(seeds), track_shape=track_shape)
     rngs = []
     for b, seed in enumerate(seeds):
-        rng, _ = np_random(int(seed))
+        rng, _ = np_random(seed)
         batch.reset_swarm(b, rng)
         rngs.append(rng)
     return batch, rngs
@@ -216,7 +217,7 @@ _FINAL_KEYS = ("global_force", "alignment", "polarisation", "mean_strain", "dive
 def _checked(config: FlockConfig, seeds: list[int] | np.ndarray
              ) -> tuple[FlockConfig, list[int]]:
     if not isinstance(config, FlockConfig):
-        raise TypeError(f"config must be a FlockConfig, got {config!r}")
+        raise WrongTypeError(f"config must be a FlockConfig, got {config!r}")
     return config, seed_list(seeds)
 
 

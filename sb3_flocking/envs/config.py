@@ -6,11 +6,11 @@ enough to rebuild the env it was trained on.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import operator
 from collections.abc import Mapping, Set
-import dataclasses
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -20,7 +20,7 @@ from ..physics import FLOCK_HOLD, FORCE_METRICS, NEIGHBOURS, AESParams
 from ..settings import TRAIN
 from ..validation import choice as _choice
 from ..validation import finite as _finite
-from ..validation import WrongTypeError, only_fields, only_names
+from ..validation import WrongTypeError, only_fields
 from .._deprecation import retire
 from .actions import ACTION_MODES, MODES, ActionMode
 
@@ -67,7 +67,8 @@ STEP_TOLERANCE = 1e-9
 #: At most this many physics steps per decision.
 MAX_SUBSTEPS = 10_000
 #: The fields whose None means "derived from others" (grid_shape from n_robots,
-#: sensing_radius from spacing, observation from reward): FlockConfig.replace derives them again.
+#: sensing_radius from spacing, observation from reward: FlockConfig.derived), which
+#: FlockConfig.replace derives again where they hold that value.
 DERIVED = ("grid_shape", "sensing_radius", "observation")
 
 
@@ -79,9 +80,9 @@ class FlockConfig:
     argument, the value and what is allowed.
 
     ``grid_shape``, ``sensing_radius`` and ``observation`` left to None take values derived
-    from ``n_robots``, ``spacing`` and ``reward``. :meth:`replace` derives them again from the
-    new values; ``dataclasses.replace`` copies them as they are (a radius of 1.5 times the
-    old spacing, say).
+    from ``n_robots``, ``spacing`` and ``reward`` (:meth:`derived`). :meth:`replace` derives
+    again each one that holds its derived value; ``dataclasses.replace`` copies them as they
+    are (a radius of 1.5 times the old spacing, say).
     """
 
     n_robots: int = 25
@@ -107,8 +108,6 @@ class FlockConfig:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        # Not a field: equality, to_dict and the model files see only the values.
-        set_("_derived", frozenset(k for k in DERIVED if getattr(self, k) is None))
         try:
             if isinstance(self.n_robots, (bool, float)):
                 raise TypeError
@@ -119,13 +118,12 @@ class FlockConfig:
             raise ValueError(f"n_robots must be an int from 2 to {MAX_ROBOTS:,}, got {n}")
         set_("n_robots", n)
         if self.grid_shape is None:
-            side = math.isqrt(n)
-            if side * side != n:
+            if self.derived("grid_shape") is None:
                 raise ValueError(
                     f"n_robots={n} is not a perfect square: pass grid_shape=(rows, cols) "
                     f"with rows * cols == {n}"
                 )
-            set_("grid_shape", (side, side))
+            set_("grid_shape", self.derived("grid_shape"))
         else:
             pair = self.grid_shape
             if isinstance(pair, (str, bytes)) or not (
@@ -145,14 +143,14 @@ class FlockConfig:
         _choice("force_metric", self.force_metric, FORCE_METRICS)
         _choice("reward", self.reward, REWARDS)
         if self.observation is None:
-            set_("observation", OBSERVATION_OF_REWARD[self.reward])
+            set_("observation", self.derived("observation"))
         _choice("observation", self.observation, OBSERVATIONS)
         set_("spacing", _finite("spacing", self.spacing, positive=True, at_most=MAX_SCALE,
                                 at_least=MIN_LENGTH))
         radius = self.sensing_radius
         set_(
             "sensing_radius",
-            1.5 * self.spacing if radius is None
+            self.derived("sensing_radius") if radius is None
             else _finite("sensing_radius", radius, positive=True, at_most=MAX_SCALE,
                          at_least=MIN_LENGTH),
         )
@@ -196,17 +194,32 @@ class FlockConfig:
             )
         set_("reward_weights", weights)
 
-    def replace(self, **changes: Any) -> FlockConfig:
-        """A copy with ``changes``, in which a field that was derived (left to None when
-        this config was made) is derived again, unless the same call gives it:
-        ``FlockConfig(neighbours="radius").replace(spacing=0.4).sensing_radius`` is 0.6.
+    def derived(self, name: str) -> Any:
+        """The value that ``name``, one of :data:`DERIVED`, takes when left to None, from
+        this config's other fields (None for the grid of a swarm that is no square)."""
+        if name == "grid_shape":
+            side = math.isqrt(self.n_robots)
+            return (side, side) if side * side == self.n_robots else None
+        if name == "sensing_radius":
+            return 1.5 * self.spacing
+        if name == "observation":
+            return OBSERVATION_OF_REWARD[self.reward]
+        raise ValueError(f"name must be one of {DERIVED}, got {name!r}")
 
-        A config read from a dict (:meth:`from_dict`, a model file's) holds every value as
-        given, so nothing in it is derived again.
+    def replace(self, **changes: Any) -> FlockConfig:
+        """A copy with ``changes``, in which a field of :data:`DERIVED` that holds its
+        derived value (:meth:`derived`) is derived again from the new values, unless the
+        same call gives it: ``FlockConfig(neighbours="radius").replace(spacing=0.4)`` has
+        the radius of 0.4, 0.6. A value of its own stays. The rule reads the values alone,
+        so a config read from a model file (:meth:`from_dict`) follows it as the one made.
         """
-        only_names("FlockConfig arguments", changes, self.__dataclass_fields__)
-        for name in getattr(self, "_derived", ()):  # absent in a config pickled by an older version
-            changes.setdefault(name, None)
+        unknown = sorted(set(changes) - set(self.__dataclass_fields__))
+        if unknown:  # as FlockConfig(...) and dataclasses.replace say it: a TypeError
+            raise TypeError(f"unknown FlockConfig arguments {unknown}; allowed: "
+                            f"{sorted(self.__dataclass_fields__)}")
+        for name in DERIVED:
+            if name not in changes and getattr(self, name) == self.derived(name):
+                changes[name] = None
         return dataclasses.replace(self, **changes)
 
     @property

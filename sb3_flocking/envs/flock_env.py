@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..validation import integer
+from ..validation import WrongTypeError, integer
 from .config import FlockConfig
 from .core import StepMetrics, SwarmBatch
 from .rendering import FrameRenderer, show_frame
@@ -178,7 +178,7 @@ class AESFlockEnv(gym.Env):
     value raises ``ValueError`` (``TypeError`` for a wrong type) that names the argument.
 
     :param config: every argument below at once, validated.
-    :param n_robots: swarm size N (paper: 25 or 100).
+    :param n_robots: swarm size N (paper: 25 or 100), from 2 to 1,000,000.
     :param grid_shape: ``(rows, cols)`` of the lattice and the observation; square by default.
     :param neighbours: ``"lattice4"``, ``"lattice8"``, ``"triangular"`` (v1) or ``"radius"``
         (their links and rest lengths: docs/physics.md, "Links").
@@ -236,10 +236,11 @@ class AESFlockEnv(gym.Env):
         if config is not None and kwargs:  # gym.make adds an id's arguments to a config
             try:
                 merged = config.replace(**kwargs)
-                differ = {k: getattr(merged, k) for k in config.__dataclass_fields__
-                          if getattr(merged, k) != getattr(config, k)}
-            except (TypeError, ValueError):  # no variant of config: name what they change
-                differ = {k: v for k, v in kwargs.items() if v != getattr(config, k)}
+            except (TypeError, ValueError) as e:  # a bad argument, or none that fits config
+                raise type(e)(f"config and the FlockConfig arguments {sorted(kwargs)} make no "
+                              f"task together: {e}") from None
+            differ = {k: getattr(merged, k) for k in config.__dataclass_fields__
+                      if getattr(merged, k) != getattr(config, k)}
             if differ:
                 raise ValueError(
                     f"config and the FlockConfig arguments {sorted(kwargs)} disagree on "
@@ -350,8 +351,8 @@ def _state_options(
     if options is None:
         return None, None
     if not isinstance(options, Mapping):
-        raise TypeError(f"reset options must be a dict (with 'positions' and/or 'headings'), "
-                        f"got {options!r}")
+        raise WrongTypeError("reset options must be a dict (with 'positions' and/or "
+                             f"'headings'), got {options!r}")
     unknown = set(options) - {"positions", "headings"}
     if unknown:
         raise ValueError(
