@@ -123,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="a local feedback law's file for the actor to imitate")
     ap.add_argument("--no-imitation", action="store_true",
                     help="the recipe without imitation (the collective recipe before 0.3.0)")
-    ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing")
+    ap.add_argument("--quick", action="store_true", help="tiny runs: the logic, no timing (its own --n-envs, "
+                    "--check-every, --budget and --episodes, whatever is given)")
     args = ap.parse_args(argv)
     changes: dict[str, Any] = {"observation": args.observation}
     if args.imitation_law:

@@ -36,7 +36,8 @@ def main() -> None:
                    help="default: the model's training episode length")
     p.add_argument("--gif", type=Path, default=Path("runs/examples/episode.gif"))
     p.add_argument("--quick", action="store_true",
-                   help="a smoke run: a tiny model, 2 episodes of 100 steps")
+                   help="a smoke run: a tiny model, 2 episodes of 100 steps (in place of "
+                        "--episodes and --episode-steps)")
     args = p.parse_args()
     if args.gif.suffix.lower() != ".gif":  # before any episode: save_gif would refuse it then
         p.error(f"--gif must name a .gif file, got {str(args.gif)!r}")

@@ -154,7 +154,8 @@ def main() -> None:
                    help="folder of precision.json and precision.md (default "
                         "results/reproducibility; with --quick a temporary folder, removed)")
     p.add_argument("--quick", action="store_true",
-                   help="a smoke run: the first model, 2 episodes of 50 steps")
+                   help="a smoke run: the first model, 2 episodes of 50 steps (in place of "
+                        "--episodes and --episode-steps)")
     args = p.parse_args()
     if args.quick and args.out is None:  # a smoke run never overwrites the committed files
         with tempfile.TemporaryDirectory(prefix="precision-quick-") as tmp:

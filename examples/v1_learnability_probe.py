@@ -3,7 +3,8 @@
     .venv/bin/python examples/v1_learnability_probe.py --robots 25            # about 6 CPU-minutes
     .venv/bin/python examples/v1_learnability_probe.py --robots 100           # about 12
     .venv/bin/python examples/v1_learnability_probe.py --robots 25 --distill  # about 25, 2 cores
-    .venv/bin/python examples/v1_learnability_probe.py --robots 25 --figure   # seconds
+    .venv/bin/python examples/v1_learnability_probe.py --robots 25 --figure   # seconds: the
+        # figure and docs/data/v1_divergence_n<N>.md
     .venv/bin/python examples/v1_learnability_probe.py --quick                # seconds, in runs/
 
 The lookahead (:class:`~sb3_flocking.envs.lookahead.Lookahead`) flocks v1's swarms in two
@@ -454,10 +455,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, choices=sorted(ENV_OF), default=25)
     ap.add_argument("--distill", action="store_true", help="part 3 (see the docstring)")
     ap.add_argument("--figure", action="store_true",
-                    help="docs/figures/v1_chaos_n<N>.png: a swarm and its twin moved by 0.001")
+                    help="docs/figures/v1_chaos_n<N>.png (a swarm and its twin moved by 0.001) "
+                         "and its table, docs/data/v1_divergence_n<N>.md")
     ap.add_argument("--jobs", type=int_at_least(1), default=2,
                     help="processes collecting demonstrations")
-    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="a smoke run, in runs/")
     args = ap.parse_args(argv)
     n = args.robots
     config, steps, base = env_config(n), EPISODE_STEPS[ENV_OF[n]], best_constant(n)

@@ -191,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="choose only in decisions [LO, HI) (default: all)")
     ap.add_argument("--anatomy", action="store_true",
                     help="replay the saved run of --robots (see the module docstring)")
-    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run into runs/v1_quick: 2 swarms of 20 decisions (in place of "
+                         "--swarms), few candidates")
     args = ap.parse_args(argv)
     env_id = ENV_OF[args.robots]
     config = replace(FlockConfig(**ENV_KWARGS[env_id]), action_mode=COLLECTIVE.name)
@@ -212,12 +214,12 @@ def main(argv: list[str] | None = None) -> int:
         (data / f"v1_lookahead_anatomy_n{args.robots}.md").write_text(table)
         print(table)
         return 0
+    window = (0, steps) if args.decisions is None else tuple(args.decisions)
+    if not 0 <= window[0] < window[1] <= steps or window[0] % HOLD:  # before any episode
+        ap.error(f"--decisions LO HI needs 0 <= LO < HI <= {steps} (the episode's decisions) "
+                 f"with LO a multiple of {HOLD}, got {window}")
     t0 = time.process_time()
     constant = run_constant_gains(config, base[None], seeds, steps).time_to_flock[0]
-    window = (0, steps) if args.decisions is None else tuple(args.decisions)
-    if not 0 <= window[0] < window[1] or window[0] % HOLD:
-        ap.error(f"--decisions LO HI needs 0 <= LO < HI with LO a multiple of {HOLD}, got "
-                 f"{window}")
     controller = Lookahead(base=tuple(base), candidates=tuple(map(tuple, candidates)),
                            hold=HOLD, horizon=horizon, samples=samples)
     run = controller.rollout(config, seeds, steps, window, progress=lambda t, k: print(

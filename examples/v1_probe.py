@@ -3,7 +3,7 @@
     .venv/bin/python examples/v1_probe.py --name order_alr1e-4_s0 --env AESFlock-v1 \\
         --steps 30000 --seed 0 --set observation=order optimizer=adam learning_rate=1e-3 \\
         actor_learning_rate=1e-4
-    .venv/bin/python examples/v1_probe.py --quick          # seconds, a smoke run in runs/
+    .venv/bin/python examples/v1_probe.py --quick          # under a minute, a smoke run in runs/
     .venv/bin/python examples/v1_probe.py --table          # results/agents/probes/README.md
 
 The run is :meth:`TrainConfig.for_env` of ``--env`` (its reward's recipe) with the ``--set``
@@ -194,13 +194,16 @@ def table(folder: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--name", default="quick")
+    ap.add_argument("--name", default=None,
+                    help="the probe's name: its run in runs/probes/<name>, its results in "
+                         "results/agents/probes/<name> (needed but with --quick: quick)")
     ap.add_argument("--env", default="AESFlock-v1")
     ap.add_argument("--steps", type=int, default=30_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
-    ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick")
+    ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick: 400 steps, 4 "
+                    "episodes (in place of --steps and --episodes)")
     ap.add_argument("--from", dest="from_", metavar="NAME",
                     help="continue probe NAME's run (a copy, in runs/probes/<name>) to --steps; "
                          "its --set must be the same")
@@ -226,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         path.write_text(table(path.parent))
         print(path)
         return 0
+    if args.name is None and not args.quick:  # a full run into results/ needs a name
+        ap.error("--name NAME is required (results/agents/probes/NAME), but with --quick")
+    args.name = args.name or "quick"
     changes = parse_set(args.set)
     steps, episodes = args.steps, args.episodes
     run_root, out_root = ROOT / "runs" / "probes", ROOT / "results" / "agents" / "probes"
