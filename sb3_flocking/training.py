@@ -413,14 +413,14 @@ def run_training(
     run_dir = prepare_run_dir(out, option)
     try:
         with run_lock(run_dir):
-            return _run_locked(config, run_dir, resume, progress_bar, log, handle_signals,
-                               notes)
+            return _run_locked(config, run_dir, resume, option, progress_bar, log,
+                               handle_signals, notes)
     except RunLockedError as e:  # only run_lock raises it
         raise RunSetupError(f"{option} {e}") from None
 
 
-def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: bool,
-                log: Callable[[str], None], handle_signals: bool,
+def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, option: str,
+                progress_bar: bool, log: Callable[[str], None], handle_signals: bool,
                 notes: Sequence[str]) -> RunResult:
     """:func:`run_training`'s work, with the run folder's lock held."""
     from .callbacks import ContinuedCSVOutputFormat, FlockMetricsCallback, truncate_csv_after
@@ -472,8 +472,7 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, progress_bar: 
         finally:
             if handle_signals:
                 signal.signal(signal.SIGTERM, previous)
-    check_free_space(run_dir, model, steps=config.total_steps,
-                     option="resume" if resume else "out")
+    check_free_space(run_dir, model, steps=config.total_steps, option=option)
     if not done:
         if resume:
             log(f"resuming from {ckpts[-1]} at step {model.num_timesteps} of "

@@ -168,9 +168,7 @@ def test_a_model_with_n_step_returns_loads_with_them_and_without_sb3s_warning():
 
 def test_an_env_with_a_limit_keeps_it_and_another_length_is_refused():
     """The model file says the length that the training run has, never another one."""
-    from sb3_flocking import paper_ddpg
-
-    from sb3_flocking import AESFlockEnv
+    from sb3_flocking import AESFlockEnv, paper_ddpg
 
     for env in (gym.make("AESFlock-v0", n_robots=4), AESFlockVecEnv(2, n_robots=4),
                 DummyVecEnv([lambda: gym.make("AESFlock-v0", n_robots=4)]),

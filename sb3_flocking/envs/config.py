@@ -118,12 +118,13 @@ class FlockConfig:
             raise ValueError(f"n_robots must be an int from 2 to {MAX_ROBOTS:,}, got {n}")
         set_("n_robots", n)
         if self.grid_shape is None:
-            if self.derived("grid_shape") is None:
+            square = self.derived("grid_shape")
+            if square is None:
                 raise ValueError(
                     f"n_robots={n} is not a perfect square: pass grid_shape=(rows, cols) "
                     f"with rows * cols == {n}"
                 )
-            set_("grid_shape", self.derived("grid_shape"))
+            set_("grid_shape", square)
         else:
             pair = self.grid_shape
             if isinstance(pair, (str, bytes)) or not (
