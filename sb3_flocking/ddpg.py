@@ -230,8 +230,12 @@ def paper_ddpg(
     rebuilds the env. Hyper-parameters the paper does not give (``tau=0.005``,
     ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults. Without
     ``tensorboard_log`` the model logs as SB3's would (to stdout at ``verbose`` >= 1), by
-    :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir
-    (give ``tensorboard_log`` here: set on the model later, it goes unused).
+    :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir.
+    That logger is the model's own, set once here: a ``tensorboard_log`` (or ``verbose``)
+    set on the model after ``paper_ddpg`` goes unused, so give it here. A model loaded from
+    a file (``DDPG.load``) has SB3's logger again, since a model file holds no logger: it
+    follows the model's ``tensorboard_log`` (the one given to ``load``, else the one saved)
+    and, without one, makes SB3's ``SB3-<date>`` folder at each ``learn``.
 
     This is the one builder of the package's agent: :func:`build_model` (and so
     ``sb3-flocking train``) calls it with a :class:`~sb3_flocking.train_config.TrainConfig`'s
@@ -431,7 +435,7 @@ def stdout_logger(verbose: int) -> Logger:
     dir at every ``learn`` call. It is the model's own until ``model.set_logger`` replaces
     it: SB3 then no longer makes one at ``learn``, so a ``tensorboard_log`` or ``verbose``
     set on the model afterwards goes unused. A model loaded from a file has SB3's again
-    (a model file holds no logger)."""
+    (a model file holds no logger), which follows its ``tensorboard_log``."""
     return Logger(None, [HumanOutputFormat(_Stdout())] if verbose >= 1 else [])
 
 

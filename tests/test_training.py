@@ -914,6 +914,37 @@ def test_paper_ddpg_without_tensorboard_logs_to_stdout_and_makes_no_temp_folder(
     assert made() == ["tb"] and [p.name for p in (tmp_path / "tb").iterdir()] == ["DDPG_1"]
 
 
+def test_stdout_logger_is_the_models_own(tmp_path, monkeypatch) -> None:
+    """paper_ddpg's docstring: a ``tensorboard_log`` set on the model afterwards goes unused
+    (the model keeps its logger), and a model loaded from a file has SB3's logger again,
+    which follows the ``tensorboard_log`` given to ``load``."""
+    import tempfile
+
+    from stable_baselines3 import DDPG
+
+    from sb3_flocking import FlockConfig, paper_ddpg
+
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "temp"))
+    (tmp_path / "temp").mkdir()
+    model = paper_ddpg(FlockConfig(n_robots=4), learning_starts=2, episode_steps=2)
+    own = model.logger
+    model.tensorboard_log = str(tmp_path / "late")
+    model.learn(4)
+    assert model.logger is own and not (tmp_path / "late").exists()
+    model.save(tmp_path / "model.zip")  # with the attribute: a loaded model follows it
+    loaded = DDPG.load(tmp_path / "model.zip", env=model.get_env())
+    loaded.learn(4)
+    assert loaded.logger is not own
+    assert [p.name for p in (tmp_path / "late").iterdir()] == ["DDPG_1"]
+    DDPG.load(tmp_path / "model.zip", env=model.get_env(),
+              tensorboard_log=str(tmp_path / "tb")).learn(4)
+    assert [p.name for p in (tmp_path / "tb").iterdir()] == ["DDPG_1"]
+    DDPG.load(tmp_path / "model.zip", env=model.get_env(), tensorboard_log=None).learn(4)
+    assert [p.name[:4] for p in (tmp_path / "temp").iterdir()  # SB3's default logger's
+            if not p.name.startswith("torchinductor")] == ["SB3-"]
+
+
 def test_a_damaged_checkpoint_names_its_file_and_the_one_before_it(tmp_path) -> None:
     """A checkpoint is written whole; one damaged since is refused, naming the file that
     does not load, and the older checkpoint that may be whole."""
