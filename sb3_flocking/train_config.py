@@ -357,8 +357,6 @@ class TrainConfig:
             for name in BY_REWARD:
                 changes.setdefault(name, None)  # None: the reward's recipe
             env.setdefault("observation", None)  # None: the reward's observation
-        if "n_robots" in env:  # the lattice follows the swarm size
-            env["grid_shape"] = None
         # What really changes, in the env this call makes (an ``env=`` given too, and None
         # resolved): a field given again with its own value changes nothing that follows it.
         base = changes.get("env", self.env)
