@@ -23,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 
 from .atomic import atomic_write_text
+from .envs.episodes import as_time
 from .validation import boolean, integer
 
 #: Step metrics of ``info`` that are averaged over the episode (and reported at its end).
@@ -268,7 +269,8 @@ class FlockMetricsCallback(BaseCallback):
 
     def _finish(self, env_index: int, ep: _Episode) -> None:
         self.episode_count += 1
-        ttf = int(ep.last.get("time_to_flock", -1))
+        # As the env reports it: an int where whole, else a float (dt = 0.5: t = 488.5).
+        ttf = as_time(ep.last.get("time_to_flock", -1))
         row: dict[str, float | int] = {
             "episode": self.episode_count,
             "timesteps": int(self.num_timesteps),

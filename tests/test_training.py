@@ -184,6 +184,35 @@ def test_tiny_learn_logs_every_scalar(mode: str, tmp_path: Path) -> None:
         assert f"episode/{name}" in tags
 
 
+def test_logged_time_to_flock_keeps_a_fraction(tmp_path: Path) -> None:
+    """At dt = 0.5 a swarm flocks at a half time unit: the row and the CSV say the env's time
+    (488.5), not its whole part."""
+    from gymnasium.wrappers import TimeLimit
+
+    class LastInfo(gym.Wrapper):
+        def step(self, action):
+            out = super().step(action)
+            self.last = out[-1]
+            return out
+
+    raw = LastInfo(AESFlockEnv(dt=0.5))
+    model = DDPG("MlpPolicy", Monitor(TimeLimit(raw, 1200)), learning_starts=0,
+                 gradient_steps=0, buffer_size=1300, seed=2, device="cpu")
+    with th.no_grad():  # an actor that holds the middle of the box
+        for p in model.actor.mu[-2].parameters():
+            p.zero_()
+    csv_path = tmp_path / "episodes.csv"
+    cb = FlockMetricsCallback(csv_path=csv_path, q_value=False)
+    model.learn(1200, callback=cb)
+    ttf = raw.last["time_to_flock"]
+    assert ttf > 0 and ttf != int(ttf)  # flocked, at a fraction of a time unit
+    (row,) = cb.episodes
+    assert row["time_to_flock"] == ttf and row["flocked"] == 1
+    with open(csv_path, newline="") as f:
+        (logged,) = csv.DictReader(f)
+    assert float(logged["time_to_flock"]) == ttf
+
+
 def test_q_value_is_critic_of_actor_on_visited_states() -> None:
     from sb3_flocking.callbacks import q_value_estimate
 
