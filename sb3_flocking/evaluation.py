@@ -126,6 +126,9 @@ def run_episodes(
     n = len(seeds)
     episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
+    if frames is not None and not isinstance(frames, list):
+        raise WrongTypeError(f"frames must be a list (the frames are appended to it) or None, "
+                             f"got {frames!r}")
     if frame_steps is not None:
         if isinstance(frame_steps, (str, bytes)) or not isinstance(frame_steps, Collection):
             raise WrongTypeError(
@@ -258,6 +261,7 @@ def evaluate_model(
     steps = spec.max_episode_steps if episode_steps is None else episode_steps
     steps = integer("episode_steps", steps, 1)
     seeds = evaluation_seeds(spec, episodes, seed)
+    baseline = boolean("baseline", baseline)  # refused now, not after the policy's episodes
 
     def act(obs: np.ndarray) -> np.ndarray:
         return model.predict(obs, deterministic=True)[0]
@@ -265,7 +269,7 @@ def evaluate_model(
     policy = run_episodes(act, spec, seeds, steps, frames=frames, frame_every=frame_every,
                           frame_steps=frame_steps)
     base: tuple[EpisodeResult, ...] = ()
-    if boolean("baseline", baseline):
+    if baseline:
         base = baseline_episodes(spec, seeds, steps)
     return Evaluation(seeds=seeds, episode_steps=steps, spec=spec, policy=policy, baseline=base)
 
@@ -387,8 +391,8 @@ def strip_frames(last_step: int, time_per_step: float,
                  times: Sequence[float] | None = None,
                  count: int = EVAL.strip_frames) -> list[int]:
     """The steps (0: the reset) whose frames a strip of an episode shows, ``last_step`` its
-    last frame's: those at ``times`` (simulated time units, each rounded to a step and held
-    to the episode), or ``count`` evenly spaced from the first frame to the last.
+    last frame's: those at ``times`` (simulated time units, each rounded to the nearest step,
+    a half up, and held to the episode), or ``count`` evenly spaced from the first frame to the last.
 
     :raises ValueError: for a negative ``last_step``, or a negative or non-finite time.
     """
@@ -399,7 +403,7 @@ def strip_frames(last_step: int, time_per_step: float,
     for t in times:
         if not (math.isfinite(t) and t >= 0):
             raise ValueError(f"times must be finite times >= 0, got {t!r}")
-        picks.append(min(last, round(t / time_per_step)))
+        picks.append(min(last, math.floor(t / time_per_step + 0.5)))  # a half up: 25 -> 30
     return picks
 
 

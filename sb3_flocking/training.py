@@ -541,7 +541,10 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, option: str,
                     # From a checkpoint, even one at step 0 (a stop during the first
                     # judgement), the env goes on from its state there and is not reset again.
                     reset_num_timesteps=not resume,
-                    log_interval=1,
+                    # SB3 writes a row of progress.csv at every log_interval-th episode's
+                    # end: one per step at which the n_envs swarms' episodes end together,
+                    # not n_envs alike (log_interval=1), and each row holds the train/ values.
+                    log_interval=config.n_envs,
                 )
             except ValueError as e:
                 # The env refuses non-finite actions; say why they happened if the networks did.

@@ -76,8 +76,11 @@ def one_thread_under_zoo(
     import torch as th
 
     th.set_num_threads(1)
-    print(f"sb3_flocking.zoo: torch set to 1 thread for {program} (the flocking networks train "
-          "fastest on one; pass --num-threads N to choose)", file=sys.stderr)
+    import multiprocessing
+
+    if multiprocessing.parent_process() is None:  # said once, not by each --vec-env subproc env
+        print(f"sb3_flocking.zoo: torch set to 1 thread for {program} (the flocking networks "
+              "train fastest on one; pass --num-threads N to choose)", file=sys.stderr)
     return True
 
 

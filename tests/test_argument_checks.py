@@ -173,13 +173,19 @@ def test_the_sb3_parts_check_their_arguments(tmp_path: Path) -> None:
         FlockMetricsCallback(start_episode=-2)
 
 
-def test_the_evaluation_of_a_model_checks_its_flags() -> None:
+def test_the_evaluation_of_a_model_checks_its_flags(monkeypatch) -> None:
     from sb3_flocking import paper_ddpg
+    from sb3_flocking import evaluation
     from sb3_flocking.evaluation import evaluate_model
 
     model = paper_ddpg(FlockConfig(n_robots=4), learning_starts=1)
-    with pytest.raises(TypeError, match="baseline must be true or false, got 'no'"):
-        evaluate_model(model, 1, episode_steps=2, baseline="no")  # "no" is true to bool()
+    with monkeypatch.context() as m:  # refused before the policy's episodes, not after them
+        m.setattr(evaluation, "run_episodes", lambda *a, **k: pytest.fail("episodes ran"))
+        with pytest.raises(TypeError, match="baseline must be true or false, got 'no'"):
+            evaluate_model(model, 1, episode_steps=2, baseline="no")  # "no" is true to bool()
+    with pytest.raises(TypeError, match=r"frames must be a list \(the frames are appended to "
+                       r"it\) or None, got 'x'"):
+        evaluate_model(model, 1, episode_steps=2, baseline=False, frames="x")
     for steps in ("12", [1.5]):
         with pytest.raises(ValueError, match=r"frame_steps.* must be .*int"):
             evaluate_model(model, 1, episode_steps=2, baseline=False, frame_steps=steps)
@@ -197,7 +203,10 @@ def test_run_sweep_checks_its_arguments_before_the_storage(tmp_path: Path) -> No
     for kwargs, message in ((dict(heartbeat=0), "heartbeat must be an int >= 1, got 0"),
                             (dict(sampler_seed=-1), "sampler_seed must be an int >= 0"),
                             (dict(sampler_seed=2**32), "sampler_seed must be an int from 0 to "
-                             "4294967295")):
+                             "4294967295"),
+                            (dict(timeout="10"), r"timeout must be a number of seconds > 0 "
+                             r"\(or None\), got '10'"),
+                            (dict(timeout=0), "timeout must be a number of seconds > 0")):
         with pytest.raises(SweepError, match=message):
             run_sweep(SweepSettings(), storage=str(storage), **kwargs)
     assert not storage.exists()

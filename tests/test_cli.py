@@ -762,8 +762,11 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
         assert im.size == (3 * frame + 2 * 6, 2 * frame + 6)
     assert strip_frames(29, 1.0) == [0, 6, 12, 17, 23, 29]  # six, start to end
     assert strip_frames(100, 10.0, [0, 95, 2000]) == [0, 10, 100]
+    # To the nearest decision, a half up (Python's round gave 20, 20, 40, 40).
+    assert strip_frames(100, 10.0, [15, 25, 35, 45]) == [2, 3, 4, 5]
     for words, said in ((["--strip", str(tmp_path / "s.gif")], "must end in .png"),
                         (["--strip-times", "10"], "--strip-times needs --strip OUT.png"),
+                        (["--frame-every", "2"], "--frame-every needs --gif OUT.gif"),
                         (["--strip", str(strip), "--strip-times", "-5"], "must be >= 0")):
         rc, _, err = run_cli(["evaluate", model, *words], capsys)
         assert_one_line_error(rc, err, said)
@@ -998,3 +1001,30 @@ def test_the_env_help_speaks_of_the_recipe_where_the_command_trains() -> None:
         env = next(a for a in sub.choices[name]._actions if "--env" in a.option_strings)
         assert (recipe in env.help) is trains, name
         assert "{recipe}" not in env.help
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("signum", "said"), [(signal.SIGTERM, "terminated (SIGTERM)"),
+                                              (signal.SIGINT, "interrupted")])
+def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
+        tmp_path: Path, signum: int, said: str) -> None:
+    """SIGTERM, as Ctrl-C, while the GIF is written: the file there before stays and no
+    temporary file is left beside it (SIGTERM left one, and ended the process at -15)."""
+    model = Path(__file__).resolve().parents[1] / "results/agents/n100_collective_s0/model.zip"
+    gif = tmp_path / "d.gif"
+    gif.write_bytes(b"OLD")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sb3_flocking.cli", "evaluate", str(model), "--episodes", "1",
+         "--no-baseline", "--frame-every", "1", "--gif", str(gif)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.002)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signum, err
+    assert err.splitlines()[-1] == f"sb3-flocking evaluate: {said}"
+    assert "Traceback" not in err
+    assert gif.read_bytes() == b"OLD" and [p.name for p in tmp_path.iterdir()] == ["d.gif"]

@@ -285,6 +285,31 @@ def test_the_command_line_option_sets_the_actors_rate(tmp_path: Path) -> None:
     assert cli_config(*words[2:-2], out=tmp_path) == c
 
 
+@pytest.mark.parametrize("base, changes", [
+    ("AESFlock-v1", dict(n_robots=36)), ("AESFlockIndividual-v1", dict(n_robots=49)),
+    ("AESFlock100-v1", dict(action_mode="individual", n_robots=64)),
+    (None, dict(n_robots=36)), ("AESFlock100-v0", {}), ("AESFlock-v1", {})])
+def test_the_train_command_of_a_run_parses_back_to_it(
+        base: str | None, changes: dict[str, Any], tmp_path: Path) -> None:
+    """A v1 task of another swarm size is no registered id; its command still says the v1
+    id, so that it trains on v1's physics (it said no --env: v0's)."""
+    from sb3_flocking.cli.options import base_config, train_command
+    import shlex
+
+    config = base_config(base).replace(seed=4, **changes)
+    words = shlex.split(train_command(config, "sb3-flocking", str(tmp_path)))
+    assert cli_config(*words[2:-2], out=tmp_path) == config
+
+
+def test_a_run_of_physics_no_option_gives_has_no_train_command(tmp_path: Path) -> None:
+    from sb3_flocking.cli.options import train_command
+
+    v1 = TrainConfig.for_env("AESFlock-v1")
+    config = v1.replace(env=v1.env.replace(dt=0.5))
+    with pytest.raises(ValueError, match="no train command trains this run"):
+        train_command(config, "sb3-flocking", str(tmp_path))
+
+
 def _rates(model: DDPG) -> tuple[float, float]:
     return (model.actor.optimizer.param_groups[0]["lr"],
             model.critic.optimizer.param_groups[0]["lr"])

@@ -27,7 +27,7 @@ optuna = pytest.importorskip("optuna", reason="optuna is not installed (pip inst
 from optuna.trial import TrialState  # noqa: E402
 
 from sb3_flocking import cli  # noqa: E402
-from sb3_flocking.train_config import TrainConfig  # noqa: E402
+from sb3_flocking.train_config import MAX_SEED, TrainConfig  # noqa: E402
 from sb3_flocking.envs.episodes import EpisodeResult
 from sb3_flocking.sweep.storage import SCORE_VERSION, study_exists
 from sb3_flocking.sweep import (  # noqa: E402
@@ -726,7 +726,27 @@ def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:
     (out / "study.json").write_text(json.dumps({"study": "a", "storage": f"sqlite:///{db}"}))
     with pytest.raises(SweepError, match="holds the trial models of another study"):
         run_sweep(TINY, storage=db, study_name="b", n_trials=1, out=out)
-    assert not study_exists(db, "gpu") and not study_exists(db, "b")
+    # A folder of trial models that names no study (an earlier version's) is no new study's.
+    legacy = tmp_path / "legacy"
+    (legacy / "trial-0000").mkdir(parents=True)
+    with pytest.raises(SweepError, match="holds trial models of a study that it does not name"):
+        run_sweep(TINY, storage=db, study_name="c", n_trials=1, out=legacy)
+    assert not any(study_exists(db, name) for name in ("gpu", "b", "c"))
+    assert not (legacy / "study.json").exists()
+
+
+def test_a_joining_worker_draws_a_seed_no_fresh_worker_has() -> None:
+    """A worker seeded s that joins a study of k trials moves its seed on; with s + k, a
+    worker seeded 0 joining after one trial drew the trials of a fresh worker seeded 1."""
+    from sb3_flocking.sweep.worker import joining_seed
+
+    assert [joining_seed(s, 0) for s in (0, 7, MAX_SEED)] == [0, 7, MAX_SEED]  # a new study
+    seeds = {(s, k): joining_seed(s, k) for s in range(20) for k in range(1, 20)}
+    assert len(set(seeds.values())) == len(seeds)  # no two joins alike
+    assert not set(seeds.values()) & set(range(1000))  # nor like a fresh worker's small seed
+    assert all(0 <= v <= MAX_SEED for v in seeds.values())
+    assert 0 <= joining_seed(MAX_SEED, 3) <= MAX_SEED  # s + k overflowed Optuna's range
+    assert joining_seed(4, 2) == joining_seed(4, 2)  # reproducible
 
 
 def test_a_study_needs_a_name_and_a_sweep_that_never_learns_says_so(tmp_path: Path) -> None:

@@ -993,3 +993,17 @@ def test_a_damaged_checkpoint_names_its_file_and_the_one_before_it(tmp_path) -> 
     shutil.rmtree(ckpts[-1])  # as the message says: the run goes on from the one before
     _run(_tiny_run(160, checkpoint_every=40), out, resume=True)
     assert (out / "model.zip").is_file()
+
+
+def test_progress_csv_has_one_row_per_step_at_which_the_swarms_episodes_end(
+        tmp_path: Path) -> None:
+    """Four swarms whose episodes end together: one row of SB3's progress.csv at that step,
+    with the train/ values and the four episodes counted (it wrote four alike rows, only the
+    first with train/, counting 1, 2, 3 and 4 episodes)."""
+    config = _tiny_run(320, n_envs=4)  # 40-step episodes: they end at 160 and 320 steps
+    _run(config, tmp_path / "run")
+    with open(tmp_path / "run" / "tensorboard" / "progress.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["time/total_timesteps"] for r in rows] == ["160", "320"]
+    assert [r["time/episodes"] for r in rows] == ["4", "8"]
+    assert all(r["train/actor_loss"] != "" for r in rows)

@@ -272,6 +272,36 @@ def test_under_rl_zoo3_torch_gets_one_thread_unless_the_user_chose(capsys) -> No
         th.set_num_threads(before)
 
 
+def test_an_env_process_of_rl_zoo3_sets_one_thread_silently() -> None:
+    """With --vec-env subproc each env process imports the plugin: it says nothing (the
+    notice came once per process)."""
+    import contextlib
+    import io
+    import multiprocessing
+    from types import SimpleNamespace
+
+    import torch as th
+
+    from sb3_flocking.zoo import one_thread_under_zoo
+
+    zoo = {"__main__": SimpleNamespace(__spec__=SimpleNamespace(name="rl_zoo3.train"))}
+
+    def child(queue) -> None:
+        th.set_num_threads(2)
+        said = io.StringIO()
+        with contextlib.redirect_stderr(said):
+            set_one = one_thread_under_zoo(["train.py"], {}, zoo)
+        queue.put((set_one, th.get_num_threads(), said.getvalue()))
+
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    process = ctx.Process(target=child, args=(queue,))
+    process.start()
+    got = queue.get(timeout=60)
+    process.join(timeout=60)
+    assert got == (True, 1, "")
+
+
 def test_the_files_policy_kwargs_are_the_recipes_as_paper_ddpg_builds_them() -> None:
     """ddpg.yml writes the recipe's FlockPolicy arguments as text (rl-zoo3 evaluates it with
     torch as ``th``); they must be those that paper_ddpg gives FlockPolicy

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from typing import Any, NoReturn
 
 from ..envs.actions import ACTION_HIGH, ACTION_MODES, MID_GAINS
@@ -168,8 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
     e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
-    e.add_argument("--frame-every", type=opts.POS, default=EVAL.frame_every,
-                   help=f"GIF: one frame every this many steps (default {EVAL.frame_every})")
+    e.add_argument("--frame-every", type=opts.POS, default=None,
+                   help=f"GIF: one frame every this many steps (default {EVAL.frame_every}; "
+                   "needs --gif)")
     e.add_argument("--strip", metavar="OUT.png",
                    help="a frame strip of the policy's first episode: the swarm at a few "
                    f"times, in rows of {EVAL.strip_columns}")
@@ -207,12 +210,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command was, as Ctrl-C is: a file being written is left as
+    it was (no temporary file beside it), and the command ends with 143. ``train`` and
+    ``sweep`` handle it in their own way while they run (a checkpoint, a trial queued again)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one would cut the clean-up short
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = f"sb3-flocking {args.command}"
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
         return args.func(args)
+    except _Terminated:
+        print(f"{prog}: terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt as e:
         if not getattr(e, "said", False):  # training.InterruptedSaid: already said
             print(f"{prog}: interrupted", file=sys.stderr)
@@ -236,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
             msg = f"{type(e).__name__}: {msg} (SB3_FLOCKING_DEBUG=1 shows the traceback)"
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return EXIT_USAGE if isinstance(e, _usage_error_types()) else EXIT_FAILURE
+    finally:
+        if main_thread:  # main() called from Python leaves the caller's handler as it was
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 #: Exit status of a bad command line: an option's value, or a path it names that cannot be used

@@ -26,7 +26,7 @@ import numpy as np
 from ..atomic import atomic_write_text, probe_writable
 from ..envs.episodes import time_units
 from ..envs.registry import EPISODE_STEPS
-from ..settings import SWEEP, TRAIN
+from ..settings import EVAL, SWEEP, TRAIN
 from ..train_config import RESUMABLE, TrainConfig
 from . import options as opts
 
@@ -173,7 +173,7 @@ def _train_config(args: argparse.Namespace,
         return config, run_dir, True
     if args.out is None:
         raise CLIError("--out DIR is required (or --resume DIR to continue a run)")
-    base = base_config(args.env)
+    base = opts.base_config(args.env)
     try:
         config = opts.with_options(base, given)
     except ValueError as e:
@@ -194,14 +194,6 @@ def _train_config(args: argparse.Namespace,
                 f"recipe's defaults follow {given['reward']}")
     _check_device(config.device)
     return config, Path(args.out), False
-
-
-def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
-    """The run that ``--env`` stands for (TrainConfig's defaults without it), with
-    ``changes``; the options given then change it."""
-    if env_id is None:
-        return TrainConfig(**changes)
-    return TrainConfig.for_env(env_id, **changes)
 
 
 def _check_device(device: str) -> None:
@@ -295,6 +287,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         _check_writable_file(args.strip, "--strip")
     elif args.strip_times is not None:
         raise CLIError("--strip-times needs --strip OUT.png")
+    if args.gif is None and args.frame_every is not None:
+        raise CLIError("--frame-every needs --gif OUT.gif")
     if args.strip_times is not None and min(args.strip_times) < 0:
         raise CLIError(f"--strip-times: each time must be >= 0, got {min(args.strip_times):g}")
     model = load_flock_model(args.model, device=args.device)
@@ -310,7 +304,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     # reset's (step 0) to the end's (step length).
     dt = spec.config.time_per_step
     length = args.episode_steps or spec.max_episode_steps
-    gif_steps = range(0, length + 1, args.frame_every) if args.gif is not None else range(0)
+    every = EVAL.frame_every if args.frame_every is None else args.frame_every
+    gif_steps = range(0, length + 1, every) if args.gif is not None else range(0)
     picks = (strip_frames(length, dt, args.strip_times) if args.strip is not None
              else [])
     wanted = sorted(set(gif_steps) | set(picks))
@@ -535,8 +530,8 @@ def sweep_settings(args: argparse.Namespace) -> Any:
 
     base = default_trial()
     if getattr(args, "env", None) is not None:
-        base = base_config(args.env, total_steps=base.total_steps,
-                           checkpoint_every=base.checkpoint_every)
+        base = opts.base_config(args.env, total_steps=base.total_steps,
+                                checkpoint_every=base.checkpoint_every)
     given = opts.given(args, opts.train_options(SEARCHED_FIELDS))
     # A trial's length is the sweep's (SWEEP.total_steps), whatever the reward's recipe says.
     given.setdefault("total_steps", base.total_steps)
@@ -600,8 +595,12 @@ def _sweep(args: argparse.Namespace) -> int:
         best, config = found
         command = opts.train_command(config, _program("sb3-flocking"),
                                      f"runs/best-trial-{best.number}")
-        print(f"its settings: {command}\n(the same with --steps {TRAIN.total_steps} trains it "
-              "with the paper's budget)")
+        from ..recipes import recipe
+
+        reward = config.env.reward
+        whose = "the paper's" if reward == "paper" else f"the {reward} recipe's"
+        print(f"its settings: {command}\n(the same with --steps {recipe(reward).total_steps} "
+              f"trains it with {whose} budget)")
     base = baseline_score(settings)
     ttf = "never" if base.time_to_flock is None else f"{base.time_to_flock:.0f}"
     print(f"baseline (constant mid gains, the same seeds): score {base.value:.6g} (flocked "

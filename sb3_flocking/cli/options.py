@@ -275,16 +275,35 @@ def with_options(config: TrainConfig, changes: dict[str, Any]) -> TrainConfig:
 def train_command(config: TrainConfig, program: str, out: str) -> str:
     """The ``train`` command that trains ``config`` again, in ``out`` (every field that it
     trains with, floats to full precision; how the run is kept is left to the defaults)."""
-    words = [program, "train"]
-    env_id = registered_id(config.env)
-    if env_id in V1_IDS:  # its physics are not TrainConfig's default env's
-        words += ["--env", env_id]
+    words = [program, "train", *_env_words(config)]
     for o in train_options(exclude=_HOW_KEPT):
         value = get(config, o.field)
         if value is None:  # an option left out (the package's imitation_law): its default
             continue
         words += o.words(value)
     return " ".join(map(shlex.quote, [*words, "--out", out]))
+
+
+def _env_words(config: TrainConfig) -> list[str]:
+    """The ``--env`` words (none for TrainConfig's default env) of a task that the env
+    options (--robots, --mode, ...) turn into ``config.env``: a v1 swarm of 36 robots is
+    ``--env AESFlock-v1 --robots 36`` (its physics have no options of their own)."""
+    changes = {f: getattr(config.env, f) for f in ENV_FIELDS}
+    own = registered_id(config.env)
+    for env_id in ([own] if own in V1_IDS else []) + [None, *V1_IDS]:
+        if base_config(env_id).env.replace(**changes) == config.env:
+            return [] if env_id is None else ["--env", env_id]
+    raise ValueError(
+        "no train command trains this run: its env is no --env's task changed by the options "
+        f"{', '.join(ENV_FIELDS)} (a FlockConfig of other physics, spacing or noise)")
+
+
+def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
+    """The run that ``--env`` stands for (TrainConfig's defaults without it), with
+    ``changes``; the options given then change it."""
+    if env_id is None:
+        return TrainConfig(**changes)
+    return TrainConfig.for_env(env_id, **changes)
 
 
 # ---------------------------------------------------------------------------- messages

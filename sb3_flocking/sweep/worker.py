@@ -10,6 +10,7 @@ for pruning.
 from __future__ import annotations
 
 import logging
+import numbers
 import os
 import socket
 import sys
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ..ddpg import build_model
@@ -184,6 +186,9 @@ def run_sweep(
     sweep_integer("heartbeat", heartbeat, 1)
     if sampler_seed is not None and sweep_integer("sampler_seed", sampler_seed, 0) > MAX_SEED:
         raise SweepError(f"sampler_seed must be an int from 0 to {MAX_SEED}, got {sampler_seed}")
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, numbers.Real)
+                                or not timeout > 0):
+        raise SweepError(f"timeout must be a number of seconds > 0 (or None), got {timeout!r}")
     if not isinstance(study_name, str) or not study_name.strip():
         raise SweepError(f"study_name must be a name, got {study_name!r}")
     if n_trials == 0 and not study_exists(storage, study_name):
@@ -191,21 +196,18 @@ def run_sweep(
             f"n_trials=0 runs no trial and only reads a study, but study {study_name!r} is not "
             f"in {redact(storage_url(storage))}: n_trials must be >= 1 to start it"
         )
-    if timeout is not None and not timeout > 0:
-        raise SweepError(f"timeout must be > 0 seconds, got {timeout!r}")
     from ..modelspec import check_device
 
     check_device(settings.train.device)  # refused now, not by every trial in turn
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
-    if out_dir is not None and n_trials > 0 and (out_dir / OUT_STUDY_FILE).is_file():
-        claim_out(out_dir, study_name, storage)  # another study's: before this one is made
-    if sampler_seed is not None and study_exists(storage, study_name):
-        # A worker that starts again on a study must not draw its first trials again.
-        sampler_seed += len(open_study(storage, study_name).trials)
-    study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
+    known = open_study(storage, study_name) if study_exists(storage, study_name) else None
     if out_dir is not None and n_trials > 0:  # a read of the study writes nothing
-        claim_out(out_dir, study_name, storage, study)
+        claim_out(out_dir, study_name, storage, known)  # another study's: before this is made
+    if sampler_seed is not None and known is not None:
+        # A worker that starts again on a study must not draw its first trials again.
+        sampler_seed = joining_seed(sampler_seed, len(known.trials))
+    study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     objective = _Objective(settings, worker, out_dir, log)
     done = budget(study).done
@@ -278,6 +280,17 @@ logging.getLogger("optuna.study._optimize").addFilter(_NoInterruptTraceback())
 
 #: The file in a sweep's ``out`` that names the study whose trial models it holds.
 OUT_STUDY_FILE = "study.json"
+
+
+def joining_seed(sampler_seed: int, n_trials: int) -> int:
+    """The sampler seed of a worker given ``sampler_seed`` that joins a study of ``n_trials``
+    trials: ``sampler_seed`` itself for a new study (a sweep run by one worker is the same
+    every time), else one drawn from both, in 0 to MAX_SEED. Not ``sampler_seed + n_trials``:
+    with that a worker seeded 0 that joins after one trial would draw what a fresh worker
+    seeded 1 drew."""
+    if n_trials == 0:
+        return sampler_seed
+    return int(np.random.SeedSequence([sampler_seed, n_trials]).generate_state(1)[0])
 
 
 def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> None:
