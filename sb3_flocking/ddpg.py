@@ -231,7 +231,8 @@ def paper_ddpg(
     ``gamma=0.99``, one gradient step per env step) are SB3's DDPG defaults. Without
     ``tensorboard_log`` the model logs as SB3's would (to stdout at ``verbose`` >= 1), by
     :func:`stdout_logger`, which leaves no empty ``SB3-<date>`` folder in the temp dir.
-    That logger is the model's own, set once here: a ``tensorboard_log`` (or ``verbose``)
+    That logger is the model's own, set once here (only without ``tensorboard_log``; with
+    one, SB3 makes its logger at each ``learn``): a ``tensorboard_log`` (or ``verbose``)
     set on the model after ``paper_ddpg`` goes unused, so give it here. A model loaded from
     a file (``DDPG.load``) has SB3's logger again, since a model file holds no logger: it
     follows the model's ``tensorboard_log`` (the one given to ``load``, else the one saved)
@@ -506,7 +507,7 @@ def _td3_options(model: DDPG, policy_delay: int, target_policy_noise: float,
     """TD3's delayed actor updates and target policy smoothing on SB3's DDPG (a TD3 with
     both off: ``policy_delay=1``, its noise clipped to 0). They are the model's attributes,
     saved in its file, so a loaded or resumed model keeps them (:func:`load_flock_model`
-    then loads it as a TD3 with one critic, the same algorithm)."""
+    loads it as the DDPG it is, these restored from the file)."""
     if policy_delay != 1:
         model.policy_delay = policy_delay
     if target_policy_noise > 0:  # else DDPG's: 0.1 clipped to 0 (the same random numbers)
