@@ -126,7 +126,7 @@ def run_episodes(
     n = len(seeds)
     episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
-    if frames is not None and not isinstance(frames, list):
+    if frames is not None and not callable(getattr(frames, "append", None)):
         raise WrongTypeError(f"frames must be a list (the frames are appended to it) or None, "
                              f"got {frames!r}")
     if frame_steps is not None:
@@ -392,7 +392,8 @@ def strip_frames(last_step: int, time_per_step: float,
                  count: int = EVAL.strip_frames) -> list[int]:
     """The steps (0: the reset) whose frames a strip of an episode shows, ``last_step`` its
     last frame's: those at ``times`` (simulated time units, each rounded to the nearest step,
-    a half up, and held to the episode), or ``count`` evenly spaced from the first frame to the last.
+    a half up, and held to the episode), or ``count`` evenly spaced from the first frame to
+    the last.
 
     :raises ValueError: for a negative ``last_step``, or a negative or non-finite time.
     """
@@ -403,7 +404,8 @@ def strip_frames(last_step: int, time_per_step: float,
     for t in times:
         if not (math.isfinite(t) and t >= 0):
             raise ValueError(f"times must be finite times >= 0, got {t!r}")
-        picks.append(min(last, math.floor(t / time_per_step + 0.5)))  # a half up: 25 -> 30
+        # The nearest step, a half up (25 -> 30 on v1), and 0.35 / 0.1 (3.4999...) a half too.
+        picks.append(min(last, math.floor(t / time_per_step + 0.5 + 1e-9)))
     return picks
 
 

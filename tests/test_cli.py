@@ -764,6 +764,7 @@ def test_evaluate_draws_a_frame_strip(trained: Path, tmp_path: Path, capsys) -> 
     assert strip_frames(100, 10.0, [0, 95, 2000]) == [0, 10, 100]
     # To the nearest decision, a half up (Python's round gave 20, 20, 40, 40).
     assert strip_frames(100, 10.0, [15, 25, 35, 45]) == [2, 3, 4, 5]
+    assert strip_frames(100, 0.1, [0.35, 0.25]) == [4, 3]  # 0.35 / 0.1 is 3.4999999999999996
     for words, said in ((["--strip", str(tmp_path / "s.gif")], "must end in .png"),
                         (["--strip-times", "10"], "--strip-times needs --strip OUT.png"),
                         (["--frame-every", "2"], "--frame-every needs --gif OUT.gif"),
@@ -1028,3 +1029,22 @@ def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
     assert err.splitlines()[-1] == f"sb3-flocking evaluate: {said}"
     assert "Traceback" not in err
     assert gif.read_bytes() == b"OLD" and [p.name for p in tmp_path.iterdir()] == ["d.gif"]
+
+
+@pytest.mark.parametrize("command", [["evaluate", "m.zip"], ["train", "--out", "r"]])
+def test_sigterm_ends_a_command_with_143_and_leaves_the_handler_as_it_was(
+        command: list[str], monkeypatch, capsys) -> None:
+    """SIGTERM where no run's own handler is set (before train's, or in evaluate) ends the
+    command as SIGTERM does, 143 and one line, not as Ctrl-C (130, "interrupted")."""
+    from sb3_flocking.cli import commands
+
+    def terminated(args):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises first
+        pytest.fail("SIGTERM was not raised")
+
+    monkeypatch.setattr(commands, "_" + command[0], terminated)
+    before = signal.getsignal(signal.SIGTERM)
+    rc, _, err = run_cli(command, capsys)
+    assert (rc, err) == (143, f"sb3-flocking {command[0]}: terminated (SIGTERM)\n")
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -72,6 +72,18 @@ def test_state_attributes():
     assert u.headings.shape == (25,) and np.all((u.headings >= -math.pi) & (u.headings < math.pi))
     assert u.links.shape == (40, 2) and np.all(u.links[:, 0] < u.links[:, 1])
     assert u.rest_lengths.shape == (40,) and np.allclose(u.rest_lengths, 0.2)
+    # Copies: one kept of an episode's end stays it after the next reset, and a write to it
+    # leaves the swarm as it was (they were the model's arrays, which reset overwrote).
+    env.step(np.float32([1.0, 1.5, 0.035]))
+    kept_p, kept_h = u.positions, u.headings
+    end_p, end_h = kept_p.copy(), kept_h.copy()
+    env.reset(seed=1)
+    assert np.array_equal(kept_p, end_p) and np.array_equal(kept_h, end_h)
+    start = u.positions
+    kept_p[:] = 0.0
+    u.positions[:] = 0.0
+    u.headings[:] = 0.0
+    assert np.array_equal(u.positions, start) and not np.array_equal(u.headings, 0.0)
 
 
 def rollout(env, seed, steps=50, action_seed=0):

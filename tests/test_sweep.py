@@ -733,6 +733,13 @@ def test_a_refused_worker_leaves_no_study_behind(tmp_path: Path) -> None:
         run_sweep(TINY, storage=db, study_name="c", n_trials=1, out=legacy)
     assert not any(study_exists(db, name) for name in ("gpu", "b", "c"))
     assert not (legacy / "study.json").exists()
+    # A worker that the study refuses (other settings) does not claim the folder for it: the
+    # other study its message suggests can use it.
+    run_sweep(TINY, storage=db, study_name="d", n_trials=1)
+    fresh = tmp_path / "fresh"
+    with pytest.raises(SweepError, match="choose another study_name"):
+        run_sweep(tiny(eval_episodes=3), storage=db, study_name="d", n_trials=2, out=fresh)
+    assert not (fresh / "study.json").exists()
 
 
 def test_a_joining_worker_draws_a_seed_no_fresh_worker_has() -> None:

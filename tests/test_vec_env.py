@@ -343,3 +343,15 @@ def test_render_human_shows_the_tiled_frame_without_opencv() -> None:
     assert np.array_equal(venv._window[1].get_array(), venv.render())
     venv.close()
     assert venv._window is None
+
+
+@pytest.mark.parametrize("neighbours", ["lattice4", "radius"])
+def test_render_before_reset_says_so(neighbours: str) -> None:
+    """As AESFlockEnv says it (it was an AttributeError, or a TypeError, of None)."""
+    venv = AESFlockVecEnv(2, render_mode="rgb_array", neighbours=neighbours)
+    for render in (venv.render, lambda: venv.env_method("render", indices=0)):
+        with pytest.raises(RuntimeError, match=r"render\(\) called before reset\(\): reset the "
+                           "vec env first"):
+            render()
+    venv.reset()
+    assert venv.render().dtype == np.uint8

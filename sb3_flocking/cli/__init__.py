@@ -212,8 +212,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 class _Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the command was, as Ctrl-C is: a file being written is left as
-    it was (no temporary file beside it), and the command ends with 143. ``train`` and
-    ``sweep`` handle it in their own way while they run (a checkpoint, a trial queued again)."""
+    it was (no temporary file beside it), a sweep's trial is queued again, and the command
+    ends with 143 (``signum``, as a run's own stop says it). ``train`` writes a checkpoint
+    first while it runs, by its own handler."""
+
+    signum = signal.SIGTERM
 
 
 def _raise_terminated(signum: int, frame: Any) -> None:
@@ -229,13 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
         return args.func(args)
-    except _Terminated:
-        print(f"{prog}: terminated (SIGTERM)", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt as e:
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (_Terminated, a run's second stop)
+        signum = int(getattr(e, "signum", signal.SIGINT))
         if not getattr(e, "said", False):  # training.InterruptedSaid: already said
-            print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+            what = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted"
+            print(f"{prog}: {what}", file=sys.stderr)
+        return 128 + signum
     except BrokenPipeError:  # the reader went away (``... | head``): stop quietly, as cat does
         try:  # and let Python's flush at exit write nowhere instead of failing again
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -13,7 +13,6 @@ import os
 import shlex
 import signal
 import sys
-import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -456,10 +455,10 @@ def _demo(args: argparse.Namespace) -> int:
     try:
         ev = evaluate_model(load_flock_model(kept), episodes=args.eval_episodes,
                             episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=1)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (the command line's _Terminated)
         say(f"demo: interrupted while evaluating; the trained policy is kept ({kept}); "
             f"evaluate it with the same command: {_demo_command(args, out)}")
-        return 130
+        return 128 + int(getattr(e, "signum", signal.SIGINT))
     table = _report(ev, format_table, versus_baseline)
     report, report_json, gif, _ = DEMO_FILES
     atomic_write_text(out / report, table + "\n")
@@ -558,33 +557,14 @@ def _sweep(args: argparse.Namespace) -> int:
 
     settings = sweep_settings(args)
     storage = args.storage or os.environ.get(SWEEP.storage_env) or SWEEP.storage
-    # SIGTERM stops a worker as Ctrl-C does (its trial FAIL at once and queued again), not
-    # silently with its trial RUNNING until the heartbeat runs out; it ends with 143.
-    terminated: list[int] = []
-
-    def on_sigterm(signum: int, frame: Any) -> None:
-        terminated.append(signum)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one would stop the queueing
-        raise KeyboardInterrupt
-
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
-    try:
-        study = run_sweep(
-            settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
-            timeout=args.timeout, pruner=args.pruner, sampler_seed=args.sampler_seed,
-            heartbeat=args.heartbeat, out=args.out,
-            log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr,
-                                  flush=True),
-        )
-    except KeyboardInterrupt:
-        if not terminated:
-            raise
-        print("sb3-flocking sweep: terminated (SIGTERM)", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+    # SIGTERM (the command line's handler) stops a worker as Ctrl-C does: its trial FAIL at
+    # once and queued again, not RUNNING until the heartbeat runs out; it ends with 143.
+    study = run_sweep(
+        settings, storage=storage, study_name=args.study_name, n_trials=args.n_trials,
+        timeout=args.timeout, pruner=args.pruner, sampler_seed=args.sampler_seed,
+        heartbeat=args.heartbeat, out=args.out,
+        log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr, flush=True),
+    )
     print(f"study {study.study_name!r}: {len(study.trials)} trials")
     print()
     print(trials_table(study))

@@ -267,15 +267,18 @@ class AESFlockEnv(gym.Env):
 
     # ------------------------------------------------------------------ state (docs/environment.md)
 
+    # Copies, as a sub-env of AESFlockVecEnv gives: the model writes its state in place, so a
+    # view kept of one step would become the next reset's, and a write to it would bypass the
+    # model (set the state with reset(options=...)).
     @property
     def positions(self) -> np.ndarray:
-        """(N, 2) float64 robot positions."""
-        return self._swarm.positions
+        """(N, 2) float64 robot positions (a copy)."""
+        return self._swarm.positions.copy()
 
     @property
     def headings(self) -> np.ndarray:
-        """(N,) float64 headings in [-pi, pi)."""
-        return self._swarm.headings
+        """(N,) float64 headings in [-pi, pi) (a copy)."""
+        return self._swarm.headings.copy()
 
     @property
     def links(self) -> np.ndarray:

@@ -125,6 +125,8 @@ class FlockSubEnv(gym.Env):
                 f"render() needs render_mode='rgb_array', this sub-env has {self.render_mode!r}"
             )
             return None
+        if self._batch.topology is None:  # as AESFlockEnv says it (no links to draw yet)
+            raise RuntimeError("render() called before reset(): reset the vec env first")
         return self._owner._renderer.draw(self.positions, self.headings, self.links,
                                           self._batch.caption(self.index))
 
@@ -134,7 +136,11 @@ class AESFlockVecEnv(VecEnv):
 
     A drop-in for ``DummyVecEnv([lambda: gym.make("AESFlock-v0", **env_kwargs)] * num_envs)``
     that gives the same observations, rewards (float32), dones and infos, 5 to 7x faster
-    from B = 16 on (``benchmarks/bench_vec.py``, ``docs/performance.md``):
+    from B = 16 on (``benchmarks/bench_vec.py``, ``docs/performance.md``). One difference:
+    ``gym.make`` keeps the id's registered length (1000 steps on v0, 100 on v1) whatever
+    ``env_kwargs`` say, while ``max_episode_steps="task"`` follows the config's time step
+    (v0 at ``dt=0.5``: 2000 steps, the task's 1000 time units); pass ``max_episode_steps``
+    to have the id's.
 
     * ``seed(s)`` then ``reset()``: sub-env i starts as ``AESFlockEnv(**env_kwargs)`` reset
       with ``seed=s + i``; ``set_options`` passes reset options (``positions``, ``headings``)

@@ -202,12 +202,15 @@ def run_sweep(
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
     known = open_study(storage, study_name) if study_exists(storage, study_name) else None
-    if out_dir is not None and n_trials > 0:  # a read of the study writes nothing
-        claim_out(out_dir, study_name, storage, known)  # another study's: before this is made
+    claims = out_dir is not None and n_trials > 0  # a read of the study writes nothing
+    if claims:  # another study's folder is refused before this one is made
+        claim_out(out_dir, study_name, storage, known, mark=False)
     if sampler_seed is not None and known is not None:
         # A worker that starts again on a study must not draw its first trials again.
         sampler_seed = joining_seed(sampler_seed, len(known.trials))
     study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
+    if claims:  # marked once the study has taken this worker (not for one it refused)
+        claim_out(out_dir, study_name, storage, study)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     objective = _Objective(settings, worker, out_dir, log)
     done = budget(study).done
@@ -293,12 +296,13 @@ def joining_seed(sampler_seed: int, n_trials: int) -> int:
     return int(np.random.SeedSequence([sampler_seed, n_trials]).generate_state(1)[0])
 
 
-def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> None:
+def claim_out(out: Path, study_name: str, storage: str, study: Any = None,
+              mark: bool = True) -> None:
     """Mark ``out`` as the folder of this study's trial models, or refuse it if it holds
     another study's: trial numbers start at 0 in every study, so a second study would
     overwrite the first one's ``trial-NNNN/model.zip``. A folder of an earlier version (trial
     models, no ``study.json``) is this study's when ``study`` (the Optuna study) saved every
-    one of them there.
+    one of them there. ``mark=False`` only checks.
 
     :raises SweepError: naming the folder and the study it holds.
     """
@@ -331,7 +335,8 @@ def claim_out(out: Path, study_name: str, storage: str, study: Any = None) -> No
     elif trials:
         raise SweepError(f"out {out} holds trial models of a study that it does not name "
                          f"(no {OUT_STUDY_FILE}); choose another out for study {study_name!r}")
-    atomic_write_text(marker, json.dumps(mine) + "\n")
+    if mark:
+        atomic_write_text(marker, json.dumps(mine) + "\n")
 
 
 class _Objective:
