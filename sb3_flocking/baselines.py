@@ -2,7 +2,8 @@
 
 The paper tunes (k, beta, alpha) with DDPG and says conventional optimisation would not do
 as well, but compares against nothing. These baselines hold one gain triple for a whole
-episode and are scored by the very return DDPG maximises (eq. 6, action term included):
+episode and are scored by the very return DDPG maximises (eq. 6, action term included,
+its weight the reward's recipe's unless given: 1 for ``reward="paper"``, 0 on v1):
 
 - :func:`constant` : a fixed triple (the middle or the top of the action box);
 - :func:`cma_es` : CMA-ES (the ``cma`` package) on the episode return;
@@ -27,9 +28,9 @@ from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
 from .envs.registry import episode_length
-from .recipes import PAPER_RECIPE
+from .recipes import recipe
 from .settings import EVAL
-from .validation import integer
+from .validation import finite, integer
 
 # The box of a shared triple. The action space is float32: its bounds, not the decimal ones,
 # normalise the action term, as ActionMeanReward sees them.
@@ -38,6 +39,18 @@ LOW, HIGH = (bound.astype(np.float64) for bound in COLLECTIVE.box(1, np.float32)
 SEARCH_SEED_BASE = 0
 #: Search seeds of one ``seed``: SEARCH_SEED_BASE + SEARCH_SEED_STRIDE * seed + k.
 SEARCH_SEED_STRIDE = 100_000
+
+
+def search_weight(config: FlockConfig, action_weight: float | None) -> float:
+    """``w_a`` of the return that scores candidates: ``action_weight``, or where it is None
+    that of ``config``'s reward's recipe, the one DDPG trains with (1 for ``"paper"``, 0 for
+    ``"flocking"``: on v1 the action term would pay the top of the box).
+
+    :raises ValueError: naming ``action_weight`` for no finite number.
+    """
+    if action_weight is None:
+        return recipe(config.reward).action_weight
+    return finite("action_weight", action_weight)
 
 
 def check_search_seeds(seed: int, budget_episodes: int) -> None:
@@ -100,27 +113,37 @@ def with_action_term(
 @renamed(w_action="action_weight")
 def evaluate_gains(
     config: FlockConfig, gains: np.ndarray, seeds: list[int],
-    action_weight: float = PAPER_RECIPE.action_weight,
+    action_weight: float | None = None,
     episode_steps: int | None = None,
 ) -> tuple[np.ndarray, RolloutResult]:
-    """Returns (G, S) of constant gains on every seed, and the rollout."""
+    """Returns (G, S) of constant gains on every seed, and the rollout (``action_weight``:
+    :func:`search_weight`)."""
     r = run_constant_gains(config, gains, seeds, episode_steps)
-    return with_action_term(r, gains, action_weight), r
+    return with_action_term(r, gains, search_weight(config, action_weight)), r
 
 
 def constant(name: str, gains: tuple[float, float, float]) -> SearchResult:
-    """A fixed triple: no search, no steps spent."""
-    return SearchResult(name=name, gains=np.asarray(gains, dtype=np.float64))
+    """A fixed triple: no search, no steps spent.
+
+    :raises ValueError: for ``gains`` that are not three finite numbers.
+    """
+    g = np.asarray(gains, dtype=np.float64)
+    if g.shape != (3,) or not np.isfinite(g).all():
+        raise ValueError(f"gains must be three finite numbers (k, beta, alpha), got {gains!r}")
+    return SearchResult(name=name, gains=g)
 
 
 @renamed(w_action="action_weight")
 def random_search(
     config: FlockConfig, budget_episodes: int, seed: int = 0,
-    action_weight: float = PAPER_RECIPE.action_weight,
+    action_weight: float | None = None,
     episode_steps: int | None = None, batch: int = 50,
 ) -> SearchResult:
-    """Uniform random triples in the action box, each scored on one episode; keeps the best."""
+    """Uniform random triples in the action box, each scored on one episode; keeps the best
+    (``action_weight``: :func:`search_weight`; ``batch``: triples scored together)."""
     check_search_seeds(seed, budget_episodes)
+    batch = integer("batch", batch, 1)
+    action_weight = search_weight(config, action_weight)
     rng = np.random.default_rng(seed)
     res = SearchResult("random search", HIGH / 2)
     best = -np.inf
@@ -136,7 +159,7 @@ def random_search(
 @renamed(w_action="action_weight")
 def cma_es(
     config: FlockConfig, budget_episodes: int, seed: int = 0,
-    action_weight: float = PAPER_RECIPE.action_weight,
+    action_weight: float | None = None,
     episode_steps: int | None = None, popsize: int | None = None, sigma0: float = 0.3,
 ) -> SearchResult:
     """CMA-ES over the normalised box [0, 1]^3 from its centre, one episode per candidate.
@@ -147,9 +170,11 @@ def cma_es(
     :param budget_episodes: episodes the search may spend, one per candidate, each on a fresh
         search seed (:func:`check_search_seeds`: apart from the held-out ones).
     :param seed: the search's seed, which also picks its episodes' seeds.
-    :param action_weight: ``w_a`` of eq. 6 in the return that ranks the candidates.
+    :param action_weight: ``w_a`` of eq. 6 in the return that ranks the candidates; None:
+        the reward's recipe's (:func:`search_weight`).
     :param episode_steps: episode length in env steps; None: the task's own.
-    :param popsize: candidates per generation (default: cma's, 7 in three dimensions).
+    :param popsize: candidates per generation, at least 2 (default: cma's, 7 in three
+        dimensions).
     :param sigma0: initial step size in the normalised box.
     """
     res = _cma_search("CMA-ES", config, budget_episodes, 1, seed, action_weight, episode_steps,
@@ -161,7 +186,7 @@ def cma_es(
 @renamed(w_action="action_weight")
 def cma_es_schedule(
     config: FlockConfig, budget_episodes: int, phases: int = 4, seed: int = 0,
-    action_weight: float = PAPER_RECIPE.action_weight, episode_steps: int | None = None,
+    action_weight: float | None = None, episode_steps: int | None = None,
     popsize: int | None = None,
     sigma0: float = 0.3,
 ) -> SearchResult:
@@ -182,17 +207,19 @@ def cma_es_schedule(
 
 def _cma_search(
     name: str, config: FlockConfig, budget_episodes: int, phases: int, seed: int,
-    action_weight: float, episode_steps: int, popsize: int | None, sigma0: float,
+    action_weight: float | None, episode_steps: int, popsize: int | None, sigma0: float,
 ) -> SearchResult:
     """CMA-ES over schedules of ``phases`` triples in the normalised box, from its centre;
     ``gains`` of the result is the best-ever candidate, shape (phases, 3). A one-phase
     schedule is a constant triple (the batched core runs it exactly as one)."""
     check_search_seeds(seed, budget_episodes)
+    action_weight = search_weight(config, action_weight)
+    sigma0 = finite("sigma0", sigma0, positive=True)
     import cma  # the ``results`` extra
 
     opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
-    if popsize:
-        opts["popsize"] = popsize
+    if popsize is not None:
+        opts["popsize"] = integer("popsize", popsize, 2)
     es = cma.CMAEvolutionStrategy([0.5] * (3 * phases), sigma0, opts)
     res = SearchResult(name, np.tile(HIGH / 2, (phases, 1)))
     best = -np.inf

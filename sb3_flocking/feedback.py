@@ -36,6 +36,7 @@ from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.actions import law_weights, sigmoid_gains
 from .envs.config import FlockConfig
 from .envs.registry import episode_length
+from .validation import integer, seed_list
 
 #: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
 FEATURES: tuple[str, ...] = ("bias", "polarisation", "strain", "alignment")
@@ -174,22 +175,26 @@ def search_feedback_law(
     """
     return cma_search(lambda w, env=None: FeedbackLaw(w, env=env),
                       np.zeros((3, len(FEATURES))), config, seeds, generations, popsize, seed,
-                      episode_steps, log, "search_feedback_law")
+                      episode_steps, log)
 
 
 def cma_search(make: Callable[..., Any], x0: np.ndarray, config: FlockConfig,
                seeds: Sequence[int], generations: int, popsize: int, seed: int,
-               episode_steps: int | None, log: Any, caller: str) -> LawSearch:
+               episode_steps: int | None, log: Any) -> LawSearch:
     """The CMA-ES loop of both laws' searches: ``make(W, env=...)`` builds a law of weights
     W (the shape of ``x0``, the start), scored by :func:`time_to_flock_cost` of its
-    ``rollout`` on ``seeds`` of ``episode_steps`` (None: the task's own length); ``caller``
-    names the search in its error message."""
+    ``rollout`` on ``seeds`` of ``episode_steps`` (None: the task's own length).
+
+    :raises ValueError: naming ``seeds``, ``generations``, ``popsize`` or ``seed`` (an int
+        >= 0: cma would take -1 + 1 = 0 for a seed from the clock).
+    """
     import cma  # the ``results`` extra
 
     episode_steps = episode_length(config, episode_steps)
-    seeds = [int(s) for s in seeds]
-    if not seeds or generations < 1 or popsize < 2:
-        raise ValueError(f"{caller} needs seeds, generations >= 1 and popsize >= 2")
+    seeds = seed_list(seeds)
+    generations = integer("generations", generations, 1)
+    popsize = integer("popsize", popsize, 2)
+    seed = integer("seed", seed, 0)  # cma takes 0 (our -1 + 1) for "seed from the clock"
     shape = np.shape(x0)
     es = cma.CMAEvolutionStrategy(np.ravel(x0).tolist(), 1.0,
                                   {"popsize": popsize, "seed": seed + 1, "verbose": -9})

@@ -105,9 +105,11 @@ class FoldRepair:
         z = np.asarray(positions)
         theta = np.asarray(headings, dtype=np.float64)
         cells = np.asarray(self.cells)
-        if z.ndim != 2 or theta.shape != z.shape or cells.max() >= z.shape[1]:
+        # Its sheet's last robot is a corner of a cell: n is the sheet's, not more (a repair
+        # of 25 robots on a sheet of 100 takes non-neighbours for cells).
+        if z.ndim != 2 or theta.shape != z.shape or cells.max() + 1 != z.shape[1]:
             raise ValueError(f"fold repair needs (B, n) positions and headings of the "
-                             f"{cells.max() + 1} robots of its cells, got {z.shape} and "
+                             f"{cells.max() + 1} robots of its sheet, got {z.shape} and "
                              f"{theta.shape}")
         folded = sheet.signed_triangle_areas(z, cells) < 0.0  # (B, C)
         corners = np.zeros(z.shape, dtype=bool)
@@ -157,5 +159,8 @@ def _state(batch: SwarmBatch) -> tuple[np.ndarray, np.ndarray]:
 
 def _set(actions: np.ndarray, take: np.ndarray, gains: Any) -> None:
     """Set the (B, 3n) robot-major ``actions`` of the (B, n) robots ``take`` to ``gains``."""
+    if actions.shape != (take.shape[0], 3 * take.shape[1]):  # checked whether a cell folded
+        raise ValueError(f"fold repair needs (B, 3n) = {(take.shape[0], 3 * take.shape[1])} "
+                         f"actions of the individual mode, got {actions.shape}")
     if take.any():
         actions.reshape(take.shape[0], take.shape[1], 3)[take] = gains

@@ -169,4 +169,4 @@ def search_local_law(
     """
     x0 = np.zeros((3, len(LOCAL_FEATURES))) if start is None else np.asarray(start.weights)
     return cma_search(lambda w, env=None: LocalFeedbackLaw(w, env=env), x0, config, seeds,
-                      generations, popsize, seed, episode_steps, log, "search_local_law")
+                      generations, popsize, seed, episode_steps, log)

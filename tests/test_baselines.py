@@ -6,6 +6,7 @@ import pytest
 from sb3_flocking import baselines as bl
 from sb3_flocking import AESFlockEnv, ActionMeanReward
 from sb3_flocking.envs import FlockConfig
+from sb3_flocking.envs.batch_rollout import run_paired
 
 CFG = FlockConfig(n_robots=9)
 
@@ -43,3 +44,36 @@ def test_returns_include_the_action_term_like_the_wrapper():
 def test_constant_spends_nothing():
     res = bl.constant("middle", (1.0, 1.5, 0.035))
     assert res.env_steps == 0 and res.gains.tolist() == [1.0, 1.5, 0.035]
+
+
+def test_a_search_scores_by_the_reward_its_recipe_trains_with():
+    """On v1 (reward="flocking") DDPG trains with w_a = 0: a search there ranks its
+    candidates by that return, not by the paper's w_a = 1, which pays the top of the box."""
+    flocking = FlockConfig(n_robots=9, reward="flocking")
+    gains = np.array([[2.0, 3.0, 0.07], [1.0, 1.5, 0.035]])
+    for config, weight in ((CFG, 1.0), (flocking, 0.0)):
+        assert bl.search_weight(config, None) == weight
+        default, _ = bl.evaluate_gains(config, gains, [5], episode_steps=20)
+        given, _ = bl.evaluate_gains(config, gains, [5], action_weight=weight, episode_steps=20)
+        assert np.array_equal(default, given)
+    assert bl.search_weight(flocking, 2.5) == 2.5
+    assert np.array_equal(bl.cma_es(flocking, 8, episode_steps=20, popsize=4).gains,
+                          bl.cma_es(flocking, 8, action_weight=0.0, episode_steps=20,
+                                    popsize=4).gains)
+
+
+def test_the_searches_name_a_bad_argument():
+    pytest.importorskip("cma")
+    for call, said in (
+            (lambda: bl.random_search(CFG, 4, batch=0), "batch must be an int >= 1, got 0"),
+            (lambda: bl.random_search(CFG, 4, action_weight=float("nan")),
+             "action_weight must be a finite number"),
+            (lambda: bl.cma_es(CFG, 4, popsize=0), "popsize must be an int >= 2, got 0"),
+            (lambda: bl.cma_es(CFG, 4, sigma0=float("nan")), "sigma0 must be a finite number"),
+            (lambda: bl.constant("x", (1.0, 1.0)), r"gains must be three finite numbers"),
+            (lambda: bl.constant("x", (float("nan"), 1.0, 1.0)), "gains must be three finite"),
+            # A schedule of more phases than steps: some would never be played.
+            (lambda: run_paired(CFG, np.zeros((1, 5, 3)), [0], 2),
+             r"gains: a schedule of 5 phases needs episode_steps >= 5, got 2")):
+        with pytest.raises(ValueError, match=said):
+            call()

@@ -685,6 +685,22 @@ def test_simulate_prints_the_gains_without_float32_noise(capsys) -> None:
     assert "(k, beta, alpha) = (0.3, 2.25, 0.0123)" in out
 
 
+def test_simulate_prints_the_episodes_last_step_and_its_return(capsys) -> None:
+    """An episode shorter than --every printed no row; the return is the env's rewards."""
+    import json
+
+    import gymnasium as gym
+
+    rc, out, err = run_cli(["simulate", "--episode-steps", "3", "--seed", "2"], capsys)
+    assert rc == 0, err
+    lines = out.splitlines()
+    assert lines[-2].split()[:2] == ["3", "3"]  # step 3, time 3: the last step
+    env = gym.make("AESFlock-v0")
+    env.reset(seed=2)
+    rewards = [env.step(np.float32([1.0, 1.5, 0.035]))[1] for _ in range(3)]
+    assert json.loads(lines[-1])["return"] == pytest.approx(sum(rewards), rel=1e-12)
+
+
 def test_a_demo_that_loses_shows_the_committed_agent_on_the_same_swarms(
         tmp_path: Path, capsys, monkeypatch) -> None:
     """Issue 19 item 7: when the short run does not beat the middle of the box, the demo says

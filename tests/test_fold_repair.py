@@ -155,3 +155,16 @@ def test_bad_fold_repair_settings_name_the_parameter() -> None:
         FoldRepair(())
     with pytest.raises(ValueError, match="fold repair needs"):
         FoldRepair.for_config(CONFIG).robots(np.zeros((1, 9), complex), np.zeros((1, 9)))
+    # A repair of 25 robots on a sheet of 100: it took 21 robots of an unfolded sheet.
+    big = FlockConfig(**ENV_KWARGS["AESFlock100Individual-v1"])
+    batch, _ = seeded_batch(big, [0])
+    z, theta = batch.z.reshape(1, -1), np.zeros((1, 100))
+    with pytest.raises(ValueError, match=r"fold repair needs \(B, n\) positions and headings "
+                       r"of the 25 robots of its sheet, got \(1, 100\)"):
+        FoldRepair.for_config(CONFIG).robots(z, theta)
+    assert not FoldRepair.for_config(big).robots(z, theta).any()
+    # Actions of the collective mode: refused whether or not a cell is folded.
+    small, _ = seeded_batch(CONFIG, [0])
+    with pytest.raises(ValueError, match=r"fold repair needs \(B, 3n\) = \(1, 75\) actions of "
+                       r"the individual mode, got \(1, 3\)"):
+        FoldRepair.for_config(CONFIG).apply_batch(np.zeros((1, 3)), small)

@@ -106,5 +106,10 @@ def test_the_search_is_seeded_starts_where_asked_and_keeps_its_best() -> None:
     assert runs[0].law == runs[1].law and runs[0].costs == runs[1].costs
     assert isinstance(runs[0].law, LocalFeedbackLaw) and runs[0].law.env == CONFIG
     assert runs[0].episodes == 2 * 4 * 2 and runs[0].best[1] == min(runs[0].costs)
-    with pytest.raises(ValueError, match="search_local_law needs seeds"):
-        search_local_law(CONFIG, [], start)
+    for kwargs, said in ((dict(seeds=[]), "seeds must hold at least one seed"),
+                         (dict(generations=2.5), "generations must be an int, got 2.5"),
+                         (dict(popsize=1), "popsize must be an int >= 2, got 1"),
+                         # cma takes seed + 1 = 0 for a seed from the clock: not reproducible
+                         (dict(seed=-1), "seed must be an int >= 0, got -1")):
+        with pytest.raises(ValueError, match=said):
+            search_local_law(CONFIG, **{"seeds": [0], **kwargs}, start=start)

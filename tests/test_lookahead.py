@@ -98,6 +98,11 @@ def test_bad_settings_name_the_parameter(kwargs, match) -> None:
 def test_a_window_must_start_on_a_choice() -> None:
     with pytest.raises(ValueError, match=r"window must be \(lo, hi\) .* multiple of hold \(2\)"):
         Lookahead(base=BASE).rollout(CONFIG, [0], 10, window=(1, 5))
+    # The episode's length is named, not taken for a bad window (0) or a TypeError (2.5).
+    for steps, said in ((0, "episode_steps must be an int >= 1, got 0"),
+                        (2.5, "episode_steps must be an int, got 2.5")):
+        with pytest.raises(ValueError, match=said):
+            Lookahead(base=BASE).rollout(CONFIG, [0], steps)
 
 
 def test_a_rigidly_turned_swarm_scores_as_the_swarm() -> None:

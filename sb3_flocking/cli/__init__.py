@@ -112,7 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser,
                            metavar="{simulate,train,evaluate,demo,sweep}")
 
-    s = sub.add_parser("simulate", help="run one episode with constant gains and print metrics")
+    s = sub.add_parser(
+        "simulate", help="run one episode with constant gains and print metrics",
+        description="Run one episode with constant gains and print its metrics every --every "
+        "steps and at its end, then a JSON line: the return (the env's rewards summed, without "
+        "eq. 6's action term, which the training wrapper adds with w_a) and the time to "
+        "flock.")
     s.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,
                    help=ENV_HELP.format(recipe=""))
     s.add_argument("--robots", type=opts.robots, default=None,

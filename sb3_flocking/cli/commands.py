@@ -124,7 +124,7 @@ def _simulate(args: argparse.Namespace) -> int:
     for t in range(1, steps + 1):
         _, r, term, _, info = env.step(gains)
         total += r
-        if t % args.every == 0 or term:
+        if t % args.every == 0 or term or t == steps:  # and the episode's last step
             print(
                 f"{t:6d} {info['time']:7g} {r:9.4f} {info['global_force']:8.4f} "
                 f"{info['alignment']:6.3f} {info['polarisation']:6.3f} "

@@ -132,6 +132,9 @@ def run_paired(
     P = schedule.shape[1]
     if len(seeds) != len(schedule):
         raise ValueError(f"need one seed per gain triple, got {len(seeds)} for {len(schedule)}")
+    if P > episode_steps:  # some phases would never be played
+        raise ValueError(f"gains: a schedule of {P} phases needs episode_steps >= {P}, got "
+                         f"{episode_steps}")
     return run_closed_loop(config, lambda t, *order: schedule[:, t * P // episode_steps], seeds,
                            episode_steps)
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..validation import integer
+from ..validation import integer, seed_list
 from .actions import ACTION_HIGH, COLLECTIVE
 from .batch_rollout import seeded_batch
 from .config import FlockConfig
@@ -143,7 +143,8 @@ class Lookahead:
             the chosen gains are played: the swarms' batch at decision t, the indices of the
             swarms choosing and their :meth:`scores` (a demonstration's data).
         """
-        seeds = [int(s) for s in seeds]
+        seeds = seed_list(seeds)
+        episode_steps = integer("episode_steps", episode_steps, 1)
         lo, hi = (0, episode_steps) if window is None else window
         if not 0 <= lo < hi or lo % self.hold:
             raise ValueError(f"window must be (lo, hi) with 0 <= lo < hi and lo a multiple of "
