@@ -407,6 +407,14 @@ def test_train_takes_an_env_id_and_a_resume_keeps_its_env(tmp_path, capsys):
     assert saved["env"]["criterion"] == "shape" and saved["action_weight"] == 0.0
     assert main(["train", "--resume", str(run), "--env", "AESFlock-v0", "--steps", "30"]) == 2
     assert "a resumed run keeps its env" in capsys.readouterr().err
+    # Another option that contradicts the run says the run's own, as an option.
+    assert main(["train", "--resume", str(run), "--lr", "0.5", "--steps", "30"]) == 2
+    assert ("--lr 0.5 does not match the run in " + str(run) + " (the run's is --lr 0.001)"
+            ) in capsys.readouterr().err
+    # The run's own --env (as any option that matches the run) is no change.
+    assert main(["train", "--resume", str(run), "--env", "AESFlock-v1", "--steps", "30",
+                 "--no-progress"]) == 0
+    assert json.loads((run / "config.json").read_text())["train"]["total_steps"] == 30
 
 
 def test_evaluate_reports_the_shape_criterion_with_its_interval(tmp_path, capsys):

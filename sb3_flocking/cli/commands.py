@@ -155,17 +155,20 @@ def _train_config(args: argparse.Namespace,
         if args.out is not None and Path(args.out).resolve() != run_dir.resolve():
             raise CLIError(f"--out {args.out} and --resume {args.resume} name different runs")
         saved = load_run_config(run_dir)
-        if getattr(args, "env", None) is not None:
-            raise CLIError(f"--env {args.env}: a resumed run keeps its env (the one in "
+        env = getattr(args, "env", None)
+        if env is not None and not opts.is_env_of(env, saved):  # the run's own is no change
+            raise CLIError(f"--env {env}: a resumed run keeps its env (the one in "
                            f"{run_dir}/config.json); leave --env out with --resume")
         for o in options:
             if o.field in given and o.field not in RESUMABLE \
                     and given[o.field] != opts.get(saved, o.field):
                 allowed = ", ".join(o2.flag for o2 in options if o2.field in RESUMABLE)
+                own = opts.get(saved, o.field)
+                theirs = (f"the run has no {o.flag}" if own is None
+                          else f"the run's is {' '.join(o.words(own))}")
                 raise CLIError(
                     f"{' '.join(o.words(given[o.field]))} does not match the run in {run_dir} "
-                    f"({o.field}={opts.get(saved, o.field)}); only {allowed} may change on "
-                    "--resume"
+                    f"({theirs}); only {allowed} may change on --resume"
                 )
         config = opts.with_options(saved, {f: v for f, v in given.items() if f in RESUMABLE})
         _check_device(config.device)

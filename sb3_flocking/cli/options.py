@@ -288,14 +288,20 @@ def _env_words(config: TrainConfig) -> list[str]:
     """The ``--env`` words (none for TrainConfig's default env) of a task that the env
     options (--robots, --mode, ...) turn into ``config.env``: a v1 swarm of 36 robots is
     ``--env AESFlock-v1 --robots 36`` (its physics have no options of their own)."""
-    changes = {f: getattr(config.env, f) for f in ENV_FIELDS}
     own = registered_id(config.env)
     for env_id in ([own] if own in V1_IDS else []) + [None, *V1_IDS]:
-        if base_config(env_id).env.replace(**changes) == config.env:
+        if is_env_of(env_id, config):
             return [] if env_id is None else ["--env", env_id]
     raise ValueError(
         "no train command trains this run: its env is no --env's task changed by the options "
         f"{', '.join(ENV_FIELDS)} (a FlockConfig of other physics, spacing or noise)")
+
+
+def is_env_of(env_id: str | None, config: TrainConfig) -> bool:
+    """Whether ``--env env_id`` (None: none) with ``config``'s env options (--robots,
+    --mode, ...) is ``config``'s env: the task a run of ``config`` was given."""
+    changes = {f: getattr(config.env, f) for f in ENV_FIELDS}
+    return base_config(env_id).env.replace(**changes) == config.env
 
 
 def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
