@@ -166,7 +166,7 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["train", "--out", "{run}"], ["already holds a run", "--resume"]),
         (["train", "--resume", "{tmp}"], ["--resume", "config.json"]),
         (["train", "--resume", "{run}", "--robots", "100"],
-         ["--robots 100", "robots=25"]),
+         ["--robots 100", "the run's is --robots 25"]),
         (["demo", "--steps", "0"], ["--steps"]),
     ],
 )
