@@ -157,7 +157,7 @@ def laws_part(config, base, seeds, steps, constant, quick) -> list[dict]:
             ("order law with the rates of order and strain", RateLaw, len(RateLaw.FEATURES))):
         t0 = time.process_time()
         res = cma_search(make, logit_start(base, width), config, train, gens, POPSIZE, 0,
-                         steps, lambda line: print(line, file=sys.stderr, flush=True), name)
+                         steps, lambda line: print(line, file=sys.stderr, flush=True))
         law = res.law
         rows.append(row(f"{name} (CMA-ES, {gens} generations of {POPSIZE} on {swarms} "
                         "training swarms)", law.rollout(config, seeds, steps).time_to_flock,

@@ -329,6 +329,7 @@ def paper_ddpg(
     :param clone_swarms: swarms of the law's episodes that the actor is cloned on.
     :param fold_repair: the corners of a turned-over cell of an aligned swarm get
         ``TRAIN.fold_repair_gains`` in place of the actor's gains whenever the policy acts
+        (its ``predict``; while collecting, SB3's exploration noise comes on top)
         (:mod:`sb3_flocking.fold_repair`); the individual mode on the relative observation
         only. None: the reward's recipe (on with ``reward="flocking"`` where the actor
         imitates gains per robot; off for the paper's).

@@ -127,8 +127,8 @@ def run_episodes(
     episode_steps = integer("episode_steps", episode_steps, 1)
     frame_every = integer("frame_every", frame_every, 1)
     if frames is not None and not callable(getattr(frames, "append", None)):
-        raise WrongTypeError(f"frames must be a list (the frames are appended to it) or None, "
-                             f"got {frames!r}")
+        raise WrongTypeError(f"frames must be a list (or anything the frames are appended "
+                             f"to) or None, got {frames!r}")
     if frame_steps is not None:
         if isinstance(frame_steps, (str, bytes)) or not isinstance(frame_steps, Collection):
             raise WrongTypeError(

@@ -32,7 +32,7 @@ from ._deprecation import renamed, retire
 from .envs import FlockConfig
 from .envs.actions import mode_of_size
 from .envs.flock_env import action_space, observation_space
-from .envs.registry import ENV_IDS, ENV_KWARGS
+from .envs.registry import ENV_IDS, ENV_KWARGS, registered_id
 from .recipes import PAPER_RECIPE
 from .settings import TRAIN
 from .vec_wrappers import VecActionMeanReward
@@ -206,8 +206,11 @@ def make_env(spec: FlockModelSpec, action_term: bool = True, **kwargs: Any) -> g
     env_kwargs = dict(kwargs)
     if env_id is None:
         c = spec.config
-        env_id = next((i for i in ENV_IDS if ENV_KWARGS[i].get("n_robots") == c.n_robots
-                       and ENV_KWARGS[i].get("action_mode") == c.action_mode), ENV_IDS[0])
+        # The id of its task (a v1 config of another observation: the v1 id), else one of
+        # its N and mode; its config's arguments make the env the config's either way.
+        env_id = registered_id(c) or next(
+            (i for i in ENV_IDS if ENV_KWARGS[i].get("n_robots") == c.n_robots
+             and ENV_KWARGS[i].get("action_mode") == c.action_mode), ENV_IDS[0])
         env_kwargs = {**c.to_dict(), **kwargs}
     env = gym.make(env_id, max_episode_steps=spec.max_episode_steps, **env_kwargs)
     if action_term and spec.action_weight:

@@ -183,8 +183,8 @@ def test_the_evaluation_of_a_model_checks_its_flags(monkeypatch) -> None:
         m.setattr(evaluation, "run_episodes", lambda *a, **k: pytest.fail("episodes ran"))
         with pytest.raises(TypeError, match="baseline must be true or false, got 'no'"):
             evaluate_model(model, 1, episode_steps=2, baseline="no")  # "no" is true to bool()
-    with pytest.raises(TypeError, match=r"frames must be a list \(the frames are appended to "
-                       r"it\) or None, got 'x'"):
+    with pytest.raises(TypeError, match=r"frames must be a list \(or anything the frames are "
+                       r"appended to\) or None, got 'x'"):
         evaluate_model(model, 1, episode_steps=2, baseline=False, frames="x")
     for steps in ("12", [1.5]):
         with pytest.raises(ValueError, match=r"frame_steps.* must be .*int"):

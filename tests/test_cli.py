@@ -1064,3 +1064,38 @@ def test_sigterm_ends_a_command_with_143_and_leaves_the_handler_as_it_was(
     rc, _, err = run_cli(command, capsys)
     assert (rc, err) == (143, f"sb3-flocking {command[0]}: terminated (SIGTERM)\n")
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
+        tmp_path: Path, monkeypatch, capsys) -> None:
+    """Where the command's own except of KeyboardInterrupt catches SIGTERM (the command
+    line's, raised before train's handlers are set, or while demo evaluates), it ends with
+    143, not Ctrl-C's 130."""
+    from sb3_flocking import evaluation, training
+    from sb3_flocking.cli import _Terminated
+
+    run = tmp_path / "run"
+    rc, _, err = run_cli(["train", "--out", str(run), *_START_ARGS, "50", "--checkpoint-every",
+                          "25", "--no-progress"], capsys)
+    assert rc == 0, err
+
+    def terminated(*args, **kwargs):
+        raise _Terminated
+
+    monkeypatch.setattr(training, "run_training", terminated)
+    rc, _, err = run_cli(["train", "--resume", str(run), "--steps", "75"], capsys)
+    assert rc == 143 and "sb3-flocking train: interrupted at once; the newest checkpoint" in err
+    monkeypatch.undo()
+
+    out = tmp_path / "demo"
+    judge = evaluation.evaluate_model
+
+    def demo_terminated(*args, **kwargs):  # the demo's evaluation (with its GIF's frames)
+        if "frames" in kwargs:
+            raise _Terminated
+        return judge(*args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "evaluate_model", demo_terminated)
+    rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--episode-steps", "20",
+                          "--eval-episodes", "1", "--no-progress"], capsys)
+    assert rc == 143 and "demo: interrupted while evaluating" in err

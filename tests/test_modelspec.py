@@ -185,3 +185,21 @@ def test_an_env_with_a_limit_keeps_it_and_another_length_is_refused():
     assert made.env.envs[0].get_episode_lengths() == [30]
     bare = paper_ddpg(gym.make("AESFlock-v0", n_robots=4).unwrapped, episode_steps=20)
     assert FlockModelSpec.from_model(bare).max_episode_steps == 20  # no limit: the one given
+
+
+def test_the_env_of_a_config_of_no_id_is_made_by_the_id_of_its_task() -> None:
+    """A v1 task on the order observation has no id of its own: its env is made by the v1
+    id (it was the first id of its N and mode, a v0 one, which Gymnasium warned was out of
+    date), and is the config's."""
+    import warnings
+
+    from sb3_flocking import FlockConfig
+    from sb3_flocking.envs.registry import ENV_KWARGS
+    from sb3_flocking.modelspec import make_env
+
+    cfg = FlockConfig(**{**ENV_KWARGS["AESFlockIndividual-v1"], "observation": "order"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "out of date" warning
+        env = make_env(FlockModelSpec(cfg, action_weight=0.0, max_episode_steps=100))
+    assert env.spec.id == "AESFlockIndividual-v1" and env.unwrapped.config == cfg
+

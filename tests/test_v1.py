@@ -411,6 +411,11 @@ def test_train_takes_an_env_id_and_a_resume_keeps_its_env(tmp_path, capsys):
     assert main(["train", "--resume", str(run), "--lr", "0.5", "--steps", "30"]) == 2
     assert ("--lr 0.5 does not match the run in " + str(run) + " (the run's is --lr 0.001)"
             ) in capsys.readouterr().err
+    # Another id's swarm size or mode is no change of the run's env either: refused.
+    for other in ("AESFlock100-v1", "AESFlockIndividual-v1"):
+        assert main(["train", "--resume", str(run), "--env", other, "--steps", "30"]) == 2
+        assert (f"--env {other}: a resumed run keeps its env (AESFlock-v1, in "
+                ) in capsys.readouterr().err
     # The run's own --env (as any option that matches the run) is no change.
     assert main(["train", "--resume", str(run), "--env", "AESFlock-v1", "--steps", "30",
                  "--no-progress"]) == 0

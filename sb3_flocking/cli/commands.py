@@ -156,8 +156,12 @@ def _train_config(args: argparse.Namespace,
             raise CLIError(f"--out {args.out} and --resume {args.resume} name different runs")
         saved = load_run_config(run_dir)
         env = getattr(args, "env", None)
-        if env is not None and not opts.is_env_of(env, saved):  # the run's own is no change
-            raise CLIError(f"--env {env}: a resumed run keeps its env (the one in "
+        if env is not None and not _is_run_env(env, saved, given):  # the run's own: no change
+            from ..envs.registry import registered_id
+
+            own = registered_id(saved.env) or (f"{saved.env.n_robots} robots in the "
+                                               f"{saved.env.action_mode} mode, of no id")
+            raise CLIError(f"--env {env}: a resumed run keeps its env ({own}, in "
                            f"{run_dir}/config.json); leave --env out with --resume")
         for o in options:
             if o.field in given and o.field not in RESUMABLE \
@@ -196,6 +200,17 @@ def _train_config(args: argparse.Namespace,
                 f"recipe's defaults follow {given['reward']}")
     _check_device(config.device)
     return config, Path(args.out), False
+
+
+def _is_run_env(env_id: str, saved: TrainConfig, given: dict[str, Any]) -> bool:
+    """Whether ``--env env_id``, with the options ``given``, names the env of the run
+    ``saved``: its task, and its swarm size and mode as the id has them unless an option
+    gives them (``--env AESFlock100-v1`` is no 25-robot run's)."""
+    from ..envs.registry import ENV_KWARGS
+
+    own = {k: v for k, v in ENV_KWARGS[env_id].items() if k != "reward"}
+    return opts.is_env_of(env_id, saved) and all(
+        getattr(saved.env, k) == given.get(k, v) for k, v in own.items())
 
 
 def _check_device(device: str) -> None:
