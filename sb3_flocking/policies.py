@@ -376,8 +376,9 @@ class FlockPolicy(TD3Policy):
     :param fold_repair: gains for the corners of a turned-over cell once the swarm is
         aligned, set over the actor's actions whenever the policy acts (its ``predict``:
         evaluating, and collecting before SB3 adds the exploration noise; the critic and
-        the actor's updates see the actions as the env received them) (:class:`~sb3_flocking.fold_repair.FoldRepair`); None (the paper): none.
-        Saved with the policy's arguments.
+        the actor's updates see the actions as the env received them)
+        (:class:`~sb3_flocking.fold_repair.FoldRepair`); None (the paper): none. Saved with
+        the policy's arguments.
     """
 
     def __init__(

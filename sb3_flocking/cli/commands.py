@@ -156,7 +156,7 @@ def _train_config(args: argparse.Namespace,
             raise CLIError(f"--out {args.out} and --resume {args.resume} name different runs")
         saved = load_run_config(run_dir)
         env = getattr(args, "env", None)
-        if env is not None and not _is_run_env(env, saved, given):  # the run's own: no change
+        if env is not None and not opts.is_run_env(env, saved, given):  # the run's: no change
             from ..envs.registry import registered_id
 
             own = registered_id(saved.env) or (f"{saved.env.n_robots} robots in the "
@@ -167,9 +167,9 @@ def _train_config(args: argparse.Namespace,
             if o.field in given and o.field not in RESUMABLE \
                     and given[o.field] != opts.get(saved, o.field):
                 allowed = ", ".join(o2.flag for o2 in options if o2.field in RESUMABLE)
-                own = opts.get(saved, o.field)
-                theirs = (f"the run has no {o.flag}" if own is None
-                          else f"the run's is {' '.join(o.words(own))}")
+                value = opts.get(saved, o.field)
+                theirs = (f"the run has no {o.flag}" if value is None
+                          else f"the run's is {' '.join(o.words(value))}")
                 raise CLIError(
                     f"{' '.join(o.words(given[o.field]))} does not match the run in {run_dir} "
                     f"({theirs}); only {allowed} may change on --resume"
@@ -200,17 +200,6 @@ def _train_config(args: argparse.Namespace,
                 f"recipe's defaults follow {given['reward']}")
     _check_device(config.device)
     return config, Path(args.out), False
-
-
-def _is_run_env(env_id: str, saved: TrainConfig, given: dict[str, Any]) -> bool:
-    """Whether ``--env env_id``, with the options ``given``, names the env of the run
-    ``saved``: its task, and its swarm size and mode as the id has them unless an option
-    gives them (``--env AESFlock100-v1`` is no 25-robot run's)."""
-    from ..envs.registry import ENV_KWARGS
-
-    own = {k: v for k, v in ENV_KWARGS[env_id].items() if k != "reward"}
-    return opts.is_env_of(env_id, saved) and all(
-        getattr(saved.env, k) == given.get(k, v) for k, v in own.items())
 
 
 def _check_device(device: str) -> None:

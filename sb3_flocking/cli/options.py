@@ -304,6 +304,15 @@ def is_env_of(env_id: str | None, config: TrainConfig) -> bool:
     return base_config(env_id).env.replace(**changes) == config.env
 
 
+def is_run_env(env_id: str, config: TrainConfig, given: dict[str, Any]) -> bool:
+    """Whether ``--env env_id``, with the options ``given`` (:func:`given`), names the env
+    of the run ``config``: its task (:func:`is_env_of`), and its swarm size and mode as the
+    id has them unless an option gives them (``--env AESFlock100-v1`` is no 25-robot run's)."""
+    own = {k: v for k, v in ENV_KWARGS[env_id].items() if k != "reward"}
+    return is_env_of(env_id, config) and all(
+        getattr(config.env, k) == given.get(k, v) for k, v in own.items())
+
+
 def base_config(env_id: str | None, **changes: Any) -> TrainConfig:
     """The run that ``--env`` stands for (TrainConfig's defaults without it), with
     ``changes``; the options given then change it."""
