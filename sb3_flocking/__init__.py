@@ -1,7 +1,9 @@
 """sb3-flocking: Active Elastic Sheet flocking with deep RL, as a Stable-Baselines3 plugin.
 
 ``import sb3_flocking`` registers the environments and stays light: the SB3 and torch parts
-(:class:`FlockCNN`, :class:`FlockPolicy`, :func:`paper_ddpg`, ...) load on first use.
+(:class:`FlockCNN`, :class:`FlockPolicy`, :func:`paper_ddpg`, ...) load on first use. It also
+holds oneDNN, torch's CPU conv kernels, to AVX2 where you did not choose (``ONEDNN_MAX_CPU_ISA``;
+:mod:`sb3_flocking.portable_kernels`), so that runs give the same bits on CPUs with AVX-512.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import gymnasium as gym
 from ._deprecation import lazy_dir, lazy_exports
 from .envs import ACTION_HIGH, MID_GAINS, AESFlockEnv, FlockConfig
 from .envs.registry import ENTRY_POINT, ENV_IDS, ENV_KWARGS, EPISODE_STEPS
+from .portable_kernels import hold_onednn_to_avx2
 from .version import __version__
 from .wrappers import ActionMeanReward
 
@@ -30,6 +33,7 @@ def register_envs() -> None:
 
 
 register_envs()
+hold_onednn_to_avx2()  # none of the imports above runs torch
 
 # name -> its home; imported on first access (they need torch or SB3).
 _LAZY = {

@@ -4,6 +4,10 @@ evaluation is on held-out swarms that neither its training nor its selection saw
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +17,7 @@ from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import LocalFeedbackLaw, package_law
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+from sb3_flocking.portable_kernels import ISA_VARIABLES
 from sb3_flocking.settings import EVAL, TRAIN
 from sb3_flocking.train_config import TrainConfig
 
@@ -138,3 +143,49 @@ def _check_judged(folder: Path, config: TrainConfig, env_id: str):
     assert model.num_timesteps == min(costs, key=lambda t: (costs[t], t))
     assert (folder / "model.zip").stat().st_size < 5 * 2**20  # small: no buffer, no optimiser
     return model
+
+
+#: A conv agent (relative observation: FlockCNN, whose layers run on oneDNN) and an MLP one.
+REPLAYED = ("n25_collective_s0", "n25_collective_order_s0")
+
+
+def _verify(*args: str) -> subprocess.CompletedProcess[str]:
+    """examples/verify_evaluations.py in a process of its own, oneDNN's limit the package's
+    (read once, before oneDNN's first kernel, which an earlier test of this worker may have
+    made)."""
+    env = {k: v for k, v in os.environ.items() if k not in ISA_VARIABLES}
+    return subprocess.run([sys.executable, str(ROOT / "examples" / "verify_evaluations.py"),
+                           *args], env=env, capture_output=True, text=True, timeout=600)
+
+
+def test_committed_evaluations_play_again_to_the_bit() -> None:
+    """``sb3-flocking evaluate`` on a committed model gives its evaluation.json episode for
+    episode, to the bit: the v1 physics, the observation and the policy still compute what
+    they computed for the committed numbers, on a CPU with AVX-512 too (oneDNN held to AVX2,
+    docs/evaluation.md, "What reproduces")."""
+    out = _verify("--agents", *REPLAYED)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "oneDNN's limit: ONEDNN_MAX_CPU_ISA=AVX2" in out.stdout
+    assert f"{len(REPLAYED)} of {len(REPLAYED)} agents the same to the bit" in out.stdout
+    for name in REPLAYED:
+        assert f"| {name} | 200 of 200 | 0 |" in out.stdout, out.stdout
+
+
+def test_verify_evaluations_fails_on_an_evaluation_that_differs(tmp_path: Path) -> None:
+    agent = tmp_path / "n25_collective_order_s0"
+    shutil.copytree(ROOT / "results" / "agents" / agent.name, agent)
+    data = json.loads((agent / "evaluation.json").read_text())
+    data["episodes"]["policy"][0]["return"] += 1e-9  # one last-bit change of one episode
+    (agent / "evaluation.json").write_text(json.dumps(data))
+    out = _verify("--dir", str(tmp_path))
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert f"| {agent.name} | 199 of 200 | 0 |" in out.stdout
+    assert "0 of 1 agents the same to the bit" in out.stdout
+
+
+def test_verify_evaluations_names_a_missing_agent(tmp_path: Path) -> None:
+    out = _verify("--agents", "n25_nobody_s0")
+    assert out.returncode == 1 and "--agents: no model.zip and evaluation.json" in out.stderr
+    assert "n25_nobody_s0" in out.stderr
+    assert "is not a folder" in _verify("--dir", str(tmp_path / "none")).stderr
+    assert "no folder of" in _verify("--dir", str(tmp_path)).stderr
