@@ -2,6 +2,7 @@
 
     .venv/bin/python examples/verify_evaluations.py                  # every results/agents/*/
     .venv/bin/python examples/verify_evaluations.py --agents n25_collective_s0 n25_individual_s0
+    .venv/bin/python examples/verify_evaluations.py --quick          # two agents, seconds
     ONEDNN_MAX_CPU_ISA=ALL .venv/bin/python examples/verify_evaluations.py   # the CPU's own kernels
 
 Each folder's ``evaluation.json`` was written by ``sb3-flocking evaluate MODEL --seed S
@@ -31,6 +32,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "results" / "agents"
+#: ``--quick``'s agents: one on conv layers (the relative observation), one on linear layers.
+QUICK = ("n25_collective_s0", "n25_collective_order_s0")
 
 
 def committed_agents(root: Path, names: list[str] | None) -> list[Path]:
@@ -58,8 +61,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="the folder of the agents' folders (default: results/agents)")
     parser.add_argument("--agents", nargs="+", metavar="NAME",
                         help="the agents' folders in --dir to check (default: every one)")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"check {' and '.join(QUICK)} only (not with --agents)")
     args = parser.parse_args(argv)
-    dirs = committed_agents(args.dir, args.agents)
+    if args.quick and args.agents:
+        parser.error("--quick checks its own two agents: leave out --agents, or --quick")
+    dirs = committed_agents(args.dir, list(QUICK) if args.quick else args.agents)
 
     import torch as th
 

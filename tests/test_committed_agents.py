@@ -145,7 +145,8 @@ def _check_judged(folder: Path, config: TrainConfig, env_id: str):
     return model
 
 
-#: A conv agent (relative observation: FlockCNN, whose layers run on oneDNN) and an MLP one.
+#: A conv agent (relative observation: FlockCNN, whose layers run on oneDNN) and an MLP one:
+#: examples/verify_evaluations.py --quick.
 REPLAYED = ("n25_collective_s0", "n25_collective_order_s0")
 
 
@@ -163,7 +164,7 @@ def test_committed_evaluations_play_again_to_the_bit() -> None:
     episode, to the bit: the v1 physics, the observation and the policy still compute what
     they computed for the committed numbers, on a CPU with AVX-512 too (oneDNN held to AVX2,
     docs/evaluation.md, "What reproduces")."""
-    out = _verify("--agents", *REPLAYED)
+    out = _verify("--quick")
     assert out.returncode == 0, out.stdout + out.stderr
     assert "oneDNN's limit: ONEDNN_MAX_CPU_ISA=AVX2" in out.stdout
     assert f"{len(REPLAYED)} of {len(REPLAYED)} agents the same to the bit" in out.stdout
@@ -189,3 +190,4 @@ def test_verify_evaluations_names_a_missing_agent(tmp_path: Path) -> None:
     assert "n25_nobody_s0" in out.stderr
     assert "is not a folder" in _verify("--dir", str(tmp_path / "none")).stderr
     assert "no folder of" in _verify("--dir", str(tmp_path)).stderr
+    assert "leave out --agents" in _verify("--quick", "--agents", REPLAYED[0]).stderr
