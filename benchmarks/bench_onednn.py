@@ -44,8 +44,10 @@ def run_child(limit: str, steps: int, starts: int) -> dict:
     env = {**os.environ, "ONEDNN_MAX_CPU_ISA": limit}
     env.pop("DNNL_MAX_CPU_ISA", None)  # the old name, which oneDNN reads too
     code = _CHILD.format(here=str(HERE), steps=steps, starts=starts)
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if out.returncode:  # its traceback, which CalledProcessError would not show
+        raise SystemExit(f"the process with ONEDNN_MAX_CPU_ISA={limit} failed "
+                         f"({out.returncode}):\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -3,14 +3,15 @@
     .venv/bin/python examples/precision_spread.py                 # the committed models, 100 seeds
     .venv/bin/python examples/precision_spread.py --quick         # one model, 2 short episodes
 
-A committed evaluation reproduces to the digit on the machine and build that wrote it, but
-not on another CPU: torch's kernels round differently there (another instruction set,
-another summation order), and the swarm's dynamics amplify a last-bit change of one action
-into another trajectory. This measures the size of that effect without a second machine:
+A committed evaluation reproduces to the digit on the machine and build that wrote it, and on
+x86-64 CPUs with and without AVX-512 alike (``import sb3_flocking`` holds oneDNN to AVX2), but
+not on another architecture or build, or with oneDNN's limit lifted: torch's kernels round
+differently there (another instruction set, another summation order), and the swarm's
+dynamics amplify a last-bit change of one action into another trajectory. This measures the size of that effect without a second machine:
 each model is evaluated as ``sb3-flocking evaluate`` does (float32, deterministic actions,
 seeds from 1,000,000) and again with its networks in float64 (``policy.double()``, the
 observation cast to float64, the action rounded back to float32 for the env). The two differ
-by rounding only, as two CPUs do. Both are reported with the flocked fraction's 95 % Wilson
+by rounding only, as two such builds do. Both are reported with the flocked fraction's 95 % Wilson
 interval, beside how many episodes changed their outcome.
 
 Writes ``--out``/precision.json and precision.md (default ``results/reproducibility``; with

@@ -7,8 +7,8 @@ of the v0 env) with the shape criterion tracked: the constant gains of results/b
 and every committed model file of results/runs/. Writes results/v0_shape.json and
 docs/data/v0_shape.md. The v0 table itself stays as committed: this script only adds the
 column. Its DDPG rows are re-evaluated here, so their v0 numbers (not shown) may differ
-from the table's by torch's rounding on another CPU (docs/evaluation.md, "What reproduces,
-and how closely"); the shape column does not depend on that: no v0 swarm keeps its shape.
+from the table's by the rounding of another build or CPU than the one that made the table
+(docs/results.md; docs/evaluation.md, "What reproduces, and how closely"); the shape column does not depend on that: no v0 swarm keeps its shape.
 """
 
 from __future__ import annotations

@@ -62,8 +62,8 @@ class Evaluation:
         """JSON-ready: the summaries (mean, std; NaN as None), then every episode.
 
         The flocked fraction's summary also holds ``ci95``, its 95 % Wilson interval
-        (:func:`~sb3_flocking.envs.episodes.wilson_interval`): what another CPU's rounding
-        may move it within. "Never" is ``None`` throughout: an episode's ``time_to_flock``
+        (:func:`~sb3_flocking.envs.episodes.wilson_interval`): what another build's rounding
+        may move it within (docs/evaluation.md, "What reproduces, and how closely"). "Never" is ``None`` throughout: an episode's ``time_to_flock``
         when it did not flock, and the summary's when no episode flocked.
         """
         out: dict[str, Any] = {

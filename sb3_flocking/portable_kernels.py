@@ -36,5 +36,7 @@ def hold_onednn_to_avx2() -> None:
 
 
 def onednn_isa_limit() -> str:
-    """The limit oneDNN reads in this process: the variable's value, or ``"none"``."""
+    """The limit in this process's environment, as ``NAME=value`` (or ``"none"``): what oneDNN
+    reads at its first kernel. Set after that kernel, it is not the one in force;
+    ``ONEDNN_VERBOSE=1`` makes oneDNN say its own (``isa:``)."""
     return next((f"{n}={os.environ[n]}" for n in ISA_VARIABLES if n in os.environ), "none")

@@ -449,19 +449,22 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, option: str,
         log(note)
     done = model is not None and model.num_timesteps >= config.total_steps
     if model is None:
+        clone_note = None
         if config.imitation and config.clone_epochs > 0:
             from .local_feedback import PACKAGE_LAWS
 
             if config.imitation_law is not None:  # refused before the note if unreadable
                 load_imitation_law(config.env, config.imitation_law)
             law = config.imitation_law or PACKAGE_LAWS[config.env.action_mode == "individual"][0]
-            log(f"cloning the actor from {law} on "
-                f"{config.clone_swarms} swarms' episodes before the first step (the "
-                "recipe's imitation; --no-imitation leaves it out)")
+            clone_note = (f"cloning the actor from {law} on {config.clone_swarms} swarms' "
+                          "episodes before the first step (the recipe's imitation; "
+                          "--no-imitation leaves it out)")
         # SIGTERM there says what Ctrl-C says (its default would end the process silently),
         # then ends the process as SIGTERM does: there is no checkpoint to write yet.
         previous = signal.signal(signal.SIGTERM, _raise_terminated) if handle_signals else None
         try:
+            if clone_note:  # said inside: a stop right after it is one before the first step
+                log(clone_note)
             model = build_model(config)
         except (KeyboardInterrupt, _Terminated) as e:
             log(f"interrupted before the first step: {run_dir} holds nothing to resume; "

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from stable_baselines3 import SAC, TD3
 
+from sb3_flocking import kernels
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import LocalFeedbackLaw, package_law
@@ -153,12 +154,21 @@ REPLAYED = ("n25_collective_s0", "n25_collective_order_s0")
 def _verify(*args: str) -> subprocess.CompletedProcess[str]:
     """examples/verify_evaluations.py in a process of its own, oneDNN's limit the package's
     (read once, before oneDNN's first kernel, which an earlier test of this worker may have
-    made)."""
-    env = {k: v for k, v in os.environ.items() if k not in ISA_VARIABLES}
+    made) and the physics on its compiled path, as the committed evaluations ran."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ISA_VARIABLES and k != "SB3_FLOCKING_NUMBA"}
     return subprocess.run([sys.executable, str(ROOT / "examples" / "verify_evaluations.py"),
                            *args], env=env, capture_output=True, text=True, timeout=600)
 
 
+def _agent_copy(tmp_path: Path, name: str = "n25_collective_order_s0") -> Path:
+    agent = tmp_path / name
+    shutil.copytree(ROOT / "results" / "agents" / name, agent)
+    return agent
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not kernels.available(), reason="the committed evaluations ran on numba")
 def test_committed_evaluations_play_again_to_the_bit() -> None:
     """``sb3-flocking evaluate`` on a committed model gives its evaluation.json episode for
     episode, to the bit: the v1 physics, the observation and the policy still compute what
@@ -166,28 +176,48 @@ def test_committed_evaluations_play_again_to_the_bit() -> None:
     docs/evaluation.md, "What reproduces")."""
     out = _verify("--quick")
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "oneDNN's limit: ONEDNN_MAX_CPU_ISA=AVX2" in out.stdout
+    assert "oneDNN's limit in the environment: ONEDNN_MAX_CPU_ISA=AVX2" in out.stdout
     assert f"{len(REPLAYED)} of {len(REPLAYED)} agents the same to the bit" in out.stdout
     for name in REPLAYED:
         assert f"| {name} | 200 of 200 | 0 |" in out.stdout, out.stdout
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(not kernels.available(), reason="the committed evaluations ran on numba")
 def test_verify_evaluations_fails_on_an_evaluation_that_differs(tmp_path: Path) -> None:
-    agent = tmp_path / "n25_collective_order_s0"
-    shutil.copytree(ROOT / "results" / "agents" / agent.name, agent)
+    agent = _agent_copy(tmp_path)
     data = json.loads((agent / "evaluation.json").read_text())
-    data["episodes"]["policy"][0]["return"] += 1e-9  # one last-bit change of one episode
+    policy = data["episodes"]["policy"]
+    policy[0]["return"] += 1e-9  # one last-bit change of one episode
+    flocked = next(e for e in policy[1:] if e["time_to_flock"] is not None)
+    flocked["time_to_flock"] += 10.0  # and one episode that flocked at another time
     (agent / "evaluation.json").write_text(json.dumps(data))
     out = _verify("--dir", str(tmp_path))
     assert out.returncode == 1, out.stdout + out.stderr
-    assert f"| {agent.name} | 199 of 200 | 0 |" in out.stdout
+    assert f"| {agent.name} | 198 of 200 | 1 | " in out.stdout
     assert "0 of 1 agents the same to the bit" in out.stdout
 
 
-def test_verify_evaluations_names_a_missing_agent(tmp_path: Path) -> None:
-    out = _verify("--agents", "n25_nobody_s0")
-    assert out.returncode == 1 and "--agents: no model.zip and evaluation.json" in out.stderr
-    assert "n25_nobody_s0" in out.stderr
-    assert "is not a folder" in _verify("--dir", str(tmp_path / "none")).stderr
-    assert "no folder of" in _verify("--dir", str(tmp_path)).stderr
-    assert "leave out --agents" in _verify("--quick", "--agents", REPLAYED[0]).stderr
+def test_verify_evaluations_refuses_what_it_cannot_check_before_any_episode(
+        tmp_path: Path) -> None:
+    """Exit 2 and a message naming the argument or the file, never 1 (an episode differs)."""
+    def refused(*args: str) -> str:
+        out = _verify(*args)
+        assert out.returncode == 2 and not out.stdout, out.stdout + out.stderr
+        return out.stderr
+
+    err = refused("--agents", "n25_nobody_s0")
+    assert "--agents: no model.zip and evaluation.json" in err and "n25_nobody_s0" in err
+    assert "is not a folder" in refused("--dir", str(tmp_path / "none"))
+    assert "no folder of" in refused("--dir", str(tmp_path))
+    assert "leave out --agents" in refused("--quick", "--agents", REPLAYED[0])
+    # The paper's reproduction's caches are of another format.
+    assert "is not an `sb3-flocking evaluate --json` file: it has no policy, episodes" in refused(
+        "--dir", str(ROOT / "results" / "runs"))
+    agent = _agent_copy(tmp_path)
+    data = json.loads((agent / "evaluation.json").read_text())
+    for seeds in ([], [1_000_000, 1_000_002]):
+        (agent / "evaluation.json").write_text(json.dumps({**data, "seeds": seeds}))
+        assert "its seeds must be consecutive ints" in refused("--dir", str(tmp_path))
+    (agent / "evaluation.json").write_text("{")
+    assert "not readable as JSON" in refused("--dir", str(tmp_path))
