@@ -372,6 +372,10 @@ def _notes(config: TrainConfig, log: Callable[[str], None]) -> None:
         end = -(-config.total_steps // config.n_envs) * config.n_envs
         log(f"note: the {config.n_envs} swarms step together, so the run ends at {end} steps, "
             f"the first multiple of n_envs={config.n_envs} from total_steps={config.total_steps}")
+    if config.buffer_size < config.batch_size:  # SB3 samples a minibatch with replacement
+        log(f"note: buffer_size={config.buffer_size} is less than batch_size="
+            f"{config.batch_size}, so every minibatch draws its {config.batch_size} "
+            f"transitions from the newest {config.buffer_size} at most")
     if config.total_steps <= config.learning_starts:
         log(
             f"warning: total_steps={config.total_steps} is not more than learning_starts="

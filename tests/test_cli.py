@@ -812,6 +812,13 @@ def test_train_notes_what_its_options_change(tmp_path: Path, capsys) -> None:
     assert rc == 0, err
     assert ("note: --reward flocking replaces AESFlock-v0's paper reward; the recipe's defaults "
             "follow flocking") in err
+    assert "--buffer-size" not in err  # the recipe's buffer holds many minibatches
+    rc, _, err = run_cli(["train", "--env", "AESFlock-v1", "--steps", "10", "--learning-starts",
+                          "5", "--buffer-size", "8", "--no-imitation", "--out",
+                          str(tmp_path / "b"), "--no-progress"], capsys)
+    assert rc == 0, err
+    assert ("note: --buffer-size 8 is less than --batch-size 32, so every minibatch draws its "
+            "32 transitions from the newest 8 at most") in err
     # Refused (the folder holds a run): the error alone, no note on a run that will not happen.
     rc, _, err = run_cli(["train", "--env", "AESFlock100-v1", "--robots", "25", "--steps", "10",
                           "--out", str(tmp_path / "r"), "--no-progress"], capsys)
