@@ -3,9 +3,9 @@
     .venv/bin/python examples/precision_spread.py                 # the committed models, 100 seeds
     .venv/bin/python examples/precision_spread.py --quick         # one model, 2 short episodes
 
-A committed evaluation reproduces to the digit on the machine and build that wrote it, and on
-x86-64 CPUs with and without AVX-512 alike (``import sb3_flocking`` holds oneDNN to AVX2), but
-not on another architecture or build, or with oneDNN's limit lifted: torch's kernels round
+A committed evaluation reproduces to the bit on the machine and build that wrote it (and the
+committed v1 agents' on the x86-64 CPU with AVX-512 checked, as ``import sb3_flocking`` holds
+oneDNN to AVX2), but not on another architecture or build, or with oneDNN's limit lifted: torch's kernels round
 differently there (another instruction set, another summation order), and the swarm's
 dynamics amplify a last-bit change of one action into another trajectory. This measures the size of that effect without a second machine:
 each model is evaluated as ``sb3-flocking evaluate`` does (float32, deterministic actions,

@@ -11,8 +11,9 @@ committed ``model.zip``) and says, episode by episode, whether it came out the s
 bit, and how far the flocked fraction and the mean time to flock moved where it did not.
 
 The physics (numpy, numba) and the linear layers gave the same bits on the CPUs checked (an AMD
-EPYC with AVX-512 against the CPUs without it that made the committed files); the conv layers need oneDNN held to its AVX2 kernels, which ``import sb3_flocking`` does
-where ``ONEDNN_MAX_CPU_ISA`` is not set (:mod:`sb3_flocking.portable_kernels`). With ``ALL`` on
+EPYC with AVX-512 against the CPUs without it that made the committed files); the conv layers
+need oneDNN held to its AVX2 kernels, which ``import sb3_flocking`` does where
+``ONEDNN_MAX_CPU_ISA`` is not set (:mod:`sb3_flocking.portable_kernels`). With ``ALL`` on
 a CPU with AVX-512, this shows what the CPU's own kernels make of the committed agents: the
 swarm's chaotic dynamics grow their last-bit differences into other trajectories
 (docs/evaluation.md, "What reproduces, and how closely"). The first line says the machine,
@@ -29,6 +30,7 @@ import json
 import platform
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,12 +77,31 @@ def read_committed(d: Path) -> dict:
     if missing:  # e.g. results/runs/*: the paper's reproduction's caches, another format
         raise BadInput(f"{path} is not an `sb3-flocking evaluate --json` file: it has no "
                        f"{', '.join(missing)}")
+    summary = data["policy"]
+    if not all(isinstance(summary.get(k), dict) and "mean" in summary[k]
+               for k in ("flocked", "time_to_flock")):
+        raise BadInput(f"{path}: its policy summary has no flocked and time_to_flock means")
+    model = d / "model.zip"
+    if not zipfile.is_zipfile(model) or "policy.pth" not in zipfile.ZipFile(model).namelist():
+        raise BadInput(f"{model} is not an SB3 model file (a zip with policy.pth)")
     seeds = data["seeds"]
     if (not seeds or not all(isinstance(x, int) for x in seeds)
             or seeds != list(range(seeds[0], seeds[0] + len(seeds)))):
         raise BadInput(f"{path}: its seeds must be consecutive ints, as `evaluate --seed S "
                        f"--episodes K` gives them, got {seeds[:5]}...")
     return data
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo), else what platform knows."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "an unnamed CPU"
 
 
 def same_episode(now: dict, then: dict) -> bool:
@@ -112,12 +133,19 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_flocking.modelspec import load_flock_model
     from sb3_flocking.portable_kernels import onednn_isa_limit
 
+    import numpy as np
+    try:
+        from numba import __version__ as numba_version
+    except ImportError:  # the physics then runs on numpy (sb3_flocking.kernels)
+        numba_version = "missing"
+
     th.set_num_threads(1)  # as the committed evaluations ran
-    print(f"{platform.machine()}, torch {th.__version__}, torch's CPU capability "
-          f"{th.backends.cpu.get_cpu_capability()}, oneDNN's limit in the environment: "
-          f"{onednn_isa_limit()}\n")
-    print("| agent | episodes the same to the bit | policy episodes flocked at another time "
-          "| flocked, committed -> now | time to flock, committed -> now | s |")
+    print(f"{cpu_name()} ({platform.machine()}), torch {th.__version__} (CPU capability "
+          f"{th.backends.cpu.get_cpu_capability()}), numpy {np.__version__}, numba "
+          f"{numba_version}, oneDNN's limit in the environment: {onednn_isa_limit()}\n")
+    print("| agent | episodes the same to the bit | policy episodes that flocked at another "
+          "time, or in only one of the two | flocked, committed -> now | mean time to flock "
+          "over the flocked episodes, committed -> now | seconds |")
     print("|---|---|---|---|---|---|")
     differ = 0
     for d in dirs:

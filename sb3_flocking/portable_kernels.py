@@ -1,8 +1,9 @@
 """oneDNN held to its AVX2 kernels, so that a run gives the same bits on CPUs with and without
 AVX-512.
 
-torch runs its conv layers on the CPU with oneDNN (:class:`~sb3_flocking.policies.FlockCNN`,
-the grid and relative observations), and oneDNN generates them for the widest vector
+torch runs its conv layers on a batch of observations on the CPU with oneDNN
+(:class:`~sb3_flocking.policies.FlockCNN`, the grid and relative observations; one
+observation it convolves without oneDNN), and oneDNN generates them for the widest vector
 instructions the CPU has. Its AVX-512 kernels sum a float32 convolution in another order than
 its AVX2 ones, so their outputs differ in the last bit, and the swarm's chaotic dynamics grow
 one such difference of an action into another trajectory. The physics (numpy, numba) and the

@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 from stable_baselines3 import SAC, TD3
 
-from sb3_flocking import kernels
 from sb3_flocking.envs.registry import EPISODE_STEPS, V1_IDS, registered_id
 from sb3_flocking.fold_repair import FoldRepair
 from sb3_flocking.local_feedback import LocalFeedbackLaw, package_law
@@ -167,8 +166,41 @@ def _agent_copy(tmp_path: Path, name: str = "n25_collective_order_s0") -> Path:
     return agent
 
 
+def _recorded_versions() -> dict[str, str]:
+    """The versions SB3 recorded in a committed model file (its system_info.txt)."""
+    import zipfile
+
+    path = ROOT / "results" / "agents" / REPLAYED[0] / "model.zip"
+    text = zipfile.ZipFile(path).read("system_info.txt").decode()
+    return dict(line[2:].split(": ", 1) for line in text.splitlines() if line.startswith("- "))
+
+
+def _why_not_comparable() -> str | None:
+    """Why a committed evaluation cannot be expected to repeat to the bit here, or None."""
+    import importlib.util
+    import platform
+
+    import numpy as np
+    import stable_baselines3
+    import torch
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return "the committed evaluations ran on x86-64 (docs/evaluation.md, what reproduces)"
+    if importlib.util.find_spec("numba") is None:
+        return "the committed evaluations ran their physics on numba"
+    recorded = _recorded_versions()
+    here = {"PyTorch": torch.__version__, "Numpy": np.__version__,
+            "Stable-Baselines3": stable_baselines3.__version__}
+    other = [f"{k} {v} (committed: {recorded.get(k)})" for k, v in here.items()
+             if recorded.get(k) != v]
+    return f"other versions than the committed runs': {', '.join(other)}" if other else None
+
+
+_NOT_COMPARABLE = _why_not_comparable()
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(not kernels.available(), reason="the committed evaluations ran on numba")
+@pytest.mark.skipif(_NOT_COMPARABLE is not None, reason=str(_NOT_COMPARABLE))
 def test_committed_evaluations_play_again_to_the_bit() -> None:
     """``sb3-flocking evaluate`` on a committed model gives its evaluation.json episode for
     episode, to the bit: the v1 physics, the observation and the policy still compute what
@@ -176,14 +208,14 @@ def test_committed_evaluations_play_again_to_the_bit() -> None:
     docs/evaluation.md, "What reproduces")."""
     out = _verify("--quick")
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "oneDNN's limit in the environment: ONEDNN_MAX_CPU_ISA=AVX2" in out.stdout
+    assert "oneDNN's limit in the environment: ONEDNN_MAX_CPU_ISA=AVX2\n" in out.stdout
     assert f"{len(REPLAYED)} of {len(REPLAYED)} agents the same to the bit" in out.stdout
     for name in REPLAYED:
         assert f"| {name} | 200 of 200 | 0 |" in out.stdout, out.stdout
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not kernels.available(), reason="the committed evaluations ran on numba")
+@pytest.mark.skipif(_NOT_COMPARABLE is not None, reason=str(_NOT_COMPARABLE))
 def test_verify_evaluations_fails_on_an_evaluation_that_differs(tmp_path: Path) -> None:
     agent = _agent_copy(tmp_path)
     data = json.loads((agent / "evaluation.json").read_text())
@@ -221,3 +253,8 @@ def test_verify_evaluations_refuses_what_it_cannot_check_before_any_episode(
         assert "its seeds must be consecutive ints" in refused("--dir", str(tmp_path))
     (agent / "evaluation.json").write_text("{")
     assert "not readable as JSON" in refused("--dir", str(tmp_path))
+    (agent / "evaluation.json").write_text(json.dumps({**data, "policy": {}}))
+    assert "no flocked and time_to_flock means" in refused("--dir", str(tmp_path))
+    (agent / "evaluation.json").write_text(json.dumps(data))
+    (agent / "model.zip").write_bytes(b"not a zip")
+    assert "is not an SB3 model file" in refused("--dir", str(tmp_path))

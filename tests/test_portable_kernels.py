@@ -16,8 +16,9 @@ from sb3_flocking.portable_kernels import ISA_VARIABLES, PORTABLE_ISA, hold_oned
 
 @pytest.fixture
 def no_limit(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
-    for name in ISA_VARIABLES:
-        monkeypatch.delenv(name, raising=False)
+    for name in ISA_VARIABLES:  # set first, so that the variable's state is restored after
+        monkeypatch.setenv(name, "x")
+        monkeypatch.delenv(name)
     return monkeypatch
 
 
