@@ -92,18 +92,6 @@ def read_committed(d: Path) -> dict:
     return data
 
 
-def cpu_name() -> str:
-    """The CPU's model name (Linux's /proc/cpuinfo), else what platform knows."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "an unnamed CPU"
-
-
 def same_episode(now: dict, then: dict) -> bool:
     """Every field the committed episode has, equal to the bit (a field the package added
     since is not compared; one it no longer writes counts as a difference)."""
@@ -132,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_flocking.evaluation import evaluate_model
     from sb3_flocking.modelspec import load_flock_model
     from sb3_flocking.portable_kernels import onednn_isa_limit
+    from precision_spread import cpu_name  # this folder's: the CPU's model name
 
     import numpy as np
     try:

@@ -63,8 +63,9 @@ class Evaluation:
 
         The flocked fraction's summary also holds ``ci95``, its 95 % Wilson interval
         (:func:`~sb3_flocking.envs.episodes.wilson_interval`): what another build's rounding
-        may move it within (docs/evaluation.md, "What reproduces, and how closely"). "Never" is ``None`` throughout: an episode's ``time_to_flock``
-        when it did not flock, and the summary's when no episode flocked.
+        may move it within (docs/evaluation.md, "What reproduces, and how closely"). "Never"
+        is ``None`` throughout: an episode's ``time_to_flock`` when it did not flock, and the
+        summary's when no episode flocked.
         """
         out: dict[str, Any] = {
             "seeds": list(self.seeds),

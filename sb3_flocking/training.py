@@ -65,6 +65,7 @@ from .runfiles import (
 )
 from .envs.registry import V1_IDS, default_episode_steps, registered_id
 from .settings import TRAIN
+from .stops import Terminated, exit_status, raise_terminated
 from .train_config import RESUMABLE, TrainConfig
 from ._deprecation import REMOVAL, retire
 from .version import __version__
@@ -198,15 +199,6 @@ class InterruptedSaid(KeyboardInterrupt):
     the command line then adds no line of its own (``said`` is true)."""
 
     said = True
-
-
-class _Terminated(BaseException):
-    """SIGTERM arrived while the model was being built (before any step); a BaseException,
-    as KeyboardInterrupt is, so that no ``except Exception`` on the way swallows it."""
-
-
-def _raise_terminated(signum: int, frame: FrameType | None) -> None:
-    raise _Terminated
 
 
 # ---------------------------------------------------------------------------- the run
@@ -465,16 +457,16 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, option: str,
                           "--no-imitation leaves it out)")
         # SIGTERM there says what Ctrl-C says (its default would end the process silently),
         # then ends the process as SIGTERM does: there is no checkpoint to write yet.
-        previous = signal.signal(signal.SIGTERM, _raise_terminated) if handle_signals else None
+        previous = signal.signal(signal.SIGTERM, raise_terminated) if handle_signals else None
         try:
             if clone_note:  # said inside: a stop right after it is one before the first step
                 log(clone_note)
             model = build_model(config)
-        except (KeyboardInterrupt, _Terminated) as e:
+        except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated)
             log(f"interrupted before the first step: {run_dir} holds nothing to resume; "
                 "run the same command again")
-            if isinstance(e, _Terminated):
-                raise SystemExit(128 + signal.SIGTERM) from None
+            if isinstance(e, Terminated):
+                raise SystemExit(exit_status(e)) from None
             raise InterruptedSaid from None
         finally:
             if handle_signals:

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
     "settings": 1, "validation": 1, "version": 1, "_deprecation": 1, "atomic": 1,
-    "portable_kernels": 1,
+    "portable_kernels": 1, "stops": 1,
     "physics": 2, "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2,
     "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,
@@ -124,7 +124,7 @@ def test_imports_follow_the_layers(name: str) -> None:
 def test_the_bottom_layers_import_almost_nothing() -> None:
     stdlib = set(sys.stdlib_module_names) | {"__future__"}
     for name in ("settings", "validation", "version", "_deprecation", "atomic",
-                 "portable_kernels"):
+                 "portable_kernels", "stops"):
         internal, external, _ = _imports(name)
         # _deprecation (standard library only) is how any layer retires a name
         allowed = set() if name == "_deprecation" else {"_deprecation"}

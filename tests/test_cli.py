@@ -1079,7 +1079,7 @@ def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
     line's, raised before train's handlers are set, or while demo evaluates), it ends with
     143, not Ctrl-C's 130."""
     from sb3_flocking import evaluation, training
-    from sb3_flocking.cli import _Terminated
+    from sb3_flocking.stops import Terminated
 
     run = tmp_path / "run"
     rc, _, err = run_cli(["train", "--out", str(run), *_START_ARGS, "50", "--checkpoint-every",
@@ -1087,7 +1087,7 @@ def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
     assert rc == 0, err
 
     def terminated(*args, **kwargs):
-        raise _Terminated
+        raise Terminated
 
     monkeypatch.setattr(training, "run_training", terminated)
     rc, _, err = run_cli(["train", "--resume", str(run), "--steps", "75"], capsys)
@@ -1099,7 +1099,7 @@ def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
 
     def demo_terminated(*args, **kwargs):  # the demo's evaluation (with its GIF's frames)
         if "frames" in kwargs:
-            raise _Terminated
+            raise Terminated
         return judge(*args, **kwargs)
 
     monkeypatch.setattr(evaluation, "evaluate_model", demo_terminated)

@@ -21,6 +21,7 @@ from ..envs.actions import ACTION_HIGH, ACTION_MODES, MID_GAINS
 from ..envs.config import REWARDS, FlockConfig
 from ..envs.registry import ENV_IDS
 from ..settings import EVAL, SWEEP, TRAIN
+from ..stops import exit_status, raise_terminated
 from ..sweep_settings import (FLOCKING_W_ACTION_RANGE, PRUNERS, SEARCHED_FIELDS,
                               W_ACTION_RANGE, W_ALIGN_RANGE, W_FORCE_RANGE,
                               SweepSettings, default_trial, range_text)
@@ -215,18 +216,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the command was, as Ctrl-C is: a file being written is left as
-    it was (no temporary file beside it), a sweep's trial is queued again, and the command
-    ends with 143 (``signum``, as a run's own stop says it). ``train`` writes a checkpoint
-    first while it runs, by its own handler."""
-
-    signum = signal.SIGTERM
-
-
 def _raise_terminated(signum: int, frame: Any) -> None:
+    """SIGTERM as :class:`~sb3_flocking.stops.Terminated`, where the command was: a file being
+    written is left as it was, a sweep's trial is queued again, and the command ends with
+    143. ``train`` writes a checkpoint first while it runs, by its own handler."""
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one would cut the clean-up short
-    raise _Terminated
+    raise_terminated(signum, frame)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -237,12 +232,13 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
         return args.func(args)
-    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (_Terminated, a run's second stop)
-        signum = int(getattr(e, "signum", signal.SIGINT))
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated, a run's second stop)
+        status = exit_status(e)
         if not getattr(e, "said", False):  # training.InterruptedSaid: already said
-            what = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted"
+            what = ("terminated (SIGTERM)" if status == 128 + signal.SIGTERM
+                    else "interrupted")
             print(f"{prog}: {what}", file=sys.stderr)
-        return 128 + signum
+        return status
     except BrokenPipeError:  # the reader went away (``... | head``): stop quietly, as cat does
         try:  # and let Python's flush at exit write nowhere instead of failing again
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -26,6 +26,7 @@ from ..atomic import atomic_write_text, probe_writable
 from ..envs.episodes import time_units
 from ..envs.registry import EPISODE_STEPS
 from ..settings import EVAL, SWEEP, TRAIN
+from ..stops import exit_status
 from ..train_config import RESUMABLE, TrainConfig
 from . import options as opts
 
@@ -232,7 +233,7 @@ def _train(args: argparse.Namespace) -> int:
             print(f"sb3-flocking train: interrupted at once; the newest checkpoint is "
                   f"{ckpts[-1]}; continue with: {_program('sb3-flocking')} train --resume "
                   f"{run_dir}", file=sys.stderr)
-            return 128 + int(getattr(e, "signum", signal.SIGINT))
+            return exit_status(e)
         raise
     except RunExistsError as e:
         if not e.is_run:
@@ -462,10 +463,10 @@ def _demo(args: argparse.Namespace) -> int:
     try:
         ev = evaluate_model(load_flock_model(kept), episodes=args.eval_episodes,
                             episode_steps=DEMO_EVAL_EPISODE_STEPS, frames=frames, frame_every=1)
-    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (the command line's _Terminated)
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (the command line's Terminated)
         say(f"demo: interrupted while evaluating; the trained policy is kept ({kept}); "
             f"evaluate it with the same command: {_demo_command(args, out)}")
-        return 128 + int(getattr(e, "signum", signal.SIGINT))
+        return exit_status(e)
     table = _report(ev, format_table, versus_baseline)
     report, report_json, gif, _ = DEMO_FILES
     atomic_write_text(out / report, table + "\n")

@@ -201,8 +201,10 @@ def run_sweep(
     check_device(settings.train.device)  # refused now, not by every trial in turn
     # A folder that cannot be written is refused now, not after a trial's training.
     out_dir = prepare_run_dir(out) if out is not None else None
-    known = open_study(storage, study_name) if study_exists(storage, study_name) else None
     claims = out_dir is not None and n_trials > 0  # a read of the study writes nothing
+    # The study as it stands, read only where the folder's claim or the seed needs it.
+    known = (open_study(storage, study_name) if (claims or sampler_seed is not None)
+             and study_exists(storage, study_name) else None)
     if claims:  # another study's folder is refused before this one is made
         claim_out(out_dir, study_name, storage, known, mark=False)
     if sampler_seed is not None and known is not None:
