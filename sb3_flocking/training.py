@@ -463,7 +463,7 @@ def _run_locked(config: TrainConfig, run_dir: Path, resume: bool, option: str,
                 log(clone_note)
             model = build_model(config)
         except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated)
-            log(f"interrupted before the first step: {run_dir} holds nothing to resume; "
+            log(f"interrupted before the first step: {run_dir} holds no checkpoint yet; "
                 "run the same command again")
             if isinstance(e, Terminated):
                 raise SystemExit(exit_status(e)) from None

@@ -1011,7 +1011,7 @@ def test_a_stop_while_the_actor_is_cloned_says_so_and_ends_as_its_signal(
         proc.send_signal(signum)
         assert proc.wait(timeout=120) == 128 + signum
     lines = err_path.read_text().splitlines()
-    assert lines[-1] == (f"interrupted before the first step: {out} holds nothing to resume; "
+    assert lines[-1] == (f"interrupted before the first step: {out} holds no checkpoint yet; "
                          "run the same command again")
     assert not any(out.iterdir())
 
