@@ -559,3 +559,26 @@ def test_no_reward_is_below_the_diverged_one_on_v1_physics() -> None:
                               "reward_weights": (-10.0, 1.0)})
     assert diverged_reward(negative, DIVERGED_FORCE_V1) == floor
     assert diverged_reward(FlockConfig(reward_weights=(-10.0, 1.0))) == 10.0 * DIVERGED_FORCE
+
+
+@pytest.mark.parametrize("env_id", ["AESFlock-v0", "AESFlock-v1"])
+def test_a_diverged_swarm_reports_its_physics_limit_not_less_than_a_live_one(env_id: str) -> None:
+    """A swarm stretched 10^7-fold has diverged and reports F_g and the strain at its physics'
+    limit (v0: 100; v1: 10^6); on v1 one stretched 2 * 10^4-fold is live and reports more than
+    100, so v0's placeholder there would understate a divergence."""
+    from sb3_flocking.envs.core import DIVERGED_FORCE, DIVERGED_FORCE_V1
+
+    limit = DIVERGED_FORCE_V1 if env_id.endswith("v1") else DIVERGED_FORCE
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    base = env.unwrapped._swarm.positions.copy()
+    for stretch in (2e4, 1e7):
+        env.reset(seed=0, options={"positions": base * stretch})
+        *_, terminated, _, info = env.step(env.action_space.high)
+        if stretch == 1e7 or env_id.endswith("v0"):
+            assert info["diverged"] and terminated
+            assert info["global_force"] == info["mean_strain"] == limit
+        else:
+            assert not info["diverged"] and not terminated
+            assert DIVERGED_FORCE < info["global_force"] < limit
+    env.close()

@@ -17,7 +17,8 @@ from .episodes import as_time
 from .rendering import caption
 
 #: Values reported for a swarm whose state stopped being finite, or whose mean spring force
-#: |f_i| passed DIVERGED_FORCE (its episode then ends).
+#: |f_i| passed DIVERGED_FORCE (its episode then ends): F_g and the strain are reported as
+#: DIVERGED_FORCE and DIVERGED_STRAIN (under the v1 physics both as DIVERGED_FORCE_V1).
 DIVERGED_FORCE = 100.0
 #: The same threshold under any other physics than the paper's step (the v1 envs). A sheet
 #: whose springs cannot steer it (beta = alpha = 0) drifts apart on its random headings and
@@ -117,6 +118,9 @@ class SwarmBatch:
         # the v0 envs stay the same to the bit; any other scheme runs integrators.advance.
         self._fused = c.integrator != "euler" or c.substeps != 1 or c.spring_gain != "robot"
         self.diverged_force = DIVERGED_FORCE_V1 if self._fused else DIVERGED_FORCE
+        # Reported for a diverged swarm: the limit itself, as on v0 (where both are 100), so
+        # that a diverged v1 swarm never reports less force than a live one (which may pass 100).
+        self.diverged_strain = DIVERGED_FORCE_V1 if self._fused else DIVERGED_STRAIN
         self.track_shape = (c.criterion == "shape" if track_shape is None
                             else boolean("track_shape", track_shape))
         # Each swarm's (links, rest lengths); radius links are only known after its reset.
@@ -334,10 +338,10 @@ class SwarmBatch:
         if not ok.all() or not np.isfinite(obs).all():
             ok &= np.isfinite(obs).reshape(B, -1).all(axis=1)
             obs[~ok] = 0.0
-            f_g = np.where(ok, f_g, DIVERGED_FORCE)
+            f_g = np.where(ok, f_g, self.diverged_force)
             psi = np.where(ok, psi, 0.0)
             phi = np.where(ok, phi, 0.0)
-            strain = np.where(ok, strain, DIVERGED_STRAIN)
+            strain = np.where(ok, strain, self.diverged_strain)
             reward = np.where(ok, reward, diverged_reward(c, self.diverged_force))
             order_met &= ok
             shape_flocked &= ok
