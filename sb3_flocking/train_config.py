@@ -61,8 +61,10 @@ def check_imitation(config: FlockConfig, law: Any) -> str:
     not a file name."""
     if isinstance(law, os.PathLike):
         law = os.fspath(law)
-    if not isinstance(law, str) or not law:
+    if not isinstance(law, str):
         raise TypeError(f"imitation_law must be a law's file name, got {law!r}")
+    if not law.strip():
+        raise ValueError(f"imitation_law must be a law's file name, got {law!r}")
     check_imitation_env(config)
     return law
 

@@ -235,8 +235,11 @@ def prepare_run_dir(out: str | os.PathLike[str], option: str = "out") -> Path:
 
     :param option: what the folder was given as, for the message (``"resume"`` for a run
         resumed).
-    :raises RunSetupError: if it cannot be created or written.
+    :raises RunSetupError: if it is empty or blank (which a path reads as the current
+        folder), or cannot be created or written.
     """
+    if not os.fspath(out).strip():
+        raise RunSetupError(f"{option} must name a folder, got {os.fspath(out)!r}")
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -127,6 +127,14 @@ def square_swarm_text(name: str, text: str) -> int:
     return square_swarm(name, _read(name, text, int, SQUARE_SWARM_RULE))
 
 
+def named_text(name: str, text: str, what: str = "a path") -> str:
+    """``text`` if it names something (a path, a URL): not empty or blank, which a path
+    would read as the current folder; else ``ValueError`` naming ``name`` and ``what``."""
+    if not text.strip():
+        raise ValueError(f"{name} must name {what}, got {text!r}")
+    return text
+
+
 def choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     """``value`` if it is one of ``allowed``, else ``ValueError`` listing them."""
     if value not in allowed:

@@ -196,6 +196,39 @@ def test_errors_are_one_clear_line(args, needles, trained: Path, tmp_path: Path,
     assert not (tmp_path / "r").exists()  # nothing created by a bad command line
 
 
+@pytest.mark.parametrize("args, needle", [
+    (["train", "--out", ""], "argument --out: must name a folder, got ''"),
+    (["train", "--resume", " "], "argument --resume: must name a folder, got ' '"),
+    (["demo", "--out", ""], "argument --out: must name a folder, got ''"),
+    (["sweep", "--out", ""], "argument --out: must name a folder, got ''"),
+    (["sweep", "--storage", ""], "argument --storage: must name a URL or a file, got ''"),
+    (["evaluate", ""], "argument MODEL.zip: must name a file, got ''"),
+    (["evaluate", "{run}/model.zip", "--gif", ""], "argument --gif: must name a file, got ''"),
+    (["evaluate", "{run}/model.zip", "--strip", " "],
+     "argument --strip: must name a file, got ' '"),
+])
+def test_an_empty_path_is_refused_not_read_as_the_current_folder(
+        args, needle, trained: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    """An empty --out trained into the working folder (a path reads '' as '.'), an empty
+    --storage fell back to the default study and demo --out '' to runs/demo-...: each is a
+    usage error now, before anything is written."""
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli([a.format(run=trained) for a in args], capsys)
+    assert rc == 2
+    assert_one_line_error(rc, err, needle)
+    assert not any(tmp_path.iterdir())
+
+
+def test_the_library_refuses_an_empty_run_folder(tmp_path: Path, monkeypatch) -> None:
+    from sb3_flocking.training import RunSetupError, prepare_run_dir
+
+    monkeypatch.chdir(tmp_path)
+    for out, option in (("", "out"), ("  ", "resume")):
+        with pytest.raises(RunSetupError, match=f"^{option} must name a folder, got '{out}'$"):
+            prepare_run_dir(out, option)
+    assert not any(tmp_path.iterdir())
+
+
 def test_errors_in_a_real_process(tmp_path: Path) -> None:
     (tmp_path / "bad.zip").write_bytes(b"\x00" * 100)
     for model in ("missing.zip", "bad.zip"):

@@ -198,6 +198,8 @@ def test_bad_imitation_settings_name_the_parameter(law_file: Path, tmp_path: Pat
         TrainConfig.for_env(ENV, clone_epochs=-1)
     with pytest.raises(TypeError, match="imitation_law must be a law's file name, got 3"):
         TrainConfig.for_env(ENV, imitation_law=3)
+    with pytest.raises(ValueError, match="imitation_law must be a law's file name, got ''"):
+        TrainConfig.for_env(ENV, imitation_law="")  # not the current folder
     with pytest.raises(ValueError, match="imitation links must be"):
         Imitation(LAW.weights, ())
     with pytest.raises(ValueError, match="imitation links index 30 robots, the observation "

@@ -59,7 +59,7 @@ def _add_sweep_parser(sub: Any) -> None:
         "seeds (flocked fraction, then time to flock, then return). Run the same "
         "command on several machines with one --storage URL and --study-name to share a study.",
     )
-    w.add_argument("--storage", default=None,
+    w.add_argument("--storage", type=opts.URL, default=None,
                    help="Optuna RDB URL or SQLite file, e.g. postgresql://user:password@host/db "
                    f"for workers on several machines (default: ${SWEEP.storage_env}, else "
                    f"{SWEEP.storage})")
@@ -96,7 +96,8 @@ def _add_sweep_parser(sub: Any) -> None:
     w.add_argument("--heartbeat", type=opts.POS, default=SWEEP.heartbeat,
                    help="seconds between a trial's heartbeats; a trial silent for twice that "
                    f"is failed and run again (default {SWEEP.heartbeat})")
-    w.add_argument("--out", help="save each finished trial's model in OUT/trial-NNNN/")
+    w.add_argument("--out", type=opts.FOLDER,
+                   help="save each finished trial's model in OUT/trial-NNNN/")
     w.set_defaults(func=commands._sweep)
 
 
@@ -150,8 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
         "recipe's) DIR/best_model.zip and DIR/selection.csv. Ctrl-C or SIGTERM writes a "
         "checkpoint first.",
     )
-    t.add_argument("--out", metavar="DIR", help="run folder (required for a new run)")
-    t.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --steps in total")
+    t.add_argument("--out", metavar="DIR", type=opts.FOLDER,
+                   help="run folder (required for a new run)")
+    t.add_argument("--resume", metavar="DIR", type=opts.FOLDER,
+                   help="continue the run in DIR to --steps in total")
     t.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,
                    help=ENV_HELP.format(recipe=_RECIPE_HELP))
     opts.add_train_options(t, TrainConfig())
@@ -163,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evaluate MODEL.zip (its env is read from the file) with deterministic "
         "actions on seeds never used in training, beside the middle-of-the-box gains.",
     )
-    e.add_argument("model", metavar="MODEL.zip", help="a model file (sb3-flocking train's, "
+    e.add_argument("model", metavar="MODEL.zip", type=opts.FILE, help="a model file (sb3-flocking train's, "
                    "rl-zoo3's, or any SB3 DDPG, TD3 or SAC model of a flocking env)")
     e.add_argument("--episodes", type=opts.POS, default=EVAL.episodes,
                    help=f"episodes, one per seed (default {EVAL.episodes})")
@@ -175,11 +178,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"check that the model is for this N, {SQUARE_SWARM_RULE}")
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    e.add_argument("--gif", metavar="OUT.gif", help="render the policy's first episode")
+    e.add_argument("--gif", metavar="OUT.gif", type=opts.FILE, help="render the policy's first episode")
     e.add_argument("--frame-every", type=opts.POS, default=None,
                    help=f"GIF: one frame every this many steps (default {EVAL.frame_every}; "
                    "needs --gif)")
-    e.add_argument("--strip", metavar="OUT.png",
+    e.add_argument("--strip", metavar="OUT.png", type=opts.FILE,
                    help="a frame strip of the policy's first episode: the swarm at a few "
                    f"times, in rows of {EVAL.strip_columns}")
     e.add_argument("--strip-times", metavar="T", type=opts.finite_float, nargs="+",
@@ -200,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps "
         "beside the middle of the box, plot and render.",
     )
-    d.add_argument("--out", metavar="DIR", help="folder (default runs/demo-<date>-<time>)")
+    d.add_argument("--out", metavar="DIR", type=opts.FOLDER, help="folder (default runs/demo-<date>-<time>)")
     d.add_argument("--steps", type=opts.POS, default=commands.DEMO_STEPS,
                    help=f"training env steps (default {commands.DEMO_STEPS})")
     d.add_argument("--episode-steps", type=opts.POS, default=commands.DEMO_EPISODE_STEPS,

@@ -27,7 +27,7 @@ from ..local_feedback import PACKAGE_LAWS
 from ..recipes import BY_REWARD, RECIPES
 from ..settings import TRAIN
 from ..train_config import ENV_CHOICES, ENV_FIELDS, ENV_HELP, TrainConfig
-from ..validation import finite_text, integer_text, square_swarm_text
+from ..validation import finite_text, integer_text, named_text, square_swarm_text
 
 #: Fields whose option has another name (field -> option without ``--``): the one alias
 #: table. ``reward_weights[i]`` is element i of the env's ``(w_F, w_psi)``.
@@ -75,6 +75,11 @@ finite_float = argparse_type(finite_text, "finite number")
 #: ``--robots``.
 robots = argparse_type(square_swarm_text, "swarm size")
 POS, NONNEG = int_at_least(1), int_at_least(0)
+#: argparse ``type``\ s of a folder, a file and a URL: an empty or blank one is refused (a path
+#: would read it as the current folder, and train there).
+FOLDER = argparse_type(functools.partial(named_text, what="a folder"), "folder")
+FILE = argparse_type(functools.partial(named_text, what="a file"), "file")
+URL = argparse_type(functools.partial(named_text, what="a URL or a file"), "URL")
 
 
 class Deprecated(argparse.Action):
