@@ -377,3 +377,22 @@ def test_dir_lists_the_lazy_exports_without_importing_them():
     code = ("import sys, sb3_flocking; assert set(sb3_flocking.__all__) <= set(dir(sb3_flocking));"
             " assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("d, message", [
+    ({"reward_weights": {20.0, 1.0}}, r"reward_weights must be a pair \(w_F, w_psi\), got \{"),
+    ({"reward_weights": {"w_F": -10.0, "w_psi": 1.0}}, "reward_weights must be a pair"),
+    ({"grid_shape": 5}, r"grid_shape must be a pair of ints \(rows, cols\), got 5$"),
+    ({"grid_shape": {5}}, "grid_shape must be a pair of ints"),
+    ({"n_robots": 6, "grid_shape": {2: 0, 3: 0}}, "grid_shape must be a pair of ints"),
+])
+def test_from_dict_checks_as_the_constructor_does(d: dict, message: str) -> None:
+    """from_dict made tuples before the checks ran: a set of weights came out in its own
+    order ({20, 1} as (1, 20)), a dict gave its keys, an int a raw TypeError."""
+    from sb3_flocking.envs import FlockConfig
+
+    for build in (FlockConfig.from_dict, lambda kwargs: FlockConfig(**kwargs)):
+        with pytest.raises(ValueError, match=message):
+            build(d)
+    as_json = {"reward_weights": [-10, 1], "grid_shape": [5, 5]}
+    assert FlockConfig.from_dict(as_json) == FlockConfig(reward_weights=(-10.0, 1.0))

@@ -127,7 +127,7 @@ class FlockConfig:
             set_("grid_shape", square)
         else:
             pair = self.grid_shape
-            if isinstance(pair, (str, bytes)) or not (
+            if isinstance(pair, (str, bytes, Set, Mapping)) or not (
                     hasattr(pair, "__len__") and len(pair) == 2
                     and all(isinstance(v, numbers.Integral) and not isinstance(v, bool)
                             for v in pair)):
@@ -271,12 +271,7 @@ class FlockConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FlockConfig:
         only_fields(cls, d, "env arguments")
-        d = dict(d)
-        if d.get("grid_shape") is not None:
-            d["grid_shape"] = tuple(d["grid_shape"])
-        if "reward_weights" in d:
-            d["reward_weights"] = tuple(d["reward_weights"])
-        return cls(**d)
+        return cls(**d)  # the checks read JSON's lists as pairs, and refuse what is not one
 
 
 # Names that lived here before envs/actions.py.
