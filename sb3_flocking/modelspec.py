@@ -30,11 +30,12 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 
 from ._deprecation import renamed, retire
 from .envs import FlockConfig
-from .envs.actions import mode_of_size
+from .envs.actions import ACTION_MODES, mode_of_size
 from .envs.flock_env import action_space, observation_space
 from .envs.registry import ENV_IDS, ENV_KWARGS, registered_id
 from .recipes import PAPER_RECIPE
 from .settings import TRAIN
+from .validation import choice, integer
 from .vec_wrappers import VecActionMeanReward
 from .wrappers import ActionMeanReward
 
@@ -438,7 +439,13 @@ def check_model_matches(
     :param n_robots: the swarm size asked for (None: any); formerly ``robots``.
     :param action_mode: the action mode asked for (None: any); formerly ``mode``.
     :param model_name: how the message names the model.
+    :raises WrongTypeError: for an ``n_robots`` that is not an int; ``ValueError`` for one
+        below 1 or an unknown ``action_mode``, before either is compared.
     """
+    if n_robots is not None:
+        n_robots = integer("n_robots", n_robots, low=1)
+    if action_mode is not None:
+        choice("action_mode", action_mode, ACTION_MODES)
     if n_robots is not None and n_robots != spec.config.n_robots:
         raise ValueError(
             f"{model_name} was trained with N={spec.config.n_robots} robots, "

@@ -1,5 +1,6 @@
 """The model-file contract read from envs and models (sb3_flocking/modelspec.py)."""
 
+import re
 from types import SimpleNamespace
 
 import gymnasium as gym
@@ -8,6 +9,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import sb3_flocking  # noqa: F401 (registers the env IDs)
+from sb3_flocking.envs import FlockConfig
 from sb3_flocking.envs.vec_env import AESFlockVecEnv
 from sb3_flocking.modelspec import FlockModelSpec, spec_from_env
 from sb3_flocking.vec_wrappers import VecActionMeanReward
@@ -203,3 +205,21 @@ def test_the_env_of_a_config_of_no_id_is_made_by_the_id_of_its_task() -> None:
         env = make_env(FlockModelSpec(cfg, action_weight=0.0, max_episode_steps=100))
     assert env.spec.id == "AESFlockIndividual-v1" and env.unwrapped.config == cfg
 
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"n_robots": "25"}, TypeError, "n_robots must be an int, got '25'"),
+    ({"n_robots": 25.0}, TypeError, "n_robots must be an int, got 25.0"),
+    ({"n_robots": True}, TypeError, "n_robots must be an int, got True"),
+    ({"n_robots": 0}, ValueError, "n_robots must be an int >= 1, got 0"),
+    ({"action_mode": ""}, ValueError, "action_mode must be one of 'collective', 'individual', "
+                                      "got ''"),
+])
+def test_check_model_matches_checks_what_is_asked_before_comparing(kwargs, error, message) -> None:
+    """'25' said "trained with N=25 robots, but n_robots 25 was asked for", 25.0 passed, and
+    an empty mode printed as nothing."""
+    from sb3_flocking.modelspec import check_model_matches
+
+    with pytest.raises(error, match=f"^{re.escape(message)}$"):
+        check_model_matches(FlockModelSpec(FlockConfig()), **kwargs)
+    check_model_matches(FlockModelSpec(FlockConfig()), n_robots=25, action_mode="collective")

@@ -122,8 +122,9 @@ def run_paired(
     """Episode i runs ``gains[i]`` on ``seeds[i]``; results have shape (G,).
 
     ``gains`` of shape (G, 3) holds each triple for the whole episode; (G, P, 3) is an
-    open-loop schedule of P phases of equal length: phase p covers steps
-    ``[p * episode_steps // P, (p + 1) * episode_steps // P)``; ``episode_steps`` None is
+    open-loop schedule of P phases of (nearly) equal length: step t plays phase
+    ``t * P // episode_steps``, so phase p covers the steps t with
+    ``p * episode_steps <= t * P < (p + 1) * episode_steps``; ``episode_steps`` None is
     the task's own length, as in :func:`run_constant_gains`.
     """
     config, seeds = _checked(config, seeds)
