@@ -47,12 +47,12 @@ from .local_feedback import LocalFeedbackLaw, package_law
 from .policies import FlockMlpPolicy, FlockPolicy
 from .recipes import with_recipe
 from .settings import TRAIN
-from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation,
+from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation, checked_seed,
                            check_imitation_env)
 from .validation import choice as _choice
 from .validation import finite as _finite
 from .validation import WrongTypeError, boolean, integer
-from .wrappers import ActionMeanReward
+from .wrappers import ActionMeanReward, checked_action_weight
 
 
 # ---------------------------------------------------------------------------- env and noise
@@ -101,6 +101,7 @@ def make_flock_env(
     :return: the wrapped env and the :class:`FlockModelSpec` that describes it.
     """
     n_envs = integer("n_envs", n_envs, 1)
+    action_weight = checked_action_weight("action_weight", action_weight)  # by its own name
     _check_env_kwargs(env_kwargs)
     max_episode_steps = _episode_steps(episode_steps, max_episode_steps)
     if isinstance(env, (str, FlockConfig)):
@@ -346,7 +347,7 @@ def paper_ddpg(
     if threads is not None:
         th.set_num_threads(integer("threads", threads, 1))
     if seed is not None:
-        seed = integer("seed", seed, 0)
+        seed = integer("seed", seed, 0)  # against the sub-envs' seeds once they are known
     for name, flag in (("imitation", imitation), ("fold_repair", fold_repair)):
         boolean(name, flag, none=True)
     own = with_recipe(_env_config(env, env_kwargs), dict(
@@ -376,6 +377,8 @@ def paper_ddpg(
         episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
     )
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1
+    if seed is not None:
+        seed = checked_seed(seed, num_envs)
     kwargs: dict[str, Any] = dict(
         learning_rate=learning_rate,
         batch_size=TRAIN.batch_size,

@@ -98,6 +98,16 @@ MAX_THREADS = 1024
 MAX_SEED = 2**32 - 1
 
 
+def checked_seed(seed: Any, n_envs: int) -> int:
+    """``seed`` as a run's seed: an int from 0 such that every sub-env's, ``seed + i`` for i
+    below ``n_envs``, is at most :data:`MAX_SEED`; else an error naming ``seed``."""
+    seed = integer("seed", seed, 0)
+    if seed + n_envs - 1 > MAX_SEED:  # sub-env i is seeded with seed + i
+        raise ValueError(f"seed must be an int from 0 to {MAX_SEED} - (n_envs - 1) = "
+                         f"{MAX_SEED - n_envs + 1} with n_envs={n_envs}, got {seed}")
+    return seed
+
+
 def setting(default: Any, help: str, *, low: int | None = None,
             choices: tuple[str, ...] | None = None) -> Any:
     """A settings field with the metadata the command line reads (:mod:`sb3_flocking.cli.options`):
@@ -288,10 +298,7 @@ class TrainConfig:
             set_(name, integer(name, getattr(self, name), self.field(name).metadata["low"]))
         if self.threads > MAX_THREADS:  # torch's thread pool crashes the process far above
             raise ValueError(f"threads must be an int from 1 to {MAX_THREADS}, got {self.threads}")
-        if self.seed + self.n_envs - 1 > MAX_SEED:  # sub-env i is seeded with seed + i
-            raise ValueError(f"seed must be an int from 0 to {MAX_SEED} - (n_envs - 1) = "
-                             f"{MAX_SEED - self.n_envs + 1} with n_envs={self.n_envs}, got "
-                             f"{self.seed}")
+        set_("seed", checked_seed(self.seed, self.n_envs))
         set_("action_weight", _finite("action_weight", self.action_weight,
                                       at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))

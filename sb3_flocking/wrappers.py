@@ -15,14 +15,19 @@ from .recipes import PAPER_RECIPE
 from .validation import finite
 
 
+def checked_action_weight(name: str, value: Any) -> float:
+    """``value`` as eq. 6's w_a, or an error naming ``name``: finite, and at most
+    reward_weights' bound in size, which keeps every reward finite in float32."""
+    return finite(name, value, at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT)
+
+
 def action_term_setup(
     owner: str, space: gym.Space, weight: Any
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Check the action space and ``weight`` of an action-term wrapper; (weight, low, high)."""
     if not isinstance(space, gym.spaces.Box) or not space.is_bounded():
         raise ValueError(f"{owner} needs a bounded Box action space, got {space}")
-    # at most reward_weights' bound, which keeps every reward finite in float32
-    w = finite("weight", weight, at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT)
+    w = checked_action_weight("weight", weight)
     return w, space.low.astype(np.float64), space.high.astype(np.float64)
 
 

@@ -62,6 +62,16 @@ CASES: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("ActionMeanReward huge", lambda: sb3_flocking.ActionMeanReward(gym.make("AESFlock-v1"),
                                                                      -1e300), ValueError,
      r"weight must be >= -1e\+06, got -1e\+300"),
+    # The one-liner names its own argument, and checks the sub-envs' seeds as TrainConfig does.
+    ("paper_ddpg action_weight huge",
+     lambda: sb3_flocking.paper_ddpg("AESFlock-v0", action_weight=1e9), ValueError,
+     r"^action_weight must be <= 1e\+06, got 1000000000.0$"),
+    ("paper_ddpg seed huge", lambda: sb3_flocking.paper_ddpg("AESFlock-v0", seed=2**32),
+     ValueError, r"^seed must be an int from 0 to 4294967295 - \(n_envs - 1\) = 4294967295 with "
+     r"n_envs=1, got 4294967296$"),
+    ("paper_ddpg seed of the last sub-env",
+     lambda: sb3_flocking.paper_ddpg("AESFlock-v0", seed=2**32 - 1, n_envs=2), ValueError,
+     r"= 4294967294 with n_envs=2, got 4294967295$"),
     # Reset options are checked as actions are: numpy would drop an imaginary part.
     ("headings complex", lambda: _reset(options={"headings": np.full(25, 1j)}), ValueError,
      r"options\['headings'\] must be real numbers of shape \(25,\), got dtype complex128"),
