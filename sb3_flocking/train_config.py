@@ -23,7 +23,8 @@ from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
 from .recipes import BY_REWARD, NOISE_SETTINGS, SWARM_NOISES, has_robot_head, with_recipe
 from .settings import TRAIN
-from .validation import SQUARE_SWARM_RULE, boolean, integer, is_square_swarm, only_fields
+from .validation import (SQUARE_SWARM_RULE, boolean, integer, is_square_swarm, only_fields,
+                         square_swarm)
 from .validation import choice as _choice
 from .validation import finite as _finite
 
@@ -362,6 +363,8 @@ class TrainConfig:
         if "learning_rate" in changes and self.actor_learning_rate == self.learning_rate:
             changes.setdefault("actor_learning_rate", None)  # None: the learning rate
         env = {k: changes.pop(k) for k in ENV_FIELDS if k in changes}
+        if "n_robots" in env:  # a run's rule, before the env's (which offers grid_shape)
+            square_swarm("n_robots", env["n_robots"])
         if env.get("reward", self.env.reward) != self.env.reward:
             for name in BY_REWARD:
                 changes.setdefault(name, None)  # None: the reward's recipe

@@ -54,7 +54,8 @@ def test_replace_changes_env_fields_and_run_fields_by_their_names() -> None:
 
 
 @pytest.mark.parametrize(("changes", "message"), [
-    (dict(n_robots=24), "n_robots=24 is not a perfect square"),
+    # the run's rule, not FlockConfig's, which offers a grid_shape that a run does not take
+    (dict(n_robots=24), r"^n_robots must be a perfect square >= 4 \(e\.g\. 25, 100\), got 24$"),
     (dict(total_steps=0), "total_steps must be an int >= 1, got 0"),
     (dict(seed=-1), "seed must be an int >= 0, got -1"),
     (dict(total_steps=2.5), "total_steps must be an int, got 2.5"),
@@ -137,3 +138,4 @@ def test_a_grid_shape_is_a_pair_of_ints_and_a_training_grid_is_square() -> None:
     with pytest.raises(ValueError, match=r"grid_shape must be square \(rows == cols\) for a "
                                          r"training run .*got \(4, 25\)"):
         TrainConfig(env=FlockConfig(n_robots=100, grid_shape=(4, 25)))
+
