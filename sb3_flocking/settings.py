@@ -28,7 +28,8 @@ class TrainDefaults:
     :class:`~sb3_flocking.FlockConfig`, which a run holds.
 
     :param total_steps: training length in env steps (paper: 100 episodes of 1000 steps).
-    :param episode_steps: episode length (paper and the registered envs).
+    :param episode_steps: episode length in env steps (the paper's, and the -v0 ids'; the -v1
+        ids' episodes are 100 decisions of 10 time units, the same 1000 time units).
     :param seed: seed of everything.
     :param reward_weights: ``(w_F, w_psi)`` of eq. 6 (paper: w_F in [10, 20], w_psi 1), the
         default of :class:`~sb3_flocking.FlockConfig`.

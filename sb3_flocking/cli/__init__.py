@@ -130,9 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
                    f"{TRAIN.episode_steps} without --env)")
     s.add_argument("--steps", type=opts.POS, dest="episode_steps", action=opts.Deprecated,
                    help=argparse.SUPPRESS)  # the former name of --episode-steps
-    s.add_argument("--seed", type=opts.NONNEG, default=0, help="env seed (default 0)")
-    s.add_argument("--every", type=opts.POS, default=100,
-                   help="print every this many steps (default 100)")
+    s.add_argument("--seed", type=opts.NONNEG, default=commands.SIMULATE_SEED,
+                   help=f"env seed (default {commands.SIMULATE_SEED})")
+    s.add_argument("--every", type=opts.POS, default=commands.SIMULATE_EVERY,
+                   help=f"print every this many steps (default {commands.SIMULATE_EVERY})")
     s.add_argument("--gains", type=opts.finite_float, nargs=3, metavar=("K", "BETA", "ALPHA"),
                    help="the gains, inside the action box "
                    f"{' x '.join(range_text((0.0, h)) for h in ACTION_HIGH)} "

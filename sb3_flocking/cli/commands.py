@@ -30,6 +30,9 @@ from ..stops import exit_status
 from ..train_config import RESUMABLE, TrainConfig
 from . import options as opts
 
+#: Defaults of ``sb3-flocking simulate``: the env's seed, and how often it prints the metrics.
+SIMULATE_SEED = 0
+SIMULATE_EVERY = 100
 #: The demo's task: the v1 task (real flocks), N = 25, collective gains, its flocking reward.
 DEMO_ENV = "AESFlock-v1"
 #: Defaults of ``sb3-flocking demo``: under 2 minutes of training on one core (the recipe's

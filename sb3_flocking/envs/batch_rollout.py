@@ -96,8 +96,8 @@ def run_constant_gains(
 ) -> RolloutResult:
     """Run every gain triple in ``gains`` (G, 3) on every seed for ``episode_steps`` steps.
 
-    The gains are shared by the robots of a swarm, as in the collective mode (for an
-    individual-mode config they are tiled over the robots). A diverged swarm stops there.
+    The gains are shared by the robots of a swarm: an individual-mode config runs in the
+    collective mode. A diverged swarm stops there.
 
     :param config: the task; its ``action_mode`` is ignored.
     :param gains: (G, 3) constant ``(k, beta, alpha)``; clipped to the action box.

@@ -25,11 +25,11 @@ from .._deprecation import retire
 from .actions import ACTION_MODES, MODES, ActionMode
 
 #: ``reward="paper"``: eq. 6, -w_F F_g + w_psi psi; ``"flocking"``: the flocked criterion as a
-#: dense score (model.flocking_reward), chosen by the study in docs/environment.md.
+#: dense score (physics.flocking_reward), chosen by the study in docs/environment.md.
 REWARDS = ("paper", "flocking")
 #: ``observation="paper"``: the z-scored x, y, theta grid; ``"relative"``: the same grid with
-#: the scale kept (model.relative_observation), so that alignment and strain are visible;
-#: ``"order"``: the swarm's order alone, (phi, capped strain, psi) (model.order_observation).
+#: the scale kept (physics.relative_observation), so that alignment and strain are visible;
+#: ``"order"``: the swarm's order alone, (phi, capped strain, psi) (physics.order_observation).
 OBSERVATIONS = ("paper", "relative", "order")
 #: The observation of each reward when none is given: the paper's with its reward, and with
 #: ``"flocking"`` the one that shows what it scores (docs/environment.md).
