@@ -235,8 +235,18 @@ def _cma_search(
     return res
 
 
-def _score(config, gains, res, seed, action_weight, episode_steps):
-    """One episode per candidate, each on a fresh search seed; charges the steps to ``res``."""
+def _score(config: FlockConfig, gains: np.ndarray, res: SearchResult, seed: int,
+           action_weight: float, episode_steps: int | None) -> tuple[np.ndarray, RolloutResult]:
+    """One episode per candidate, each on a fresh search seed; charges the steps to ``res``.
+
+    :param config: the task.
+    :param gains: the candidates, (C, 3) constant gains or (C, P, 3) schedules.
+    :param res: the search's result, whose ``episodes`` and ``env_steps`` grow.
+    :param seed: the search's seed, which picks its block of search seeds.
+    :param action_weight: w_a of eq. 6's action term, added to the returns.
+    :param episode_steps: episode length in env steps (None: the task's own).
+    :return: each candidate's return and the rollout.
+    """
     seeds = [SEARCH_SEED_BASE + SEARCH_SEED_STRIDE * seed + res.episodes + i
              for i in range(len(gains))]
     r = run_paired(config, gains, seeds, episode_steps)

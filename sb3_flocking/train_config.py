@@ -336,6 +336,8 @@ class TrainConfig:
         ``changes`` as in :meth:`replace`: ``TrainConfig.for_env("AESFlock-v1")`` trains on the
         v1 task, with its reward's recipe.
 
+        :param env_id: one of :data:`~sb3_flocking.ENV_IDS`.
+        :param changes: fields of the run, or of :data:`ENV_FIELDS`, to change.
         :raises ValueError: for an id that is not registered (the message lists them).
         """
         config = cls(env=FlockConfig(**env_kwargs(env_id)))  # and the id's episode length
@@ -402,7 +404,11 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        """The config of :meth:`to_dict`, or of an earlier version's flat ``config.json``."""
+        """The config of :meth:`to_dict`, or of an earlier version's flat ``config.json``.
+
+        :param d: the dict (``config.json``'s ``"train"``).
+        :raises ValueError: naming an unknown key or a bad value.
+        """
         d = dict(d)
         env = d.pop("env", None)
         legacy = {k: d.pop(k) for k in list(d) if k in _LEGACY}

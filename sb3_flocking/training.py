@@ -295,6 +295,8 @@ def check_resumable(run_dir: Path, config: TrainConfig) -> None:
     holds, but for :data:`~sb3_flocking.train_config.RESUMABLE`'s (a folder without one has
     no run to compare with).
 
+    :param run_dir: the run's folder.
+    :param config: the settings given for the resumed run.
     :raises RunSetupError: naming each field that differs, its value and the run's.
     """
     if not (run_dir / CONFIG_FILE).is_file():

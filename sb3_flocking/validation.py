@@ -20,7 +20,15 @@ def finite(
     at_most: float | None = None, at_least: float | None = None,
 ) -> float:
     """``value`` as a finite float; :class:`WrongTypeError` if it is no number (text is
-    none, though ``float`` reads it, and a bool is a flag), ``ValueError`` otherwise."""
+    none, though ``float`` reads it, and a bool is a flag), ``ValueError`` otherwise.
+
+    :param name: the parameter's name, for the message.
+    :param value: the value given.
+    :param positive: refuse 0 and below.
+    :param non_negative: refuse below 0.
+    :param at_most: refuse above this.
+    :param at_least: refuse below this.
+    """
     try:
         if isinstance(value, (str, bytes, bytearray, bool)):
             raise TypeError

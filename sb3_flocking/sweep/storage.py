@@ -224,7 +224,16 @@ def open_study(
     heartbeat: int = DEFAULT_HEARTBEAT,
 ) -> optuna.Study:
     """Create the study or join it. With ``settings``, a study started with other settings is
-    refused; the first worker stores its own."""
+    refused; the first worker stores its own.
+
+    :param storage: an Optuna RDB URL, or a SQLite file's path.
+    :param study_name: the study to create or join.
+    :param settings: this worker's settings, compared with the study's (None: not checked).
+    :param pruner: a name of :data:`~sb3_flocking.sweep_settings.PRUNERS`, or an Optuna pruner.
+    :param sampler_seed: the TPE sampler's seed (None: unseeded).
+    :param heartbeat: seconds between a trial's heartbeats; a trial silent for twice that is
+        failed and run again.
+    """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
