@@ -17,7 +17,8 @@ $(STAMP): setup.cfg pyproject.toml Makefile sb3_flocking/version.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet '$(TORCH)' 2>/dev/null \
-	  || $(BIN)/pip install --quiet '$(TORCH)' --index-url $(TORCH_CPU_INDEX)
+	  || { echo "make: $(TORCH) is not among this machine's wheels: from $(TORCH_CPU_INDEX)" >&2; \
+	       $(BIN)/pip install --quiet '$(TORCH)' --index-url $(TORCH_CPU_INDEX); }
 	$(BIN)/pip install --quiet -e '.[dev,results,docs,sweep,zoo]'
 	touch $(STAMP)
 

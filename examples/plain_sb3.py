@@ -56,8 +56,12 @@ def main() -> None:
     spec_from_env(env).attach(ddpg)  # the saved file then carries the env configuration
     cb = FlockMetricsCallback()
     ddpg.learn(args.steps, callback=cb)
-    print("DDPG episodes:", [(r["episode"], round(r["return"], 2), round(r["q_value"], 4))
-                             for r in cb.episodes])
+    if cb.episodes:
+        print("DDPG episodes:", [(r["episode"], round(r["return"], 2), round(r["q_value"], 4))
+                                 for r in cb.episodes])
+    else:  # --quick: fewer steps than one episode
+        print(f"DDPG episodes: none finished in {args.steps} steps (an episode is "
+              f"{env.spec.max_episode_steps} steps)")
 
     # TD3 takes the same policy (two critics, delayed actor updates, target smoothing).
     td3 = TD3(FlockPolicy, make_env(), learning_rate=1e-4, batch_size=32,

@@ -139,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     table = "\n".join(lines) + "\n"
     (data / "v1_local_law.md").write_text(table)
     print(table)
-    print(f"{result['cpu_s']:.0f} CPU-s", file=sys.stderr)
+    print(f"{result['cpu_s']:.0f} CPU-s; wrote {out / 'local_law.json'} and "
+          f"{data / 'v1_local_law.md'}", file=sys.stderr)
     return 0
 
 
