@@ -63,8 +63,10 @@ def _wrap(a):
     nearly always does (the modulo is the fallback)."""
     if -math.pi <= a < math.pi:
         return a
-    y = a + math.pi
-    return y % (2.0 * math.pi) - math.pi
+    y = (a + math.pi) % (2.0 * math.pi)
+    if y >= 2.0 * math.pi:  # rounded up from a hair below a multiple of 2 pi: -pi, never pi
+        y = 0.0
+    return y - math.pi
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FAST)

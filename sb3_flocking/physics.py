@@ -57,15 +57,21 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
     Headings change little per step, so nearly every a + pi is already in [0, 2 pi), where
     the remainder is a + pi itself: for large arrays only the others take the (slow) float
-    remainder. The result is the same to the bit as ``(a + pi) % (2 pi) - pi``.
+    remainder. The result is the same to the bit as ``(a + pi) % (2 pi) - pi``, but where
+    that remainder rounds up to 2 pi (a + pi a hair below 0, or below a multiple of 2 pi):
+    there it is 0, so that the result is -pi and never pi.
     """
     y = np.add(a, math.pi, dtype=np.float64)
     if y.size < 128:  # too few for the mask to pay for its own calls
-        return y % TWO_PI - math.pi
+        y = y % TWO_PI
+        y[y >= TWO_PI] = 0.0
+        return y - math.pi
     inside = (y >= 0.0) & (y < TWO_PI)
     if not inside.all():
         outside = ~inside
-        y[outside] = y[outside] % TWO_PI
+        r = y[outside] % TWO_PI
+        r[r >= TWO_PI] = 0.0
+        y[outside] = r
     return y - math.pi
 
 

@@ -170,7 +170,9 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
         (["demo", "--steps", "0"], ["--steps"]),
     ],
 )
-def test_errors_are_one_clear_line(args, needles, trained: Path, tmp_path: Path, capsys) -> None:
+def test_errors_are_one_clear_line(args, needles, trained: Path, tmp_path: Path, capsys,
+                                   monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # a default folder (demo's runs/demo-...) lands here, if any
     (tmp_path / "garbage.zip").write_bytes(b"not a zip at all")
     with zipfile.ZipFile(tmp_path / "nodata.zip", "w") as z:
         z.writestr("other", "x")
@@ -429,7 +431,8 @@ def test_library_messages_are_translated_into_options() -> None:
 
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(n_robots=1)
-    assert _option_names(str(e.value)) == "--robots must be an int from 2 to 1,000,000, got 1"
+    assert _option_names(str(e.value)) == (
+        "--robots must be a perfect square >= 4 (e.g. 25, 100), got 1")
     with pytest.raises(ValueError) as e:
         TrainConfig().replace(total_steps=0)
     assert _option_names(str(e.value)) == "--steps must be an int >= 1, got 0"
@@ -1089,9 +1092,10 @@ def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
 
 @pytest.mark.parametrize("command", [["evaluate", "m.zip"], ["train", "--out", "r"]])
 def test_sigterm_ends_a_command_with_143_and_leaves_the_handler_as_it_was(
-        command: list[str], monkeypatch, capsys) -> None:
+        command: list[str], tmp_path: Path, monkeypatch, capsys) -> None:
     """SIGTERM where no run's own handler is set (before train's, or in evaluate) ends the
     command as SIGTERM does, 143 and one line, not as Ctrl-C (130, "interrupted")."""
+    monkeypatch.chdir(tmp_path)  # its relative paths are never the repository's
     from sb3_flocking.cli import commands
 
     def terminated(args):

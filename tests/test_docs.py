@@ -714,21 +714,32 @@ def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
     # command that checks them (v1_agents.py: sb3-flocking train's options, and a --tag).
     assert "parse_args" in calls or (
         script in PASS_THROUGH_SCRIPTS and "parse_known_args" in calls), script
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    run = lambda *args: subprocess.run(  # noqa: E731
+        [sys.executable, script, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+        timeout=120)
+    helped = run("--help")
+    assert helped.returncode == 0 and helped.stdout.startswith("usage:"), helped.stderr
+    refused = run("--no-such-option")  # or a required option missing, which argparse says first
+    assert refused.returncode == 2 and "error:" in refused.stderr, refused.stderr
 
 
 @pytest.mark.parametrize("script", ["parameter_study.py", "reproduce.py"])
 def test_a_quick_run_without_out_leaves_the_committed_files_alone(
         script: str, tmp_path: Path) -> None:
     """Their default --out is the repository (docs/, results/): --quick works in a temporary
-    folder instead, and removes it."""
-    committed = {p: p.read_bytes() for p in (
-        ROOT / "docs" / "data" / "parameter_study.md",
-        ROOT / "docs" / "figures" / "parameter_study.png", ROOT / "results" / "table.md",
-        ROOT / "docs" / "figures" / "figure3.png")}
+    folder instead, and removes it. Every file under docs/ and results/ is left as it was
+    (no write at all: its size and modification time are the same)."""
+    def stamps() -> dict[Path, tuple[int, int]]:
+        return {p: (p.stat().st_size, p.stat().st_mtime_ns) for d in ("docs", "results")
+                for p in (ROOT / d).rglob("*") if p.is_file() and "_build" not in p.parts}
+
+    committed = stamps()
     env = {**os.environ, "TMPDIR": str(tmp_path)}
     p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--quick"],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr
     assert "was a temporary folder, now removed" in p.stdout
-    assert all(path.read_bytes() == data for path, data in committed.items())
+    now = stamps()
+    assert [p for p in committed.keys() | now.keys() if committed.get(p) != now.get(p)] == []
     assert not [q.name for q in tmp_path.iterdir() if "quick" in q.name]  # removed

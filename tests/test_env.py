@@ -49,6 +49,24 @@ def test_sb3_check_env(n, mode):
     assert unexpected == []
 
 
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_check_env_on_every_registered_id(env_id: str) -> None:
+    """SB3's checker on each id as gym.make builds it: the v1 ids' own physics, lattice,
+    observation and reward, not only the class's v0 defaults."""
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # a -v0 id is "out of date"
+        env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, warn=True)
+    allowed = SB3_IMAGE_WARNINGS + (SB3_ACTION_BOX_WARNING,)
+    unexpected = [str(w.message) for w in caught if not any(s in str(w.message) for s in allowed)]
+    assert unexpected == []
+    env.close()
+
+
 @pytest.mark.parametrize("n,mode,size", [(25, "collective", 3), (100, "individual", 300)])
 def test_exact_spaces(n, mode, size):
     env = AESFlockEnv(n_robots=n, action_mode=mode)
@@ -197,7 +215,8 @@ def test_bad_reset_options():
         env.reset(options={"positions": np.zeros((3, 2))})
     with pytest.raises(ValueError, match=r"options\['headings'\] must be finite"):
         env.reset(options={"headings": np.full(25, np.nan)})
-    with pytest.raises(ValueError, match="unknown"):
+    with pytest.raises(ValueError, match=r"reset options may contain 'positions' and "
+                       r"'headings', got unknown \['velocity'\]"):
         env.reset(options={"velocity": 1})
 
 

@@ -102,6 +102,7 @@ def tmpfs(size: str, *options: str):
     opts = ",".join((f"size={size}",) + options)
     if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
                                            capture_output=True).returncode != 0:
+        where.rmdir()  # not left behind in /tmp by every skipped test
         pytest.skip("mounting a tmpfs needs root")
     try:
         yield where

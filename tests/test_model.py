@@ -169,21 +169,33 @@ def test_batch_equals_single_swarms():
 @pytest.mark.parametrize("size", [1, 50, 5000])
 def test_wrap_angle_is_the_remainder_to_the_bit(size):
     # the fast path (large arrays) must give exactly (a + pi) % 2 pi - pi, signed zeros,
-    # out-of-range values, inf and NaN included, so that trajectories never change
+    # out-of-range values, inf and NaN included, so that trajectories never change; but where
+    # that remainder rounds up to 2 pi (a hair below -pi, or below -pi + 2 pi j), which gave
+    # pi outside [-pi, pi): there it is -pi
     rng = np.random.default_rng(size)
+    hair = np.nextafter(-math.pi, -np.inf)
     a = np.concatenate([
         rng.uniform(-math.pi, math.pi, size), rng.uniform(-1e3, 1e3, size),
         [0.0, -0.0, math.pi, -math.pi, np.nextafter(math.pi, 0.0), -math.pi - 1e-15,
+         hair, hair - 1e-17, np.nextafter(-3 * math.pi, -np.inf),
          1e300, -5e-324, np.inf, -np.inf, np.nan],
     ])
     with np.errstate(invalid="ignore"):
-        want = (a + math.pi) % (2 * math.pi) - math.pi
+        remainder = (a + math.pi) % (2 * math.pi)
+        assert (remainder == 2 * math.pi).sum() >= 2  # the cases that gave pi
+        want = np.where(remainder >= 2 * math.pi, 0.0, remainder) - math.pi
         before = a.copy()
         got = m.wrap_angle(a)
     assert np.array_equal(got.view(np.int64), want.view(np.int64))
     finite = np.isfinite(got)
     assert ((got[finite] >= -math.pi) & (got[finite] < math.pi)).all()
     assert np.array_equal(a, before, equal_nan=True)  # the input is left as it was
+    if size <= 50:  # the compiled kernels' own wrap (it keeps a heading in range as it is)
+        from sb3_flocking import _kernel_loops
+
+        kernel = np.array([_kernel_loops._wrap(x) for x in a[finite]])
+        assert ((kernel >= -math.pi) & (kernel < math.pi)).all()
+        np.testing.assert_allclose(np.exp(1j * kernel), np.exp(1j * got[finite]), atol=1e-12)
 
 
 def test_mean_strain_of_a_batch_equals_each_swarm_alone_to_the_bit():

@@ -9,10 +9,6 @@ from hypothesis import strategies as st
 
 from sb3_flocking import AESFlockEnv
 
-ARGUMENTS = (
-    "n_robots", "grid_shape", "neighbours", "spacing", "sensing_radius", "position_noise",
-    "v0", "dt", "d_r", "d_theta", "action_mode", "reward_weights", "force_metric",
-)
 any_float = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.just("0.1"), st.none()
 )
@@ -47,7 +43,8 @@ def test_constructor_builds_or_names_the_bad_argument(kwargs):
     try:
         env = AESFlockEnv(**kwargs)
     except (ValueError, TypeError) as e:
-        assert any(name in str(e) for name in ARGUMENTS), str(e)
+        # an argument given: not merely any constructor argument's name (n_robots is in many)
+        assert any(name in str(e) for name in kwargs), (kwargs, str(e))
         return
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)

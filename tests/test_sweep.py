@@ -45,7 +45,6 @@ from sb3_flocking.sweep import (  # noqa: E402
     trials_table,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 PG_URL_ENV = "SB3_FLOCKING_TEST_PG_URL"
 PG_URL = os.environ.get(PG_URL_ENV)
 needs_pg = pytest.mark.skipif(
@@ -115,7 +114,7 @@ def test_score_parts() -> None:
     s = flock_score([ep(20, -4.0), ep(40, -6.0), ep(-1, -8.0), ep(-1, -2.0)], 100)
     assert s.flocked == 0.5 and s.time_to_flock == 30.0 and s.reference_return == -5.0
     assert s.episodes == 4
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="flock_score needs at least one episode"):
         flock_score([], 100)
 
 
@@ -767,7 +766,7 @@ def test_a_study_needs_a_name_and_a_sweep_that_never_learns_says_so(tmp_path: Pa
     assert ("warning: total_steps=60 is not more than learning_starts=60, so every trial "
             "takes only random actions and never trains the networks") in lines
 
-def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
+def test_an_out_of_another_study_is_refused(tmp_path: Path, monkeypatch) -> None:
     """Trial numbers start at 0 in every study: a second study in the same out would
     overwrite the first one's trial-0000/model.zip."""
     from sb3_flocking.sweep.worker import claim_out
@@ -783,11 +782,9 @@ def test_an_out_of_another_study_is_refused(tmp_path: Path) -> None:
     from sb3_flocking.sweep.storage import storage_identity
 
     (tmp_path / "rel").mkdir()
-    os.chdir(tmp_path / "rel")
-    try:
+    with monkeypatch.context() as m:  # back to the folder the test started in
+        m.chdir(tmp_path / "rel")
         claim_out(out, "a", "../s.db")
-    finally:
-        os.chdir(ROOT)
     assert storage_identity("postgresql+psycopg2://u:pw@h/db") == storage_identity(
         "postgresql://u:pw@h/db") == "postgresql://u:***@h/db"
     unnamed = tmp_path / "old"

@@ -381,7 +381,7 @@ def test_a_checkpoint_of_the_same_step_is_never_missing(
     model = paper_ddpg("AESFlock-v0", seed=0, episode_steps=30, **TINY)
     model.learn(40)
     first = write_checkpoint(model, tmp_path)
-    stamp = (first / "state.json").stat().st_mtime_ns
+    (first / "marker").write_text("the first checkpoint's folder")  # not a timestamp: exact
     real = os.replace
     calls: list[str] = []
 
@@ -397,7 +397,7 @@ def test_a_checkpoint_of_the_same_step_is_never_missing(
     monkeypatch.setattr(runfiles.os, "replace", real)
     assert calls[0] == "step-000000000040-replaced"
     assert list_checkpoints(tmp_path) == [first]  # put back
-    assert (first / "state.json").stat().st_mtime_ns == stamp
+    assert (first / "marker").is_file()  # the first folder itself
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [first.name]
 
     aside = first.with_name(first.name + "-replaced")
@@ -405,7 +405,7 @@ def test_a_checkpoint_of_the_same_step_is_never_missing(
     assert list_checkpoints(tmp_path) == [aside]
     assert write_checkpoint(model, tmp_path) == first
     assert list_checkpoints(tmp_path) == [first] and not aside.exists()
-    assert (first / "state.json").stat().st_mtime_ns != stamp  # the new one
+    assert not (first / "marker").exists()  # the new one
 
 
 def test_make_flock_env_wraps_an_instance_once() -> None:
@@ -991,8 +991,14 @@ def test_a_damaged_checkpoint_names_its_file_and_the_one_before_it(tmp_path) -> 
             rf"before it, {ckpts[-2].name}, may be whole: move {ckpts[-1].name} out of ")):
         _run(_tiny_run(160, checkpoint_every=40), out, resume=True)
     shutil.rmtree(ckpts[-1])  # as the message says: the run goes on from the one before
-    _run(_tiny_run(160, checkpoint_every=40), out, resume=True)
-    assert (out / "model.zip").is_file()
+    from sb3_flocking.training import run_training
+
+    said: list[str] = []
+    result = run_training(_tiny_run(160, checkpoint_every=40), out, resume=True,
+                          progress_bar=False, log=said.append, handle_signals=False)
+    assert any(m.startswith(f"resuming from {ckpts[-2]} at step ") for m in said), said
+    assert result.num_timesteps == 160  # model.zip of the first run had 100
+    assert DDPG.load(out / "model.zip").num_timesteps == 160
 
 
 def test_progress_csv_has_one_row_per_step_at_which_the_swarms_episodes_end(

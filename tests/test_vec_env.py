@@ -177,11 +177,11 @@ def test_get_attr_set_attr_env_method_with_indices():
     assert venv.get_attr("config") == [venv.config] * 4
     assert len(venv.get_attr("np_random", indices=[1, 3])) == 2
     assert venv.has_attr("positions") and not venv.has_attr("no_such_attribute")
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="object has no attribute 'no_such_attribute'"):
         venv.get_attr("no_such_attribute")
     venv.set_attr("tag", "x", indices=[0, 2])
     assert venv.get_attr("tag", indices=[0, 2]) == ["x", "x"]
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="object has no attribute 'tag'"):  # only 0, 2
         venv.get_attr("tag", indices=1)
     assert venv.env_is_wrapped(gym.Wrapper) == [False] * 4
 
@@ -216,7 +216,8 @@ def test_rgb_array_frames_match_the_single_env():
     [
         (dict(num_envs=0), ValueError, "num_envs"),
         (dict(num_envs=2, max_episode_steps=0), ValueError, "max_episode_steps"),
-        (dict(num_envs=2, render_mode="human"), ValueError, "rgb_array"),
+        (dict(num_envs=2, render_mode="human"), ValueError,
+         "AESFlockVecEnv supports render_mode=None or 'rgb_array'"),
         (dict(num_envs=2, n_robots=10), ValueError, "perfect square"),
         (dict(num_envs=2, no_such_argument=1), TypeError, "no_such_argument"),
     ],
@@ -231,7 +232,7 @@ def test_bad_actions_raise_with_the_expected_shape():
     venv.reset()
     with pytest.raises(ValueError, match=r"\(2, 3\)"):
         venv.step(np.zeros(3, np.float32))
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match=r"^action must be finite \(no NaN or inf\)"):
         venv.step(np.full((2, 3), np.nan, np.float32))
 
 
@@ -264,9 +265,11 @@ def test_vec_action_mean_reward_matches_the_gym_wrapper(mode):
         assert [i["action_reward"] for i in infos] == [i["action_reward"] for i in r_infos]
 
 
-@pytest.mark.parametrize("weight,error", [(float("nan"), ValueError), ("heavy", TypeError)])
-def test_vec_action_mean_reward_rejects_bad_weights(weight, error):
-    with pytest.raises(error):
+@pytest.mark.parametrize("weight,error,match", [
+    (float("nan"), ValueError, "^weight must be a finite number, got nan$"),
+    ("heavy", TypeError, "^weight must be a real number, got 'heavy'$")])
+def test_vec_action_mean_reward_rejects_bad_weights(weight, error, match):
+    with pytest.raises(error, match=match):
         VecActionMeanReward(AESFlockVecEnv(2, n_robots=4), weight)
 
 
