@@ -582,3 +582,24 @@ def test_a_diverged_swarm_reports_its_physics_limit_not_less_than_a_live_one(env
             assert not info["diverged"] and not terminated
             assert DIVERGED_FORCE < info["global_force"] < limit
     env.close()
+
+
+def test_the_shape_criterion_tells_a_sheet_from_its_mirror_image() -> None:
+    """docs/v1.md: the areas are signed, so a sheet mirrored as a whole (y -> -y, theta ->
+    -theta: the same distances, and the model's own symmetry) reads -1 and never flocks,
+    where the sheet itself flocks within the hold."""
+    env = gym.make("AESFlock-v1")
+    env.reset(seed=0)
+    rest = env.unwrapped._swarm._base.copy()  # the lattice, at rest lengths
+    times, areas = [], []
+    for sign in (1.0, -1.0):
+        env.reset(seed=0, options={"positions": rest * [1.0, sign],
+                                   "headings": np.full(len(rest), 0.3 * sign)})
+        for _ in range(15):
+            *_, info = env.step(np.asarray(MID_GAINS, np.float32))
+        times.append(info["time_to_flock"])
+        areas.append((info["sheet_area"], info["min_cell_area"]))
+    assert times[0] == 10 and times[1] == -1  # flocked from its first decision on, or never
+    assert areas[0][0] > 0.99 and areas[0][1] > 0.9
+    assert areas[1][0] < -0.99 and areas[1][1] < -0.9
+    env.close()
