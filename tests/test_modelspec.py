@@ -223,3 +223,30 @@ def test_check_model_matches_checks_what_is_asked_before_comparing(kwargs, error
     with pytest.raises(error, match=f"^{re.escape(message)}$"):
         check_model_matches(FlockModelSpec(FlockConfig()), **kwargs)
     check_model_matches(FlockModelSpec(FlockConfig()), n_robots=25, action_mode="collective")
+
+
+def test_exact_registered_id_needs_every_field_equal() -> None:
+    """registered_id names a config's task; exact_registered_id only an id whose env is that
+    very config (gym.make of it rebuilds the same env), else None."""
+    from sb3_flocking import ENV_IDS
+    from sb3_flocking.envs.registry import ENV_KWARGS
+    from sb3_flocking.modelspec import exact_registered_id
+
+    for env_id in ENV_IDS:
+        assert exact_registered_id(FlockConfig(**ENV_KWARGS[env_id])) == env_id
+    v1 = FlockConfig(**ENV_KWARGS["AESFlock-v1"])
+    assert exact_registered_id(v1.replace(observation="order")) is None
+    assert exact_registered_id(FlockConfig(reward_weights=(20.0, 1.0))) is None
+
+
+def test_evaluation_seeds_never_include_a_training_seed() -> None:
+    from sb3_flocking.evaluation import EVAL_SEED_BASE, evaluation_seeds
+
+    spec = FlockModelSpec(FlockConfig(), train_seeds=(0, 1, 2, 3))
+    assert evaluation_seeds(spec, 3) == (EVAL_SEED_BASE, EVAL_SEED_BASE + 1, EVAL_SEED_BASE + 2)
+    assert evaluation_seeds(spec, 2, seed=4) == (4, 5)
+    with pytest.raises(ValueError, match=r"^seed=2: evaluation seeds 2\.\.6 include training "
+                                         r"seed\(s\) \[2, 3\]; choose another$"):
+        evaluation_seeds(spec, 5, seed=2)
+    with pytest.raises(ValueError, match="episodes must be an int >= 1, got 0"):
+        evaluation_seeds(spec, 0)

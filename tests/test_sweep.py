@@ -826,3 +826,26 @@ def test_an_out_that_cannot_be_written_is_refused_before_any_trial(
     assert err.strip().startswith(
         f"sb3-flocking sweep: error: --out {tmp_path / 'afile' / 'models'}: cannot write there")
     assert len(err.strip().splitlines()) == 1 and not db.exists()
+
+
+def test_a_trial_is_scored_under_the_reference_weights_whatever_its_own() -> None:
+    """The sweep compares trials that trained on different reward weights: score_model plays
+    each on the reference weights and no action term, so one policy trained under w_F = 20 or
+    under w_F = 2 scores the same, and baseline_score the same way."""
+    from sb3_flocking import paper_ddpg
+    from sb3_flocking.sweep.scoring import (REFERENCE_REWARD_WEIGHTS, baseline_score,
+                                            score_model)
+    from sb3_flocking.sweep_settings import SweepSettings
+
+    settings = SweepSettings(eval_episodes=2, eval_episode_steps=20)
+    heavy = paper_ddpg("AESFlock-v0", env_kwargs={"reward_weights": (20.0, 1.0)},
+                       action_weight=3.0, seed=0, buffer_size=10)
+    light = paper_ddpg("AESFlock-v0", env_kwargs={"reward_weights": (2.0, 5.0)}, seed=1,
+                       buffer_size=10)
+    light.policy.load_state_dict(heavy.policy.state_dict())  # one policy, two weightings
+    scores = [score_model(m, 2, settings) for m in (heavy, light)]
+    assert scores[0] == scores[1]
+    assert REFERENCE_REWARD_WEIGHTS not in ((20.0, 1.0), (2.0, 5.0))  # so the test can fail
+    moved = SweepSettings(eval_episodes=2, eval_episode_steps=20,
+                          train=settings.train.replace(reward_weights=(20.0, 1.0)))
+    assert baseline_score(moved) == baseline_score(settings)
