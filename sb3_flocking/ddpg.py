@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import (
     VecEnv,
     VecMonitor,
     is_vecenv_wrapped,
+    unwrap_vec_normalize,
     unwrap_vec_wrapper,
 )
 
@@ -89,7 +90,10 @@ def make_flock_env(
         and ``VecMonitor`` (each if it has none, in its sub-envs or around it). An env or
         VecEnv that has a monitor but no action term inside it is refused where ``w_a`` is not
         0 (the monitor's returns would leave the term out); with ``w_a = 0`` (every v1 id's
-        recipe) it is taken as it is, so SB3's ``make_vec_env`` works.
+        recipe) it is taken as it is, so SB3's ``make_vec_env`` works. A VecEnv with a
+        ``VecNormalize`` needs its monitor, and the action term where ``w_a`` is not 0, inside
+        it (SB3 trains on the reward beneath it): ``VecNormalize(VecMonitor(
+        VecActionMeanReward(venv, w_a)))``; else it is refused.
     :param n_envs: number of parallel swarms (only with an ID or a config; with a VecEnv it
         must be left out or match its ``num_envs``).
     :param action_weight: ``w_a`` of eq. 6 (default 1.0; the paper found 1 to 3 best).
@@ -155,6 +159,23 @@ def make_flock_env(
                 "would miss w_a * mean(a_norm); pass it without the monitor, or as VecMonitor("
                 "sb3_flocking.vec_wrappers.VecActionMeanReward(venv, w_a))"
             )
+        norm = unwrap_vec_normalize(env)
+        if norm is not None:  # SB3 stores its original reward: what lies beneath it
+            term_inside = (unwrap_vec_wrapper(norm.venv, VecActionMeanReward) is not None
+                           or any(norm.venv.env_is_wrapped(ActionMeanReward)))
+            monitor_inside = (is_vecenv_wrapped(norm.venv, VecMonitor)
+                              or any(norm.venv.env_is_wrapped(Monitor)))
+            missing = ([f"eq. 6's action term (action_weight={action_weight!r})"]
+                       if action_weight and not term_inside else []) + (
+                           [] if monitor_inside else ["the monitor"])
+            if missing:
+                inner = ("VecMonitor(sb3_flocking.vec_wrappers.VecActionMeanReward(venv, w_a))"
+                         if action_weight else "VecMonitor(venv)")
+                raise ValueError(
+                    f"the VecEnv has a VecNormalize: {' and '.join(missing)} must be inside "
+                    "it, as SB3 trains on the reward beneath it (outside, the agent never "
+                    "learns the action term and the monitor logs normalised returns); wrap it "
+                    f"as VecNormalize({inner})")
         if not has_term and not has_monitor:  # with w_a = 0 a monitor's returns are whole
             env = VecActionMeanReward(env, action_weight)
         if not has_monitor:

@@ -1013,3 +1013,28 @@ def test_progress_csv_has_one_row_per_step_at_which_the_swarms_episodes_end(
     assert [r["time/total_timesteps"] for r in rows] == ["160", "320"]
     assert [r["time/episodes"] for r in rows] == ["4", "8"]
     assert all(r["train/actor_loss"] != "" for r in rows)
+
+
+def test_a_vec_normalize_must_hold_the_action_term_and_the_monitor() -> None:
+    """SB3 stores VecNormalize's original reward, from beneath it: a term or a monitor added
+    outside it was never trained on (the term) or logged normalised returns (the monitor)."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from sb3_flocking import AESFlockVecEnv
+    from sb3_flocking.vec_wrappers import VecActionMeanReward
+
+    def base() -> AESFlockVecEnv:
+        return AESFlockVecEnv.make("AESFlock-v0", 1, max_episode_steps=20)
+
+    with pytest.raises(ValueError, match=r"^the VecEnv has a VecNormalize: eq\. 6's action term "
+                       r"\(action_weight=1\.0\) and the monitor must be inside it, .*wrap it as "
+                       r"VecNormalize\(VecMonitor\(sb3_flocking\.vec_wrappers\."):
+        paper_ddpg(VecNormalize(base(), norm_obs=False), action_weight=1.0)
+    with pytest.raises(ValueError, match=r"VecNormalize: the monitor must be inside it, .* "
+                       r"VecNormalize\(VecMonitor\(venv\)\)$"):
+        paper_ddpg(VecNormalize(base(), norm_obs=False), action_weight=0.0)
+    inside = VecNormalize(VecMonitor(VecActionMeanReward(base(), 1.0)), norm_obs=False,
+                          norm_reward=False)
+    model = paper_ddpg(inside, action_weight=1.0, learning_starts=10, buffer_size=100, seed=0)
+    model.learn(12)
+    assert model.get_env() is inside  # taken as it is: nothing wrapped around it again
