@@ -226,7 +226,9 @@ class FlockMetricsCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         n = self.training_env.num_envs
-        if len(self._running) != n:
+        # learn() resets the env unless told to go on (reset_num_timesteps=False, as a resumed
+        # run does, which hands its episodes in progress over): a half episode is over then.
+        if len(self._running) != n or self.locals.get("reset_num_timesteps", False):
             self._running = [_Episode() for _ in range(n)]
         self._writer = tensorboard_writer(self.logger)
         if self.csv_path is not None and self._csv is None:

@@ -1038,3 +1038,20 @@ def test_a_vec_normalize_must_hold_the_action_term_and_the_monitor() -> None:
     model = paper_ddpg(inside, action_weight=1.0, learning_starts=10, buffer_size=100, seed=0)
     model.learn(12)
     assert model.get_env() is inside  # taken as it is: nothing wrapped around it again
+
+
+def test_a_metrics_callback_used_again_starts_from_the_reset_env() -> None:
+    """learn() resets the env (reset_num_timesteps, SB3's default): the callback's half
+    episode from the last call is over, not carried into the next row (a 30-step row once);
+    with reset_num_timesteps=False the episode goes on, as in a resumed run."""
+    from sb3_flocking import FlockMetricsCallback
+
+    model = paper_ddpg("AESFlock-v0", learning_starts=10, episode_steps=20, buffer_size=100,
+                       seed=0)
+    metrics = FlockMetricsCallback(q_value=False)
+    model.learn(30, callback=metrics)  # one episode and half of the next
+    model.learn(20, callback=metrics)  # from a reset: one whole episode
+    assert [(r["episode"], r["length"]) for r in metrics.episodes] == [(1, 20), (2, 20)]
+    model.learn(10, callback=metrics)
+    model.learn(10, callback=metrics, reset_num_timesteps=False)  # the same episode goes on
+    assert [r["length"] for r in metrics.episodes] == [20, 20, 20]
