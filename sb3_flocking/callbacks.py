@@ -260,6 +260,13 @@ class FlockMetricsCallback(BaseCallback):
                 self._running[i] = _Episode()
         return True
 
+    def _on_rollout_end(self) -> None:
+        # SB3 logs train/learning_rate, the one rate it knows; an actor with its own
+        # (FlockPolicy's actor_learning_rate) keeps it through a step pre-hook: say so beside it.
+        actor_rate = getattr(self.model.policy, "actor_learning_rate", None)
+        if actor_rate is not None:
+            self.logger.record("train/actor_learning_rate", actor_rate)
+
     def _on_training_end(self) -> None:
         if self._writer is not None:
             self._writer.flush()

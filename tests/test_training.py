@@ -1055,3 +1055,25 @@ def test_a_metrics_callback_used_again_starts_from_the_reset_env() -> None:
     model.learn(10, callback=metrics)
     model.learn(10, callback=metrics, reset_num_timesteps=False)  # the same episode goes on
     assert [r["length"] for r in metrics.episodes] == [20, 20, 20]
+
+
+def test_an_actor_with_its_own_rate_logs_it_beside_sb3s_learning_rate(tmp_path: Path) -> None:
+    """SB3 logs train/learning_rate, the critic's; the recipe's actor learns at its own rate
+    (kept by a step pre-hook), which the metrics callback logs as train/actor_learning_rate."""
+    import csv as csv_module
+
+    from stable_baselines3.common.logger import configure
+
+    from sb3_flocking import FlockMetricsCallback
+
+    rows = {}
+    for name, rate in (("own", 1e-4), ("shared", None)):
+        model = paper_ddpg("AESFlock-v0", learning_starts=10, episode_steps=20, buffer_size=100,
+                           optimizer="adam", learning_rate=1e-3, actor_learning_rate=rate)
+        model.set_logger(configure(str(tmp_path / name), ["csv"]))
+        model.learn(60, callback=FlockMetricsCallback(q_value=False), log_interval=1)
+        with open(tmp_path / name / "progress.csv") as f:
+            rows[name] = list(csv_module.DictReader(f))
+    assert {r["train/learning_rate"] for r in rows["own"] if r["train/learning_rate"]} == {"0.001"}
+    assert {r["train/actor_learning_rate"] for r in rows["own"][1:]} == {"0.0001"}
+    assert "train/actor_learning_rate" not in rows["shared"][0]  # one rate: SB3's says it
