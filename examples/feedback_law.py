@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +28,8 @@ from sb3_flocking.envs import FlockConfig
 from sb3_flocking.envs.episodes import json_safe, summarise
 from sb3_flocking.settings import EVAL
 from sb3_flocking.feedback import FeedbackLaw, search_feedback_law
+
+from _quick import run_quick  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "flocking"
@@ -57,11 +58,8 @@ def main(argv: list[str] | None = None) -> int:
                          "temporary folder, removed at the end)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 2 generations, 60 steps")
     args = ap.parse_args(argv)
-    if args.quick and args.out is None:
-        with tempfile.TemporaryDirectory(prefix="feedback-law-quick-") as tmp:
-            rc = run(args, Path(tmp))
-        print(f"--quick: {tmp} was a temporary folder, now removed")
-        return rc
+    if args.quick:  # a smoke test leaves nothing, and never overwrites the committed files
+        return run_quick(ap, args.out, "--out", "feedback-law-quick-", lambda d: run(args, d))
     return run(args, RESULTS if args.out is None else args.out)
 
 

@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -48,6 +47,8 @@ from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
 from sb3_flocking.evaluation import EVAL_SEED_BASE, run_episodes
 from sb3_flocking.feedback import FeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec
+
+from _quick import run_quick  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "flocking"
@@ -286,9 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=None,
                     help=f"results folder (default: {RESULTS.relative_to(ROOT)})")
     args = ap.parse_args(argv)
-    if args.quick and args.results is None:
-        with tempfile.TemporaryDirectory(prefix="flocking-results-") as tmp:
-            return run(args, Path(tmp))
+    if args.quick:  # a smoke test leaves nothing, and never overwrites the committed files
+        return run_quick(ap, args.results, "--results", "flocking-results-",
+                         lambda d: run(args, d))
     return run(args, RESULTS if args.results is None else args.results)
 
 

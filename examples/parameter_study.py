@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,6 +20,8 @@ import numpy as np
 
 from sb3_flocking.envs import MID_GAINS, FlockConfig
 from sb3_flocking.envs.batch_rollout import run_constant_gains
+
+from _quick import run_quick  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = {
@@ -103,11 +104,9 @@ def main() -> None:
                     help="folder of data/parameter_study.md and figures/parameter_study.png "
                          "(default docs; with --quick a temporary folder, removed)")
     args = ap.parse_args()
-    if args.quick and args.out is None:  # a smoke test never overwrites the committed files
-        with tempfile.TemporaryDirectory(prefix="parameter-study-quick-") as tmp:
-            run(args, Path(tmp))
-        print(f"--quick: {tmp} was a temporary folder, now removed")
-        return None
+    if args.quick:  # a smoke test leaves nothing, and never overwrites the committed files
+        return run_quick(ap, args.out, "--out", "parameter-study-quick-",
+                         lambda d: run(args, d))
     return run(args, ROOT / "docs" if args.out is None else args.out)
 
 

@@ -24,7 +24,6 @@ import argparse
 import json
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +33,8 @@ import torch as th
 from sb3_flocking.envs.episodes import flocked_interval, json_safe, summarise
 from sb3_flocking.evaluation import evaluation_seeds, run_episodes
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
+
+from _quick import run_quick  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = (
@@ -158,12 +159,12 @@ def main() -> None:
                    help="a smoke run: the first model, 2 episodes of 50 steps (in place of "
                         "--episodes and --episode-steps)")
     args = p.parse_args()
-    if args.quick and args.out is None:  # a smoke run never overwrites the committed files
-        with tempfile.TemporaryDirectory(prefix="precision-quick-") as tmp:
-            args.out = Path(tmp)
+    if args.quick:  # a smoke run leaves nothing, and never overwrites the committed files
+        def quick(folder: Path) -> None:
+            args.out = folder
             run(args)
-        print(f"--quick: {tmp} was a temporary folder, now removed")
-        return None
+
+        return run_quick(p, args.out, "--out", "precision-quick-", quick)
     if args.out is None:
         args.out = ROOT / "results" / "reproducibility"
     return run(args)

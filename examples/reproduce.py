@@ -30,7 +30,6 @@ import json
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,6 +41,8 @@ from sb3_flocking import baselines as bl
 from sb3_flocking.envs import ACTION_HIGH, MID_GAINS, FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
 from sb3_flocking.settings import EVAL
+
+from _quick import run_quick  # examples/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED_BASE = EVAL.seed  # sb3-flocking evaluate's held-out seeds; never a training reset seed
@@ -368,11 +369,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baselines", action="store_true", help="run the baseline searches again")
     ap.add_argument("--quick", action="store_true", help="tiny budgets everywhere (a smoke test)")
     args = ap.parse_args(argv)
-    if args.quick and args.out is None:  # removed afterwards: a smoke test leaves nothing
-        with tempfile.TemporaryDirectory(prefix="reproduce-quick-") as tmp:
-            rc = run(args, Path(tmp))
-        print(f"--quick: {tmp} was a temporary folder, now removed")
-        return rc
+    if args.quick:  # a smoke test leaves nothing, and never overwrites the committed files
+        return run_quick(ap, args.out, "--out", "reproduce-quick-", lambda d: run(args, d))
     return run(args, ROOT / "results" if args.out is None else args.out)
 
 

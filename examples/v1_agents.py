@@ -49,15 +49,20 @@ def child_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def evaluate(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> str:
-    """``sb3-flocking evaluate MODEL --seed 1000000 --episodes N --json``: its JSON text.
+def evaluate_command(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> list[str]:
+    """``sb3-flocking evaluate MODEL --seed 1000000 --episodes N --json``, as its words.
 
     :param model_path: the model file.
     :param episodes: held-out swarms (100 as the DDPG agents').
     """
-    cmd = [str(BIN / "sb3-flocking"), "evaluate", str(model_path), "--seed", str(HELD_OUT_SEED),
-           "--episodes", str(episodes), "--json"]
-    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return [str(BIN / "sb3-flocking"), "evaluate", str(model_path), "--seed",
+            str(HELD_OUT_SEED), "--episodes", str(episodes), "--json"]
+
+
+def evaluate(model_path: Path, episodes: int = HELD_OUT_EPISODES) -> str:
+    """The JSON text of :func:`evaluate_command`'s evaluation."""
+    return subprocess.run(evaluate_command(model_path, episodes), check=True,
+                          capture_output=True, text=True).stdout
 
 
 def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> Path:
@@ -88,7 +93,8 @@ def run_agent(n: int, mode: str, seed: int, extra: list[str], tag: str = "") -> 
         rel = lambda cmd: " ".join(  # noqa: E731
             a.replace(str(BIN) + "/", "").replace(str(run_dir), f"runs/agents/{name}") for a in cmd)
         (out / "train.json").write_text(json.dumps(
-            {"train": rel(train), "evaluate": rel(evaluate) + f" > results/agents/{name}/evaluation.json",
+            {"train": rel(train), "evaluate": rel(evaluate_command(run_dir / "best_model.zip"))
+             + f" > results/agents/{name}/evaluation.json",
              "cpu_s": round(cpu, 1), "wall_s": round(wall, 1)}, indent=1) + "\n")
     return out
 

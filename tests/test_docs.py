@@ -724,6 +724,26 @@ def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
     assert refused.returncode == 2 and "error:" in refused.stderr, refused.stderr
 
 
+@pytest.mark.parametrize(("script", "option"), [
+    ("reproduce.py", "--out"), ("flocking_results.py", "--results"), ("feedback_law.py", "--out"),
+    ("parameter_study.py", "--out"), ("precision_spread.py", "--out")])
+def test_a_quick_run_into_committed_results_is_refused(script: str, option: str) -> None:
+    """A smoke run's tiny budgets given a folder of committed results overwrote them there
+    (and left a cache that the next full run read): refused before anything runs."""
+    folder = ROOT / "results" / "flocking"
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--quick", option,
+                        str(folder)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert f"--quick with {option} {folder}: that folder holds committed results" in p.stderr
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        from _quick import holds_committed_results
+    finally:
+        sys.path.remove(str(ROOT / "examples"))
+    assert all(holds_committed_results(ROOT / f) for f in ("results", "docs", "docs/data"))
+    assert not any(holds_committed_results(p) for p in (ROOT, ROOT / "runs", ROOT / "resultsx"))
+
+
 @pytest.mark.parametrize("script", ["parameter_study.py", "reproduce.py"])
 def test_a_quick_run_without_out_leaves_the_committed_files_alone(
         script: str, tmp_path: Path) -> None:

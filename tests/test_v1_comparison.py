@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -36,6 +37,8 @@ def test_the_recipe_is_ddpgs_run_of_the_v1_task(comparison) -> None:
     config = comparison.recipe(3)
     # without imitation: TD3 and SAC take no imitation term here
     assert config == TrainConfig.for_env("AESFlock-v1", seed=3, imitation=False)
+    # The values docs/v1_agents.md gives and the committed comparison ran with, written out on
+    # purpose: a change of the recipe must fail here, as it leaves those results to run again.
     assert (config.n_envs, config.total_steps, config.select_every, config.select_episodes,
             config.batch_size, config.buffer_size, config.learning_starts,
             config.gamma) == (4, 60_000, 5_000, 50, 32, 100_000, 1000, 0.99)
@@ -99,3 +102,34 @@ def test_the_mean_gains_of_a_committed_agent(comparison) -> None:
     assert step == 20_000
     assert gains.shape == (3,) and ((0 <= gains) & (gains <= [2.0, 3.0, 0.07])).all()
     assert gains[0] < 1.0 and gains[1] < 1.5  # TD3's low springs and turning
+
+
+def test_a_fresh_agent_run_records_its_commands(comparison, tmp_path: Path,
+                                                monkeypatch) -> None:
+    """examples/v1_agents.py: a run that trains writes train.json beside the copied files,
+    its commands as typed from the repository root (it passed the evaluate function to the
+    command's formatter and crashed once the files were copied)."""
+    agents = importlib.import_module("v1_agents")  # on sys.path through the fixture
+    monkeypatch.setattr(agents, "ROOT", tmp_path)
+    calls: list[list[str]] = []
+
+    def run(cmd, check=True, **kwargs):  # train writes its folder, evaluate prints JSON
+        calls.append(list(cmd))
+        if cmd[1] == "train":
+            out = Path(cmd[cmd.index("--out") + 1])
+            out.mkdir(parents=True)
+            for name in ("best_model.zip", "model.zip", *agents.KEPT):
+                (out / name).write_text(name)
+        return subprocess.CompletedProcess(cmd, 0, stdout='{"episodes": []}\n')
+
+    monkeypatch.setattr(agents.subprocess, "run", run)
+    out = agents.run_agent(25, "collective", 7, [])
+    assert [c[1] for c in calls] == ["train", "evaluate"]
+    record = json.loads((out / "train.json").read_text())
+    name = "n25_collective_s7"
+    assert record["train"] == (f"sb3-flocking train --env AESFlock-v1 --seed 7 --out "
+                               f"runs/agents/{name} --no-progress")
+    assert record["evaluate"] == (
+        f"sb3-flocking evaluate runs/agents/{name}/best_model.zip --seed 1000000 --episodes "
+        f"100 --json > results/agents/{name}/evaluation.json")
+    assert (out / "evaluation.json").read_text() == '{"episodes": []}\n'
