@@ -459,7 +459,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="held-out seeds 10000, ...")
     p.add_argument("--learning-starts", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--log", default=None, help="append every evaluation to this CSV file")
+    p.add_argument("--log", default=None,
+                   help="write every evaluation to this new CSV file (one run's, all its n_envs)")
     p.add_argument("--summarise", nargs="+", metavar="LOG", default=None,
                    help="print the table of these --log files and exit")
     p.add_argument("--return-level", type=float, default=400.0,
@@ -471,8 +472,14 @@ def main(argv: list[str] | None = None) -> None:
                    help="--time-to-flock: stop once this fraction of held-out swarms flocks")
     args = p.parse_args(argv)
     if args.summarise:
+        missing = [f for f in args.summarise if not os.path.isfile(f)]
+        if missing:
+            p.error(f"--summarise: no such log file: {', '.join(missing)}")
         print(summarise_logs(args.summarise, args.return_level, args.flocked_fraction))
         return
+    if args.log is not None and os.path.exists(args.log) and os.path.getsize(args.log) > 0:
+        p.error(f"--log {args.log} holds another run's rows: this run would append to them and "
+                "--summarise would merge the two; give a new file (or move that one away)")
     try:
         import torch
 

@@ -65,6 +65,7 @@ from sb3_flocking.settings import EVAL
 from sb3_flocking.cli.options import int_at_least
 from v1_agents import HELD_OUT_EPISODES, IDS  # examples/ is on sys.path
 from v1_baselines import best_constant
+from v1_learnability_probe import FIT_THREADS
 
 ROOT = Path(__file__).resolve().parents[1]
 INTERVAL, EPISODE_TIME = 2.0, 1000.0
@@ -414,6 +415,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
+    import torch as th
+
+    th.set_num_threads(FIT_THREADS)  # the committed fits' threads, on any machine
     n = args.robots
     config, base = env_config(n), best_constant(n)
     steps = round(EPISODE_TIME / INTERVAL)

@@ -86,6 +86,9 @@ PERTURBATIONS = (
     ("each position, Gaussian per coordinate", "position", 0.01),
 )
 EPOCHS, BATCH, LR = 60, 64, 1e-3
+#: torch's threads for the fits, whose bits depend on them: the default of the 2-core machine
+#: that made the committed ones, held on any machine.
+FIT_THREADS = 2
 #: The figure of ``--figure``: the held-out swarms it picks from, the move of every robot
 #: and the frames of each strip.
 FIGURE_SWARMS, FIGURE_MOVE, FIGURE_FRAMES, FRAME_SIZE = 20, 0.001, 6, 200
@@ -461,6 +464,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="processes collecting demonstrations")
     ap.add_argument("--quick", action="store_true", help="a smoke run, in runs/")
     args = ap.parse_args(argv)
+    import torch as th
+
+    th.set_num_threads(FIT_THREADS)  # the committed fits' threads, on any machine
     n = args.robots
     config, steps, base = env_config(n), EPISODE_STEPS[ENV_OF[n]], best_constant(n)
     controller = Lookahead(base=tuple(base), candidates=DEFAULT_CANDIDATES)
