@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs import MID_GAINS, FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
 from sb3_flocking.evaluation import EVAL_SEED_BASE, run_episodes
@@ -109,7 +110,7 @@ def run_searches(n: int, budget: int, steps: int, cache: Path, popsize: int | No
             continue
         r = search()
         found[name] = {"gains": np.asarray(r.gains).round(6).tolist(), "env_steps": r.env_steps}
-        cache.write_text(json.dumps(stored, indent=2) + "\n")
+        atomic_write_text(cache, json.dumps(stored, indent=2) + "\n")  # read by the next run
         print(f"  N={n} {name}: {np.asarray(r.gains).round(3).tolist()} ({r.env_steps:,} steps)",
               file=sys.stderr, flush=True)
     return found

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking import baselines as bl
 from sb3_flocking.envs import ACTION_HIGH, MID_GAINS, FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
@@ -391,7 +392,8 @@ def run(args: argparse.Namespace, results: Path) -> int:
     cache_path = results / "baselines.json"
     sizes = tuple(sorted({c.robots for c in cases}))
     if args.baselines or args.quick or not cache_path.exists():
-        cache_path.write_text(json.dumps(search_baselines(plan, sizes, plan.episode_steps), indent=1))
+        atomic_write_text(  # a cache that the next run reads
+            cache_path, json.dumps(search_baselines(plan, sizes, plan.episode_steps), indent=1))
     cache = json.loads(cache_path.read_text())
     seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + plan.eval_episodes))
     rows = evaluate_policies(results, plan, tuple(c for c in cases if c.w_action == 1.0), seeds)

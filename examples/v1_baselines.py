@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking import FlockConfig, baselines
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_constant_gains, run_paired
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     found = stored.setdefault("searches", {})
 
     def save():
-        cache.write_text(json.dumps(stored, indent=1) + "\n")
+        atomic_write_text(cache, json.dumps(stored, indent=1) + "\n")  # read by the next run
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium.utils.seeding import np_random
 
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking import FlockConfig
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_closed_loop, run_constant_gains
@@ -277,7 +278,7 @@ def main() -> None:
         t0 = time.process_time()
         results[part] = PARTS[part]()
         results[part + "_cpu_s"] = time.process_time() - t0
-        path.write_text(json.dumps(results, indent=1))
+        atomic_write_text(path, json.dumps(results, indent=1))  # a cache the next run reads
     write_tables(results)
     print(json.dumps(results, indent=1))
 
