@@ -688,7 +688,8 @@ def test_the_scalars_said_to_be_in_tensorboard_are_there(tmp_path: Path) -> None
     assert len(in_tb) >= 6 and len(only_csv) == 4
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), "--steps", "60", "--episode-steps", "20",
-                 "--learning-starts", "20", "--checkpoint-every", "0", "--no-progress"]) == 0
+                 "--learning-starts", "20", "--checkpoint-every", "0", "--no-progress",
+                 "--actor-learning-rate", "3e-5"]) == 0  # an actor's own rate: its scalar too
     acc = EventAccumulator(str(out / "tensorboard"))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])

@@ -23,6 +23,8 @@ FLOCKING = ROOT / "results" / "flocking"
 
 
 def load(path: Path):
+    if str(path.parent) not in sys.path:  # as a script has it: its siblings import
+        sys.path.append(str(path.parent))
     spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module

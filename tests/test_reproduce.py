@@ -45,6 +45,8 @@ def test_reproduce_quick(tmp_path):
 
 
 def load_reproduce():
+    if str(ROOT / "examples") not in sys.path:  # as a script has it: its siblings import
+        sys.path.append(str(ROOT / "examples"))
     spec = importlib.util.spec_from_file_location("reproduce", ROOT / "examples" / "reproduce.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules["reproduce"] = module
