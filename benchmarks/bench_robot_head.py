@@ -54,8 +54,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="timed gradient steps per head")
     p.add_argument("--rounds", type=int_at_least(1), default=3,
                    help="alternating rounds (the best is kept)")
-    p.add_argument("--learning-starts", type=int, default=400)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--learning-starts", type=int_at_least(0), default=400)
+    p.add_argument("--seed", type=int_at_least(0), default=0)
     p.add_argument("--quick", action="store_true", help="a smoke run: 6 gradient steps, 40 warm-up")
     args = p.parse_args(argv)
     if args.quick:

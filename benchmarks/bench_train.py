@@ -76,9 +76,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int_at_least(1), default=1000,
                    help="timed training steps per case")
-    p.add_argument("--learning-starts", type=int, default=200)
+    p.add_argument("--learning-starts", type=int_at_least(0), default=200)
     p.add_argument("--threads", type=int_at_least(1), default=1, help="torch CPU threads")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_at_least(0), default=0)
     p.add_argument("--quick", action="store_true",
                    help="a smoke run: 30 timed steps after 40 warm-up steps per case")
     args = p.parse_args()

@@ -452,13 +452,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--time-to-flock", action="store_true", help="also time DDPG to a flock")
     p.add_argument("--no-throughput", action="store_true", help="skip the throughput table")
     p.add_argument("--budget", type=float, default=1800.0, help="training seconds per n_envs")
-    p.add_argument("--n-envs", type=int, nargs="+", default=[1, 4, 16])
+    p.add_argument("--n-envs", type=int_at_least(1), nargs="+", default=[1, 4, 16])
     p.add_argument("--eval-every", type=int_at_least(1), default=5000,
                    help="transitions between checks")
     p.add_argument("--eval-seeds", type=int_at_least(1), default=20,
                    help="held-out seeds 10000, ...")
-    p.add_argument("--learning-starts", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--learning-starts", type=int_at_least(0), default=None)
+    p.add_argument("--seed", type=int_at_least(0), default=0)
     p.add_argument("--log", default=None,
                    help="write every evaluation to this new CSV file (one run's, all its n_envs)")
     p.add_argument("--summarise", nargs="+", metavar="LOG", default=None,

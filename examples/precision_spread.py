@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_flocking.cli.options import int_at_least
 from sb3_flocking.envs.episodes import flocked_interval, json_safe, summarise
 from sb3_flocking.evaluation import evaluation_seeds, run_episodes
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
@@ -149,8 +150,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="*", type=Path,
                    help="model files (default: three committed N=25 models)")
-    p.add_argument("--episodes", type=int, default=100, help="held-out seeds (default 100)")
-    p.add_argument("--episode-steps", type=int, default=None,
+    p.add_argument("--episodes", type=int_at_least(1), default=100, help="held-out seeds (default 100)")
+    p.add_argument("--episode-steps", type=int_at_least(1), default=None,
                    help="episode length (default: the model's training episodes)")
     p.add_argument("--out", type=Path, default=None,
                    help="folder of precision.json and precision.md (default "
@@ -159,6 +160,9 @@ def main() -> None:
                    help="a smoke run: the first model, 2 episodes of 50 steps (in place of "
                         "--episodes and --episode-steps)")
     args = p.parse_args()
+    missing = [str(m) for m in args.models if not m.is_file()]
+    if missing:
+        p.error(f"no such model file: {', '.join(missing)}")
     if args.quick:  # a smoke run leaves nothing, and never overwrites the committed files
         def quick(folder: Path) -> None:
             args.out = folder

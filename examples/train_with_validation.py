@@ -48,11 +48,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--robots", type=int, default=25)
     ap.add_argument("--mode", choices=("collective", "individual"), default="collective")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int_at_least(0), default=0)
     ap.add_argument("--steps", type=int_at_least(1), default=100_000)
     ap.add_argument("--eval-every", type=int_at_least(1), default=5000,
                     help="transitions between validations")
-    ap.add_argument("--val-episodes", type=int, default=10)
+    ap.add_argument("--val-episodes", type=int_at_least(1), default=10)
     ap.add_argument("--quick", action="store_true", help="a tiny run, for the docs tests")
     args = ap.parse_args()
     episode_steps = 1000

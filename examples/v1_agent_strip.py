@@ -39,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--times", type=int, nargs=6, default=list(PICKS),
                     help="the six simulated times shown, multiples of 10")
     args = ap.parse_args(argv)
+    if not (args.agent / "model.zip").is_file():
+        ap.error(f"--agent {args.agent}: no model.zip there (a folder of results/agents/)")
     import matplotlib
 
     matplotlib.use("Agg")

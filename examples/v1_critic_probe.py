@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1_000_000, 1_000_008, 1_000_012])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "data" / "v1_critic_probe.md")
     args = ap.parse_args(argv)
+    if not (args.agent / "model.zip").is_file():
+        ap.error(f"--agent {args.agent}: no model.zip there (a folder of results/agents/)")
     import torch
 
     torch.set_num_threads(1)

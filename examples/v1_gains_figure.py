@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=EVAL.seed)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "v1_gains.png")
     args = ap.parse_args(argv)
+    if not (args.agent / "model.zip").is_file():
+        ap.error(f"--agent {args.agent}: no model.zip there (a folder of results/agents/)")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -70,7 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     law = FeedbackLaw.from_dict(found["feedback law"]["law"])
     best = np.asarray(found["grid"]["gains"], np.float32)
     model = load_flock_model(args.agent / "model.zip")
-    agent_id = registered_id(FlockModelSpec.from_model(model).config)
+    config = FlockModelSpec.from_model(model).config
+    if config.n_robots != 25:  # its rivals are the baselines searched at N = 25
+        ap.error(f"--agent {args.agent}: an agent of N = 25, whose baselines this draws "
+                 f"beside it; this one has N = {config.n_robots}")
+    agent_id = registered_id(config)
     runs = {
         f"DDPG ({args.agent.name})": episode(
             agent_id, args.seed, lambda obs, info, env: model.predict(obs, deterministic=True)[0]),

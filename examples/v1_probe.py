@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sb3_flocking.cli.options import int_at_least
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.modelspec import load_flock_model
 from sb3_flocking.runfiles import save_small_model
@@ -198,9 +199,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the probe's name: its run in runs/probes/<name>, its results in "
                          "results/agents/probes/<name> (needed but with --quick: quick)")
     ap.add_argument("--env", default="AESFlock-v1")
-    ap.add_argument("--steps", type=int, default=30_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--steps", type=int_at_least(1), default=30_000)
+    ap.add_argument("--seed", type=int_at_least(0), default=0)
+    ap.add_argument("--episodes", type=int_at_least(1), default=100)
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE")
     ap.add_argument("--quick", action="store_true", help="a smoke run into runs/probes_quick: 400 steps, 4 "
                     "episodes (in place of --steps and --episodes)")
