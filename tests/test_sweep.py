@@ -849,3 +849,65 @@ def test_a_trial_is_scored_under_the_reference_weights_whatever_its_own() -> Non
     moved = SweepSettings(eval_episodes=2, eval_episode_steps=20,
                           train=settings.train.replace(reward_weights=(20.0, 1.0)))
     assert baseline_score(moved) == baseline_score(settings)
+
+
+def test_a_worker_whose_trial_another_worker_failed_goes_on(tmp_path: Path,
+                                                            monkeypatch) -> None:
+    """A worker paused past twice the heartbeat finds its trial failed as dead by another
+    (fail_stale_trials): its next report, and Optuna's tell, met a finished trial, and the
+    worker died with 'Cannot tell a FAIL trial.' (exit 2, a usage error's); it says so and
+    goes on."""
+    from optuna.trial import TrialState
+
+    from sb3_flocking.sweep import worker
+
+    def failed_meanwhile(self, trial):
+        trial.study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        trial.report(0.5, 10)  # as the paused worker's next evaluation
+
+    monkeypatch.setattr(worker._Objective, "_run", failed_meanwhile)
+    said: list[str] = []
+    study = worker.run_sweep(SweepSettings(), storage=str(tmp_path / "s.db"), n_trials=1,
+                             heartbeat=1, log=said.append)
+    assert [t.state for t in study.trials] == [TrialState.FAIL]
+    assert any(m.startswith("sweep: trial 0 was failed as dead while this worker was silent "
+                            "for over twice the heartbeat (1 s") for m in said), said
+
+    def broken(self, trial):  # a worker's own bug still ends it
+        raise ValueError("not a stale trial")
+
+    monkeypatch.setattr(worker._Objective, "_run", broken)
+    study = worker.run_sweep(SweepSettings(), storage=str(tmp_path / "t.db"), n_trials=1,
+                             heartbeat=1, log=said.append)
+    assert [t.state for t in study.trials] == [TrialState.FAIL]  # caught by Optuna as before
+
+
+def test_a_second_ctrl_c_cannot_cut_the_clean_up_of_an_interrupted_trial_short(
+        tmp_path: Path, monkeypatch) -> None:
+    """Two Ctrl-C 5 ms apart left the trial RUNNING and ended the worker on an error of
+    Optuna's: after the first, SIGINT is ignored until the trial is recorded and queued
+    again, then SIGINT's handler is the one it was."""
+    from optuna.trial import TrialState
+
+    from sb3_flocking.sweep import worker
+
+    def interrupted(self, trial):
+        raise KeyboardInterrupt
+
+    seen: list[Any] = []
+    queue_again = worker._queue_again
+
+    def watched(study, number):
+        seen.append(signal.getsignal(signal.SIGINT))
+        queue_again(study, number)
+
+    monkeypatch.setattr(worker._Objective, "_run", interrupted)
+    monkeypatch.setattr(worker, "_queue_again", watched)
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        worker.run_sweep(SweepSettings(), storage=str(tmp_path / "s.db"), n_trials=1,
+                         heartbeat=1, log=lambda m: None)
+    assert seen == [signal.SIG_IGN]  # while the trial is queued again
+    assert signal.getsignal(signal.SIGINT) is before
+    study = optuna.load_study(study_name="sb3-flocking", storage=f"sqlite:///{tmp_path}/s.db")
+    assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.WAITING]

@@ -97,7 +97,8 @@ def _add_sweep_parser(sub: Any) -> None:
                    help="seconds between a trial's heartbeats; a trial silent for twice that "
                    f"is failed and run again (default {SWEEP.heartbeat})")
     w.add_argument("--out", type=opts.FOLDER,
-                   help="save each finished trial's model in OUT/trial-NNNN/")
+                   help="save each completed trial's model in OUT/trial-NNNN/ (a pruned "
+                   "one's is not kept)")
     w.set_defaults(func=commands._sweep)
 
 

@@ -12,8 +12,10 @@ from __future__ import annotations
 import logging
 import numbers
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -36,6 +38,7 @@ from .storage import (
     DEFAULT_STORAGE,
     DEFAULT_STUDY_NAME,
     INTERRUPT_HISTORY,
+    MAX_RETRIES,
     open_study,
     queue_interrupted,
     redact,
@@ -171,7 +174,8 @@ def run_sweep(
         unseeded.
     :param heartbeat: seconds between a trial's heartbeats; a trial silent for twice that is
         failed and run again.
-    :param out: if given, each finished trial's model goes to ``out/trial-NNNN/model.zip``.
+    :param out: if given, each completed trial's model (not a pruned one's) goes to
+        ``out/trial-NNNN/model.zip``.
     :param log: where the worker's lines go (standard error by default).
     :raises RunSetupError: if ``out`` cannot be written.
     :raises SweepError: naming the argument, for a bad argument or settings that are not the
@@ -252,10 +256,30 @@ def run_sweep(
             try:
                 study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
             except KeyboardInterrupt:  # its trial is FAIL: queued again, as a dead worker's
-                if objective.interrupted is not None:
-                    _queue_again(study, objective.interrupted)
+                try:
+                    if objective.interrupted is not None:
+                        _queue_again(study, objective.interrupted)
+                finally:
+                    if objective.sigint is not None:
+                        signal.signal(signal.SIGINT, objective.sigint)
+                        objective.sigint = None
                 raise
+            except ValueError as e:  # Optuna's tell of a trial that another worker finished
+                if objective.current is None or _is_running(study, objective.current):
+                    raise
+                log(f"sweep: trial {objective.current} was failed as dead while this worker "
+                    f"was silent for over twice the heartbeat ({heartbeat} s: paused, or "
+                    f"asleep); it is queued again, up to {MAX_RETRIES} times, and this worker "
+                    f"goes on ({e})")
     return study
+
+
+def _is_running(study: optuna.Study, number: int) -> bool:
+    """Whether the study's trial ``number`` is still RUNNING."""
+    from optuna.trial import TrialState
+
+    return any(t.number == number and t.state == TrialState.RUNNING
+               for t in study.get_trials(deepcopy=False))
 
 
 def _queue_again(study: optuna.Study, number: int) -> None:
@@ -346,13 +370,21 @@ class _Objective:
                  log: Callable[[str], None]) -> None:
         self.settings, self.worker, self.out, self.log = settings, worker, out, log
         self.interrupted: int | None = None  # the trial that Ctrl-C stopped
+        self.current: int | None = None  # the trial of the last call
+        #: SIGINT's handler before the interrupt, while Ctrl-C is ignored (else None).
+        self.sigint: Any = None
 
     def __call__(self, trial: optuna.Trial) -> float:
-        self.interrupted = None
+        self.interrupted, self.current = None, trial.number
         try:
             return self._run(trial)
         except KeyboardInterrupt:
             self.interrupted = trial.number
+            # A second Ctrl-C would cut short Optuna's record of the trial (left RUNNING,
+            # the worker ending on an error of Optuna's) and its queueing again: ignored
+            # until run_sweep has done both. (A repeated SIGTERM is ignored by the CLI.)
+            if threading.current_thread() is threading.main_thread():
+                self.sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
             raise
 
     def _run(self, trial: optuna.Trial) -> float:
