@@ -109,6 +109,12 @@ def study(n: int, grid: np.ndarray, seeds: list[int], steps: int) -> list[str]:
     return lines
 
 
+#: The first line of docs/data/reward_study.md, which is this script's output.
+LEGEND = ("Written by `examples/reward_study.py`; ρ: Spearman correlation of a triple's mean "
+          "return with minus its mean time to flock; \"springs off\" and \"fastest\": per-step "
+          "returns of the best springs-off triple and of the fastest-flocking triple.")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a coarse grid, few seeds, short episodes")
@@ -122,6 +128,7 @@ def main() -> None:
         alphas = [0.0, 0.0175, 0.035, 0.0525, 0.07]
         cases = [(25, 20, 1000), (100, 6, 1000), (100, 6, 3000)]
     grid = np.array(list(itertools.product(ks, betas, alphas)), dtype=np.float64)
+    print(LEGEND + "\n")
     for n, n_seeds, steps in cases:
         seeds = [SEED_BASE + s for s in range(n_seeds)]
         print("\n".join(study(n, grid, seeds, steps)))
