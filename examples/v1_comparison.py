@@ -252,9 +252,13 @@ def main(argv: list[str] | None = None) -> int:
     for f in (CONFIG_FILE, EPISODES_FILE, SELECTION_FILE, "evaluation.json"):
         shutil.copy2(run_dir / f, out / f)
     shutil.copy2(run_dir / BEST_MODEL_FILE, out / MODEL_FILE)
-    rel = f"runs/agents/{name}"
+    # The folder as the command names it: from the repository root where it lies there.
+    rel = (run_dir.resolve().relative_to(ROOT).as_posix()
+           if ROOT in run_dir.resolve().parents else str(run_dir))
+    given_out = f" --out {rel}" if args.out else ""
     (out / "train.json").write_text(json.dumps({
-        "train": f".venv/bin/python examples/v1_comparison.py --algo {args.algo} --seed {args.seed}",
+        "train": f".venv/bin/python examples/v1_comparison.py --algo {args.algo} --seed "
+                 f"{args.seed}{given_out}",
         "evaluate": f"sb3-flocking evaluate {rel}/{BEST_MODEL_FILE} --seed {HELD_OUT_SEED} "
                     f"--episodes {HELD_OUT_EPISODES} --json > results/agents/{name}/evaluation.json",
         **times}, indent=1) + "\n")

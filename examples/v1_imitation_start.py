@@ -83,14 +83,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--again", action="store_true", help="judge every agent's clone anew")
     args = ap.parse_args(argv)
     path = ROOT / "results" / "v1" / "imitation_start.json"
-    done = {} if args.again or not path.is_file() else {
-        r["agent"]: r for r in json.loads(path.read_text())}
+    cached = {r["agent"]: r for r in json.loads(path.read_text())} if path.is_file() else {}
+    done = {} if args.again else cached
     folders = [f for f in sorted((ROOT / "results" / "agents").glob("n*_*_s*"))
                if TrainConfig.from_dict(json.loads((f / "config.json").read_text())["train"])
                .imitation]
     rows = []
     for folder in folders:
         r = done.get(folder.name) or start_of(folder)
+        if r is None and folder.name in cached:  # --again, where the clone is not rebuilt
+            r = cached[folder.name]
+            print(f"{folder.name}: its committed row is kept", file=sys.stderr)
         if r is not None:
             rows.append(r)
             print(row(r), flush=True)
