@@ -113,9 +113,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-envs", type=int_at_least(1), nargs="+", default=[1, 4, 16])
     ap.add_argument("--seed", type=int_at_least(0), default=0)
     ap.add_argument("--target", type=float, default=0.95)
-    ap.add_argument("--check-every", type=int_at_least(1), default=2500, help="env steps between checks")
+    ap.add_argument("--check-every", type=int_at_least(1), default=2500,
+                    help="env steps between checks")
     ap.add_argument("--budget", type=float, default=900.0, help="CPU seconds per run")
-    ap.add_argument("--episodes", type=int_at_least(1), default=100, help="held-out swarms per check")
+    ap.add_argument("--episodes", type=int_at_least(1), default=100,
+                    help="held-out swarms per check")
     ap.add_argument("--json", type=Path, default=None, help="also write the checks here")
     ap.add_argument("--observation", choices=("relative", "order"), default="relative",
                     help="the env's observation (relative: the recipe's grid and CNN)")

@@ -150,7 +150,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="*", type=Path,
                    help="model files (default: three committed N=25 models)")
-    p.add_argument("--episodes", type=int_at_least(1), default=100, help="held-out seeds (default 100)")
+    p.add_argument("--episodes", type=int_at_least(1), default=100,
+                   help="held-out seeds (default 100)")
     p.add_argument("--episode-steps", type=int_at_least(1), default=None,
                    help="episode length (default: the model's training episodes)")
     p.add_argument("--out", type=Path, default=None,

@@ -168,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evaluate MODEL.zip (its env is read from the file) with deterministic "
         "actions on seeds never used in training, beside the middle-of-the-box gains.",
     )
-    e.add_argument("model", metavar="MODEL.zip", type=opts.FILE, help="a model file (sb3-flocking train's, "
+    e.add_argument("model", metavar="MODEL.zip", type=opts.FILE,
+                   help="a model file (sb3-flocking train's, "
                    "rl-zoo3's, or any SB3 DDPG, TD3 or SAC model of a flocking env)")
     e.add_argument("--episodes", type=opts.POS, default=EVAL.episodes,
                    help=f"episodes, one per seed (default {EVAL.episodes})")
@@ -180,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"check that the model is for this N, {SQUARE_SWARM_RULE}")
     e.add_argument("--mode", choices=ACTION_MODES, help="check the action mode")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    e.add_argument("--gif", metavar="OUT.gif", type=opts.FILE, help="render the policy's first episode")
+    e.add_argument("--gif", metavar="OUT.gif", type=opts.FILE,
+                   help="render the policy's first episode")
     e.add_argument("--frame-every", type=opts.POS, default=None,
                    help=f"GIF: one frame every this many steps (default {EVAL.frame_every}; "
                    "needs --gif)")
@@ -205,7 +207,8 @@ def build_parser() -> argparse.ArgumentParser:
         f"{commands.DEMO_EVAL_EPISODES} unseen seeds of {commands.DEMO_EVAL_EPISODE_STEPS} steps "
         "beside the middle of the box, plot and render.",
     )
-    d.add_argument("--out", metavar="DIR", type=opts.FOLDER, help="folder (default runs/demo-<date>-<time>)")
+    d.add_argument("--out", metavar="DIR", type=opts.FOLDER,
+                   help="folder (default runs/demo-<date>-<time>)")
     d.add_argument("--steps", type=opts.POS, default=commands.DEMO_STEPS,
                    help=f"training env steps (default {commands.DEMO_STEPS})")
     d.add_argument("--episode-steps", type=opts.POS, default=commands.DEMO_EPISODE_STEPS,
