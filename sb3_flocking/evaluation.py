@@ -33,7 +33,7 @@ from .envs.episodes import (
 )
 from .envs.vec_env import AESFlockVecEnv
 from .modelspec import FlockModelSpec, warn_if_guessed
-from .settings import EVAL
+from .settings import EVAL, TRAIN
 from .validation import WrongTypeError, boolean, finite, integer, seed_list
 from .vec_wrappers import VecActionMeanReward
 
@@ -217,6 +217,13 @@ def baseline_episodes(
     return run_episodes(lambda obs: np.tile(action, (len(obs), 1)), spec, seeds, episode_steps)
 
 
+#: The swarms that a run of this package trains on besides its envs' (a model file does not
+#: list them): the validation swarms that model selection chooses on, and those of the law's
+#: episodes that the actor is cloned from, with the settings' numbers of them.
+SELECTION_SWARMS = range(TRAIN.select_seed, TRAIN.select_seed + TRAIN.select_episodes)
+CLONING_SWARMS = range(TRAIN.clone_seed, TRAIN.clone_seed + TRAIN.clone_swarms)
+
+
 def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = None) -> tuple[int, ...]:
     """``episodes`` seeds from ``seed`` (default :data:`EVAL_SEED_BASE`), none used in training.
 
@@ -232,6 +239,29 @@ def evaluation_seeds(spec: FlockModelSpec, episodes: int, seed: int | None = Non
             f"seed(s) {sorted(used)}; choose another"
         )
     return seeds
+
+
+def check_held_out(spec: FlockModelSpec, seeds: Sequence[int]) -> None:
+    """Refuse ``seeds`` as held-out swarms of a model of this package (not ``inferred``) where
+    they overlap the swarms it was selected or cloned on (:data:`SELECTION_SWARMS`,
+    :data:`CLONING_SWARMS`; the model file does not list them): its numbers there are not
+    held out. (Model selection itself judges on those swarms, through
+    :func:`evaluate_model`, which does not refuse them.)
+
+    :raises ValueError: naming the overlap and where held-out swarms start.
+    """
+    if spec.inferred or not seeds:
+        return
+    first, last = min(seeds), max(seeds)
+    for swarms, what in ((SELECTION_SWARMS, "model selection's validation swarms, which "
+                                            "best_model.zip was chosen on"),
+                         (CLONING_SWARMS, "the swarms whose episodes the actor is cloned "
+                                          "from")):
+        if first < swarms.stop and swarms.start <= last:
+            raise ValueError(
+                f"seed={first}: evaluation seeds {first}..{last} overlap "
+                f"{swarms.start}..{swarms.stop - 1}, {what}; choose another (held-out "
+                f"swarms start at {EVAL_SEED_BASE})")
 
 
 def evaluate_model(

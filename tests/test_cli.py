@@ -151,6 +151,12 @@ def test_evaluate_defaults_to_the_training_episode_length(trained: Path, capsys)
          ["'collective'", "--mode individual"]),
         (["evaluate", "{run}/model.zip", "--episodes", "0"], ["--episodes", ">= 1"]),
         (["evaluate", "{run}/model.zip", "--seed", "3"], ["training seed", "--seed"]),
+        # the swarms a model was selected and cloned on are not held out either
+        (["evaluate", "{run}/model.zip", "--seed", "2999999", "--episodes", "2"],
+         ["--seed 2999999: evaluation seeds 2999999..3000000 overlap 3000000..3000049, model "
+          "selection's validation swarms"]),
+        (["evaluate", "{run}/model.zip", "--seed", "8000299"],
+         ["overlap 8000000..8000299, the swarms whose episodes the actor is cloned from"]),
         (["evaluate", "{run}/model.zip", "--gif", "{tmp}/no/such/dir/x.gif"], ["--gif"]),
         (["evaluate", "{run}/model.zip", "--gif", "{tmp}/dir.gif"], ["--gif", "a folder"]),
         (["evaluate", "{run}/model.zip", "--strip", "/proc/x.png"],

@@ -272,6 +272,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from ..envs.rendering import save_gif
     from ..evaluation import (
+        check_held_out,
         evaluate_model,
         format_table,
         save_strip,
@@ -308,6 +309,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"note: {note}", file=sys.stderr)
     check_model_matches(spec, n_robots=args.robots, action_mode=args.mode,
                         model_name=str(args.model))
+    first = EVAL.seed if args.seed is None else args.seed
+    check_held_out(spec, range(first, first + args.episodes))  # a held-out evaluation
     render = args.gif is not None or args.strip is not None
     frames: list[np.ndarray] | None = [] if render else None
     # The frames rendered: the GIF's, every --frame-every steps, and the strip's few, from the
