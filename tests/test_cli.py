@@ -1149,3 +1149,27 @@ def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
     rc, _, err = run_cli(["demo", "--out", str(out), "--steps", "20", "--episode-steps", "20",
                           "--eval-episodes", "1", "--no-progress"], capsys)
     assert rc == 143 and "demo: interrupted while evaluating" in err
+
+
+def test_the_strip_of_a_diverged_episode_is_that_episode(tmp_path: Path, capsys) -> None:
+    """A first episode that ends early (its swarm diverged) was run again alone for the
+    strip, and a batch of one is not its swarm in the batch: the strip ended at t = 48 where
+    the reported episode lasted 25 steps of dt = 3. It is run again as it ran."""
+    from sb3_flocking import FlockConfig
+    from sb3_flocking.modelspec import load_flock_model
+
+    model = load_flock_model(Path(__file__).resolve().parents[1]
+                             / "results/agents/n25_collective_s0/model.zip")
+    model.env_config = FlockConfig(n_robots=25, reward="flocking", observation="relative",
+                                   dt=3.0).to_dict()  # too long a step: the swarms blow up
+    model.max_episode_steps = 200
+    model.save(tmp_path / "diverges.zip")
+    rc, out, err = run_cli(["evaluate", str(tmp_path / "diverges.zip"), "--episodes", "3",
+                            "--no-baseline", "--json", "--strip", str(tmp_path / "s.png"),
+                            "--gif", str(tmp_path / "s.gif"), "--frame-every", "1"], capsys)
+    assert rc == 0, err
+    length = json.loads(out)["episodes"]["policy"][0]["length"]
+    assert length < 200  # it diverged
+    strip = next(line for line in err.splitlines() if line.startswith("strip: "))
+    assert strip.endswith(f", {(length - 1) * 3:g})")  # its last frame, the step before
+    assert f"({length} frames)" in err  # the GIF: every step it reached, the reset's too

@@ -335,12 +335,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     if frames is not None and args.strip is not None and len(frames) < len(wanted):
         # Its swarm diverged (at its last step too): the strip shows the episode from start to
         # its last frame, the step before the divergence: its steps picked again from there,
-        # and the episode run again for them (the same seed, the same steps).
+        # and the evaluation run again for them, as it ran (the same seeds, so the same batch:
+        # one episode alone is not its swarm in a batch, docs/evaluation.md).
         picks = strip_frames(ran - 1, dt, args.strip_times)
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         with _noted(GuessedEnvWarning):
-            evaluate_model(model, episodes=1, seed=ev.seeds[0], episode_steps=ran,
-                           baseline=False, frames=frames, frame_steps=wanted)
+            evaluate_model(model, episodes=args.episodes, seed=args.seed,
+                           episode_steps=args.episode_steps, baseline=False, frames=frames,
+                           frame_steps=wanted)
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
     if args.strip is not None:
         end = max(by_step)  # the strip's last frame: the end, or the step before a divergence
