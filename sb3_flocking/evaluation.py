@@ -343,6 +343,11 @@ def format_table(ev: Evaluation) -> str:
             if base:
                 row.append(_fmt(base[key]))
         rows.append(row)
+    ended = [sum(e.length < ev.episode_steps for e in eps) for eps in (ev.policy, ev.baseline)]
+    if any(ended):  # a swarm that blew up ends its episode; its final metrics are stand-ins
+        rows.append(["diverged (ended early; their final metrics are the env's stand-ins)",
+                     f"{ended[0]} of {len(ev.policy)}"]
+                    + ([f"{ended[1]} of {len(ev.baseline)}"] if base else []))
     widths = [max(len(r[i]) for r in rows) for i in range(len(cols))]
     lines = [
         "| " + " | ".join(cell.ljust(w) if cell != "---" else "-" * w

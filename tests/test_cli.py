@@ -1154,7 +1154,9 @@ def test_sigterm_before_trains_handlers_and_while_demo_evaluates_is_sigterms(
 def test_the_strip_of_a_diverged_episode_is_that_episode(tmp_path: Path, capsys) -> None:
     """A first episode that ends early (its swarm diverged) was run again alone for the
     strip, and a batch of one is not its swarm in the batch: the strip ended at t = 48 where
-    the reported episode lasted 25 steps of dt = 3. It is run again as it ran."""
+    the reported episode lasted 25 steps of dt = 3. It is run again as it ran. The table
+    counts the diverged episodes, whose final metrics are stand-ins (they were averaged in
+    without a word)."""
     from sb3_flocking import FlockConfig
     from sb3_flocking.modelspec import load_flock_model
 
@@ -1173,3 +1175,7 @@ def test_the_strip_of_a_diverged_episode_is_that_episode(tmp_path: Path, capsys)
     strip = next(line for line in err.splitlines() if line.startswith("strip: "))
     assert strip.endswith(f", {(length - 1) * 3:g})")  # its last frame, the step before
     assert f"({length} frames)" in err  # the GIF: every step it reached, the reset's too
+    rc, out, err = run_cli(["evaluate", str(tmp_path / "diverges.zip"), "--episodes", "3"],
+                           capsys)
+    row = next(line for line in out.splitlines() if line.startswith("| diverged"))
+    assert [c.strip() for c in row.split("|")[2:4]] == ["3 of 3", "0 of 3"], row
