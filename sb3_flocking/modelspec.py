@@ -162,6 +162,14 @@ class FlockModelSpec:
             return spec
         obs, act = model.observation_space, model.action_space
         shape = getattr(obs, "shape", None)
+        if (shape == (3,) and isinstance(act, gym.spaces.Box)  # the order observation: no N
+                and isinstance(obs, gym.spaces.Box) and (obs.low == 0).all()
+                and (obs.high == 1).all()):
+            raise ValueError(
+                "its observation, (3,), is the swarm's order (observation='order'), which does "
+                "not say the swarm's size, and the model carries no env configuration: attach "
+                "its env's before saving, sb3_flocking.modelspec.spec_from_env(env)"
+                ".attach(model), or train it with paper_ddpg")
         if shape is None or len(shape) != 3 or shape[0] != 3 or not isinstance(act, gym.spaces.Box):
             raise ValueError(
                 f"not a flocking model: its observation space {obs} is not (3, rows, cols)"

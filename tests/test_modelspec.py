@@ -250,3 +250,15 @@ def test_evaluation_seeds_never_include_a_training_seed() -> None:
         evaluation_seeds(spec, 5, seed=2)
     with pytest.raises(ValueError, match="episodes must be an int >= 1, got 0"):
         evaluation_seeds(spec, 0)
+
+
+def test_a_plain_model_on_the_order_observation_is_told_what_it_lacks() -> None:
+    """Its (3,) observation does not say the swarm's size: it was called "not a flocking
+    model"; the message says what it is and how to attach the env's configuration."""
+    from stable_baselines3 import DDPG
+
+    plain = DDPG("MlpPolicy", gym.make("AESFlockIndividual-v1", observation="order"),
+                 buffer_size=10)
+    with pytest.raises(ValueError, match=r"^its observation, \(3,\), is the swarm's order "
+                       r"\(observation='order'\), .*spec_from_env\(env\)\.attach\(model\)"):
+        FlockModelSpec.from_model(plain)
