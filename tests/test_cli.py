@@ -1179,3 +1179,15 @@ def test_the_strip_of_a_diverged_episode_is_that_episode(tmp_path: Path, capsys)
                            capsys)
     row = next(line for line in out.splitlines() if line.startswith("| diverged"))
     assert [c.strip() for c in row.split("|")[2:4]] == ["3 of 3", "0 of 3"], row
+
+
+def test_a_gif_ends_with_the_episodes_end_and_gains_are_said_exactly(tmp_path: Path,
+                                                                     capsys) -> None:
+    """--frame-every 30 of a 100-decision episode gave t = 0, 300, 600, 900, never its end;
+    --gains 2.0000001 was said as 'k 2 is outside [0, 2]'."""
+    model = Path(__file__).resolve().parents[1] / "results/agents/n25_collective_s0/model.zip"
+    rc, _, err = run_cli(["evaluate", str(model), "--episodes", "1", "--no-baseline",
+                          "--gif", str(tmp_path / "e.gif"), "--frame-every", "30"], capsys)
+    assert rc == 0 and "(5 frames)" in err, err  # steps 0, 30, 60, 90 and 100
+    rc, _, err = run_cli(["simulate", "--gains", "2.0000001", "3", "0.07"], capsys)
+    assert_one_line_error(rc, err, "--gains 2.0000001 3 0.07: k 2.0000001 is outside [0, 2]")

@@ -95,10 +95,11 @@ def _simulate(args: argparse.Namespace) -> int:
     from ..envs import ACTION_HIGH, MID_GAINS, AESFlockEnv
 
     if args.gains is not None:
-        outside = [f"{name} {g:g} is outside [0, {high:g}]" for name, g, high in
+        # 15 digits: 2.0000001 is not 2 (which :g would print), as the box's edge is
+        outside = [f"{name} {g:.15g} is outside [0, {high:g}]" for name, g, high in
                    zip(("k", "beta", "alpha"), args.gains, ACTION_HIGH) if not 0 <= g <= high]
         if outside:
-            raise CLIError(f"--gains {' '.join(f'{g:g}' for g in args.gains)}: "
+            raise CLIError(f"--gains {' '.join(f'{g:.15g}' for g in args.gains)}: "
                            f"{'; '.join(outside)} (the action box)")
     from ..envs.registry import EPISODE_STEPS, env_kwargs, registered_id
 
@@ -318,7 +319,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     dt = spec.config.time_per_step
     length = args.episode_steps or spec.max_episode_steps
     every = EVAL.frame_every if args.frame_every is None else args.frame_every
-    gif_steps = range(0, length + 1, every) if args.gif is not None else range(0)
+    # every --frame-every steps from the reset's, and the end's too ("from the reset to the end")
+    gif_steps = (sorted(set(range(0, length + 1, every)) | {length}) if args.gif is not None
+                 else [])
     picks = (strip_frames(length, dt, args.strip_times) if args.strip is not None
              else [])
     wanted = sorted(set(gif_steps) | set(picks))
@@ -335,14 +338,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     if frames is not None and args.strip is not None and len(frames) < len(wanted):
         # Its swarm diverged (at its last step too): the strip shows the episode from start to
         # its last frame, the step before the divergence: its steps picked again from there,
-        # and the evaluation run again for them, as it ran (the same seeds, so the same batch:
-        # one episode alone is not its swarm in a batch, docs/evaluation.md).
+        # and the evaluation run again for them, as it ran to there (the same seeds, so the
+        # same batch: one episode alone is not its swarm in a batch, docs/evaluation.md).
         picks = strip_frames(ran - 1, dt, args.strip_times)
         wanted, frames = sorted(set(gif_steps) | set(picks)), []
         with _noted(GuessedEnvWarning):
-            evaluate_model(model, episodes=args.episodes, seed=args.seed,
-                           episode_steps=args.episode_steps, baseline=False, frames=frames,
-                           frame_steps=wanted)
+            evaluate_model(model, episodes=args.episodes, seed=args.seed, episode_steps=ran,
+                           baseline=False, frames=frames, frame_steps=wanted)
     by_step = dict(zip(wanted, frames or []))  # those the episode reached, in order
     if args.strip is not None:
         end = max(by_step)  # the strip's last frame: the end, or the step before a divergence
