@@ -26,9 +26,10 @@ import numpy as np
 from sb3_flocking import AESFlockVecEnv
 from sb3_flocking.evaluation import EVAL_SEED_BASE
 
+from v1_agents import IDS  # examples/ is on sys.path
+
 GAINS = {"(2, 3, 0.028), N = 25's best constant gains": (2.0, 3.0, 0.028),
          "middle of the box": (1.0, 1.5, 0.035), "top of the box": (2.0, 3.0, 0.07)}
-ENV_IDS = {25: "AESFlock-v1", 100: "AESFlock100-v1"}
 MIRRORED = -0.8  # the criterion's sheet_area threshold, with the mirror's sign
 
 
@@ -40,7 +41,7 @@ def probe(robots: int, gains: tuple[float, float, float], swarms: int,
     lowest = np.inf
     for first in range(0, swarms, batch):
         n = min(batch, swarms - first)
-        venv = AESFlockVecEnv.make(ENV_IDS[robots], n)
+        venv = AESFlockVecEnv.make(IDS[robots, "collective"], n)
         venv.seed(EVAL_SEED_BASE + first)
         venv.reset()
         action = np.tile(np.array(gains, np.float32), (n, 1))

@@ -53,7 +53,8 @@ from .train_config import (NOISE_TYPES, OPTIMIZERS, TrainConfig, check_imitation
 from .validation import choice as _choice
 from .validation import finite as _finite
 from .validation import WrongTypeError, boolean, integer
-from .wrappers import ActionMeanReward, checked_action_weight
+from .envs.config import checked_action_weight
+from .wrappers import ActionMeanReward
 
 
 # ---------------------------------------------------------------------------- env and noise
@@ -69,6 +70,16 @@ def env_kwargs_for(env_id: str) -> tuple[dict[str, Any], int]:
     if spec.entry_point not in (ENTRY_POINT,) and spec.entry_point is not AESFlockEnv:
         raise ValueError(f"env ID {env_id!r} is not a flocking env (entry point {spec.entry_point})")
     return dict(spec.kwargs), int(spec.max_episode_steps or TRAIN.episode_steps)
+
+
+def _term_and_monitor(venv: VecEnv) -> tuple[bool, bool]:
+    """Whether ``venv`` holds eq. 6's action term, and a monitor: around it or in its
+    sub-envs."""
+    from .vec_wrappers import VecActionMeanReward
+
+    return (unwrap_vec_wrapper(venv, VecActionMeanReward) is not None
+            or any(venv.env_is_wrapped(ActionMeanReward)),
+            is_vecenv_wrapped(venv, VecMonitor) or any(venv.env_is_wrapped(Monitor)))
 
 
 def make_flock_env(
@@ -145,8 +156,7 @@ def make_flock_env(
         from .vec_wrappers import VecActionMeanReward
 
         vec_term = unwrap_vec_wrapper(env, VecActionMeanReward)
-        has_term = vec_term is not None or any(env.env_is_wrapped(ActionMeanReward))
-        has_monitor = is_vecenv_wrapped(env, VecMonitor) or any(env.env_is_wrapped(Monitor))
+        has_term, has_monitor = _term_and_monitor(env)
         if vec_term is not None and is_vecenv_wrapped(vec_term.venv, VecMonitor):
             raise ValueError(
                 "the VecEnv has VecActionMeanReward outside its VecMonitor: the logged returns "
@@ -161,10 +171,7 @@ def make_flock_env(
             )
         norm = unwrap_vec_normalize(env)
         if norm is not None:  # SB3 stores its original reward: what lies beneath it
-            term_inside = (unwrap_vec_wrapper(norm.venv, VecActionMeanReward) is not None
-                           or any(norm.venv.env_is_wrapped(ActionMeanReward)))
-            monitor_inside = (is_vecenv_wrapped(norm.venv, VecMonitor)
-                              or any(norm.venv.env_is_wrapped(Monitor)))
+            term_inside, monitor_inside = _term_and_monitor(norm.venv)
             missing = ([f"eq. 6's action term (action_weight={action_weight!r})"]
                        if action_weight and not term_inside else []) + (
                            [] if monitor_inside else ["the monitor"])
@@ -394,7 +401,7 @@ def paper_ddpg(
     target_noise_clip = _finite("target_noise_clip", target_noise_clip, non_negative=True)
     n_critics = integer("n_critics", n_critics, 1)
     wrapped, spec = make_flock_env(
-        env, n_envs=own["n_envs"], action_weight=_finite("action_weight", own["action_weight"]),
+        env, n_envs=own["n_envs"], action_weight=own["action_weight"],  # checked there
         episode_steps=_episode_steps(episode_steps, max_episode_steps), env_kwargs=env_kwargs,
     )
     num_envs = wrapped.num_envs if isinstance(wrapped, VecEnv) else 1

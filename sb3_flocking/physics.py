@@ -63,16 +63,18 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     """
     y = np.add(a, math.pi, dtype=np.float64)
     if y.size < 128:  # too few for the mask to pay for its own calls
-        y = y % TWO_PI
-        y[y >= TWO_PI] = 0.0
-        return y - math.pi
+        return _remainder(y) - math.pi
     inside = (y >= 0.0) & (y < TWO_PI)
     if not inside.all():
         outside = ~inside
-        r = y[outside] % TWO_PI
-        r[r >= TWO_PI] = 0.0
-        y[outside] = r
+        y[outside] = _remainder(y[outside])
     return y - math.pi
+
+
+def _remainder(y: np.ndarray) -> np.ndarray:
+    """``y mod 2 pi`` in [0, 2 pi): 0 where the float remainder rounds up to 2 pi."""
+    r = y % TWO_PI
+    return np.where(r >= TWO_PI, 0.0, r)
 
 
 def to_complex(xy: np.ndarray) -> np.ndarray:

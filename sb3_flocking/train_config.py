@@ -17,7 +17,7 @@ from dataclasses import Field, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .envs.actions import ACTION_MODES
-from .envs.config import MAX_REWARD_WEIGHT, OBSERVATIONS, REWARDS, FlockConfig
+from .envs.config import OBSERVATIONS, REWARDS, FlockConfig, checked_action_weight
 from .envs.registry import default_episode_steps, env_kwargs
 from .fold_repair import check_fold_repair_env
 from ._deprecation import retire
@@ -300,8 +300,7 @@ class TrainConfig:
         if self.threads > MAX_THREADS:  # torch's thread pool crashes the process far above
             raise ValueError(f"threads must be an int from 1 to {MAX_THREADS}, got {self.threads}")
         set_("seed", checked_seed(self.seed, self.n_envs))
-        set_("action_weight", _finite("action_weight", self.action_weight,
-                                      at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT))
+        set_("action_weight", checked_action_weight("action_weight", self.action_weight))
         set_("noise_sigma", _finite("noise_sigma", self.noise_sigma, non_negative=True))
         set_("noise_robot_sigma", check_noise_robot_sigma(self.noise, self.noise_robot_sigma))
         set_("learning_rate", _finite("learning_rate", self.learning_rate, positive=True))

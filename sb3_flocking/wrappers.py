@@ -10,15 +10,8 @@ import numpy as np
 
 from ._deprecation import retire
 from .envs.actions import action_term
-from .envs.config import MAX_REWARD_WEIGHT
+from .envs.config import checked_action_weight
 from .recipes import PAPER_RECIPE
-from .validation import finite
-
-
-def checked_action_weight(name: str, value: Any) -> float:
-    """``value`` as eq. 6's w_a, or an error naming ``name``: finite, and at most
-    reward_weights' bound in size, which keeps every reward finite in float32."""
-    return finite(name, value, at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT)
 
 
 def action_term_setup(

@@ -190,6 +190,8 @@ def test_wrap_angle_is_the_remainder_to_the_bit(size):
     finite = np.isfinite(got)
     assert ((got[finite] >= -math.pi) & (got[finite] < math.pi)).all()
     assert np.array_equal(a, before, equal_nan=True)  # the input is left as it was
+    assert m.wrap_angle(float(hair)) == -math.pi  # a scalar too, as the formula takes one
+    assert m.wrap_angle(4.0) == (4.0 + math.pi) % (2 * math.pi) - math.pi
     if size <= 50:  # the compiled kernels' own wrap (it keeps a heading in range as it is)
         from sb3_flocking import _kernel_loops
 

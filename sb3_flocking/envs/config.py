@@ -35,6 +35,15 @@ OBSERVATIONS = ("paper", "relative", "order")
 #: ``"flocking"`` the one that shows what it scores (docs/environment.md).
 OBSERVATION_OF_REWARD: dict[str, str] = {"paper": "paper", "flocking": "relative"}
 MAX_REWARD_WEIGHT = 1e6
+
+
+def checked_action_weight(name: str, value: Any) -> float:
+    """``value`` as eq. 6's w_a, or an error naming ``name``: finite, and at most
+    :data:`MAX_REWARD_WEIGHT` in size (reward_weights' bound), which keeps every reward
+    finite in float32."""
+    return _finite(name, value, at_least=-MAX_REWARD_WEIGHT, at_most=MAX_REWARD_WEIGHT)
+
+
 #: The largest swarm: 10,000 times the paper's largest. An env of a million robots holds
 #: about 1.1 GB and steps in seconds; 10**8, asked for, was killed for its memory.
 MAX_ROBOTS = 1_000_000
