@@ -911,3 +911,65 @@ def test_a_second_ctrl_c_cannot_cut_the_clean_up_of_an_interrupted_trial_short(
     assert signal.getsignal(signal.SIGINT) is before
     study = optuna.load_study(study_name="sb3-flocking", storage=f"sqlite:///{tmp_path}/s.db")
     assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.WAITING]
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")
+def test_a_trial_whose_worker_died_before_starting_it_is_failed_and_run_again(
+        tmp_path: Path, monkeypatch) -> None:
+    """A worker killed between Optuna's ask (which makes the trial RUNNING) and the trial's
+    first heartbeat left a trial that no heartbeat check fails: a study whose budget it
+    held waited on it for ever. Another worker fails it after twice the heartbeat of its
+    own watch and runs it again (as a stopped trial: none of its retries used up)."""
+    from sb3_flocking.sweep import worker
+    from sb3_flocking.sweep.storage import INTERRUPT_HISTORY, open_study
+
+    storage = str(tmp_path / "s.db")
+    settings = SweepSettings()
+    orphan = open_study(storage, "sb3-flocking", settings, "median", None, 1).ask()
+    monkeypatch.setattr(worker._Objective, "_run", lambda self, trial: 0.25)
+    said: list[str] = []
+    began = time.monotonic()
+    study = worker.run_sweep(settings, storage=storage, n_trials=1, heartbeat=1, timeout=60,
+                             log=said.append)
+    assert time.monotonic() - began < 30  # not the timeout's end
+    trials = sorted(study.get_trials(), key=lambda t: t.number)
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE]
+    assert trials[1].system_attrs["failed_trial"] == orphan.number
+    assert trials[1].system_attrs[INTERRUPT_HISTORY] == [orphan.number]
+    assert trials[1].user_attrs[worker.STARTED_ATTR] == trials[1].number
+    assert worker.budget(study).done == 1
+    assert any(m.startswith(f"sweep: trial {orphan.number} was RUNNING for over 2 s and never "
+                            "started") for m in said), said
+
+
+def test_a_started_trial_and_one_just_asked_are_left_running(tmp_path: Path) -> None:
+    """Only a trial seen unstarted for over the grace is failed: not one just asked (its
+    worker is drawing its parameters), nor one a worker started, nor a re-run that inherits
+    the started mark of the trial it re-runs until its own worker marks it."""
+    from sb3_flocking.sweep import worker
+    from sb3_flocking.sweep.storage import queue_interrupted
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'u.db'}", study_name="u")
+    started = study.ask()
+    started.set_user_attr(worker.STARTED_ATTR, started.number)
+    fresh = study.ask()
+    # A trial stopped after its worker marked it, queued again and asked: it holds the
+    # stopped trial's mark, not its own number's.
+    stopped = study.ask()
+    stopped.set_user_attr(worker.STARTED_ATTR, stopped.number)
+    study.tell(stopped, state=TrialState.FAIL)
+    queue_interrupted(study, study.trials[stopped.number])
+    rerun = study.ask()
+    assert rerun.user_attrs[worker.STARTED_ATTR] == stopped.number != rerun.number
+
+    unstarted: dict[int, float] = {}
+    said: list[str] = []
+    assert worker.fail_unstarted(study, unstarted, 5.0, said.append) == []
+    assert sorted(unstarted) == [fresh.number, rerun.number]
+    fresh.set_user_attr(worker.STARTED_ATTR, fresh.number)  # its worker got there
+    unstarted[rerun.number] -= 6.0  # the re-run has been seen unstarted for 6 s
+    assert worker.fail_unstarted(study, unstarted, 5.0, said.append) == [rerun.number]
+    assert unstarted == {} and len(said) == 1
+    states = {t.number: t.state for t in study.trials}
+    assert states[started.number] == states[fresh.number] == TrialState.RUNNING
+    assert states[rerun.number] == TrialState.FAIL

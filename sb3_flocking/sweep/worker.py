@@ -231,6 +231,7 @@ def run_sweep(
                 "trains the networks")
     start = time.monotonic()
     announced_wait = False
+    unstarted: dict[int, float] = {}  # RUNNING trials not started by a worker, and since when
     while True:
         if timeout is not None and time.monotonic() - start >= timeout:
             log(f"sweep: timeout={timeout:g} s reached; this worker stops")
@@ -238,6 +239,7 @@ def run_sweep(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)
+        fail_unstarted(study, unstarted, 2 * heartbeat, log)
         b = budget(study)
         if b.done >= n_trials:
             break
@@ -272,6 +274,59 @@ def run_sweep(
                     f"asleep); it is queued again, up to {MAX_RETRIES} times, and this worker "
                     f"goes on ({e})")
     return study
+
+
+#: A trial's user attribute: its own number, the first thing the worker that runs it
+#: writes. A trial queued again inherits the attributes of the one it re-runs, whose number
+#: differs, so only the value tells a started trial.
+STARTED_ATTR = "started"
+
+
+def is_started(trial: optuna.trial.FrozenTrial) -> bool:
+    """Whether a worker's objective began ``trial`` (:data:`STARTED_ATTR`)."""
+    return trial.user_attrs.get(STARTED_ATTR) == trial.number
+
+
+def fail_unstarted(study: optuna.Study, unstarted: dict[int, float], grace: float,
+                   log: Callable[[str], None]) -> list[int]:
+    """Fail, and queue again, every trial RUNNING but never started that this worker has
+    seen so for over ``grace`` seconds.
+
+    Optuna makes a trial RUNNING in ``study.ask()`` and starts its heartbeat after (its
+    sampler draws in between); a worker killed there leaves a trial with no heartbeat, which
+    ``fail_stale_trials`` never fails, and a study whose budget it holds waits on it for
+    ever. No clock of another machine is read: ``unstarted`` (trial number -> this worker's
+    ``time.monotonic()`` when it first saw the trial unstarted) is kept from one call to the
+    next. The trial is queued as a stopped one is (:func:`~.storage.queue_interrupted`): it
+    never ran, so it uses up none of its ``MAX_RETRIES``.
+
+    :return: the numbers of the trials failed.
+    """
+    import optuna
+    from optuna.trial import TrialState
+
+    now = time.monotonic()
+    waiting = {t.number: t for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+               if not is_started(t)}
+    for number in set(unstarted) - set(waiting):  # started, or finished, since
+        del unstarted[number]
+    failed = []
+    for number, trial in sorted(waiting.items()):
+        since = unstarted.setdefault(number, now)
+        if now - since <= grace:
+            continue
+        try:
+            study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        except optuna.exceptions.UpdateFinishedTrialError:  # another worker was first
+            continue
+        finally:
+            del unstarted[number]
+        queue_interrupted(study, trial)
+        failed.append(number)
+        log(f"sweep: trial {number} was RUNNING for over {grace:g} s and never started (its "
+            "worker stopped between Optuna's ask and the trial's first heartbeat); it is "
+            "failed and queued again")
+    return failed
 
 
 def _is_running(study: optuna.Study, number: int) -> bool:
@@ -377,6 +432,7 @@ class _Objective:
     def __call__(self, trial: optuna.Trial) -> float:
         self.interrupted, self.current = None, trial.number
         try:
+            trial.set_user_attr(STARTED_ATTR, trial.number)  # first: see fail_unstarted
             return self._run(trial)
         except KeyboardInterrupt:
             self.interrupted = trial.number
