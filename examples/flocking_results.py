@@ -44,7 +44,7 @@ import numpy as np
 
 from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs import MID_GAINS, FlockConfig
-from sb3_flocking.envs.episodes import EpisodeResult, json_safe, summarise
+from sb3_flocking.envs.episodes import EpisodeResult, as_time, json_safe, summarise
 from sb3_flocking.evaluation import EVAL_SEED_BASE, run_episodes
 from sb3_flocking.feedback import FeedbackLaw
 from sb3_flocking.modelspec import FlockModelSpec
@@ -240,7 +240,7 @@ def gains_figure(results: Path, out: Path, seed: int, steps: int) -> Path | None
             strain.append(info["mean_strain"])
             if term:
                 break
-        return np.array(g), pol, strain, info["time_to_flock"]
+        return np.array(g), pol, strain, as_time(info["time_to_flock"])
 
     runs = []
     for mode, path in models:

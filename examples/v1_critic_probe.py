@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_flocking  # noqa: F401  (registers the ids)
+from sb3_flocking.envs.episodes import as_time
 from sb3_flocking.envs.registry import registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             obs, _, term, trunc, info = env.step(action)
             step += 1
             done = term or trunc
-        flocked = info["time_to_flock"]
+        flocked = as_time(info["time_to_flock"])
         for step, phi, alpha, q in rows:
             lines.append(
                 f"| {seed:,} | {step} ({step * config.time_per_step:g}) | {phi:.2f} | {alpha:.3f} | {q[0]:.1f} | "

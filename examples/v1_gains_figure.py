@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_flocking  # noqa: F401  (registers the ids)
+from sb3_flocking.envs.episodes import as_time
 from sb3_flocking.feedback import FeedbackLaw
 from sb3_flocking.local_feedback import LocalFeedbackLaw
 from sb3_flocking.envs.registry import registered_id
@@ -48,7 +49,7 @@ def episode(env_id: str, seed: int, act) -> dict:
         done = term or trunc
     g = np.array(gains)  # (decisions, robots or 1, 3)
     return {"t": np.array(t), "gains": g.mean(axis=1), "low": g.min(axis=1), "high": g.max(axis=1),
-            "polarisation": np.array(pol), "flocked_at": info["time_to_flock"]}
+            "polarisation": np.array(pol), "flocked_at": as_time(info["time_to_flock"])}
 
 
 def main(argv: list[str] | None = None) -> int:

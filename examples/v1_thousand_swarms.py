@@ -17,7 +17,12 @@ repair (``examples/v1_fold_repair.py``'s). Each fraction has its 95 % Wilson int
 ratio of mean times (on the swarms both flock) its 95 % paired bootstrap interval. The agents
 are not trained again.
 
-Writes results/v1/thousand_swarms.json and docs/data/v1_thousand_swarms.md.
+The first 100 of these swarms are ``sb3-flocking evaluate``'s, on which the recipe's
+choices were measured (its probes: docs/training.md). The other 900, 1,000,100-1,000,999,
+no probe, search or choice of this package has seen: their own table is the untouched test.
+
+Writes results/v1/thousand_swarms.json (with every swarm's time, -1 for never),
+docs/data/v1_thousand_swarms.md and docs/data/v1_untouched_swarms.md.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_flocking.atomic import atomic_write_text
 from sb3_flocking.envs.episodes import wilson_interval
 from sb3_flocking.evaluation import evaluate_model
 from sb3_flocking.fold_repair import FoldRepair
@@ -46,6 +52,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SEED, SWARMS = EVAL.seed, 1000
 SEEDS = {25: (0, 1, 2), 100: (0, 1)}  # the committed recipe agents' training seeds
 MIDDLE, LOCAL = "middle of the box", "local feedback law with the fold repair"
+#: The held-out swarms that the recipe's probes were judged on: the first 100.
+PROBED = 100
 
 
 def agents(n: int, quick: bool) -> list[str]:
@@ -110,26 +118,36 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
     start = time.process_time()
     seeds = list(range(SEED, SEED + swarms))
+    untouched = slice(PROBED if swarms > PROBED else swarms // 2, None)  # --quick: a half
     results: dict[int, dict] = {}
+    held: dict[int, dict] = {}  # the untouched swarms' rows
+    times: dict[str, dict[str, list[float]]] = {}
     for n in (25, 100):
         refs = references(n, seeds)
         print(f"N = {n}: baselines run ({time.process_time() - start:.0f} CPU-s)", flush=True)
-        rows = {}
-        for name in agents(n, args.quick):
-            rows[name] = row(agent_times(name, swarms), refs[BEST], refs[LAW])
-            print(f"  {name}: {rows[name]['flocked']}/{swarms} flocked "
-                  f"({time.process_time() - start:.0f} CPU-s)", flush=True)
-        for name in (BEST, MIDDLE, LAW, LOCAL):
-            rows[name] = row(refs[name], refs[BEST], refs[LAW])
-        results[n] = rows
+        every = {name: agent_times(name, swarms) for name in agents(n, args.quick)}
+        for name in every:
+            print(f"  {name}: {int((every[name] >= 0).sum())}/{swarms} flocked", flush=True)
+        every.update((name, refs[name]) for name in (BEST, MIDDLE, LAW, LOCAL))
+        results[n] = {name: row(t, refs[BEST], refs[LAW]) for name, t in every.items()}
+        held[n] = {name: row(t[untouched], refs[BEST][untouched], refs[LAW][untouched])
+                   for name, t in every.items()}
+        times[str(n)] = {name: t.tolist() for name, t in every.items()}
     cpu = time.process_time() - start
-    (out / "thousand_swarms.json").write_text(json.dumps(
+    first = SEED + untouched.start
+    atomic_write_text(out / "thousand_swarms.json", json.dumps(
         {"seed": SEED, "swarms": swarms, "cpu_s": round(cpu, 1),
-         "results": {str(n): r for n, r in results.items()}}, indent=1) + "\n")
-    (data / "v1_thousand_swarms.md").write_text(table(results, swarms))
+         "results": {str(n): r for n, r in results.items()},
+         "untouched": {"first_seed": first, "swarms": swarms - untouched.start,
+                       "results": {str(n): r for n, r in held.items()}},
+         "times": times}, indent=1) + "\n")
+    atomic_write_text(data / "v1_thousand_swarms.md", table(results, swarms))
+    atomic_write_text(data / "v1_untouched_swarms.md", table(held, swarms - untouched.start))
     print(table(results, swarms))
-    print(f"{cpu / 60:.1f} CPU-minutes; wrote {out / 'thousand_swarms.json'} and "
-          f"{data / 'v1_thousand_swarms.md'}")
+    print(f"The {swarms - untouched.start:,} swarms from {first:,} on, which no probe saw:")
+    print(table(held, swarms - untouched.start))
+    print(f"{cpu / 60:.1f} CPU-minutes; wrote {out / 'thousand_swarms.json'}, "
+          f"{data / 'v1_thousand_swarms.md'} and {data / 'v1_untouched_swarms.md'}")
     return 0
 
 

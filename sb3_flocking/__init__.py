@@ -28,7 +28,7 @@ def register_envs() -> None:
                 id=env_id,
                 entry_point=ENTRY_POINT,
                 max_episode_steps=EPISODE_STEPS[env_id],
-                kwargs=ENV_KWARGS[env_id],
+                kwargs=dict(ENV_KWARGS[env_id]),  # a spec's changes stay the spec's
             )
 
 

@@ -25,6 +25,7 @@ from .atomic import atomic_file
 from .envs.episodes import (
     METRICS,
     EpisodeResult,
+    as_time,
     flocked_interval,
     json_safe,
     run_batch,
@@ -157,7 +158,7 @@ def run_episodes(
         obs, rewards, dones, infos = venv.step(act(obs))
         if frames is not None and running[0] and not dones[0] and keep(t + 1):
             frames.append(venv.env_method("render", indices=[0])[0])
-        # Object arrays: the infos' values as they are (time_to_flock may be an int).
+        # Object arrays: the infos' values as they are (None stays None).
         return rewards, dones, {key: np.array([info[key] for info in infos], dtype=object)
                                 for key in _FINAL_KEYS}
 
@@ -172,8 +173,9 @@ def run_episodes(
             final_global_force=float(last["global_force"][i]),
             final_alignment=float(last["alignment"][i]),
             final_polarisation=float(last["polarisation"][i]),
-            time_to_flock=last["time_to_flock"][i],
-            time_to_flock_shape=last["time_to_flock_shape"][i],
+            time_to_flock=as_time(last["time_to_flock"][i]),
+            time_to_flock_shape=(None if last["time_to_flock_shape"][i] is None
+                                 else as_time(last["time_to_flock_shape"][i])),
         )
         for i in range(n)
     )

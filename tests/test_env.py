@@ -343,6 +343,36 @@ def test_human_render_without_a_display_warns() -> None:
     env.close()
 
 
+@pytest.mark.parametrize("was_on", [False, True])
+def test_a_human_window_leaves_matplotlibs_interactive_mode_as_it_was(was_on: bool) -> None:
+    """show_frame turned interactive mode on and close never undid it (a global change to
+    the user's own plots); under Agg, which opens no window, it is not touched at all."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    from sb3_flocking.envs.rendering import close_window, show_frame
+
+    matplotlib.use("Agg")
+    plt.ion() if was_on else plt.ioff()
+    try:
+        env = AESFlockEnv(render_mode="human", render_size=32)
+        with pytest.warns(UserWarning, match="shows nothing here"):
+            env.reset(seed=0)
+        assert plt.isinteractive() is was_on
+        env.close()
+        assert plt.isinteractive() is was_on and env._window is None
+        # A window that a backend with windows opened (interactive mode on while it is open)
+        # gives the mode back as it was before the window.
+        with pytest.warns(UserWarning, match="shows nothing here"):
+            window = show_frame(None, np.zeros((8, 8, 3), np.uint8), 30.0)
+        assert window[2] is was_on
+        plt.ion()
+        close_window(window)
+        assert plt.isinteractive() is was_on
+    finally:
+        plt.ioff()
+
+
 def test_stepping_before_reset_is_a_clear_error() -> None:
     """gym.make's OrderEnforcing says it for a made env; the raw env and the VecEnv say it
     themselves, with an exception that `python -O` keeps (it was an assert)."""

@@ -536,8 +536,12 @@ def test_the_env_takes_a_flock_config_or_its_arguments():
                        r"config, render_mode, render_size, track_shape and FlockConfig's "
                        r"fields \['action_mode', "):
         gym.make("AESFlock-v1", foo=1)
-    with pytest.raises(TypeError, match="config must be a FlockConfig"):
-        AESFlockEnv({"n_robots": 9})
+    with pytest.raises(TypeError, match="config must be a FlockConfig or a mapping of its "
+                       "fields, got 9"):
+        AESFlockEnv(9)
+    assert AESFlockEnv({"n_robots": 9}).config == FlockConfig(n_robots=9)  # EnvSpec.to_json's
+    with pytest.raises(ValueError, match=r"unknown env arguments \['foo'\]; allowed: "):
+        AESFlockEnv({"n_robots": 9, "foo": 1})
 
 
 def test_no_reward_is_below_the_diverged_one_on_v1_physics() -> None:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_write_text, probe_writable
-from ..envs.episodes import time_units
+from ..envs.episodes import as_time, time_units
 from ..envs.registry import EPISODE_STEPS
 from ..settings import EVAL, SWEEP, TRAIN
 from ..stops import exit_status
@@ -138,7 +138,7 @@ def _simulate(args: argparse.Namespace) -> int:
         if term:
             break
     ttf = info["time_to_flock"]
-    print(json.dumps({"return": total, "time_to_flock": None if ttf < 0 else ttf}))
+    print(json.dumps({"return": total, "time_to_flock": None if ttf < 0 else as_time(ttf)}))
     return 0
 
 

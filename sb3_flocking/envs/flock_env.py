@@ -13,7 +13,7 @@ from gymnasium import spaces
 from ..validation import WrongTypeError, integer
 from .config import FlockConfig
 from .core import StepMetrics, SwarmBatch
-from .rendering import FrameRenderer, show_frame
+from .rendering import FrameRenderer, close_window, show_frame
 
 
 def observation_space(config: FlockConfig) -> spaces.Box:
@@ -49,15 +49,16 @@ def step_infos(m: StepMetrics, batch: SwarmBatch) -> list[dict[str, Any]]:
             "mean_strain": strain,
             "flocked": flocked,
             "diverged": diverged,
-            "time_to_flock": batch.time_to_flock(b),
-            "time": batch.time(b),
+            # Floats always: Gymnasium's vector envs type an info array by its first env.
+            "time_to_flock": float(batch.time_to_flock(b)),
+            "time": float(batch.time(b)),
         }
         for b, (f_g, psi, phi, strain, flocked, diverged) in enumerate(columns)
     ]
     if batch.track_shape:
         for b, (info, shape) in enumerate(zip(infos, m.shape_flocked.tolist())):
             info["flocked_shape"] = shape
-            info["time_to_flock_shape"] = batch.time_to_flock(b, shape=True)
+            info["time_to_flock_shape"] = float(batch.time_to_flock(b, shape=True))
     if m.sheet_area is not None:
         for info, *values in zip(infos, m.sheet_area.tolist(), m.min_cell_area.tolist(),
                                  m.nearest_neighbour.tolist(), m.speed.tolist()):
@@ -82,11 +83,11 @@ def reset_info(
         "mean_strain": float(mean_strain[b]),
         "flocked": False,
         "diverged": False,
-        "time_to_flock": -1,
-        "time": 0,
+        "time_to_flock": -1.0,
+        "time": 0.0,
     }
     if track_shape:
-        info.update(flocked_shape=False, time_to_flock_shape=-1)
+        info.update(flocked_shape=False, time_to_flock_shape=-1.0)
     return info
 
 
@@ -163,9 +164,9 @@ class AESFlockEnv(gym.Env):
     relative spring extension), ``flocked`` (by the env's ``criterion``: ``"order"``,
     polarisation >= 0.95 and mean strain <= 0.05; ``"shape"``, that and the sheet's shape:
     its area, its smallest cell, the nearest neighbour and the centre's speed,
-    docs/v1.md), ``diverged``, ``time`` (simulated time units so far) and
+    docs/v1.md), ``diverged``, ``time`` (simulated time units so far, a float) and
     ``time_to_flock``: in time units, the start of the first run of ``flock_hold`` flocked
-    time, -1 until there is one. Where the shape is tracked (``criterion="shape"``, or
+    time, -1.0 until there is one. Where the shape is tracked (``criterion="shape"``, or
     ``track_shape=True``) also ``flocked_shape`` and ``time_to_flock_shape``; under
     ``criterion="shape"`` also the shape's metrics ``sheet_area``, ``min_cell_area``,
     ``nearest_neighbour`` and ``speed``.
@@ -177,7 +178,8 @@ class AESFlockEnv(gym.Env):
     most 1e6 (far beyond any physics; it keeps the float64 state from overflowing). A bad
     value raises ``ValueError`` (``TypeError`` for a wrong type) that names the argument.
 
-    :param config: every argument below at once, validated.
+    :param config: every argument below at once, validated; a mapping of them is read with
+        :meth:`FlockConfig.from_dict` (as ``EnvSpec.to_json`` writes a config).
     :param n_robots: swarm size N (paper: 25 or 100), from 2 to 1,000,000.
     :param grid_shape: ``(rows, cols)`` of the lattice and the observation; square by default.
     :param neighbours: ``"lattice4"``, ``"lattice8"``, ``"triangular"`` (v1) or ``"radius"``
@@ -226,8 +228,11 @@ class AESFlockEnv(gym.Env):
         track_shape: bool | None = None,
         **kwargs: Any,
     ) -> None:
-        if config is not None and not isinstance(config, FlockConfig):
-            raise TypeError(f"config must be a FlockConfig, got {config!r}")
+        if isinstance(config, Mapping):  # as EnvSpec.to_json writes one (dataclasses.asdict)
+            config = FlockConfig.from_dict(dict(config))
+        elif config is not None and not isinstance(config, FlockConfig):
+            raise TypeError(f"config must be a FlockConfig or a mapping of its fields, got "
+                            f"{config!r}")
         unknown = sorted(set(kwargs) - set(FlockConfig.__dataclass_fields__))
         if unknown:  # named with the allowed ones (Python's own error names only the first)
             raise TypeError(f"unknown AESFlockEnv arguments {unknown}; allowed: config, "
@@ -342,9 +347,7 @@ class AESFlockEnv(gym.Env):
 
     def close(self) -> None:
         if self._window is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._window[0])
+            close_window(self._window)
             self._window = None
 
 

@@ -150,7 +150,8 @@ def show_frame(window: Any, frame: np.ndarray, fps: float) -> Any:
     """Show ``frame`` in a matplotlib window: ``render_mode="human"`` of the envs.
 
     :param window: what the previous call returned (``None`` the first time: a new window).
-    :return: the window, for the next call.
+    :return: the window, for the next call: the figure, its image and whether matplotlib's
+        interactive mode was on before it (:func:`close_window` leaves it as it was).
 
     Where matplotlib cannot open a window (a non-interactive backend such as Agg, which it
     picks on a machine without a display), the first call warns that nothing will be shown.
@@ -170,16 +171,28 @@ def show_frame(window: Any, frame: np.ndarray, fps: float) -> Any:
                 UserWarning,
                 stacklevel=4,
             )
-        plt.ion()
+        was_interactive = plt.isinteractive()
+        if interactive:  # a window that does not block; under Agg there is none
+            plt.ion()
         fig, ax = plt.subplots(figsize=(5, 5 * frame.shape[0] / frame.shape[1]))
         ax.set_axis_off()
-        window = (fig, ax.imshow(frame))
+        window = (fig, ax.imshow(frame), was_interactive)
     else:
         window[1].set_data(frame)
     if interactive:
         window[0].canvas.draw_idle()
         plt.pause(1.0 / fps)
     return window
+
+
+def close_window(window: Any) -> None:
+    """Close a window of :func:`show_frame`, and leave matplotlib's interactive mode as it
+    was before the window (a user's own plots stay as they were)."""
+    import matplotlib.pyplot as plt
+
+    plt.close(window[0])
+    if not window[2]:
+        plt.ioff()
 
 
 def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: int = 20) -> Path:

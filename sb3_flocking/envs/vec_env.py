@@ -30,7 +30,7 @@ from ..validation import integer
 from .core import SwarmBatch
 from .flock_env import AESFlockEnv, _state_options, reset_info, step_infos
 from .registry import default_episode_steps, env_kwargs
-from .rendering import show_frame
+from .rendering import close_window, show_frame
 
 
 class FlockSubEnv(gym.Env):
@@ -269,9 +269,7 @@ class AESFlockVecEnv(VecEnv):
     def close(self) -> None:
         """Close the ``render(mode="human")`` window, if one is open; nothing else to release."""
         if self._window is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._window[0])
+            close_window(self._window)
             self._window = None
 
     def get_images(self) -> Sequence[np.ndarray | None]:
