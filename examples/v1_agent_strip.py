@@ -10,7 +10,9 @@ it flocks and one it leaves folded; docs/v1_agents.md).
 Two rows of three frames per held-out swarm, at six simulated times (default 0, 100, 200, 300,
 500 and 1000),
 each captioned with the time, the polarisation and FLOCKED while v1's shape criterion holds
-(the env's own rendering, as the README's GIF). Seconds.
+(the env's own rendering, as the README's GIF), and titled with the same state, readable at
+the docs' size: the polarisation, the smallest cell's signed area over its rest area
+(negative: a cell turned over) and FLOCKED while all six conditions hold. Seconds.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from sb3_flocking.envs.episodes import as_time
 from sb3_flocking.envs.registry import registered_id
 from sb3_flocking.modelspec import FlockModelSpec, load_flock_model
 from sb3_flocking.settings import EVAL
@@ -57,14 +60,20 @@ def main(argv: list[str] | None = None) -> int:
         frames, infos = episode(env_id, 10.0, size=240, seed=seed, model=model)
         last = infos[-1]
         print(f"swarm {seed}: flocked {bool(last['flocked_shape'])} "
-              f"(at {last['time_to_flock_shape']}), final polarisation "
+              f"(at {as_time(last['time_to_flock_shape'])}), final polarisation "
               f"{last['polarisation']:.2f}, smallest cell area {last['min_cell_area']:.2f}")
         for c, t in enumerate(args.times):
             ax = axes[2 * i + c // 3, c % 3]
-            ax.imshow(frames[min(len(frames) - 1, t // 10)])
+            k = min(len(frames) - 1, t // 10)
+            ax.imshow(frames[k])
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(f"swarm {seed:,}, t = {t}", fontsize=8)
+            # The frame's own caption is small at the docs' size: its state, readable.
+            state = "the start" if k == 0 else (
+                f"pol {infos[k - 1]['polarisation']:.2f}, cell "
+                f"{infos[k - 1]['min_cell_area']:.2f}"
+                + (", FLOCKED" if infos[k - 1]["flocked_shape"] else ""))
+            ax.set_title(f"swarm {seed:,}, t = {t}\n{state}", fontsize=7)
     fig.suptitle(f"{args.agent.name} on {env_id}: held-out swarms", fontsize=9)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -45,7 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 HELD_OUT = list(range(EVAL.seed, EVAL.seed + 100))
 TRAIN_SEEDS = list(range(20))
 PHASES = 4
-#: DDPG's budget in the v0 tables: the paper's 100 training episodes.
+#: DDPG's budget in the v0 tables: the paper's 100 training episodes (the v1 recipe's agents
+#: train for 600 and are judged on 650 more in model selection).
 BUDGET = 100
 #: The searches' sizes, the same for both swarm sizes: the large budget in units of
 #: :data:`BUDGET`, grid points per gain, the feedback law's CMA-ES generations and training
