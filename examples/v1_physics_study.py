@@ -1,7 +1,7 @@
 """The studies behind the v1 physics (docs/physics.md, "The v1 task"): time integration,
 lattice, stability over the action box, and the decision interval.
 
-    .venv/bin/python examples/v1_physics_study.py            # all parts, about 10 CPU-minutes
+    .venv/bin/python examples/v1_physics_study.py            # all parts, about 30 CPU-minutes
     .venv/bin/python examples/v1_physics_study.py --part convergence
 
 Writes results/v1/physics_study.json and docs/data/v1_*.md (tables the docs include).
@@ -23,6 +23,7 @@ from sb3_flocking import FlockConfig
 from sb3_flocking.envs.actions import ACTION_HIGH, MID_GAINS
 from sb3_flocking.envs.batch_rollout import run_closed_loop, run_constant_gains
 from sb3_flocking.envs.core import DIVERGED_FORCE_V1, SwarmBatch
+from sb3_flocking.envs.episodes import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "v1"
@@ -46,7 +47,13 @@ def summary(r) -> dict:
     f = r.flocked.ravel()
     t = r.time_to_flock.ravel()[f]
     return {"flocked": float(f.mean()), "time_to_flock": float(t.mean()) if f.any() else None,
-            "diverged": float(r.diverged.mean())}
+            "diverged": float(r.diverged.mean()), "swarms": int(f.size)}
+
+
+def fraction(share: float, swarms: int) -> str:
+    """A flocked fraction with its 95 % Wilson interval, as the tables give it."""
+    lo, hi = wilson_interval(round(share * swarms), swarms)
+    return f"{share:.0%} ({lo:.0%}–{hi:.0%})"
 
 
 # ------------------------------------------------------------------------- convergence
@@ -104,10 +111,9 @@ def convergence(lattice: str) -> list[dict]:
 
 def lattices() -> list[dict]:
     rows = []
-    for n, total in ((25, 1000.0), (100, 3000.0)):
+    for n, total in ((25, 1000.0), (100, 1000.0), (100, 3000.0)):
         for lattice in ("lattice4", "lattice8", "triangular"):
-            r = rollout(base(n, neighbours=lattice), MID_GAINS, SEEDS[: 100 if n == 25 else 40],
-                        total)
+            r = rollout(base(n, neighbours=lattice), MID_GAINS, SEEDS, total)
             rows.append({"n_robots": n, "lattice": lattice, "time": total, **summary(r)})
             print(rows[-1], flush=True)
     return rows
@@ -125,7 +131,7 @@ def stability() -> dict:
     out = {}
     for n, total in ((25, 1000.0), (100, 3000.0)):
         cfg = base(n)
-        r = rollout(cfg, corners(), SEEDS[:20], total)
+        r = rollout(cfg, corners(), SEEDS, total)
         out[f"n{n}_corners"] = {
             "diverged": int(r.diverged.sum()), "episodes": int(r.diverged.size),
             "max_final_global_force": float(np.nanmax(r.final_global_force)),
@@ -134,7 +140,7 @@ def stability() -> dict:
         # and per-robot corners held for the episode.
         icfg = replace(cfg, action_mode="individual")
         rng = np.random.default_rng(0)
-        B = 20
+        B = len(SEEDS)
         batch = SwarmBatch(icfg, B)
         rngs = []
         for b in range(B):
@@ -181,7 +187,7 @@ def decision_interval() -> list[dict]:
 def defaults() -> list[dict]:
     """v0 (the speed) and D_theta (the heading noise) around the defaults, at N = 25 and 100:
     the middle of the box, and a 3 x 3 x 3 grid of gains inside the box (each gain at 1/3,
-    2/3 and 3/3 of its range) plus k = 0, on 20 held-out swarms, 1000 time units. The spacing
+    2/3 and 3/3 of its range) plus k = 0, on 100 held-out swarms, 1000 time units. The spacing
     only sets the unit of length: what matters is v0 against it (0.004 / 0.2 = 2 % of a
     spacing per time unit), which the v0 axis varies."""
     import itertools
@@ -194,12 +200,12 @@ def defaults() -> list[dict]:
             for d_theta in (0.0025, 0.005, 0.01):
                 cfg = base(n, v0=v0, d_theta=d_theta)
                 r = rollout(cfg, np.concatenate([np.asarray([MID_GAINS]), off, grid]),
-                            SEEDS[:20], 1000.0)
+                            SEEDS, 1000.0)
                 f = r.flocked.mean(axis=1)
                 rows.append({"n_robots": n, "v0": v0, "d_theta": d_theta, "middle": float(f[0]),
                              "springs_off": float(f[1]), "best": float(f[2:].max()),
                              "median": float(np.median(f[2:])),
-                             "below_20": float((f[2:] < 0.2).mean())})
+                             "below_20": float((f[2:] < 0.2).mean()), "swarms": r.flocked.shape[1]})
                 print(rows[-1], flush=True)
     return rows
 
@@ -213,7 +219,7 @@ def write_tables(d: dict) -> None:
     """docs/data/v1_{convergence,lattices,decision_interval,stability}.md from the results."""
     if "convergence" in d:
         lines = ["| lattice | integrator | dt | position error after 10 time units (spacings) | "
-                 "heading error (rad) | flocked (100 swarms) | time to flock | "
+                 "heading error (rad) | flocked (100 swarms, 95 % interval) | time to flock | "
                  "µs per time unit per swarm |", "|---|---|---|---|---|---|---|---|"]
         for lat in ("triangular", "lattice8"):
             for r in d["convergence"][lat]:
@@ -222,28 +228,32 @@ def write_tables(d: dict) -> None:
                 name = (r["integrator"] if "reference" not in r["integrator"]
                         else "Heun, reference (statistics: dt = 0.05)")
                 lines.append(f"| {lat} | {name} | {r['dt']:g} | {r['position_error']:.4f} | "
-                             f"{r['heading_error']:.3f} | {r['flocked']:.0%} | {ttf} | {us} |")
+                             f"{r['heading_error']:.3f} | {fraction(r['flocked'], r['swarms'])} | "
+                             f"{ttf} | {us} |")
         (DATA / "v1_convergence.md").write_text("\n".join(lines) + "\n")
     if "lattices" in d:
-        lines = ["| N | simulated time | lattice | flocked | time to flock |", "|---|---|---|---|---|"]
+        lines = ["| N | simulated time | lattice | flocked (100 swarms, 95 % interval) | "
+                 "time to flock |", "|---|---|---|---|---|"]
         for r in d["lattices"]:
             ttf = "never" if r["time_to_flock"] is None else f"{r['time_to_flock']:.0f}"
             lines.append(f"| {r['n_robots']} | {r['time']:g} | {r['lattice']} | "
-                         f"{r['flocked']:.0%} | {ttf} |")
+                         f"{fraction(r['flocked'], r['swarms'])} | {ttf} |")
         (DATA / "v1_lattices.md").write_text("\n".join(lines) + "\n")
     if "decision_interval" in d:
         lines = ["| decision interval (time units) | decisions per 1000 time units | "
-                 "flocked (100 swarms) | time to flock |", "|---|---|---|---|"]
+                 "flocked (100 swarms, 95 % interval) | time to flock |", "|---|---|---|---|"]
         for r in d["decision_interval"]:
             lines.append(f"| {r['decision_interval']:g} | {r['decisions_per_episode']} | "
-                         f"{r['flocked']:.0%} | {r['time_to_flock']:.0f} |")
+                         f"{fraction(r['flocked'], r['swarms'])} | {r['time_to_flock']:.0f} |")
         (DATA / "v1_decision_interval.md").write_text("\n".join(lines) + "\n")
     if "defaults" in d:
-        lines = ["| N | v0 | D_theta | middle of the box | k = 0 | best of the grid | "
-                 "median of the grid | grid triples below 20 % |", "|---|---|---|---|---|---|---|---|"]
+        lines = ["| N | v0 | D_theta | middle of the box (95 % interval) | k = 0 | best of the "
+                 "grid (95 % interval) | median of the grid | share of the grid's 27 triples that "
+                 "flock under 20 % of the swarms |", "|---|---|---|---|---|---|---|---|"]
         for r in d["defaults"]:
             lines.append(f"| {r['n_robots']} | {r['v0']:g} | {r['d_theta']:g} | "
-                         f"{r['middle']:.0%} | {r['springs_off']:.0%} | {r['best']:.0%} | "
+                         f"{fraction(r['middle'], r['swarms'])} | {r['springs_off']:.0%} | "
+                         f"{fraction(r['best'], r['swarms'])} | "
                          f"{r['median']:.0%} | {r['below_20']:.0%} |")
         (DATA / "v1_defaults.md").write_text("\n".join(lines) + "\n")
     if "stability" in d:
@@ -251,15 +261,16 @@ def write_tables(d: dict) -> None:
         what = {"corners": "the 8 corners of the box (collective)",
                 "individual": "per-robot gains: corners held, or uniform anew each decision "
                               "(individual)"}
-        lines = ["| N | actions | time | swarms | diverged | largest mean spring force (corners: at the end; "
-                 "per-robot gains: at any step) |",
+        lines = ["| N | actions | time | swarms | diverged (95 % interval) | largest mean spring "
+                 "force (corners: at the end; per-robot gains: at any step) |",
                  "|---|---|---|---|---|---|"]
         for n, total in ((25, 1000), (100, 3000)):
             for kind in ("corners", "individual"):
                 r = s[f"n{n}_{kind}"]
                 force = r.get("max_final_global_force", r.get("max_global_force"))
+                lo, hi = wilson_interval(r["diverged"], r["episodes"])
                 lines.append(f"| {n} | {what[kind]} | {total} | {r['episodes']} | "
-                             f"{r['diverged']} | {force:.0f} |")
+                             f"{r['diverged']} ({lo:.1%}–{hi:.1%}) | {force:.0f} |")
         (DATA / "v1_stability.md").write_text("\n".join(lines) + "\n")
 
 
