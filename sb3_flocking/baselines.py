@@ -28,6 +28,7 @@ from .envs.actions import COLLECTIVE, action_term
 from .envs.batch_rollout import RolloutResult, run_constant_gains, run_paired
 from .envs.config import FlockConfig
 from .envs.registry import episode_length
+from .extras import import_extra
 from .recipes import recipe
 from .settings import EVAL
 from .validation import finite, integer
@@ -215,7 +216,7 @@ def _cma_search(
     check_search_seeds(seed, budget_episodes)
     action_weight = search_weight(config, action_weight)
     sigma0 = finite("sigma0", sigma0, positive=True)
-    import cma  # the ``results`` extra
+    cma = import_extra("cma", "results", "CMA-ES searches")
 
     opts = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9}
     if popsize is not None:

@@ -36,6 +36,7 @@ from .envs.batch_rollout import RolloutResult, run_closed_loop
 from .envs.actions import law_weights, sigmoid_gains
 from .envs.config import FlockConfig
 from .envs.registry import episode_length
+from .extras import import_extra
 from .validation import integer, seed_list
 
 #: The law's inputs, in order (the strain as a fraction of the flocked threshold, capped).
@@ -188,7 +189,7 @@ def cma_search(make: Callable[..., Any], x0: np.ndarray, config: FlockConfig,
     :raises ValueError: naming ``seeds``, ``generations``, ``popsize`` or ``seed`` (an int
         >= 0: cma would take -1 + 1 = 0 for a seed from the clock).
     """
-    import cma  # the ``results`` extra
+    cma = import_extra("cma", "results", "CMA-ES searches")
 
     episode_steps = episode_length(config, episode_steps)
     seeds = seed_list(seeds)

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_flocking"
 #: The layer of each module (docs/architecture.md), from the bottom.
 LAYERS: dict[str, int] = {
     "settings": 1, "validation": 1, "version": 1, "_deprecation": 1, "atomic": 1,
-    "portable_kernels": 1, "stops": 1,
+    "portable_kernels": 1, "stops": 1, "extras": 1,
     "physics": 2, "model": 2, "sheet": 2, "integrators": 2, "criterion": 2, "kernels": 2,
     "_kernel_loops": 2,
     "envs": 3, "envs.config": 3, "envs.core": 3, "envs.flock_env": 3, "envs.rendering": 3,

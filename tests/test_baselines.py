@@ -77,3 +77,17 @@ def test_the_searches_name_a_bad_argument():
              r"gains: a schedule of 5 phases needs episode_steps >= 5, got 2")):
         with pytest.raises(ValueError, match=said):
             call()
+
+
+def test_a_cma_es_search_without_cma_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the `results` extra a search said only "No module named 'cma'"."""
+    import sys
+
+    from sb3_flocking.extras import import_extra
+
+    monkeypatch.setitem(sys.modules, "cma", None)  # as if it were not installed
+    with pytest.raises(ModuleNotFoundError, match=r"CMA-ES searches need cma, which this "
+                       r"Python environment lacks: pip install 'sb3-flocking\[results\]'"):
+        import_extra("cma", "results", "CMA-ES searches")
+    with pytest.raises(ModuleNotFoundError, match=r"sb3-flocking\[results\]"):
+        bl.cma_es(FlockConfig(n_robots=4), budget_episodes=8, seed=0, episode_steps=2)

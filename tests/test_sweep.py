@@ -973,3 +973,23 @@ def test_a_started_trial_and_one_just_asked_are_left_running(tmp_path: Path) -> 
     states = {t.number: t.state for t in study.trials}
     assert states[started.number] == states[fresh.number] == TrialState.RUNNING
     assert states[rerun.number] == TrialState.FAIL
+
+
+def test_n_trials_0_reads_a_study_made_with_other_settings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A read is no worker: `--n-trials 0` was refused unless every setting of the study was
+    repeated ("started with other settings"); it prints the table, and the baseline of the
+    study's own settings, not of the options'."""
+    from sb3_flocking.sweep import baseline_score
+    from sb3_flocking.sweep.storage import SETTINGS_ATTR, stored_settings
+
+    db = str(tmp_path / "r.db")
+    settings = tiny(eval_episodes=3)
+    study = open_study(db, "r", settings)
+    rc = cli.main(["sweep", "--storage", db, "--study-name", "r", "--n-trials", "0"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "study 'r': 0 trials" in out and "other settings" not in err
+    assert stored_settings(study.user_attrs[SETTINGS_ATTR]) == settings
+    base = baseline_score(settings)
+    assert f"baseline (constant mid gains, the same seeds): score {base.value:.6g}" in out

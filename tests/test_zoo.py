@@ -433,3 +433,33 @@ def test_the_noise_callback_gives_pink_noise_over_the_envs_episodes() -> None:
     drawn = [zoo.action_noise() for _ in range(150)]
     np.random.seed(5)
     assert np.array_equal(drawn, [model.action_noise() for _ in range(150)])
+
+
+def test_the_hyperparams_writer_checks_and_leaves_an_installed_copy_alone(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`python -m sb3_flocking.hyperparams` rewrote ddpg.yml for any argument, --help
+    included, and in an installed package's site-packages too (behind pip's record)."""
+    import importlib
+
+    from sb3_flocking.hyperparams import ddpg_yaml
+
+    writer = importlib.import_module("sb3_flocking.hyperparams.__main__")
+    stale = tmp_path / "checkout" / "ddpg.yml"
+    stale.parent.mkdir()
+    stale.write_text("# stale\n")
+    monkeypatch.setattr(writer, "DDPG_FILE", stale)
+    assert writer.main(["--check"]) == 1 and stale.read_text() == "# stale\n"
+    with pytest.raises(SystemExit) as e:
+        writer.main(["--help"])
+    assert e.value.code == 0 and stale.read_text() == "# stale\n"
+    assert writer.main([]) == 0 and stale.read_text() == ddpg_yaml()
+    assert writer.main(["--check"]) == 0
+    installed = tmp_path / "lib" / "site-packages" / "sb3_flocking" / "ddpg.yml"
+    installed.parent.mkdir(parents=True)
+    installed.write_text("# stale\n")
+    monkeypatch.setattr(writer, "DDPG_FILE", installed)
+    with pytest.raises(SystemExit) as e:
+        writer.main([])
+    assert e.value.code == 2 and installed.read_text() == "# stale\n"
+    assert "is an installed package's file" in capsys.readouterr().err

@@ -67,7 +67,8 @@ def _add_sweep_parser(sub: Any) -> None:
                    help=f"study to create or join (default {SWEEP.study_name})")
     w.add_argument("--n-trials", type=opts.NONNEG, default=SWEEP.n_trials,
                    help="finished trials of the study, all workers together (default "
-                   f"{SWEEP.n_trials}; 0 prints the table of an existing study)")
+                   f"{SWEEP.n_trials}; 0 prints the table of an existing study, whatever its "
+                   "settings)")
     w.add_argument("--timeout", type=opts.finite_float, default=None,
                    help="seconds after which this worker starts no new trial")
     w.add_argument("--env", choices=ENV_IDS, metavar="ID", default=None,

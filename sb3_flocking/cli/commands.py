@@ -583,6 +583,11 @@ def _sweep(args: argparse.Namespace) -> int:
         heartbeat=args.heartbeat, out=args.out,
         log=lambda msg: print(opts.option_names(msg, SWEEP_ARGS), file=sys.stderr, flush=True),
     )
+    if args.n_trials == 0:  # a read: the study's settings, not the options', make its baseline
+        from ..sweep.storage import SETTINGS_ATTR, stored_settings
+
+        if SETTINGS_ATTR in study.user_attrs:
+            settings = stored_settings(study.user_attrs[SETTINGS_ATTR])
     print(f"study {study.study_name!r}: {len(study.trials)} trials")
     print()
     print(trials_table(study))

@@ -166,7 +166,8 @@ def run_sweep(
     :param storage: the study's Optuna storage (a path of an SQLite file, or a database URL;
         :func:`~sb3_flocking.sweep.storage.storage_url`).
     :param study_name: the study's name in the storage.
-    :param n_trials: the study's total of finished trials; 0 runs none and only reads it.
+    :param n_trials: the study's total of finished trials; 0 runs none and only reads it
+        (``settings``, ``pruner`` and the rest are then not compared with the study's).
     :param timeout: seconds after which this worker starts no trial; None: no limit.
     :param pruner: ``"median"``, ``"none"`` or an Optuna pruner; a study stores its pruner,
         and a worker with another is refused.
@@ -214,7 +215,9 @@ def run_sweep(
     if sampler_seed is not None and known is not None:
         # A worker that starts again on a study must not draw its first trials again.
         sampler_seed = joining_seed(sampler_seed, len(known.trials))
-    study = open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat)
+    # A read (n_trials=0) is not a worker: the study's settings stand, whatever these are.
+    study = (open_study(storage, study_name) if n_trials == 0 else
+             open_study(storage, study_name, settings, pruner, sampler_seed, heartbeat))
     if claims:  # marked once the study has taken this worker (not for one it refused)
         claim_out(out_dir, study_name, storage, study)
     worker = f"{socket.gethostname()}:{os.getpid()}"
