@@ -137,30 +137,42 @@ def stability() -> dict:
             "max_final_global_force": float(np.nanmax(r.final_global_force)),
         }
         # Individual mode: per-robot gains drawn anew each decision, uniform over the box,
-        # and per-robot corners held for the episode.
-        icfg = replace(cfg, action_mode="individual")
-        rng = np.random.default_rng(0)
-        B = len(SEEDS)
-        batch = SwarmBatch(icfg, B)
-        rngs = []
-        for b in range(B):
-            g, _ = np_random(SEEDS[b])
-            batch.reset_swarm(b, g)
-            rngs.append(g)
-        high = np.tile(np.asarray(ACTION_HIGH), n)
-        fixed = rng.integers(0, 2, size=(B // 2, 3 * n)) * high
-        worst, diverged = 0.0, np.zeros(B, bool)
-        for t in range(int(total / cfg.time_per_step)):
-            act = rng.uniform(0, 1, size=(B, 3 * n)) * high
-            act[: B // 2] = fixed
-            m = batch.step(batch.robot_gains(batch.check_action(act, (B, 3 * n))), rngs)
-            diverged |= m.diverged
-            worst = max(worst, float(np.max(m.global_force)))
-        out[f"n{n}_individual"] = {"diverged": int(diverged.sum()), "episodes": B,
-                                   "max_global_force": worst,
-                                   "diverged_threshold": DIVERGED_FORCE_V1}
+        # and per-robot corners held for the episode; at v1's dt and at twice it (Heun at
+        # 0.5 follows the reference as well, docs/v1.md: is it stable over the box?).
+        for dt, key in ((cfg.dt, f"n{n}_individual"), (2 * cfg.dt, f"n{n}_individual_dt2")):
+            out[key] = {**per_robot_gains(replace(cfg, action_mode="individual", dt=dt), total),
+                        "dt": dt}
         print(n, out, flush=True)
     return out
+
+
+def per_robot_gains(icfg: FlockConfig, total: float) -> dict:
+    """Per-robot corners held for the episode (half the swarms) or per-robot gains drawn
+    uniform over the box anew each decision (the other half): how many swarms diverge, and
+    the largest mean spring force of a swarm that has not."""
+    n = icfg.n_robots
+    rng = np.random.default_rng(0)
+    B = len(SEEDS)
+    batch = SwarmBatch(icfg, B)
+    rngs = []
+    for b in range(B):
+        g, _ = np_random(SEEDS[b])
+        batch.reset_swarm(b, g)
+        rngs.append(g)
+    high = np.tile(np.asarray(ACTION_HIGH), n)
+    fixed = rng.integers(0, 2, size=(B // 2, 3 * n)) * high
+    worst, diverged = 0.0, np.zeros(B, bool)
+    for _ in range(int(total / icfg.time_per_step)):
+        act = rng.uniform(0, 1, size=(B, 3 * n)) * high
+        act[: B // 2] = fixed
+        m = batch.step(batch.robot_gains(batch.check_action(act, (B, 3 * n))), rngs)
+        diverged |= m.diverged
+        live = ~diverged  # a diverged swarm reports the limit, not a force
+        if live.any():
+            worst = max(worst, float(np.max(m.global_force[live])))
+    return {"diverged": int(diverged.sum()), "episodes": B, "max_global_force": worst,
+            "diverged_held": int(diverged[: B // 2].sum()),
+            "diverged_threshold": DIVERGED_FORCE_V1}
 
 
 # ------------------------------------------------------------------------- decision interval
@@ -260,12 +272,15 @@ def write_tables(d: dict) -> None:
         s = d["stability"]
         what = {"corners": "the 8 corners of the box (collective)",
                 "individual": "per-robot gains: corners held, or uniform anew each decision "
-                              "(individual)"}
+                              "(individual)",
+                "individual_dt2": "the same per-robot gains, Heun at dt = 0.5 (twice v1's)"}
         lines = ["| N | actions | time | swarms | diverged (95 % interval) | largest mean spring "
                  "force (corners: at the end; per-robot gains: at any step) |",
                  "|---|---|---|---|---|---|"]
         for n, total in ((25, 1000), (100, 3000)):
-            for kind in ("corners", "individual"):
+            for kind in ("corners", "individual", "individual_dt2"):
+                if f"n{n}_{kind}" not in s:  # a study run before that row was added
+                    continue
                 r = s[f"n{n}_{kind}"]
                 force = r.get("max_final_global_force", r.get("max_global_force"))
                 lo, hi = wilson_interval(r["diverged"], r["episodes"])
