@@ -139,9 +139,13 @@ def stability() -> dict:
         # Individual mode: per-robot gains drawn anew each decision, uniform over the box,
         # and per-robot corners held for the episode; at v1's dt and at twice it (Heun at
         # 0.5 follows the reference as well, docs/v1.md: is it stable over the box?).
-        for dt, key in ((cfg.dt, f"n{n}_individual"), (2 * cfg.dt, f"n{n}_individual_dt2")):
-            out[key] = {**per_robot_gains(replace(cfg, action_mode="individual", dt=dt), total),
-                        "dt": dt}
+        # And with the paper's spring gains, each robot's own k on its springs (eq. 3), which
+        # break f_ij = -f_ji where the k differ: v1's link gains are the change it needed.
+        icfg = replace(cfg, action_mode="individual")
+        for key, c in ((f"n{n}_individual", icfg),
+                       (f"n{n}_individual_dt2", replace(icfg, dt=2 * cfg.dt)),
+                       (f"n{n}_individual_robotk", replace(icfg, spring_gain="robot"))):
+            out[key] = {**per_robot_gains(c, total), "dt": c.dt, "spring_gain": c.spring_gain}
         print(n, out, flush=True)
     return out
 
@@ -273,12 +277,14 @@ def write_tables(d: dict) -> None:
         what = {"corners": "the 8 corners of the box (collective)",
                 "individual": "per-robot gains: corners held, or uniform anew each decision "
                               "(individual)",
-                "individual_dt2": "the same per-robot gains, Heun at dt = 0.5 (twice v1's)"}
+                "individual_dt2": "the same per-robot gains, Heun at dt = 0.5 (twice v1's)",
+                "individual_robotk": "the same per-robot gains, each robot's k on its own "
+                                     "springs (the paper's eq. 3, `spring_gain=\"robot\"`)"}
         lines = ["| N | actions | time | swarms | diverged (95 % interval) | largest mean spring "
                  "force (corners: at the end; per-robot gains: at any step) |",
                  "|---|---|---|---|---|---|"]
         for n, total in ((25, 1000), (100, 3000)):
-            for kind in ("corners", "individual", "individual_dt2"):
+            for kind in ("corners", "individual", "individual_dt2", "individual_robotk"):
                 if f"n{n}_{kind}" not in s:  # a study run before that row was added
                     continue
                 r = s[f"n{n}_{kind}"]
