@@ -298,8 +298,9 @@ def test_a_worker_with_another_pruner_is_refused(
     assert open_study(db, "old", TINY, pruner="none").study_name == "old"
     assert optuna.load_study(study_name="old", storage=storage_url(db)).user_attrs[
         SETTINGS_ATTR] == old
-    # On the command line the difference names the option.
-    rc = cli.main(["sweep", "--storage", db, "--study-name", "s", "--n-trials", "0",
+    # On the command line the difference names the option (a worker's: a read with
+    # --n-trials 0 takes the study as it is).
+    rc = cli.main(["sweep", "--storage", db, "--study-name", "s", "--n-trials", "1",
                    "--pruner", "none", *tiny_args()])
     assert rc == 2
     assert "(--pruner 'median' there, 'none' here)" in capsys.readouterr().err
