@@ -12,7 +12,8 @@ fraction comes with its 95 % Wilson interval; the time to flock is in time units
 flocked episodes; "x best constant" is the mean ratio of this row's time to the best
 constant gains' on the swarms where both flocked.
 
-The reward study runs a grid of constant gains over the whole box on 20 held-out seeds: the
+The reward study runs a grid of constant gains over the whole box on the same 100 held-out
+seeds (it judged the first 20 until 2026-12-25; a cache of another size is run again): the
 episode return must rank the gains by their time to flock (Spearman >= 0.8; a swarm that
 never flocks counts the episode's time plus one decision) and no springs-off episode (k = 0)
 may score above any episode that flocked.
@@ -218,9 +219,9 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(lines))
 
     # ---- the reward study, on held-out seeds
-    if "reward" not in stored:
+    if stored.get("reward", {}).get("seeds") != len(held):
         t0 = time.process_time()
-        g = chunks(config, G, held[:grid_seeds], steps)
+        g = chunks(config, G, held, steps)
         T = (steps + 1) * config.time_per_step
         ttf = np.where(g["time_to_flock"] >= 0, g["time_to_flock"], T)
         ret = g["episode_return"]
@@ -228,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         off = G[:, 0] == 0
         flocked = g["time_to_flock"] >= 0
         stored["reward"] = {
-            "grid_points": points, "triples": len(G), "seeds": grid_seeds,
+            "grid_points": points, "triples": len(G), "seeds": len(held),
             "spearman": rho,
             "springs_off_best_return": float(ret[off].max()),
             "flocked_worst_return": float(ret[flocked].min()) if flocked.any() else None,
