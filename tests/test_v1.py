@@ -4,7 +4,9 @@ criterion (a flock passes it, a collapsed or folded sheet fails it)."""
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +22,8 @@ from sb3_flocking.envs.registry import (ENV_KWARGS, EPISODE_STEPS, V1_EPISODE_TI
                                         V1_PHYSICS, env_kwargs)
 
 V1 = dict(V1_PHYSICS, reward="flocking")
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def v1_env(**kw) -> AESFlockEnv:
@@ -225,6 +229,39 @@ def test_criterion_terms():
     # the order criterion reads polarisation and strain only
     folded = ok._replace(sheet_area=np.array([-0.1]))
     assert CRITERION.flocked(folded, shape=False) and not CRITERION.flocked(folded, True)
+
+
+#: Order's fields, each with the FlockCriterion threshold it is held to and whether it must be
+#: at least (+1) or at most (-1) the threshold.
+_THRESHOLDS = (("polarisation", "polarisation", 1), ("mean_strain", "strain", -1),
+               ("sheet_area", "sheet_area", 1), ("min_cell_area", "cell_area", 1),
+               ("nearest_neighbour", "nearest", 1), ("speed", "speed", 1))
+
+
+def test_each_condition_holds_at_its_threshold_and_fails_an_ulp_beyond():
+    at = {field: np.array([getattr(CRITERION, name)]) for field, name, _ in _THRESHOLDS}
+    assert CRITERION.flocked(Order(**at), shape=True)[0]
+    assert CRITERION.progress(Order(**at), True)[0] == 1.0
+    for field, _, sign in _THRESHOLDS:
+        worse = dict(at, **{field: np.nextafter(at[field], -sign * np.inf)})
+        assert not CRITERION.flocked(Order(**worse), shape=True)[0], field
+        assert CRITERION.progress(Order(**worse), True)[0] < 1.0, field
+
+
+def test_docs_state_the_criterion_the_code_applies():
+    """docs/v1.md's table of the six conditions is the criterion: a threshold edited in one
+    place and not the other fails here."""
+    text = (ROOT / "docs" / "v1.md").read_text()
+    for field, name, sign in _THRESHOLDS:
+        row = re.search(rf"^\| `{field}` \|.*\| ([≥≤]) ([0-9.]+) \|$", text, re.MULTILINE)
+        assert row, f"docs/v1.md has no row for {field}"
+        assert row.group(1) == ("≥" if sign > 0 else "≤"), field
+        assert float(row.group(2)) == getattr(CRITERION, name), field
+
+
+def test_the_criterion_cannot_be_changed_in_place():
+    with pytest.raises(AttributeError):
+        CRITERION.cell_area = 0.1  # type: ignore[misc]
 
 
 # ------------------------------------------------------------------ time in time units
