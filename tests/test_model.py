@@ -45,6 +45,29 @@ def test_radius_links_match_all_pairs():
     assert np.allclose(rest, d[i, j])
 
 
+def test_radius_links_of_the_smallest_swarms():
+    for n in (0, 1):
+        links, rest = m.radius_links(np.zeros((n, 2)), 1.0)
+        assert links.shape == (0, 2) and rest.shape == (0,)
+    links, rest = m.radius_links(np.array([[0.0, 0.0], [0.3, 0.4]]), 1.0)
+    assert links.tolist() == [[0, 1]] and rest.tolist() == [0.5]
+    assert m.radius_links(np.array([[0.0, 0.0], [0.3, 0.4]]), 0.5)[0].shape == (0, 2)
+
+
+def test_alignment_is_the_cosine_between_force_and_heading():
+    """psi_i = |f_i . n_i| / |f_i| (eq. 4): |cos| of the angle between them, whatever the
+    heading; 1 where the force vanishes."""
+    rng = np.random.default_rng(5)
+    theta = rng.uniform(-math.pi, math.pi, 200)
+    angle = rng.uniform(-math.pi, math.pi, 200)
+    n = np.exp(1j * theta)
+    forces = rng.uniform(0.1, 3.0, 200) * n * np.exp(1j * angle)
+    psi = m.alignment(forces.reshape(-1), n, n_swarms=200)
+    assert np.allclose(psi, np.abs(np.cos(angle)), atol=1e-12)
+    assert np.allclose(m.alignment(forces, n), np.abs(np.cos(angle)).mean(), atol=1e-12)
+    assert m.alignment(np.zeros(3, complex), n[:3])[0] == 1.0
+
+
 def test_link_forces_are_equal_and_opposite():
     """f_ij = -f_ji: each link alone pushes its ends apart (or together) equally."""
     rng = np.random.default_rng(0)

@@ -118,9 +118,9 @@ def test_robot_keeps_its_grid_spot_on_the_triangular_lattice():
     np.testing.assert_allclose(pos[8], [0.0, math.sqrt(3)])
 
 
+@pytest.mark.parametrize("rows, cols", [(4, 5), (2, 3), (3, 2), (2, 2)])
 @pytest.mark.parametrize("layout", ["square", "triangular"])
-def test_cells_are_counter_clockwise_and_tile_the_ring(layout):
-    rows, cols = 4, 5
+def test_cells_are_counter_clockwise_and_tile_the_ring(layout, rows, cols):
     pos = (sheet.triangular_positions(rows, cols, 0.2) if layout == "triangular"
            else physics.lattice_positions(rows, cols, 0.2))
     z = physics.to_complex(pos)
@@ -129,6 +129,28 @@ def test_cells_are_counter_clockwise_and_tile_the_ring(layout):
     assert (areas > 0).all()
     # the unit triangles tile the polygon inside the outer ring
     assert areas.sum() == pytest.approx(float(sheet.ring_area(z, sheet.outer_ring(rows, cols))))
+
+
+def test_outer_ring_runs_counter_clockwise_round_the_edge():
+    assert sheet.outer_ring(2, 3).tolist() == [0, 1, 2, 5, 4, 3]
+    assert sheet.outer_ring(3, 3).tolist() == [0, 1, 2, 5, 8, 7, 6, 3]
+    assert sheet.outer_ring(1, 4).tolist() == [0, 1, 2, 3]  # a chain is its own ring
+
+
+@pytest.mark.parametrize("rows, cols", [(1, 1), (1, 2), (1, 5), (5, 1)])
+def test_a_single_row_or_column_is_a_chain_with_unit_shape(rows, cols):
+    """No unit triangles and no area inside its ring: the shape metrics that need them are 1
+    (met), the nearest neighbour is a spacing."""
+    links, rest = sheet.triangular_links(rows, cols, 0.2)
+    n = rows * cols
+    assert links.tolist() == [[i, i + 1] for i in range(n - 1)] and np.all(rest == 0.2)
+    assert sheet.triangle_cells(rows, cols, "triangular").shape == (0, 3)
+    assert sheet.triangle_cells(rows, cols, "square").shape == (0, 3)
+    z = physics.to_complex(physics.lattice_positions(rows, cols, 0.2))
+    area, cell, nearest = sheet.SheetShape(z, "square", rows, cols, 0.2).metrics(z, 1)
+    assert area[0] == 1.0 and cell[0] == 1.0
+    if n > 1:
+        assert nearest[0] == pytest.approx(1.0)
 
 
 # ------------------------------------------------------------------ the criterion
