@@ -97,9 +97,11 @@ def test_a_wrong_action_shape_names_the_mode_and_order():
 
 
 def test_the_action_term_normalises_by_a_general_box():
-    low, high = np.array([1.0, -2.0]), np.array([3.0, 2.0])
-    # (2 - 1) / 2 = 0.5 and (2 - -2) / 4 = 1 -> mean 0.75; outside the box it is clipped first
-    assert action_term([2.0, 2.0], low, high, 2.0) == pytest.approx(1.5)
+    low, high = np.array([1.0, -1.0]), np.array([3.0, 3.0])
+    # (2 - 1) / 2 = 0.5 and (2 - -1) / 4 = 0.75 -> mean 0.625; outside the box it is clipped
+    # first (a box whose lows cancel, sum(low / (high - low)) = 0, would not tell a - low
+    # from a + low)
+    assert action_term([2.0, 2.0], low, high, 2.0) == pytest.approx(1.25)
     assert action_term([[0.0, -9.0], [9.0, 9.0]], low, high, 1.0).tolist() == [0.0, 1.0]
     # with the paper's box (low 0) it is weight * mean(a / high)
     mid = action_term(MID_GAINS, np.zeros(3), np.asarray(ACTION_HIGH), 3.0)

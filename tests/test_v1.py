@@ -523,6 +523,29 @@ def test_the_compiled_kernel_agrees_with_numpy(integrator, mode):
     np.testing.assert_allclose(fast[3], slow[3], rtol=0, atol=1e-12)
 
 
+@pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
+                    reason="numba is not installed")
+def test_advance_runs_the_kernel_by_default_and_numpy_when_told():
+    """compiled=None is the kernel, compiled=False numpy's advance_numpy, each to the bit (the
+    two paths differ in the last bits, so a swapped switch shows)."""
+    cfg = FlockConfig(**{**V1, "action_mode": "individual", "d_r": 0.01})
+    batch = SwarmBatch(cfg, 2)
+    for b in range(2):
+        batch.reset_swarm(b, np.random.default_rng(b))
+    rng = np.random.default_rng(3)
+    act = rng.uniform(0, 1, size=(2, cfg.action_size)) * batch.action_high
+    gains = batch.robot_gains(batch.check_action(act, (2, cfg.action_size)))
+    angle, xi = rng.uniform(-np.pi, np.pi, (40, 50)), rng.standard_normal((40, 50))
+    args = (batch.z, batch.headings, gains, batch.topology, cfg.params, "heun", angle, xi)
+    default = integrators.advance(*args)
+    kernel = integrators.advance(*args, compiled=True)
+    numpy_ = integrators.advance(*args, compiled=False)
+    direct = integrators.advance_numpy(*args)  # symmetric=True by default, as advance's
+    assert all(np.array_equal(a, b) for a, b in zip(default, kernel))
+    assert all(np.array_equal(a, b) for a, b in zip(numpy_, direct))
+    assert not np.array_equal(kernel[0], numpy_[0])
+
+
 def test_the_env_without_numba_is_the_same_episode(monkeypatch):
     """SB3_FLOCKING_NUMBA=0 runs the numpy path: the same episode to rounding."""
     from sb3_flocking import kernels
