@@ -29,6 +29,37 @@ def test_diverged_swarms_stop_counting():
     assert r.diverged[0, 0] and r.length[0, 0] < 200 and np.isfinite(r.episode_return).all()
 
 
+_FIELDS = ("episode_return", "final_global_force", "final_alignment", "final_polarisation",
+           "final_mean_strain", "time_to_flock", "length", "diverged", "time_to_flock_shape")
+
+
+@pytest.mark.parametrize("criterion", ["shape", "order"])
+def test_every_runner_under_constant_gains_is_run_constant_gains(criterion):
+    """A one-phase schedule, a schedule of as many equal phases as decisions, a closed loop
+    and a state feedback that all give the same gains are the constant-gain episodes, every
+    field: the shape criterion's time too, which a rollout tracks under the order criterion
+    (v1's physics here, whose sheets keep their shape: v0's collapse and never pass it)."""
+    from sb3_flocking.envs.batch_rollout import run_closed_loop, run_paired, run_state_feedback
+    from sb3_flocking.envs.registry import ENV_KWARGS
+
+    config = FlockConfig(**{**ENV_KWARGS["AESFlock-v1"], "n_robots": 16, "criterion": criterion})
+    steps, seeds = 40, [1, 2]
+    gains = np.array([2.0, 3.0, 0.028], np.float32)
+    want = run_constant_gains(config, gains[None], seeds, steps)
+    assert (want.time_to_flock_shape >= 0).any()  # the shape time is not trivially -1
+    rows = np.repeat(gains[None], 2, 0)
+    runs = {
+        "one phase": run_paired(config, rows[:, None, :], seeds, steps),
+        "a phase a decision": run_paired(config, np.repeat(rows[:, None, :], steps, 1), seeds,
+                                         steps),
+        "closed loop": run_closed_loop(config, lambda t, *order: rows, seeds, steps),
+        "state feedback": run_state_feedback(config, lambda t, batch: rows, seeds, steps),
+    }
+    for name, r in runs.items():
+        for f in _FIELDS:
+            np.testing.assert_array_equal(getattr(r, f), getattr(want, f)[0], err_msg=name + f)
+
+
 def test_bad_gains_shape():
     with pytest.raises(ValueError, match=r"gains must have shape \(G, 3\)"):
         run_constant_gains(FlockConfig(), np.zeros((2, 4)), [0])
@@ -39,8 +70,9 @@ def test_a_rollouts_former_steps_is_its_length_with_a_warning() -> None:
     r = run_constant_gains(FlockConfig(), np.array([[1.0, 1.5, 0.035]]), [0], 3)
     assert r.length.tolist() == [[3]]
     with pytest.warns(DeprecationWarning, match="RolloutResult.steps is deprecated.*use "
-                                                "RolloutResult.length"):
+                                                "RolloutResult.length") as caught:
         assert r.steps is r.length
+    assert caught[0].filename == __file__  # the warning points at the caller's line
 
 
 @pytest.mark.parametrize("env_id", ["AESFlock-v0", "AESFlock-v1"])
