@@ -185,6 +185,19 @@ def test_rigidly_translating_lattice_is_flocked():
     assert info["nearest_neighbour"] == pytest.approx(1.0)
 
 
+def test_a_sheet_that_stays_put_has_no_speed():
+    """Robots heading evenly round the circle, springs off: each flies straight at v0 and the
+    centroid stays where it is (speed 0, the speed condition fails), where the same sheet all
+    heading one way moves at v0 (speed 1)."""
+    env = v1_env(d_theta=0.0)
+    state = rest_state(env)
+    n = env.config.n_robots
+    _, _, _, _, info = step_from(env, state["positions"], 2 * np.pi * np.arange(n) / n)
+    assert info["speed"] == pytest.approx(0.0, abs=1e-9)
+    _, _, _, _, info = step_from(env, state["positions"], np.zeros(n))
+    assert info["speed"] == pytest.approx(1.0)
+
+
 def test_collapsed_sheet_is_not_flocked():
     env = v1_env(d_theta=0.0)
     n = env.config.n_robots
