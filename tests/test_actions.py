@@ -106,3 +106,10 @@ def test_the_action_term_normalises_by_a_general_box():
     # with the paper's box (low 0) it is weight * mean(a / high)
     mid = action_term(MID_GAINS, np.zeros(3), np.asarray(ACTION_HIGH), 3.0)
     assert mid == pytest.approx(1.5)
+
+
+def test_the_action_modes_cannot_be_changed_in_place():
+    """COLLECTIVE and INDIVIDUAL are shared by every env: a mode edited in place would change
+    them all."""
+    with pytest.raises(AttributeError):
+        COLLECTIVE.per_robot = True  # type: ignore[misc]
