@@ -229,6 +229,10 @@ def test_folded_lattice4_sheet_passes_v0_and_fails_v1():
     area, cell, nearest = swarm.shape.metrics(swarm.z, 1)
     assert cell[0] < 0.5 and area[0] < 0.8 and nearest[0] < 0.5  # folded: far rows meet
     assert "FLOCKED" not in swarm.caption(0)
+    # a v0 env that does not track the shape still captions by it
+    plain = AESFlockEnv(d_theta=0.0)
+    assert step_from(plain, pos, np.zeros(25))[4]["flocked"]
+    assert "FLOCKED" not in plain.unwrapped._swarm.caption(0)
 
 
 def test_v0_envs_track_the_shape_criterion_only_when_asked():

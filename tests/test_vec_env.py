@@ -118,6 +118,13 @@ def test_diverged_episode_end_contents():
     assert info["diverged"] and not info["TimeLimit.truncated"]
     assert np.array_equal(info["terminal_observation"], np.zeros((3, 3, 3), np.float32))
     assert np.isfinite(rew[b]) and np.all(np.isfinite(obs)) and np.abs(obs[b]).max() > 0
+    # the last step's metrics are the stand-ins of a blown-up swarm: no order, the force and
+    # strain at the threshold, the reward of that force
+    from sb3_flocking.envs.core import DIVERGED_FORCE, DIVERGED_STRAIN, diverged_reward
+
+    assert info["polarisation"] == 0.0 and info["alignment"] == 0.0
+    assert info["global_force"] == DIVERGED_FORCE and info["mean_strain"] == DIVERGED_STRAIN
+    assert rew[b] == np.float32(diverged_reward(venv.config, DIVERGED_FORCE))
     assert venv.get_attr("elapsed_steps", b) == [0]
     assert venv.reset_infos[b]["time_to_flock"] == -1
 
