@@ -563,6 +563,30 @@ def test_advance_runs_the_kernel_by_default_and_numpy_when_told():
     assert not np.array_equal(kernel[0], numpy_[0])
 
 
+@pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
+                    reason="numba is not installed")
+@pytest.mark.parametrize("compiled", [True, False])
+def test_coincident_robots_feel_no_force_from_their_link(compiled):
+    """Two robots on one spot: their link has no direction and pushes neither (eq. 3 divides
+    by |r|), on both paths; the other links still pull."""
+    config = FlockConfig(**V1)
+    batch = SwarmBatch(config, 1)
+    batch.reset_swarm(0, np.random.default_rng(0))
+    z = batch.z.copy()
+    z[1] = z[0]
+    topo = batch.topology
+    gains = (np.ones(25), np.zeros(25), np.zeros(25))
+    *_, forces, lengths = integrators.advance(
+        z, np.zeros(25), gains, topo, replace(config, v0=0.0, d_r=0.0).params, "euler", None,
+        np.zeros((1, 25)), compiled=compiled)  # v0 = 0, beta = alpha = 0: nothing moves
+    assert np.isfinite(forces).all() and np.abs(forces).max() > 0
+    lone = physics.Topology.stack([(np.array([[0, 1]]), np.array([config.spacing]))], 25)
+    *_, forces, lengths = integrators.advance(
+        z, np.zeros(25), gains, lone, replace(config, v0=0.0, d_r=0.0).params, "euler", None,
+        np.zeros((1, 25)), compiled=compiled)
+    assert lengths.tolist() == [0.0] and np.all(forces == 0)
+
+
 def test_the_env_without_numba_is_the_same_episode(monkeypatch):
     """SB3_FLOCKING_NUMBA=0 runs the numpy path: the same episode to rounding."""
     from sb3_flocking import kernels
