@@ -8,6 +8,7 @@ import importlib.util
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -47,9 +48,13 @@ def test_summary_time_to_flock_is_over_the_flocked_episodes():
 
 
 def test_the_episode_dict_round_trips():
-    for e in (ep(120, -3.5, seed=7), ep(-1, 2.0, seed=8)):
+    from dataclasses import replace
+
+    shape = [replace(ep(120), time_to_flock_shape=t) for t in (130, 2.5, -1)]
+    for e in (ep(120, -3.5, seed=7), ep(-1, 2.0, seed=8), *shape):
         d = e.to_dict()
         assert EpisodeResult.from_dict(json.loads(json.dumps(d))) == e
+    assert shape[2].flocked_shape is False and shape[2].to_dict()["flocked_shape"] is False
     assert ep(-1).to_dict()["time_to_flock"] is None and ep(-1).to_dict()["flocked"] is False
 
 
@@ -166,6 +171,9 @@ def test_the_wilson_interval_of_the_flocked_fraction():
     assert (round(lo, 3), round(hi, 3)) == (0.433, 0.819)
     assert wilson_interval(0, 20)[0] == 0.0 and wilson_interval(20, 20)[1] == 1.0
     assert wilson_interval(0, 20)[1] == pytest.approx(0.1611, abs=1e-4)
+    # one success and one failure of 100: the formula's own bounds, not the clamps to 0 and 1
+    assert wilson_interval(1, 100) == pytest.approx((0.00177, 0.05449), abs=1e-5)
+    assert wilson_interval(99, 100) == pytest.approx((0.94551, 0.99823), abs=1e-5)
     assert flocked_interval([ep(100), ep(-1)]) == wilson_interval(1, 2)
     with pytest.raises(ValueError, match="successes=3, n=2"):
         wilson_interval(3, 2)
@@ -204,6 +212,16 @@ def test_spearman_ranks_ties_by_their_mean_and_says_nan_for_a_constant():
     # ties: ranks (0, 1.5, 1.5, 3) against (0, 1, 2, 3): Pearson's of those
     assert spearman([1, 2, 2, 3], [1, 2, 3, 4]) == pytest.approx(
         np.corrcoef([0, 1.5, 1.5, 3], [0, 1, 2, 3])[0, 1])
-    assert math.isnan(spearman([5, 5, 5], [1, 2, 3]))
+    assert spearman([1, 2], [2, 1]) == pytest.approx(-1.0)  # two values are a ranking
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said, not left to numpy's division by zero
+        assert math.isnan(spearman([5, 5, 5], [1, 2, 3]))
     with pytest.raises(ValueError, match="two samples of one length >= 2, got 3 and 2"):
         spearman([1, 2, 3], [1, 2])
+
+
+def test_a_span_of_time_is_named_in_the_singular_for_one():
+    from sb3_flocking.envs.episodes import time_units
+
+    assert time_units(1) == "1 time unit" and time_units(1.0) == "1 time unit"
+    assert time_units(10) == "10 time units" and time_units(2.5) == "2.5 time units"
