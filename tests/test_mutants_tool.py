@@ -1,0 +1,74 @@
+"""tools/mutants.py: which mutants it makes, and that it tells a killed mutant from a survivor
+in a copy, never touching the checkout."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tool():
+    spec = importlib.util.spec_from_file_location("mutants", ROOT / "tools" / "mutants.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["mutants"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    yield module
+    sys.modules.pop("mutants", None)
+
+
+SOURCE = '''\
+def f(x: int = 3, y: float | None = None) -> bool:
+    """A docstring is a string: left alone."""
+    if x < 2 and not y:
+        x += 1
+    return -x * 2.0 >= 0
+'''
+
+
+def test_the_mutants_of_a_function(tool):
+    found = [(m.kind, m.line, m.what) for m in tool.mutants(SOURCE)]
+    assert ("cmp", 3, "Lt -> LtE") in found and ("bool", 3, "and <-> or") in found
+    assert ("unary", 3, "drop Not") in found and ("unary", 5, "drop USub") in found
+    assert ("aug", 4, "Add= -> Sub=") in found and ("bin", 5, "Mult -> Div") in found
+    assert ("const", 1, "3 -> 4") in found and ("const", 5, "2.0 -> 3.0") in found
+    assert ("cmp", 5, "GtE -> Gt") in found and ("const", 5, "0 -> 1") in found
+    # the annotations (int, float | None, bool) are never mutated
+    assert not any(kind == "bin" and line == 1 for kind, line, _ in found)
+
+
+def test_each_mutant_changes_only_its_place(tool):
+    plain = compile(SOURCE, "f", "exec")
+    space: dict = {}
+    exec(plain, space)
+    assert space["f"](1) is False  # -(2) * 2 >= 0 is False
+    results = set()
+    for m in tool.mutants(SOURCE):
+        code = tool.apply(SOURCE, m)
+        assert code != SOURCE and "A docstring is a string" in code
+        env: dict = {}
+        exec(compile(code, "f", "exec"), env)
+        results.add((m.what, env["f"](1)))
+    assert ("drop USub", True) in results  # 2 * 2 >= 0
+    assert ("GtE -> Gt", False) in results
+
+
+def test_a_run_kills_what_a_test_sees_and_leaves_the_checkout_alone(tool, tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    (repo / "mod.py").write_text("def double(x):\n    return x * 2\n\n\nLIMIT = 10\n")
+    (repo / "test_mod.py").write_text("from mod import double\n\n\n"
+                                      "def test_double():\n    assert double(3) == 6\n")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    every = tool.mutants((repo / "mod.py").read_text())
+    assert [m.what for m in every] == ["10 -> 11", "Mult -> Div", "2 -> 3"]  # breadth first
+    records = list(tool.run("mod.py", ["test_mod.py"], every, timeout=120, root=repo))
+    assert [r["status"] for r in records] == ["survived", "killed", "killed"]  # LIMIT: no test
+    assert (repo / "mod.py").read_text().endswith("LIMIT = 10\n")
