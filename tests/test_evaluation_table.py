@@ -74,3 +74,41 @@ def test_held_out_seeds_are_refused_only_for_a_model_of_this_package():
     check_held_out(ours, [])
     check_held_out(ours, [SELECTION_SWARMS.start - 2, SELECTION_SWARMS.start - 1])  # next to
     check_held_out(ours, [SELECTION_SWARMS.stop, SELECTION_SWARMS.stop + 1])  # it, not in it
+
+
+def test_beating_the_baseline_is_more_flocks_or_as_many_sooner_on_average():
+    from sb3_flocking.evaluation import beats_baseline
+
+    spec = FlockModelSpec(FlockConfig())
+
+    def versus(policy, baseline):
+        return beats_baseline(Evaluation(
+            seeds=tuple(range(len(policy))), episode_steps=100, spec=spec,
+            policy=tuple(ep(i, t, 0.0) for i, t in enumerate(policy)),
+            baseline=tuple(ep(i, t, 0.0) for i, t in enumerate(baseline))))
+
+    assert versus([10, 10, -1], [11, 11, -1])  # as many, sooner: the means 10 and 11
+    assert not versus([11, 11, -1], [10, 10, -1])
+    assert versus([90, 90, 90], [10, 10, -1])  # more flocks win, however slow
+    assert not versus([-1, -1], [-1, -1])  # no flock is no win
+
+
+def test_evaluation_seeds_may_start_at_zero():
+    from sb3_flocking.evaluation import evaluation_seeds
+
+    assert evaluation_seeds(FlockModelSpec(FlockConfig()), 3, seed=0) == (0, 1, 2)
+    with pytest.raises(ValueError, match="include training seed"):
+        evaluation_seeds(FlockModelSpec(FlockConfig(), train_seeds=(1,)), 3, seed=0)
+
+
+def test_a_strip_of_one_column_stacks_its_frames(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from sb3_flocking.evaluation import save_strip
+
+    frames = [np.full((4, 5, 3), v, np.uint8) for v in (10, 20, 30)]
+    path = save_strip(frames, tmp_path / "strip.png", columns=1, gap=2)
+    image = np.asarray(Image.open(path))
+    assert image.shape == (3 * 4 + 2 * 2, 5, 3)
+    assert image[0, 0, 0] == 10 and image[6, 0, 0] == 20 and image[4, 0, 0] == 255
