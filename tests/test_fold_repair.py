@@ -79,6 +79,19 @@ def test_the_repair_reads_the_same_robots_from_the_relative_observation() -> Non
     normalised = 2 * np.asarray(repair.gains) / np.asarray(ACTION_HIGH) - 1
     np.testing.assert_allclose(out[take], np.tile(normalised, (take.sum(), 1)), rtol=1e-6)
     assert (out[~take] == 0).all() and out.dtype == np.float32
+    assert (actions == 0).all()  # a copy: the policy's own actions are left as they were
+
+
+def test_a_flattened_cell_is_not_turned_over() -> None:
+    """A cell of zero area (its corners in a line) has not folded: the repair leaves it."""
+    repair = FoldRepair.for_config(CONFIG)
+    z = physics.to_complex(sheet.triangular_positions(CONFIG.rows, CONFIG.cols,
+                                                      CONFIG.spacing))
+    a, b, c = repair.cells[0]
+    z[c] = 0.5 * (z[a] + z[b])  # the third corner onto the line of the other two
+    areas = sheet.signed_triangle_areas(z, np.asarray(repair.cells))
+    assert areas[0] == 0.0 and (areas[1:] >= 0).all()
+    assert not repair.robots(z[None], np.full((1, CONFIG.n_robots), 0.3)).any()
 
 
 def test_constant_gains_keep_a_fold_and_the_repair_undoes_it() -> None:
@@ -149,8 +162,13 @@ def test_bad_fold_repair_settings_name_the_parameter() -> None:
         paper_ddpg(ENV, fold_repair=1, **TINY)
     with pytest.raises(ValueError, match=r"fold_repair_gate must be in \[0, 1\), got 1.5"):
         FoldRepair.for_config(CONFIG, gate=1.5)
+    with pytest.raises(ValueError, match=r"fold_repair_gate must be in \[0, 1\), got 1.0"):
+        FoldRepair.for_config(CONFIG, gate=1.0)
+    assert FoldRepair.for_config(CONFIG, gate=0.0).gate == 0.0  # repair whatever the order
     with pytest.raises(ValueError, match="fold_repair_gains must be .* inside the action box"):
         FoldRepair.for_config(CONFIG, gains=(3.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="fold_repair_gains must be .*, got -0.1"):
+        FoldRepair.for_config(CONFIG, gains=(-0.1, 0.0, 0.0))
     with pytest.raises(ValueError, match="fold repair cells must be"):
         FoldRepair(())
     with pytest.raises(ValueError, match="fold repair needs"):
