@@ -24,6 +24,19 @@ def test_rows_equal_single_env_episodes():
         assert r.time_to_flock[g, s] == info["time_to_flock"]
 
 
+def test_a_v0_rollout_times_each_criterion_as_the_env_does():
+    """v0's sheets collapse: the order criterion calls seed 0 flocked, the shape criterion
+    never does; the rollout keeps the two times apart, as a lone env's info does."""
+    mid = np.array([1.0, 1.5, 0.035], np.float32)
+    r = run_constant_gains(FlockConfig(), mid[None], [0], 1000)
+    env = AESFlockEnv(track_shape=True)
+    env.reset(seed=0)
+    for _ in range(1000):
+        *_, info = env.step(mid)
+    assert r.time_to_flock[0, 0] == info["time_to_flock"] > 0
+    assert r.time_to_flock_shape[0, 0] == info["time_to_flock_shape"] == -1
+
+
 def test_diverged_swarms_stop_counting():
     r = run_constant_gains(FlockConfig(n_robots=9, dt=80.0), np.array([[2.0, 0.0, 0.07]]), [0], 200)
     assert r.diverged[0, 0] and r.length[0, 0] < 200 and np.isfinite(r.episode_return).all()
