@@ -106,7 +106,7 @@ def run_episodes(
     episode_steps: int,
     frames: list[np.ndarray] | None = None,
     frame_every: int = EVAL.frame_every,
-    render_size: int = 320,
+    render_size: int = EVAL.frame_size,
     frame_steps: Collection[int] | None = None,
 ) -> tuple[EpisodeResult, ...]:
     """Run one episode per seed, all at once in an :class:`AESFlockVecEnv`.

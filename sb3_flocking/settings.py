@@ -201,8 +201,10 @@ class EvalDefaults:
     :param episodes: episodes, one per seed.
     :param frame_every: a GIF's frames: one every this many steps.
     :param strip_frames: a frame strip's frames, evenly spaced from the start to the end.
-    :param strip_columns: a frame strip's frames in a row (three keep six 320-pixel frames
-        within the docs' column).
+    :param strip_columns: a frame strip's frames in a row (three keep six frames of
+        ``frame_size`` within the docs' column).
+    :param frame_size: the side of a GIF's or a strip's frame, in pixels (an env renders
+        400 by default; the GIFs in the docs are of this size).
     """
 
     seed: int = 1_000_000
@@ -210,6 +212,7 @@ class EvalDefaults:
     frame_every: int = 5
     strip_frames: int = 6
     strip_columns: int = 3
+    frame_size: int = 320
 
 
 #: The training defaults that every module reads.
