@@ -76,9 +76,12 @@ def test_the_cost_counts_an_unflocked_episode_as_more_than_an_episode() -> None:
 def test_the_search_is_seeded_and_keeps_its_best() -> None:
     pytest.importorskip("cma")
     config = FlockConfig(n_robots=25, reward="flocking")
+    said: list[str] = []
     runs = [search_feedback_law(config, [0, 1], generations=2, popsize=4, seed=5,
-                                episode_steps=40) for _ in range(2)]
+                                episode_steps=40, log=log) for log in (said.append, None)]
     assert runs[0].law == runs[1].law and runs[0].costs == runs[1].costs
+    assert [line.split(":")[0] for line in said] == ["generation 1/2", "generation 2/2"]
+    assert said[-1].endswith(f"so far {runs[0].best[1]:.1f}")
     assert runs[0].episodes == 2 * 4 * 2 and len(runs[0].costs) == 2
     assert runs[0].best[1] == min(runs[0].costs)
     assert len(FEATURES) == 4 and runs[0].law.env == config
