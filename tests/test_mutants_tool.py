@@ -72,3 +72,18 @@ def test_a_run_kills_what_a_test_sees_and_leaves_the_checkout_alone(tool, tmp_pa
     records = list(tool.run("mod.py", ["test_mod.py"], every, timeout=120, root=repo))
     assert [r["status"] for r in records] == ["survived", "killed", "killed"]  # LIMIT: no test
     assert (repo / "mod.py").read_text().endswith("LIMIT = 10\n")
+
+
+def test_a_rerun_finds_its_survivors_where_lines_moved(tool):
+    before = tool.mutants(SOURCE)
+    survivor = next(m for m in before if m.what == "Lt -> LtE")
+    record = {"module": "m.py", "status": "survived", "node": survivor.node,
+              "line": survivor.line, "what": survivor.what, "text": survivor.text}
+    assert survivor.text == "if x < 2 and not y:"
+    others = [dict(record, status="killed"), dict(record, module="other.py")]
+    assert tool.survivors([record, *others], "m.py", before) == ([survivor], [])
+    moved = "import os\n" + SOURCE  # a line above: the same code on another line
+    again, lost = tool.survivors([record], "m.py", tool.mutants(moved))
+    assert [m.what for m in again] == ["Lt -> LtE"] and again[0].line == 4 and not lost
+    gone = SOURCE.replace("x < 2", "x == 2")
+    assert tool.survivors([record], "m.py", tool.mutants(gone)) == ([], [record])

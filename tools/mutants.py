@@ -17,7 +17,8 @@ Everything runs in a copy of the checkout's tracked files in a temporary folder 
 checkout itself is never written, even by an interrupted run), with this interpreter, so the
 copy's package is the one imported. Prints one line per mutant and a count at the end;
 ``--out`` also writes each as a JSON line, and ``--rerun FILE`` runs only the survivors of
-such a file again (after new tests), matched by their place in the module.
+such a file again (after new tests), matched by their line and change (or, where lines
+moved, the line's code and the change).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,6 +56,7 @@ class Mutant:
     line: int
     what: str
     operand: int = 0  # the comparison's operator, for "cmp"
+    text: str = ""  # the line's code, stripped: finds the mutant again where lines moved
 
 
 def _annotations(tree: ast.AST) -> set[int]:
@@ -87,6 +89,7 @@ def mutants(source: str) -> list[Mutant]:
     """Every mutant of ``source``, in the order of ``ast.walk``."""
     tree = ast.parse(source)
     skip = _annotations(tree)
+    lines = source.splitlines()
     found: list[Mutant] = []
     for i, node in enumerate(ast.walk(tree)):
         if id(node) in skip:
@@ -110,7 +113,7 @@ def mutants(source: str) -> list[Mutant]:
             found.append(Mutant(i, "unary", line, f"drop {type(node.op).__name__}"))
         elif isinstance(node, ast.Constant) and type(node.value) in (int, float, bool):
             found.append(Mutant(i, "const", line, f"{node.value!r} -> {_number(node.value)!r}"))
-    return found
+    return [replace(m, text=lines[m.line - 1].strip()) if m.line else m for m in found]
 
 
 def _replace_child(tree: ast.AST, old: ast.AST, new: ast.AST) -> None:
@@ -141,6 +144,24 @@ def apply(source: str, mutant: Mutant) -> str:
     else:
         raise ValueError(f"unknown mutant kind {mutant.kind!r}")
     return ast.unparse(tree)
+
+
+def survivors(records: list[dict], module: str, every: list[Mutant]
+              ) -> tuple[list[Mutant], list[dict]]:
+    """The mutants of ``every`` that survived in ``records`` (of :func:`run`) of ``module``:
+    the same change on the same line, else the same change on a line of the same code (where
+    lines moved); and the records that match neither (the module changed there)."""
+    picked: list[Mutant] = []
+    lost = []
+    for r in records:
+        if r["module"] != module or r["status"] != "survived":
+            continue
+        same = ([m for m in every if (m.line, m.what) == (r["line"], r["what"])]
+                or [m for m in every if (m.text, m.what) == (r.get("text"), r["what"])])
+        if not same:
+            lost.append(r)
+        picked += [m for m in same if m not in picked]
+    return picked, lost
 
 
 def copy_checkout(root: Path, into: Path) -> Path:
@@ -203,16 +224,18 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"MODULE must be a file of the checkout, from its root; got {args.module!r}")
     source = (ROOT / args.module).read_text()
     every = mutants(source)
+    lost: list[dict] = []
     if args.rerun:
-        survived = {r["node"] for r in map(json.loads, args.rerun.read_text().splitlines())
-                    if r["module"] == args.module and r["status"] == "survived"}
-        picked = [m for m in every if m.node in survived]
+        records = [json.loads(line) for line in args.rerun.read_text().splitlines()]
+        picked, lost = survivors(records, args.module, every)
     elif args.sample and args.sample < len(every):
         picked = sorted(random.Random(args.seed).sample(every, args.sample),
                         key=lambda m: m.node)
     else:
         picked = every
     print(f"{args.module}: {len(every)} mutants, running {len(picked)}", flush=True)
+    for r in lost:
+        print(f"not found: line {r['line']} {r['what']} (the module changed there)")
     if not picked:
         return 0
     counts: dict[str, int] = {}
