@@ -220,3 +220,26 @@ def test_run_sweep_checks_its_arguments_before_the_storage(tmp_path: Path) -> No
         with pytest.raises(SweepError, match=message):
             run_sweep(SweepSettings(), storage=str(storage), **kwargs)
     assert not storage.exists()
+
+
+def test_the_config_bounds_are_inclusive_and_refused_one_past():
+    """Each bound the errors state is itself allowed; one past it is refused."""
+    from sb3_flocking.envs.config import MAX_ROBOTS, MAX_SUBSTEPS
+
+    assert FlockConfig(n_robots=2, grid_shape=(1, 2)).n_robots == 2
+    assert FlockConfig(n_robots=MAX_ROBOTS).grid_shape == (1000, 1000)
+    with pytest.raises(ValueError, match="n_robots must be an int from 2 to 1,000,000, got 1"):
+        FlockConfig(n_robots=1, grid_shape=(1, 1))
+    with pytest.raises(ValueError, match="got 1000001"):
+        FlockConfig(n_robots=MAX_ROBOTS + 1)
+    assert FlockConfig(n_robots=4, grid_shape=(1, 4)).grid_shape == (1, 4)  # a single row
+    assert FlockConfig(n_robots=4, grid_shape=(4, 1)).grid_shape == (4, 1)
+    edge = FlockConfig(dt=0.25, decision_interval=0.25 * MAX_SUBSTEPS)
+    assert edge.decision_interval == 2500.0
+    with pytest.raises(ValueError, match=f"at most {MAX_SUBSTEPS} physics steps"):
+        FlockConfig(dt=0.25, decision_interval=0.25 * (MAX_SUBSTEPS + 1))
+    with pytest.raises(ValueError, match="flock_hold"):
+        FlockConfig(flock_hold=-1.0)
+    # a hold of 0 still asks one decision flocked; 25 time units at 10 a decision take 3
+    assert FlockConfig(flock_hold=0.0).hold_steps == 1
+    assert FlockConfig(dt=0.25, decision_interval=10.0, flock_hold=25.0).hold_steps == 3
