@@ -25,12 +25,32 @@ def test_the_robots_share_one_draw_and_differ_by_their_own() -> None:
     np.testing.assert_allclose(own.std(), 0.1 * np.sqrt(24 / 25), rtol=0.05)
     # k, beta and alpha are drawn apart: no correlation between them
     assert abs(np.corrcoef(swarm[:, 0], swarm[:, 2])[0, 1]) < 0.05
+    # zero mean: 4 standard errors of the swarm's mean draw, 0.3 / sqrt(4000) each
+    assert np.abs(swarm.mean(axis=0)).max() < 4 * np.hypot(0.3, 0.1 / 5) / np.sqrt(4000)
 
 
 def test_without_a_robot_part_every_robot_gets_the_same_noise() -> None:
     x = _draws(SwarmActionNoise(3 * 4, sigma=0.2), 10).reshape(10, 4, 3)
     assert np.array_equal(x, np.repeat(x[:, :1], 4, axis=1))
     assert x.std() > 0.1
+
+
+def test_the_shared_draw_is_added_as_drawn() -> None:
+    """The first draw of a swarm without a robot part is normal noise's first triple, on every
+    robot (its sign kept)."""
+    a = _draws(SwarmActionNoise(3 * 4, sigma=0.3), 1, seed=3)
+    np.random.seed(3)
+    b = NormalActionNoise(np.zeros(3), np.full(3, 0.3))()
+    assert np.array_equal(a[0], np.tile(b, 4))
+
+
+def test_make_action_noise_checks_sigma_and_vectorises_from_two_envs() -> None:
+    with pytest.raises(ValueError, match="noise_sigma must be >= 0"):
+        make_action_noise("normal", 3, sigma=-0.1)
+    assert isinstance(make_action_noise("normal", 3, n_envs=2), VectorizedActionNoise)
+    assert isinstance(make_action_noise("normal", 3, n_envs=1), NormalActionNoise)
+    pink = make_action_noise("pink", 6, robot_sigma=0.1, horizon=2)  # the shortest series
+    assert pink().shape == (6,)
 
 
 def test_one_triple_is_normal_noise_draw_for_draw() -> None:
