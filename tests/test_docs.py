@@ -704,7 +704,8 @@ PASS_THROUGH_SCRIPTS = {"examples/v1_agents.py"}
 
 
 @pytest.mark.parametrize("script", sorted(p.relative_to(ROOT).as_posix() for d in (
-    "examples", "benchmarks") for p in (ROOT / d).glob("*.py") if "__main__" in p.read_text()))
+    "examples", "benchmarks", "tools") for p in (ROOT / d).glob("*.py")
+    if "__main__" in p.read_text()))
 def test_every_script_reads_its_arguments_with_argparse(script: str) -> None:
     """``--help`` answers with a usage line and an unknown argument is refused, rather than
     starting the script's job (some of which rewrite committed results)."""
