@@ -517,6 +517,22 @@ def test_evaluate_reports_the_shape_criterion_with_its_interval(tmp_path, capsys
 # ------------------------------------------------------------------ the compiled path
 
 
+def advance_args(cfg: FlockConfig, n_swarms: int, seed: int) -> tuple:
+    """integrators.advance's arguments for 40 physics steps of ``n_swarms`` fresh swarms of
+    ``cfg``, with random gains in the box and random noise."""
+    batch = SwarmBatch(cfg, n_swarms)
+    for b in range(n_swarms):
+        batch.reset_swarm(b, np.random.default_rng(b))
+    rng = np.random.default_rng(seed)
+    shape = (n_swarms, cfg.action_size)
+    gains = batch.robot_gains(batch.check_action(rng.uniform(0, 1, shape) * batch.action_high,
+                                                 shape))
+    n = n_swarms * cfg.n_robots
+    angle, xi = rng.uniform(-np.pi, np.pi, (40, n)), rng.standard_normal((40, n))
+    return (batch.z, batch.headings, gains, batch.topology, cfg.params, cfg.integrator, angle,
+            xi)
+
+
 @pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
                     reason="numba is not installed")
 @pytest.mark.parametrize("integrator", ["euler", "semi_implicit", "heun"])
@@ -524,14 +540,7 @@ def test_evaluate_reports_the_shape_criterion_with_its_interval(tmp_path, capsys
 def test_the_compiled_kernel_agrees_with_numpy(integrator, mode):
     """Ten time units (40 physics steps) of three swarms, with noise and random gains."""
     cfg = FlockConfig(**{**V1, "integrator": integrator, "action_mode": mode, "d_r": 0.01})
-    batch = SwarmBatch(cfg, 3)
-    for b in range(3):
-        batch.reset_swarm(b, np.random.default_rng(b))
-    rng = np.random.default_rng(7)
-    act = rng.uniform(0, 1, size=(3, cfg.action_size)) * batch.action_high
-    gains = batch.robot_gains(batch.check_action(act, (3, cfg.action_size)))
-    angle, xi = rng.uniform(-np.pi, np.pi, (40, 75)), rng.standard_normal((40, 75))
-    args = (batch.z, batch.headings, gains, batch.topology, cfg.params, integrator, angle, xi)
+    args = advance_args(cfg, 3, seed=7)
     fast = integrators.advance(*args, compiled=True)
     slow = integrators.advance(*args, compiled=False)
     np.testing.assert_allclose(fast[0], slow[0], rtol=0, atol=1e-12)
@@ -546,14 +555,7 @@ def test_advance_runs_the_kernel_by_default_and_numpy_when_told():
     """compiled=None is the kernel, compiled=False numpy's advance_numpy, each to the bit (the
     two paths differ in the last bits, so a swapped switch shows)."""
     cfg = FlockConfig(**{**V1, "action_mode": "individual", "d_r": 0.01})
-    batch = SwarmBatch(cfg, 2)
-    for b in range(2):
-        batch.reset_swarm(b, np.random.default_rng(b))
-    rng = np.random.default_rng(3)
-    act = rng.uniform(0, 1, size=(2, cfg.action_size)) * batch.action_high
-    gains = batch.robot_gains(batch.check_action(act, (2, cfg.action_size)))
-    angle, xi = rng.uniform(-np.pi, np.pi, (40, 50)), rng.standard_normal((40, 50))
-    args = (batch.z, batch.headings, gains, batch.topology, cfg.params, "heun", angle, xi)
+    args = advance_args(cfg, 2, seed=3)
     default = integrators.advance(*args)
     kernel = integrators.advance(*args, compiled=True)
     numpy_ = integrators.advance(*args, compiled=False)
