@@ -216,6 +216,7 @@ def test_spearman_ranks_ties_by_their_mean_and_says_nan_for_a_constant():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # said, not left to numpy's division by zero
         assert math.isnan(spearman([5, 5, 5], [1, 2, 3]))
+        assert math.isnan(spearman([1, 2, 3], [5, 5, 5]))
     with pytest.raises(ValueError, match="two samples of one length >= 2, got 3 and 2"):
         spearman([1, 2, 3], [1, 2])
 
