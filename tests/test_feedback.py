@@ -96,3 +96,9 @@ def test_in_the_individual_mode_the_law_gives_every_robot_its_gains() -> None:
         _, _, _, _, info = env.step(np.tile(LAW.act(info), 25))
     assert info["polarisation"] == res.final_polarisation[0]
     assert info["mean_strain"] == res.final_mean_strain[0]
+
+
+def test_a_law_is_its_weights_whatever_env_it_was_searched_on() -> None:
+    w = np.zeros((3, len(FEATURES)))
+    assert FeedbackLaw(w, env=FlockConfig(n_robots=100)) == FeedbackLaw(w)
+    assert FeedbackLaw(w) != FeedbackLaw(w + 1.0)

@@ -113,3 +113,15 @@ def test_the_search_is_seeded_starts_where_asked_and_keeps_its_best() -> None:
                          (dict(seed=-1), "seed must be an int >= 0, got -1")):
         with pytest.raises(ValueError, match=said):
             search_local_law(CONFIG, **{"seeds": [0], **kwargs}, start=start)
+
+
+def test_a_search_without_a_start_starts_from_the_middle_of_the_box() -> None:
+    """start=None is W = 0: the middle of the box for every robot, whatever it sees; a law
+    equals another of the same weights whatever env it was searched on."""
+    pytest.importorskip("cma")
+    found = search_local_law(CONFIG, [0], generations=1, popsize=2, episode_steps=2)
+    assert np.asarray(found.law.weights).shape == (3, len(LOCAL_FEATURES))
+    middle = LocalFeedbackLaw(np.zeros((3, len(LOCAL_FEATURES))))
+    f = np.random.default_rng(0).normal(size=(4, len(LOCAL_FEATURES)))
+    np.testing.assert_allclose(middle.gains(f), np.tile(np.asarray(ACTION_HIGH) / 2, (4, 1)))
+    assert LocalFeedbackLaw(middle.weights, env=CONFIG) == middle
