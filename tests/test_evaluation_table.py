@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
+from PIL import Image
 
 from sb3_flocking import FlockConfig
 from sb3_flocking.envs.episodes import EpisodeResult
@@ -102,9 +104,6 @@ def test_evaluation_seeds_may_start_at_zero():
 
 
 def test_a_strip_of_one_column_stacks_its_frames(tmp_path):
-    import numpy as np
-    from PIL import Image
-
     from sb3_flocking.evaluation import save_strip
 
     frames = [np.full((4, 5, 3), v, np.uint8) for v in (10, 20, 30)]

@@ -198,7 +198,6 @@ def run(module: str, tests: list[str], picked: list[Mutant], timeout: float,
                 status, last = "timeout", ""
             yield {"module": module, **asdict(m), "status": status,
                    "seconds": round(time.monotonic() - t0, 1), "pytest": last}
-        path.write_text(source)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -247,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             with args.out.open("a") as f:
                 f.write(json.dumps(record) + "\n")
-    print(", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "no mutants")
+    print(", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
     return 0
 
 
