@@ -237,3 +237,35 @@ def test_an_empty_selection_file_gets_its_header(tmp_path, monkeypatch):
     cb.judge()
     with open(tmp_path / "run" / "selection.csv", newline="") as f:
         assert [int(r["timesteps"]) for r in csv.DictReader(f)] == [80]
+
+
+def test_a_best_model_without_a_judgement_on_record_does_not_stand_for_step_0(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best_model.zip").write_bytes(b"no row names me")
+    assert _start(run, 0, judge_start=True).judged_at == [0]
+
+
+def test_defaults_and_the_bounds_of_the_arguments(tmp_path):
+    cb = SelectBest(1, 1, tmp_path / "run", seed=0)  # the least of each is allowed
+    assert (cb.every, cb.episodes, cb.seed, cb.judge_start, cb.verbose, cb.log) == (
+        1, 1, 0, False, 0, None)
+    from sb3_flocking.settings import TRAIN
+
+    assert SelectBest(5, 2, tmp_path).seed == TRAIN.select_seed
+    for kwargs, message in (({"every": 0}, "every must be an int >= 1, got 0"),
+                            ({"episodes": 0}, "episodes must be an int >= 1, got 0"),
+                            ({"seed": -1}, "seed must be an int >= 0, got -1"),
+                            ({"judge_start": 1}, "judge_start must be")):
+        args = {"every": 5, "episodes": 2, "run_dir": tmp_path, **kwargs}
+        with pytest.raises((TypeError, ValueError), match=message):
+            SelectBest(**args)
+
+
+def test_a_judgement_makes_the_run_folder_and_its_parents(tmp_path, monkeypatch):
+    cb, _ = _judging(tmp_path, monkeypatch, [[30.0] * 3])
+    cb.run_dir = tmp_path / "runs" / "deep" / "run"
+    cb.csv_path = cb.run_dir / "selection.csv"
+    cb.num_timesteps = 80
+    cb.judge()
+    assert _rows(cb.run_dir) == [(80, 30.0)]
