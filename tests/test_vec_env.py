@@ -234,6 +234,18 @@ def test_bad_constructor_arguments(kwargs, error, match):
         AESFlockVecEnv(**kwargs)
 
 
+def test_the_least_arguments_allowed_one_swarm_and_one_step_episodes():
+    venv = AESFlockVecEnv(1, max_episode_steps=1, n_robots=9)
+    venv.seed(3)
+    venv.reset()
+    single = gym.make("AESFlock-v0", max_episode_steps=1, n_robots=9)
+    single.reset(seed=3)
+    _, reward, dones, infos = venv.step(np.full((1, 3), 0.5, np.float32))
+    _, r, terminated, truncated, _ = single.step(np.full(3, 0.5, np.float32))
+    assert venv.num_envs == 1 and dones.tolist() == [True] and truncated and not terminated
+    assert infos[0]["TimeLimit.truncated"] and reward[0] == np.float32(r)
+
+
 def test_bad_actions_raise_with_the_expected_shape():
     venv = AESFlockVecEnv(2, n_robots=9)
     venv.reset()
