@@ -274,6 +274,30 @@ def test_info_keys_and_reward():
     assert 0 <= info["alignment"] <= 1 and 0 <= info["polarisation"] <= 1
 
 
+@pytest.mark.parametrize("env_id", ["AESFlock-v0", "AESFlock-v1"])
+def test_the_reset_info_says_what_a_state_without_gains_can(env_id):
+    """Nothing has flocked, diverged or been timed at reset; v1 also holds the shape
+    criterion's verdict (not flocked, no time)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    _, info = env.reset(seed=4)
+    headings = env.unwrapped.headings
+    polarisation = float(abs(np.exp(1j * headings).mean()))
+    assert info["mean_strain"] > 0  # the start's jitter stretches the springs
+    want = {"polarisation": polarisation, "mean_strain": info["mean_strain"], "flocked": False, "diverged": False, "time_to_flock": -1.0, "time": 0.0}
+    if env_id.endswith("v1"):
+        want.update(flocked_shape=False, time_to_flock_shape=-1.0)
+    assert info == pytest.approx(want) and set(info) == set(want)
+    assert all(type(info[k]) is type(v) for k, v in want.items())
+
+
+def test_a_frame_is_400_pixels_a_side_by_default():
+    env = AESFlockEnv(n_robots=9, render_mode="rgb_array")
+    env.reset(seed=0)
+    assert env.render().shape == (400, 400, 3)
+
+
 def test_defaults_leave_something_to_tune():
     """The study's requirement on the defaults (docs/physics.md): at the middle of the box
     most 25-robot swarms flock within an episode; at N=100 it depends on the gains."""
