@@ -112,6 +112,14 @@ def test_paper_ddpg_bad_arguments() -> None:
                         (dict(device="bogus"), "device must be a torch device")):
         with pytest.raises(ValueError, match=message):
             paper_ddpg("AESFlock-v0", **{"buffer_size": 10, **kw})
+    # Their edges are allowed: a discount and a soft update of 1, no warm-up, and a
+    # schedule for the rate (SB3's), which only a number is checked as.
+    edge = paper_ddpg("AESFlock-v0", buffer_size=1, batch_size=1, learning_starts=0,
+                      gamma=1.0, tau=1.0, learning_rate=lambda progress: 1e-4 * progress)
+    assert (edge.gamma, edge.tau, edge.learning_starts, edge.batch_size) == (1.0, 1.0, 0, 1)
+    assert edge.lr_schedule(0.5) == pytest.approx(5e-5)
+    with pytest.raises(ValueError, match="learning_rate must be > 0, got -0.001"):
+        paper_ddpg("AESFlock-v0", buffer_size=10, learning_rate=-1e-3)
 
 
 def test_vectorised_training_env() -> None:
