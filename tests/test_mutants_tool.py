@@ -87,3 +87,35 @@ def test_a_rerun_finds_its_survivors_where_lines_moved(tool):
     assert [m.what for m in again] == ["Lt -> LtE"] and again[0].line == 4 and not lost
     gone = SOURCE.replace("x < 2", "x == 2")
     assert tool.survivors([record], "m.py", tool.mutants(gone)) == ([], [record])
+
+
+def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
+    import os
+    import shutil
+    import signal
+    import time
+
+    repo = tmp_path / "repo"
+    (repo / "tools").mkdir(parents=True)
+    shutil.copy2(ROOT / "tools" / "mutants.py", repo / "tools" / "mutants.py")
+    (repo / "mod.py").write_text("X = 1\n")
+    (repo / "test_mod.py").write_text("import time\n\n\ndef test_slow():\n"
+                                      "    time.sleep(120)\n")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    proc = subprocess.Popen([sys.executable, str(repo / "tools" / "mutants.py"), "mod.py",
+                             "--", "test_mod.py"], env={**os.environ, "TMPDIR": str(temp)},
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith("mod.py: 1 mutants, running 1")
+        while not any(temp.glob("mutants-*/test_mod.py")):  # the copy is made
+            time.sleep(0.1)
+        time.sleep(1.0)  # its tests are running
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    finally:
+        proc.kill()
+    assert list(temp.iterdir()) == []
+    assert (repo / "mod.py").read_text() == "X = 1\n"

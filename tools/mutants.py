@@ -28,6 +28,7 @@ import ast
 import json
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -200,8 +201,15 @@ def run(module: str, tests: list[str], picked: list[Mutant], timeout: float,
                    "seconds": round(time.monotonic() - t0, 1), "pytest": last}
 
 
+def _exit(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    # A run stopped by kill or a job's end unwinds too, so that its copy is deleted (left to
+    # SIGTERM's default, every stopped run left a copy of the checkout in the temp folder).
+    signal.signal(signal.SIGTERM, _exit)
     ap = argparse.ArgumentParser(usage="%(prog)s MODULE [options] -- TEST [TEST ...]",
                                  description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
