@@ -177,13 +177,29 @@ def test_an_atomic_write_that_fails_leaves_the_file_as_it_was(tmp_path):
     assert path.read_text() == "the old law\n"
     assert [p.name for p in tmp_path.iterdir()] == ["law.json"]
     atomic_write_text(path, "the new law\n")
-    assert path.read_text() == "the new law\n" and oct(path.stat().st_mode & 0o777) != "0o600"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.read_text() == "the new law\n"
+    fresh = tmp_path / "fresh.json"
+    atomic_write_text(fresh, "{}")
+    assert fresh.stat().st_mode & 0o777 == 0o666 & ~umask  # as open() makes one, not 0600
+    fresh.unlink()
     path.chmod(0o600)  # a file kept private stays so; a link's file is the one replaced
     link = tmp_path / "link.json"
     link.symlink_to(path)
     atomic_write_text(link, "through the link\n")
     assert link.is_symlink() and path.read_text() == "through the link\n"
     assert path.stat().st_mode & 0o777 == 0o600
+
+
+def test_a_writable_probe_leaves_nothing_and_an_unwritable_folder_raises(tmp_path):
+    from sb3_flocking.atomic import probe_writable
+
+    probe_writable(tmp_path)
+    probe_writable(tmp_path, size=1)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(OSError):
+        probe_writable(tmp_path / "no such folder")
 
 
 # ---------------------------------------------------------------------------- stops, resumed
