@@ -250,6 +250,24 @@ def test_bad_builder_arguments_name_the_parameter() -> None:
         TrainConfig(actor_learning_rate=0)
     with pytest.raises(ValueError, match="actor_learning_rate must be a finite number"):
         TrainConfig(actor_learning_rate=float("nan"))
+    with pytest.raises(ValueError, match="actor_saturation_penalty must be >= 0, got -1"):
+        paper_ddpg("AESFlock-v1", imitation=False, actor_saturation_penalty=-1, **TINY)
+    with pytest.raises(ValueError, match="clone_swarms must be an int >= 1, got 0"):
+        paper_ddpg("AESFlock-v1", clone_swarms=0, **TINY)
+    with pytest.raises(ValueError, match="episode_steps must be an int >= 1, got 0"):
+        paper_ddpg("AESFlock-v1", imitation=False, episode_steps=0, **TINY)
+
+
+def test_the_least_builder_arguments_allowed_and_what_verbose_prints(capsys) -> None:
+    from stable_baselines3.common.logger import HumanOutputFormat
+
+    model = paper_ddpg("AESFlock-v1", clone_swarms=1, clone_epochs=0, episode_steps=1,
+                       **TINY)
+    assert model.max_episode_steps == 1
+    quiet, loud = (paper_ddpg("AESFlock-v1", imitation=False, verbose=v, **TINY)
+                   for v in (0, 1))
+    assert quiet.logger.output_formats == []
+    assert [type(f) for f in loud.logger.output_formats] == [HumanOutputFormat]
 
 
 def test_actor_learning_rate_round_trips_and_old_configs_load() -> None:
