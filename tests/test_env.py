@@ -285,7 +285,8 @@ def test_the_reset_info_says_what_a_state_without_gains_can(env_id):
     headings = env.unwrapped.headings
     polarisation = float(abs(np.exp(1j * headings).mean()))
     assert info["mean_strain"] > 0  # the start's jitter stretches the springs
-    want = {"polarisation": polarisation, "mean_strain": info["mean_strain"], "flocked": False, "diverged": False, "time_to_flock": -1.0, "time": 0.0}
+    want = {"polarisation": polarisation, "mean_strain": info["mean_strain"], "flocked": False,
+            "diverged": False, "time_to_flock": -1.0, "time": 0.0}
     if env_id.endswith("v1"):
         want.update(flocked_shape=False, time_to_flock_shape=-1.0)
     assert info == pytest.approx(want) and set(info) == set(want)

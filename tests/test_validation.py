@@ -108,7 +108,8 @@ def test_square_swarms_are_perfect_squares_from_4():
         square_swarm("n_robots", 1)
     assert square_swarm_text("--robots", "16") == 16
     for text in ("15", "x", "4.0"):
-        with pytest.raises(ValueError, match=re.escape(f"--robots must be {SQUARE_SWARM_RULE}, got")):
+        said = re.escape(f"--robots must be {SQUARE_SWARM_RULE}, got")
+        with pytest.raises(ValueError, match=said):
             square_swarm_text("--robots", text)
 
 
