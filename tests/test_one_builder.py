@@ -373,3 +373,17 @@ def test_a_resumed_run_keeps_the_actors_rate(tmp_path: Path) -> None:
     assert model.num_timesteps == 80
     assert _rates(model) == (2e-4, 1e-3)
     np.testing.assert_equal(model.policy.actor_learning_rate, 2e-4)
+
+
+def test_env_kwargs_that_change_the_reward_change_the_recipe() -> None:
+    """The recipe follows the env that will be built: a FlockConfig's reward replaced by
+    env_kwargs is the one whose recipe the agent gets (and the model's env has)."""
+    from sb3_flocking.envs.registry import env_kwargs
+
+    v1 = FlockConfig.from_dict(env_kwargs("AESFlock-v1"))
+    as_v1 = paper_ddpg(v1, imitation=False, **TINY)
+    paper = v1.replace(reward="paper")
+    switched = paper_ddpg(paper, env_kwargs={"reward": "flocking"}, imitation=False, **TINY)
+    assert switched.n_envs == as_v1.n_envs == 4  # the flocking recipe's, not the paper's 1
+    assert type(switched.actor.optimizer) is type(as_v1.actor.optimizer) is th.optim.Adam
+    assert paper_ddpg(paper, **TINY).n_envs == 1
