@@ -62,3 +62,18 @@ def test_verbose_prints_a_line_an_episode(verbose, capsys):
         assert "return " in lines[0] and "time to flock " in lines[0]
     else:
         assert lines == []
+
+
+def test_the_q_estimate_is_nan_without_a_continuous_critic_or_states():
+    from types import SimpleNamespace
+
+    cb = FlockMetricsCallback()
+    obs = [np.zeros((3, 5, 5), np.float32)]
+    for policy in (SimpleNamespace(actor=None, critic=None),  # PPO's: no actor at all
+                   SimpleNamespace(actor=object(), critic=None),  # an actor, no Q critic
+                   SimpleNamespace(actor=None, critic=SimpleNamespace(q1_forward=None))):
+        cb.model = SimpleNamespace(policy=policy)
+        assert np.isnan(cb._q_estimate(obs))
+    cb.model = paper_ddpg("AESFlock-v1", imitation=False, buffer_size=10)
+    assert np.isnan(cb._q_estimate([]))
+    assert np.isfinite(cb._q_estimate([cb.model.observation_space.sample()]))
