@@ -77,3 +77,41 @@ def test_the_q_estimate_is_nan_without_a_continuous_critic_or_states():
     cb.model = paper_ddpg("AESFlock-v1", imitation=False, buffer_size=10)
     assert np.isnan(cb._q_estimate([]))
     assert np.isfinite(cb._q_estimate([cb.model.observation_space.sample()]))
+
+
+def test_each_episode_row_holds_the_means_and_last_values_of_its_steps(tmp_path):
+    """The CSV's mean_<metric> is the mean of the step infos (a product passed before) and
+    final_<metric> the last; the folder of csv_path is made, parents and all."""
+    import csv
+
+    import gymnasium as gym
+
+    from sb3_flocking.callbacks import STEP_METRICS
+
+    class Infos(gym.Wrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.episodes: list[list[dict]] = []
+
+        def reset(self, **kw):
+            self.episodes.append([])
+            return self.env.reset(**kw)
+
+        def step(self, action):
+            out = self.env.step(action)
+            self.episodes[-1].append(dict(out[-1]))
+            return out
+
+    env = Infos(gym.make("AESFlock-v1").unwrapped)
+    model = paper_ddpg(env, imitation=False, n_envs=1, episode_steps=4, learning_starts=4,
+                       buffer_size=50, batch_size=4)
+    path = tmp_path / "deep" / "er" / "episodes.csv"
+    model.learn(8, callback=FlockMetricsCallback(csv_path=path))
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2
+    for row, infos in zip(rows, env.episodes):
+        assert int(row["length"]) == len(infos) == 4
+        for m in STEP_METRICS:
+            assert float(row[f"mean_{m}"]) == pytest.approx(np.mean([i[m] for i in infos]))
+            assert float(row[f"final_{m}"]) == pytest.approx(infos[-1][m])
