@@ -115,3 +115,9 @@ def test_each_episode_row_holds_the_means_and_last_values_of_its_steps(tmp_path)
         for m in STEP_METRICS:
             assert float(row[f"mean_{m}"]) == pytest.approx(np.mean([i[m] for i in infos]))
             assert float(row[f"final_{m}"]) == pytest.approx(infos[-1][m])
+    # A second callback on the same file (a resumed run's) appends under the one header.
+    model.learn(8, callback=FlockMetricsCallback(csv_path=path, start_episode=2),
+                reset_num_timesteps=False)
+    with open(path, newline="") as f:
+        assert [int(r["episode"]) for r in csv.DictReader(f)] == [1, 2, 3, 4]
+    assert path.read_text().count("episode,") == 1
