@@ -105,10 +105,12 @@ def test_the_free_space_needed_is_keep_plus_one_checkpoints(tmp_path, monkeypatc
     free(need)
     check_free_space(tmp_path, model, keep=2)  # just enough
     free(need - 1)
-    with pytest.raises(RunSetupError, match=r"MiB free, but this run's checkpoints need about "
-                                            r"\d+ MiB \(3 copies of a replay buffer of 1,000 "
-                                            r"transitions\)"):
+    with pytest.raises(RunSetupError) as e:
         check_free_space(tmp_path, model, keep=2)
+    assert str(e.value) == (
+        f"out {tmp_path}: {(need - 1) / 2**20:.1f} MiB free, but this run's checkpoints need "
+        f"about {need / 2**20:.0f} MiB (3 copies of a replay buffer of 1,000 transitions); "
+        "free space or lower buffer_size")
     # A run of fewer steps fills less of its buffer, and needs that much less.
     small = 3 * (data * 100 // 1000 + 4 * params)
     free(small)
@@ -116,3 +118,13 @@ def test_the_free_space_needed_is_keep_plus_one_checkpoints(tmp_path, monkeypatc
     free(small - 1)
     with pytest.raises(RunSetupError, match="of 100 transitions"):
         check_free_space(tmp_path, model, keep=2, steps=100)
+
+
+@pytest.mark.parametrize("total, n_envs, end", [(41, 4, 44), (44, 4, None), (7, 2, 8)])
+def test_a_run_of_swarms_that_step_together_ends_at_a_multiple_of_them(total, n_envs, end):
+    said: list[str] = []
+    _notes(TrainConfig(total_steps=total, n_envs=n_envs, learning_starts=1), said.append)
+    hit = [m for m in said if "swarms step together" in m]
+    assert hit == ([] if end is None else [
+        f"note: the {n_envs} swarms step together, so the run ends at {end} steps, the first "
+        f"multiple of n_envs={n_envs} from total_steps={total}"])
