@@ -87,6 +87,8 @@ def test_init_bounds_and_target_copies(n: int, mode: str) -> None:
             if layer.weight.numel() >= 100:  # uniform on the whole interval, not narrower
                 assert layer.weight.abs().max().item() > 0.9 * bound, (layer, bound)
                 assert abs(layer.weight.mean().item()) < 0.2 * bound
+            if layer.bias is not None and layer.bias.numel() >= 16:  # both signs: (-b, b)
+                assert layer.bias.min().item() < 0 < layer.bias.max().item(), (layer, bound)
 
     check(policy.actor, _layers(policy.actor.mu, nn.Linear)[-1], 3e-3)
     check(policy.critic, _layers(policy.critic.q_networks[0], nn.Linear)[-1], 3e-4)
