@@ -147,6 +147,12 @@ def test_small_grid_is_padded_or_rejected() -> None:
     fe = FlockCNN(wide.observation_space)
     assert fe.padded_grid == (5, 6)
     assert fe(th.zeros(3, 3, 2, 6)).shape == (3, 200)
+    # The grid sits in the middle of the padding (the extra row, where odd, at the end).
+    pad = _layers(FlockCNN(env.observation_space), nn.ZeroPad2d)[0]
+    assert th.equal(pad(th.ones(1, 1, 2, 2))[0, 0].nonzero().unique(dim=0),
+                    th.tensor([[1, 1], [1, 2], [2, 1], [2, 2]]))
+    pad = _layers(FlockCNN(wide.observation_space), nn.ZeroPad2d)[0]
+    assert th.equal(pad(th.ones(1, 1, 2, 6))[0, 0].sum(dim=1), th.tensor([0., 6, 6, 0, 0]))
     model = paper_ddpg(AESFlockEnv(n_robots=4), seed=0, buffer_size=64, device="cpu")
     action, _ = model.predict(model.env.reset(), deterministic=True)
     assert action.shape == (1, 3)
@@ -163,6 +169,22 @@ def test_bad_extractor_arguments() -> None:
     with pytest.raises(ValueError, match="actor_final_init"):
         DDPG(FlockPolicy, AESFlockEnv(), buffer_size=10,
              policy_kwargs={"actor_final_init": -1.0})
+
+
+
+def test_flock_policys_rates_and_bounds_must_be_positive_and_its_defaults_are_the_papers():
+    for name in ("actor_final_init", "critic_final_init", "actor_learning_rate"):
+        with pytest.raises(ValueError, match=f"^{name} must be > 0, got 0.0$"):
+            DDPG(FlockPolicy, AESFlockEnv(), buffer_size=10, policy_kwargs={name: 0.0})
+    for name in ("max_grad_norm", "actor_saturation_penalty"):
+        with pytest.raises(ValueError, match=f"^{name} must be >= 0, got -0.5$"):
+            DDPG(FlockPolicy, AESFlockEnv(), buffer_size=10, policy_kwargs={name: -0.5})
+    plain = DDPG(FlockPolicy, AESFlockEnv(), buffer_size=10).policy
+    # the paper's: no clipping, no penalty, one rate (SB3's), SGD with momentum 0.3
+    assert (plain.max_grad_norm, plain.actor_saturation_penalty, plain.actor_learning_rate) == (
+        0.0, 0.0, None)
+    assert type(plain.actor.optimizer) is th.optim.SGD
+    assert plain.actor.optimizer.defaults["momentum"] == 0.3
 
 
 def test_plain_sb3_ddpg_td3_and_sac_accept_the_extractor() -> None:
