@@ -152,7 +152,9 @@ def test_small_grid_is_padded_or_rejected() -> None:
     assert th.equal(pad(th.ones(1, 1, 2, 2))[0, 0].nonzero().unique(dim=0),
                     th.tensor([[1, 1], [1, 2], [2, 1], [2, 2]]))
     pad = _layers(FlockCNN(wide.observation_space), nn.ZeroPad2d)[0]
-    assert th.equal(pad(th.ones(1, 1, 2, 6))[0, 0].sum(dim=1), th.tensor([0., 6, 6, 0, 0]))
+    padded = pad(th.ones(1, 1, 2, 6))[0, 0]
+    assert padded.shape == (5, 6)  # no column added where there were enough
+    assert th.equal(padded.sum(dim=1), th.tensor([0., 6, 6, 0, 0]))
     model = paper_ddpg(AESFlockEnv(n_robots=4), seed=0, buffer_size=64, device="cpu")
     action, _ = model.predict(model.env.reset(), deterministic=True)
     assert action.shape == (1, 3)
