@@ -712,6 +712,11 @@ def test_resume_from_a_checkpoint_without_state_records_its_seeds(tmp_path: Path
     _run(_tiny_run(120), out, resume=True)
     final = DDPG.load(out / "model.zip")
     assert final.train_seeds == [3, 83] and final.num_timesteps == 120
+    # Resumed so again, it keeps the seeds that the first resume added.
+    (ckpt,) = [c for c in list_checkpoints(out) if c.name.endswith("120")]
+    (ckpt / RESUME_STATE_FILE).unlink()
+    _run(_tiny_run(160), out, resume=True)
+    assert DDPG.load(out / "model.zip").train_seeds == [3, 83, 123]
 
 
 def test_a_small_model_file_acts_as_the_full_one(tmp_path: Path, capsys) -> None:
