@@ -217,9 +217,9 @@ def test_the_saturation_penalty_pulls_a_saturated_actor_back(tmp_path: Path) -> 
     saved model."""
     from sb3_flocking.policies import SATURATION_BOUND, SaturationPenalty
 
-    x = th.tensor([[5.0, -4.0, 1.0]], requires_grad=True)
+    x = th.tensor([[5.0, -4.0, 1.0, 0.0]], requires_grad=True)  # 0: no sign, no NaN
     SaturationPenalty(0.5)(x).sum().backward()
-    expected = th.ones(1, 3) + 2 * 0.5 * th.tensor([[2.0, -1.0, 0.0]]) / 3
+    expected = th.ones(1, 4) + 2 * 0.5 * th.tensor([[2.0, -1.0, 0.0, 0.0]]) / 4
     assert th.allclose(x.grad, expected) and SATURATION_BOUND == 3.0
     model = paper_ddpg("AESFlock-v1", actor_saturation_penalty=0.5, imitation=False, **TINY)
     assert agent(model) == agent(build_model(TrainConfig.for_env(

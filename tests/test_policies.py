@@ -186,6 +186,9 @@ def test_flock_policys_rates_and_bounds_must_be_positive_and_its_defaults_are_th
     assert (plain.max_grad_norm, plain.actor_saturation_penalty, plain.actor_learning_rate) == (
         0.0, 0.0, None)
     assert type(plain.actor.optimizer) is th.optim.SGD
+    unclipped = DDPG(FlockPolicy, AESFlockEnv(), buffer_size=10,
+                     policy_kwargs={"max_grad_norm": None}).policy
+    assert unclipped.max_grad_norm == 0.0  # None: no clipping, as 0
     assert plain.actor.optimizer.defaults["momentum"] == 0.3
 
 
