@@ -155,6 +155,9 @@ def test_small_grid_is_padded_or_rejected() -> None:
     padded = pad(th.ones(1, 1, 2, 6))[0, 0]
     assert padded.shape == (5, 6)  # no column added where there were enough
     assert th.equal(padded.sum(dim=1), th.tensor([0., 6, 6, 0, 0]))
+    tall = AESFlockEnv(n_robots=12, grid_shape=(6, 2)).observation_space
+    padded = _layers(FlockCNN(tall), nn.ZeroPad2d)[0](th.ones(1, 1, 6, 2))[0, 0]
+    assert padded.shape == (6, 5) and th.equal(padded.sum(dim=0), th.tensor([0., 6, 6, 0, 0]))
     model = paper_ddpg(AESFlockEnv(n_robots=4), seed=0, buffer_size=64, device="cpu")
     action, _ = model.predict(model.env.reset(), deterministic=True)
     assert action.shape == (1, 3)
