@@ -139,3 +139,24 @@ def test_a_grid_shape_is_a_pair_of_ints_and_a_training_grid_is_square() -> None:
                                          r"training run .*got \(4, 25\)"):
         TrainConfig(env=FlockConfig(n_robots=100, grid_shape=(4, 25)))
 
+
+
+def test_a_config_json_without_a_field_gets_what_its_absence_meant() -> None:
+    """Each field added since 0.1 reads, where a config.json lacks it, as the run had it
+    then (not as today's recipe): the v1 recipe's run, with every such field dropped."""
+    from sb3_flocking.settings import TRAIN
+
+    d = TrainConfig.for_env("AESFlock-v1").to_dict()
+    absent = {"optimizer": TRAIN.optimizer, "learning_rate": TRAIN.learning_rate,
+              "total_steps": TRAIN.total_steps, "actor_saturation_penalty": 0.0,
+              "select_every": 0, "robot_head": 0, "noise": TRAIN.noise,
+              "noise_sigma": TRAIN.noise_sigma, "noise_robot_sigma": 0.0,
+              "fold_repair": False}
+    for name, value in absent.items():
+        assert d[name] != value or name in ("robot_head", "noise_robot_sigma", "fold_repair"), name
+        old = TrainConfig.from_dict({k: v for k, v in d.items() if k != name})
+        assert getattr(old, name) == value, name
+    lacking = {k: v for k, v in d.items() if k not in ("imitation", "imitation_law",
+                                                         "actor_learning_rate")}
+    old = TrainConfig.from_dict(lacking)
+    assert (old.imitation, old.actor_learning_rate) == (False, d["learning_rate"])
