@@ -160,3 +160,19 @@ def test_a_config_json_without_a_field_gets_what_its_absence_meant() -> None:
                                                          "actor_learning_rate")}
     old = TrainConfig.from_dict(lacking)
     assert (old.imitation, old.actor_learning_rate) == (False, d["learning_rate"])
+
+
+def test_a_change_of_action_mode_brings_its_robot_noise_and_threads_go_to_their_limit() -> None:
+    from sb3_flocking.train_config import MAX_THREADS
+
+    shared = TrainConfig.for_env("AESFlock-v1")
+    per_robot = TrainConfig.for_env("AESFlockIndividual-v1")
+    assert (shared.noise_robot_sigma, per_robot.noise_robot_sigma) == (0.0, 0.1)
+    assert shared.replace(action_mode="individual").noise_robot_sigma == 0.1
+    assert per_robot.replace(action_mode="collective").noise_robot_sigma == 0.0
+    assert per_robot.replace(action_mode="individual", noise_robot_sigma=0.3) \
+        .noise_robot_sigma == 0.3  # given: kept
+    assert TrainConfig(threads=MAX_THREADS).threads == MAX_THREADS
+    with pytest.raises(ValueError, match=f"threads must be an int from 1 to {MAX_THREADS}, "
+                                         f"got {MAX_THREADS + 1}"):
+        TrainConfig(threads=MAX_THREADS + 1)
