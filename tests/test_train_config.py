@@ -176,3 +176,15 @@ def test_a_change_of_action_mode_brings_its_robot_noise_and_threads_go_to_their_
     with pytest.raises(ValueError, match=f"threads must be an int from 1 to {MAX_THREADS}, "
                                          f"got {MAX_THREADS + 1}"):
         TrainConfig(threads=MAX_THREADS + 1)
+
+
+def test_a_noise_brings_its_own_scale_and_a_config_is_frozen() -> None:
+    import dataclasses
+
+    v1 = TrainConfig.for_env("AESFlock-v1")
+    assert (v1.noise, v1.noise_sigma) == ("swarm", 0.3)
+    assert v1.replace(noise="ou").noise_sigma == 0.2  # OU's scale, not the swarm noise's
+    assert v1.replace(noise="ou", noise_sigma=0.5).noise_sigma == 0.5  # given: kept
+    assert TrainConfig(batch_size=1).batch_size == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        v1.batch_size = 64
