@@ -119,3 +119,33 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
         proc.kill()
     assert list(temp.iterdir()) == []
     assert (repo / "mod.py").read_text() == "X = 1\n"
+
+
+def test_the_second_passs_table_is_its_records():
+    """docs/data/mutants_glue.md counts what results/mutants/ holds: a module's first pass
+    (MODULE.jsonl) and the survivors of its last rerun (MODULE_rerun*.jsonl, in order)."""
+    import json
+    import re
+
+    records = ROOT / "results" / "mutants"
+    rows = {}
+    for line in (ROOT / "docs" / "data" / "mutants_glue.md").read_text().splitlines():
+        m = re.match(r"\| `(sb3_flocking/[\w/]+\.py)` \| (\d+)[^|]*\|[^|]*\| (\d+) \| (\d+) \| "
+                     r"(\d+) \|$", line)
+        if m:
+            rows[m[1]] = tuple(int(x) for x in m.groups()[1:])
+    assert len(rows) == 11
+    total = [0, 0, 0, 0]
+    for module, counts in rows.items():
+        stem = Path(module).stem
+        read = [[json.loads(x) for x in p.read_text().splitlines()]
+                for p in [records / f"{stem}.jsonl",
+                          *sorted(records.glob(f"{stem}_rerun*.jsonl"))]]
+        assert all(r["module"] == module for run in read for r in run)
+        first = read[0]
+        survived = [r for r in first if r["status"] == "survived"]
+        now = [r for r in read[-1] if r["status"] == "survived"]
+        assert counts == (len(first), len(first) - len(survived), len(survived), len(now)), module
+        total = [a + b for a, b in zip(total, counts)]
+    text = (ROOT / "docs" / "data" / "mutants_glue.md").read_text()
+    assert f"| all | {total[0]} | | {total[1]} | {total[2]} | {total[3]} |" in text
