@@ -262,3 +262,36 @@ def test_a_plain_model_on_the_order_observation_is_told_what_it_lacks() -> None:
     with pytest.raises(ValueError, match=r"^its observation, \(3,\), is the swarm's order "
                        r"\(observation='order'\), .*spec_from_env\(env\)\.attach\(model\)"):
         FlockModelSpec.from_model(plain)
+
+
+def test_a_plain_envs_spec_has_no_action_term_and_a_spec_is_frozen():
+    import dataclasses
+
+    spec = spec_from_env(gym.make("AESFlock-v1"))
+    assert spec.action_weight == 0.0 and spec.max_episode_steps == 100
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.action_weight = 1.0
+
+
+def test_the_env_made_from_a_spec_has_its_action_term_unless_asked_not_to():
+    from sb3_flocking import ActionMeanReward
+    from sb3_flocking.modelspec import _has_wrapper, make_env
+
+    spec = FlockModelSpec(config=FlockConfig(n_robots=9), action_weight=2.0,
+                          max_episode_steps=7)
+    assert _has_wrapper(make_env(spec), ActionMeanReward)
+    assert not _has_wrapper(make_env(spec, action_term=False), ActionMeanReward)
+
+
+@pytest.mark.parametrize("data, algorithm", [
+    ({"policy_delay": 1, "target_noise_clip": 0.0}, "DDPG"),  # DDPG's own values
+    ({}, "DDPG"),
+    ({"policy_delay": None}, "DDPG"),
+    ({"policy_delay": 2}, "TD3"),
+    ({"policy_delay": 1, "target_noise_clip": 0.5}, "TD3"),
+    ({"algorithm": "SAC", "policy_delay": 2}, "SAC"),  # what the file says comes first
+])
+def test_a_files_algorithm_is_read_from_what_it_records(data, algorithm):
+    from sb3_flocking.modelspec import _algorithm_of
+
+    assert _algorithm_of(data).__name__ == algorithm
