@@ -41,3 +41,12 @@ def test_a_law_given_is_imitated_and_a_refusal_alone_is_no_error():
 def test_a_recipe_is_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         FLOCKING_RECIPE.n_envs = 1
+
+
+def test_a_robot_head_only_where_the_actor_can_have_one_unless_given():
+    assert with_recipe(V1_ROBOTS, {})["robot_head"] == FLOCKING_RECIPE.robot_head == 64
+    assert with_recipe(V1, {})["robot_head"] == 0  # shared gains: no head
+    assert with_recipe(V1_ROBOTS.replace(observation="order"), {})["robot_head"] == 0
+    # given: kept as given
+    assert with_recipe(V1, {"robot_head": 32})["robot_head"] == 32
+    assert with_recipe(V1_ROBOTS, {"robot_head": 0})["robot_head"] == 0
