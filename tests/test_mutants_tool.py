@@ -134,7 +134,7 @@ def test_the_second_passs_table_is_its_records():
                      r"(\d+) \|$", line)
         if m:
             rows[m[1]] = tuple(int(x) for x in m.groups()[1:])
-    assert len(rows) == 11
+    assert len(rows) == 13
     total = [0, 0, 0, 0]
     for module, counts in rows.items():
         stem = Path(module).stem
