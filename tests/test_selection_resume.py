@@ -169,7 +169,7 @@ def test_without_judge_start_a_row_at_0_is_kept_as_any_other(tmp_path):
 
 
 def _judging(tmp_path: Path, monkeypatch, times_per_judgement: list[list[float]],
-             best_cost: float = math.inf):
+             best_cost: float = math.inf, run_dir: Path | None = None):
     """A SelectBest whose evaluation returns these times to flock, one list a judgement, on
     episodes of 100 steps of 10 time units; its saves are recorded."""
     import sb3_flocking.evaluation as evaluation
@@ -187,7 +187,7 @@ def _judging(tmp_path: Path, monkeypatch, times_per_judgement: list[list[float]]
     monkeypatch.setattr(evaluation, "evaluate_model", evaluate_model)
     monkeypatch.setattr(runfiles, "save_small_model", lambda model, path: saved.append(
         cb.num_timesteps))
-    cb = SelectBest(80, 3, tmp_path / "run")
+    cb = SelectBest(80, 3, run_dir or tmp_path / "run")
     cb.model = SimpleNamespace(logger=Logger(folder=None, output_formats=[]))
     cb.best_cost = best_cost
     return cb, saved
@@ -263,9 +263,8 @@ def test_defaults_and_the_bounds_of_the_arguments(tmp_path):
 
 
 def test_a_judgement_makes_the_run_folder_and_its_parents(tmp_path, monkeypatch):
-    cb, _ = _judging(tmp_path, monkeypatch, [[30.0] * 3])
-    cb.run_dir = tmp_path / "runs" / "deep" / "run"
-    cb.csv_path = cb.run_dir / "selection.csv"
+    cb, _ = _judging(tmp_path, monkeypatch, [[30.0] * 3],
+                     run_dir=tmp_path / "runs" / "deep" / "run")
     cb.num_timesteps = 80
     cb.judge()
     assert _rows(cb.run_dir) == [(80, 30.0)]
