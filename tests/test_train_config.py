@@ -185,6 +185,7 @@ def test_a_noise_brings_its_own_scale_and_a_config_is_frozen() -> None:
     assert (v1.noise, v1.noise_sigma) == ("swarm", 0.3)
     assert v1.replace(noise="ou").noise_sigma == 0.2  # OU's scale, not the swarm noise's
     assert v1.replace(noise="ou", noise_sigma=0.5).noise_sigma == 0.5  # given: kept
-    assert (TrainConfig(batch_size=1).batch_size, TrainConfig(clone_swarms=1).clone_swarms) == (1, 1)
+    assert TrainConfig(batch_size=1).batch_size == 1
+    assert TrainConfig(clone_swarms=1).clone_swarms == 1
     with pytest.raises(dataclasses.FrozenInstanceError):
         v1.batch_size = 64
