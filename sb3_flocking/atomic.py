@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import secrets
 import stat
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,8 +26,12 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     # A new file's mode is the usual one: 0666 less the process's umask, which the system
     # applies (tempfile.mkstemp would make it 0600).
     tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    fd: int | None = None
     try:
+        # Opened inside the try: Ctrl-C can land between the open's return and the next
+        # line, and the file it made must go too (CI once found one left).
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
+                     0o666)
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
@@ -37,8 +40,10 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
             os.chmod(tmp, kept)
         os.replace(tmp, path)
         fsync_dir(path.parent)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as e:
+        # Not a file that another writer holds: O_EXCL refused that name before it was ours.
+        ours = fd is not None or not isinstance(e, FileExistsError)
+        if ours and os.path.exists(tmp):
             os.unlink(tmp)
         raise
 
@@ -52,14 +57,20 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
 def probe_writable(folder: str | os.PathLike[str], size: int = 65536) -> None:
     """Write ``size`` bytes to a file in ``folder``, synced, and remove it: ``OSError`` if a
     file cannot be made there (real bytes: an empty file can be made on a full disk)."""
-    fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=folder)
-    try:
+    probe = os.path.join(folder, f".write-test-{secrets.token_hex(6)}")
+    fd: int | None = None
+    try:  # opened inside the try, as in atomic_file, so that Ctrl-C leaves no probe behind
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
+                     0o600)
         with os.fdopen(fd, "wb") as f:
             f.write(b"\0" * size)
             f.flush()
             os.fsync(f.fileno())
-    finally:
         os.unlink(probe)
+    except BaseException as e:
+        if (fd is not None or not isinstance(e, FileExistsError)) and os.path.exists(probe):
+            os.unlink(probe)
+        raise
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:

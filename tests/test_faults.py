@@ -202,6 +202,51 @@ def test_a_writable_probe_leaves_nothing_and_an_unwritable_folder_raises(tmp_pat
         probe_writable(tmp_path / "no such folder")
 
 
+def _open_then_interrupted(real_open):
+    """``os.open`` that makes its file and then meets Ctrl-C before its caller's next line:
+    the window where CI once found a GIF's temporary file left behind."""
+    def opened(path, flags, mode=0o777):
+        fd = real_open(path, flags, mode)
+        if flags & os.O_CREAT:
+            os.close(fd)
+            raise KeyboardInterrupt
+        return fd
+    return opened
+
+
+@pytest.mark.parametrize("write", ["atomic", "probe"])
+def test_ctrl_c_as_the_temporary_file_is_opened_leaves_none_behind(tmp_path, monkeypatch,
+                                                                   write):
+    from sb3_flocking import atomic
+
+    path = tmp_path / "d.gif"
+    path.write_bytes(b"OLD")
+    monkeypatch.setattr(atomic.os, "open", _open_then_interrupted(os.open))
+    with pytest.raises(KeyboardInterrupt):
+        if write == "atomic":
+            atomic.atomic_write_text(path, "new")
+        else:
+            atomic.probe_writable(tmp_path)
+    assert path.read_bytes() == b"OLD" and [p.name for p in tmp_path.iterdir()] == ["d.gif"]
+
+
+@pytest.mark.parametrize("write", ["atomic", "probe"])
+def test_a_temporary_name_taken_by_another_writer_is_left_to_it(tmp_path, monkeypatch, write):
+    """O_EXCL refuses a name already there: that file is another writer's, and stays."""
+    from sb3_flocking import atomic
+
+    monkeypatch.setattr(atomic.secrets, "token_hex", lambda n: "0" * 2 * n)
+    taken = tmp_path / (".d.gif.000000000000.tmp" if write == "atomic"
+                        else ".write-test-000000000000")
+    taken.write_bytes(b"theirs")
+    with pytest.raises(FileExistsError):
+        if write == "atomic":
+            atomic.atomic_write_text(tmp_path / "d.gif", "new")
+        else:
+            atomic.probe_writable(tmp_path)
+    assert taken.read_bytes() == b"theirs" and not (tmp_path / "d.gif").exists()
+
+
 # ---------------------------------------------------------------------------- stops, resumed
 
 V1_TRAIN = ["train", "--env", "AESFlock-v1", "--steps", "600", "--learning-starts", "100",
