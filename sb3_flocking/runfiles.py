@@ -318,8 +318,8 @@ def write_checkpoint(
     # The usual mode, 0777 less the umask, as every other folder of the run (tempfile.mkdtemp
     # would make it 0700, unreadable to the other users of a shared machine).
     tmp = root / f"{PARTIAL_PREFIX}{secrets.token_hex(6)}"
-    tmp.mkdir()
     try:
+        tmp.mkdir()  # inside the try: a Ctrl-C just after it must not leave the folder
         model.save(tmp / MODEL_FILE)
         if getattr(model, "replay_buffer", None) is not None:
             save_replay_buffer(model.replay_buffer, tmp / REPLAY_BUFFER_FILE)
@@ -335,8 +335,9 @@ def write_checkpoint(
             os.replace(final, aside)
         os.replace(tmp, final)
         fsync_dir(root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException as e:
+        if not (isinstance(e, FileExistsError) and e.filename == str(tmp)):  # else not ours
+            shutil.rmtree(tmp, ignore_errors=True)
         if aside.exists() and not final.exists():
             os.replace(aside, final)
         raise

@@ -1,6 +1,7 @@
 """A run's files (sb3_flocking.runfiles) where they can go wrong: a replay buffer that does not
 fit, or that would unpickle code; the state of a model without a logger; a checkpoint write
-that fails after its new folder is in place; folders that only look like checkpoints."""
+that fails after its new folder is in place, or is stopped as its folder is made; folders that
+only look like checkpoints."""
 
 from __future__ import annotations
 
@@ -104,3 +105,30 @@ def test_only_whole_checkpoint_folders_are_listed(trained, tmp_path):
     (root / "step-000000000040").mkdir()
     (root / "step-000000000040" / "model.zip").mkdir()  # model.zip a folder
     assert list_checkpoints(tmp_path) == [ckpt]
+
+
+def test_ctrl_c_as_the_checkpoint_folder_is_made_leaves_none(trained, tmp_path, monkeypatch):
+    """A Ctrl-C that lands just after the temporary folder is made (before anything is
+    written into it) removes it: no ``.tmp-*`` folder is left for a resume to clear."""
+    real_mkdir = Path.mkdir
+
+    def made_then_interrupted(self, *args, **kwargs):
+        real_mkdir(self, *args, **kwargs)
+        if self.name.startswith(runfiles.PARTIAL_PREFIX):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "mkdir", made_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_checkpoint(trained, tmp_path)
+    assert list((tmp_path / "checkpoints").iterdir()) == []
+
+
+def test_a_checkpoint_folder_name_already_taken_is_left_to_its_writer(
+        trained, tmp_path, monkeypatch):
+    monkeypatch.setattr(runfiles.secrets, "token_hex", lambda n: "0" * 2 * n)
+    taken = tmp_path / "checkpoints" / f"{runfiles.PARTIAL_PREFIX}000000000000"
+    taken.mkdir(parents=True)
+    (taken / "theirs").write_text("another writer's")
+    with pytest.raises(FileExistsError):
+        write_checkpoint(trained, tmp_path)
+    assert (taken / "theirs").read_text() == "another writer's"
