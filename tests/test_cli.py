@@ -1096,6 +1096,34 @@ def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
     assert gif.read_bytes() == b"OLD" and [p.name for p in tmp_path.iterdir()] == ["d.gif"]
 
 
+# A module run with ``python -m``, as the tests run the command: it runs the command's own
+# ``__main__`` with evaluate stopped by a Ctrl-C that passes out of an exec() of a string, as
+# one that lands while an import makes a namedtuple or a dataclass does.
+CTRL_C_IN_EXEC = """
+import runpy
+from sb3_flocking.cli import commands
+
+def interrupted(args):
+    exec("raise KeyboardInterrupt")
+
+commands._evaluate = interrupted
+runpy.run_module("sb3_flocking.cli", run_name="__main__", alter_sys=True)
+"""
+
+
+def test_python_m_ends_with_130_after_a_ctrl_c_that_passed_through_an_exec(
+        tmp_path: Path) -> None:
+    """CPython 3.11 to 3.13 end a ``python -m`` program by SIGINT (-2), whatever it exits with,
+    once a Ctrl-C has passed out of an exec() of a string: CI saw -2 where a stop while the
+    actor was cloned should end with 130."""
+    (tmp_path / "ctrl_c_in_exec.py").write_text(CTRL_C_IN_EXEC)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    p = subprocess.run([sys.executable, "-m", "ctrl_c_in_exec", "evaluate", "m.zip"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert (p.returncode, p.stderr) == (130, "sb3-flocking evaluate: interrupted\n")
+
+
 @pytest.mark.parametrize("command", [["evaluate", "m.zip"], ["train", "--out", "r"]])
 def test_sigterm_ends_a_command_with_143_and_leaves_the_handler_as_it_was(
         command: list[str], tmp_path: Path, monkeypatch, capsys) -> None:
