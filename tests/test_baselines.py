@@ -43,7 +43,8 @@ def test_returns_include_the_action_term_like_the_wrapper():
 
 def test_constant_spends_nothing():
     res = bl.constant("middle", (1.0, 1.5, 0.035))
-    assert res.env_steps == 0 and res.gains.tolist() == [1.0, 1.5, 0.035]
+    assert (res.env_steps, res.episodes, res.history) == (0, 0, [])
+    assert res.gains.tolist() == [1.0, 1.5, 0.035]
 
 
 def test_a_search_scores_by_the_reward_its_recipe_trains_with():
