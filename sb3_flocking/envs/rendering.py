@@ -65,7 +65,10 @@ def _triangle_stamps(
     c, s = np.cos(theta)[:, None], -np.sin(theta)[:, None]
     u = offsets[None, :, 0] * c + offsets[None, :, 1] * s  # along the heading
     v = -offsets[None, :, 0] * s + offsets[None, :, 1] * c  # across
-    inside = (u <= r) & (u >= -0.5 * r) & (np.abs(v) <= 0.6 * (r - u) / 1.5)
+    # A pixel on an edge is inside at every heading: a quarter turn's cosine is not exactly
+    # 0, and without the margin the tip pointing up, left or down was lost (not right).
+    eps = 1e-9
+    inside = (u <= r + eps) & (u >= -0.5 * r - eps) & (np.abs(v) <= 0.6 * (r - u) / 1.5 + eps)
     stamps = np.broadcast_to(offsets, (bins,) + offsets.shape).copy()
     return stamps, inside, inside & (u > 0.45 * r)
 
