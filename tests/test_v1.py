@@ -567,6 +567,20 @@ def test_advance_runs_the_kernel_by_default_and_numpy_when_told():
 
 @pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
                     reason="numba is not installed")
+def test_the_nearest_pair_is_compiled_where_numba_is_and_is_every_pairs_least():
+    from sb3_flocking import kernels
+
+    x, y = np.random.default_rng(4).normal(size=(2, 3, 7))
+    zs = x + 1j * y
+    d = np.abs(zs[:, :, None] - zs[:, None, :])
+    d[:, np.arange(7), np.arange(7)] = np.inf
+    got = kernels.nearest(zs)
+    assert got is not None  # the compiled path, not the caller's numpy
+    np.testing.assert_allclose(got, d.min(axis=(1, 2)), rtol=1e-15, atol=0)
+
+
+@pytest.mark.skipif(not __import__("sb3_flocking.kernels").kernels.available(),
+                    reason="numba is not installed")
 @pytest.mark.parametrize("compiled", [True, False])
 def test_coincident_robots_feel_no_force_from_their_link(compiled):
     """Two robots on one spot: their link has no direction and pushes neither (eq. 3 divides
