@@ -46,8 +46,19 @@ def test_a_robot_is_a_triangle_along_its_heading_with_its_nose_ahead():
 @pytest.mark.parametrize("size, r", [(120, 3), (360, 6), (400, 6)])
 def test_the_marker_is_a_sixtieth_of_the_frame_and_at_least_3_pixels(size, r):
     img = FrameRenderer(size, CONFIG).draw(np.zeros((1, 2)), np.array([0.0]), NO_LINKS)
-    xs = [x for x, _ in _ink(img, NOSE)]
-    assert max(xs) == size // 2 + r  # the tip, r pixels ahead of the centre
+    assert max(x for x, _ in _ink(img, NOSE)) == size // 2 + r  # the tip, r ahead
+    assert min(x for x, _ in _ink(img, ROBOT)) == size // 2 - r // 2  # the base, r/2 behind
+
+
+def test_a_swarm_wider_than_the_frame_is_cut_at_its_edges():
+    """A link across the whole frame and beyond, corner to corner: drawn up to the last
+    pixel row and column, and no further (nor an error)."""
+    frame = FrameRenderer(100, CONFIG)
+    far = 10 * CONFIG.spacing  # some 250 pixels from the centroid, each way
+    img = frame.draw(np.array([[-far, -far], [far, far]]), np.zeros(2), np.array([[0, 1]]))
+    link = _ink(img, LINK)
+    assert (0, 99) in link and (99, 0) in link  # bottom left and top right, both drawn
+    assert not _ink(img, ROBOT)  # both robots outside
 
 
 def test_the_lattices_diagonal_spans_60_percent_of_the_frame_about_the_centroid():

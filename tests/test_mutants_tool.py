@@ -87,6 +87,15 @@ def test_a_rerun_finds_its_survivors_where_lines_moved(tool):
     assert [m.what for m in again] == ["Lt -> LtE"] and again[0].line == 4 and not lost
     gone = SOURCE.replace("x < 2", "x == 2")
     assert tool.survivors([record], "m.py", tool.mutants(gone)) == ([], [record])
+    # The line's code changed, a change of the kind still on it: another place, not this one.
+    other = SOURCE.replace("if x < 2 and not y:", "if y < 3 and not x:")
+    assert tool.survivors([record], "m.py", tool.mutants(other)) == ([], [record])
+    # Two changes of one kind on one line: the record's node is the one picked.
+    twice = SOURCE.replace("if x < 2 and not y:", "if x < 2 and y < 2:")
+    both = [m for m in tool.mutants(twice) if m.what == "Lt -> LtE" and m.line == survivor.line]
+    assert len(both) == 2
+    rec = dict(record, node=both[1].node, text=both[1].text)
+    assert tool.survivors([rec], "m.py", tool.mutants(twice)) == ([both[1]], [])
 
 
 def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
@@ -121,20 +130,22 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
     assert (repo / "mod.py").read_text() == "X = 1\n"
 
 
-def test_the_second_passs_table_is_its_records():
-    """docs/data/mutants_glue.md counts what results/mutants/ holds: a module's first pass
-    (MODULE.jsonl) and the survivors of its last rerun (MODULE_rerun*.jsonl, in order)."""
+@pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 6)])
+def test_a_later_passs_table_is_its_records(table: str, modules: int):
+    """docs/data/mutants_glue.md and mutants_third.md count what results/mutants/ holds: a
+    module's first pass (MODULE.jsonl) and the survivors of its last rerun
+    (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
     import json
     import re
 
     records = ROOT / "results" / "mutants"
     rows = {}
-    for line in (ROOT / "docs" / "data" / "mutants_glue.md").read_text().splitlines():
+    for line in (ROOT / "docs" / "data" / table).read_text().splitlines():
         m = re.match(r"\| `(sb3_flocking/[\w/]+\.py)` \| (\d+)[^|]*\|[^|]*\| (\d+) \| (\d+) \| "
                      r"(\d+) \|$", line)
         if m:
             rows[m[1]] = tuple(int(x) for x in m.groups()[1:])
-    assert len(rows) == 13
+    assert len(rows) == modules
     total = [0, 0, 0, 0]
     for module, counts in rows.items():
         stem = Path(module).stem
@@ -147,5 +158,5 @@ def test_the_second_passs_table_is_its_records():
         now = [r for r in read[-1] if r["status"] == "survived"]
         assert counts == (len(first), len(first) - len(survived), len(survived), len(now)), module
         total = [a + b for a, b in zip(total, counts)]
-    text = (ROOT / "docs" / "data" / "mutants_glue.md").read_text()
+    text = (ROOT / "docs" / "data" / table).read_text()
     assert f"| all | {total[0]} | | {total[1]} | {total[2]} | {total[3]} |" in text

@@ -150,15 +150,23 @@ def apply(source: str, mutant: Mutant) -> str:
 def survivors(records: list[dict], module: str, every: list[Mutant]
               ) -> tuple[list[Mutant], list[dict]]:
     """The mutants of ``every`` that survived in ``records`` (of :func:`run`) of ``module``:
-    the same change on the same line, else the same change on a line of the same code (where
-    lines moved); and the records that match neither (the module changed there)."""
+    the same node's change (the module unchanged there), else the same change on the same
+    line of the same code, else on a line of the same code (where lines moved); and the
+    records that match none (the module changed there). A line whose code changed is not
+    the same place, even where another change of the kind sits on it now."""
     picked: list[Mutant] = []
     lost = []
     for r in records:
         if r["module"] != module or r["status"] != "survived":
             continue
-        same = ([m for m in every if (m.line, m.what) == (r["line"], r["what"])]
-                or [m for m in every if (m.text, m.what) == (r.get("text"), r["what"])])
+        text = r.get("text")  # older records lack it: their line alone places them
+
+        def here(m: Mutant) -> bool:
+            return (m.line, m.what) == (r["line"], r["what"]) and text in (None, m.text)
+
+        same = ([m for m in every if here(m) and m.node == r.get("node")]
+                or [m for m in every if here(m)]
+                or [m for m in every if (m.text, m.what) == (text, r["what"])])
         if not same:
             lost.append(r)
         picked += [m for m in same if m not in picked]

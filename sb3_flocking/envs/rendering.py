@@ -112,15 +112,36 @@ class FrameRenderer:
         px = self.to_pixels(np.where(ok[:, None], positions, positions[ok].mean(axis=0)))
         if len(links):
             a, b = px[links[:, 0]], px[links[:, 1]]
-            steps = int(min(np.abs(b - a).max(), self.size)) + 2  # about one sample per pixel
-            t = np.linspace(0.0, 1.0, steps)[None, :, None]
-            self._plot(img, (a[:, None, :] + (b - a)[:, None, :] * t).reshape(-1, 2), LINK)
+            t0, t1 = self._inside(a, b - a)
+            seen = t0 <= t1
+            if seen.any():
+                a, d, t0, t1 = a[seen], (b - a)[seen], t0[seen, None], t1[seen, None]
+                # About one sample per pixel of the part in the frame: a link that leaves it
+                # (a swarm wider than the frame) is drawn whole up to the edge, not dotted.
+                steps = int((np.abs(d) * (t1 - t0)).max()) + 2
+                t = t0 + (t1 - t0) * np.linspace(0.0, 1.0, steps)[None, :]  # (links, steps)
+                self._plot(img, (a[:, None, :] + d[:, None, :] * t[:, :, None]).reshape(-1, 2),
+                           LINK)
         # One precomputed triangle stamp per heading bin; image y points down.
         bins = np.rint(headings[ok] * (HEADING_BINS / (2 * np.pi))).astype(np.int64) % HEADING_BINS
         pts = px[ok][:, None, :] + self._stamps[bins]  # (N, P, 2)
         self._plot(img, pts[self._stamp_ok[bins]], ROBOT)
         self._plot(img, pts[self._nose[bins]], NOSE)
         return img.copy()
+
+    def _inside(self, a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The parameters ``t0 <= t <= t1`` of the part of each segment ``a + t d`` (t in
+        [0, 1]) within a pixel of the frame (Liang and Barsky's clipping); ``t0 > t1`` where
+        none is. A segment inside keeps exactly 0 and 1."""
+        t0, t1 = np.zeros(len(a)), np.ones(len(a))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for k in (0, 1):
+                lo, hi = (-1.0 - a[:, k]) / d[:, k], (self.size - a[:, k]) / d[:, k]
+                flat = d[:, k] == 0  # parallel to the edge: inside or not, whole
+                out = flat & ((a[:, k] < -1.0) | (a[:, k] > self.size))
+                t0 = np.where(flat, t0, np.maximum(t0, np.minimum(lo, hi)))
+                t1 = np.where(flat, np.where(out, -1.0, t1), np.minimum(t1, np.maximum(lo, hi)))
+        return t0, t1
 
     def _write(self, img: np.ndarray, text: str) -> None:
         """``text`` in the 3x5 font, each font pixel a square of ``size // 160`` (>= 1)."""
