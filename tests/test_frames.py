@@ -59,6 +59,11 @@ def test_a_swarm_wider_than_the_frame_is_cut_at_its_edges():
     link = _ink(img, LINK)
     assert (0, 99) in link and (99, 0) in link  # bottom left and top right, both drawn
     assert not _ink(img, ROBOT)  # both robots outside
+    # Across the middle, left to right and bottom to top: every pixel of its row or column.
+    cross = np.array([[-far, 0.0], [far, 0.0], [0.0, -far], [0.0, far]])
+    img = frame.draw(cross, np.zeros(4), np.array([[0, 1], [2, 3]]))
+    row, col = round(frame.to_pixels(cross)[0, 1]), round(frame.to_pixels(cross)[2, 0])
+    assert {(x, row) for x in range(100)} | {(col, y) for y in range(100)} == _ink(img, LINK)
 
 
 def test_the_lattices_diagonal_spans_60_percent_of_the_frame_about_the_centroid():
