@@ -127,3 +127,36 @@ def test_a_rigidly_turned_swarm_scores_as_the_swarm() -> None:
     np.testing.assert_allclose(turned, original, rtol=1e-9)
     headings_only = scores(z, h + 0.7)
     assert not np.allclose(headings_only, original, rtol=1e-3)
+
+
+def test_a_candidate_is_held_hold_decisions_then_the_base_and_later_ones_discounted() -> None:
+    """Each branch plays its candidate ``hold`` decisions, then the base gains; decision d's
+    reward is weighted by ``discount ** d`` (1 unless given)."""
+    real, seeds = _swarms([8]), [8]
+    other = (1.0, 1.5, 0.07)
+
+    def score(base, hold, horizon, of, **kwargs):
+        la = Lookahead(base=base, candidates=(other,), hold=hold, horizon=horizon, samples=2)
+        return la.scores(real, np.arange(1), 0, seeds, **kwargs)[0, la.candidates.index(of)]
+
+    then_base = score(BASE, 1, 2, other)  # other, then BASE
+    held = score(BASE, 2, 2, other)  # other twice
+    assert held == score(other, 1, 2, other) and then_base != held
+    assert score(BASE, 1, 3, other) == score(BASE, 1, 3, other, discount=1.0)
+    # With discount 0 only the first decision counts: the horizon beyond it does not.
+    assert score(BASE, 1, 3, other, discount=0.0) == score(BASE, 1, 1, other)
+    assert score(BASE, 1, 3, other, discount=0.0) != score(BASE, 1, 3, other)
+
+
+def test_progress_is_told_every_ten_decisions_and_records_are_frozen() -> None:
+    told = []
+    run = Lookahead(base=BASE, candidates=(BASE,), horizon=2, samples=1).rollout(
+        CONFIG, [1, 2], 25, progress=lambda done, flocked: told.append((done, flocked)))
+    assert [done for done, _ in told] == [10, 20]
+    assert all(0 <= flocked <= 2 for _, flocked in told)
+    with pytest.raises(AttributeError):
+        run.gains = None
+    with pytest.raises(AttributeError):
+        Lookahead(base=BASE).hold = 3
+    with pytest.raises(ValueError, match=r"window must be \(lo, hi\) with 0 <= lo < hi"):
+        Lookahead(base=BASE).rollout(CONFIG, [0], 10, window=(2, 2))
