@@ -143,6 +143,13 @@ def test_a_candidate_is_held_hold_decisions_then_the_base_and_later_ones_discoun
     held = score(BASE, 2, 2, other)  # other twice
     assert held == score(other, 1, 2, other) and then_base != held
     assert score(BASE, 1, 3, other) == score(BASE, 1, 3, other, discount=1.0)
+    # By hand: two noise draws of the branch, rewards weighted 1 and 0.5.
+    branch = SwarmBatch(CONFIG, n_swarms=2, track_shape=True)
+    branch.load_states(np.tile(real.z, 2), np.tile(real.headings, 2))
+    rngs = [np.random.default_rng((8, 0, m, BRANCH_STREAM)) for m in range(2)]
+    total = sum(w * branch.step(branch.robot_gains(np.tile(g, (2, 1))), rngs).reward
+                for w, g in ((1.0, other), (0.5, BASE)))
+    assert score(BASE, 1, 2, other, discount=0.5) == pytest.approx(total.mean(), rel=1e-12)
     # With discount 0 only the first decision counts: the horizon beyond it does not.
     assert score(BASE, 1, 3, other, discount=0.0) == score(BASE, 1, 1, other)
     assert score(BASE, 1, 3, other, discount=0.0) != score(BASE, 1, 3, other)
