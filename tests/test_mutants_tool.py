@@ -130,7 +130,7 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
     assert (repo / "mod.py").read_text() == "X = 1\n"
 
 
-@pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 6)])
+@pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 7)])
 def test_a_later_passs_table_is_its_records(table: str, modules: int):
     """docs/data/mutants_glue.md and mutants_third.md count what results/mutants/ holds: a
     module's first pass (MODULE.jsonl) and the survivors of its last rerun
