@@ -16,6 +16,17 @@ from pathlib import Path
 from typing import IO
 
 
+#: Flags of a file made new (never one there before), binary where the system has text files.
+_NEW_FILE = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+
+
+def _remove_ours(path: str, opened: bool, e: BaseException) -> None:
+    """After ``e``, remove the file at ``path`` if it is ours: not where O_EXCL refused the
+    name before the open returned (a FileExistsError), for then another writer holds it."""
+    if (opened or not isinstance(e, FileExistsError)) and os.path.exists(path):
+        os.unlink(path)
+
+
 @contextmanager
 def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     """A binary file to write ``path`` through: written beside it under a temporary name,
@@ -30,8 +41,7 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     try:
         # Opened inside the try: Ctrl-C can land between the open's return and the next
         # line, and the file it made must go too (CI once found one left).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
-                     0o666)
+        fd = os.open(tmp, _NEW_FILE, 0o666)
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
@@ -41,10 +51,7 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
         os.replace(tmp, path)
         fsync_dir(path.parent)
     except BaseException as e:
-        # Not a file that another writer holds: O_EXCL refused that name before it was ours.
-        ours = fd is not None or not isinstance(e, FileExistsError)
-        if ours and os.path.exists(tmp):
-            os.unlink(tmp)
+        _remove_ours(tmp, fd is not None, e)
         raise
 
 
@@ -60,16 +67,14 @@ def probe_writable(folder: str | os.PathLike[str], size: int = 65536) -> None:
     probe = os.path.join(folder, f".write-test-{secrets.token_hex(6)}")
     fd: int | None = None
     try:  # opened inside the try, as in atomic_file, so that Ctrl-C leaves no probe behind
-        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
-                     0o600)
+        fd = os.open(probe, _NEW_FILE, 0o600)
         with os.fdopen(fd, "wb") as f:
             f.write(b"\0" * size)
             f.flush()
             os.fsync(f.fileno())
         os.unlink(probe)
     except BaseException as e:
-        if (fd is not None or not isinstance(e, FileExistsError)) and os.path.exists(probe):
-            os.unlink(probe)
+        _remove_ours(probe, fd is not None, e)
         raise
 
 

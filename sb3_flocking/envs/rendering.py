@@ -111,11 +111,12 @@ class FrameRenderer:
             return img.copy()
         px = self.to_pixels(np.where(ok[:, None], positions, positions[ok].mean(axis=0)))
         if len(links):
-            a, b = px[links[:, 0]], px[links[:, 1]]
-            t0, t1 = self._inside(a, b - a)
+            a = px[links[:, 0]]
+            d = px[links[:, 1]] - a
+            t0, t1 = self._inside(a, d)
             seen = t0 <= t1
             if seen.any():
-                a, d, t0, t1 = a[seen], (b - a)[seen], t0[seen, None], t1[seen, None]
+                a, d, t0, t1 = a[seen], d[seen], t0[seen, None], t1[seen, None]
                 # About one sample per pixel of the part in the frame: a link that leaves it
                 # (a swarm wider than the frame) is drawn whole up to the edge, not dotted.
                 steps = int((np.abs(d) * (t1 - t0)).max()) + 2
