@@ -30,6 +30,7 @@ from sb3_flocking import cli  # noqa: E402
 from sb3_flocking.train_config import MAX_SEED, TrainConfig  # noqa: E402
 from sb3_flocking.envs.episodes import EpisodeResult
 from sb3_flocking.sweep.storage import SCORE_VERSION, study_exists
+from test_sweep_score import ep  # noqa: E402 (an episode of a time to flock and a return)
 from sb3_flocking.sweep import (  # noqa: E402
     DEFAULT_HEARTBEAT,
     SETTINGS_ATTR,
@@ -74,11 +75,6 @@ def tiny_args(settings: SweepSettings = TINY) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- the score
-
-
-def ep(ttf: int = -1, ret: float = -10.0) -> EpisodeResult:
-    return EpisodeResult(seed=0, episode_return=ret, length=100, final_global_force=0.1,
-                         final_alignment=0.5, final_polarisation=0.5, time_to_flock=ttf)
 
 
 def score(*episodes: EpisodeResult) -> float:
