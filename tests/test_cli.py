@@ -1069,31 +1069,64 @@ def test_the_env_help_speaks_of_the_recipe_where_the_command_trains() -> None:
         assert "{recipe}" not in env.help
 
 
+# ``python -m`` of this module runs evaluate with its GIF's rename held: once the GIF is
+# written and synced under its temporary name, ``os.replace`` makes the file PAUSED and
+# waits, so a signal sent then lands where the new file is whole but not yet in place.
+GIF_RENAME_HELD = """
+import os, sys, time
+from pathlib import Path
+from sb3_flocking import atomic
+
+real_replace = os.replace
+
+def held(src, dst, *args, **kwargs):
+    if str(dst).endswith(".gif"):
+        Path(os.environ["PAUSED"] + ".w").write_text(src)  # renamed: never read half written
+        real_replace(os.environ["PAUSED"] + ".w", os.environ["PAUSED"])
+        time.sleep(120)
+    return real_replace(src, dst, *args, **kwargs)
+
+atomic.os = type(sys)("os_with_a_held_replace")
+atomic.os.__dict__.update(os.__dict__, replace=held)
+import runpy
+runpy.run_module("sb3_flocking.cli", run_name="__main__", alter_sys=True)
+"""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("signum", "said"), [(signal.SIGTERM, "terminated (SIGTERM)"),
                                               (signal.SIGINT, "interrupted")])
 def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
         tmp_path: Path, signum: int, said: str) -> None:
     """SIGTERM, as Ctrl-C, while the GIF is written: the file there before stays and no
-    temporary file is left beside it (SIGTERM left one, and ended the process at -15)."""
+    temporary file is left beside it (SIGTERM left one, and ended the process at -15). The
+    signal lands at the last moment it can, the new GIF whole under its temporary name and
+    its rename held (a signal sent when the temporary file appeared raced a 0.3 s write)."""
     model = Path(__file__).resolve().parents[1] / "results/agents/n100_collective_s0/model.zip"
-    gif = tmp_path / "d.gif"
+    (tmp_path / "gif_rename_held.py").write_text(GIF_RENAME_HELD)
+    out = tmp_path / "out"
+    out.mkdir()
+    gif, paused = out / "d.gif", tmp_path / "paused"
     gif.write_bytes(b"OLD")
+    env = dict(os.environ, PAUSED=str(paused), PYTHONPATH=os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sb3_flocking.cli", "evaluate", str(model), "--episodes", "1",
+        [sys.executable, "-m", "gif_rename_held", "evaluate", str(model), "--episodes", "1",
          "--no-baseline", "--frame-every", "1", "--gif", str(gif)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
-    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+    while not paused.exists():
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
-        time.sleep(0.002)
+        time.sleep(0.01)
+    tmp = Path(paused.read_text())
+    assert tmp.parent == out and tmp.read_bytes()[:6] == b"GIF89a"  # written whole, held
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + signum, err
     assert err.splitlines()[-1] == f"sb3-flocking evaluate: {said}"
     assert "Traceback" not in err
-    assert gif.read_bytes() == b"OLD" and [p.name for p in tmp_path.iterdir()] == ["d.gif"]
+    assert gif.read_bytes() == b"OLD" and [p.name for p in out.iterdir()] == ["d.gif"]
 
 
 # A module run with ``python -m``, as the tests run the command: it runs the command's own
