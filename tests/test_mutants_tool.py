@@ -74,6 +74,25 @@ def test_a_run_kills_what_a_test_sees_and_leaves_the_checkout_alone(tool, tmp_pa
     assert (repo / "mod.py").read_text().endswith("LIMIT = 10\n")
 
 
+def test_a_mutant_that_only_a_process_started_by_a_test_reaches_is_killed(
+        tool, tmp_path, monkeypatch):
+    """A test that runs the code in a process of its own, from another folder, runs the
+    mutant too, not the checkout that an editable install (here PYTHONPATH) points to."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    (repo / "mod.py").write_text("def double(x):\n    return x * 2\n\n\nLIMIT = 10\n")
+    (repo / "test_mod.py").write_text(
+        "import subprocess, sys\n\n\ndef test_double_in_a_process():\n"
+        "    code = 'from mod import double; assert double(3) == 6'\n"
+        "    subprocess.run([sys.executable, '-c', code], cwd='/', check=True)\n")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    monkeypatch.setenv("PYTHONPATH", str(repo))
+    every = tool.mutants((repo / "mod.py").read_text())
+    records = list(tool.run("mod.py", ["test_mod.py"], every, timeout=120, root=repo))
+    assert [r["status"] for r in records] == ["survived", "killed", "killed"]
+
+
 def test_a_rerun_finds_its_survivors_where_lines_moved(tool):
     before = tool.mutants(SOURCE)
     survivor = next(m for m in before if m.what == "Lt -> LtE")

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
 import random
 import shutil
 import signal
@@ -193,13 +194,18 @@ def run(module: str, tests: list[str], picked: list[Mutant], timeout: float,
         copy = copy_checkout(root, Path(tmp))
         path = copy / module
         source = path.read_text()
+        # The copy first on the path of every process the tests start too: a command run by
+        # a test from another folder would import the checkout's editable install instead,
+        # and a mutant that only such a process reaches would survive.
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            filter(None, [str(copy), os.environ.get("PYTHONPATH")])))
         for m in picked:
             path.write_text(apply(source, m))
             t0 = time.monotonic()
             try:
                 done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p",
                                        "no:cacheprovider", *tests], cwd=copy,
-                                      capture_output=True, text=True, timeout=timeout)
+                                      env=env, capture_output=True, text=True, timeout=timeout)
                 status = {0: "survived", 1: "killed"}.get(done.returncode,
                                                            f"error (rc {done.returncode})")
                 last = (done.stdout.strip().splitlines() or [""])[-1]
