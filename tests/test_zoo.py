@@ -463,3 +463,41 @@ def test_the_hyperparams_writer_checks_and_leaves_an_installed_copy_alone(
         writer.main([])
     assert e.value.code == 2 and installed.read_text() == "# stale\n"
     assert "is an installed package's file" in capsys.readouterr().err
+
+
+def test_training_under_the_callbacks_runs_to_its_total() -> None:
+    """The callbacks that ddpg.yml names each let training go on at every step (a callback
+    whose ``_on_step`` returns False stops SB3's ``learn`` at once)."""
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.zoo import ExplorationNoise, FlockSpecCallback, Imitate
+
+    model = paper_ddpg("AESFlock-v1", noise="none", imitation=False, buffer_size=100,
+                       learning_starts=1000, n_envs=2)
+    callbacks = [FlockSpecCallback(), ExplorationNoise("swarm", 0.2),
+                 Imitate(weight=1.0, clone_epochs=0, clone_swarms=2, fold_repair=False)]
+    model.learn(total_timesteps=12, callback=callbacks)
+    assert model.num_timesteps == 12
+    assert model.train_seeds == [0, 1]  # the spec callback's, for the two envs' seeds
+
+
+def test_the_noise_callbacks_per_robot_part_is_none_unless_given() -> None:
+    """``robot_sigma`` defaults to 0: the noises that refuse a per-robot part take the
+    callback's default, and ``"swarm"``'s robots then share one draw."""
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.zoo import ExplorationNoise
+
+    assert ExplorationNoise("normal", 0.3).robot_sigma == 0.0
+    zoo = paper_ddpg("AESFlockIndividual-v1", noise="none", buffer_size=10, imitation=False)
+    callback = ExplorationNoise("swarm", 0.3)
+    callback.init_callback(zoo)
+    callback.on_training_start({}, {})
+    triples = zoo.action_noise().reshape(zoo.n_envs, -1, 3)  # one draw an env
+    assert triples.shape[1] == 25 and np.ptp(triples, axis=1).max() == 0.0
+    assert np.ptp(triples, axis=0).min() > 0.0
+
+
+def test_python_m_prints_the_file_and_an_import_prints_nothing() -> None:
+    run = lambda *a: subprocess.run([sys.executable, *a], capture_output=True,  # noqa: E731
+                                    text=True, timeout=120, check=True).stdout
+    assert run("-m", "sb3_flocking.zoo") == f"{HYPERPARAMS_FILE}\n"
+    assert run("-c", "import sb3_flocking.zoo") == ""
