@@ -990,3 +990,30 @@ def test_n_trials_0_reads_a_study_made_with_other_settings(
     assert stored_settings(study.user_attrs[SETTINGS_ATTR]) == settings
     base = baseline_score(settings)
     assert f"baseline (constant mid gains, the same seeds): score {base.value:.6g}" in out
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore")  # heartbeats outside optimize; an experimental function
+def test_a_trial_whose_worker_dies_is_run_again_twice_then_dropped(tmp_path: Path) -> None:
+    """docs/sweeps.md: a trial silent for twice the heartbeat is failed and queued again with
+    the same parameters, at most twice; a third death queues nothing."""
+    from optuna.storages import fail_stale_trials
+
+    study = open_study(str(tmp_path / "d.db"), "d", heartbeat=1)
+    storage = study._storage
+    deaths = []
+    for _ in range(4):
+        trial = study.ask({"w_force": optuna.distributions.FloatDistribution(0.0, 1.0)})
+        storage.record_heartbeat(trial._trial_id)  # a worker that then dies
+        deadline = time.monotonic() + 30
+        while study.trials[trial.number].state == TrialState.RUNNING:  # 2 s and more
+            assert time.monotonic() < deadline, "the silent trial was never failed"
+            time.sleep(0.2)
+            fail_stale_trials(study)  # what the next worker's optimize does first
+        deaths.append(trial.number)
+        if not study.get_trials(states=(TrialState.WAITING,)):
+            break
+    trials = study.get_trials()
+    assert [t.state for t in trials] == [TrialState.FAIL] * 3 and len(deaths) == 3
+    assert len({t.params["w_force"] for t in trials}) == 1  # each re-run the first's draw
+    assert [t.system_attrs.get("failed_trial") for t in trials] == [None, 0, 0]
