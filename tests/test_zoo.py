@@ -501,3 +501,21 @@ def test_python_m_prints_the_file_and_an_import_prints_nothing() -> None:
                                     text=True, timeout=120, check=True).stdout
     assert run("-m", "sb3_flocking.zoo") == f"{HYPERPARAMS_FILE}\n"
     assert run("-c", "import sb3_flocking.zoo") == ""
+
+
+def test_the_imitation_callback_clones_a_model_without_a_seed_as_paper_ddpg_does() -> None:
+    """A model built with ``seed=None`` is cloned with paper_ddpg's seed for it (0): from the
+    same initial weights, the same cloned actor."""
+    from sb3_flocking.ddpg import paper_ddpg
+    from sb3_flocking.zoo import Imitate
+
+    small = dict(weight=10.0, clone_epochs=1, clone_swarms=2, fold_repair=False)
+    th.manual_seed(11)
+    want = paper_ddpg("AESFlock-v1", clone_epochs=1, clone_swarms=2, buffer_size=10, seed=None)
+    th.manual_seed(11)
+    zoo = paper_ddpg("AESFlock-v1", imitation=False, buffer_size=10, seed=None)
+    callback = Imitate(**small)
+    callback.init_callback(zoo)
+    callback.on_training_start({}, {})
+    for (k, v), w in zip(zoo.actor.state_dict().items(), want.actor.state_dict().values()):
+        assert th.equal(v, w), k
