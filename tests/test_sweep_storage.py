@@ -1,0 +1,79 @@
+"""The sweep storage's small parts: URLs, which Optuna callback re-runs a dead worker's trial,
+and which errors in opening a storage are the race of two workers creating it."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import pytest
+
+optuna = pytest.importorskip("optuna", reason="optuna is not installed (pip install -e '.[sweep]')")
+from sqlalchemy import exc  # noqa: E402
+
+from sb3_flocking.sweep import storage  # noqa: E402
+
+
+def test_a_url_keeps_everything_after_its_scheme() -> None:
+    """Only the first ``://`` splits a URL: a password may hold another."""
+    driver = next(d for d in ("psycopg2", "psycopg") if importlib.util.find_spec(d) is not None)
+    assert (storage.storage_url("postgresql://u:a://b@h:5432/db")
+            == f"postgresql+{driver}://u:a://b@h:5432/db")
+    assert storage.storage_url("sqlite:///a://b.db") == "sqlite:///a://b.db"
+
+
+def test_the_retry_callback_is_optunas_newer_class_where_it_has_it(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Optuna 4.9 renamed the callback (the old name warns and will go); an older Optuna's is
+    taken where the new one is not there."""
+    newer = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+    if newer is not None:
+        assert storage._retry_class() == (newer, "heartbeat_stale_trial_callback")
+        assert isinstance(storage.retry_callback(), newer)
+        monkeypatch.delattr(optuna.storages, "RetryHeartbeatStaleTrialCallback")
+    assert storage._retry_class() == (optuna.storages.RetryFailedTrialCallback,
+                                      "failed_trial_callback")
+
+
+@pytest.mark.parametrize(("error", "race"), [
+    (exc.IntegrityError("INSERT", {}, Exception("duplicate key: pg_type")), True),
+    (exc.ProgrammingError("CREATE", {}, Exception("relation exists")), True),
+    (exc.OperationalError("BEGIN", {}, Exception("database is locked")), True),
+    (exc.OperationalError("CREATE", {}, Exception("table studies already exists")), True),
+    (exc.OperationalError("connect", {}, Exception("connection refused")), False),
+    (ValueError("database is locked"), False),  # not sqlalchemy's
+    (RuntimeError("table already exists"), False),
+])
+def test_only_a_creation_race_is_opened_again(error: BaseException, race: bool) -> None:
+    assert storage._is_creation_race(error) is race
+
+
+def test_a_server_that_is_down_is_refused_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not a race: no second try, and the error names the URL without its password."""
+    tries = []
+
+    def refused(url, **kwargs):
+        tries.append(url)
+        raise exc.OperationalError("connect", {}, Exception("connection refused"))
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", refused)
+    with pytest.raises(storage.SweepError, match=r"storage postgresql\+\w+://u:\*\*\*@h/db: "
+                       r"cannot open it \(\(builtins.Exception\) connection refused"):
+        storage.make_storage("postgresql://u:secret@h/db")
+    assert len(tries) == 1
+
+
+def test_a_race_is_opened_again_until_the_tables_are_there(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    tries = []
+    real = optuna.storages.RDBStorage
+
+    def racing(url, **kwargs):
+        tries.append(url)
+        if len(tries) < 3:
+            raise exc.IntegrityError("INSERT", {}, Exception("duplicate key"))
+        return real(url, **kwargs)
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
+    monkeypatch.setattr(storage.time, "sleep", lambda s: None)
+    assert isinstance(storage.make_storage("sqlite:///:memory:"), real)
+    assert len(tries) == 3
