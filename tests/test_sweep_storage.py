@@ -77,3 +77,19 @@ def test_a_race_is_opened_again_until_the_tables_are_there(
     monkeypatch.setattr(storage.time, "sleep", lambda s: None)
     assert isinstance(storage.make_storage("sqlite:///:memory:"), real)
     assert len(tries) == 3
+
+
+@pytest.mark.parametrize(("url", "engine"), [
+    # a worker waits for another's write to SQLite instead of failing on "database is locked"
+    ("sqlite:///x.db", {"connect_args": {"timeout": 120}}),
+    # a connection that a restarted server dropped between trials is tested and made again
+    ("postgresql://u:pw@h/db", {"pool_pre_ping": True}),
+])
+def test_the_engine_of_each_kind_of_database(monkeypatch: pytest.MonkeyPatch, tmp_path,
+                                             url: str, engine: dict) -> None:
+    given = {}
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(optuna.storages, "RDBStorage", lambda url, **kw: given.update(kw))
+    storage.make_storage(url, heartbeat=7)
+    assert given["engine_kwargs"] == engine and given["heartbeat_interval"] == 7
+    assert isinstance(given[storage._retry_class()[1]], storage._retry_class()[0])
