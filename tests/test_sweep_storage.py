@@ -93,3 +93,27 @@ def test_the_engine_of_each_kind_of_database(monkeypatch: pytest.MonkeyPatch, tm
     storage.make_storage(url, heartbeat=7)
     assert given["engine_kwargs"] == engine and given["heartbeat_interval"] == 7
     assert isinstance(given[storage._retry_class()[1]], storage._retry_class()[0])
+
+
+def test_a_race_that_never_ends_is_tried_a_few_times_then_refused(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each try waits longer than the one before (0.2 to 1 s, times the try's number), and
+    the last one's error is said."""
+    tries, waits = [], []
+
+    def racing(url, **kwargs):
+        tries.append(url)
+        raise exc.IntegrityError("INSERT", {}, Exception("duplicate key value: pg_type"))
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
+    monkeypatch.setattr(storage.time, "sleep", waits.append)
+    with pytest.raises(storage.SweepError, match="cannot open it .*duplicate key value"):
+        storage.make_storage("sqlite:///:memory:")
+    assert len(tries) == storage._OPEN_ATTEMPTS == len(waits) + 1
+    assert all(0.2 * k <= w <= 1.0 * k for k, w in enumerate(waits, start=1)), waits
+
+
+def test_a_password_is_hidden_whatever_it_holds() -> None:
+    assert storage.redact("postgresql://u:a://b@c@h:5432/db") == "postgresql://u:***@h:5432/db"
+    assert storage.redact("postgresql://u@h/db") == "postgresql://u@h/db"  # none to hide
+    assert storage.redact("runs/sweep.db") == "runs/sweep.db"
