@@ -1017,3 +1017,22 @@ def test_a_trial_whose_worker_dies_is_run_again_twice_then_dropped(tmp_path: Pat
     assert [t.state for t in trials] == [TrialState.FAIL] * 3 and len(deaths) == 3
     assert len({t.params["w_force"] for t in trials}) == 1  # each re-run the first's draw
     assert [t.system_attrs.get("failed_trial") for t in trials] == [None, 0, 0]
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage:UserWarning")  # an ask() outside optimize
+def test_a_worker_whose_budget_others_hold_says_it_waits_once(tmp_path: Path) -> None:
+    """The study's last trial runs on another worker: this one says so once, waits, and
+    stops at its timeout (it starts no trial of its own)."""
+    from sb3_flocking.sweep.worker import STARTED_ATTR
+
+    db = str(tmp_path / "w.db")
+    study = open_study(db, "w", TINY, heartbeat=1)
+    other = study.ask()
+    other.set_user_attr(STARTED_ATTR, other.number)  # started, by a worker that is alive
+    lines: list[str] = []
+    run_sweep(TINY, storage=db, study_name="w", n_trials=1, timeout=1.5, heartbeat=1,
+              log=lines.append)
+    assert lines[0].startswith("sweep: study 'w' has 0 of n_trials=1 trials finished")
+    assert lines[1:] == ["sweep: waiting for 1 trial(s) running on other workers",
+                         "sweep: timeout=1.5 s reached; this worker stops"]
+    assert [t.state for t in study.get_trials()] == [TrialState.RUNNING]
