@@ -117,3 +117,25 @@ def test_a_password_is_hidden_whatever_it_holds() -> None:
     assert storage.redact("postgresql://u:a://b@c@h:5432/db") == "postgresql://u:***@h:5432/db"
     assert storage.redact("postgresql://u@h/db") == "postgresql://u@h/db"  # none to hide
     assert storage.redact("runs/sweep.db") == "runs/sweep.db"
+
+
+@pytest.mark.parametrize(("missing", "ours"), [
+    ("optuna", True), ("optuna.samplers", True),  # Optuna not installed, or half of it
+    ("sqlalchemy", False), ("optuna_extra", False),  # something Optuna needs: its own error
+])
+def test_a_missing_optuna_names_the_extra_and_a_missing_dependency_is_itself(
+        monkeypatch: pytest.MonkeyPatch, missing: str, ours: bool) -> None:
+    import builtins
+
+    real = builtins.__import__
+
+    def fails(name, *args, **kwargs):
+        if name == "optuna":
+            raise ModuleNotFoundError(f"No module named {missing!r}", name=missing)
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fails)
+    with pytest.raises(ModuleNotFoundError) as e:
+        storage.require_optuna()
+    assert ("sb3-flocking[sweep]" in str(e.value)) is ours
+    assert e.value.name == ("optuna" if ours else missing)
