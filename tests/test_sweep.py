@@ -117,10 +117,11 @@ def test_score_parts() -> None:
 # ---------------------------------------------------------------------------- settings
 
 
-@pytest.mark.parametrize(("n_envs", "total", "checks"),
-                         [(1, 90, [30, 60]), (4, 90, [32, 60]), (1, 100, [33, 66])])
-def test_a_trial_trains_as_one_learn_call(n_envs: int, total: int, checks: list[int],
-                                          tmp_path: Path) -> None:
+@pytest.mark.parametrize(("n_envs", "total", "evals", "checks"),
+                         [(1, 90, 3, [30, 60]), (4, 90, 3, [32, 60]), (1, 100, 3, [33, 66]),
+                          (1, 60, 2, [30]), (1, 60, 1, [])])
+def test_a_trial_trains_as_one_learn_call(n_envs: int, total: int, evals: int,
+                                          checks: list[int], tmp_path: Path) -> None:
     """The trial's judgements for pruning leave its training as it is: the model is the one
     that a single ``learn`` of its TrainConfig makes (what ``sb3-flocking train`` runs), so
     the noise is not reset at each judgement."""
@@ -129,7 +130,7 @@ def test_a_trial_trains_as_one_learn_call(n_envs: int, total: int, checks: list[
     from sb3_flocking.ddpg import build_model
     from sb3_flocking.sweep import train_and_score
 
-    settings = tiny(evals=3, total_steps=total, noise="ou", n_envs=n_envs)
+    settings = tiny(evals=evals, total_steps=total, noise="ou", n_envs=n_envs)
     params = {"w_force": 12.0, "w_align": 2.0, "w_action": 1.5}
     reported: list[int] = []
     saved = tmp_path / "trial"
