@@ -139,3 +139,12 @@ def test_a_missing_optuna_names_the_extra_and_a_missing_dependency_is_itself(
         storage.require_optuna()
     assert ("sb3-flocking[sweep]" in str(e.value)) is ours
     assert e.value.name == ("optuna" if ours else missing)
+
+
+def test_a_folder_that_cannot_be_made_is_said_in_words(tmp_path) -> None:
+    (tmp_path / "f").write_text("a file where the folder would go")
+    db = tmp_path / "f" / "sub" / "s.db"
+    with pytest.raises(storage.SweepError) as e:
+        storage.make_storage(str(db))
+    assert str(e.value) == (f"storage sqlite:///{db}: cannot create its folder {db.parent} "
+                            "(Not a directory)")
