@@ -149,9 +149,11 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
     assert (repo / "mod.py").read_text() == "X = 1\n"
 
 
-@pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 7)])
+@pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 7),
+                                             ("mutants_fourth.md", 4)])
 def test_a_later_passs_table_is_its_records(table: str, modules: int):
-    """docs/data/mutants_glue.md and mutants_third.md count what results/mutants/ holds: a
+    """docs/data/mutants_glue.md, mutants_third.md and mutants_fourth.md count what
+    results/mutants/ holds: a
     module's first pass (MODULE.jsonl) and the survivors of its last rerun
     (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
     import json
