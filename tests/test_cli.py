@@ -1069,11 +1069,17 @@ def test_the_env_help_speaks_of_the_recipe_where_the_command_trains() -> None:
         assert "{recipe}" not in env.help
 
 
+def _importing_from(folder: Path, **extra: str) -> dict[str, str]:
+    """The environment of a process that imports the modules written into ``folder`` first."""
+    path = os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")]))
+    return dict(os.environ, PYTHONPATH=path, **extra)
+
+
 # ``python -m`` of this module runs evaluate with its GIF's rename held: once the GIF is
 # written and synced under its temporary name, ``os.replace`` makes the file PAUSED and
 # waits, so a signal sent then lands where the new file is whole but not yet in place.
 GIF_RENAME_HELD = """
-import os, sys, time
+import os, time, types
 from pathlib import Path
 from sb3_flocking import atomic
 
@@ -1086,7 +1092,7 @@ def held(src, dst, *args, **kwargs):
         time.sleep(120)
     return real_replace(src, dst, *args, **kwargs)
 
-atomic.os = type(sys)("os_with_a_held_replace")
+atomic.os = types.ModuleType("os_with_a_held_replace")
 atomic.os.__dict__.update(os.__dict__, replace=held)
 import runpy
 runpy.run_module("sb3_flocking.cli", run_name="__main__", alter_sys=True)
@@ -1108,8 +1114,7 @@ def test_a_stop_while_evaluate_writes_its_gif_leaves_the_old_file(
     out.mkdir()
     gif, paused = out / "d.gif", tmp_path / "paused"
     gif.write_bytes(b"OLD")
-    env = dict(os.environ, PAUSED=str(paused), PYTHONPATH=os.pathsep.join(
-        [str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    env = _importing_from(tmp_path, PAUSED=str(paused))
     proc = subprocess.Popen(
         [sys.executable, "-m", "gif_rename_held", "evaluate", str(model), "--episodes", "1",
          "--no-baseline", "--frame-every", "1", "--gif", str(gif)],
@@ -1150,8 +1155,7 @@ def test_python_m_ends_with_130_after_a_ctrl_c_that_passed_through_an_exec(
     once a Ctrl-C has passed out of an exec() of a string: CI saw -2 where a stop while the
     actor was cloned should end with 130."""
     (tmp_path / "ctrl_c_in_exec.py").write_text(CTRL_C_IN_EXEC)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    env = _importing_from(tmp_path)
     p = subprocess.run([sys.executable, "-m", "ctrl_c_in_exec", "evaluate", "m.zip"],
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert (p.returncode, p.stderr) == (130, "sb3-flocking evaluate: interrupted\n")

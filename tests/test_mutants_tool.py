@@ -23,6 +23,12 @@ def tool():
     sys.modules.pop("mutants", None)
 
 
+def track(repo: Path) -> None:
+    """Make ``repo`` a git repository with its files tracked: the tool copies those alone."""
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+
+
 SOURCE = '''\
 def f(x: int = 3, y: float | None = None) -> bool:
     """A docstring is a string: left alone."""
@@ -65,8 +71,7 @@ def test_a_run_kills_what_a_test_sees_and_leaves_the_checkout_alone(tool, tmp_pa
     (repo / "mod.py").write_text("def double(x):\n    return x * 2\n\n\nLIMIT = 10\n")
     (repo / "test_mod.py").write_text("from mod import double\n\n\n"
                                       "def test_double():\n    assert double(3) == 6\n")
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    track(repo)
     every = tool.mutants((repo / "mod.py").read_text())
     assert [m.what for m in every] == ["10 -> 11", "Mult -> Div", "2 -> 3"]  # breadth first
     records = list(tool.run("mod.py", ["test_mod.py"], every, timeout=120, root=repo))
@@ -85,8 +90,7 @@ def test_a_mutant_that_only_a_process_started_by_a_test_reaches_is_killed(
         "import subprocess, sys\n\n\ndef test_double_in_a_process():\n"
         "    code = 'from mod import double; assert double(3) == 6'\n"
         "    subprocess.run([sys.executable, '-c', code], cwd='/', check=True)\n")
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    track(repo)
     monkeypatch.setenv("PYTHONPATH", str(repo))
     every = tool.mutants((repo / "mod.py").read_text())
     records = list(tool.run("mod.py", ["test_mod.py"], every, timeout=120, root=repo))
@@ -129,8 +133,7 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
     (repo / "mod.py").write_text("X = 1\n")
     (repo / "test_mod.py").write_text("import time\n\n\ndef test_slow():\n"
                                       "    time.sleep(120)\n")
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    track(repo)
     temp = tmp_path / "temp"
     temp.mkdir()
     proc = subprocess.Popen([sys.executable, str(repo / "tools" / "mutants.py"), "mod.py",
@@ -153,9 +156,8 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
                                              ("mutants_fourth.md", 4)])
 def test_a_later_passs_table_is_its_records(table: str, modules: int):
     """docs/data/mutants_glue.md, mutants_third.md and mutants_fourth.md count what
-    results/mutants/ holds: a
-    module's first pass (MODULE.jsonl) and the survivors of its last rerun
-    (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
+    results/mutants/ holds: a module's first pass (MODULE.jsonl) and the survivors of its
+    last rerun (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
     import json
     import re
 

@@ -13,6 +13,23 @@ from sqlalchemy import exc  # noqa: E402
 from sb3_flocking.sweep import storage  # noqa: E402
 
 
+def opening_fails(monkeypatch: pytest.MonkeyPatch, error: Exception,
+                  times: int | None = None) -> list[str]:
+    """Optuna's RDBStorage raising ``error`` at its first ``times`` tries (None: at every
+    one), then opening as it does; returns the URL of each try."""
+    tries: list[str] = []
+    real = optuna.storages.RDBStorage
+
+    def opening(url, **kwargs):
+        tries.append(url)
+        if times is None or len(tries) <= times:
+            raise error
+        return real(url, **kwargs)
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", opening)
+    return tries
+
+
 def test_a_url_keeps_everything_after_its_scheme() -> None:
     """Only the first ``://`` splits a URL: a password may hold another."""
     driver = next(d for d in ("psycopg2", "psycopg") if importlib.util.find_spec(d) is not None)
@@ -49,13 +66,8 @@ def test_only_a_creation_race_is_opened_again(error: BaseException, race: bool) 
 
 def test_a_server_that_is_down_is_refused_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
     """Not a race: no second try, and the error names the URL without its password."""
-    tries = []
-
-    def refused(url, **kwargs):
-        tries.append(url)
-        raise exc.OperationalError("connect", {}, Exception("connection refused"))
-
-    monkeypatch.setattr(optuna.storages, "RDBStorage", refused)
+    tries = opening_fails(monkeypatch, exc.OperationalError(
+        "connect", {}, Exception("connection refused")))
     with pytest.raises(storage.SweepError, match=r"storage postgresql\+\w+://u:\*\*\*@h/db: "
                        r"cannot open it \(\(builtins.Exception\) connection refused"):
         storage.make_storage("postgresql://u:secret@h/db")
@@ -64,16 +76,9 @@ def test_a_server_that_is_down_is_refused_at_once(monkeypatch: pytest.MonkeyPatc
 
 def test_a_race_is_opened_again_until_the_tables_are_there(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    tries = []
     real = optuna.storages.RDBStorage
-
-    def racing(url, **kwargs):
-        tries.append(url)
-        if len(tries) < 3:
-            raise exc.IntegrityError("INSERT", {}, Exception("duplicate key"))
-        return real(url, **kwargs)
-
-    monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
+    tries = opening_fails(monkeypatch, exc.IntegrityError(
+        "INSERT", {}, Exception("duplicate key")), times=2)
     monkeypatch.setattr(storage.time, "sleep", lambda s: None)
     assert isinstance(storage.make_storage("sqlite:///:memory:"), real)
     assert len(tries) == 3
@@ -99,13 +104,9 @@ def test_a_race_that_never_ends_is_tried_a_few_times_then_refused(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """Each try waits longer than the one before (0.2 to 1 s, times the try's number), and
     the last one's error is said."""
-    tries, waits = [], []
-
-    def racing(url, **kwargs):
-        tries.append(url)
-        raise exc.IntegrityError("INSERT", {}, Exception("duplicate key value: pg_type"))
-
-    monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
+    waits: list[float] = []
+    tries = opening_fails(monkeypatch, exc.IntegrityError(
+        "INSERT", {}, Exception("duplicate key value: pg_type")))
     monkeypatch.setattr(storage.time, "sleep", waits.append)
     with pytest.raises(storage.SweepError, match="cannot open it .*duplicate key value"):
         storage.make_storage("sqlite:///:memory:")
