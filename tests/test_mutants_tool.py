@@ -4,6 +4,8 @@ in a copy, never touching the checkout."""
 from __future__ import annotations
 
 import importlib.util
+import random
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -121,10 +123,46 @@ def test_a_rerun_finds_its_survivors_where_lines_moved(tool):
     assert tool.survivors([rec], "m.py", tool.mutants(twice)) == ([both[1]], [])
 
 
+def test_a_resumed_run_runs_only_what_its_records_lack(tool, tmp_path, monkeypatch, capsys):
+    """--resume: the mutants that --out records (of this module, whatever their status) are
+    not run again; those of another module or another place still are."""
+    module = "tools/mutants.py"  # any file of the checkout: run() is stood in for
+    every = tool.mutants((ROOT / module).read_text())
+    drawn = sorted(random.Random(3).sample(every, 6), key=lambda m: m.node)
+    given: list = []
+
+    def fake_run(mod, tests, picked, timeout):
+        given.append(list(picked))
+        for m in picked:
+            yield {"module": mod, **tool.asdict(m), "status": "killed", "seconds": 0.0,
+                   "pytest": ""}
+
+    monkeypatch.setattr(tool, "run", fake_run)
+    out = tmp_path / "records.jsonl"
+    first = {"module": module, **tool.asdict(drawn[0]), "status": "timeout"}
+    second = {"module": module, **tool.asdict(drawn[1]), "status": "survived"}
+    elsewhere = dict(first, module="other.py")  # another module's: not this run's
+    moved = dict(second, text="x = 1")  # the line's code changed: not this mutant any more
+    out.write_text("".join(tool.json.dumps(r) + "\n" for r in (first, second, elsewhere,
+                                                                  moved)))
+    argv = [module, "--sample", "6", "--seed", "3", "--out", str(out), "--resume", "--", "t"]
+    # main() sets a SIGTERM handler of its own: not in pytest's process
+    monkeypatch.setattr(tool.signal, "signal", lambda *a: signal.SIG_DFL)
+    assert tool.main(argv) == 0
+    assert given == [drawn[2:]]
+    assert f"running 4 (2 of 6 already in {out})" in capsys.readouterr().out
+    assert len(out.read_text().splitlines()) == 4 + 4  # appended: nothing recorded is lost
+    assert tool.main(argv) == 0  # all recorded: nothing runs
+    assert given == [drawn[2:]]
+    assert f"running 0 (6 of 6 already in {out})" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        tool.main([module, "--resume", "--", "t"])
+    assert "--resume needs --out FILE" in capsys.readouterr().err
+
+
 def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
     import os
     import shutil
-    import signal
     import time
 
     repo = tmp_path / "repo"

@@ -18,7 +18,9 @@ checkout itself is never written, even by an interrupted run), with this interpr
 copy's package is the one imported. Prints one line per mutant and a count at the end;
 ``--out`` also writes each as a JSON line, and ``--rerun FILE`` runs only the survivors of
 such a file again (after new tests), matched by their line and change (or, where lines
-moved, the line's code and the change).
+moved, the line's code and the change). ``--resume`` goes on with a run that was stopped: the
+mutants its ``--out`` file already records are not run again (the same command otherwise,
+the module unchanged).
 """
 
 from __future__ import annotations
@@ -174,6 +176,14 @@ def survivors(records: list[dict], module: str, every: list[Mutant]
     return picked, lost
 
 
+def not_recorded(records: list[dict], module: str, picked: list[Mutant]) -> list[Mutant]:
+    """The mutants of ``picked`` that ``records`` hold no record of for ``module``, whatever
+    its status: what a stopped run that wrote ``records`` left to do. A record is its
+    mutant's where the node, the change and the line's code are the same."""
+    done = {(r["node"], r["what"], r.get("text", "")) for r in records if r["module"] == module}
+    return [m for m in picked if (m.node, m.what, m.text) not in done]
+
+
 def copy_checkout(root: Path, into: Path) -> Path:
     """The tracked files of ``root``'s working tree, copied (never linked: a mutant is written
     over its file) into ``into``."""
@@ -234,6 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds a mutant's tests")
     ap.add_argument("--out", type=Path, help="append each mutant's record here (JSON lines)")
     ap.add_argument("--rerun", type=Path, help="run only the survivors of this record file")
+    ap.add_argument("--resume", action="store_true",
+                    help="leave out the mutants that --out already records: a stopped run "
+                    "goes on (the same command, the module unchanged)")
     split = argv.index("--") if "--" in argv else len(argv)
     args = ap.parse_args(argv[:split])
     tests = argv[split + 1:]
@@ -241,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("name the tests after --, as pytest takes them")
     if args.sample < 0:
         ap.error(f"--sample must be >= 0, got {args.sample}")
+    if args.resume and args.out is None:
+        ap.error("--resume needs --out FILE: the records of the run it goes on with")
     if not (ROOT / args.module).is_file():
         ap.error(f"MODULE must be a file of the checkout, from its root; got {args.module!r}")
     source = (ROOT / args.module).read_text()
@@ -254,7 +269,13 @@ def main(argv: list[str] | None = None) -> int:
                         key=lambda m: m.node)
     else:
         picked = every
-    print(f"{args.module}: {len(every)} mutants, running {len(picked)}", flush=True)
+    done = ""
+    if args.resume and args.out.is_file():
+        records = [json.loads(line) for line in args.out.read_text().splitlines()]
+        left = not_recorded(records, args.module, picked)
+        done = f" ({len(picked) - len(left)} of {len(picked)} already in {args.out})"
+        picked = left
+    print(f"{args.module}: {len(every)} mutants, running {len(picked)}{done}", flush=True)
     for r in lost:
         print(f"not found: line {r['line']} {r['what']} (the module changed there)")
     if not picked:
