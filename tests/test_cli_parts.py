@@ -1,0 +1,106 @@
+"""The command line's parts that need no run: the parser and its help, the texts of option
+defaults, and how ``main`` says an error it did not make (the library's, the system's)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+
+from sb3_flocking.cli import build_parser
+from sb3_flocking.cli import options as opts
+from test_cli import assert_one_line_error, run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_a_command_is_required(capsys) -> None:
+    rc, out, err = run_cli([], capsys)
+    assert rc == 2 and out == ""
+    assert_one_line_error(rc, err, "sb3-flocking: error: the following arguments are required: "
+                          "{simulate,train,evaluate,demo,sweep}")
+
+
+def _subcommands() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def test_an_options_help_says_its_default_once_and_a_switch_none() -> None:
+    """A default is said once, where it is known: a switch (on when given) has none to say,
+    and an option whose default follows another option says so instead of a number."""
+    twice, switches = [], []
+    for name, command in _subcommands().items():
+        for action in command._actions:
+            text = action.help or ""
+            if text.count("(default") > 1:
+                twice.append(f"{name} {action.option_strings}: {text}")
+            if action.nargs == 0 and not isinstance(action, argparse._HelpAction) \
+                    and ("(default False)" in text or "(default True)" in text):
+                switches.append(f"{name} {action.option_strings}: {text}")
+    assert not twice and not switches, (twice, switches)
+    sweep = _subcommands()["sweep"]
+    helps = {a.option_strings[0]: a.help for a in sweep._actions if a.option_strings}
+    assert helps["--eval-episode-steps"].endswith("(default: the trial's --episode-steps)")
+    assert "(default" not in helps["--tune-lr"] and "(default" not in helps["--tune-noise"]
+
+
+@pytest.mark.parametrize("value, text", [(0.001, "0.001"), (1e-4, "1e-4"), (5e-4, "5e-4"),
+                                         (0.0, "0"), (0.2, "0.2"), (10.0, "10"),
+                                         (1e-10, "1e-10")])
+def test_a_number_in_help_is_short(value: float, text: str) -> None:
+    """Below 1e-3 in powers of ten (``1e-4``, not ``0.0001``); 1e-3 itself as ``0.001``."""
+    assert opts.num(value) == text
+
+
+def test_the_imitation_laws_default_is_the_packages_or_the_runs() -> None:
+    from sb3_flocking.train_config import TrainConfig
+
+    option = next(o for o in opts.train_options() if o.field == "imitation_law")
+    assert opts.default_text(TrainConfig(), option) == (
+        "the package's: V1_LOCAL_LAW, or V1_CONSTANT_LAW for shared gains")
+    law = str(ROOT / "results" / "v1" / "local_law.json")
+    config = TrainConfig.for_env("AESFlockIndividual-v1", imitation_law=law)
+    assert opts.default_text(config, option) == law
+
+
+def _failing_training(monkeypatch, error: BaseException) -> None:
+    from sb3_flocking import training
+
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(training, "run_training", fail)
+
+
+def test_a_library_error_is_said_in_the_options_words(tmp_path: Path, capsys,
+                                                      monkeypatch) -> None:
+    """The library names its fields; main says them as the command's options (a message of
+    the command line's own, a CLIError, is in its words already)."""
+    from sb3_flocking.training import RunError
+
+    _failing_training(monkeypatch, RunError("n_envs=4 does not divide total_steps=10"))
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
+    assert rc == 1
+    assert_one_line_error(rc, err, "sb3-flocking train: error: --n-envs 4 does not divide "
+                          "--steps 10")
+
+
+@pytest.mark.parametrize("error, line", [
+    (FileNotFoundError(2, "No such file or directory", "/x/model.zip"),
+     "sb3-flocking train: error: /x/model.zip: No such file or directory"),
+    (OSError("the disk is full"), "sb3-flocking train: error: the disk is full"),
+])
+def test_a_system_error_names_its_file_where_it_has_one(error: OSError, line: str,
+                                                       tmp_path: Path, capsys,
+                                                       monkeypatch) -> None:
+    """An OSError of a file is said as ``FILE: what went wrong``, not as Python's
+    ``[Errno 2] ...: 'FILE'``; one of no file by its message. Both are failures while
+    running (1), and known ones: no traceback hint."""
+    _failing_training(monkeypatch, error)
+    rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
+    assert rc == 1
+    assert_one_line_error(rc, err, line)
+    assert err.strip() == line
