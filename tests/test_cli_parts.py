@@ -47,6 +47,15 @@ def test_an_options_help_says_its_default_once_and_a_switch_none() -> None:
     assert "(default" not in helps["--tune-lr"] and "(default" not in helps["--tune-noise"]
 
 
+def test_simulates_help_gives_the_action_box() -> None:
+    from sb3_flocking.envs.actions import ACTION_HIGH
+
+    gains = next(a for a in _subcommands()["simulate"]._actions if "--gains" in a.option_strings)
+    box = " x ".join(f"[0, {h:g}]" for h in ACTION_HIGH)
+    assert box == "[0, 2] x [0, 3] x [0, 0.07]"
+    assert f"inside the action box {box} (default: its middle, 1 1.5 0.035)" in gains.help
+
+
 @pytest.mark.parametrize("value, text", [(0.001, "0.001"), (1e-4, "1e-4"), (5e-4, "5e-4"),
                                          (0.0, "0"), (0.2, "0.2"), (10.0, "10"),
                                          (1e-10, "1e-10")])
