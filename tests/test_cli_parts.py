@@ -113,3 +113,29 @@ def test_a_system_error_names_its_file_where_it_has_one(error: OSError, line: st
     assert rc == 1
     assert_one_line_error(rc, err, line)
     assert err.strip() == line
+
+
+def test_a_sigterm_handler_not_set_from_python_is_left_as_the_default(capsys,
+                                                                     monkeypatch) -> None:
+    """``signal.signal`` gives None for a handler that C code set: main() cannot put that one
+    back, and leaves SIGTERM's default (None is no handler to give)."""
+    import signal
+
+    import sb3_flocking.cli as cli
+
+    real = signal.signal
+    calls: list = []
+
+    def handler_set_in_c(signum, handler):
+        calls.append((signum, handler))
+        previous = real(signum, handler)
+        return None if len(calls) == 1 else previous
+
+    monkeypatch.setattr(cli.signal, "signal", handler_set_in_c)
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        rc, _, _ = run_cli(["simulate", "--episode-steps", "1"], capsys)
+    finally:
+        real(signal.SIGTERM, before)
+    assert rc == 0
+    assert calls == [(signal.SIGTERM, cli._raise_terminated), (signal.SIGTERM, signal.SIG_DFL)]
