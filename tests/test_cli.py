@@ -350,6 +350,7 @@ def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
     assert (out / "best_model.zip").is_file() and (out / "selection.csv").is_file()
     assert "demo: evaluating best_model.zip on 1 held-out swarm" in err
     assert str(out) in err
+    assert "goes on from there" not in err  # a new demo: nothing of its own to go on from
 
 
 # ---------------------------------------------------------------------------- issue 13

@@ -139,3 +139,31 @@ def test_a_sigterm_handler_not_set_from_python_is_left_as_the_default(capsys,
         real(signal.SIGTERM, before)
     assert rc == 0
     assert calls == [(signal.SIGTERM, cli._raise_terminated), (signal.SIGTERM, signal.SIG_DFL)]
+
+
+@pytest.mark.parametrize("given, weights", [
+    ([], None), (["--w-force", "2"], (2.0, None)), (["--w-align", "0.5"], (None, 0.5)),
+    (["--w-force", "2", "--w-align", "0.5"], (2.0, 0.5))])
+def test_the_reward_weights_are_two_options(given: list[str], weights, tmp_path: Path) -> None:
+    """--w-force and --w-align are w_F and w_psi of eq. 6: each sets its own, the other is
+    the env's."""
+    from sb3_flocking.cli.commands import _train_config
+    from sb3_flocking.train_config import TrainConfig
+
+    args = build_parser().parse_args(["train", "--out", str(tmp_path / "r"), *given])
+    config, _, resume = _train_config(args)
+    own = TrainConfig().env.reward_weights
+    want = tuple(o if w is None else w for o, w in zip(own, weights or (None, None)))
+    assert config.env.reward_weights == want and not resume
+
+
+def test_simulates_default_seed_is_seed_0(capsys) -> None:
+    """``simulate`` without --seed runs the swarm of --seed 0, as its help says."""
+    from sb3_flocking.cli.commands import SIMULATE_SEED
+
+    runs = {}
+    for seed in ([], ["--seed", "0"], ["--seed", "1"]):
+        rc, out, _ = run_cli(["simulate", "--episode-steps", "5", "--every", "1", *seed], capsys)
+        assert rc == 0
+        runs[tuple(seed)] = out
+    assert SIMULATE_SEED == 0 and runs[()] == runs[("--seed", "0")] != runs[("--seed", "1")]
