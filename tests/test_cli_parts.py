@@ -167,3 +167,53 @@ def test_simulates_default_seed_is_seed_0(capsys) -> None:
         assert rc == 0
         runs[tuple(seed)] = out
     assert SIMULATE_SEED == 0 and runs[()] == runs[("--seed", "0")] != runs[("--seed", "1")]
+
+
+def test_an_int_option_with_a_lower_bound_is_refused_by_the_parser(capsys) -> None:
+    """An int below its field's lowest is refused as the option's, before any settings are
+    made; an int field's option reads ints only."""
+    for given, needle in ((["--n-envs", "0"], "argument --n-envs: must be an int >= 1, got 0"),
+                          (["--n-envs", "1.5"], "argument --n-envs: must be an int"),
+                          (["--seed", "-1"], "argument --seed: must be an int >= 0, got -1")):
+        with pytest.raises(SystemExit) as e:
+            build_parser().parse_args(["train", "--out", "r", *given])
+        assert e.value.code == 2
+        assert needle in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("given, lr, tune", [
+    (["--lr", "1e-4"], 1e-4, False), (["--tune-lr"], None, True), ([], None, False)])
+def test_a_sweeps_learning_rate_is_given_or_searched(given: list[str], lr, tune: bool) -> None:
+    from sb3_flocking.cli.commands import sweep_settings
+    from sb3_flocking.sweep_settings import default_trial
+
+    settings = sweep_settings(build_parser().parse_args(["sweep", *given]))
+    assert settings.tune_lr is tune
+    assert settings.train.learning_rate == (default_trial().learning_rate if lr is None else lr)
+
+
+@pytest.mark.parametrize("signum", [2, 15])
+def test_a_demo_stopped_while_training_ends_as_its_signal_and_says_how_to_go_on(
+        signum: int, tmp_path: Path, capsys, monkeypatch) -> None:
+    """Its checkpoint is said, and the demo command that continues it (with the options given
+    that are not the defaults)."""
+    import signal
+
+    from sb3_flocking import training
+
+    out = tmp_path / "demo"
+
+    def stopped(config, run_dir, **kwargs):
+        return training.RunResult(run_dir=Path(run_dir), num_timesteps=40,
+                                  checkpoint=Path(run_dir) / "checkpoints" / "step_40.zip",
+                                  signal=signum)
+
+    monkeypatch.setattr(training, "run_training", stopped)
+    rc, out_text, err = run_cli(["demo", "--out", str(out), "--steps", "100", "--seed", "3",
+                                 "--no-progress"], capsys)
+    assert rc == 128 + signum
+    name = signal.Signals(signum).name
+    assert (f"demo: interrupted ({name}) at step 40 of 100; checkpoint written to "
+            f"{out}/checkpoints/step_40.zip; continue the demo with: ") in err
+    assert err.rstrip().endswith(f"demo --out {out} --steps 100 --seed 3")
+    assert out_text == ""

@@ -209,7 +209,8 @@ def test_a_later_passs_table_is_its_records(table: str, modules: int):
     assert len(rows) == modules
     total = [0, 0, 0, 0]
     for module, counts in rows.items():
-        stem = Path(module).stem
+        # a package's __init__.py is recorded under the package's name (cli.jsonl)
+        stem = Path(module).parent.name if module.endswith("/__init__.py") else Path(module).stem
         read = [[json.loads(x) for x in p.read_text().splitlines()]
                 for p in [records / f"{stem}.jsonl",
                           *sorted(records.glob(f"{stem}_rerun*.jsonl"))]]
