@@ -927,15 +927,17 @@ def test_a_strip_of_an_episode_that_ends_early_spans_it(trained: Path, tmp_path:
             baseline_episodes(spec, [1000000], bad)  # the runner's check, not the vec env's
 
 
-@pytest.mark.parametrize(("times", "said"), [
-    ([], "t = 0, 6, 12, 17, 23, 29"),  # six, spread to the step before the divergence
-    (["--strip-times", "0", "10", "30"], "t = 0, 10, 29"),
-    (["--strip-times", "500"], "t = 29"),
+@pytest.mark.parametrize(("times", "said", "past"), [
+    ([], "t = 0, 6, 12, 17, 23, 29", None),  # six, spread to the step before the divergence
+    (["--strip-times", "0", "10", "30"], "t = 0, 10, 29", "30"),
+    (["--strip-times", "500"], "t = 29", "500"),
+    (["--strip-times", "0", "29"], "t = 0, 29", None),  # the last frame's own time
 ])
 def test_a_strip_of_a_swarm_that_diverges_at_its_last_step_ends_before_it(
-        trained: Path, tmp_path: Path, capsys, monkeypatch, times: list[str], said: str) -> None:
+        trained: Path, tmp_path: Path, capsys, monkeypatch, times: list[str], said: str,
+        past: str | None) -> None:
     """The end's frame (step 30) is never drawn when the swarm diverges there: the strip ends
-    at step 29, as for a divergence earlier on."""
+    at step 29, as for a divergence earlier on, and a time past it is said."""
     # the last step of the first run and of its rerun
     _diverge_lone_swarm(monkeypatch, lambda n: n % 30 == 0)
     rc, _, err = run_cli(["evaluate", str(trained / "model.zip"), "--episodes", "1",
@@ -943,8 +945,21 @@ def test_a_strip_of_a_swarm_that_diverges_at_its_last_step_ends_before_it(
                           str(tmp_path / "s.png"), *times], capsys)
     assert rc == 0, err
     assert f"strip: {tmp_path / 's.png'} (seed 1000000, {said})" in err
-    if "500" in times:
-        assert "past the first episode's last frame (t = 29): shown at it" in err
+    note = f"note: --strip-times {past} past the first episode's last frame (t = 29): shown at it"
+    assert (note in err) if past else ("past the first episode's last frame" not in err)
+
+
+def test_a_strip_time_past_the_end_is_said_in_time_units(tmp_path: Path, capsys) -> None:
+    """A v1 agent decides every 10 time units: its 3-decision episode ends at t = 30, so 30 is
+    its last frame and 500 lies past it."""
+    agent = Path(__file__).resolve().parents[1] / "results/agents/n25_collective_order_s0"
+    rc, _, err = run_cli(["evaluate", str(agent / "model.zip"), "--episodes", "1",
+                          "--episode-steps", "3", "--no-baseline", "--strip",
+                          str(tmp_path / "s.png"), "--strip-times", "0", "30", "500"], capsys)
+    assert rc == 0, err
+    assert "(seed 1000000, t = 0, 30, 30)" in err
+    assert ("note: --strip-times 500 past the first episode's last frame (t = 30): shown at it"
+            in err)
 
 
 @pytest.mark.parametrize("name", ["episodes.csv", "best_model.zip", "tensorboard",

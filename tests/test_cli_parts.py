@@ -217,3 +217,27 @@ def test_a_demo_stopped_while_training_ends_as_its_signal_and_says_how_to_go_on(
             f"{out}/checkpoints/step_40.zip; continue the demo with: ") in err
     assert err.rstrip().endswith(f"demo --out {out} --steps 100 --seed 3")
     assert out_text == ""
+
+
+@pytest.mark.parametrize("steps, episode_steps, starts, every", [
+    (100, 20, 20, 25), (30, 20, 15, 7), (3, 20, 1, 1)])
+def test_a_demo_learns_after_an_episode_or_halfway(steps: int, episode_steps: int, starts: int,
+                                                   every: int, tmp_path: Path, capsys,
+                                                   monkeypatch) -> None:
+    """A demo learns after its first training episode, or halfway through a demo shorter than
+    two, and is judged on validation swarms four times (at least every step)."""
+    from sb3_flocking import training
+
+    seen = []
+
+    def stopped(config, run_dir, **kwargs):
+        seen.append(config)
+        return training.RunResult(run_dir=Path(run_dir), num_timesteps=0, signal=2)
+
+    monkeypatch.setattr(training, "run_training", stopped)
+    run_cli(["demo", "--out", str(tmp_path / "d"), "--steps", str(steps), "--episode-steps",
+             str(episode_steps), "--no-progress"], capsys)
+    (config,) = seen
+    assert (config.total_steps, config.episode_steps) == (steps, episode_steps)
+    assert (config.learning_starts, config.select_every, config.checkpoint_every) == (
+        starts, every, 0)
