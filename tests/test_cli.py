@@ -332,6 +332,8 @@ def test_sigterm_writes_a_checkpoint(tmp_path: Path) -> None:
 
 def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
     out = tmp_path / "demo"
+    out.mkdir()
+    (out / ".notes").write_text("the user's own, hidden")  # kept, and not listed
     # 100 steps over the flocking recipe's 4 swarms: 25 each, one 20-step episode apiece
     rc, stdout, err = run_cli(["demo", "--out", str(out), "--steps", "100", "--episode-steps",
                                "20", "--eval-episodes", "1", "--no-progress"], capsys)
@@ -351,6 +353,9 @@ def test_demo_writes_everything_into_one_folder(tmp_path: Path, capsys) -> None:
     assert "demo: evaluating best_model.zip on 1 held-out swarm" in err
     assert str(out) in err
     assert "goes on from there" not in err  # a new demo: nothing of its own to go on from
+    listed = err.split("Everything is in ")[1].splitlines()[1]
+    assert listed == "  " + "  ".join(sorted(p.name for p in out.iterdir() if p.name[0] != "."))
+    assert (out / ".notes").read_text() == "the user's own, hidden"
 
 
 # ---------------------------------------------------------------------------- issue 13

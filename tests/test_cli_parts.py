@@ -241,3 +241,37 @@ def test_a_demo_learns_after_an_episode_or_halfway(steps: int, episode_steps: in
     assert (config.total_steps, config.episode_steps) == (steps, episode_steps)
     assert (config.learning_starts, config.select_every, config.checkpoint_every) == (
         starts, every, 0)
+
+
+def test_a_train_stopped_before_its_handlers_names_the_newest_checkpoint(
+        tmp_path: Path, capsys, monkeypatch) -> None:
+    """A Ctrl-C that reaches ``train`` before the run's own handler (or a second one) ends it
+    with 130, naming the newest of the run's checkpoints and the command that continues."""
+    from sb3_flocking import training
+
+    run = tmp_path / "r"
+    for step in (10, 20, 30):
+        (run / "checkpoints" / f"step-{step:012d}").mkdir(parents=True)
+        (run / "checkpoints" / f"step-{step:012d}" / "model.zip").write_bytes(b"")
+
+    def interrupted(config, run_dir, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "run_training", interrupted)
+    rc, _, err = run_cli(["train", "--out", str(run), "--steps", "40"], capsys)
+    assert rc == 130
+    assert (f"sb3-flocking train: interrupted at once; the newest checkpoint is "
+            f"{run / 'checkpoints' / 'step-000000000030'}; continue with: ") in err
+    assert err.rstrip().endswith(f"train --resume {run}")
+
+
+def test_by_rewards_texts_add_only_their_own_part() -> None:
+    """The noise sigma's default names the other noises' scale; no other default does."""
+    from sb3_flocking.settings import TRAIN
+
+    assert opts.by_reward("noise_sigma").endswith(
+        f", {opts.num(TRAIN.noise_sigma)} with another --noise")
+    from sb3_flocking.recipes import BY_REWARD
+
+    for name in sorted(set(BY_REWARD) - {"noise_sigma"}):
+        assert "another --noise" not in opts.by_reward(name), name
