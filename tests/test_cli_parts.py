@@ -75,13 +75,24 @@ def test_the_imitation_laws_default_is_the_packages_or_the_runs() -> None:
     assert opts.default_text(config, option) == law
 
 
-def _failing_training(monkeypatch, error: BaseException) -> None:
+def _stand_in_training(monkeypatch, error: BaseException | None = None, signum: int = 2,
+                       steps: int = 0) -> list:
+    """``run_training`` replaced by a run that raises ``error``, else one stopped by the
+    signal ``signum`` at step ``steps`` with its checkpoint there; the settings it was given
+    are put in the list returned."""
     from sb3_flocking import training
 
-    def fail(*args, **kwargs):
-        raise error
+    given: list = []
 
-    monkeypatch.setattr(training, "run_training", fail)
+    def run(config, run_dir, **kwargs):
+        given.append(config)
+        if error is not None:
+            raise error
+        return training.RunResult(run_dir=Path(run_dir), num_timesteps=steps, signal=signum,
+                                  checkpoint=Path(run_dir) / "checkpoints" / f"step_{steps}.zip")
+
+    monkeypatch.setattr(training, "run_training", run)
+    return given
 
 
 def test_a_library_error_is_said_in_the_options_words(tmp_path: Path, capsys,
@@ -90,7 +101,7 @@ def test_a_library_error_is_said_in_the_options_words(tmp_path: Path, capsys,
     the command line's own, a CLIError, is in its words already)."""
     from sb3_flocking.training import RunError
 
-    _failing_training(monkeypatch, RunError("n_envs=4 does not divide total_steps=10"))
+    _stand_in_training(monkeypatch, RunError("n_envs=4 does not divide total_steps=10"))
     rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
     assert rc == 1
     assert_one_line_error(rc, err, "sb3-flocking train: error: --n-envs 4 does not divide "
@@ -108,7 +119,7 @@ def test_a_system_error_names_its_file_where_it_has_one(error: OSError, line: st
     """An OSError of a file is said as ``FILE: what went wrong``, not as Python's
     ``[Errno 2] ...: 'FILE'``; one of no file by its message. Both are failures while
     running (1), and known ones: no traceback hint."""
-    _failing_training(monkeypatch, error)
+    _stand_in_training(monkeypatch, error)
     rc, _, err = run_cli(["train", "--out", str(tmp_path / "r"), "--steps", "10"], capsys)
     assert rc == 1
     assert_one_line_error(rc, err, line)
@@ -199,16 +210,8 @@ def test_a_demo_stopped_while_training_ends_as_its_signal_and_says_how_to_go_on(
     that are not the defaults)."""
     import signal
 
-    from sb3_flocking import training
-
     out = tmp_path / "demo"
-
-    def stopped(config, run_dir, **kwargs):
-        return training.RunResult(run_dir=Path(run_dir), num_timesteps=40,
-                                  checkpoint=Path(run_dir) / "checkpoints" / "step_40.zip",
-                                  signal=signum)
-
-    monkeypatch.setattr(training, "run_training", stopped)
+    _stand_in_training(monkeypatch, signum=signum, steps=40)
     rc, out_text, err = run_cli(["demo", "--out", str(out), "--steps", "100", "--seed", "3",
                                  "--no-progress"], capsys)
     assert rc == 128 + signum
@@ -226,15 +229,7 @@ def test_a_demo_learns_after_an_episode_or_halfway(steps: int, episode_steps: in
                                                    monkeypatch) -> None:
     """A demo learns after its first training episode, or halfway through a demo shorter than
     two, and is judged on validation swarms four times (at least every step)."""
-    from sb3_flocking import training
-
-    seen = []
-
-    def stopped(config, run_dir, **kwargs):
-        seen.append(config)
-        return training.RunResult(run_dir=Path(run_dir), num_timesteps=0, signal=2)
-
-    monkeypatch.setattr(training, "run_training", stopped)
+    seen = _stand_in_training(monkeypatch)
     run_cli(["demo", "--out", str(tmp_path / "d"), "--steps", str(steps), "--episode-steps",
              str(episode_steps), "--no-progress"], capsys)
     (config,) = seen
@@ -247,17 +242,11 @@ def test_a_train_stopped_before_its_handlers_names_the_newest_checkpoint(
         tmp_path: Path, capsys, monkeypatch) -> None:
     """A Ctrl-C that reaches ``train`` before the run's own handler (or a second one) ends it
     with 130, naming the newest of the run's checkpoints and the command that continues."""
-    from sb3_flocking import training
-
     run = tmp_path / "r"
     for step in (10, 20, 30):
         (run / "checkpoints" / f"step-{step:012d}").mkdir(parents=True)
         (run / "checkpoints" / f"step-{step:012d}" / "model.zip").write_bytes(b"")
-
-    def interrupted(config, run_dir, **kwargs):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(training, "run_training", interrupted)
+    _stand_in_training(monkeypatch, KeyboardInterrupt())
     rc, _, err = run_cli(["train", "--out", str(run), "--steps", "40"], capsys)
     assert rc == 130
     assert (f"sb3-flocking train: interrupted at once; the newest checkpoint is "
