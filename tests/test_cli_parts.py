@@ -264,3 +264,17 @@ def test_by_rewards_texts_add_only_their_own_part() -> None:
 
     for name in sorted(set(BY_REWARD) - {"noise_sigma"}):
         assert "another --noise" not in opts.by_reward(name), name
+
+
+def test_the_train_command_of_a_run_names_the_runs_own_id(tmp_path: Path) -> None:
+    """A run of AESFlock100-v1 is repeated by ``--env AESFlock100-v1``, not by another id
+    that options turn into the same task (``--env AESFlock-v1 --robots 100``)."""
+    import shlex
+
+    from sb3_flocking.envs.registry import V1_IDS
+    from sb3_flocking.train_config import TrainConfig
+
+    for env_id in V1_IDS:
+        words = shlex.split(opts.train_command(TrainConfig.for_env(env_id), "sb3-flocking",
+                                               str(tmp_path)))
+        assert words[:4] == ["sb3-flocking", "train", "--env", env_id], words[:4]
