@@ -340,6 +340,27 @@ def test_workers_that_open_a_new_storage_at_once_all_get_in(tmp_path: Path) -> N
 # ---------------------------------------------------------------------------- one process
 
 
+def test_the_budget_counts_a_failed_trial_unless_it_is_run_again() -> None:
+    """A study's n_trials counts its finished trials: complete, pruned, and failed for good; a
+    failed trial that another runs again (its number in that one's history) is not counted,
+    and that one is, once it ends."""
+    from sb3_flocking.sweep.storage import INTERRUPT_HISTORY
+
+    study = optuna.create_study()
+    study.tell(study.ask(), 1.0)
+    study.tell(study.ask(), state=TrialState.PRUNED)
+    study.tell(study.ask(), state=TrialState.FAIL)  # failed for good
+    again = study.ask()
+    study.tell(again, state=TrialState.FAIL)  # its worker died: run again below
+    rerun = study.ask()
+    study._storage.set_trial_system_attr(rerun._trial_id, INTERRUPT_HISTORY, [again.number])
+    study.enqueue_trial({})
+    b = budget(study)
+    assert (b.done, b.running, b.waiting, b.superseded) == (3, 1, 1, {again.number})
+    study.tell(rerun, 2.0)
+    assert budget(study).done == 4
+
+
 def test_trials_report_and_the_pruner_prunes(tmp_path: Path) -> None:
     settings = tiny(evals=3)
     # Every score is below 10: each trial is pruned at its first report.
