@@ -14,6 +14,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -1042,9 +1043,12 @@ def test_a_trial_whose_worker_dies_is_run_again_twice_then_dropped(tmp_path: Pat
 
 
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage:UserWarning")  # an ask() outside optimize
-def test_a_worker_whose_budget_others_hold_says_it_waits_once(tmp_path: Path) -> None:
-    """The study's last trial runs on another worker: this one says so once, waits, and
-    stops at its timeout (it starts no trial of its own)."""
+def test_a_worker_whose_budget_others_hold_says_it_waits_once(tmp_path: Path,
+                                                               monkeypatch) -> None:
+    """The study's last trial runs on another worker: this one says so once, waits a
+    heartbeat at a time, and no longer than to its timeout (not a busy loop), and stops at
+    its timeout (it starts no trial of its own)."""
+    from sb3_flocking.sweep import worker
     from sb3_flocking.sweep.worker import STARTED_ATTR
 
     db = str(tmp_path / "w.db")
@@ -1052,8 +1056,16 @@ def test_a_worker_whose_budget_others_hold_says_it_waits_once(tmp_path: Path) ->
     other = study.ask()
     other.set_user_attr(STARTED_ATTR, other.number)  # started, by a worker that is alive
     lines: list[str] = []
+    pauses: list[float] = []  # the worker's own (its thread's) sleeps
+    sleep, main = time.sleep, threading.main_thread()
+    monkeypatch.setattr(worker.time, "sleep", lambda s: (
+        pauses.append(s) if threading.current_thread() is main else None, sleep(s)))
     run_sweep(TINY, storage=db, study_name="w", n_trials=1, timeout=1.5, heartbeat=1,
               log=lines.append)
+    monkeypatch.undo()
+    # up to a heartbeat each, the last to the timeout (0.1 s at least): a few, not 15 of 0.1 s
+    assert 1 <= len(pauses) <= 4 and max(pauses) <= 1.0, pauses
+    assert sum(pauses) <= 1.5 + 0.1 * len(pauses)
     assert lines[0].startswith("sweep: study 'w' has 0 of n_trials=1 trials finished")
     assert lines[1:] == ["sweep: waiting for 1 trial(s) running on other workers",
                          "sweep: timeout=1.5 s reached; this worker stops"]
