@@ -191,11 +191,11 @@ def test_a_run_stopped_by_sigterm_deletes_its_copy(tmp_path):
 
 
 @pytest.mark.parametrize("table, modules", [("mutants_glue.md", 13), ("mutants_third.md", 7),
-                                             ("mutants_fourth.md", 4)])
+                                             ("mutants_fourth.md", 4), ("mutants_fifth.md", 3)])
 def test_a_later_passs_table_is_its_records(table: str, modules: int):
-    """docs/data/mutants_glue.md, mutants_third.md and mutants_fourth.md count what
-    results/mutants/ holds: a module's first pass (MODULE.jsonl) and the survivors of its
-    last rerun (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
+    """docs/data/mutants_glue.md, mutants_third.md, mutants_fourth.md and mutants_fifth.md
+    count what results/mutants/ holds: a module's first pass (MODULE.jsonl) and the survivors
+    of its last rerun (MODULE_rerun*.jsonl, in order; none where the first pass left none)."""
     import json
     import re
 
