@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_flocking.cli import main
+from sb3_flocking.cli import build_parser, main
 from sb3_flocking.runfiles import load_replay_buffer
 
 th.set_num_threads(1)
@@ -35,6 +35,14 @@ def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
         rc = e.code if isinstance(e.code, int) else 1
     out, err = capsys.readouterr()
     return rc, out, err
+
+
+def subcommands(parser: argparse.ArgumentParser | None = None
+                ) -> dict[str, argparse.ArgumentParser]:
+    """The parser of each ``sb3-flocking`` command by its name (``parser``'s, else a new one's)."""
+    parser = build_parser() if parser is None else parser
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
 
 
 def assert_one_line_error(rc: int, err: str, *needles: str) -> None:
@@ -461,12 +469,12 @@ def test_version_and_help(capsys) -> None:
     parser = build_parser()
     text = parser.format_help()
     assert "``" not in text and ":class:" not in text
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"simulate", "train", "evaluate", "demo", "sweep"}
-    for name in sub.choices:
+    commands = subcommands(parser)
+    assert set(commands) == {"simulate", "train", "evaluate", "demo", "sweep"}
+    for name in commands:
         assert f"    {name} " in text, name
     missing = []
-    for name, command in sub.choices.items():
+    for name, command in commands.items():
         for action in command._actions:
             if isinstance(action, argparse._HelpAction):
                 continue
@@ -661,8 +669,7 @@ def test_no_help_names_a_docs_file() -> None:
     from sb3_flocking.cli import build_parser
 
     parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    for name, p in {"": parser, **sub.choices}.items():
+    for name, p in {"": parser, **subcommands(parser)}.items():
         assert "docs/" not in p.format_help(), name
 
 
@@ -1080,12 +1087,10 @@ def test_a_stop_while_the_actor_is_cloned_says_so_and_ends_as_its_signal(
 
 
 def test_the_env_help_speaks_of_the_recipe_where_the_command_trains() -> None:
-    from sb3_flocking.cli import build_parser
-
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    commands = subcommands()
     recipe = "the defaults marked 'with --reward flocking' apply"
     for name, trains in (("train", True), ("sweep", True), ("simulate", False)):
-        env = next(a for a in sub.choices[name]._actions if "--env" in a.option_strings)
+        env = next(a for a in commands[name]._actions if "--env" in a.option_strings)
         assert (recipe in env.help) is trains, name
         assert "{recipe}" not in env.help
 

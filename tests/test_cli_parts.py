@@ -10,7 +10,7 @@ import pytest
 
 from sb3_flocking.cli import build_parser
 from sb3_flocking.cli import options as opts
-from test_cli import assert_one_line_error, run_cli
+from test_cli import assert_one_line_error, run_cli, subcommands
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,17 +22,12 @@ def test_a_command_is_required(capsys) -> None:
                           "{simulate,train,evaluate,demo,sweep}")
 
 
-def _subcommands() -> dict[str, argparse.ArgumentParser]:
-    parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return dict(sub.choices)
-
-
 def test_an_options_help_says_its_default_once_and_a_switch_none() -> None:
     """A default is said once, where it is known: a switch (on when given) has none to say,
     and an option whose default follows another option says so instead of a number."""
     twice, switches = [], []
-    for name, command in _subcommands().items():
+    commands = subcommands()
+    for name, command in commands.items():
         for action in command._actions:
             text = action.help or ""
             if text.count("(default") > 1:
@@ -41,8 +36,7 @@ def test_an_options_help_says_its_default_once_and_a_switch_none() -> None:
                     and ("(default False)" in text or "(default True)" in text):
                 switches.append(f"{name} {action.option_strings}: {text}")
     assert not twice and not switches, (twice, switches)
-    sweep = _subcommands()["sweep"]
-    helps = {a.option_strings[0]: a.help for a in sweep._actions if a.option_strings}
+    helps = {a.option_strings[0]: a.help for a in commands["sweep"]._actions if a.option_strings}
     assert helps["--eval-episode-steps"].endswith("(default: the trial's --episode-steps)")
     assert "(default" not in helps["--tune-lr"] and "(default" not in helps["--tune-noise"]
 
@@ -50,7 +44,7 @@ def test_an_options_help_says_its_default_once_and_a_switch_none() -> None:
 def test_simulates_help_gives_the_action_box() -> None:
     from sb3_flocking.envs.actions import ACTION_HIGH
 
-    gains = next(a for a in _subcommands()["simulate"]._actions if "--gains" in a.option_strings)
+    gains = next(a for a in subcommands()["simulate"]._actions if "--gains" in a.option_strings)
     box = " x ".join(f"[0, {h:g}]" for h in ACTION_HIGH)
     assert box == "[0, 2] x [0, 3] x [0, 0.07]"
     assert f"inside the action box {box} (default: its middle, 1 1.5 0.035)" in gains.help
@@ -256,12 +250,11 @@ def test_a_train_stopped_before_its_handlers_names_the_newest_checkpoint(
 
 def test_by_rewards_texts_add_only_their_own_part() -> None:
     """The noise sigma's default names the other noises' scale; no other default does."""
+    from sb3_flocking.recipes import BY_REWARD
     from sb3_flocking.settings import TRAIN
 
     assert opts.by_reward("noise_sigma").endswith(
         f", {opts.num(TRAIN.noise_sigma)} with another --noise")
-    from sb3_flocking.recipes import BY_REWARD
-
     for name in sorted(set(BY_REWARD) - {"noise_sigma"}):
         assert "another --noise" not in opts.by_reward(name), name
 

@@ -97,7 +97,8 @@ def test_the_engine_of_each_kind_of_database(monkeypatch: pytest.MonkeyPatch, tm
     monkeypatch.setattr(optuna.storages, "RDBStorage", lambda url, **kw: given.update(kw))
     storage.make_storage(url, heartbeat=7)
     assert given["engine_kwargs"] == engine and given["heartbeat_interval"] == 7
-    assert isinstance(given[storage._retry_class()[1]], storage._retry_class()[0])
+    retry, keyword = storage._retry_class()
+    assert isinstance(given[keyword], retry)
 
 
 def test_a_race_that_never_ends_is_tried_a_few_times_then_refused(

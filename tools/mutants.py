@@ -176,6 +176,11 @@ def survivors(records: list[dict], module: str, every: list[Mutant]
     return picked, lost
 
 
+def read_records(path: Path) -> list[dict]:
+    """The records of a ``--out`` file, one a line."""
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
 def not_recorded(records: list[dict], module: str, picked: list[Mutant]) -> list[Mutant]:
     """The mutants of ``picked`` that ``records`` hold no record of for ``module``, whatever
     its status: what a stopped run that wrote ``records`` left to do. A record is its
@@ -262,8 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     every = mutants(source)
     lost: list[dict] = []
     if args.rerun:
-        records = [json.loads(line) for line in args.rerun.read_text().splitlines()]
-        picked, lost = survivors(records, args.module, every)
+        picked, lost = survivors(read_records(args.rerun), args.module, every)
     elif args.sample and args.sample < len(every):
         picked = sorted(random.Random(args.seed).sample(every, args.sample),
                         key=lambda m: m.node)
@@ -271,8 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         picked = every
     done = ""
     if args.resume and args.out.is_file():
-        records = [json.loads(line) for line in args.out.read_text().splitlines()]
-        left = not_recorded(records, args.module, picked)
+        left = not_recorded(read_records(args.out), args.module, picked)
         done = f" ({len(picked) - len(left)} of {len(picked)} already in {args.out})"
         picked = left
     print(f"{args.module}: {len(every)} mutants, running {len(picked)}{done}", flush=True)
