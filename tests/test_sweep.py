@@ -531,7 +531,8 @@ def test_unreachable_storage_is_one_line_without_the_password(
 
 
 def _worker(storage: str, study: str, n_trials: int, log: Path, *extra: str) -> subprocess.Popen:
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    # PYTHONFAULTHANDLER: a SIGABRT makes a worker that hangs write where each thread is
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
     env.pop(STORAGE_ENV, None)
     with open(log, "w") as f:
         return subprocess.Popen(
@@ -688,7 +689,14 @@ def test_an_interrupted_worker_queues_its_trial_again(tmp_path: Path, sig: int,
                       lambda study: any(t.intermediate_values for t in study.trials),
                       "the first trial never reported a judgement")
     victim.send_signal(sig)
-    code = victim.wait(timeout=60)
+    try:
+        code = victim.wait(timeout=60)
+    except subprocess.TimeoutExpired:  # say where it hangs (once, a CI run under load)
+        victim.send_signal(signal.SIGABRT)
+        victim.wait(timeout=30)
+        stacks = (tmp_path / "victim.log").read_text()[-8000:]
+        pytest.fail(f"the worker did not stop within 60 s of {signal.Signals(sig).name}; its "
+                    f"log, with its threads' stacks:\n{stacks}")
     log = (tmp_path / "victim.log").read_text()
     assert code == 128 + sig, (code, [t.state for t in study.trials], log[-3000:])
     assert said in log and "Traceback" not in log, log[-3000:]
